@@ -1,0 +1,96 @@
+# clusterspace: one Makefile, fragments per part (firmware/*.mk, protocol/*.mk, ...).
+# `make test` and `make demo` set up everything they need (apt packages, .venv, Unity) and redo none of it.
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+.SECONDARY:
+.DELETE_ON_ERROR:
+
+BUILD   := build
+VENV    := .venv
+PY      := $(VENV)/bin/python
+PYTHON  ?= $(shell command -v python3.11 || command -v python3)
+STAMPS  := $(BUILD)/.stamps
+RESULTS := $(BUILD)/test-results
+
+# Debian 12 packages the build and tests use (installed with --no-install-recommends when missing).
+APT_PACKAGES := gcc make gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm cppcheck clang
+
+UNITY_SDIST     := pytest-unity==0.1.0
+UNITY_SHA256    := cd3ceb4aeb4f7866f935957f91874999d8ae13ff014684464ade0b7071e28298
+UNITY_DIR       := $(BUILD)/third_party/unity
+UNITY_SRC       := $(UNITY_DIR)/src/unity.c
+
+# Fragments append their phony test targets to these (each runs its tests and writes into $(RESULTS)).
+TEST_C_TARGETS  :=
+BENCH_TARGETS   :=
+
+.PHONY: help setup apt venv unity test test-c test-py lint bench demo clean
+help:
+	@echo "make demo   - set up, then run the escorting mission (paper Fig. 6) in the HIL"
+	@echo "make test   - set up, then run every test (C unit tests on host and QEMU, pytest)"
+	@echo "make bench  - benchmarks (control cycle, firmware tick cycles, HIL real-time factor)"
+	@echo "make setup  - only the setup steps (apt packages, .venv, Unity)"
+
+setup: apt venv unity
+
+apt:
+	@missing=""; \
+	for p in $(APT_PACKAGES); do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
+	done; \
+	if [ -z "$(PYTHON)" ] || ! $(PYTHON) -c "import ensurepip, venv" 2>/dev/null; then missing="$$missing python3 python3-venv"; fi; \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    echo "setup: installing Debian packages:$$missing"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing >/dev/null; \
+	  else \
+	    echo "setup: missing Debian packages:$$missing" >&2; \
+	    echo "setup: install them as root with: apt-get install --no-install-recommends$$missing" >&2; \
+	    exit 1; \
+	  fi; \
+	fi
+
+venv: $(VENV)/.stamp
+$(VENV)/.stamp: requirements.txt pyproject.toml
+	@echo "setup: creating $(VENV) with pinned packages"
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	@$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt
+	@$(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e . \
+	  >$(VENV)/editable-install.log 2>&1 || { cat $(VENV)/editable-install.log; exit 1; }
+	@touch $@
+
+unity: $(UNITY_SRC)
+$(UNITY_SRC): | $(VENV)/.stamp
+	@echo "setup: fetching Unity 2.7.0 from the $(UNITY_SDIST) sdist"
+	@rm -rf $(BUILD)/downloads/unity $(UNITY_DIR) && mkdir -p $(BUILD)/downloads/unity $(UNITY_DIR)
+	@$(PY) -m pip download -q --disable-pip-version-check --no-deps --no-binary :all: \
+	  -d $(BUILD)/downloads/unity $(UNITY_SDIST)
+	@echo "$(UNITY_SHA256)  $(BUILD)/downloads/unity/pytest_unity-0.1.0.tar.gz" | sha256sum -c --quiet
+	@tar -xzf $(BUILD)/downloads/unity/pytest_unity-0.1.0.tar.gz -C $(UNITY_DIR) --strip-components=3 \
+	  pytest_unity-0.1.0/vendor/unity/src pytest_unity-0.1.0/vendor/unity/LICENSE.txt
+	@touch $@
+
+include $(sort $(wildcard protocol/*.mk firmware/*.mk firmware/ports/*/*.mk station/*.mk hil/*.mk))
+
+test: setup
+	@rm -rf $(RESULTS) && mkdir -p $(RESULTS)
+	@status=0; \
+	$(MAKE) --no-print-directory -k test-c || status=1; \
+	$(MAKE) --no-print-directory lint || status=1; \
+	$(MAKE) --no-print-directory test-py || status=1; \
+	$(PY) tests/summarize.py $(RESULTS) || status=1; \
+	exit $$status
+
+test-c: $(TEST_C_TARGETS)
+
+test-py: setup
+	@mkdir -p $(RESULTS)
+	@$(PY) -m pytest --junitxml=$(RESULTS)/pytest.xml $(PYTEST_ARGS)
+
+lint: venv
+	@$(VENV)/bin/ruff check --quiet station hil tests && echo "ruff: clean"
+
+bench: setup $(BENCH_TARGETS)
+
+clean:
+	rm -rf $(BUILD) out

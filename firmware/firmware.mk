@@ -1,0 +1,44 @@
+# Firmware host build and host unit tests (Unity, under ASan and UBSan).
+# Core modules: firmware/core/*.c (portable C99, no hardware). Tests: firmware/tests/test_*.c, one binary each.
+
+FW_CC        ?= gcc
+FW_WARN      := -Wall -Wextra -Werror -pedantic -Wshadow -Wdouble-promotion -Wconversion -Wno-sign-conversion
+FW_STD       ?= -std=c99
+FW_INC       := -Ifirmware/core -Ifirmware/hal -I$(BUILD)/generated/c
+FW_SAN       := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
+FW_HOST_CFLAGS := $(FW_STD) $(FW_WARN) -O1 -g $(FW_SAN) $(FW_INC) -D_POSIX_C_SOURCE=200809L
+UNITY_CFLAGS := -std=c99 -O1 -g $(FW_SAN) -I$(UNITY_DIR)/src -DUNITY_INCLUDE_DOUBLE -DUNITY_SUPPORT_64
+
+FW_CORE_SRC  := $(sort $(wildcard firmware/core/*.c))
+FW_CORE_HDR  := $(sort $(wildcard firmware/core/*.h firmware/hal/*.h))
+FW_TEST_SRC  := $(sort $(wildcard firmware/tests/test_*.c))
+FW_TEST_BINS := $(patsubst firmware/tests/%.c,$(BUILD)/host/tests/%,$(FW_TEST_SRC))
+FW_HOST_OBJ  := $(patsubst firmware/core/%.c,$(BUILD)/host/obj/%.o,$(FW_CORE_SRC))
+# Generated headers (protocol.mk sets FW_GENERATED to its stamp) must exist before any core file compiles.
+FW_GENERATED ?=
+
+$(BUILD)/host/obj/%.o: firmware/core/%.c $(FW_CORE_HDR) | $(FW_GENERATED)
+	@mkdir -p $(@D)
+	$(FW_CC) $(FW_HOST_CFLAGS) -c $< -o $@
+
+$(BUILD)/host/obj/unity.o: $(UNITY_SRC)
+	@mkdir -p $(@D)
+	$(FW_CC) $(UNITY_CFLAGS) -c $< -o $@
+
+$(BUILD)/host/tests/%: firmware/tests/%.c $(FW_HOST_OBJ) $(BUILD)/host/obj/unity.o $(FW_CORE_HDR) $(wildcard firmware/tests/*.h)
+	@mkdir -p $(@D)
+	$(FW_CC) $(FW_HOST_CFLAGS) -I$(UNITY_DIR)/src -DUNITY_INCLUDE_DOUBLE -Ifirmware/tests $< \
+	  $(FW_HOST_OBJ) $(BUILD)/host/obj/unity.o -lm -o $@
+
+.PHONY: firmware-tests test-fw-host cppcheck
+firmware-tests: $(FW_TEST_BINS)
+
+test-fw-host: setup $(FW_TEST_BINS)
+	@$(PY) tests/run_unity.py --label host $(FW_TEST_BINS)
+
+cppcheck: apt
+	@cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,portability,performance \
+	  --inline-suppr --suppress=missingIncludeSystem $(FW_INC) firmware/core firmware/ports \
+	  && echo "cppcheck: clean"
+
+TEST_C_TARGETS += test-fw-host cppcheck

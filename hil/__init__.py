@@ -1,0 +1,1 @@
+"""clusterspace hardware-in-the-loop harness: world physics, sensors, radio, CAN bus, scenarios."""
