@@ -1,0 +1,49 @@
+/// clusterspace firmware: definitions shared by every core module.
+/// Error convention (libcanard style): functions that can fail return int, negative on error, >= 0 on success
+/// (often a count). Functions that cannot fail return void. All floating point is single precision (Cortex-M4F).
+#ifndef CS_COMMON_H
+#define CS_COMMON_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#define CS_OK 0
+#define CS_ERR_ARGUMENT (-2)   ///< A pointer was NULL or a value was out of range or not finite.
+#define CS_ERR_CAPACITY (-3)   ///< A fixed-size buffer or table is full.
+#define CS_ERR_STATE (-4)      ///< The call is not valid in the module's present state.
+#define CS_ERR_NOT_FOUND (-5)  ///< No such name, id or entry.
+#define CS_ERR_REJECTED (-6)   ///< Input was well-formed but refused (bad signature, replay, policy).
+
+#define CS_PI_F 3.14159265358979323846f
+#define CS_TWO_PI_F 6.28318530717958647692f
+
+/// Wraps an angle in radians to (-pi, pi]. Non-finite input is returned unchanged.
+static inline float cs_wrap_pi_rad(float angle_rad) {
+    if (!(angle_rad == angle_rad) || angle_rad > 1e30f || angle_rad < -1e30f) {
+        return angle_rad;
+    }
+    /* Bounded: one division instead of a loop, then at most one correction each way. */
+    float turns = angle_rad / CS_TWO_PI_F;
+    float whole = (float)(long)turns;
+    float wrapped = angle_rad - whole * CS_TWO_PI_F;
+    if (wrapped > CS_PI_F) {
+        wrapped -= CS_TWO_PI_F;
+    }
+    if (wrapped <= -CS_PI_F) {
+        wrapped += CS_TWO_PI_F;
+    }
+    return wrapped;
+}
+
+/// Limits value to [lo, hi]; lo <= hi is the caller's duty.
+static inline float cs_clamp_f(float value, float lo, float hi) {
+    return value < lo ? lo : (value > hi ? hi : value);
+}
+
+/// True when value is neither NaN nor infinite (no libm dependency, so it is usable in every port).
+static inline bool cs_is_finite_f(float value) {
+    return (value == value) && (value <= 3.402823466e38f) && (value >= -3.402823466e38f);
+}
+
+#endif
