@@ -18,14 +18,14 @@
 #define CS_PI_F 3.14159265358979323846f
 #define CS_TWO_PI_F 6.28318530717958647692f
 
-/// Wraps an angle in radians to (-pi, pi]. Non-finite input is returned unchanged.
+/// Wraps an angle in radians to (-pi, pi]. Input that is not finite or beyond +-1e9 rad is returned unchanged.
 static inline float cs_wrap_pi_rad(float angle_rad) {
-    if (!(angle_rad == angle_rad) || angle_rad > 1e30f || angle_rad < -1e30f) {
+    if (!(angle_rad == angle_rad) || angle_rad > 1e9f || angle_rad < -1e9f) {
         return angle_rad;
     }
     /* Bounded: one division instead of a loop, then at most one correction each way. */
     float turns = angle_rad / CS_TWO_PI_F;
-    float whole = (float)(long)turns;
+    float whole = (float)(int32_t)turns;
     float wrapped = angle_rad - whole * CS_TWO_PI_F;
     if (wrapped > CS_PI_F) {
         wrapped -= CS_TWO_PI_F;
