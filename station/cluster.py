@@ -30,7 +30,9 @@ __all__ = [
     "check_shape",
     "condition_number",
     "forward",
+    "finite_vector",
     "forward_scalar",
+    "handedness_scalar",
     "handedness",
     "inverse",
     "inverse_jacobian",
@@ -84,17 +86,21 @@ def wrap_pi(angle_rad: float) -> float:
     return wrapped - math.pi
 
 
-def _vector(values: object, name: str, size: int) -> list[float]:
-    """Validate a length-`size` finite float vector and return it as a list of floats."""
+def finite_vector(values: object, size: int, name: str) -> list[float]:
+    """Flatten values (any shape holding `size` numbers, e.g. R as 9 or 3x3) to a list of finite floats.
+
+    Raises ValueError naming the argument when the values are not numbers, not `size` of them, or not finite.
+    """
     try:
-        arr = np.asarray(values, dtype=float)
+        arr = np.asarray(values, dtype=float).reshape(-1)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name}: must be {size} numbers ({exc})") from None
-    if arr.shape != (size,):
-        raise ValueError(f"{name}: must have shape ({size},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: must be finite, got {arr.tolist()}")
-    return arr.tolist()
+    if arr.size != size:
+        raise ValueError(f"{name}: must hold {size} numbers, got shape {np.shape(values)}")
+    out = arr.tolist()
+    if not all(math.isfinite(x) for x in out):
+        raise ValueError(f"{name}: must be finite, got {out}")
+    return out
 
 
 def check_shape(
@@ -125,7 +131,8 @@ def check_shape(
         )
 
 
-def _handedness_scalar(x1: float, y1: float, x2: float, y2: float, x3: float, y3: float) -> int:
+def handedness_scalar(x1: float, y1: float, x2: float, y2: float, x3: float, y3: float) -> int:
+    """handedness() on the six robot coordinates (plain floats)."""
     cross = (x2 - x1) * (y3 - y1) - (y2 - y1) * (x3 - x1)
     return 1 if cross >= 0.0 else -1
 
@@ -133,8 +140,8 @@ def _handedness_scalar(x1: float, y1: float, x2: float, y2: float, x3: float, y3
 def handedness(r: np.ndarray) -> int:
     """+1 when robots 1, 2, 3 are numbered counter-clockwise (robot 3 counter-clockwise of robot 2 seen from
     robot 1), -1 when clockwise (the mirror formation). Collinear robots count as +1."""
-    rv = _vector(r, "R", 9)
-    return _handedness_scalar(rv[0], rv[1], rv[3], rv[4], rv[6], rv[7])
+    rv = finite_vector(r, 9, "R")
+    return handedness_scalar(rv[0], rv[1], rv[3], rv[4], rv[6], rv[7])
 
 
 def forward_scalar(
@@ -170,7 +177,7 @@ def forward(r: np.ndarray, *, signed_beta: bool = False, limits: SingularityLimi
     Raises ValueError for a malformed R and SingularConfigurationError when p, q or sqrt(kappa) are below the
     limits (there thc or beta are undefined); a nearly collinear formation is answered (beta near 0 or pi).
     """
-    rv = _vector(r, "R", 9)
+    rv = finite_vector(r, 9, "R")
     c = forward_scalar(*rv, signed_beta=signed_beta)
     check_shape(c[P], c[Q], c[BETA], signed_beta=True, limits=limits)
     return np.array(c)
@@ -189,7 +196,7 @@ def _checked_cluster(
     c_in: np.ndarray, signed_beta: bool, hand: int, limits: SingularityLimits
 ) -> tuple[list[float], float]:
     """Validate C and handedness; return C as floats and the beta the inverse formula uses."""
-    c = _vector(c_in, "C", 9)
+    c = finite_vector(c_in, 9, "C")
     if hand not in (1, -1):
         raise ValueError(f"handedness: must be +1 or -1, got {hand!r}")
     if signed_beta and hand != 1:
@@ -229,7 +236,7 @@ def jacobian(r: np.ndarray, *, signed_beta: bool = False, limits: SingularityLim
     below the limits, and with unsigned beta also sin(beta) below limits.min_sin_beta (there the unsigned angle
     is not differentiable). Row i is C[i], column j is R[j].
     """
-    rv = _vector(r, "R", 9)
+    rv = finite_vector(r, 9, "R")
     x1, y1, _, x2, y2, _, x3, y3, _ = rv
     c = forward_scalar(*rv, signed_beta=signed_beta)
     check_shape(c[P], c[Q], c[BETA], signed_beta=signed_beta, limits=limits)
@@ -238,7 +245,7 @@ def jacobian(r: np.ndarray, *, signed_beta: bool = False, limits: SingularityLim
     s = u * u + v * v  # = kappa
     dx2, dy2, dx3, dy3 = x2 - x1, y2 - y1, x3 - x1, y3 - y1
     p, q = c[P], c[Q]
-    sign = 1.0 if signed_beta else float(_handedness_scalar(x1, y1, x2, y2, x3, y3))
+    sign = 1.0 if signed_beta else float(handedness_scalar(x1, y1, x2, y2, x3, y3))
     # d(angle of d)/d(dx, dy) = (-dy, dx) / |d|^2; beta = angle(d3) - angle(d2).
     b_dx2, b_dy2 = sign * dy2 / (p * p), -sign * dx2 / (p * p)
     b_dx3, b_dy3 = -sign * dy3 / (q * q), sign * dx3 / (q * q)
@@ -332,7 +339,7 @@ def condition_number(c_in: np.ndarray, *, signed_beta: bool = False, handedness:
     than blows up, so the guards of check_shape, not this number, decide what is refused.
     Returns inf where the shape is degenerate (p, q or kappa zero, unsigned beta outside (0, pi)).
     """
-    c = _vector(c_in, "C", 9)
+    c = finite_vector(c_in, 9, "C")
     tiny = SingularityLimits(min_side_m=1e-300, min_median_m=1e-300, min_sin_beta=1e-300)
     try:
         jinv = inverse_jacobian(c, signed_beta=True, handedness=1, limits=tiny) if signed_beta else inverse_jacobian(

@@ -1,0 +1,324 @@
+"""Missions of the paper's Table I as TOML files: escort, patrol, oriented_escort, entrapment.
+
+load_mission(path) -> Mission (typed, validated; MissionError with "FILE: field: reason" for a bad file).
+MissionProfile(mission) turns the target estimate into the reference (xc, yc, thc, p, q, beta) and its rate:
+centroid at the target in all kinds; shape constant, or (entrapment) moving from the safe shape to the final
+shape at rate_mps once the cluster has formed; thc constant (escort, entrapment), thc0 + omega t (patrol), or
+atan2(Vx, Vy) so robot 1 leads along the target's velocity (oriented_escort; held while the target is slower
+than min_target_speed_mps).
+
+File layout (angles in degrees in the file, radians in the dataclasses):
+
+    name = "escort"                      # optional, default: the file's stem
+    kind = "escort"                      # escort | patrol | oriented_escort | entrapment
+    signed_beta = false                  # optional: signed skew angle (tells mirror formations apart)
+    [shape]        p_m, q_m, beta_deg    # the (final) formation shape
+    [orientation]  thc_deg               # constant, initial (patrol) or held-at-start (oriented_escort) thc
+                   omega_degps           # patrol only
+                   min_target_speed_mps  # oriented_escort only (default 0.05)
+    [entrapment]   safe = {p_m, q_m, beta_deg}, rate_mps      # entrapment only
+    [gains]        xc, yc, thc, p, q, beta = {kp, ki, kd, i_limit}
+    [limits]       robot_speed_mps, centroid_speed_mps, centroid_accel_mps2, turn_rate_degps, turn_accel_degps2,
+                   shape_rate_mps, shape_accel_mps2, beta_rate_degps, beta_accel_degps2 (all but the first optional)
+    [tracker]      fix_sigma_m, accel_sigma_mps2, gate_chi2, reacquire_after_s (all optional)
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from station.cluster import REGULATED_NAMES, SingularConfigurationError, check_shape
+from station.control import PidGains
+from station.tracker import TrackerConfig
+from station.trajectory import TrajectoryLimits
+
+__all__ = ["KINDS", "Mission", "MissionError", "MissionProfile", "Shape", "load_mission", "parse_mission"]
+
+KINDS = ("escort", "patrol", "oriented_escort", "entrapment")
+EXAMPLES_DIR = Path(__file__).with_name("missions")
+
+
+class MissionError(ValueError):
+    """A mission file is unreadable or invalid; str() is one line naming the file, the field and the reason."""
+
+
+@dataclass(frozen=True)
+class Shape:
+    """Formation shape: p, q in metres, beta in radians."""
+
+    p_m: float
+    q_m: float
+    beta_rad: float
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A validated mission (see the module docstring for the file layout)."""
+
+    name: str
+    kind: str
+    shape: Shape
+    thc_rad: float
+    omega_radps: float
+    min_target_speed_mps: float
+    safe_shape: Shape | None
+    tighten_rate_mps: float
+    signed_beta: bool
+    gains: dict[str, PidGains]
+    robot_speed_mps: float
+    trajectory: TrajectoryLimits
+    tracker: TrackerConfig
+
+
+class _Table:
+    """Reads one TOML table, tracking the dotted field name for messages and the keys it has used."""
+
+    def __init__(self, source: str, path: str, data: object) -> None:
+        self.source, self.path = source, path
+        if not isinstance(data, dict):
+            self.fail("", f"must be a table, got {type(data).__name__}")
+        self.data: dict[str, Any] = data  # type: ignore[assignment]
+        self.used: set[str] = set()
+
+    def field(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def fail(self, key: str, reason: str) -> None:
+        name = self.field(key) if key else (self.path or "mission")
+        raise MissionError(f"{self.source}: {name}: {reason}")
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def number(self, key: str, *, default: float | None = None, minimum: float = -math.inf,
+               maximum: float = math.inf, positive: bool = False) -> float:
+        self.used.add(key)
+        if key not in self.data:
+            if default is None:
+                self.fail(key, "is missing")
+            return float(default)
+        value = self.data[key]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            self.fail(key, f"must be a number, got {value!r}")
+        if not math.isfinite(value):
+            self.fail(key, f"must be finite, got {value!r}")
+        if positive and value <= 0:
+            self.fail(key, f"must be > 0, got {value!r}")
+        if not minimum <= value <= maximum:
+            self.fail(key, f"must be in [{minimum:g}, {maximum:g}], got {value!r}")
+        return float(value)
+
+    def text(self, key: str, *, default: str | None = None, choices: tuple[str, ...] = ()) -> str:
+        self.used.add(key)
+        value = self.data.get(key, default)
+        if value is None:
+            self.fail(key, "is missing")
+        if not isinstance(value, str) or not value:
+            self.fail(key, f"must be a non-empty string, got {value!r}")
+        if choices and value not in choices:
+            self.fail(key, f"must be one of {', '.join(choices)}, got {value!r}")
+        return value  # type: ignore[return-value]
+
+    def boolean(self, key: str, *, default: bool) -> bool:
+        self.used.add(key)
+        value = self.data.get(key, default)
+        if not isinstance(value, bool):
+            self.fail(key, f"must be true or false, got {value!r}")
+        return value
+
+    def table(self, key: str, *, required: bool = True) -> _Table:
+        """The sub-table `key`; a missing one is an error when required, else an empty table."""
+        self.used.add(key)
+        if key not in self.data:
+            if required:
+                self.fail(key, "is missing (a table)")
+            return _Table(self.source, self.field(key), {})
+        return _Table(self.source, self.field(key), self.data[key])
+
+    def forbid(self, key: str, reason: str) -> None:
+        if key in self.data:
+            self.fail(key, f"not allowed: {reason}")
+
+    def finish(self) -> None:
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            self.fail(unknown[0], f"unknown key (known here: {', '.join(sorted(self.used))})")
+
+
+def _shape(table: _Table, signed_beta: bool) -> Shape:
+    lo = -180.0 if signed_beta else 0.0
+    shape = Shape(
+        p_m=table.number("p_m", positive=True),
+        q_m=table.number("q_m", positive=True),
+        beta_rad=math.radians(table.number("beta_deg", minimum=lo, maximum=180.0)),
+    )
+    table.finish()
+    try:
+        check_shape(shape.p_m, shape.q_m, shape.beta_rad, signed_beta=signed_beta)
+    except SingularConfigurationError as exc:
+        table.fail("", f"singular shape: {exc}")
+    return shape
+
+
+def parse_mission(data: dict[str, Any], source: str = "mission") -> Mission:
+    """Validate a parsed TOML document; source names it in messages. Raises MissionError."""
+    top = _Table(source, "", data)
+    kind = top.text("kind", choices=KINDS)
+    name = top.text("name", default=Path(source).stem or kind)
+    signed = top.boolean("signed_beta", default=False)
+    shape = _shape(top.table("shape"), signed)
+
+    orient = top.table("orientation", required=False)
+    thc_rad = math.radians(orient.number("thc_deg", default=0.0, minimum=-180.0, maximum=180.0))
+    omega = 0.0
+    min_speed = 0.05
+    if kind == "patrol":
+        omega = math.radians(orient.number("omega_degps"))
+        if omega == 0.0:
+            orient.fail("omega_degps", "must not be 0 for a patrol (use kind = \"escort\")")
+    else:
+        orient.forbid("omega_degps", "only a patrol rotates")
+    if kind == "oriented_escort":
+        min_speed = orient.number("min_target_speed_mps", default=0.05, positive=True)
+    else:
+        orient.forbid("min_target_speed_mps", "only oriented_escort follows the target's heading")
+    orient.finish()
+
+    safe: Shape | None = None
+    rate = 0.0
+    if kind == "entrapment":
+        ent = top.table("entrapment")
+        safe = _shape(ent.table("safe"), signed)
+        rate = ent.number("rate_mps", positive=True)
+        ent.finish()
+    else:
+        top.forbid("entrapment", "only kind = \"entrapment\" tightens its shape")
+
+    gains_t = top.table("gains")
+    gains: dict[str, PidGains] = {}
+    for var in REGULATED_NAMES:
+        g = gains_t.table(var)
+        gains[var] = PidGains(
+            kp=g.number("kp", minimum=0.0),
+            ki=g.number("ki", default=0.0, minimum=0.0),
+            kd=g.number("kd", default=0.0, minimum=0.0),
+            i_limit=g.number("i_limit", default=0.0, minimum=0.0),
+        )
+        g.finish()
+    gains_t.finish()
+
+    lim = top.table("limits")
+    dflt = TrajectoryLimits()
+    robot_speed = lim.number("robot_speed_mps", positive=True)
+
+    def opt(key: str, default: float, degrees: bool = False) -> float:
+        value = lim.number(key, default=math.degrees(default) if degrees else default, positive=True)
+        return math.radians(value) if degrees else value
+
+    trajectory = TrajectoryLimits(
+        centroid_speed_mps=opt("centroid_speed_mps", dflt.centroid_speed_mps),
+        centroid_accel_mps2=opt("centroid_accel_mps2", dflt.centroid_accel_mps2),
+        turn_rate_radps=opt("turn_rate_degps", dflt.turn_rate_radps, True),
+        turn_accel_radps2=opt("turn_accel_degps2", dflt.turn_accel_radps2, True),
+        shape_rate_mps=opt("shape_rate_mps", dflt.shape_rate_mps),
+        shape_accel_mps2=opt("shape_accel_mps2", dflt.shape_accel_mps2),
+        beta_rate_radps=opt("beta_rate_degps", dflt.beta_rate_radps, True),
+        beta_accel_radps2=opt("beta_accel_degps2", dflt.beta_accel_radps2, True),
+    )
+    lim.finish()
+    if abs(omega) >= trajectory.turn_rate_radps:
+        turn_degps = math.degrees(trajectory.turn_rate_radps)
+        orient.fail("omega_degps", f"must be below limits.turn_rate_degps ({turn_degps:g})")
+    if rate >= trajectory.shape_rate_mps:
+        top.fail("entrapment.rate_mps", f"must be below limits.shape_rate_mps ({trajectory.shape_rate_mps:g})")
+
+    trk = top.table("tracker", required=False)
+    td = TrackerConfig()
+    tracker = TrackerConfig(
+        fix_sigma_m=trk.number("fix_sigma_m", default=td.fix_sigma_m, positive=True),
+        accel_sigma_mps2=trk.number("accel_sigma_mps2", default=td.accel_sigma_mps2, positive=True),
+        gate_chi2=trk.number("gate_chi2", default=td.gate_chi2, positive=True),
+        reacquire_after_s=trk.number("reacquire_after_s", default=td.reacquire_after_s, positive=True),
+    )
+    trk.finish()
+    top.finish()
+    return Mission(
+        name=name, kind=kind, shape=shape, thc_rad=thc_rad, omega_radps=omega, min_target_speed_mps=min_speed,
+        safe_shape=safe, tighten_rate_mps=rate, signed_beta=signed, gains=gains, robot_speed_mps=robot_speed,
+        trajectory=trajectory, tracker=tracker,
+    )
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Read and validate a TOML mission file. Raises MissionError (one line: file, field, reason)."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise MissionError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise MissionError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise MissionError(f"{path}: not valid TOML: {exc}") from None
+    return parse_mission(data, str(path))
+
+
+class MissionProfile:
+    """The mission's reference for the trajectory generator; holds the held heading and the entrapment clock."""
+
+    def __init__(self, mission: Mission) -> None:
+        self.mission = mission
+        self._t0: float | None = None
+        self._held_thc = mission.thc_rad
+        self._tighten_t0: float | None = None
+
+    def reference(
+        self, t_s: float, target_position: tuple[float, float], target_velocity: tuple[float, float], formed: bool
+    ) -> tuple[list[float], list[float]]:
+        """Reference (xc, yc, thc, p, q, beta) and its rate at t_s for the target estimate.
+
+        formed: whether the cluster has formed around the target (starts an entrapment's tightening).
+        """
+        m = self.mission
+        if self._t0 is None:
+            self._t0 = t_s
+        vx, vy = target_velocity
+        thc, thc_rate = m.thc_rad, 0.0
+        if m.kind == "patrol":
+            thc, thc_rate = m.thc_rad + m.omega_radps * (t_s - self._t0), m.omega_radps
+        elif m.kind == "oriented_escort":
+            if math.hypot(vx, vy) >= m.min_target_speed_mps:
+                self._held_thc = math.atan2(vx, vy)
+            thc = self._held_thc
+        shape, shape_rate = m.shape, (0.0, 0.0, 0.0)
+        if m.kind == "entrapment" and m.safe_shape is not None:
+            shape, shape_rate = self._entrapment_shape(t_s, formed)
+        ref = [target_position[0], target_position[1], thc, shape.p_m, shape.q_m, shape.beta_rad]
+        rate = [vx, vy, thc_rate, *shape_rate]
+        return ref, rate
+
+    def _entrapment_shape(self, t_s: float, formed: bool) -> tuple[Shape, tuple[float, float, float]]:
+        m = self.mission
+        safe, final = m.safe_shape, m.shape
+        if safe is None:
+            return final, (0.0, 0.0, 0.0)
+        if self._tighten_t0 is None and formed:
+            self._tighten_t0 = t_s
+        span_m = max(abs(final.p_m - safe.p_m), abs(final.q_m - safe.q_m), 1e-9)
+        duration_s = span_m / m.tighten_rate_mps
+        if self._tighten_t0 is None:
+            return safe, (0.0, 0.0, 0.0)
+        s = (t_s - self._tighten_t0) / duration_s
+        if s >= 1.0:
+            return final, (0.0, 0.0, 0.0)
+        blend = Shape(*(a + s * (b - a) for a, b in zip(
+            (safe.p_m, safe.q_m, safe.beta_rad), (final.p_m, final.q_m, final.beta_rad), strict=True)))
+        rates = tuple((b - a) / duration_s for a, b in zip(
+            (safe.p_m, safe.q_m, safe.beta_rad), (final.p_m, final.q_m, final.beta_rad), strict=True))
+        return blend, rates  # type: ignore[return-value]
