@@ -100,7 +100,7 @@ class ClusterStation:
         if dt == 0.0:
             # First cycle with a target: no interval to integrate over yet.
             dt = 1e-3
-        ref, ref_rate = self.profile.reference(t_s, target.position, target.velocity, self._formed)
+        ref, ref_rate = self.profile.reference(t_s, target, self._formed)
         desired, desired_rate, formed = self.generator.step(dt, ref, ref_rate)
         self._formed = self._formed or formed
         out = self.controller.update(dt, r, desired, desired_rate)

@@ -4,8 +4,9 @@ load_mission(path) -> Mission (typed, validated; MissionError with "FILE: field:
 MissionProfile(mission) turns the target estimate into the reference (xc, yc, thc, p, q, beta) and its rate:
 centroid at the target in all kinds; shape constant, or (entrapment) moving from the safe shape to the final
 shape at rate_mps once the cluster has formed; thc constant (escort, entrapment), thc0 + omega t (patrol), or
-atan2(Vx, Vy) so robot 1 leads along the target's velocity (oriented_escort; held while the target is slower
-than min_target_speed_mps).
+atan2(Vx, Vy) so robot 1 leads along the target's velocity (oriented_escort; held while the estimated target
+speed is below min_target_speed_mps or below SPEED_CONFIDENCE times its standard deviation, and until the tracker
+has used HEADING_MIN_FIXES fixes since it (re)started).
 
 File layout (angles in degrees in the file, radians in the dataclasses):
 
@@ -33,13 +34,27 @@ from typing import Any
 
 from station.cluster import REGULATED_NAMES, SingularConfigurationError, check_shape
 from station.control import PidGains
-from station.tracker import TrackerConfig
+from station.tracker import TargetEstimate, TrackerConfig
 from station.trajectory import TrajectoryLimits
 
-__all__ = ["KINDS", "Mission", "MissionError", "MissionProfile", "Shape", "load_mission", "parse_mission"]
+__all__ = [
+    "HEADING_MIN_FIXES",
+    "KINDS",
+    "SPEED_CONFIDENCE",
+    "Mission",
+    "MissionError",
+    "MissionProfile",
+    "Shape",
+    "load_mission",
+    "parse_mission",
+]
 
 KINDS = ("escort", "patrol", "oriented_escort", "entrapment")
 EXAMPLES_DIR = Path(__file__).with_name("missions")
+# oriented_escort follows the target's heading only when its speed estimate exceeds this many standard deviations.
+SPEED_CONFIDENCE = 4.0
+# ... and only after this many fixes since the tracker (re)started (its first velocities are noise).
+HEADING_MIN_FIXES = 10
 
 
 class MissionError(ValueError):
@@ -278,9 +293,7 @@ class MissionProfile:
         self._held_thc = mission.thc_rad
         self._tighten_t0: float | None = None
 
-    def reference(
-        self, t_s: float, target_position: tuple[float, float], target_velocity: tuple[float, float], formed: bool
-    ) -> tuple[list[float], list[float]]:
+    def reference(self, t_s: float, target: TargetEstimate, formed: bool) -> tuple[list[float], list[float]]:
         """Reference (xc, yc, thc, p, q, beta) and its rate at t_s for the target estimate.
 
         formed: whether the cluster has formed around the target (starts an entrapment's tightening).
@@ -288,18 +301,20 @@ class MissionProfile:
         m = self.mission
         if self._t0 is None:
             self._t0 = t_s
-        vx, vy = target_velocity
+        vx, vy = target.velocity
         thc, thc_rate = m.thc_rad, 0.0
         if m.kind == "patrol":
             thc, thc_rate = m.thc_rad + m.omega_radps * (t_s - self._t0), m.omega_radps
         elif m.kind == "oriented_escort":
-            if math.hypot(vx, vy) >= m.min_target_speed_mps:
+            speed = math.hypot(vx, vy)
+            confident = speed >= SPEED_CONFIDENCE * target.velocity_sigma_mps
+            if confident and speed >= m.min_target_speed_mps and target.fixes_since_start >= HEADING_MIN_FIXES:
                 self._held_thc = math.atan2(vx, vy)
             thc = self._held_thc
         shape, shape_rate = m.shape, (0.0, 0.0, 0.0)
         if m.kind == "entrapment" and m.safe_shape is not None:
             shape, shape_rate = self._entrapment_shape(t_s, formed)
-        ref = [target_position[0], target_position[1], thc, shape.p_m, shape.q_m, shape.beta_rad]
+        ref = [target.position[0], target.position[1], thc, shape.p_m, shape.q_m, shape.beta_rad]
         rate = [vx, vy, thc_rate, *shape_rate]
         return ref, rate
 

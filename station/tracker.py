@@ -50,7 +50,8 @@ class TargetEstimate:
     """The tracker's answer at time t_s.
 
     valid: False until the first fix. position (x, y) m and velocity (vx, vy) m/s; position_sigma_m: the larger
-    standard deviation of the position estimate. age_s: time since the last accepted fix.
+    standard deviation of the position estimate, velocity_sigma_mps the same for the velocity.
+    age_s: time since the last accepted fix. fixes_since_start: fixes used since the last (re)start.
     accepted, rejected, restarts: counts since the tracker was made.
     """
 
@@ -59,7 +60,9 @@ class TargetEstimate:
     position: tuple[float, float]
     velocity: tuple[float, float]
     position_sigma_m: float
+    velocity_sigma_mps: float
     age_s: float
+    fixes_since_start: int
     accepted: int
     rejected: int
     restarts: int
@@ -141,17 +144,20 @@ class TargetTracker:
     def estimate(self, t_s: float | None = None) -> TargetEstimate:
         """The current estimate, predicted to t_s when given (later than the last update) without changing state."""
         if self._t is None:
-            return TargetEstimate(t_s or 0.0, False, (0.0, 0.0), (0.0, 0.0), math.inf, math.inf, 0, 0, 0)
+            return TargetEstimate(t_s or 0.0, False, (0.0, 0.0), (0.0, 0.0), math.inf, math.inf, math.inf, 0, 0, 0, 0)
         t = self._t if t_s is None or t_s < self._t else t_s
         x, p = self._propagate(t - self._t)
         pos_var = float(np.max(np.linalg.eigvalsh(p[:2, :2])))
+        vel_var = float(np.max(np.linalg.eigvalsh(p[2:, 2:])))
         return TargetEstimate(
             t_s=t,
             valid=True,
             position=(float(x[0]), float(x[1])),
             velocity=(float(x[2]), float(x[3])),
             position_sigma_m=math.sqrt(max(pos_var, 0.0)),
+            velocity_sigma_mps=math.sqrt(max(vel_var, 0.0)),
             age_s=t - self._t_accept,
+            fixes_since_start=self._since_start,
             accepted=self.accepted,
             rejected=self.rejected,
             restarts=self.restarts,
