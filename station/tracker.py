@@ -30,7 +30,7 @@ class TrackerConfig:
     """
 
     fix_sigma_m: float = 0.05
-    accel_sigma_mps2: float = 0.3
+    accel_sigma_mps2: float = 0.1
     gate_chi2: float = 13.8
     reacquire_after_s: float = 3.0
     initial_speed_sigma_mps: float = 1.0
