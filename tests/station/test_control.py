@@ -1,0 +1,119 @@
+"""Cluster PID: feed-forward, mapping through J^-1, speed limit, anti-windup, derivative, gain validation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from station.cluster import SingularConfigurationError, forward, inverse, inverse_jacobian
+from station.control import PidGains, create_cluster_controller
+
+C0 = np.array([1.0, -2.0, 0.4, 0.0, 0.0, 0.0, 2.0, 2.5, 1.1])
+REG = [0, 1, 2, 6, 7, 8]
+
+
+def gains(kp: float = 1.0, ki: float = 0.0, kd: float = 0.0, i_limit: float = 0.0) -> dict[str, PidGains]:
+    return {n: PidGains(kp, ki, kd, i_limit) for n in ("xc", "yc", "thc", "p", "q", "beta")}
+
+
+def test_command_is_feed_forward_plus_proportional_mapped_by_the_inverse_jacobian() -> None:
+    ctl = create_cluster_controller(gains(kp=0.7), 100.0)
+    r = inverse(C0)
+    desired = C0[REG] + np.array([0.1, -0.2, 0.05, 0.1, -0.1, 0.02])
+    rate = np.array([0.1, 0.05, 0.01, 0.0, 0.02, -0.01])
+    out = ctl.update(0.05, r, desired, rate)
+    cdot = np.zeros(9)
+    cdot[REG] = rate + 0.7 * (desired - C0[REG])
+    expected = (inverse_jacobian(C0) @ cdot)[[0, 1, 3, 4, 6, 7]].reshape(3, 2)
+    np.testing.assert_allclose(out.robot_velocities, expected, atol=1e-12)
+    np.testing.assert_allclose(out.errors, desired - C0[REG], atol=1e-12)
+
+
+def test_thc_error_is_wrapped_the_short_way_round() -> None:
+    c = C0.copy()
+    c[2] = math.pi - 0.05
+    ctl = create_cluster_controller(gains(), 100.0)
+    desired = c[REG].copy()
+    desired[2] = -math.pi + 0.05
+    out = ctl.update(0.05, inverse(c), desired, np.zeros(6))
+    assert out.errors[2] == pytest.approx(0.1)
+
+
+def test_speed_limit_scales_all_robots_by_one_factor_keeping_the_cluster_direction() -> None:
+    ctl = create_cluster_controller(gains(kp=1.0), 0.3)
+    desired = C0[REG] + np.array([5.0, 3.0, 0.5, 1.0, 0.0, 0.2])
+    out = ctl.update(0.05, inverse(C0), desired, np.zeros(6))
+    free = create_cluster_controller(gains(kp=1.0), 1e6).update(0.05, inverse(C0), desired, np.zeros(6))
+    speeds = np.hypot(*out.robot_velocities.T)
+    assert speeds.max() == pytest.approx(0.3) and out.scale < 1.0
+    np.testing.assert_allclose(out.robot_velocities, free.robot_velocities * out.scale, atol=1e-12)
+
+
+def test_integral_is_clamped_and_frozen_while_saturated() -> None:
+    ctl = create_cluster_controller(gains(kp=0.1, ki=1.0, i_limit=0.2), 0.05)
+    desired = C0[REG] + 1.0
+    for _ in range(100):
+        out = ctl.update(0.05, inverse(C0), desired, np.zeros(6))
+        assert out.scale < 1.0
+    assert max(abs(i) for i in ctl.integrals) <= 0.05 + 1e-12  # frozen after the first saturated cycle
+    roomy = create_cluster_controller(gains(kp=0.1, ki=1.0, i_limit=0.2), 1e6)
+    for _ in range(100):
+        roomy.update(0.05, inverse(C0), desired, np.zeros(6))
+    assert np.allclose(roomy.integrals, 0.2)  # clamped at i_limit
+
+
+def test_derivative_acts_on_the_measured_rate_not_on_setpoint_steps() -> None:
+    ctl = create_cluster_controller(gains(kp=0.0, kd=0.5), 1e6)
+    r = inverse(C0)
+    ctl.update(0.05, r, C0[REG], np.zeros(6))
+    jumped = C0[REG] + 1.0  # setpoint step, robots still: no derivative kick
+    out = ctl.update(0.05, r, jumped, np.zeros(6))
+    assert np.allclose(out.cluster_command, 0.0)
+    moved = C0.copy()
+    moved[0] += 0.01  # measured xc moves at 0.2 m/s: derivative opposes it
+    out = ctl.update(0.05, inverse(moved), jumped, np.zeros(6))
+    assert out.cluster_command[0] == pytest.approx(-0.5 * 0.2)
+
+
+def test_mirror_formation_under_unsigned_beta_is_commanded_with_its_own_jacobian() -> None:
+    ctl = create_cluster_controller(gains(kp=1.0), 1e6)
+    r = inverse(C0, handedness=-1)
+    desired = C0[REG] + np.array([0.0, 0.0, 0.0, 0.1, 0.0, 0.05])
+    out = ctl.update(0.05, r, desired, np.zeros(6))
+    moved = r.copy()
+    moved[[0, 1, 3, 4, 6, 7]] += out.robot_velocities.reshape(-1) * 1e-4
+    dc = (forward(moved) - forward(r))[REG] / 1e-4
+    np.testing.assert_allclose(dc, out.cluster_command, atol=1e-3)
+
+
+def test_singular_measurement_raises_and_leaves_the_state_alone() -> None:
+    ctl = create_cluster_controller(gains(ki=1.0, i_limit=1.0), 1.0)
+    ctl.update(0.05, inverse(C0), C0[REG] + 0.1, np.zeros(6))
+    before = ctl.integrals
+    collinear = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 2.0, 0.001, 0.0])
+    with pytest.raises(SingularConfigurationError):
+        ctl.update(0.05, collinear, C0[REG], np.zeros(6))
+    assert ctl.integrals == before
+
+
+@pytest.mark.parametrize(
+    ("gain_map", "speed", "words"),
+    [
+        ({**gains(), "p": PidGains(kp=-1.0)}, 1.0, "gains.p.kp"),
+        ({**gains(), "beta": {"kp": 1.0, "kx": 2.0}}, 1.0, "gains.beta"),
+        ({k: v for k, v in gains().items() if k != "q"}, 1.0, "missing \\['q'\\]"),
+        ({**gains(), "thc": PidGains(kp=1.0, i_limit=math.inf)}, 1.0, "gains.thc.i_limit"),
+        (gains(), 0.0, "robot_speed_limit_mps"),
+    ],
+)
+def test_factory_rejects_bad_gains_naming_the_field(gain_map: dict, speed: float, words: str) -> None:
+    with pytest.raises(ValueError, match=words):
+        create_cluster_controller(gain_map, speed)
+
+
+def test_update_rejects_a_non_positive_time_step() -> None:
+    ctl = create_cluster_controller(gains(), 1.0)
+    with pytest.raises(ValueError, match="dt_s"):
+        ctl.update(0.0, inverse(C0), C0[REG], np.zeros(6))
