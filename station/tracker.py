@@ -52,7 +52,8 @@ class TargetEstimate:
     valid: False until the first fix. position (x, y) m and velocity (vx, vy) m/s; position_sigma_m: the larger
     standard deviation of the position estimate, velocity_sigma_mps the same for the velocity.
     age_s: time since the last accepted fix. fixes_since_start: fixes used since the last (re)start.
-    accepted, rejected, restarts: counts since the tracker was made.
+    accepted (fixes fused into a running filter; a start fix is not counted), rejected (gated out), restarts
+    (acquisitions): counts since the tracker was made.
     """
 
     t_s: float

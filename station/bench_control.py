@@ -1,0 +1,93 @@
+"""Benchmark: median time of one full control cycle for 3 robots.
+
+Usage: python -m station.bench_control [--cycles N] [--json FILE]
+
+Cycle = forward kinematics, singularity guard, PID on the six regulated variables, J^-1 mapping and the speed limit
+(ClusterController.update, the hot path). Also timed, for comparison: the whole ClusterStation.step (tracker,
+mission reference, trajectory generator and controller) and the numpy route (forward, jacobian, inverse_jacobian,
+9x9 product). Target: the control cycle at most 50 microseconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from station.cluster import forward, inverse, inverse_jacobian, jacobian
+from station.control import create_cluster_controller
+from station.cycle import ClusterStation
+from station.missions import EXAMPLES_DIR, load_mission
+
+TARGET_US = 50.0
+
+
+def median_us(fn: Callable[[int], object], cycles: int) -> float:
+    """Median wall time of fn(k) over `cycles` calls, in microseconds (after 200 warm-up calls; k increases)."""
+    for k in range(200):
+        fn(k)
+    samples = []
+    for k in range(200, 200 + cycles):
+        t0 = time.perf_counter_ns()
+        fn(k)
+        samples.append(time.perf_counter_ns() - t0)
+    return statistics.median(samples) / 1000.0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cycles", type=int, default=20000)
+    parser.add_argument("--json", type=Path, default=None, help="also write the numbers to this file")
+    args = parser.parse_args(argv)
+    if args.cycles < 1:
+        parser.error("--cycles must be >= 1")
+
+    mission = load_mission(EXAMPLES_DIR / "escort.toml")
+    ctl = create_cluster_controller(mission.gains, mission.robot_speed_mps)
+    c0 = np.array([0.0, 0.0, 0.2, 0.0, 0.0, 0.0, 2.0, 2.0, 1.0])
+    poses = inverse(c0).reshape(3, 3)
+    desired = [0.05, -0.02, 0.25, 2.1, 1.95, 1.02]
+    rate = [0.1, 0.05, 0.0, 0.0, 0.0, 0.0]
+
+    def control_cycle(k: int) -> object:
+        return ctl.update(0.05, poses, desired, rate)
+
+    station = ClusterStation(mission)
+    fix = np.array([0.0, 0.0])
+
+    def station_step(k: int) -> object:
+        return station.step(k * 0.05, poses, fix if k % 2 == 0 else None)
+
+    r = poses.reshape(-1)
+    cdot = np.zeros(9)
+    cdot[[0, 1, 2, 6, 7, 8]] = rate
+
+    def numpy_route(k: int) -> object:
+        c = forward(r)
+        jacobian(r)
+        return inverse_jacobian(c) @ cdot
+
+    results = {
+        "control_cycle_median_us": median_us(control_cycle, args.cycles),
+        "station_step_median_us": median_us(station_step, args.cycles),
+        "numpy_kinematics_median_us": median_us(numpy_route, args.cycles),
+        "cycles": args.cycles,
+        "target_us": TARGET_US,
+    }
+    print(f"station control cycle (3 robots): median {results['control_cycle_median_us']:.1f} us "
+          f"(target <= {TARGET_US:g} us) over {args.cycles} cycles")
+    print(f"station full step (tracker + trajectory + control): median {results['station_step_median_us']:.1f} us")
+    print(f"numpy route (forward + J + J^-1 + product): median {results['numpy_kinematics_median_us']:.1f} us")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(results, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
