@@ -1,0 +1,542 @@
+"""Simulated world of the HIL harness: differential-drive robots, a target, static obstacles, collisions.
+
+The robot model is a Pioneer P3-DX-like differential-drive robot (the paper's testbed, Fig. 5). The constants are
+shared with the firmware defaults:
+
+- ``WHEEL_RADIUS_M = 0.0975``: wheel radius.
+- ``TRACK_WIDTH_M = 0.33``: distance between the two wheel contact points.
+- ``ENCODER_COUNTS_PER_WHEEL_REV = 19150``: a 500-line quadrature encoder on the motor behind a 38.3:1 gearbox
+  (500 * 38.3 = 19150 counts per wheel revolution).
+- ``MAX_WHEEL_SPEED_RADPS = 12.0``: wheel speed limit (12.0 * 0.0975 = 1.17 m/s at the rim).
+- ``MOTOR_TIME_CONSTANT_S = 0.08``: each wheel follows its command as a first-order lag; the steady-state wheel speed
+  is ``duty * MAX_WHEEL_SPEED_RADPS`` with ``duty`` in [-1, 1].
+- ``ROBOT_BODY_RADIUS_M = 0.25``: the robot body as a disc, for collision detection.
+
+Integration: ``World.step(dt_s)`` splits ``dt_s`` into equal sub-steps of at most ``WorldConfig.physics_dt_s``
+(1 ms by default, 1 kHz). In each sub-step the lag is integrated exactly (the wheel speed relaxes exponentially to its
+steady state), the pose moves along the exact arc of the sub-step's mean wheel speeds, and the wheel angles advance by
+the exact integral of the wheel speeds. Encoder counts are the wheel angles quantized (floor) to whole counts.
+
+Bodies do not push each other: contacts are detected and recorded as ``Contact`` events (one event when two bodies
+start touching), the motion is not altered. ``SafetyMonitor`` keeps minimum distances and avoidance-radius violations.
+Everything runs on simulated time: nothing here reads a clock, and nothing here draws random numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+WHEEL_RADIUS_M = 0.0975
+TRACK_WIDTH_M = 0.33
+ENCODER_COUNTS_PER_WHEEL_REV = 19150
+MAX_WHEEL_SPEED_RADPS = 12.0
+MOTOR_TIME_CONSTANT_S = 0.08
+ROBOT_BODY_RADIUS_M = 0.25
+
+TARGET_ID = "target"
+
+
+def _require_finite(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return value
+
+
+def _require_positive(name: str, value: float) -> float:
+    value = _require_finite(name, value)
+    if value <= 0.0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    return value
+
+
+def wrap_pi(angle_rad: float) -> float:
+    """Wrap an angle to (-pi, pi]."""
+    wrapped = math.remainder(angle_rad, 2.0 * math.pi)
+    return math.pi if wrapped == -math.pi else wrapped
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Physical parameters of one differential-drive robot (defaults: the module constants)."""
+
+    wheel_radius_m: float = WHEEL_RADIUS_M
+    track_width_m: float = TRACK_WIDTH_M
+    encoder_counts_per_wheel_rev: int = ENCODER_COUNTS_PER_WHEEL_REV
+    max_wheel_speed_radps: float = MAX_WHEEL_SPEED_RADPS
+    motor_time_constant_s: float = MOTOR_TIME_CONSTANT_S
+    body_radius_m: float = ROBOT_BODY_RADIUS_M
+
+    def __post_init__(self) -> None:
+        for name in ("wheel_radius_m", "track_width_m", "max_wheel_speed_radps", "motor_time_constant_s",
+                     "body_radius_m"):
+            _require_positive(f"RobotParams.{name}", getattr(self, name))
+        if int(self.encoder_counts_per_wheel_rev) != self.encoder_counts_per_wheel_rev or \
+                self.encoder_counts_per_wheel_rev <= 0:
+            raise ValueError("RobotParams.encoder_counts_per_wheel_rev must be a positive integer, "
+                             f"got {self.encoder_counts_per_wheel_rev!r}")
+
+    @property
+    def max_speed_mps(self) -> float:
+        """Forward speed with both wheels at their limit."""
+        return self.max_wheel_speed_radps * self.wheel_radius_m
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A static disc obstacle with the firmware's detection radius R and avoidance radius r (R > r > 0).
+
+    ``radius_m`` is the physical body (used for contacts); ``detect_radius_m`` and ``avoid_radius_m`` are measured
+    from the obstacle centre to the robot centre, as in eq. 27-30.
+    """
+
+    x_m: float
+    y_m: float
+    radius_m: float = 0.25
+    avoid_radius_m: float = 0.8
+    detect_radius_m: float = 1.6
+    name: str = "obstacle"
+
+    def __post_init__(self) -> None:
+        _require_finite("Obstacle.x_m", self.x_m)
+        _require_finite("Obstacle.y_m", self.y_m)
+        _require_positive("Obstacle.radius_m", self.radius_m)
+        _require_positive("Obstacle.avoid_radius_m", self.avoid_radius_m)
+        if not self.detect_radius_m > self.avoid_radius_m:
+            raise ValueError(f"Obstacle.detect_radius_m ({self.detect_radius_m}) must be greater than "
+                             f"avoid_radius_m ({self.avoid_radius_m})")
+
+
+@dataclass(frozen=True)
+class TargetState:
+    """Pose and velocity of the target at one instant."""
+
+    x_m: float
+    y_m: float
+    heading_rad: float
+    vx_mps: float
+    vy_mps: float
+
+
+class Trajectory(ABC):
+    """A scripted target motion: a pure function of simulated time."""
+
+    @abstractmethod
+    def state(self, t_s: float) -> TargetState:
+        """Return the target's pose and velocity at time ``t_s`` (seconds since the start of the run)."""
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """Drive in a straight line to (x_m, y_m) at ``speed_mps``, then stand still for ``stop_s``."""
+
+    x_m: float
+    y_m: float
+    speed_mps: float = 0.1
+    stop_s: float = 0.0
+
+
+class WaypointTrajectory(Trajectory):
+    """Piecewise-linear motion through waypoints, with speeds and stops; stands at the last point afterwards.
+
+    The target starts at ``start`` (x_m, y_m), stands there until ``start_s``, then visits the waypoints in order.
+    """
+
+    def __init__(self, start: tuple[float, float], waypoints: Sequence[Waypoint], start_s: float = 0.0,
+                 heading_rad: float | None = None) -> None:
+        x0 = _require_finite("start x_m", start[0])
+        y0 = _require_finite("start y_m", start[1])
+        t = _require_finite("start_s", start_s)
+        if t < 0.0:
+            raise ValueError(f"start_s must be >= 0, got {start_s!r}")
+        # Segments: (t0, t1, x0, y0, x1, y1, heading); stands are segments with equal endpoints.
+        segments: list[tuple[float, float, float, float, float, float, float]] = []
+        heading = _require_finite("heading_rad", heading_rad) if heading_rad is not None else None
+        px, py = x0, y0
+        for i, wp in enumerate(waypoints):
+            wx = _require_finite(f"waypoints[{i}].x_m", wp.x_m)
+            wy = _require_finite(f"waypoints[{i}].y_m", wp.y_m)
+            speed = _require_positive(f"waypoints[{i}].speed_mps", wp.speed_mps)
+            stop = _require_finite(f"waypoints[{i}].stop_s", wp.stop_s)
+            if stop < 0.0:
+                raise ValueError(f"waypoints[{i}].stop_s must be >= 0, got {wp.stop_s!r}")
+            dist = math.hypot(wx - px, wy - py)
+            if dist > 0.0:
+                h = math.atan2(wy - py, wx - px)
+                heading = h if heading is None else heading
+                segments.append((t, t + dist / speed, px, py, wx, wy, h))
+                t += dist / speed
+            if stop > 0.0:
+                segments.append((t, t + stop, wx, wy, wx, wy, segments[-1][6] if segments else 0.0))
+                t += stop
+            px, py = wx, wy
+        self._start = (x0, y0)
+        self._start_s = float(start_s)
+        self._initial_heading = heading if heading is not None else 0.0
+        self._segments = segments
+        self._end = (px, py)
+        self.end_s = t
+
+    def state(self, t_s: float) -> TargetState:
+        if t_s < self._start_s or not self._segments:
+            return TargetState(self._start[0], self._start[1], self._initial_heading, 0.0, 0.0)
+        for t0, t1, x0, y0, x1, y1, h in self._segments:
+            if t0 <= t_s < t1:
+                frac = (t_s - t0) / (t1 - t0)
+                vx = (x1 - x0) / (t1 - t0)
+                vy = (y1 - y0) / (t1 - t0)
+                return TargetState(x0 + frac * (x1 - x0), y0 + frac * (y1 - y0), h, vx, vy)
+        return TargetState(self._end[0], self._end[1], self._segments[-1][6], 0.0, 0.0)
+
+
+def line_trajectory(start: tuple[float, float], heading_rad: float, speed_mps: float, start_s: float,
+                    stop_s: float) -> WaypointTrajectory:
+    """A straight line: stand at ``start`` until ``start_s``, drive along ``heading_rad`` until ``stop_s``, stand."""
+    if not stop_s > start_s:
+        raise ValueError(f"stop_s ({stop_s}) must be greater than start_s ({start_s})")
+    length = _require_positive("speed_mps", speed_mps) * (stop_s - start_s)
+    end = (start[0] + length * math.cos(heading_rad), start[1] + length * math.sin(heading_rad))
+    return WaypointTrajectory(start, [Waypoint(end[0], end[1], speed_mps)], start_s=start_s, heading_rad=heading_rad)
+
+
+class ArcTrajectory(Trajectory):
+    """A curve: a circular arc at constant speed, from ``start_s`` for ``duration_s``, standing before and after.
+
+    The target starts at ``start`` with ``heading_rad`` and turns with curvature ``1 / turn_radius_m``
+    (positive radius: counter-clockwise, negative: clockwise).
+    """
+
+    def __init__(self, start: tuple[float, float], heading_rad: float, speed_mps: float, turn_radius_m: float,
+                 start_s: float, duration_s: float) -> None:
+        self._x0 = _require_finite("start x_m", start[0])
+        self._y0 = _require_finite("start y_m", start[1])
+        self._h0 = _require_finite("heading_rad", heading_rad)
+        self._v = _require_positive("speed_mps", speed_mps)
+        radius = _require_finite("turn_radius_m", turn_radius_m)
+        if radius == 0.0:
+            raise ValueError("turn_radius_m must be non-zero")
+        self._k = 1.0 / radius
+        self._t0 = _require_finite("start_s", start_s)
+        self._dur = _require_positive("duration_s", duration_s)
+
+    def state(self, t_s: float) -> TargetState:
+        tau = min(max(t_s - self._t0, 0.0), self._dur)
+        moving = self._t0 <= t_s < self._t0 + self._dur
+        s = self._v * tau
+        h = self._h0 + self._k * s
+        x = self._x0 + (math.sin(h) - math.sin(self._h0)) / self._k
+        y = self._y0 - (math.cos(h) - math.cos(self._h0)) / self._k
+        v = self._v if moving else 0.0
+        return TargetState(x, y, wrap_pi(h), v * math.cos(h), v * math.sin(h))
+
+
+class Target(ABC):
+    """The target robot: the station does not know its motion; it only sees UWB fixes."""
+
+    body_radius_m: float
+    avoid_radius_m: float
+    detect_radius_m: float
+
+    def _set_radii(self, body_radius_m: float, avoid_radius_m: float, detect_radius_m: float) -> None:
+        self.body_radius_m = _require_positive("target body_radius_m", body_radius_m)
+        self.avoid_radius_m = _require_positive("target avoid_radius_m", avoid_radius_m)
+        if not detect_radius_m > avoid_radius_m:
+            raise ValueError(f"target detect_radius_m ({detect_radius_m}) must be greater than "
+                             f"avoid_radius_m ({avoid_radius_m})")
+        self.detect_radius_m = float(detect_radius_m)
+
+    @abstractmethod
+    def state(self) -> TargetState:
+        """Return the target's current pose and velocity."""
+
+    @abstractmethod
+    def advance(self, t_s: float, dt_s: float, robots_xy: np.ndarray) -> None:
+        """Move the target from time ``t_s`` to ``t_s + dt_s``; ``robots_xy`` is the robots' (n, 2) positions."""
+
+
+class ScriptedTarget(Target):
+    """A target that follows a ``Trajectory`` regardless of the robots."""
+
+    def __init__(self, trajectory: Trajectory, body_radius_m: float = ROBOT_BODY_RADIUS_M,
+                 avoid_radius_m: float = 0.8, detect_radius_m: float = 1.6) -> None:
+        self.trajectory = trajectory
+        self._set_radii(body_radius_m, avoid_radius_m, detect_radius_m)
+        self._state = trajectory.state(0.0)
+
+    def state(self) -> TargetState:
+        return self._state
+
+    def advance(self, t_s: float, dt_s: float, robots_xy: np.ndarray) -> None:
+        self._state = self.trajectory.state(t_s + dt_s)
+
+
+class EvasiveTarget(Target):
+    """An evasive target (entrapment mission): it steers for the widest gap between the robots around it.
+
+    Every step it sorts the bearings of the robots within ``sense_radius_m``, takes the widest angular gap between
+    neighbouring bearings, and turns toward the gap's bisector at no more than ``turn_rate_radps`` while driving at
+    ``speed_mps``. With fewer than two robots in range it drives straight away from the nearest one (or straight on).
+    It stands still until ``start_s``.
+    """
+
+    def __init__(self, start: tuple[float, float], heading_rad: float = 0.0, speed_mps: float = 0.1,
+                 turn_rate_radps: float = 0.5, sense_radius_m: float = 5.0, start_s: float = 0.0,
+                 body_radius_m: float = ROBOT_BODY_RADIUS_M, avoid_radius_m: float = 0.8,
+                 detect_radius_m: float = 1.6) -> None:
+        self._x = _require_finite("start x_m", start[0])
+        self._y = _require_finite("start y_m", start[1])
+        self._h = wrap_pi(_require_finite("heading_rad", heading_rad))
+        self.speed_mps = _require_positive("speed_mps", speed_mps)
+        self.turn_rate_radps = _require_positive("turn_rate_radps", turn_rate_radps)
+        self.sense_radius_m = _require_positive("sense_radius_m", sense_radius_m)
+        self.start_s = _require_finite("start_s", start_s)
+        self._set_radii(body_radius_m, avoid_radius_m, detect_radius_m)
+        self._v = 0.0
+
+    def desired_heading(self, robots_xy: np.ndarray) -> float:
+        """Return the bisector of the widest gap between the robots' bearings (the current heading if none)."""
+        rel = np.asarray(robots_xy, dtype=float).reshape(-1, 2) - np.array([self._x, self._y])
+        dist = np.hypot(rel[:, 0], rel[:, 1])
+        rel = rel[dist <= self.sense_radius_m]
+        if rel.shape[0] == 0:
+            return self._h
+        bearings = np.sort(np.arctan2(rel[:, 1], rel[:, 0]))
+        if bearings.shape[0] == 1:
+            return wrap_pi(float(bearings[0]) + math.pi)
+        gaps = np.diff(np.concatenate([bearings, bearings[:1] + 2.0 * math.pi]))
+        widest = int(np.argmax(gaps))
+        return wrap_pi(float(bearings[widest] + 0.5 * gaps[widest]))
+
+    def state(self) -> TargetState:
+        return TargetState(self._x, self._y, self._h, self._v * math.cos(self._h), self._v * math.sin(self._h))
+
+    def advance(self, t_s: float, dt_s: float, robots_xy: np.ndarray) -> None:
+        if t_s + dt_s <= self.start_s:
+            self._v = 0.0
+            return
+        err = wrap_pi(self.desired_heading(robots_xy) - self._h)
+        max_turn = self.turn_rate_radps * dt_s
+        self._h = wrap_pi(self._h + min(max(err, -max_turn), max_turn))
+        self._v = self.speed_mps
+        self._x += self._v * dt_s * math.cos(self._h)
+        self._y += self._v * dt_s * math.sin(self._h)
+
+
+@dataclass(frozen=True)
+class Contact:
+    """Two bodies started touching at ``t_s``: ``a`` and ``b`` are robot indices (0-based), "target" or an obstacle
+    name; ``distance_m`` is the centre distance at detection and ``overlap_m`` how deep the discs overlap."""
+
+    t_s: float
+    kind: str  # "robot-robot", "robot-target" or "robot-obstacle"
+    a: int | str
+    b: int | str
+    distance_m: float
+    overlap_m: float
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """World settings: robot parameters and the physics sub-step (at most 2 ms, i.e. at least 500 Hz)."""
+
+    robot: RobotParams = field(default_factory=RobotParams)
+    physics_dt_s: float = 0.001
+
+    def __post_init__(self) -> None:
+        _require_positive("WorldConfig.physics_dt_s", self.physics_dt_s)
+        if self.physics_dt_s > 0.002:
+            raise ValueError(f"WorldConfig.physics_dt_s must be <= 0.002 s (>= 500 Hz), got {self.physics_dt_s}")
+
+
+class World:
+    """Robots, a target and obstacles, stepped on simulated time.
+
+    Use like Robotarium: read ``poses()``, ``set_duties(...)``, ``step(dt_s)``. Robot i is index i (0-based) of
+    every array; ``poses()`` is (n, 3) with columns x_m, y_m, theta_rad (theta wrapped to (-pi, pi]).
+    """
+
+    def __init__(self, initial_poses: np.ndarray, target: Target | None = None,
+                 obstacles: Sequence[Obstacle] = (), config: WorldConfig | None = None) -> None:
+        poses = np.array(initial_poses, dtype=float)
+        if poses.ndim != 2 or poses.shape[1] != 3 or poses.shape[0] < 1:
+            raise ValueError(f"initial_poses must have shape (n, 3) with n >= 1, got {poses.shape}")
+        if not np.all(np.isfinite(poses)):
+            raise ValueError("initial_poses must be finite")
+        self.config = config or WorldConfig()
+        self.params = self.config.robot
+        self.n = poses.shape[0]
+        self._pose = poses
+        self._pose[:, 2] = [wrap_pi(a) for a in poses[:, 2]]
+        self._duty = np.zeros((self.n, 2))  # columns: left, right
+        self._wheel_radps = np.zeros((self.n, 2))
+        self._wheel_angle_rad = np.zeros((self.n, 2))
+        self.target = target
+        self.obstacles = tuple(obstacles)
+        names = [o.name for o in self.obstacles]
+        if len(set(names)) != len(names):
+            raise ValueError(f"obstacle names must be unique, got {names}")
+        self.t_s = 0.0
+        self.contacts: list[Contact] = []
+        self._touching: set[tuple[int | str, int | str]] = set()
+        self._check_contacts()
+
+    # --- reading -----------------------------------------------------------------------------------------------
+    def poses(self) -> np.ndarray:
+        """Return a copy of the robot poses, shape (n, 3): x_m, y_m, theta_rad."""
+        return self._pose.copy()
+
+    def wheel_speeds_radps(self) -> np.ndarray:
+        """Return a copy of the actual wheel speeds, shape (n, 2): left, right (rad/s)."""
+        return self._wheel_radps.copy()
+
+    def body_rates(self) -> np.ndarray:
+        """Return each robot's forward speed (m/s) and yaw rate (rad/s) now, shape (n, 2)."""
+        p = self.params
+        wl, wr = self._wheel_radps[:, 0], self._wheel_radps[:, 1]
+        return np.column_stack([p.wheel_radius_m * (wl + wr) / 2.0, p.wheel_radius_m * (wr - wl) / p.track_width_m])
+
+    def encoder_counts(self) -> np.ndarray:
+        """Return the encoder counts since the start, shape (n, 2) int64 (left, right): wheel angle quantized."""
+        cpr = self.params.encoder_counts_per_wheel_rev
+        return np.floor(self._wheel_angle_rad * (cpr / (2.0 * math.pi))).astype(np.int64)
+
+    def target_state(self) -> TargetState | None:
+        """Return the target's pose and velocity, or None when the world has no target."""
+        return None if self.target is None else self.target.state()
+
+    # --- commanding --------------------------------------------------------------------------------------------
+    def set_duties(self, duties: np.ndarray) -> None:
+        """Set the motor duties, shape (n, 2) (left, right), each in [-1, 1]; held until the next call.
+
+        Raises ValueError (and keeps the previous duties) for a wrong shape, a non-finite value or one outside [-1, 1].
+        """
+        d = np.asarray(duties, dtype=float)
+        if d.shape != (self.n, 2):
+            raise ValueError(f"duties must have shape ({self.n}, 2), got {d.shape}")
+        if not np.all(np.isfinite(d)) or np.any(np.abs(d) > 1.0):
+            raise ValueError("duties must be finite and within [-1, 1]")
+        self._duty = d.copy()
+
+    def set_robot_duty(self, robot: int, left: float, right: float) -> None:
+        """Set one robot's duties (same rules as ``set_duties``)."""
+        if not 0 <= robot < self.n:
+            raise ValueError(f"robot index must be in [0, {self.n}), got {robot}")
+        d = self._duty.copy()
+        d[robot] = (left, right)
+        self.set_duties(d)
+
+    # --- stepping ----------------------------------------------------------------------------------------------
+    def step(self, dt_s: float) -> None:
+        """Advance the world by ``dt_s`` seconds (split into sub-steps of at most ``physics_dt_s``)."""
+        dt_s = _require_positive("dt_s", dt_s)
+        n_sub = max(1, math.ceil(dt_s / self.config.physics_dt_s - 1e-9))
+        h = dt_s / n_sub
+        t0 = self.t_s
+        for k in range(n_sub):
+            self._substep(h, t0 + k * h, t0 + (k + 1) * h if k + 1 < n_sub else t0 + dt_s)
+
+    def _substep(self, h: float, t_from_s: float, t_to_s: float) -> None:
+        p = self.params
+        tau = p.motor_time_constant_s
+        w_ss = self._duty * p.max_wheel_speed_radps
+        w0 = self._wheel_radps
+        decay = math.exp(-h / tau)
+        w1 = w_ss + (w0 - w_ss) * decay
+        w_mean = w_ss + (w0 - w_ss) * (tau / h) * (1.0 - decay)  # exact mean of the exponential over the sub-step
+        self._wheel_radps = w1
+        self._wheel_angle_rad += w_mean * h
+        v = p.wheel_radius_m * (w_mean[:, 0] + w_mean[:, 1]) / 2.0
+        omega = p.wheel_radius_m * (w_mean[:, 1] - w_mean[:, 0]) / p.track_width_m
+        th0 = self._pose[:, 2]
+        dth = omega * h
+        # Exact arc: chord length 2 v/omega sin(dth/2) along th0 + dth/2 (limit v h for dth -> 0).
+        small = np.abs(dth) < 1e-9
+        safe = np.where(small, 1.0, dth)
+        chord = np.where(small, v * h, 2.0 * v * h / safe * np.sin(safe / 2.0))
+        mid = th0 + dth / 2.0
+        robots_before = self._pose[:, :2].copy()
+        self._pose[:, 0] += chord * np.cos(mid)
+        self._pose[:, 1] += chord * np.sin(mid)
+        self._pose[:, 2] = np.remainder(th0 + dth + math.pi, 2.0 * math.pi) - math.pi
+        self._pose[:, 2] = np.where(self._pose[:, 2] == -math.pi, math.pi, self._pose[:, 2])
+        if self.target is not None:
+            self.target.advance(t_from_s, h, robots_before)
+        self.t_s = t_to_s
+        self._check_contacts()
+
+    def _check_contacts(self) -> None:
+        r_body = self.params.body_radius_m
+        xy = self._pose[:, :2]
+        touching: set[tuple[int | str, int | str]] = set()
+        candidates: list[tuple[str, int | str, int | str, float, float]] = []
+        for i in range(self.n):
+            for j in range(i + 1, self.n):
+                candidates.append(("robot-robot", i, j, float(np.hypot(*(xy[i] - xy[j]))), 2.0 * r_body))
+            if self.target is not None:
+                ts = self.target.state()
+                d = math.hypot(xy[i, 0] - ts.x_m, xy[i, 1] - ts.y_m)
+                candidates.append(("robot-target", i, TARGET_ID, d, r_body + self.target.body_radius_m))
+            for ob in self.obstacles:
+                d = math.hypot(xy[i, 0] - ob.x_m, xy[i, 1] - ob.y_m)
+                candidates.append(("robot-obstacle", i, ob.name, d, r_body + ob.radius_m))
+        for kind, a, b, dist, limit in candidates:
+            if dist < limit:
+                touching.add((a, b))
+                if (a, b) not in self._touching:
+                    self.contacts.append(Contact(self.t_s, kind, a, b, dist, limit - dist))
+        self._touching = touching
+
+
+@dataclass(frozen=True)
+class Violation:
+    """A robot was inside an avoidance radius r at ``t_s`` (``what`` is "target" or an obstacle name)."""
+
+    t_s: float
+    robot: int
+    what: str
+    distance_m: float
+    avoid_radius_m: float
+
+
+class SafetyMonitor:
+    """Checks a ``World`` after each step: minimum distances and robots inside an avoidance radius.
+
+    One ``Violation`` is recorded each time a robot enters an avoidance radius (not every step it stays inside).
+    """
+
+    def __init__(self) -> None:
+        self.min_robot_distance_m = math.inf
+        self.min_target_distance_m = math.inf
+        self.min_obstacle_distance_m = math.inf
+        self.violations: list[Violation] = []
+        self._inside: set[tuple[int, str]] = set()
+
+    def update(self, world: World) -> None:
+        """Record the world's current distances and any new avoidance-radius entries."""
+        xy = world.poses()[:, :2]
+        for i in range(world.n):
+            for j in range(i + 1, world.n):
+                self.min_robot_distance_m = min(self.min_robot_distance_m, float(np.hypot(*(xy[i] - xy[j]))))
+        zones: list[tuple[str, float, float, float]] = []
+        ts = world.target_state()
+        if ts is not None and world.target is not None:
+            zones.append((TARGET_ID, ts.x_m, ts.y_m, world.target.avoid_radius_m))
+        zones.extend((ob.name, ob.x_m, ob.y_m, ob.avoid_radius_m) for ob in world.obstacles)
+        inside: set[tuple[int, str]] = set()
+        for name, zx, zy, r in zones:
+            d = np.hypot(xy[:, 0] - zx, xy[:, 1] - zy)
+            if name == TARGET_ID:
+                self.min_target_distance_m = min(self.min_target_distance_m, float(d.min()))
+            else:
+                self.min_obstacle_distance_m = min(self.min_obstacle_distance_m, float(d.min()))
+            for i in np.flatnonzero(d < r):
+                key = (int(i), name)
+                inside.add(key)
+                if key not in self._inside:
+                    self.violations.append(Violation(world.t_s, int(i), name, float(d[i]), r))
+        self._inside = inside
