@@ -1,0 +1,296 @@
+"""Simulated sensors of the HIL harness: encoders, gyro, compass and UWB fixes for every robot and the target.
+
+Every rate and noise is a field of a frozen dataclass (``SensorConfig`` and its parts), settable per scenario with
+``SensorConfig.from_dict``. Randomness comes only from the ``numpy.random.Generator`` passed in, and time only from
+the ``World`` being sampled, so the same seed and the same call sequence give the same readings.
+
+Sampling: ``Sensors.poll(world)`` returns every reading that fell due since the last call. A sensor with rate f is due
+at k / f seconds (k = 0, 1, ...); a due sample is taken from the world's state at the call and stamped with the call's
+time, so call ``poll`` at least as often as the fastest rate (the harness calls it every control tick).
+A UWB fix describes the position at its stamp ``t_s`` and becomes available ``latency_s`` later (``t_avail_s``);
+``poll`` returns only fixes whose ``t_avail_s`` has been reached.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+
+from hil.world import ENCODER_COUNTS_PER_WHEEL_REV, TARGET_ID, World, wrap_pi
+
+
+def _check(cls_name: str, name: str, value: float, *, positive: bool = False, prob: bool = False) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"{cls_name}.{name} must be a finite number, got {value!r}")
+    if positive and value <= 0.0:
+        raise ValueError(f"{cls_name}.{name} must be > 0, got {value!r}")
+    if not positive and value < 0.0 and name not in _SIGNED_FIELDS:
+        raise ValueError(f"{cls_name}.{name} must be >= 0, got {value!r}")
+    if prob and value > 1.0:
+        raise ValueError(f"{cls_name}.{name} is a probability and must be within [0, 1], got {value!r}")
+
+
+_SIGNED_FIELDS = frozenset({"bias_radps", "offset_rad"})
+
+
+class _Validated:
+    """Mixin: checks every float field (rates > 0, ``*_prob`` in [0, 1], the rest >= 0 unless signed)."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):  # type: ignore[arg-type]
+            value = getattr(self, f.name)
+            if isinstance(value, _Validated):
+                continue
+            positive = f.name.endswith("rate_hz") or f.name == "counts_per_rev"
+            _check(type(self).__name__, f.name, value, positive=positive, prob=f.name.endswith("_prob"))
+
+
+@dataclass(frozen=True)
+class EncoderConfig(_Validated):
+    """Wheel encoders: read at ``rate_hz``; counts per wheel revolution as in ``hil.world``.
+
+    Readings are the world's quantized counts wrapped to signed 32 bits, as a hardware counter register reads.
+    """
+
+    rate_hz: float = 100.0
+    counts_per_rev: int = ENCODER_COUNTS_PER_WHEEL_REV
+
+
+@dataclass(frozen=True)
+class GyroConfig(_Validated):
+    """Yaw-rate gyro: reading = true rate + bias + white noise.
+
+    The bias is ``bias_radps`` plus a per-robot constant drawn from N(0, ``bias_std_radps``) at start, plus a random
+    walk of ``bias_walk_radps_per_sqrt_s`` per square-root second.
+    """
+
+    rate_hz: float = 100.0
+    bias_radps: float = 0.0
+    bias_std_radps: float = 0.005
+    bias_walk_radps_per_sqrt_s: float = 0.0002
+    noise_std_radps: float = 0.003
+
+
+@dataclass(frozen=True)
+class CompassConfig(_Validated):
+    """Compass: reading = true heading + ``offset_rad`` + white noise, wrapped to (-pi, pi]."""
+
+    rate_hz: float = 10.0
+    offset_rad: float = 0.0
+    noise_std_rad: float = 0.03
+
+
+@dataclass(frozen=True)
+class UwbConfig(_Validated):
+    """UWB position fixes for every robot and the target.
+
+    Each fix is dropped with ``dropout_prob``; otherwise it is the true position plus N(0, ``sigma_m``) per axis, or
+    with ``outlier_prob`` plus N(0, ``outlier_sigma_m``) per axis instead. It becomes available ``latency_s`` after
+    the instant it describes.
+    """
+
+    rate_hz: float = 10.0
+    sigma_m: float = 0.05
+    latency_s: float = 0.05
+    dropout_prob: float = 0.02
+    outlier_prob: float = 0.005
+    outlier_sigma_m: float = 1.0
+
+
+_PARTS: dict[str, type] = {"encoder": EncoderConfig, "gyro": GyroConfig, "compass": CompassConfig, "uwb": UwbConfig}
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """All sensor settings of a scenario."""
+
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    gyro: GyroConfig = field(default_factory=GyroConfig)
+    compass: CompassConfig = field(default_factory=CompassConfig)
+    uwb: UwbConfig = field(default_factory=UwbConfig)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> SensorConfig:
+        """Build from a mapping such as a scenario's ``[sensors]`` table: ``{"uwb": {"sigma_m": 0.1}, ...}``.
+
+        Missing parts and fields keep their defaults. Raises ValueError naming the field for an unknown part or
+        field, or a value of the wrong type or range.
+        """
+        if not isinstance(data, Mapping):
+            raise ValueError(f"sensors must be a table, got {type(data).__name__}")
+        parts: dict[str, Any] = {}
+        for part, values in data.items():
+            if part not in _PARTS:
+                raise ValueError(f"sensors.{part}: unknown sensor (known: {', '.join(_PARTS)})")
+            if not isinstance(values, Mapping):
+                raise ValueError(f"sensors.{part} must be a table, got {type(values).__name__}")
+            known = {f.name for f in fields(_PARTS[part])}
+            for key in values:
+                if key not in known:
+                    raise ValueError(f"sensors.{part}.{key}: unknown field (known: {', '.join(sorted(known))})")
+            try:
+                parts[part] = _PARTS[part](**values)
+            except ValueError as exc:
+                raise ValueError(f"sensors.{part}: {exc}") from None
+        return cls(**parts)
+
+
+@dataclass(frozen=True)
+class EncoderReading:
+    t_s: float
+    robot: int
+    left_counts: int
+    right_counts: int
+
+
+@dataclass(frozen=True)
+class GyroReading:
+    t_s: float
+    robot: int
+    rate_radps: float
+
+
+@dataclass(frozen=True)
+class CompassReading:
+    t_s: float
+    robot: int
+    heading_rad: float
+
+
+@dataclass(frozen=True)
+class UwbFix:
+    """A UWB fix of ``tag`` (robot index, or "target") describing time ``t_s``, available at ``t_avail_s``.
+
+    ``is_outlier`` is ground truth for analysis; a consumer of fixes must not look at it.
+    """
+
+    t_s: float
+    t_avail_s: float
+    tag: int | str
+    x_m: float
+    y_m: float
+    is_outlier: bool
+
+
+@dataclass
+class SensorFrame:
+    """Readings returned by one ``Sensors.poll`` call."""
+
+    encoders: list[EncoderReading] = field(default_factory=list)
+    gyros: list[GyroReading] = field(default_factory=list)
+    compasses: list[CompassReading] = field(default_factory=list)
+    uwb: list[UwbFix] = field(default_factory=list)
+
+
+@dataclass
+class SensorCounters:
+    uwb_fixes: int = 0
+    uwb_dropouts: int = 0
+    uwb_outliers: int = 0
+
+
+def _wrap_int32(value: int) -> int:
+    return (value + 2**31) % 2**32 - 2**31
+
+
+class _Schedule:
+    """Sample times k / rate_hz, counted by integer so they never drift."""
+
+    def __init__(self, rate_hz: float) -> None:
+        self.rate_hz = rate_hz
+        self.k = 0
+
+    def due(self, t_s: float) -> bool:
+        """True (and advance past all samples up to t_s) if one or more samples fell due by ``t_s``."""
+        if self.k / self.rate_hz > t_s + 1e-9:
+            return False
+        self.k = math.floor(t_s * self.rate_hz + 1e-9) + 1
+        return True
+
+
+class Sensors:
+    """The sensor suite of all robots (and the target's UWB tag), sampled from a ``World``."""
+
+    def __init__(self, config: SensorConfig, n_robots: int, rng: np.random.Generator) -> None:
+        if n_robots < 1:
+            raise ValueError(f"n_robots must be >= 1, got {n_robots}")
+        self.config = config
+        self.n = n_robots
+        self._rng = rng
+        self._gyro_bias = config.gyro.bias_radps + rng.normal(0.0, config.gyro.bias_std_radps, n_robots) \
+            if config.gyro.bias_std_radps > 0 else np.full(n_robots, config.gyro.bias_radps)
+        self._enc = _Schedule(config.encoder.rate_hz)
+        self._gyro = _Schedule(config.gyro.rate_hz)
+        self._gyro_last_t = 0.0
+        self._compass = _Schedule(config.compass.rate_hz)
+        self._uwb = _Schedule(config.uwb.rate_hz)
+        self._pending: deque[UwbFix] = deque()
+        self.counters = SensorCounters()
+
+    @property
+    def gyro_bias_radps(self) -> np.ndarray:
+        """The current true gyro bias of each robot (ground truth, for analysis)."""
+        return self._gyro_bias.copy()
+
+    def poll(self, world: World) -> SensorFrame:
+        """Return the readings that fell due since the last call (see the module docstring)."""
+        if world.n != self.n:
+            raise ValueError(f"world has {world.n} robots, sensors were made for {self.n}")
+        t = world.t_s
+        frame = SensorFrame()
+        if self._enc.due(t):
+            counts = world.encoder_counts()
+            if self.config.encoder.counts_per_rev != world.params.encoder_counts_per_wheel_rev:
+                scale = self.config.encoder.counts_per_rev / world.params.encoder_counts_per_wheel_rev
+                counts = np.floor(counts * scale).astype(np.int64)
+            frame.encoders = [EncoderReading(t, i, _wrap_int32(int(c[0])), _wrap_int32(int(c[1])))
+                              for i, c in enumerate(counts)]
+        if self._gyro.due(t):
+            frame.gyros = self._read_gyros(world, t)
+        if self._compass.due(t):
+            c = self.config.compass
+            noise = self._rng.normal(0.0, c.noise_std_rad, self.n) if c.noise_std_rad > 0 else np.zeros(self.n)
+            heading = world.poses()[:, 2]
+            frame.compasses = [CompassReading(t, i, wrap_pi(float(heading[i] + c.offset_rad + noise[i])))
+                               for i in range(self.n)]
+        if self._uwb.due(t):
+            self._measure_uwb(world, t)
+        while self._pending and self._pending[0].t_avail_s <= t + 1e-9:
+            frame.uwb.append(self._pending.popleft())
+        return frame
+
+    def _read_gyros(self, world: World, t: float) -> list[GyroReading]:
+        g = self.config.gyro
+        dt = max(t - self._gyro_last_t, 0.0)
+        self._gyro_last_t = t
+        if g.bias_walk_radps_per_sqrt_s > 0 and dt > 0:
+            self._gyro_bias = self._gyro_bias + self._rng.normal(0.0, g.bias_walk_radps_per_sqrt_s * math.sqrt(dt),
+                                                                 self.n)
+        noise = self._rng.normal(0.0, g.noise_std_radps, self.n) if g.noise_std_radps > 0 else np.zeros(self.n)
+        rate = world.body_rates()[:, 1] + self._gyro_bias + noise
+        return [GyroReading(t, i, float(rate[i])) for i in range(self.n)]
+
+    def _measure_uwb(self, world: World, t: float) -> None:
+        u = self.config.uwb
+        tags: list[tuple[int | str, float, float]] = [(i, float(p[0]), float(p[1]))
+                                                      for i, p in enumerate(world.poses())]
+        ts = world.target_state()
+        if ts is not None:
+            tags.append((TARGET_ID, ts.x_m, ts.y_m))
+        # Draw the same number of variates per tag every time so the stream does not depend on the outcomes.
+        draws = self._rng.random((len(tags), 2))
+        normals = self._rng.normal(0.0, 1.0, (len(tags), 2))
+        for (tag, x, y), (u_drop, u_out), (nx, ny) in zip(tags, draws, normals, strict=True):
+            if u_drop < u.dropout_prob:
+                self.counters.uwb_dropouts += 1
+                continue
+            outlier = bool(u_out < u.outlier_prob)
+            sigma = u.outlier_sigma_m if outlier else u.sigma_m
+            self.counters.uwb_fixes += 1
+            self.counters.uwb_outliers += int(outlier)
+            self._pending.append(UwbFix(t, t + u.latency_s, tag, x + sigma * nx, y + sigma * ny, outlier))
