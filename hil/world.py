@@ -130,6 +130,11 @@ class Trajectory(ABC):
     def state(self, t_s: float) -> TargetState:
         """Return the target's pose and velocity at time ``t_s`` (seconds since the start of the run)."""
 
+    def positions(self, times_s: np.ndarray) -> np.ndarray:
+        """Return the target's (x_m, y_m) at each of ``times_s``, shape (K, 2)."""
+        states = [self.state(float(t)) for t in times_s]
+        return np.array([[st.x_m, st.y_m] for st in states]).reshape(-1, 2)
+
 
 @dataclass(frozen=True)
 class Waypoint:
@@ -181,6 +186,13 @@ class WaypointTrajectory(Trajectory):
         self._segments = segments
         self._end = (px, py)
         self.end_s = t
+        knots = [(self._start_s, x0, y0)] + [(t1, x1, y1) for _, t1, _, _, x1, y1, _ in segments]
+        self._knots = np.array(knots)
+
+    def positions(self, times_s: np.ndarray) -> np.ndarray:
+        k = self._knots
+        t = np.asarray(times_s, dtype=float)
+        return np.column_stack([np.interp(t, k[:, 0], k[:, 1]), np.interp(t, k[:, 0], k[:, 2])])
 
     def state(self, t_s: float) -> TargetState:
         if t_s < self._start_s or not self._segments:
@@ -224,6 +236,12 @@ class ArcTrajectory(Trajectory):
         self._t0 = _require_finite("start_s", start_s)
         self._dur = _require_positive("duration_s", duration_s)
 
+    def positions(self, times_s: np.ndarray) -> np.ndarray:
+        tau = np.clip(np.asarray(times_s, dtype=float) - self._t0, 0.0, self._dur)
+        h = self._h0 + self._k * self._v * tau
+        return np.column_stack([self._x0 + (np.sin(h) - math.sin(self._h0)) / self._k,
+                                self._y0 - (np.cos(h) - math.cos(self._h0)) / self._k])
+
     def state(self, t_s: float) -> TargetState:
         tau = min(max(t_s - self._t0, 0.0), self._dur)
         moving = self._t0 <= t_s < self._t0 + self._dur
@@ -258,6 +276,18 @@ class Target(ABC):
     def advance(self, t_s: float, dt_s: float, robots_xy: np.ndarray) -> None:
         """Move the target from time ``t_s`` to ``t_s + dt_s``; ``robots_xy`` is the robots' (n, 2) positions."""
 
+    def advance_substeps(self, t_start_s: float, times_s: np.ndarray, robots_before: np.ndarray) -> np.ndarray:
+        """Advance from ``t_start_s`` through the sub-step end times ``times_s`` (K,); ``robots_before`` (K, n, 2) are
+        the robots at the start of each sub-step. Return the target's positions at ``times_s``, shape (K, 2)."""
+        out = np.empty((len(times_s), 2))
+        t_from = float(t_start_s)
+        for k, t in enumerate(times_s):
+            self.advance(t_from, float(t) - t_from, robots_before[k])
+            st = self.state()
+            out[k] = (st.x_m, st.y_m)
+            t_from = float(t)
+        return out
+
 
 class ScriptedTarget(Target):
     """A target that follows a ``Trajectory`` regardless of the robots."""
@@ -273,6 +303,10 @@ class ScriptedTarget(Target):
 
     def advance(self, t_s: float, dt_s: float, robots_xy: np.ndarray) -> None:
         self._state = self.trajectory.state(t_s + dt_s)
+
+    def advance_substeps(self, t_start_s: float, times_s: np.ndarray, robots_before: np.ndarray) -> np.ndarray:
+        self._state = self.trajectory.state(float(times_s[-1]))
+        return self.trajectory.positions(times_s)
 
 
 class EvasiveTarget(Target):
@@ -382,8 +416,10 @@ class World:
             raise ValueError(f"obstacle names must be unique, got {names}")
         self.t_s = 0.0
         self.contacts: list[Contact] = []
-        self._touching: set[tuple[int | str, int | str]] = set()
-        self._check_contacts()
+        self._build_contact_candidates()
+        ts = self.target_state()
+        self._record_contacts(np.array([0.0]), self._pose[None, :, :2].copy(),
+                              None if ts is None else np.array([[ts.x_m, ts.y_m]]))
 
     # --- reading -----------------------------------------------------------------------------------------------
     def poses(self) -> np.ndarray:
@@ -404,6 +440,11 @@ class World:
         """Return the encoder counts since the start, shape (n, 2) int64 (left, right): wheel angle quantized."""
         cpr = self.params.encoder_counts_per_wheel_rev
         return np.floor(self._wheel_angle_rad * (cpr / (2.0 * math.pi))).astype(np.int64)
+
+    def pair_distances(self) -> tuple[tuple[tuple[str, int | str, int | str], ...], np.ndarray, np.ndarray]:
+        """Return the body pairs (kind, a, b), each pair's smallest centre distance over the last step's sub-steps,
+        and its avoidance radius r (NaN for robot-robot pairs); the arrays have one entry per pair."""
+        return self._pairs, self._step_min_dist.copy(), self._avoid_radii.copy()
 
     def target_state(self) -> TargetState | None:
         """Return the target's pose and velocity, or None when the world has no target."""
@@ -432,64 +473,85 @@ class World:
 
     # --- stepping ----------------------------------------------------------------------------------------------
     def step(self, dt_s: float) -> None:
-        """Advance the world by ``dt_s`` seconds (split into sub-steps of at most ``physics_dt_s``)."""
+        """Advance the world by ``dt_s`` seconds (split into sub-steps of at most ``physics_dt_s``).
+
+        The robots' sub-steps are computed together (closed form of the lag, cumulative sums of the arcs); the target
+        advances sub-step by sub-step, seeing the robots where they were at the start of each sub-step.
+        """
         dt_s = _require_positive("dt_s", dt_s)
         n_sub = max(1, math.ceil(dt_s / self.config.physics_dt_s - 1e-9))
         h = dt_s / n_sub
         t0 = self.t_s
-        for k in range(n_sub):
-            self._substep(h, t0 + k * h, t0 + (k + 1) * h if k + 1 < n_sub else t0 + dt_s)
-
-    def _substep(self, h: float, t_from_s: float, t_to_s: float) -> None:
         p = self.params
         tau = p.motor_time_constant_s
         w_ss = self._duty * p.max_wheel_speed_radps
-        w0 = self._wheel_radps
+        offset = self._wheel_radps - w_ss
         decay = math.exp(-h / tau)
-        w1 = w_ss + (w0 - w_ss) * decay
-        w_mean = w_ss + (w0 - w_ss) * (tau / h) * (1.0 - decay)  # exact mean of the exponential over the sub-step
-        self._wheel_radps = w1
-        self._wheel_angle_rad += w_mean * h
-        v = p.wheel_radius_m * (w_mean[:, 0] + w_mean[:, 1]) / 2.0
-        omega = p.wheel_radius_m * (w_mean[:, 1] - w_mean[:, 0]) / p.track_width_m
-        th0 = self._pose[:, 2]
-        dth = omega * h
-        # Exact arc: chord length 2 v/omega sin(dth/2) along th0 + dth/2 (limit v h for dth -> 0).
-        small = np.abs(dth) < 1e-9
-        safe = np.where(small, 1.0, dth)
-        chord = np.where(small, v * h, 2.0 * v * h / safe * np.sin(safe / 2.0))
-        mid = th0 + dth / 2.0
-        robots_before = self._pose[:, :2].copy()
-        self._pose[:, 0] += chord * np.cos(mid)
-        self._pose[:, 1] += chord * np.sin(mid)
-        self._pose[:, 2] = np.remainder(th0 + dth + math.pi, 2.0 * math.pi) - math.pi
-        self._pose[:, 2] = np.where(self._pose[:, 2] == -math.pi, math.pi, self._pose[:, 2])
+        decay_k = decay ** np.arange(n_sub)  # lag decay at the start of each sub-step
+        # Exact mean of the exponential over each sub-step, shape (n_sub, n, 2).
+        w_mean = w_ss + offset * (decay_k * ((tau / h) * (1.0 - decay)))[:, None, None]
+        self._wheel_radps = w_ss + offset * decay ** n_sub
+        self._wheel_angle_rad += w_mean.sum(axis=0) * h
+        v = p.wheel_radius_m * (w_mean[..., 0] + w_mean[..., 1]) / 2.0
+        dth = p.wheel_radius_m * (w_mean[..., 1] - w_mean[..., 0]) / p.track_width_m * h
+        th_after = self._pose[:, 2] + np.cumsum(dth, axis=0)
+        mid = th_after - dth / 2.0
+        # Exact arc: chord length v h sin(dth/2) / (dth/2) along the mid-step heading (limit v h for dth -> 0).
+        half = dth / 2.0
+        straight = np.abs(half) < 1e-9
+        chord = v * h * np.where(straight, 1.0, np.sin(half) / np.where(straight, 1.0, half))
+        xy = np.empty((n_sub, self.n, 2))
+        xy[..., 0] = self._pose[:, 0] + np.cumsum(chord * np.cos(mid), axis=0)
+        xy[..., 1] = self._pose[:, 1] + np.cumsum(chord * np.sin(mid), axis=0)
+        times = t0 + h * np.arange(1, n_sub + 1)
+        times[-1] = t0 + dt_s
+        target_xy = None
         if self.target is not None:
-            self.target.advance(t_from_s, h, robots_before)
-        self.t_s = t_to_s
-        self._check_contacts()
+            before = np.concatenate([self._pose[None, :, :2], xy[:-1]], axis=0)
+            target_xy = self.target.advance_substeps(t0, times, before)
+        self._pose[:, :2] = xy[-1]
+        th = np.remainder(th_after[-1] + math.pi, 2.0 * math.pi) - math.pi
+        self._pose[:, 2] = np.where(th == -math.pi, math.pi, th)
+        self.t_s = float(times[-1])
+        self._record_contacts(times, xy, target_xy)
 
-    def _check_contacts(self) -> None:
+    def _build_contact_candidates(self) -> None:
         r_body = self.params.body_radius_m
-        xy = self._pose[:, :2]
-        touching: set[tuple[int | str, int | str]] = set()
-        candidates: list[tuple[str, int | str, int | str, float, float]] = []
-        for i in range(self.n):
-            for j in range(i + 1, self.n):
-                candidates.append(("robot-robot", i, j, float(np.hypot(*(xy[i] - xy[j]))), 2.0 * r_body))
-            if self.target is not None:
-                ts = self.target.state()
-                d = math.hypot(xy[i, 0] - ts.x_m, xy[i, 1] - ts.y_m)
-                candidates.append(("robot-target", i, TARGET_ID, d, r_body + self.target.body_radius_m))
-            for ob in self.obstacles:
-                d = math.hypot(xy[i, 0] - ob.x_m, xy[i, 1] - ob.y_m)
-                candidates.append(("robot-obstacle", i, ob.name, d, r_body + ob.radius_m))
-        for kind, a, b, dist, limit in candidates:
-            if dist < limit:
-                touching.add((a, b))
-                if (a, b) not in self._touching:
-                    self.contacts.append(Contact(self.t_s, kind, a, b, dist, limit - dist))
-        self._touching = touching
+        self._pair_i, self._pair_j = np.triu_indices(self.n, 1)
+        meta: list[tuple[str, int | str, int | str, float]] = [
+            ("robot-robot", int(i), int(j), 2.0 * r_body) for i, j in zip(self._pair_i, self._pair_j, strict=True)]
+        if self.target is not None:
+            meta += [("robot-target", i, TARGET_ID, r_body + self.target.body_radius_m) for i in range(self.n)]
+        meta += [("robot-obstacle", i, ob.name, r_body + ob.radius_m) for ob in self.obstacles for i in range(self.n)]
+        self._candidates = meta
+        self._pairs = tuple((kind, a, b) for kind, a, b, _ in meta)
+        self._limits = np.array([m[3] for m in meta])
+        avoid = {ob.name: ob.avoid_radius_m for ob in self.obstacles}
+        if self.target is not None:
+            avoid[TARGET_ID] = self.target.avoid_radius_m
+        self._avoid_radii = np.array([avoid[m[2]] if m[0] != "robot-robot" else np.nan for m in meta])
+        self._obstacle_xy = np.array([[ob.x_m, ob.y_m] for ob in self.obstacles]).reshape(-1, 2)
+        self._touching = np.zeros(len(meta), dtype=bool)
+
+    def _record_contacts(self, times: np.ndarray, xy: np.ndarray, target_xy: np.ndarray | None) -> None:
+        """Record a Contact for every body pair that starts touching in one of the sub-steps (xy: (K, n, 2))."""
+        k_steps = xy.shape[0]
+        rel = xy[:, self._pair_i] - xy[:, self._pair_j]
+        parts = [np.hypot(rel[..., 0], rel[..., 1])]
+        if target_xy is not None:
+            rel = xy - target_xy[:, None, :]
+            parts.append(np.hypot(rel[..., 0], rel[..., 1]))
+        if self._obstacle_xy.shape[0]:
+            rel = xy[:, None, :, :] - self._obstacle_xy[None, :, None, :]  # (K, obstacles, robots, 2)
+            parts.append(np.hypot(rel[..., 0], rel[..., 1]).reshape(k_steps, -1))
+        dist = np.concatenate(parts, axis=1)
+        self._step_min_dist = dist.min(axis=0)
+        touching = dist < self._limits
+        previous = np.concatenate([self._touching[None, :], touching[:-1]], axis=0)
+        for k, c in np.argwhere(touching & ~previous):
+            kind, a, b, limit = self._candidates[c]
+            self.contacts.append(Contact(float(times[k]), kind, a, b, float(dist[k, c]), float(limit - dist[k, c])))
+        self._touching = touching[-1].copy()
 
 
 @dataclass(frozen=True)
@@ -506,7 +568,8 @@ class Violation:
 class SafetyMonitor:
     """Checks a ``World`` after each step: minimum distances and robots inside an avoidance radius.
 
-    One ``Violation`` is recorded each time a robot enters an avoidance radius (not every step it stays inside).
+    Distances are the smallest over every physics sub-step of the step. One ``Violation`` is recorded each time a
+    robot enters an avoidance radius (not every step it stays inside).
     """
 
     def __init__(self) -> None:
@@ -514,29 +577,26 @@ class SafetyMonitor:
         self.min_target_distance_m = math.inf
         self.min_obstacle_distance_m = math.inf
         self.violations: list[Violation] = []
-        self._inside: set[tuple[int, str]] = set()
+        self._inside: np.ndarray | None = None
+        self._pairs: tuple[tuple[str, int | str, int | str], ...] | None = None
+        self._masks: list[tuple[np.ndarray, str]] = []
 
     def update(self, world: World) -> None:
-        """Record the world's current distances and any new avoidance-radius entries."""
-        xy = world.poses()[:, :2]
-        for i in range(world.n):
-            for j in range(i + 1, world.n):
-                self.min_robot_distance_m = min(self.min_robot_distance_m, float(np.hypot(*(xy[i] - xy[j]))))
-        zones: list[tuple[str, float, float, float]] = []
-        ts = world.target_state()
-        if ts is not None and world.target is not None:
-            zones.append((TARGET_ID, ts.x_m, ts.y_m, world.target.avoid_radius_m))
-        zones.extend((ob.name, ob.x_m, ob.y_m, ob.avoid_radius_m) for ob in world.obstacles)
-        inside: set[tuple[int, str]] = set()
-        for name, zx, zy, r in zones:
-            d = np.hypot(xy[:, 0] - zx, xy[:, 1] - zy)
-            if name == TARGET_ID:
-                self.min_target_distance_m = min(self.min_target_distance_m, float(d.min()))
-            else:
-                self.min_obstacle_distance_m = min(self.min_obstacle_distance_m, float(d.min()))
-            for i in np.flatnonzero(d < r):
-                key = (int(i), name)
-                inside.add(key)
-                if key not in self._inside:
-                    self.violations.append(Violation(world.t_s, int(i), name, float(d[i]), r))
+        """Record the world's last-step distances and any new avoidance-radius entries."""
+        pairs, dist, avoid = world.pair_distances()
+        if pairs is not self._pairs:
+            kinds = np.array([p[0] for p in pairs])
+            self._pairs = pairs
+            self._masks = [(kinds == kind, attr) for kind, attr in (
+                ("robot-robot", "min_robot_distance_m"), ("robot-target", "min_target_distance_m"),
+                ("robot-obstacle", "min_obstacle_distance_m")) if np.any(kinds == kind)]
+            self._inside = None
+        for mask, attr in self._masks:
+            setattr(self, attr, min(getattr(self, attr), float(dist[mask].min())))
+        with np.errstate(invalid="ignore"):
+            inside = dist < avoid  # NaN radius (robot-robot) compares False
+        entered = inside if self._inside is None else inside & ~self._inside
+        for c in np.flatnonzero(entered):
+            _, robot, what = pairs[c]
+            self.violations.append(Violation(world.t_s, int(robot), str(what), float(dist[c]), float(avoid[c])))
         self._inside = inside

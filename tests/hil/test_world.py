@@ -212,3 +212,24 @@ def test_safety_monitor_records_entry_into_avoidance_radius_once():
     assert (v.robot, v.what) == (0, "target") and v.distance_m < 1.0
     assert monitor.min_target_distance_m == pytest.approx(3.0 - world.poses()[0, 0])
     assert monitor.min_robot_distance_m == pytest.approx(5.0, abs=1e-6)
+
+
+def test_vectorized_target_positions_match_scalar_states():
+    trajectories = [WaypointTrajectory((1.0, 1.0), [Waypoint(3.0, 1.0, 0.5, stop_s=2.0), Waypoint(3.0, -1.0, 0.2)],
+                                       start_s=1.0),
+                    ArcTrajectory((0.0, 0.0), 0.3, 0.2, turn_radius_m=-3.0, start_s=2.0, duration_s=20.0)]
+    times = np.linspace(0.0, 30.0, 301)
+    for traj in trajectories:
+        expected = np.array([[traj.state(float(t)).x_m, traj.state(float(t)).y_m] for t in times])
+        np.testing.assert_allclose(traj.positions(times), expected, atol=1e-12)
+
+
+def test_safety_monitor_sees_closest_approach_between_steps():
+    # Two robots drive past each other 0.1 m apart; one coarse 2 s step: the closest approach is inside the step.
+    world = World(np.array([[-0.6, 0.0, 0.0], [0.6, 0.1, math.pi]]))
+    world.set_duties(np.ones((2, 2)))
+    world.step(2.0)
+    monitor = SafetyMonitor()
+    monitor.update(world)
+    assert monitor.min_robot_distance_m == pytest.approx(0.1, abs=1e-3)
+    assert world.contacts[0].kind == "robot-robot"
