@@ -234,20 +234,26 @@ class RadioChannel:
         self.counters.busy_s = self._busy_done_s
         self._free_at_s = tx.end_s + c.turnaround_s
         for receiver in self._receivers(tx.packet.sender):
-            # Same number of draws per packet and receiver whatever the outcome, so streams stay aligned.
-            u_packet = self._rng.random()
-            u_lost = self._rng.random(data.size)
-            u_corrupt = self._rng.random(data.size)
-            bits = self._rng.integers(0, 8, data.size, dtype=np.uint8)
-            if u_packet < c.packet_loss_prob:
+            # Per receiver, a fixed number of draws for each effect that is switched on (probability > 0), whatever
+            # the outcome, so a given configuration and seed always give the same stream.
+            if c.packet_loss_prob > 0.0 and self._rng.random() < c.packet_loss_prob:
                 self.counters.packets_lost += 1
                 self.counters.bytes_lost += data.size
                 continue
-            flip = u_corrupt < c.byte_corrupt_prob
-            keep = u_lost >= c.byte_loss_prob
-            received = np.where(flip, data ^ (np.uint8(1) << bits), data)[keep]
-            self.counters.bytes_lost += int(data.size - keep.sum())
-            self.counters.bytes_corrupted += int((flip & keep).sum())
+            received = data
+            if c.byte_corrupt_prob > 0.0:
+                flip = self._rng.random(data.size) < c.byte_corrupt_prob
+                bits = self._rng.integers(0, 8, data.size, dtype=np.uint8)
+                received = np.where(flip, data ^ (np.uint8(1) << bits), data)
+                corrupted = flip
+            else:
+                corrupted = np.zeros(data.size, dtype=bool)
+            if c.byte_loss_prob > 0.0:
+                keep = self._rng.random(data.size) >= c.byte_loss_prob
+                received = received[keep]
+                corrupted = corrupted[keep]
+                self.counters.bytes_lost += int(data.size - keep.sum())
+            self.counters.bytes_corrupted += int(corrupted.sum())
             self._in_flight.append((tx.end_s + c.latency_s, receiver, received.tobytes()))
 
 
