@@ -42,3 +42,24 @@ cppcheck: apt
 	  && echo "cppcheck: clean"
 
 TEST_C_TARGETS += test-fw-host cppcheck
+
+# Cheap matrix entries over every core source, warnings as errors: gcc -std=c11, clang -std=c99, and
+# arm-none-eabi-gcc for the Cortex-M4F, where any double-precision helper (__aeabi_d*) or double libm call
+# (sin, cos, atan2, sqrt... instead of sinf...) left in the objects fails the check.
+FW_MATRIX_DIR := $(BUILD)/matrix
+FW_ARM_MATRIX_FLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os -ffunction-sections
+FW_DOUBLE_SYMS := '^__aeabi_(d[a-z0-9]*|[a-z0-9]*2d)$$|^(sin|cos|tan|atan2|atan|sqrt|fabs|floor|ceil|fmod|exp|log|pow)$$'
+.PHONY: fw-std-matrix
+fw-std-matrix: apt | $(FW_GENERATED)
+	@mkdir -p $(FW_MATRIX_DIR)
+	@set -e; for src in $(FW_CORE_SRC); do \
+	  name=$$(basename $$src .c); \
+	  gcc -std=c11 $(FW_WARN) -O2 $(FW_INC) -c $$src -o $(FW_MATRIX_DIR)/$$name.c11.o; \
+	  clang -std=c99 $(FW_WARN) -O2 $(FW_INC) -c $$src -o $(FW_MATRIX_DIR)/$$name.clang.o; \
+	  arm-none-eabi-gcc -std=c99 $(FW_WARN) $(FW_ARM_MATRIX_FLAGS) $(FW_INC) -c $$src -o $(FW_MATRIX_DIR)/$$name.arm.o; \
+	  bad=$$(arm-none-eabi-nm -u $(FW_MATRIX_DIR)/$$name.arm.o | awk '{print $$2}' | grep -E $(FW_DOUBLE_SYMS) || true); \
+	  if [ -n "$$bad" ]; then echo "fw-std-matrix: $$src uses double precision: $$bad" >&2; exit 1; fi; \
+	done; \
+	echo "fw-std-matrix: core builds with gcc -std=c11, clang -std=c99 and arm-none-eabi-gcc (single precision only)"
+
+TEST_C_TARGETS += fw-std-matrix

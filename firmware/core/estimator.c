@@ -184,11 +184,11 @@ int cs_estimator_update_compass(cs_estimator_t *est, float heading_rad) {
         est->compass_rejected++;
         return 0;
     }
-    float k[3] = {p[0][2] / s, p[1][2] / s, p[2][2] / s};
+    const float k[3] = {p[0][2] / s, p[1][2] / s, p[2][2] / s};
     est->x_m += k[0] * e;
     est->y_m += k[1] * e;
     est->heading_rad = cs_wrap_pi_rad(est->heading_rad + k[2] * e);
-    float hp[3] = {p[2][0], p[2][1], p[2][2]};
+    const float hp[3] = {p[2][0], p[2][1], p[2][2]};
     for (int i = 0; i < 3; i++) {
         for (int j = 0; j < 3; j++) {
             p[i][j] -= k[i] * hp[j];

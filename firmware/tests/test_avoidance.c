@@ -172,8 +172,7 @@ static void test_bad_obstacles_or_config_are_refused_with_zero_output(void) {
     obs[1] = circle_at(0.5f, 0.0f);
     obs[1].xi = 0.0f;
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_obstacle_check(&c, &obs[1]));
-    float zero = 0.0f;
-    obs[1] = circle_at(zero / zero, 0.0f);
+    obs[1] = circle_at(NAN, 0.0f);
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_obstacle_check(&c, &obs[1]));
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_avoidance_compute(&c, 0.0f, 0.0f, NULL, 1, &out));
     c.default_detect_radius_m = 0.6f;

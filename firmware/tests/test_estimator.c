@@ -198,10 +198,9 @@ static void test_non_finite_inputs_are_refused_and_change_nothing(void) {
     cs_estimator_t est;
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_estimator_init(&est, &c, 1.0f, 1.0f, 0.5f));
     cs_estimator_t before = est;
-    float zero = 0.0f;
-    float nan_f = zero / zero;
+    float nan_f = NAN;
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_estimator_update_uwb(&est, nan_f, 0.0f));
-    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_estimator_update_compass(&est, 1.0f / zero));
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_estimator_update_compass(&est, INFINITY));
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_estimator_predict(&est, nan_f, 0.0f, DT_S));
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_estimator_predict(&est, 0.1f, 0.0f, 0.0f));
     TEST_ASSERT_EQUAL_FLOAT(before.x_m, est.x_m);

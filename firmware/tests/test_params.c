@@ -1,4 +1,5 @@
 /* Unity tests of the parameter table: names, defaults, range checks, lookups by name and index. */
+#include <math.h>
 #include <string.h>
 
 #include "params.h"
@@ -55,11 +56,10 @@ static void test_set_in_range_changes_the_value(void) {
 static void test_set_out_of_range_or_not_finite_is_refused_and_changes_nothing(void) {
     cs_params_t p;
     cs_params_init(&p);
-    float zero = 0.0f;
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_params_set(&p, CS_PARAM_WD_TIMEOUT, 0.0f));
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_params_set(&p, CS_PARAM_WD_TIMEOUT, 11.0f));
-    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_params_set(&p, CS_PARAM_WD_TIMEOUT, zero / zero));
-    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_params_set(&p, CS_PARAM_WD_TIMEOUT, 1.0f / zero));
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_params_set(&p, CS_PARAM_WD_TIMEOUT, NAN));
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_params_set(&p, CS_PARAM_WD_TIMEOUT, INFINITY));
     TEST_ASSERT_EQUAL_FLOAT(0.5f, cs_param(&p, CS_PARAM_WD_TIMEOUT));
     TEST_ASSERT_EQUAL_INT(CS_ERR_NOT_FOUND, cs_params_set(&p, CS_PARAM_COUNT, 1.0f));
     float v = 0.0f;

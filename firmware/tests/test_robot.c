@@ -235,8 +235,7 @@ static void test_non_finite_command_is_refused_and_does_not_feed_the_watchdog(vo
     sim_t s;
     cs_hal_t hal;
     start_robot(&r, &s, &hal, 0.0f, 0.0f, 0.0f);
-    float zero = 0.0f;
-    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_robot_set_command(&r, zero / zero, 0.1f, s.time_us));
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_robot_set_command(&r, NAN, 0.1f, s.time_us));
     run_tick(&r, &s, &hal, false, 0.0f, 0.0f);
     TEST_ASSERT_TRUE((r.status.flags & CS_ROBOT_FLAG_FAILSAFE) != 0u);
     /* A command beyond CMD_MAX_MPS keeps its direction at the limit. */

@@ -89,11 +89,10 @@ static void test_wheel_saturation_scales_both_wheels_keeping_curvature(void) {
 static void test_non_finite_command_or_bad_config_stops_and_is_refused(void) {
     cs_velocity_track_config_t c = cfg_default();
     cs_velocity_track_out_t o;
-    float zero = 0.0f;
-    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_velocity_track(&c, 0.0f, zero / zero, 0.1f, &o));
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_velocity_track(&c, 0.0f, NAN, 0.1f, &o));
     TEST_ASSERT_EQUAL_FLOAT(0.0f, o.left_radps);
     TEST_ASSERT_EQUAL_FLOAT(0.0f, o.right_radps);
-    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_velocity_track(&c, 1.0f / zero, 0.1f, 0.1f, &o));
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_velocity_track(&c, INFINITY, 0.1f, 0.1f, &o));
     c.track_width_m = 0.0f;
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_velocity_track(&c, 0.0f, 0.1f, 0.1f, &o));
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_velocity_track(NULL, 0.0f, 0.1f, 0.1f, &o));

@@ -1,4 +1,6 @@
 /* Unity tests of wheel_pid, in closed loop against a simulated motor (first-order lag, 0.08 s, 12 rad/s at duty 1). */
+#include <math.h>
+
 #include "unity.h"
 #include "wheel_pid.h"
 
@@ -154,8 +156,7 @@ static void test_bad_dt_or_reference_is_refused_and_changes_nothing(void) {
     float duty = 0.0f;
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_wheel_pid_update(&pid, 3.0f, DT_S, &duty));
     cs_wheel_pid_t before = pid;
-    float zero = 0.0f;
-    float nan_f = zero / zero;
+    float nan_f = NAN;
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_wheel_pid_update(&pid, 3.0f, 0.0f, &duty));
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_wheel_pid_update(&pid, 3.0f, -0.01f, &duty));
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_wheel_pid_update(&pid, 3.0f, 2.0f, &duty));
