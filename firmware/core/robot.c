@@ -2,6 +2,11 @@
 
 #include <math.h>
 
+/* The estimator starts from cfg's pose guess with these standard deviations, so the first fixes are accepted
+   wherever the robot really is (within about 18 m) and whatever its heading. */
+#define CS_ROBOT_INITIAL_SIGMA_M 5.0f
+#define CS_ROBOT_INITIAL_SIGMA_RAD CS_PI_F
+
 void cs_robot_config_default(cs_robot_config_t *cfg) {
     if (cfg == NULL) {
         return;
@@ -65,8 +70,8 @@ static void derive(const cs_robot_config_t *cfg, const cs_params_t *p, derived_t
     d->est.gate_uwb_chi2 = cs_param(p, CS_PARAM_EST_GATE_UWB);
     d->est.gate_compass_chi2 = cs_param(p, CS_PARAM_EST_GATE_CMP);
     d->est.fix_timeout_s = cs_param(p, CS_PARAM_EST_FIX_TMO);
-    d->est.initial_sigma_m = 5.0f;
-    d->est.initial_sigma_rad = CS_PI_F;
+    d->est.initial_sigma_m = CS_ROBOT_INITIAL_SIGMA_M;
+    d->est.initial_sigma_rad = CS_ROBOT_INITIAL_SIGMA_RAD;
 }
 
 /* Checks every derived configuration (and the stored obstacles against the avoidance one). */
