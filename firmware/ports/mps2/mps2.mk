@@ -1,0 +1,91 @@
+# Cortex-M4 port for QEMU's mps2-an386: the Unity tests on the emulated core, the robot image, sizes, cycle bench.
+# Uses FW_WARN, FW_STD, FW_INC, FW_CORE_SRC, FW_CORE_HDR, FW_TEST_SRC and FW_GENERATED from firmware/firmware.mk.
+
+ARM_CC       := arm-none-eabi-gcc
+ARM_SIZE     := arm-none-eabi-size
+ARM_PORT     := firmware/ports/mps2
+ARM_BUILD    := $(BUILD)/arm
+ARM_ARCH     := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
+ARM_CFLAGS   := $(FW_STD) $(FW_WARN) -Os -g $(ARM_ARCH) -ffunction-sections -fdata-sections -fno-common \
+                $(FW_INC) -I$(ARM_PORT)
+ARM_LDFLAGS  := $(ARM_ARCH) --specs=nano.specs -nostartfiles -T$(ARM_PORT)/mps2.ld -Wl,--gc-sections \
+                -Wl,--no-warn-rwx-segments
+ARM_LIBS     := -lm
+ARM_UNITY_CFLAGS := -std=c99 -Os -g $(ARM_ARCH) -ffunction-sections -fdata-sections \
+                -DUNITY_INCLUDE_CONFIG_H -I$(ARM_PORT) -I$(UNITY_DIR)/src
+# Budget of issue 4 (the linker script enforces it too).
+ARM_FLASH_BUDGET := 65536
+ARM_RAM_BUDGET   := 16384
+
+# The port without main: startup, semihosting, UARTs, SysTick, board HAL.
+ARM_PORT_SRC := $(ARM_PORT)/startup.c $(ARM_PORT)/semihost.c $(ARM_PORT)/systick.c $(ARM_PORT)/uart.c \
+                $(ARM_PORT)/board.c
+ARM_PORT_HDR := $(wildcard $(ARM_PORT)/*.h) $(ARM_PORT)/mps2.ld
+ARM_PORT_OBJ := $(patsubst $(ARM_PORT)/%.c,$(ARM_BUILD)/obj/port/%.o,$(ARM_PORT_SRC))
+ARM_CORE_OBJ := $(patsubst firmware/core/%.c,$(ARM_BUILD)/obj/core/%.o,$(FW_CORE_SRC))
+ARM_TEST_ELFS := $(patsubst firmware/tests/%.c,$(ARM_BUILD)/tests/%.elf,$(FW_TEST_SRC))
+ARM_ROBOT_ELF := $(ARM_BUILD)/robot.elf
+ARM_BENCH_ELF := $(ARM_BUILD)/bench_cycles.elf
+ARM_PROBE_ELF := $(ARM_BUILD)/probe.elf
+
+# QEMU: deterministic guest time, semihosting for output and exit status, no serial ports, no monitor.
+QEMU_ARM      := qemu-system-arm -M mps2-an386 -nographic -monitor none \
+                 -semihosting-config enable=on,target=native -icount shift=0,align=off,sleep=off
+QEMU_TIMEOUT_S ?= 60
+
+$(ARM_BUILD)/obj/port/%.o: $(ARM_PORT)/%.c $(ARM_PORT_HDR) $(FW_CORE_HDR) | apt
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) -c $< -o $@
+
+$(ARM_BUILD)/obj/core/%.o: firmware/core/%.c $(FW_CORE_HDR) | apt $(FW_GENERATED)
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) -c $< -o $@
+
+$(ARM_BUILD)/obj/unity.o: $(UNITY_SRC) $(ARM_PORT)/unity_config.h $(ARM_PORT)/semihost.h | apt
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_UNITY_CFLAGS) -c $< -o $@
+
+$(ARM_BUILD)/obj/tests/%.o: firmware/tests/%.c $(FW_CORE_HDR) $(ARM_PORT)/unity_config.h \
+    $(wildcard firmware/tests/*.h) | apt $(UNITY_SRC) $(FW_GENERATED)
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) -DUNITY_INCLUDE_CONFIG_H -I$(UNITY_DIR)/src -Ifirmware/tests -c $< -o $@
+
+$(ARM_BUILD)/tests/%.elf: $(ARM_BUILD)/obj/tests/%.o $(ARM_CORE_OBJ) $(ARM_PORT_OBJ) $(ARM_BUILD)/obj/unity.o
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_LDFLAGS) -Wl,-Map=$(@:.elf=.map) $^ $(ARM_LIBS) -o $@
+
+$(ARM_ROBOT_ELF): $(ARM_BUILD)/obj/port/main.o $(ARM_CORE_OBJ) $(ARM_PORT_OBJ)
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_LDFLAGS) -Wl,-Map=$(@:.elf=.map) $^ $(ARM_LIBS) -o $@
+
+$(ARM_BENCH_ELF): $(ARM_BUILD)/obj/port/bench_main.o $(ARM_CORE_OBJ) $(ARM_PORT_OBJ)
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_LDFLAGS) -Wl,-Map=$(@:.elf=.map) $^ $(ARM_LIBS) -o $@
+
+$(ARM_PROBE_ELF): $(ARM_BUILD)/obj/port/probe_main.o $(ARM_CORE_OBJ) $(ARM_PORT_OBJ)
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_LDFLAGS) -Wl,-Map=$(@:.elf=.map) $^ $(ARM_LIBS) -o $@
+
+.PHONY: firmware-arm firmware-arm-tests firmware-arm-images test-fw-qemu size bench-fw-cycles
+firmware-arm: $(ARM_ROBOT_ELF)
+firmware-arm-tests: $(ARM_TEST_ELFS)
+# Everything tests/firmware/test_qemu_*.py runs (pytest builds nothing itself).
+firmware-arm-images: $(ARM_ROBOT_ELF) $(ARM_PROBE_ELF) $(ARM_BENCH_ELF)
+
+test-fw-qemu: setup $(ARM_TEST_ELFS)
+	@$(PY) tests/run_unity.py --label qemu --timeout $(QEMU_TIMEOUT_S) \
+	  --runner '$(QEMU_ARM) -serial null -kernel {}' $(ARM_TEST_ELFS)
+
+# text = code + constants (+ .data's flash copy is in data), data = initialised RAM, bss = zeroed RAM incl. stack.
+size: $(ARM_ROBOT_ELF) $(ARM_BENCH_ELF) $(ARM_PROBE_ELF) $(ARM_TEST_ELFS)
+	@$(ARM_SIZE) $^
+	@$(ARM_SIZE) $^ | awk -v flash=$(ARM_FLASH_BUDGET) -v ram=$(ARM_RAM_BUDGET) 'NR > 1 { \
+	    f = $$1 + $$2; r = $$2 + $$3; bad = bad || f > flash || r > ram; \
+	    printf "%-40s flash %6d of %d (%3d%%)  RAM %6d of %d (%3d%%, stack included)\n", \
+	      $$6, f, flash, 100 * f / flash, r, ram, 100 * r / ram } END { exit bad }'
+
+bench-fw-cycles: $(ARM_BENCH_ELF)
+	@timeout --kill-after=5 $(QEMU_TIMEOUT_S) $(QEMU_ARM) -serial null -kernel $(ARM_BENCH_ELF)
+
+TEST_C_TARGETS += test-fw-qemu
+BENCH_TARGETS += bench-fw-cycles

@@ -1,0 +1,106 @@
+/* clusterspace mps2 port: semihosting console and exit. */
+#include "semihost.h"
+
+#include "cs_common.h"
+
+#define SEMIHOST_SYS_WRITE0 0x04
+#define SEMIHOST_SYS_GET_CMDLINE 0x15
+#define SEMIHOST_SYS_EXIT_EXTENDED 0x20
+#define SEMIHOST_ADP_STOPPED_APPLICATION_EXIT 0x20026u
+#define CONSOLE_LINE_BYTES 128u
+
+typedef struct {
+    char line[CONSOLE_LINE_BYTES + 1u];
+    size_t length;
+} console_t;
+
+/* The one console of this core (port state: the port is the only place such state may live). */
+static console_t g_console;
+
+static int semihost_call(int operation, const void *argument) {
+    register int r0 __asm__("r0") = operation;
+    register const void *r1 __asm__("r1") = argument;
+    __asm__ volatile("bkpt 0xAB" : "+r"(r0) : "r"(r1) : "memory");
+    return r0;
+}
+
+void mps2_console_flush(void) {
+    if (g_console.length > 0u) {
+        g_console.line[g_console.length] = '\0';
+        (void)semihost_call(SEMIHOST_SYS_WRITE0, g_console.line);
+        g_console.length = 0u;
+    }
+}
+
+void mps2_console_putc(int character) {
+    g_console.line[g_console.length] = (char)character;
+    g_console.length++;
+    if (character == '\n' || g_console.length >= CONSOLE_LINE_BYTES) {
+        mps2_console_flush();
+    }
+}
+
+void mps2_console_puts(const char *text) {
+    const char *cursor = (text != NULL) ? text : "(null)";
+    while (*cursor != '\0') {
+        mps2_console_putc(*cursor);
+        cursor++;
+    }
+}
+
+void mps2_console_put_u64(uint64_t value) {
+    char digits[20];
+    size_t count = 0u;
+    do {
+        digits[count] = (char)('0' + (int)(value % 10u));
+        value /= 10u;
+        count++;
+    } while (value != 0u && count < sizeof digits);
+    while (count > 0u) {
+        count--;
+        mps2_console_putc(digits[count]);
+    }
+}
+
+void mps2_console_put_hex32(uint32_t value) {
+    static const char hex[] = "0123456789abcdef";
+    mps2_console_puts("0x");
+    for (int shift = 28; shift >= 0; shift -= 4) {
+        mps2_console_putc(hex[(value >> (uint32_t)shift) & 0xFu]);
+    }
+}
+
+void mps2_console_put_ratio(uint64_t numerator, uint64_t denominator) {
+    if (denominator == 0u) {
+        mps2_console_puts("nan");
+        return;
+    }
+    uint64_t hundredths = (numerator * 100u + denominator / 2u) / denominator;
+    mps2_console_put_u64(hundredths / 100u);
+    mps2_console_putc('.');
+    mps2_console_putc('0' + (int)((hundredths / 10u) % 10u));
+    mps2_console_putc('0' + (int)(hundredths % 10u));
+}
+
+int mps2_semihost_cmdline(char *buffer, size_t capacity) {
+    if (buffer == NULL || capacity < 2u) {
+        return CS_ERR_ARGUMENT;
+    }
+    /* The debugger writes at most length - 1 characters and a NUL, and sets length to the characters written. */
+    uint32_t block[2] = {(uint32_t)(uintptr_t)buffer, (uint32_t)capacity};
+    buffer[0] = '\0';
+    if (semihost_call(SEMIHOST_SYS_GET_CMDLINE, block) != 0 || block[1] >= capacity) {
+        buffer[0] = '\0';
+        return CS_ERR_CAPACITY;
+    }
+    buffer[block[1]] = '\0';
+    return (int)block[1];
+}
+
+void mps2_exit(int status) {
+    mps2_console_flush();
+    uint32_t block[2] = {SEMIHOST_ADP_STOPPED_APPLICATION_EXIT, (uint32_t)status};
+    for (;;) {
+        (void)semihost_call(SEMIHOST_SYS_EXIT_EXTENDED, block);
+    }
+}

@@ -1,0 +1,95 @@
+/* Unity tests of firmware/core/cs_common.h: angle wrap, clamp, finiteness. Run on the host and on the Cortex-M4. */
+#include <float.h>
+#include <math.h>
+
+#include "cs_common.h"
+#include "unity.h"
+
+void setUp(void) {}
+void tearDown(void) {}
+
+static void angle_inside_range_is_returned_unchanged(void) {
+    TEST_ASSERT_EQUAL_FLOAT(0.0f, cs_wrap_pi_rad(0.0f));
+    TEST_ASSERT_EQUAL_FLOAT(1.0f, cs_wrap_pi_rad(1.0f));
+    TEST_ASSERT_EQUAL_FLOAT(-3.0f, cs_wrap_pi_rad(-3.0f));
+}
+
+static void pi_stays_pi_and_minus_pi_becomes_pi(void) {
+    TEST_ASSERT_FLOAT_WITHIN(1e-6f, CS_PI_F, cs_wrap_pi_rad(CS_PI_F));
+    TEST_ASSERT_FLOAT_WITHIN(1e-6f, CS_PI_F, cs_wrap_pi_rad(-CS_PI_F));
+}
+
+static void angle_beyond_pi_wraps_by_whole_turns(void) {
+    TEST_ASSERT_FLOAT_WITHIN(1e-5f, -CS_PI_F + 0.5f, cs_wrap_pi_rad(CS_PI_F + 0.5f));
+    TEST_ASSERT_FLOAT_WITHIN(1e-5f, CS_PI_F - 0.5f, cs_wrap_pi_rad(-CS_PI_F - 0.5f));
+    TEST_ASSERT_FLOAT_WITHIN(1e-4f, 0.25f, cs_wrap_pi_rad(0.25f + 10.0f * CS_TWO_PI_F));
+    TEST_ASSERT_FLOAT_WITHIN(1e-4f, -0.25f, cs_wrap_pi_rad(-0.25f - 7.0f * CS_TWO_PI_F));
+}
+
+static void wrapped_angle_lies_in_half_open_range_across_a_sweep(void) {
+    for (int step = -2000; step <= 2000; step++) {
+        float angle_rad = (float)step * 0.0173f;
+        float wrapped_rad = cs_wrap_pi_rad(angle_rad);
+        TEST_ASSERT_TRUE(wrapped_rad > -CS_PI_F);
+        TEST_ASSERT_TRUE(wrapped_rad <= CS_PI_F);
+        /* Same direction: the sine and cosine agree with the input's. */
+        TEST_ASSERT_FLOAT_WITHIN(2e-4f, sinf(angle_rad), sinf(wrapped_rad));
+        TEST_ASSERT_FLOAT_WITHIN(2e-4f, cosf(angle_rad), cosf(wrapped_rad));
+    }
+}
+
+static void large_but_bounded_angle_wraps_into_range(void) {
+    float wrapped_rad = cs_wrap_pi_rad(1.0e6f);
+    TEST_ASSERT_TRUE(wrapped_rad > -CS_PI_F);
+    TEST_ASSERT_TRUE(wrapped_rad <= CS_PI_F);
+}
+
+static void non_finite_or_huge_angle_is_returned_unchanged(void) {
+    TEST_ASSERT_FLOAT_IS_NAN(cs_wrap_pi_rad(NAN));
+    TEST_ASSERT_FLOAT_IS_INF(cs_wrap_pi_rad(INFINITY));
+    TEST_ASSERT_FLOAT_IS_NEG_INF(cs_wrap_pi_rad(-INFINITY));
+    TEST_ASSERT_EQUAL_FLOAT(3.0e9f, cs_wrap_pi_rad(3.0e9f));
+    TEST_ASSERT_EQUAL_FLOAT(-3.0e9f, cs_wrap_pi_rad(-3.0e9f));
+}
+
+static void clamp_limits_to_bounds_and_passes_inside_values(void) {
+    TEST_ASSERT_EQUAL_FLOAT(-1.0f, cs_clamp_f(-5.0f, -1.0f, 1.0f));
+    TEST_ASSERT_EQUAL_FLOAT(1.0f, cs_clamp_f(5.0f, -1.0f, 1.0f));
+    TEST_ASSERT_EQUAL_FLOAT(0.25f, cs_clamp_f(0.25f, -1.0f, 1.0f));
+    TEST_ASSERT_EQUAL_FLOAT(-1.0f, cs_clamp_f(-1.0f, -1.0f, 1.0f));
+    TEST_ASSERT_EQUAL_FLOAT(2.0f, cs_clamp_f(7.0f, 2.0f, 2.0f));
+}
+
+static void clamp_of_infinity_gives_the_bound(void) {
+    TEST_ASSERT_EQUAL_FLOAT(1.0f, cs_clamp_f(INFINITY, -1.0f, 1.0f));
+    TEST_ASSERT_EQUAL_FLOAT(-1.0f, cs_clamp_f(-INFINITY, -1.0f, 1.0f));
+}
+
+static void finite_values_are_finite_including_extremes(void) {
+    TEST_ASSERT_TRUE(cs_is_finite_f(0.0f));
+    TEST_ASSERT_TRUE(cs_is_finite_f(-1.5f));
+    TEST_ASSERT_TRUE(cs_is_finite_f(FLT_MAX));
+    TEST_ASSERT_TRUE(cs_is_finite_f(-FLT_MAX));
+    TEST_ASSERT_TRUE(cs_is_finite_f(FLT_MIN));
+}
+
+static void nan_and_infinities_are_not_finite(void) {
+    TEST_ASSERT_FALSE(cs_is_finite_f(NAN));
+    TEST_ASSERT_FALSE(cs_is_finite_f(INFINITY));
+    TEST_ASSERT_FALSE(cs_is_finite_f(-INFINITY));
+}
+
+int main(void) {
+    UNITY_BEGIN();
+    RUN_TEST(angle_inside_range_is_returned_unchanged);
+    RUN_TEST(pi_stays_pi_and_minus_pi_becomes_pi);
+    RUN_TEST(angle_beyond_pi_wraps_by_whole_turns);
+    RUN_TEST(wrapped_angle_lies_in_half_open_range_across_a_sweep);
+    RUN_TEST(large_but_bounded_angle_wraps_into_range);
+    RUN_TEST(non_finite_or_huge_angle_is_returned_unchanged);
+    RUN_TEST(clamp_limits_to_bounds_and_passes_inside_values);
+    RUN_TEST(clamp_of_infinity_gives_the_bound);
+    RUN_TEST(finite_values_are_finite_including_extremes);
+    RUN_TEST(nan_and_infinities_are_not_finite);
+    return UNITY_END();
+}
