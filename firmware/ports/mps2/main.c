@@ -17,9 +17,15 @@ static const uint8_t g_greeting[] = "clusterspace mps2 selftest\n";
 /* The board lives in .bss so `make size` counts it against the RAM budget. */
 static mps2_board_t g_board;
 
-static void echo_hal_radio(const cs_hal_t *hal) {
+/* Each echo takes no more bytes than the transmit queue has room for, so no byte is dropped. */
+static size_t echo_room(const mps2_uart_t *uart) {
+    size_t room = mps2_uart_tx_free(uart);
+    return room < SELFTEST_CHUNK_BYTES ? room : SELFTEST_CHUNK_BYTES;
+}
+
+static void echo_hal_radio(const cs_hal_t *hal, const mps2_uart_t *radio) {
     uint8_t chunk[SELFTEST_CHUNK_BYTES];
-    int count = hal->radio_read(hal->user, chunk, sizeof chunk);
+    int count = hal->radio_read(hal->user, chunk, echo_room(radio));
     if (count > 0) {
         (void)hal->radio_write(hal->user, chunk, (size_t)count);
     }
@@ -27,7 +33,7 @@ static void echo_hal_radio(const cs_hal_t *hal) {
 
 static void echo_uart(mps2_uart_t *uart) {
     uint8_t chunk[SELFTEST_CHUNK_BYTES];
-    int count = mps2_uart_read(uart, chunk, sizeof chunk);
+    int count = mps2_uart_read(uart, chunk, echo_room(uart));
     if (count > 0) {
         (void)mps2_uart_write(uart, chunk, (size_t)count);
     }
@@ -41,7 +47,7 @@ int main(void) {
     (void)hal.radio_write(hal.user, g_greeting, sizeof g_greeting - 1u);
     (void)mps2_uart_write(&g_board.hil, g_greeting, sizeof g_greeting - 1u);
     for (;;) {
-        echo_hal_radio(&hal);
+        echo_hal_radio(&hal, &g_board.radio);
         echo_uart(&g_board.hil);
         (void)mps2_board_poll(&g_board);
     }

@@ -35,7 +35,11 @@ QEMU_TIMEOUT_S ?= 60
 
 $(ARM_BUILD)/obj/port/%.o: $(ARM_PORT)/%.c $(ARM_PORT_HDR) $(FW_CORE_HDR) | apt
 	@mkdir -p $(@D)
-	$(ARM_CC) $(ARM_CFLAGS) -c $< -o $@
+	$(ARM_CC) $(ARM_CFLAGS) $(ARM_EXTRA_CFLAGS) -c $< -o $@
+
+# The probe runs one Unity test of its own (a failing one: the exit status must say so).
+$(ARM_BUILD)/obj/port/probe_main.o: ARM_EXTRA_CFLAGS := -DUNITY_INCLUDE_CONFIG_H -I$(UNITY_DIR)/src
+$(ARM_BUILD)/obj/port/probe_main.o: | $(UNITY_SRC)
 
 $(ARM_BUILD)/obj/core/%.o: firmware/core/%.c $(FW_CORE_HDR) | apt $(FW_GENERATED)
 	@mkdir -p $(@D)
@@ -62,7 +66,7 @@ $(ARM_BENCH_ELF): $(ARM_BUILD)/obj/port/bench_main.o $(ARM_CORE_OBJ) $(ARM_PORT_
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_LDFLAGS) -Wl,-Map=$(@:.elf=.map) $^ $(ARM_LIBS) -o $@
 
-$(ARM_PROBE_ELF): $(ARM_BUILD)/obj/port/probe_main.o $(ARM_CORE_OBJ) $(ARM_PORT_OBJ)
+$(ARM_PROBE_ELF): $(ARM_BUILD)/obj/port/probe_main.o $(ARM_CORE_OBJ) $(ARM_PORT_OBJ) $(ARM_BUILD)/obj/unity.o
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_LDFLAGS) -Wl,-Map=$(@:.elf=.map) $^ $(ARM_LIBS) -o $@
 

@@ -8,6 +8,7 @@
  *   unexpected-irq       pends an interrupt that nothing handles
  *   time                 reads SysTick around two counter wraps: monotonic, and time_us == ticks / 25
  *   stack                prints the stack use of a small workload and exits 0
+ *   unity-failure        runs one failing Unity test (Unity's own exit status, 1, must come back)
  * Faults must print "mps2: FAULT" and exit with MPS2_FAULT_EXIT_STATUS. Unknown probes exit 2. */
 #include <stdint.h>
 #include <string.h>
@@ -17,6 +18,7 @@
 #include "semihost.h"
 #include "startup.h"
 #include "systick.h"
+#include "unity.h"
 
 #define PROBE_CMDLINE_BYTES 160u
 #define PROBE_RECURSION_FRAME_BYTES 512u
@@ -87,6 +89,19 @@ static int probe_time(void) {
     return (backwards == 0u && mismatched == 0u && end_ticks / period >= PROBE_TIME_WRAPS) ? 0 : 1;
 }
 
+void setUp(void) {}
+void tearDown(void) {}
+
+static void probe_failing_test(void) {
+    TEST_ASSERT_EQUAL_INT_MESSAGE(1, 2, "this failure is the probe's purpose");
+}
+
+static int probe_unity_failure(void) {
+    UNITY_BEGIN();
+    RUN_TEST(probe_failing_test);
+    return UNITY_END();
+}
+
 static int probe_exit_status(const char *digits) {
     int status = 0;
     for (uint32_t index = 0u; index < 3u && digits[index] >= '0' && digits[index] <= '9'; index++) {
@@ -124,6 +139,8 @@ int main(void) {
         MPS2_REG32(PROBE_NVIC_ISPR0) = 1u;
         __asm__ volatile("dsb\n\tisb" ::: "memory");
         status = 0;
+    } else if (strcmp(name, "unity-failure") == 0) {
+        status = probe_unity_failure();
     } else if (strcmp(name, "time") == 0) {
         status = probe_time();
     } else if (strcmp(name, "stack") == 0) {

@@ -68,11 +68,15 @@ int mps2_uart_poll(mps2_uart_t *uart) {
     return (int)uart->tx_count;
 }
 
+size_t mps2_uart_tx_free(const mps2_uart_t *uart) {
+    return (uart != NULL) ? (size_t)(MPS2_UART_TX_QUEUE_BYTES - uart->tx_count) : 0u;
+}
+
 int mps2_uart_write(mps2_uart_t *uart, const uint8_t *bytes, size_t length) {
     if (uart == NULL || (bytes == NULL && length > 0u)) {
         return CS_ERR_ARGUMENT;
     }
-    if (length > (size_t)(MPS2_UART_TX_QUEUE_BYTES - uart->tx_count)) {
+    if (length > mps2_uart_tx_free(uart)) {
         uart->tx_dropped_bytes += (uint32_t)length;
         return CS_ERR_CAPACITY;
     }

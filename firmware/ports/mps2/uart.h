@@ -37,6 +37,9 @@ int mps2_uart_read(mps2_uart_t *uart, uint8_t *buffer, size_t capacity);
 /// uart or NULL bytes with length > 0.
 int mps2_uart_write(mps2_uart_t *uart, const uint8_t *bytes, size_t length);
 
+/// Returns the free room of the transmit queue in bytes (0 for a NULL uart).
+size_t mps2_uart_tx_free(const mps2_uart_t *uart);
+
 /// Moves queued bytes into the hardware while it has room and clears overrun flags (counting them). Returns the
 /// bytes still queued (>= 0), or CS_ERR_ARGUMENT for a NULL uart.
 int mps2_uart_poll(mps2_uart_t *uart);
