@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import socket
 from pathlib import Path
 
 import pytest
@@ -19,6 +20,15 @@ def robot_image() -> Path:
     return q.ROBOT_ELF
 
 
+def take_greeting(uart: socket.socket) -> None:
+    assert q.read_exactly(uart, len(GREETING), IO_TIMEOUT_S) == GREETING
+
+
+def assert_echoed(qemu: q.SerialQemu, uart: socket.socket, payload: bytes) -> None:
+    uart.sendall(payload)
+    assert q.read_exactly(uart, len(payload), IO_TIMEOUT_S) == payload, qemu.log()
+
+
 def test_both_uarts_greet_first(robot_image: Path, tmp_path: Path) -> None:
     with q.serial_qemu(robot_image, 2, tmp_path) as qemu:
         for uart in qemu.uarts:
@@ -28,10 +38,8 @@ def test_both_uarts_greet_first(robot_image: Path, tmp_path: Path) -> None:
 def test_radio_uart_echoes_every_byte_value(robot_image: Path, tmp_path: Path) -> None:
     payload = bytes(range(256)) * 2
     with q.serial_qemu(robot_image, 2, tmp_path) as qemu:
-        radio = qemu.uarts[0]
-        assert q.read_exactly(radio, len(GREETING), IO_TIMEOUT_S) == GREETING
-        radio.sendall(payload)
-        assert q.read_exactly(radio, len(payload), IO_TIMEOUT_S) == payload, qemu.log()
+        take_greeting(qemu.uarts[0])
+        assert_echoed(qemu, qemu.uarts[0], payload)
 
 
 def test_each_uart_echoes_only_its_own_bytes(robot_image: Path, tmp_path: Path) -> None:
@@ -39,8 +47,8 @@ def test_each_uart_echoes_only_its_own_bytes(robot_image: Path, tmp_path: Path) 
     hil_bytes = b"hil-link:" + bytes(range(255, 0, -5))
     with q.serial_qemu(robot_image, 2, tmp_path) as qemu:
         radio, hil = qemu.uarts
-        for uart in (radio, hil):
-            assert q.read_exactly(uart, len(GREETING), IO_TIMEOUT_S) == GREETING
+        take_greeting(radio)
+        take_greeting(hil)
         radio.sendall(radio_bytes)
         hil.sendall(hil_bytes)
         assert q.read_exactly(radio, len(radio_bytes), IO_TIMEOUT_S) == radio_bytes
@@ -53,10 +61,8 @@ def test_each_uart_echoes_only_its_own_bytes(robot_image: Path, tmp_path: Path) 
 def test_long_stream_larger_than_transmit_queue_is_echoed_without_loss(robot_image: Path, tmp_path: Path) -> None:
     payload = bytes((index * 7 + 3) % 256 for index in range(4096))
     with q.serial_qemu(robot_image, 2, tmp_path) as qemu:
-        hil = qemu.uarts[1]
-        assert q.read_exactly(hil, len(GREETING), IO_TIMEOUT_S) == GREETING
-        hil.sendall(payload)
-        assert q.read_exactly(hil, len(payload), IO_TIMEOUT_S) == payload, qemu.log()
+        take_greeting(qemu.uarts[1])
+        assert_echoed(qemu, qemu.uarts[1], payload)
 
 
 def test_qemu_is_gone_after_the_block(robot_image: Path, tmp_path: Path) -> None:

@@ -4,12 +4,17 @@
  * meter over many calls, less the cost of the same loop calling an empty function. A calibration line comes first:
  * a loop of two instructions per iteration must measure 2.00 cycles per iteration, or the numbers below mean
  * nothing (wrong -icount setting or clock). Exit status 0, or 1 when the calibration is off by more than 1 %.
- * The robot's control tick joins the workload table once the robot application is merged. */
+ * With firmware/core/robot.h present (mps2.mk then defines MPS2_BENCH_ROBOT_TICK), the robot's full control tick
+ * cs_robot_tick() is measured too, on the board HAL with moving sensor data, a live command and three obstacles. */
 #include <stdint.h>
 
+#include "board.h"
 #include "cs_common.h"
 #include "semihost.h"
 #include "systick.h"
+#if MPS2_BENCH_ROBOT_TICK
+#include "robot.h"
+#endif
 
 #define BENCH_CALLS 20000u
 #define CALIBRATION_ITERATIONS 500000u
@@ -17,12 +22,22 @@
 typedef struct {
     float sink;
     uint32_t calls;
+    uint32_t ticks_avoiding;  ///< Robot ticks with an obstacle within R.
+    uint32_t ticks_inside_r;  ///< Robot ticks in the emergency (within r).
+    mps2_board_t *board;
+    cs_hal_t hal;
+#if MPS2_BENCH_ROBOT_TICK
+    cs_robot_t robot;
+#endif
 } bench_context_t;
 
 typedef struct {
     const char *name;
     void (*run)(bench_context_t *context, uint32_t index);
 } bench_workload_t;
+
+/* The board lives in .bss, like the robot image's. */
+static mps2_board_t g_board;
 
 static void workload_empty(bench_context_t *context, uint32_t index) {
     (void)index;
@@ -36,8 +51,49 @@ static void workload_wrap_pi(bench_context_t *context, uint32_t index) {
     context->calls++;
 }
 
+#if MPS2_BENCH_ROBOT_TICK
+/* One 100 Hz tick of a robot driving at about 0.3 m/s past three obstacles, with a UWB fix every 10th tick. */
+static void workload_robot_tick(bench_context_t *context, uint32_t index) {
+    mps2_sensors_t sensors = {
+        .left_counts = (int32_t)(index * 94u),
+        .right_counts = (int32_t)(index * 96u),
+        .gyro_z_radps = 0.02f,
+        .compass_rad = 0.001f * (float)(index % 1000u),
+        .uwb_x_m = 0.003f * (float)(index % 1000u),
+        .uwb_y_m = 0.0005f * (float)(index % 1000u),
+        .uwb_fresh = (index % 10u) == 0u,
+    };
+    (void)mps2_board_set_sensors(context->board, &sensors);
+    (void)cs_robot_set_command(&context->robot, 0.3f, 0.05f, context->hal.time_us(context->hal.user));
+    (void)cs_robot_tick(&context->robot, &context->hal);
+    uint32_t flags = context->robot.status.flags;
+    context->ticks_avoiding += ((flags & CS_ROBOT_FLAG_AVOID_ACTIVE) != 0u) ? 1u : 0u;
+    context->ticks_inside_r += ((flags & CS_ROBOT_FLAG_INSIDE_R) != 0u) ? 1u : 0u;
+    context->sink += context->board->left_duty;
+    context->calls++;
+}
+
+static int bench_robot_setup(bench_context_t *context) {
+    cs_robot_config_t cfg;
+    static const cs_obstacle_t obstacles[3] = {
+        {1.0f, 1.2f, 1.0f, 1.0f, 0.0f, 0.0f},
+        {2.0f, -0.8f, 1.0f, 1.0f, 0.0f, 0.0f},
+        {3.0f, 1.3f, 1.5f, 1.0f, 0.0f, 0.0f},
+    };
+    cs_robot_config_default(&cfg);
+    int status = cs_robot_init(&context->robot, &cfg);
+    if (status == CS_OK) {
+        status = cs_robot_set_obstacles(&context->robot, obstacles, 3u, 0u);
+    }
+    return status;
+}
+#endif
+
 static const bench_workload_t g_workloads[] = {
     {"cs_wrap_pi_rad", workload_wrap_pi},
+#if MPS2_BENCH_ROBOT_TICK
+    {"cs_robot_tick", workload_robot_tick},
+#endif
 };
 
 static uint64_t measure_cycles(void (*run)(bench_context_t *, uint32_t), bench_context_t *context) {
@@ -76,7 +132,18 @@ int main(void) {
         status = 1;
     }
 
-    bench_context_t context = {0.0f, 0u};
+    static bench_context_t context;
+    context.board = &g_board;
+    if (mps2_board_init(&g_board) != CS_OK || mps2_board_fill_hal(&g_board, &context.hal) != CS_OK) {
+        mps2_console_puts("bench-fw-cycles: board setup failed\n");
+        return 1;
+    }
+#if MPS2_BENCH_ROBOT_TICK
+    if (bench_robot_setup(&context) != CS_OK) {
+        mps2_console_puts("bench-fw-cycles: robot setup failed\n");
+        return 1;
+    }
+#endif
     uint64_t baseline = measure_cycles(workload_empty, &context);
     for (size_t w = 0u; w < sizeof g_workloads / sizeof g_workloads[0]; w++) {
         uint64_t total = measure_cycles(g_workloads[w].run, &context);
@@ -91,6 +158,20 @@ int main(void) {
         mps2_console_put_ratio(baseline, BENCH_CALLS);
         mps2_console_puts(" subtracted)\n");
     }
+#if MPS2_BENCH_ROBOT_TICK
+    cs_robot_status_t robot_status;
+    cs_robot_status(&context.robot, &robot_status);
+    mps2_console_puts("bench-fw-cycles: cs_robot_tick: ticks avoiding ");
+    mps2_console_put_u64(context.ticks_avoiding);
+    mps2_console_puts(", inside r ");
+    mps2_console_put_u64(context.ticks_inside_r);
+    mps2_console_puts(", flags after the run ");
+    mps2_console_put_hex32(robot_status.flags);
+    mps2_console_puts(" (failsafe 0x01 or sensor fault 0x10 would void the number)\n");
+    if ((robot_status.flags & (CS_ROBOT_FLAG_FAILSAFE | CS_ROBOT_FLAG_SENSOR_FAULT)) != 0u) {
+        status = 1;
+    }
+#endif
     if (!cs_is_finite_f(context.sink) || context.calls != BENCH_CALLS * (1u + sizeof g_workloads / sizeof g_workloads[0])) {
         mps2_console_puts("bench-fw-cycles: workload results lost\n");
         status = 1;

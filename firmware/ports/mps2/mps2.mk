@@ -62,6 +62,11 @@ $(ARM_ROBOT_ELF): $(ARM_BUILD)/obj/port/main.o $(ARM_CORE_OBJ) $(ARM_PORT_OBJ)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_LDFLAGS) -Wl,-Map=$(@:.elf=.map) $^ $(ARM_LIBS) -o $@
 
+# The bench measures the robot's control tick as soon as the robot application is there.
+ifneq ($(wildcard firmware/core/robot.h),)
+$(ARM_BUILD)/obj/port/bench_main.o: ARM_EXTRA_CFLAGS := -DMPS2_BENCH_ROBOT_TICK=1
+endif
+
 $(ARM_BENCH_ELF): $(ARM_BUILD)/obj/port/bench_main.o $(ARM_CORE_OBJ) $(ARM_PORT_OBJ)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_LDFLAGS) -Wl,-Map=$(@:.elf=.map) $^ $(ARM_LIBS) -o $@
