@@ -1,0 +1,90 @@
+<?xml version="1.0"?>
+<!-- clusterspace MAVLink 2 dialect: robot telemetry, broadcast velocity commands, obstacles, HIL lockstep.
+     Message ids 42100-42104 (free in every dialect shipped with pymavlink 2.4.50; ICAROUS uses 42000-42001).
+     Frames as in DESIGN.md: global frame x east, y north, metres; headings counter-clockwise from +x, radians,
+     wrapped to (-pi, pi]. Every float is IEEE 754 single precision, little-endian on the wire. -->
+<mavlink>
+  <include>common.xml</include>
+  <version>3</version>
+  <dialect>0</dialect>
+  <enums>
+    <enum name="CS_ROBOT_STATUS" bitmask="true">
+      <description>Status and fault flags of one robot (CS_ROBOT_STATE.status).</description>
+      <entry value="1" name="CS_ROBOT_STATUS_FAILSAFE">
+        <description>Failsafe: no valid velocity command for longer than the command timeout, the robot is stopping or stopped.</description>
+      </entry>
+      <entry value="2" name="CS_ROBOT_STATUS_AVOIDANCE_ACTIVE">
+        <description>Obstacle avoidance is adding a repulsive command (some obstacle is closer than its influence radius R).</description>
+      </entry>
+      <entry value="4" name="CS_ROBOT_STATUS_INSIDE_COLLISION_RADIUS">
+        <description>Emergency: the robot is inside some obstacle's collision radius r (d &lt;= r); full repulsion is applied.</description>
+      </entry>
+      <entry value="8" name="CS_ROBOT_STATUS_ESTIMATOR_DEGRADED">
+        <description>Pose estimator degraded: no UWB fix within the estimator's timeout or a sensor read failed.</description>
+      </entry>
+      <entry value="16" name="CS_ROBOT_STATUS_ARMED">
+        <description>Motors armed (COMMAND_LONG MAV_CMD_COMPONENT_ARM_DISARM param1 = 1).</description>
+      </entry>
+    </enum>
+  </enums>
+  <messages>
+    <message id="42100" name="CS_ROBOT_STATE">
+      <description>Robot state telemetry, sent by each robot to the station at the telemetry rate.</description>
+      <field type="uint64_t" name="time_us" units="us">Robot time since boot (in HIL lockstep: simulated time), microseconds.</field>
+      <field type="float" name="x_m" units="m">Estimated x position (east), global frame, metres.</field>
+      <field type="float" name="y_m" units="m">Estimated y position (north), global frame, metres.</field>
+      <field type="float" name="heading_rad" units="rad">Estimated heading, counter-clockwise from +x, radians, in (-pi, pi].</field>
+      <field type="float" name="v_mps" units="m/s">Estimated forward (linear) speed, metres per second, positive forward.</field>
+      <field type="float" name="omega_radps" units="rad/s">Estimated angular rate, radians per second, counter-clockwise positive.</field>
+      <field type="float" name="wheel_left_radps" units="rad/s">Measured left wheel angular speed, radians per second, positive drives forward.</field>
+      <field type="float" name="wheel_right_radps" units="rad/s">Measured right wheel angular speed, radians per second, positive drives forward.</field>
+      <field type="uint16_t" name="status" enum="CS_ROBOT_STATUS" display="bitmask">Status and fault flags (CS_ROBOT_STATUS bits).</field>
+      <field type="uint16_t" name="cmd_seq">Sequence number (CS_VELOCITY_CMD.seq) of the last velocity command the robot accepted, count.</field>
+      <field type="uint16_t" name="rx_crc_errors">Received packets dropped for a bad CRC since boot, count, wraps at 65535.</field>
+      <field type="uint16_t" name="rx_unsigned">Received unsigned packets rejected by the signing policy since boot, count, wraps at 65535.</field>
+      <field type="uint16_t" name="rx_bad_signature">Received packets rejected for a wrong signature since boot, count, wraps at 65535.</field>
+      <field type="uint16_t" name="rx_replayed">Received signed packets rejected as replays (timestamp not increasing per stream) since boot, count, wraps at 65535.</field>
+      <field type="uint16_t" name="cpu_load" units="d%">Control-loop CPU load, decipercent (0..1000 = 0..100 %).</field>
+    </message>
+    <message id="42101" name="CS_VELOCITY_CMD">
+      <description>Broadcast velocity command from the station: one global-frame velocity per robot, robots 1..4 in elements 0..3.</description>
+      <field type="uint64_t" name="station_time_us" units="us">Station time when the command was computed, microseconds (station clock; in HIL lockstep: simulated time).</field>
+      <field type="float[4]" name="xdot_mps" units="m/s">Commanded global x (east) velocity of robot k+1 in element k, metres per second.</field>
+      <field type="float[4]" name="ydot_mps" units="m/s">Commanded global y (north) velocity of robot k+1 in element k, metres per second.</field>
+      <field type="uint16_t" name="seq">Command sequence number, count, increases by 1 per command and wraps at 65535.</field>
+      <field type="uint8_t" name="robot_count">Number of valid elements in xdot_mps and ydot_mps, 1..4; later elements are ignored.</field>
+    </message>
+    <message id="42102" name="CS_OBSTACLE">
+      <description>One entry of the station's obstacle list (capacity 8), one message per entry; the whole list is sent as entries index = 0..count-1. Avoidance field of eq. 27-30: d^2 = ((x-xa)/nu)^2 + ((y-ya)/xi)^2 with R &gt; r &gt; 0.</description>
+      <field type="uint64_t" name="station_time_us" units="us">Station time when the list was sent, microseconds; all entries of one list carry the same value.</field>
+      <field type="float" name="x_m" units="m">Obstacle centre x (east), global frame, metres (xa).</field>
+      <field type="float" name="y_m" units="m">Obstacle centre y (north), global frame, metres (ya).</field>
+      <field type="float" name="influence_radius_m" units="m">Influence radius R, metres: avoidance acts for r &lt; d &lt; R.</field>
+      <field type="float" name="collision_radius_m" units="m">Collision radius r, metres, 0 &lt; r &lt; R; d &lt;= r is an emergency.</field>
+      <field type="float" name="nu">Axis scale nu of the x term in d, dimensionless, &gt; 0 (1 for a circle).</field>
+      <field type="float" name="xi">Axis scale xi of the y term in d, dimensionless, &gt; 0 (1 for a circle).</field>
+      <field type="uint16_t" name="age_ms" units="ms">Time since the obstacle was last observed, milliseconds, saturates at 65535.</field>
+      <field type="uint8_t" name="obstacle_id">Obstacle identifier, stable while the obstacle is tracked.</field>
+      <field type="uint8_t" name="index">Index of this entry in the list, 0..count-1.</field>
+      <field type="uint8_t" name="count">Number of entries in the list, 0..8 (0: the list is empty, the other fields are ignored).</field>
+    </message>
+    <message id="42103" name="CS_HIL_SENSORS">
+      <description>HIL lockstep: simulated sensor readings from the HIL world to one robot's firmware for one simulation step.</description>
+      <field type="uint64_t" name="sim_time_us" units="us">Simulated time of the readings, microseconds.</field>
+      <field type="int32_t" name="encoder_left_counts">Cumulative left encoder count, counts, wraps as int32, positive forward.</field>
+      <field type="int32_t" name="encoder_right_counts">Cumulative right encoder count, counts, wraps as int32, positive forward.</field>
+      <field type="float" name="gyro_z_radps" units="rad/s">Gyro z rate, radians per second, counter-clockwise positive.</field>
+      <field type="float" name="compass_heading_rad" units="rad">Compass heading, counter-clockwise from +x (east), radians, in (-pi, pi].</field>
+      <field type="float" name="uwb_x_m" units="m">UWB position fix x (east), global frame, metres; meaningful only when uwb_valid = 1.</field>
+      <field type="float" name="uwb_y_m" units="m">UWB position fix y (north), global frame, metres; meaningful only when uwb_valid = 1.</field>
+      <field type="uint8_t" name="uwb_valid">1 when this step carries a new UWB fix, 0 otherwise.</field>
+    </message>
+    <message id="42104" name="CS_HIL_ACTUATORS">
+      <description>HIL lockstep: one robot's motor duty cycles, the answer to the CS_HIL_SENSORS of sim_time_us.</description>
+      <field type="uint64_t" name="sim_time_us" units="us">sim_time_us of the CS_HIL_SENSORS message this answers, microseconds.</field>
+      <field type="float" name="left_duty">Left motor duty cycle, dimensionless, in [-1, 1], positive drives forward.</field>
+      <field type="float" name="right_duty">Right motor duty cycle, dimensionless, in [-1, 1], positive drives forward.</field>
+      <field type="uint16_t" name="status" enum="CS_ROBOT_STATUS" display="bitmask">Status and fault flags (CS_ROBOT_STATUS bits) at this step.</field>
+    </message>
+  </messages>
+</mavlink>

@@ -1,0 +1,56 @@
+# Protocol: the clusterspace MAVLink 2 dialect, generated at build time by the pinned pymavlink's mavgen.
+#   build/generated/c/          C headers (mavgen --lang=C --wire-protocol=2.0), included only through firmware/core/cs_mavlink.h
+#   build/generated/python/     clusterspace.py, linked into the .venv's pymavlink/dialects/v20 (and v10) so that
+#                               mavutil.mavlink_connection(url, dialect="clusterspace") and mavlogdump.py --dialect work
+#   build/generated/c/cs_vectors.h   the shared test vectors of protocol/vectors/ as C data (no file I/O in tests)
+# Generation reruns only when the XML (or this file) changes. Nothing generated is committed.
+
+PROTO_XML       := protocol/clusterspace.xml
+PROTO_GEN       := $(BUILD)/generated
+PROTO_STAMP     := $(STAMPS)/mavgen
+PROTO_PY_STAMP  := $(STAMPS)/mavgen-dialect-link
+PROTO_VECTORS   := $(sort $(wildcard protocol/vectors/*.json))
+PROTO_VEC_H     := $(PROTO_GEN)/c/cs_vectors.h
+# Ask the installed pymavlink where it lives (python version independent).
+PROTO_PYMAVLINK  = $$($(PY) -c 'import os, pymavlink; print(os.path.dirname(pymavlink.__file__))')
+
+$(PROTO_STAMP): $(PROTO_XML) protocol/protocol.mk | $(VENV)/.stamp
+	@echo "mavgen: generating the clusterspace dialect (C and Python) into $(PROTO_GEN)"
+	@rm -rf $(PROTO_GEN)/xml $(PROTO_GEN)/c $(PROTO_GEN)/python && mkdir -p $(PROTO_GEN)/xml $(PROTO_GEN)/python $(STAMPS)
+	@pm=$(PROTO_PYMAVLINK); cp $(PROTO_XML) $$pm/dialects/v20/common.xml $$pm/dialects/v20/standard.xml \
+	  $$pm/dialects/v20/minimal.xml $(PROTO_GEN)/xml/
+	@$(PY) -m pymavlink.tools.mavgen --lang=C --wire-protocol=2.0 --strict-units \
+	  -o $(PROTO_GEN)/c $(PROTO_GEN)/xml/clusterspace.xml >$(PROTO_GEN)/mavgen-c.log 2>&1 \
+	  || { cat $(PROTO_GEN)/mavgen-c.log; exit 1; }
+	@$(PY) -m pymavlink.tools.mavgen --lang=Python3 --wire-protocol=2.0 --strict-units \
+	  -o $(PROTO_GEN)/python/clusterspace.py $(PROTO_GEN)/xml/clusterspace.xml >$(PROTO_GEN)/mavgen-py.log 2>&1 \
+	  || { cat $(PROTO_GEN)/mavgen-py.log; exit 1; }
+	@touch $@
+
+# The .venv may be recreated without the XML changing: relink then, without regenerating.
+# v10 gets the same (MAVLink 2) module: mavutil imports dialects.v10.<name> until it has seen a MAVLink 2 packet,
+# unless MAVLINK20 is set in the environment; the v2.0 module parses MAVLink 1 too.
+$(PROTO_PY_STAMP): $(PROTO_STAMP) $(VENV)/.stamp
+	@pm=$(PROTO_PYMAVLINK); for v in v20 v10; do \
+	  ln -sfn $(abspath $(PROTO_GEN)/python/clusterspace.py) $$pm/dialects/$$v/clusterspace.py; \
+	  rm -f $$pm/dialects/$$v/clusterspace.xml; \
+	  rm -f $$pm/dialects/$$v/__pycache__/clusterspace.*; \
+	done
+	@touch $@
+
+$(PROTO_VEC_H): protocol/tools/vectors_to_c.py $(PROTO_VECTORS) $(PROTO_STAMP)
+	@$(PY) protocol/tools/vectors_to_c.py --out $@ $(PROTO_VECTORS)
+
+.PHONY: protocol-generate protocol-vectors
+protocol-generate: $(PROTO_PY_STAMP) $(PROTO_VEC_H)
+
+# Regenerate protocol/vectors/*.json (commit the result after review).
+protocol-vectors: $(PROTO_PY_STAMP)
+	@$(PY) protocol/tools/make_vectors.py --out protocol/vectors
+
+# firmware.mk is included before this file, so its order-only `| $(FW_GENERATED)` was expanded while empty:
+# name the prerequisites here directly (normal ones: a changed XML rebuilds the objects that include it).
+FW_GENERATED := $(PROTO_STAMP) $(PROTO_VEC_H)
+$(patsubst firmware/core/%.c,$(BUILD)/host/obj/%.o,$(wildcard firmware/core/*.c)): $(PROTO_STAMP)
+$(BUILD)/host/tests/test_vectors $(BUILD)/host/tests/test_mav_codec $(BUILD)/host/tests/test_canfd_stream: $(PROTO_VEC_H)
+test-py: $(PROTO_PY_STAMP)
