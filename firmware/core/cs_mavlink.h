@@ -32,6 +32,10 @@ struct __mavlink_message *cs_mavlink_channel_buffer_is_disabled(uint8_t chan);
 #define mavlink_get_channel_status(chan) cs_mavlink_channel_api_is_disabled(chan)
 #define mavlink_get_channel_buffer(chan) cs_mavlink_channel_buffer_is_disabled(chan)
 
+#if (__GNUC__ + 0) < 4
+/* Only gcc and clang build the firmware. cppcheck, which defines neither, stops here: it analyses our code, not
+   mavgen's (the generated headers do not parse without __GNUC__ and raise notes about their own pointer casts). */
+#else
 #if defined(__GNUC__)
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wpedantic"
@@ -53,5 +57,6 @@ struct __mavlink_message *cs_mavlink_channel_buffer_is_disabled(uint8_t chan);
 #if defined(__GNUC__)
 #pragma GCC diagnostic pop
 #endif
+#endif /* __CPPCHECK__ */
 
 #endif

@@ -1,0 +1,87 @@
+/// clusterspace firmware: a node's MAVLink byte stream over CAN FD (29-bit ids), and per-source reassembly.
+///
+/// Identifier layout (29 bits, sent with CS_CAN_EFF_FLAG; protocol/README.md is the reference):
+///   bits 28..26 priority (0 highest), bits 25..24 protocol = 1 (clusterspace MAVLink stream), bit 23 start
+///   (the frame's first byte begins one cs_canfd_tx_segment call, normally one MAVLink packet), bits 22..16 byte
+///   count 1..64 (the real number of stream bytes: CAN FD lengths are only 0-8, 12, 16, 20, 24, 32, 48, 64, so the
+///   frame is padded with 0x00 to the next valid length), bits 15..8 source node id, bits 7..0 frame sequence
+///   number (per source, +1 per frame, wraps at 255).
+/// A receiver keeps one entry per source (fixed table); a sequence gap or a new source makes it wait for the next
+/// start frame and tells the caller to reset that source's MAVLink parser, so a lost frame costs the packets it
+/// touched and nothing else (the MAVLink CRC and signature catch what remains). Nothing blocks or allocates.
+#ifndef CS_CANFD_STREAM_H
+#define CS_CANFD_STREAM_H
+
+#include "cs_common.h"
+#include "hal.h"
+
+#define CS_CANFD_PROTOCOL_MAVLINK 1u
+#define CS_CANFD_MAX_SOURCES 8u     ///< Sources one receiver tracks.
+#define CS_CANFD_MAX_PRIORITY 7u
+#define CS_CANFD_FRAMES_PER_PACKET 5u  ///< Frames one 280-byte MAVLink packet needs (ceil(280 / 64)).
+
+/// Suggested priorities (lower wins arbitration).
+#define CS_CANFD_PRIO_HIL 1u        ///< HIL lockstep sensors and actuators.
+#define CS_CANFD_PRIO_COMMAND 2u    ///< Velocity commands, COMMAND_LONG.
+#define CS_CANFD_PRIO_TELEMETRY 4u  ///< Robot state, obstacles.
+#define CS_CANFD_PRIO_BULK 6u       ///< Heartbeats, parameters.
+
+/// Builds the 29-bit identifier (with CS_CAN_EFF_FLAG). Fields are masked to their widths.
+uint32_t cs_canfd_make_id(uint8_t priority, bool start, uint8_t count, uint8_t node_id, uint8_t seq);
+
+/// Smallest valid CAN FD data length >= count (count <= 64); 64 for larger counts.
+uint8_t cs_canfd_dlc_len(size_t count);
+
+typedef struct {
+    uint8_t node_id;
+    uint8_t next_seq;
+} cs_canfd_tx_t;
+
+/// Initialises tx for source node_id; the first frame carries sequence number 0. Returns CS_OK or CS_ERR_ARGUMENT.
+int cs_canfd_tx_init(cs_canfd_tx_t *tx, uint8_t node_id);
+
+/// Cuts bytes[0..length) into CAN FD frames (FDF and BRS set), 64 stream bytes per frame except the last; the
+/// first frame has the start bit. Writes them to frames[0..capacity) and returns their count, 0 for length 0.
+/// Returns CS_ERR_ARGUMENT for a NULL pointer or priority above CS_CANFD_MAX_PRIORITY, CS_ERR_CAPACITY when
+/// capacity frames cannot hold the bytes (then nothing is written and the sequence number does not advance).
+int cs_canfd_tx_segment(cs_canfd_tx_t *tx, uint8_t priority, const uint8_t *bytes, size_t length,
+                        cs_canfd_frame_t *frames, size_t capacity);
+
+typedef struct {
+    uint32_t frames;       ///< Frames of this protocol taken in (accepted or dropped).
+    uint32_t foreign;      ///< Frames ignored: 11-bit id or another protocol.
+    uint32_t malformed;    ///< Frames dropped: byte count 0 or above the frame's length.
+    uint32_t lost;         ///< Frames missing, from sequence gaps.
+    uint32_t unsynced;     ///< Frames dropped while waiting for a start frame.
+    uint32_t sources_full; ///< Frames dropped because the source table was full.
+} cs_canfd_rx_counters_t;
+
+typedef struct {
+    bool in_use;
+    bool synced;
+    uint8_t node_id;
+    uint8_t next_seq;
+} cs_canfd_source_t;
+
+typedef struct {
+    cs_canfd_source_t sources[CS_CANFD_MAX_SOURCES];
+    cs_canfd_rx_counters_t counters;
+} cs_canfd_rx_t;
+
+/// Stream bytes of one accepted frame.
+typedef struct {
+    size_t source_index;  ///< 0..CS_CANFD_MAX_SOURCES-1: index of the source entry (keep one parser per index).
+    uint8_t node_id;      ///< Source node id from the identifier.
+    bool restart;         ///< Reset this source's parser before feeding data (new source, or after a gap).
+    const uint8_t *data;  ///< Points into the frame given to cs_canfd_rx_accept.
+    size_t length;        ///< 1..64.
+} cs_canfd_chunk_t;
+
+/// Empties the source table and the counters. Returns CS_OK or CS_ERR_ARGUMENT.
+int cs_canfd_rx_init(cs_canfd_rx_t *rx);
+
+/// Takes one received frame (CAN FD or classic). Returns 1 and fills chunk with the stream bytes to feed to the
+/// parser of chunk->source_index, 0 when the frame was ignored or dropped (counted), CS_ERR_ARGUMENT for NULL.
+int cs_canfd_rx_accept(cs_canfd_rx_t *rx, const cs_canfd_frame_t *frame, cs_canfd_chunk_t *chunk);
+
+#endif
