@@ -1,0 +1,71 @@
+"""Link backend over CAN FD through python-can: any interface (socketcan, virtual, the HIL bus plugin
+registered under the `can.interface` entry point). Each node's MAVLink bytes are cut into frames as in
+station/link/canfd.py (the C twin: firmware/core/canfd_stream.c); frames are reassembled per source node."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from station.link import canfd
+from station.link.base import Link, LinkError
+from station.link.codec import Encoder, Parser, Verifier, dialect
+
+
+def priority_for(msgid: int | None) -> int:
+    """CAN priority of a message id: HIL lockstep first, then commands, telemetry, everything else."""
+    d = dialect()
+    if msgid in (d.MAVLINK_MSG_ID_CS_HIL_SENSORS, d.MAVLINK_MSG_ID_CS_HIL_ACTUATORS):
+        return canfd.PRIO_HIL
+    if msgid in (d.MAVLINK_MSG_ID_CS_VELOCITY_CMD, d.MAVLINK_MSG_ID_COMMAND_LONG):
+        return canfd.PRIO_COMMAND
+    if msgid in (d.MAVLINK_MSG_ID_CS_ROBOT_STATE, d.MAVLINK_MSG_ID_CS_OBSTACLE):
+        return canfd.PRIO_TELEMETRY
+    return canfd.PRIO_BULK
+
+
+class CanStreamLink(Link):
+    def __init__(self, interface: str, channel: str, encoder: Encoder, verifier: Verifier, *,
+                 node_id: int | None = None, tlog: str | Path | None = None, **bus_kwargs: Any) -> None:
+        import can  # imported only when this backend is chosen
+
+        self._can = can
+        try:
+            self._bus = can.Bus(interface=interface, channel=channel, fd=True, **bus_kwargs)
+        except Exception as exc:  # python-can raises CanError, ImportError, OSError, ValueError by interface
+            raise LinkError(f"cannot open CAN interface {interface!r} channel {channel!r}: {exc}") from exc
+        self._segmenter = canfd.Segmenter(encoder.system_id if node_id is None else node_id)
+        self._reassembler = canfd.Reassembler()
+        self._parsers: dict[int, Parser] = {}
+        super().__init__(encoder, verifier, tlog)
+
+    def _send_packet(self, packet: bytes, msgid: int | None) -> None:
+        for frame in self._segmenter.segment(packet, priority_for(msgid)):
+            message = self._can.Message(arbitration_id=frame.arbitration_id, is_extended_id=True, is_fd=True,
+                                        bitrate_switch=True, data=frame.data)
+            try:
+                self._bus.send(message)
+            except self._can.CanError as exc:
+                raise LinkError(f"CAN send failed: {exc}") from exc
+
+    def _recv_internal(self, timeout_s: float) -> list[Any]:
+        out: list[Any] = []
+        message = self._bus.recv(timeout=timeout_s)
+        while message is not None:  # drain what is queued without waiting, bounded by the bus queue
+            if not (message.is_error_frame or message.is_remote_frame):
+                chunk = self._reassembler.accept(message.arbitration_id, message.is_extended_id, bytes(message.data))
+                if chunk is not None:
+                    if chunk.restart or chunk.node_id not in self._parsers:
+                        self._parsers[chunk.node_id] = Parser()
+                    out += self._parsers[chunk.node_id].feed(chunk.data)
+            if len(out) >= 64:
+                break
+            message = self._bus.recv(timeout=0.0)
+        return out
+
+    def _transport_counters(self) -> tuple[int, int]:
+        c = self._reassembler.counters
+        return c.lost, c.foreign + c.malformed + c.unsynced + c.sources_full
+
+    def _close_internal(self) -> None:
+        self._bus.shutdown()
