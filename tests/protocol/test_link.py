@@ -3,12 +3,12 @@ pty serial port. One back-to-back test class; each case builds its own pair and 
 
 from __future__ import annotations
 
-import itertools
 import os
 import socket
 import subprocess
 import sys
 import time
+import uuid
 from pathlib import Path
 
 import pytest
@@ -18,7 +18,6 @@ from station.link.codec import Encoder, dialect
 
 KEY = bytes(range(1, 33))
 OTHER_KEY = bytes(range(101, 133))
-_can_channels = itertools.count()
 
 
 def free_port() -> int:
@@ -38,7 +37,7 @@ def open_pair(kind: str, *, key_a=KEY, key_b=KEY, signing_b=True, tlog=None):
         a = open_link(f"udpin:127.0.0.1:{port}", key=key_a, tlog=tlog)
         b = open_link(f"udpout:127.0.0.1:{port}", key=key_b, signing=signing_b, system_id=1, component_id=1)
     else:
-        channel = f"test{os.getpid()}_{next(_can_channels)}"
+        channel = f"test_{uuid.uuid4().hex}"
         a = open_link(f"can:virtual:{channel}", key=key_a, tlog=tlog)
         b = open_link(f"can:virtual:{channel}", key=key_b, signing=signing_b, system_id=1, component_id=1)
     return a, b
