@@ -45,9 +45,11 @@ class Budget:
 
 
 def link_budget(*, baud: int, robots: int, rate_hz: float, signed: bool = True, heartbeat_hz: float = 1.0,
-                obstacles: int = 1, obstacle_rate_hz: float | None = None) -> Budget:
+                obstacles: int = 1, obstacle_rate_hz: float | None = None,
+                telemetry_rate_hz: float | None = None) -> Budget:
     """Budget for one channel. obstacles: entries sent at obstacle_rate_hz (default: the control rate; the
-    target is one). Raises ValueError for a non-positive baud or rate, robots outside 1..4, obstacles outside 0..8."""
+    target is one); telemetry_rate_hz: each robot's CS_ROBOT_STATE rate (default: the control rate).
+    Raises ValueError for a non-positive baud or rate, robots outside 1..4, obstacles outside 0..8."""
     if not isinstance(baud, int) or baud <= 0:
         raise ValueError(f"baud must be a positive integer, got {baud}")
     if not 1 <= robots <= MAX_ROBOTS:
@@ -63,19 +65,26 @@ def link_budget(*, baud: int, robots: int, rate_hz: float, signed: bool = True, 
     if not (math.isfinite(obstacle_hz) and obstacle_hz >= 0):
         raise ValueError(f"obstacle_rate_hz must be >= 0, got {obstacle_rate_hz}")
 
+    telemetry_follows_rate = telemetry_rate_hz is None
+    telemetry_hz = rate_hz if telemetry_rate_hz is None else telemetry_rate_hz
+    if not (math.isfinite(telemetry_hz) and telemetry_hz >= 0):
+        raise ValueError(f"telemetry_rate_hz must be >= 0, got {telemetry_rate_hz}")
+
     state = packet_bytes("CS_ROBOT_STATE", signed)
     command = packet_bytes("CS_VELOCITY_CMD", signed)
     obstacle = packet_bytes("CS_OBSTACLE", signed)
     heartbeat = packet_bytes("HEARTBEAT", signed)
 
-    robot = state * rate_hz + heartbeat * heartbeat_hz
+    robot = state * telemetry_hz + heartbeat * heartbeat_hz
     station = command * rate_hz + obstacle * obstacles * obstacle_hz + heartbeat * heartbeat_hz
     total = robots * robot + station
     bytes_per_s_capacity = baud / SERIAL_BITS_PER_BYTE
     # Bytes per second that scale with the control rate, and those that do not.
-    per_hz = robots * state + command + (obstacle * obstacles if obstacle_follows_rate else 0)
+    per_hz = ((robots * state if telemetry_follows_rate else 0) + command
+              + (obstacle * obstacles if obstacle_follows_rate else 0))
     fixed_obstacles = 0 if obstacle_follows_rate else obstacle * obstacles * obstacle_hz
-    fixed = (robots + 1) * heartbeat * heartbeat_hz + fixed_obstacles
+    fixed_telemetry = 0 if telemetry_follows_rate else robots * state * telemetry_hz
+    fixed = (robots + 1) * heartbeat * heartbeat_hz + fixed_obstacles + fixed_telemetry
     max_rate = max(0.0, (bytes_per_s_capacity - fixed) / per_hz)
     return Budget(robot, station, total, total / robots, total / bytes_per_s_capacity, max_rate)
 
@@ -89,11 +98,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--heartbeat-hz", type=float, default=1.0)
     parser.add_argument("--obstacles", type=int, default=1, help="obstacle entries sent (the target is one)")
     parser.add_argument("--obstacle-rate-hz", type=float, default=None, help="default: the control rate")
+    parser.add_argument("--telemetry-hz", type=float, default=None,
+                        help="each robot's CS_ROBOT_STATE rate; default: the control rate")
     args = parser.parse_args(argv)
     try:
         b = link_budget(baud=args.baud, robots=args.robots, rate_hz=args.rate_hz, signed=not args.unsigned,
                         heartbeat_hz=args.heartbeat_hz, obstacles=args.obstacles,
-                        obstacle_rate_hz=args.obstacle_rate_hz)
+                        obstacle_rate_hz=args.obstacle_rate_hz, telemetry_rate_hz=args.telemetry_hz)
     except ValueError as exc:
         print(f"budget: {exc}", file=sys.stderr)
         return 2

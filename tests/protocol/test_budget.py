@@ -62,3 +62,14 @@ def test_budget_cli_prints_the_figures_and_rejects_bad_input_without_traceback()
     assert run.returncode == 0 and "7236 B/s" in run.stdout and "125.6 %" in run.stdout
     bad = subprocess.run(cmd[:-1] + ["0"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "rate_hz" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_a_separate_telemetry_rate_counts_only_the_robot_state_at_that_rate():
+    full = link_budget(baud=57600, robots=3, rate_hz=20, obstacle_rate_hz=2)
+    half = link_budget(baud=57600, robots=3, rate_hz=20, obstacle_rate_hz=2, telemetry_rate_hz=10)
+    state = packet_bytes("CS_ROBOT_STATE", True)
+    assert full.total_bytes_per_s - half.total_bytes_per_s == pytest.approx(3 * state * 10)
+    assert half.utilization < 0.7 < 1.0 < full.utilization
+    # The highest control rate that fits now only scales the command (telemetry and obstacles are fixed).
+    at_max = link_budget(baud=57600, robots=3, rate_hz=half.max_rate_hz, obstacle_rate_hz=2, telemetry_rate_hz=10)
+    assert at_max.utilization == pytest.approx(1.0)
