@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!-- clusterspace MAVLink 2 dialect: robot telemetry, broadcast velocity commands, obstacles, HIL lockstep.
-     Message ids 42100-42104 (free in every dialect shipped with pymavlink 2.4.50; ICAROUS uses 42000-42001).
+     Message ids 42100-42105 (free in every dialect shipped with pymavlink 2.4.50; ICAROUS uses 42000-42001).
      Frames as in DESIGN.md: global frame x east, y north, metres; headings counter-clockwise from +x, radians,
      wrapped to (-pi, pi]. Every float is IEEE 754 single precision, little-endian on the wire. -->
 <mavlink>
@@ -85,6 +85,14 @@
       <field type="float" name="left_duty">Left motor duty cycle, dimensionless, in [-1, 1], positive drives forward.</field>
       <field type="float" name="right_duty">Right motor duty cycle, dimensionless, in [-1, 1], positive drives forward.</field>
       <field type="uint16_t" name="status" enum="CS_ROBOT_STATUS" display="bitmask">Status and fault flags (CS_ROBOT_STATUS bits) at this step.</field>
+    </message>
+    <message id="42105" name="CS_TARGET_FIX">
+      <description>Target position fix from the positioning system (system id 250) to the station; in HIL injected at the station's end of the link.</description>
+      <field type="uint64_t" name="time_us" units="us">Time of the fix, microseconds (positioning system clock; in HIL lockstep: simulated time).</field>
+      <field type="float" name="x_m" units="m">Target position x (east), global frame, metres; meaningful only when valid = 1.</field>
+      <field type="float" name="y_m" units="m">Target position y (north), global frame, metres; meaningful only when valid = 1.</field>
+      <field type="uint8_t" name="valid">1 when this message carries a fix, 0 when the positioning system has none (dropout).</field>
+      <field type="uint8_t" name="quality" units="%">Fix quality, percent (0..100; 0: unknown).</field>
     </message>
   </messages>
 </mavlink>

@@ -22,6 +22,11 @@ File layout (angles in degrees in the file, radians in the dataclasses):
     [limits]       robot_speed_mps, centroid_speed_mps, centroid_accel_mps2, turn_rate_degps, turn_accel_degps2,
                    shape_rate_mps, shape_accel_mps2, beta_rate_degps, beta_accel_degps2 (all but the first optional)
     [tracker]      fix_sigma_m, accel_sigma_mps2, gate_chi2, reacquire_after_s (all optional)
+    [avoidance]    target_influence_radius_m (R, default 1.0), target_collision_radius_m (r, default 0.6),
+                   target_nu, target_xi (default 1): the target as an obstacle for every robot (optional table);
+                   R must stay below the formation's smallest robot-to-centroid distance
+    [[obstacles]]  x_m, y_m, influence_radius_m, collision_radius_m, nu (default 1), xi (default 1): static
+                   obstacles, at most MAX_STATIC_OBSTACLES (the robots' list holds 8 with the target)
 """
 
 from __future__ import annotations
@@ -32,7 +37,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from station.cluster import REGULATED_NAMES, SingularConfigurationError, check_shape
+import numpy as np
+
+from station.cluster import REGULATED_NAMES, SingularConfigurationError, check_shape, inverse
 from station.control import PidGains
 from station.tracker import TargetEstimate, TrackerConfig
 from station.trajectory import TrajectoryLimits
@@ -40,6 +47,8 @@ from station.trajectory import TrajectoryLimits
 __all__ = [
     "HEADING_MIN_FIXES",
     "KINDS",
+    "MAX_STATIC_OBSTACLES",
+    "ObstacleSpec",
     "SPEED_CONFIDENCE",
     "Mission",
     "MissionError",
@@ -55,6 +64,10 @@ EXAMPLES_DIR = Path(__file__).with_name("missions")
 SPEED_CONFIDENCE = 4.0
 # ... and only after this many fixes since the tracker (re)started (its first velocities are noise).
 HEADING_MIN_FIXES = 10
+OBSTACLE_LIST_CAPACITY = 8  # CS_OBSTACLE list capacity of the firmware (CS_AVOIDANCE_MAX_OBSTACLES)
+MAX_STATIC_OBSTACLES = OBSTACLE_LIST_CAPACITY - 1  # one entry is the target
+DEFAULT_TARGET_INFLUENCE_RADIUS_M = 1.0
+DEFAULT_TARGET_COLLISION_RADIUS_M = 0.6
 
 
 class MissionError(ValueError):
@@ -68,6 +81,19 @@ class Shape:
     p_m: float
     q_m: float
     beta_rad: float
+
+
+@dataclass(frozen=True)
+class ObstacleSpec:
+    """One avoidance field of eq. 27-30: centre (x_m, y_m), influence radius R > collision radius r > 0 (metres),
+    axis scales nu, xi > 0 (1 for a circle)."""
+
+    x_m: float
+    y_m: float
+    influence_radius_m: float
+    collision_radius_m: float
+    nu: float = 1.0
+    xi: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -87,6 +113,9 @@ class Mission:
     robot_speed_mps: float
     trajectory: TrajectoryLimits
     tracker: TrackerConfig
+    target_avoidance: ObstacleSpec = ObstacleSpec(
+        0.0, 0.0, DEFAULT_TARGET_INFLUENCE_RADIUS_M, DEFAULT_TARGET_COLLISION_RADIUS_M)  # x_m, y_m unused
+    obstacles: tuple[ObstacleSpec, ...] = ()
 
 
 class _Table:
@@ -145,6 +174,14 @@ class _Table:
             self.fail(key, f"must be true or false, got {value!r}")
         return value
 
+    def tables(self, key: str) -> list[_Table]:
+        """The array of tables `key` ([[key]] in TOML); a missing one is an empty list."""
+        self.used.add(key)
+        value = self.data.get(key, [])
+        if not isinstance(value, list):
+            self.fail(key, f"must be an array of tables ([[{key}]]), got {type(value).__name__}")
+        return [_Table(self.source, f"{self.field(key)}[{k}]", item) for k, item in enumerate(value)]
+
     def table(self, key: str, *, required: bool = True) -> _Table:
         """The sub-table `key`; a missing one is an error when required, else an empty table."""
         self.used.add(key)
@@ -177,6 +214,43 @@ def _shape(table: _Table, signed_beta: bool) -> Shape:
     except SingularConfigurationError as exc:
         table.fail("", f"singular shape: {exc}")
     return shape
+
+
+def _field_radii(table: _Table, prefix: str, influence: float | None, collision: float | None) -> tuple[float, float]:
+    big = table.number(f"{prefix}influence_radius_m", default=influence, positive=True)
+    small = table.number(f"{prefix}collision_radius_m", default=collision, positive=True)
+    if not small < big:
+        table.fail(f"{prefix}collision_radius_m", f"must be below {prefix}influence_radius_m ({big:g}), got {small:g}")
+    return big, small
+
+
+def _formation_clearance_m(shape: Shape, signed_beta: bool) -> float:
+    """The smallest robot-to-centroid distance of a formation of this shape."""
+    r = inverse(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, shape.p_m, shape.q_m, shape.beta_rad]), signed_beta=signed_beta)
+    return float(np.min(np.hypot(r[0::3], r[1::3])))
+
+
+def _avoidance(top: _Table, shapes: list[Shape], signed_beta: bool) -> tuple[ObstacleSpec, tuple[ObstacleSpec, ...]]:
+    av = top.table("avoidance", required=False)
+    big, small = _field_radii(av, "target_", DEFAULT_TARGET_INFLUENCE_RADIUS_M, DEFAULT_TARGET_COLLISION_RADIUS_M)
+    target = ObstacleSpec(0.0, 0.0, big, small, av.number("target_nu", default=1.0, positive=True),
+                          av.number("target_xi", default=1.0, positive=True))
+    clearance = min(_formation_clearance_m(s, signed_beta) for s in shapes)
+    if not big < clearance:
+        av.fail("target_influence_radius_m", f"must be below the formation's smallest robot-to-centroid distance "
+                f"({clearance:.3f} m), or the robots push against the target's field in formation; got {big:g}")
+    av.finish()
+    obstacles = []
+    for ob in top.tables("obstacles"):
+        x, y = ob.number("x_m"), ob.number("y_m")
+        big, small = _field_radii(ob, "", None, None)
+        obstacles.append(ObstacleSpec(x, y, big, small, ob.number("nu", default=1.0, positive=True),
+                                      ob.number("xi", default=1.0, positive=True)))
+        ob.finish()
+    if len(obstacles) > MAX_STATIC_OBSTACLES:
+        top.fail("obstacles", f"at most {MAX_STATIC_OBSTACLES} (the robots' list holds {OBSTACLE_LIST_CAPACITY} "
+                 f"with the target), got {len(obstacles)}")
+    return target, tuple(obstacles)
 
 
 def parse_mission(data: dict[str, Any], source: str = "mission") -> Mission:
@@ -260,11 +334,12 @@ def parse_mission(data: dict[str, Any], source: str = "mission") -> Mission:
         reacquire_after_s=trk.number("reacquire_after_s", default=td.reacquire_after_s, positive=True),
     )
     trk.finish()
+    target_avoidance, obstacles = _avoidance(top, [shape] if safe is None else [shape, safe], signed)
     top.finish()
     return Mission(
         name=name, kind=kind, shape=shape, thc_rad=thc_rad, omega_radps=omega, min_target_speed_mps=min_speed,
         safe_shape=safe, tighten_rate_mps=rate, signed_beta=signed, gains=gains, robot_speed_mps=robot_speed,
-        trajectory=trajectory, tracker=tracker,
+        trajectory=trajectory, tracker=tracker, target_avoidance=target_avoidance, obstacles=obstacles,
     )
 
 

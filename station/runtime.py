@@ -1,0 +1,386 @@
+"""The station's fixed-rate loop around the pure ClusterStation.step (station.cycle), on any Clock and any Link.
+
+One cycle(): drain the link (bounded) -> robot states (CS_ROBOT_STATE) and the target fix (CS_TARGET_FIX from the
+positioning system, system id 250) -> ClusterStation.step -> one signed CS_VELOCITY_CMD broadcast; the obstacle
+list (CS_OBSTACLE: the target with the mission's R, r, then the mission's static obstacles) at obstacle_rate_hz;
+HEARTBEAT at heartbeat_rate_hz; arming (COMMAND_LONG) of each robot once it is heard.
+
+A robot silent for more than silent_after_s pauses the mission: every robot is commanded zero from that cycle on
+and one message says which robot and why. When it reports again the mission resumes (the trajectory restarts from
+the measured formation). On wall time run() repeats cycle() at rate_hz; on simulated time (HIL lockstep) the owner
+advances a SimClock and calls cycle() itself.
+
+    runtime = StationRuntime(link, mission, SimClock(), robot_ids=(1, 2, 3), log=print)
+    status = runtime.cycle()        # status.phase, status.tracking_error_m, status.link ...
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import Counter, deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from station.clock import Clock
+from station.cycle import ClusterStation, StepResult
+from station.fleet import MAV_CMD_COMPONENT_ARM_DISARM, RobotStatus, RobotTrack
+from station.link import Link, LinkCounters, LinkError
+from station.link.codec import dialect
+from station.missions import Mission
+from station.trajectory import TrajectoryGenerator
+
+__all__ = ["POSITIONING_SYSTEM_ID", "RUNTIME_PHASES", "RuntimeConfig", "RuntimeStatus", "StationRuntime"]
+
+POSITIONING_SYSTEM_ID = 250  # sender of CS_TARGET_FIX
+MAX_VELOCITY_ELEMENTS = 4  # CS_VELOCITY_CMD carries robots 1..4
+MAX_EVENTS = 200  # operator messages kept for the status/report (oldest dropped)
+MAX_WAIT_STEPS = 1000  # bound on sleep_until() calls while waiting for one cycle's start
+# waiting_for_robots: not every robot has reported yet (all commanded zero). paused: some robot went silent (all
+# commanded zero). stopped: stop() was called. Others: ClusterStation's phases (station.cycle.PHASES).
+RUNTIME_PHASES = ("waiting_for_robots", "paused", "stopped", "waiting_for_target", "forming", "tracking", "singular")
+_LOGGER = logging.getLogger("station.runtime")
+
+
+@dataclass(frozen=True)
+class RuntimeConfig:
+    """Rates and limits of the loop (all > 0). See StationRuntime."""
+
+    rate_hz: float = 20.0
+    obstacle_rate_hz: float = 2.0
+    heartbeat_rate_hz: float = 1.0
+    silent_after_s: float = 1.0
+    max_drain: int = 500
+    arm: bool = True
+    arm_retry_s: float = 1.0
+    arm_attempts: int = 5
+    stop_repeats: int = 3
+
+    def __post_init__(self) -> None:
+        for name in ("rate_hz", "obstacle_rate_hz", "heartbeat_rate_hz", "silent_after_s", "arm_retry_s"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+                raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
+        for name in ("max_drain", "arm_attempts", "stop_repeats"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name}: must be an integer >= 1, got {value!r}")
+        if self.obstacle_rate_hz > self.rate_hz or self.heartbeat_rate_hz > self.rate_hz:
+            raise ValueError(f"obstacle_rate_hz and heartbeat_rate_hz must not exceed rate_hz ({self.rate_hz})")
+
+
+@dataclass(frozen=True)
+class RuntimeStatus:
+    """Snapshot after a cycle (for the CLI status line and the HIL report).
+
+    phase: one of RUNTIME_PHASES. fault: why the robots are stopped (silent robot, singular formation) or None.
+    tracking_error_m: distance from the measured centroid to the target estimate (NaN when either is unknown).
+    errors: desired - measured (xc, yc, thc, p, q, beta) of the last step (zeros when not stepping).
+    commands: the (xdot, ydot) m/s sent to robots 1..3 this cycle. scale: the speed-limit factor.
+    link: the link's counters; link_rejected: their rejects summed; sent / received: message counts by type;
+    ignored: accepted messages the runtime had no use for (unknown sender or type). events: recent operator
+    messages as (t_s, text). overruns: wall-time cycles that started more than one period late.
+    """
+
+    t_s: float
+    cycles: int
+    phase: str
+    fault: str | None
+    tracking_error_m: float
+    errors: tuple[float, ...]
+    commands: tuple[tuple[float, float], ...]
+    scale: float
+    target_valid: bool
+    target_position: tuple[float, float]
+    robots: tuple[RobotStatus, ...]
+    link: LinkCounters
+    link_rejected: int
+    sent: dict[str, int]
+    received: dict[str, int]
+    ignored: int
+    command_seq: int
+    events: tuple[tuple[float, str], ...]
+    overruns: int
+
+    def line(self) -> str:
+        """One status line: phase, tracking error, robots, link health."""
+        err = "  -   " if math.isnan(self.tracking_error_m) else f"{self.tracking_error_m:6.3f}"
+        robots = " ".join(f"{r.robot_id}:{'ok' if r.alive else 'SILENT'}" for r in self.robots)
+        health = "ok" if self.link_rejected == 0 else f"{self.link_rejected} rejected"
+        return (f"t {self.t_s:8.2f} s  {self.phase:<18}  err {err} m  robots {robots}  "
+                f"link {health} (rx {self.link.rx_accepted}, tx {self.link.sent_packets})")
+
+
+def _rejected(c: LinkCounters) -> int:
+    return (c.rx_crc_errors + c.rx_unsigned_rejected + c.rx_bad_signature + c.rx_replayed + c.rx_streams_full
+            + c.rx_garbage + c.can_lost_frames + c.can_dropped_frames)
+
+
+class StationRuntime:
+    """The station loop for one mission over one link (see the module docstring).
+
+    robot_ids: the MAVLink system ids of robots 1, 2, 3 of the cluster (distinct, 1..4: robot id k gets element
+    k-1 of CS_VELOCITY_CMD). log: called with each operator message (default: the "station.runtime" logger).
+    The link is used, not owned: the caller closes it. Raises ValueError for bad arguments.
+    """
+
+    def __init__(self, link: Link, mission: Mission, clock: Clock, *, robot_ids: Sequence[int] = (1, 2, 3),
+                 config: RuntimeConfig | None = None, log: Callable[[str], None] | None = None) -> None:
+        ids = tuple(robot_ids)
+        if len(ids) != 3 or len(set(ids)) != 3 or not all(
+                isinstance(i, int) and not isinstance(i, bool) and 1 <= i <= MAX_VELOCITY_ELEMENTS for i in ids):
+            raise ValueError(f"robot_ids: need 3 distinct system ids in 1..{MAX_VELOCITY_ELEMENTS}, got {robot_ids!r}")
+        if not isinstance(clock, Clock):
+            raise ValueError(f"clock: must provide now_s, sleep_until and signing_timestamp_10us, got {clock!r}")
+        self.link = link
+        self.mission = mission
+        self.clock = clock
+        self.config = config or RuntimeConfig()
+        self.robot_ids = ids
+        self.station = ClusterStation(mission)
+        self._log = log or _LOGGER.warning
+        self._mav = dialect()
+        self._robots = {i: RobotTrack(i) for i in ids}
+        self._t: float | None = None
+        self._cycles = 0
+        self._phase = "waiting_for_robots"
+        self._fault: str | None = None
+        self._paused_by: tuple[int, ...] = ()
+        self._result: StepResult | None = None
+        self._commands = np.zeros((3, 2))
+        self._seq = 0
+        self._next_obstacles_s = -math.inf
+        self._next_heartbeat_s = -math.inf
+        self._target_listed = False
+        self._sent: Counter[str] = Counter()
+        self._received: Counter[str] = Counter()
+        self._ignored = 0
+        self._events: deque[tuple[float, str]] = deque(maxlen=MAX_EVENTS)
+        self._overruns = 0
+        self._stopped = False
+        self._announce("waiting for robots " + ", ".join(map(str, ids)), 0.0)
+
+    # -- public API -------------------------------------------------------------------------------------------
+    def cycle(self) -> RuntimeStatus:
+        """Run one loop iteration at clock.now_s() and return the status.
+
+        Raises ValueError when the clock did not advance since the last cycle, RuntimeError after stop(), and
+        LinkError when the link fails.
+        """
+        if self._stopped:
+            raise RuntimeError("StationRuntime.cycle: the runtime was stopped")
+        t = self.clock.now_s()
+        if self._t is not None and t <= self._t:
+            raise ValueError(f"clock: time must increase between cycles, got {t} after {self._t}")
+        self._t = t
+        self._cycles += 1
+        fix = self._drain(t)
+        self._arm(t)
+        never = [i for i in self.robot_ids if self._robots[i].last_rx_s is None]
+        silent = tuple(i for i in self.robot_ids if self._robots[i].age_s(t) > self.config.silent_after_s)
+        if never:
+            self._hold(t, "waiting_for_robots", None, fix)
+        elif silent:
+            self._pause(t, silent, fix)
+        else:
+            self._step(t, fix)
+        self._send_velocities(t)
+        if t >= self._next_obstacles_s or self._target_listed != self._target_valid():
+            self._send_obstacles(t)
+            self._next_obstacles_s = t + 1.0 / self.config.obstacle_rate_hz
+        if t >= self._next_heartbeat_s:
+            self._send(self._mav.MAVLink_heartbeat_message(
+                self._mav.MAV_TYPE_GCS, self._mav.MAV_AUTOPILOT_INVALID, 0, 0, self._mav.MAV_STATE_ACTIVE, 3))
+            self._next_heartbeat_s = t + 1.0 / self.config.heartbeat_rate_hz
+        return self.status()
+
+    def run(self, duration_s: float | None = None, *, should_stop: Callable[[], bool] | None = None,
+            on_cycle: Callable[[RuntimeStatus], None] | None = None, stop_at_end: bool = True) -> RuntimeStatus:
+        """Repeat cycle() at rate_hz for duration_s seconds (None: until should_stop() is true or Ctrl-C).
+
+        Cycles follow a fixed schedule; a cycle that starts more than one period late is counted as an overrun
+        and the schedule restarts from now. With stop_at_end the robots are stopped (stop()) however the loop
+        ends, also on KeyboardInterrupt (which is then re-raised).
+        """
+        if duration_s is not None and not (isinstance(duration_s, int | float) and math.isfinite(duration_s)
+                                           and duration_s > 0):
+            raise ValueError(f"duration_s: must be a finite number > 0 or None, got {duration_s!r}")
+        period = 1.0 / self.config.rate_hz
+        cycles = None if duration_s is None else max(1, round(duration_s * self.config.rate_hz))
+        next_t = self.clock.now_s()
+        done = 0
+        try:
+            while cycles is None or done < cycles:
+                if should_stop is not None and should_stop():
+                    break
+                for _ in range(MAX_WAIT_STEPS):
+                    if self.clock.now_s() >= next_t and (self._t is None or self.clock.now_s() > self._t):
+                        break
+                    self.clock.sleep_until(max(next_t, (self._t or 0.0) + 1e-6))
+                status = self.cycle()
+                done += 1
+                if on_cycle is not None:
+                    on_cycle(status)
+                next_t += period
+                if self.clock.now_s() > next_t + period:
+                    self._overruns += 1
+                    next_t = self.clock.now_s()
+        finally:
+            if stop_at_end and not self._stopped:
+                try:
+                    self.stop("end of run")
+                except LinkError as exc:
+                    self._announce(f"could not stop the robots: {exc}", self.clock.now_s())
+        return self.status()
+
+    def stop(self, reason: str = "stop requested") -> None:
+        """Command zero to every robot (stop_repeats times) and disarm the armed ones; no cycle() after this."""
+        if self._stopped:
+            return
+        t = self.clock.now_s()
+        self._commands = np.zeros((3, 2))
+        for _ in range(self.config.stop_repeats):
+            self._send_velocities(t)
+        for track in self._robots.values():
+            if track.arm_state == "armed":
+                self._send(self._mav.MAVLink_command_long_message(
+                    track.robot_id, 0, MAV_CMD_COMPONENT_ARM_DISARM, 0, 0.0, 0, 0, 0, 0, 0, 0))
+        self._stopped = True
+        self._phase, self._fault = "stopped", reason
+        self._announce(f"robots stopped ({reason})", t)
+
+    def status(self) -> RuntimeStatus:
+        """The status after the last cycle (see RuntimeStatus)."""
+        t = self._t if self._t is not None else self.clock.now_s()
+        res = self._result
+        target = self.station.tracker.estimate(t)
+        err = math.nan
+        errors: tuple[float, ...] = (0.0,) * 6
+        scale = 1.0
+        if res is not None and self._phase in ("forming", "tracking") and target.valid:
+            err = math.hypot(res.measured_c[0] - target.position[0], res.measured_c[1] - target.position[1])
+            errors, scale = tuple(float(e) for e in res.errors), float(res.scale)
+        counters = self.link.counters
+        return RuntimeStatus(
+            t_s=t, cycles=self._cycles, phase=self._phase, fault=self._fault, tracking_error_m=err, errors=errors,
+            commands=tuple((float(v[0]), float(v[1])) for v in self._commands), scale=scale,
+            target_valid=target.valid, target_position=(float(target.position[0]), float(target.position[1])),
+            robots=tuple(self._robots[i].snapshot(t, self.config.silent_after_s) for i in self.robot_ids),
+            link=counters, link_rejected=_rejected(counters), sent=dict(self._sent), received=dict(self._received),
+            ignored=self._ignored, command_seq=self._seq, events=tuple(self._events), overruns=self._overruns,
+        )
+
+    # -- cycle parts --------------------------------------------------------------------------------------------
+    def _drain(self, t: float) -> tuple[float, float] | None:
+        """Read what the link holds (at most max_drain messages); return the newest valid target fix."""
+        fix: tuple[float, float] | None = None
+        fix_time = -1
+        for _ in range(self.config.max_drain):
+            msg = self.link.recv(0.0)
+            if msg is None:
+                break
+            kind = msg.get_type()
+            self._received[kind] += 1
+            src = msg.get_srcSystem()
+            if kind == "CS_ROBOT_STATE" and src in self._robots:
+                self._robots[src].update_state(t, msg)
+            elif kind == "CS_TARGET_FIX" and src == POSITIONING_SYSTEM_ID:
+                xy = (float(msg.x_m), float(msg.y_m))
+                if msg.valid == 1 and all(math.isfinite(v) for v in xy) and int(msg.time_us) >= fix_time:
+                    fix, fix_time = xy, int(msg.time_us)
+            elif kind == "COMMAND_ACK" and src in self._robots and msg.command == MAV_CMD_COMPONENT_ARM_DISARM:
+                note = self._robots[src].arm_ack(int(msg.result))
+                if note:
+                    self._announce(note, t)
+            elif kind != "HEARTBEAT" or src not in self._robots:
+                self._ignored += 1
+        return fix
+
+    def _arm(self, t: float) -> None:
+        if not self.config.arm:
+            return
+        cfg = self.config
+        for track in self._robots.values():
+            if track.arm_due(t, cfg.arm_retry_s, cfg.arm_attempts):
+                self._send(self._mav.MAVLink_command_long_message(
+                    track.robot_id, 0, MAV_CMD_COMPONENT_ARM_DISARM, track.arm_attempts, 1.0, 0, 0, 0, 0, 0, 0))
+                track.arm_sent(t)
+            elif track.arm_gave_up(t, cfg.arm_retry_s, cfg.arm_attempts):
+                self._announce(f"robot {track.robot_id} did not answer {cfg.arm_attempts} arm commands "
+                               "(driving it anyway: its firmware may need no arming)", t)
+
+    def _hold(self, t: float, phase: str, fault: str | None, fix: tuple[float, float] | None) -> None:
+        """Robots commanded zero; the tracker still takes the fix."""
+        self.station.tracker.update(t, fix)
+        self._commands = np.zeros((3, 2))
+        self._phase, self._fault = phase, fault
+
+    def _pause(self, t: float, silent: tuple[int, ...], fix: tuple[float, float] | None) -> None:
+        if silent != self._paused_by:
+            ages = ", ".join(f"robot {i} silent for {self._robots[i].age_s(t):.2f} s" for i in silent)
+            self._announce(f"{ages} (no CS_ROBOT_STATE): mission paused, all robots commanded to stop", t)
+            self._paused_by = silent
+        self._hold(t, "paused", "silent robot " + ", ".join(map(str, silent)), fix)
+
+    def _step(self, t: float, fix: tuple[float, float] | None) -> None:
+        if self._paused_by:
+            self._announce(f"robot {', '.join(map(str, self._paused_by))} reporting again: mission resumed", t)
+            self._paused_by = ()
+            # Restart the desired trajectory from where the stopped robots are; clear the integrators.
+            self.station.generator = TrajectoryGenerator(self.mission.trajectory)
+            self.station.controller.reset()
+        elif self._phase == "waiting_for_robots":
+            self._announce("all robots reporting: mission started", t)
+        poses = np.array([self._robots[i].pose for i in self.robot_ids], dtype=float)
+        res = self.station.step(t, poses, fix)
+        if res.fault and res.fault != self._fault:
+            self._announce(f"{res.fault}: robots commanded to stop", t)
+        self._result = res
+        self._commands = np.array(res.robot_velocities, dtype=float)
+        self._phase, self._fault = res.phase, res.fault
+
+    def _send_velocities(self, t: float) -> None:
+        xdot = [0.0] * MAX_VELOCITY_ELEMENTS
+        ydot = [0.0] * MAX_VELOCITY_ELEMENTS
+        for k, rid in enumerate(self.robot_ids):
+            xdot[rid - 1], ydot[rid - 1] = float(self._commands[k, 0]), float(self._commands[k, 1])
+        self._send(self._mav.MAVLink_cs_velocity_cmd_message(
+            _time_us(t), xdot, ydot, self._seq, max(self.robot_ids)))
+        self._seq = (self._seq + 1) % 65536
+
+    def _target_valid(self) -> bool:
+        return bool(self.station.tracker.estimate(self._t).valid)
+
+    def _send_obstacles(self, t: float) -> None:
+        """The obstacle list: the target (while the tracker has it) with the mission's R and r, then the statics."""
+        entries: list[tuple[int, float, float, Any, float]] = []
+        target = self.station.tracker.estimate(t)
+        ta = self.mission.target_avoidance
+        if target.valid:
+            entries.append((0, target.position[0], target.position[1], ta, target.age_s))
+        entries += [(k + 1, ob.x_m, ob.y_m, ob, 0.0) for k, ob in enumerate(self.mission.obstacles)]
+        self._target_listed = target.valid
+        stamp = _time_us(t)
+        if not entries:
+            self._send(self._mav.MAVLink_cs_obstacle_message(stamp, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0, 0, 0, 0))
+            return
+        for index, (oid, x, y, spec, age_s) in enumerate(entries):
+            age_ms = min(65535, max(0, int(age_s * 1000.0))) if math.isfinite(age_s) else 65535
+            self._send(self._mav.MAVLink_cs_obstacle_message(
+                stamp, float(x), float(y), spec.influence_radius_m, spec.collision_radius_m, spec.nu, spec.xi,
+                age_ms, oid, index, len(entries)))
+
+    def _send(self, msg: Any) -> None:
+        self.link.send(msg)
+        self._sent[msg.get_type()] += 1
+
+    def _announce(self, text: str, t: float) -> None:
+        self._events.append((t, text))
+        self._log(text)
+
+
+def _time_us(t_s: float) -> int:
+    return max(0, int(round(t_s * 1e6)))

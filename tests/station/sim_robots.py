@@ -1,0 +1,96 @@
+"""In-process test robots for the station runtime: each speaks real signed MAVLink on its own station.link Link
+(python-can `virtual` CAN FD bus, shared with the station) and integrates ideal kinematic motion. Not the firmware
+(that runs in the HIL tests): just enough of its link behaviour (arming, watchdog, telemetry) to close the loop.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from station.link import Link, open_link
+from station.link.codec import dialect
+from station.runtime import POSITIONING_SYSTEM_ID
+
+KEY = bytes(range(7, 39))
+WATCHDOG_S = 0.5
+_channels = itertools.count()
+
+
+def new_channel() -> str:
+    return f"can:virtual:runtime{os.getpid()}_{next(_channels)}"
+
+
+@dataclass
+class SimRobot:
+    """A robot that needs arming, obeys CS_VELOCITY_CMD element id-1 and reports CS_ROBOT_STATE every step."""
+
+    robot_id: int
+    link: Link
+    pose: np.ndarray
+    silent: bool = False
+    armed: bool = False
+    command: tuple[float, float] = (0.0, 0.0)
+    command_t: float = -1e9
+    commands_seen: list[tuple[float, float, float]] = field(default_factory=list)  # (t, xdot, ydot)
+    obstacles: dict[int, tuple[float, float, float, float]] = field(default_factory=dict)
+    obstacle_count: int = -1
+    arm_commands: int = 0
+
+    def step(self, t: float, dt: float) -> None:
+        mav = dialect()
+        for _ in range(1000):
+            msg = self.link.recv(0.0)
+            if msg is None:
+                break
+            kind = msg.get_type()
+            if kind == "CS_VELOCITY_CMD" and msg.robot_count >= self.robot_id:
+                k = self.robot_id - 1
+                self.command = (msg.xdot_mps[k], msg.ydot_mps[k])
+                self.command_t = t
+                self.commands_seen.append((t, *self.command))
+            elif kind == "COMMAND_LONG" and msg.target_system == self.robot_id:
+                if msg.command == mav.MAV_CMD_COMPONENT_ARM_DISARM:
+                    self.arm_commands += 1
+                    self.armed = msg.param1 == 1.0
+                    if not self.silent:
+                        self.link.send(mav.MAVLink_command_ack_message(msg.command, mav.MAV_RESULT_ACCEPTED))
+            elif kind == "CS_OBSTACLE":
+                self.obstacle_count = msg.count
+                if msg.count:
+                    self.obstacles[msg.index] = (msg.x_m, msg.y_m, msg.influence_radius_m, msg.collision_radius_m)
+        if self.armed and t - self.command_t <= WATCHDOG_S:
+            self.pose[0:2] += np.array(self.command) * dt
+        if not self.silent:
+            status = mav.CS_ROBOT_STATUS_ARMED if self.armed else 0
+            x, y, th = (float(v) for v in self.pose)
+            self.link.send(mav.MAVLink_cs_robot_state_message(
+                int(t * 1e6), x, y, th, 0.0, 0.0, 0.0, 0.0, status, 0, 0, 0, 0, 0, 0))
+
+
+class Testbed:
+    """Three SimRobots and a positioning system on one virtual CAN FD bus with the station's link."""
+
+    def __init__(self, poses: np.ndarray, *, station_tlog: str | None = None) -> None:
+        url = new_channel()
+        self.station_link = open_link(url, key=KEY, tlog=station_tlog)
+        self.robots = [SimRobot(i + 1, open_link(url, key=KEY, system_id=i + 1, component_id=1),
+                                np.array(poses[i], dtype=float)) for i in range(3)]
+        self.positioning = open_link(url, key=KEY, system_id=POSITIONING_SYSTEM_ID, component_id=1)
+
+    def step(self, t: float, dt: float, target_xy: np.ndarray | None) -> None:
+        for robot in self.robots:
+            robot.step(t, dt)
+        if target_xy is not None:
+            self.positioning.send(dialect().MAVLink_cs_target_fix_message(
+                int(t * 1e6), float(target_xy[0]), float(target_xy[1]), 1, 100))
+
+    def poses(self) -> np.ndarray:
+        return np.concatenate([r.pose for r in self.robots])
+
+    def close(self) -> None:
+        for link in [self.station_link, self.positioning, *(r.link for r in self.robots)]:
+            link.close()
