@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!-- clusterspace MAVLink 2 dialect: robot telemetry, broadcast velocity commands, obstacles, HIL lockstep.
-     Message ids 42100-42104 (free in every dialect shipped with pymavlink 2.4.50; ICAROUS uses 42000-42001).
+     Message ids 42100-42105 (free in every dialect shipped with pymavlink 2.4.50; ICAROUS uses 42000-42001).
      Frames as in DESIGN.md: global frame x east, y north, metres; headings counter-clockwise from +x, radians,
      wrapped to (-pi, pi]. Every float is IEEE 754 single precision, little-endian on the wire. -->
 <mavlink>
@@ -78,6 +78,9 @@
       <field type="float" name="uwb_x_m" units="m">UWB position fix x (east), global frame, metres; meaningful only when uwb_valid = 1.</field>
       <field type="float" name="uwb_y_m" units="m">UWB position fix y (north), global frame, metres; meaningful only when uwb_valid = 1.</field>
       <field type="uint8_t" name="uwb_valid">1 when this step carries a new UWB fix, 0 otherwise.</field>
+      <extensions/>
+      <field type="uint32_t" name="radio_rx_bytes_total" units="bytes">Radio bytes the HIL has written to this robot's radio connection so far (lockstep: the firmware reads its radio until its own received total reaches this before the tick), bytes, wraps at 2^32.</field>
+      <field type="uint32_t" name="can_rx_frames_total">CAN frames the HIL bus has delivered to this robot's CAN connection so far (lockstep, as radio_rx_bytes_total), count, wraps at 2^32.</field>
     </message>
     <message id="42104" name="CS_HIL_ACTUATORS">
       <description>HIL lockstep: one robot's motor duty cycles, the answer to the CS_HIL_SENSORS of sim_time_us.</description>
@@ -85,6 +88,17 @@
       <field type="float" name="left_duty">Left motor duty cycle, dimensionless, in [-1, 1], positive drives forward.</field>
       <field type="float" name="right_duty">Right motor duty cycle, dimensionless, in [-1, 1], positive drives forward.</field>
       <field type="uint16_t" name="status" enum="CS_ROBOT_STATUS" display="bitmask">Status and fault flags (CS_ROBOT_STATUS bits) at this step.</field>
+      <extensions/>
+      <field type="uint32_t" name="radio_tx_bytes_total" units="bytes">Radio bytes the firmware has written to its radio connection so far, this step's included (written before this message; the HIL reads the radio until its received total reaches this), bytes, wraps at 2^32.</field>
+      <field type="uint32_t" name="can_tx_frames_total">CAN frames the firmware has written to its CAN connection so far, this step's included (lockstep, as radio_tx_bytes_total), count, wraps at 2^32.</field>
+    </message>
+    <message id="42105" name="CS_TARGET_FIX">
+      <description>A position fix of the target from the positioning system (system id 250), injected at the station's end of its link (a wired positioning system: no radio airtime).</description>
+      <field type="uint64_t" name="time_us" units="us">Time of the fix, microseconds (station clock; in HIL lockstep: simulated time).</field>
+      <field type="float" name="x_m" units="m">Target position x (east), global frame, metres; meaningful only when valid = 1.</field>
+      <field type="float" name="y_m" units="m">Target position y (north), global frame, metres; meaningful only when valid = 1.</field>
+      <field type="uint8_t" name="valid">1 when the fix holds a position, 0 when the positioning system lost the target (x_m and y_m are ignored).</field>
+      <field type="uint8_t" name="quality" units="%">Fix quality, percent (0..100, 100 best); 0 with valid = 0.</field>
     </message>
   </messages>
 </mavlink>

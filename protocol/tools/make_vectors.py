@@ -46,9 +46,12 @@ CASES: list[tuple[str, int, int, int, int, dict]] = [
     ("CS_HIL_SENSORS", 250, 1, 99, 1, {
         "sim_time_us": 20000, "encoder_left_counts": -123456, "encoder_right_counts": 2147483000,
         "gyro_z_radps": f32(0.0625), "compass_heading_rad": f32(-3.0), "uwb_x_m": f32(10.5),
-        "uwb_y_m": f32(-7.25), "uwb_valid": 1}),
+        "uwb_y_m": f32(-7.25), "uwb_valid": 1, "radio_rx_bytes_total": 4000000123, "can_rx_frames_total": 77}),
     ("CS_HIL_ACTUATORS", 1, 1, 0, 1, {
-        "sim_time_us": 20000, "left_duty": f32(-0.75), "right_duty": f32(1.0), "status": 16}),
+        "sim_time_us": 20000, "left_duty": f32(-0.75), "right_duty": f32(1.0), "status": 16,
+        "radio_tx_bytes_total": 123456, "can_tx_frames_total": 4294967295}),
+    ("CS_TARGET_FIX", 250, 1, 42, 4, {
+        "time_us": 61000000, "x_m": f32(-3.125), "y_m": f32(8.5), "valid": 1, "quality": 87}),
     ("HEARTBEAT", 1, 1, 5, 6, {
         "type": 10, "autopilot": 8, "base_mode": 128, "custom_mode": 0, "system_status": 4, "mavlink_version": 3}),
     ("PARAM_SET", 255, 190, 9, 6, {
