@@ -100,13 +100,5 @@
       <field type="uint8_t" name="valid">1 when the fix holds a position, 0 when the positioning system lost the target (x_m and y_m are ignored).</field>
       <field type="uint8_t" name="quality" units="%">Fix quality, percent (0..100, 100 best); 0 with valid = 0.</field>
     </message>
-    <message id="42105" name="CS_TARGET_FIX">
-      <description>Target position fix from the positioning system (system id 250) to the station; in HIL injected at the station's end of the link.</description>
-      <field type="uint64_t" name="time_us" units="us">Time of the fix, microseconds (positioning system clock; in HIL lockstep: simulated time).</field>
-      <field type="float" name="x_m" units="m">Target position x (east), global frame, metres; meaningful only when valid = 1.</field>
-      <field type="float" name="y_m" units="m">Target position y (north), global frame, metres; meaningful only when valid = 1.</field>
-      <field type="uint8_t" name="valid">1 when this message carries a fix, 0 when the positioning system has none (dropout).</field>
-      <field type="uint8_t" name="quality" units="%">Fix quality, percent (0..100; 0: unknown).</field>
-    </message>
   </messages>
 </mavlink>

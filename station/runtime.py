@@ -33,7 +33,8 @@ from station.link.codec import dialect
 from station.missions import Mission
 from station.trajectory import TrajectoryGenerator
 
-__all__ = ["POSITIONING_SYSTEM_ID", "RUNTIME_PHASES", "RuntimeConfig", "RuntimeStatus", "StationRuntime"]
+__all__ = ["POSITIONING_SYSTEM_ID", "RUNTIME_PHASES", "RuntimeConfig", "RuntimeStatus", "StationRuntime",
+           "station_unsigned_msgids"]
 
 POSITIONING_SYSTEM_ID = 250  # sender of CS_TARGET_FIX
 MAX_VELOCITY_ELEMENTS = 4  # CS_VELOCITY_CMD carries robots 1..4
@@ -112,6 +113,13 @@ class RuntimeStatus:
         health = "ok" if self.link_rejected == 0 else f"{self.link_rejected} rejected"
         return (f"t {self.t_s:8.2f} s  {self.phase:<18}  err {err} m  robots {robots}  "
                 f"link {health} (rx {self.link.rx_accepted}, tx {self.link.sent_packets})")
+
+
+def station_unsigned_msgids() -> frozenset[int]:
+    """Message ids the station's link accepts unsigned: HEARTBEAT (discovery) and CS_TARGET_FIX (the positioning
+    system is wired to the station: protocol/README.md). Pass as open_link(..., unsigned_msgids=...)."""
+    d = dialect()
+    return frozenset({d.MAVLINK_MSG_ID_HEARTBEAT, d.MAVLINK_MSG_ID_CS_TARGET_FIX})
 
 
 def _rejected(c: LinkCounters) -> int:
@@ -237,7 +245,8 @@ class StationRuntime:
         return self.status()
 
     def stop(self, reason: str = "stop requested") -> None:
-        """Command zero to every robot (stop_repeats times) and disarm the armed ones; no cycle() after this."""
+        """Command zero to every robot (stop_repeats times), send each MAV_CMD_DO_PAUSE_CONTINUE 0 ("stop") and
+        disarm the armed ones; no cycle() after this. Raises LinkError when the link fails."""
         if self._stopped:
             return
         t = self.clock.now_s()
@@ -245,6 +254,8 @@ class StationRuntime:
         for _ in range(self.config.stop_repeats):
             self._send_velocities(t)
         for track in self._robots.values():
+            self._send(self._mav.MAVLink_command_long_message(
+                track.robot_id, 0, self._mav.MAV_CMD_DO_PAUSE_CONTINUE, 0, 0.0, 0, 0, 0, 0, 0, 0))
             if track.arm_state == "armed":
                 self._send(self._mav.MAVLink_command_long_message(
                     track.robot_id, 0, MAV_CMD_COMPONENT_ARM_DISARM, 0, 0.0, 0, 0, 0, 0, 0, 0))

@@ -13,7 +13,7 @@ import numpy as np
 
 from station.link import Link, open_link
 from station.link.codec import dialect
-from station.runtime import POSITIONING_SYSTEM_ID
+from station.runtime import POSITIONING_SYSTEM_ID, station_unsigned_msgids
 
 KEY = bytes(range(7, 39))
 WATCHDOG_S = 0.5
@@ -76,10 +76,11 @@ class Testbed:
 
     def __init__(self, poses: np.ndarray, *, station_tlog: str | None = None) -> None:
         url = new_channel()
-        self.station_link = open_link(url, key=KEY, tlog=station_tlog)
+        self.station_link = open_link(url, key=KEY, tlog=station_tlog, unsigned_msgids=station_unsigned_msgids())
         self.robots = [SimRobot(i + 1, open_link(url, key=KEY, system_id=i + 1, component_id=1),
                                 np.array(poses[i], dtype=float)) for i in range(3)]
-        self.positioning = open_link(url, key=KEY, system_id=POSITIONING_SYSTEM_ID, component_id=1)
+        # The positioning system is wired to the station and sends unsigned (protocol/README.md).
+        self.positioning = open_link(url, signing=False, system_id=POSITIONING_SYSTEM_ID, component_id=1)
 
     def step(self, t: float, dt: float, target_xy: np.ndarray | None) -> None:
         for robot in self.robots:
