@@ -72,10 +72,11 @@ class SimRobot:
 
 
 class Testbed:
+    __test__ = False  # not a pytest class
     """Three SimRobots and a positioning system on one virtual CAN FD bus with the station's link."""
 
     def __init__(self, poses: np.ndarray, *, station_tlog: str | None = None) -> None:
-        url = new_channel()
+        self.url = url = new_channel()
         self.station_link = open_link(url, key=KEY, tlog=station_tlog, unsigned_msgids=station_unsigned_msgids())
         self.robots = [SimRobot(i + 1, open_link(url, key=KEY, system_id=i + 1, component_id=1),
                                 np.array(poses[i], dtype=float)) for i in range(3)]

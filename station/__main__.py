@@ -1,0 +1,7 @@
+"""`python -m station`: see station.cli."""
+
+import sys
+
+from station.cli import main
+
+sys.exit(main())

@@ -1,0 +1,198 @@
+"""`python -m station`: run a mission on the wall clock over a link, with a live status line.
+
+    python -m station --link tcp:127.0.0.1:5760 --mission station/missions/escort.toml --key-file station.key \
+        --log out/logs
+
+Exit status: 0 after the run (or Ctrl-C / SIGTERM: the robots are stopped first), 1 when the link fails during the
+run, 2 for a user mistake (bad URL, bad mission file, missing or unsafe key file, bad option), printed as one line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import math
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from types import FrameType
+from typing import NoReturn, TextIO
+
+from station.clock import WallClock
+from station.link import Link, LinkError, open_link
+from station.link.keys import KeyFileError, load_key_file
+from station.missions import Mission, MissionError, load_mission
+from station.runtime import RuntimeConfig, RuntimeStatus, StationRuntime, station_unsigned_msgids
+
+__all__ = ["main"]
+
+EXIT_OK, EXIT_LINK_FAILED, EXIT_USAGE = 0, 1, 2
+STATUS_PERIOD_TTY_S = 0.2  # status line refresh on a terminal
+STATUS_PERIOD_LOG_S = 1.0  # one status line per second when stderr is not a terminal
+
+
+class UsageError(Exception):
+    """A user mistake: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{message} (see --help)")
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
+def _robot_ids(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(part) for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be three system ids like 1,2,3, got {text!r}") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="python -m station", description=(
+        "Cluster space control station: runs a mission (TOML, station/missions/) at a fixed rate over a signed "
+        "MAVLink 2 link, commanding 3 robots around the target fixes it receives (CS_TARGET_FIX, system id 250)."))
+    p.add_argument("--link", required=True, metavar="URL", help=(
+        "a pymavlink connection string (tcp:HOST:PORT, tcpin:HOST:PORT, udpin:HOST:PORT, udpout:HOST:PORT, a serial "
+        "device or pty path with optional ,BAUD) or can:INTERFACE:CHANNEL for python-can (e.g. can:clusterspace:PATH)"))
+    p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
+    p.add_argument("--key-file", metavar="F", help="32-byte signing key, mode 0600 (python -m station.link.keygen F)")
+    p.add_argument("--insecure-unsigned", action="store_true", help="no signing at all (testing only)")
+    p.add_argument("--log", metavar="DIR", help="write the .tlog of every message sent and received into DIR")
+    p.add_argument("--rate-hz", type=_positive, default=20.0, metavar="N", help="control rate (default 20)")
+    p.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
+    p.add_argument("--robot-ids", type=_robot_ids, default=(1, 2, 3), metavar="A,B,C",
+                   help="MAVLink system ids of robots 1, 2, 3 (default 1,2,3)")
+    p.add_argument("--no-arm", action="store_true", help="do not send arm commands at start")
+    p.add_argument("--quiet", action="store_true", help="no status line (operator messages only)")
+    return p
+
+
+def _tlog_path(log_dir: str) -> Path:
+    directory = Path(log_dir)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--log {log_dir}: cannot create the directory: {exc.strerror or exc}") from None
+    stem = "station-" + time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    for k in range(1000):
+        path = directory / (stem + (f"-{k}" if k else "") + ".tlog")
+        if not path.exists():
+            return path
+    raise UsageError(f"--log {log_dir}: too many logs named {stem}*")
+
+
+class _Display:
+    """The status line (refreshed in place on a terminal) and operator messages on their own lines."""
+
+    def __init__(self, out: TextIO, quiet: bool) -> None:
+        self.out, self.quiet = out, quiet
+        self.tty = out.isatty()
+        self._next_s = 0.0
+        self._shown = False
+
+    def message(self, text: str) -> None:
+        self._clear()
+        print(f"station: {text}", file=self.out, flush=True)
+
+    def status(self, status: RuntimeStatus) -> None:
+        now = time.monotonic()
+        if self.quiet or now < self._next_s:
+            return
+        self._next_s = now + (STATUS_PERIOD_TTY_S if self.tty else STATUS_PERIOD_LOG_S)
+        if self.tty:
+            self.out.write("\r" + status.line() + "\x1b[K")
+            self.out.flush()
+            self._shown = True
+        else:
+            print(status.line(), file=self.out, flush=True)
+
+    def _clear(self) -> None:
+        if self._shown:
+            self.out.write("\r\x1b[K")
+            self._shown = False
+
+
+def _open(args: argparse.Namespace, mission: Mission, tlog: Path | None) -> Link:
+    if args.insecure_unsigned and args.key_file:
+        raise UsageError("give --key-file or --insecure-unsigned, not both")
+    key = None
+    if not args.insecure_unsigned:
+        if not args.key_file:
+            raise UsageError("no signing key: give --key-file F (create one with python -m station.link.keygen F) "
+                             "or --insecure-unsigned for a test link")
+        key = load_key_file(args.key_file)
+    noise = io.StringIO()  # mavutil prints its connection retries to stdout
+    try:
+        with contextlib.redirect_stdout(noise):
+            return open_link(args.link, key=key, signing=key is not None, tlog=tlog,
+                             unsigned_msgids=station_unsigned_msgids())
+    except (ValueError, LinkError) as exc:
+        raise UsageError(f"--link {args.link}: {exc}") from None
+
+
+def _run(args: argparse.Namespace, out: TextIO) -> int:
+    try:
+        config = RuntimeConfig(rate_hz=args.rate_hz, obstacle_rate_hz=min(2.0, args.rate_hz),
+                               heartbeat_rate_hz=min(1.0, args.rate_hz), arm=not args.no_arm)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    mission = load_mission(args.mission)
+    tlog = _tlog_path(args.log) if args.log else None
+    display = _Display(out, args.quiet)
+    link = _open(args, mission, tlog)
+    stop_requested: list[int] = []
+
+    def request_stop(signum: int, frame: FrameType | None) -> None:
+        if stop_requested:  # a second Ctrl-C: do not wait for the cycle to end
+            raise KeyboardInterrupt
+        stop_requested.append(signum)
+
+    try:
+        runtime = StationRuntime(link, mission, WallClock(), robot_ids=args.robot_ids, config=config,
+                                 log=display.message)
+    except ValueError as exc:
+        link.close()
+        raise UsageError(str(exc)) from None
+    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        display.message(f"mission {mission.name} ({mission.kind}) over {args.link}"
+                        + (f", logging to {tlog}" if tlog else ""))
+        try:
+            status = runtime.run(args.duration, should_stop=lambda: bool(stop_requested), on_cycle=display.status)
+        except KeyboardInterrupt:
+            status = runtime.status()
+        except LinkError as exc:
+            display.message(f"error: link failed: {exc}")
+            return EXIT_LINK_FAILED
+        display.message(f"{'interrupted' if stop_requested else 'done'} after {status.cycles} cycles; "
+                        f"sent {status.link.sent_packets}, received {status.link.rx_accepted}, "
+                        f"rejected {status.link_rejected}, overruns {status.overruns}")
+        return EXIT_OK
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        link.close()
+
+
+def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
+    """Run the CLI; returns the exit status (see the module docstring)."""
+    stream = out or sys.stderr
+    try:
+        args = build_parser().parse_args(argv)
+        return _run(args, stream)
+    except (UsageError, MissionError, KeyFileError) as exc:
+        print(f"station: error: {exc}", file=stream, flush=True)
+        return EXIT_USAGE
