@@ -24,7 +24,7 @@ from typing import NoReturn, TextIO
 from station.clock import WallClock
 from station.link import Link, LinkError, open_link
 from station.link.keys import KeyFileError, load_key_file
-from station.missions import Mission, MissionError, load_mission
+from station.missions import MissionError, load_mission
 from station.runtime import RuntimeConfig, RuntimeStatus, StationRuntime, station_unsigned_msgids
 
 __all__ = ["main"]
@@ -125,7 +125,7 @@ class _Display:
             self._shown = False
 
 
-def _open(args: argparse.Namespace, mission: Mission, tlog: Path | None) -> Link:
+def _open(args: argparse.Namespace, tlog: Path | None) -> Link:
     if args.insecure_unsigned and args.key_file:
         raise UsageError("give --key-file or --insecure-unsigned, not both")
     key = None
@@ -152,7 +152,7 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     mission = load_mission(args.mission)
     tlog = _tlog_path(args.log) if args.log else None
     display = _Display(out, args.quiet)
-    link = _open(args, mission, tlog)
+    link = _open(args, tlog)
     stop_requested: list[int] = []
 
     def request_stop(signum: int, frame: FrameType | None) -> None:
@@ -160,6 +160,8 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
             raise KeyboardInterrupt
         stop_requested.append(signum)
 
+    display.message(f"mission {mission.name} ({mission.kind}) over {args.link}"
+                    + (f", logging to {tlog}" if tlog else ""))
     try:
         runtime = StationRuntime(link, mission, WallClock(), robot_ids=args.robot_ids, config=config,
                                  log=display.message)
@@ -168,23 +170,20 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
         raise UsageError(str(exc)) from None
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        display.message(f"mission {mission.name} ({mission.kind}) over {args.link}"
-                        + (f", logging to {tlog}" if tlog else ""))
-        try:
-            status = runtime.run(args.duration, should_stop=lambda: bool(stop_requested), on_cycle=display.status)
-        except KeyboardInterrupt:
-            status = runtime.status()
-        except LinkError as exc:
-            display.message(f"error: link failed: {exc}")
-            return EXIT_LINK_FAILED
-        display.message(f"{'interrupted' if stop_requested else 'done'} after {status.cycles} cycles; "
-                        f"sent {status.link.sent_packets}, received {status.link.rx_accepted}, "
-                        f"rejected {status.link_rejected}, overruns {status.overruns}")
-        return EXIT_OK
+        status = runtime.run(args.duration, should_stop=lambda: bool(stop_requested), on_cycle=display.status)
+    except KeyboardInterrupt:  # a second Ctrl-C; run() has stopped the robots
+        status = runtime.status()
+    except LinkError as exc:
+        display.message(f"error: link failed: {exc}")
+        return EXIT_LINK_FAILED
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
         link.close()
+    display.message(f"{'interrupted' if stop_requested else 'done'} after {status.cycles} cycles; "
+                    f"sent {status.link.sent_packets}, received {status.link.rx_accepted}, "
+                    f"rejected {status.link_rejected}, overruns {status.overruns}")
+    return EXIT_OK
 
 
 def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:

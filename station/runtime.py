@@ -107,9 +107,10 @@ class RuntimeStatus:
     overruns: int
 
     def line(self) -> str:
-        """One status line: phase, tracking error, robots, link health."""
+        """One status line: phase, tracking error, robots (ok, SILENT, - never heard), link health."""
         err = "  -   " if math.isnan(self.tracking_error_m) else f"{self.tracking_error_m:6.3f}"
-        robots = " ".join(f"{r.robot_id}:{'ok' if r.alive else 'SILENT'}" for r in self.robots)
+        robots = " ".join(f"{r.robot_id}:{'ok' if r.alive else '-' if math.isinf(r.age_s) else 'SILENT'}"
+                          for r in self.robots)
         health = "ok" if self.link_rejected == 0 else f"{self.link_rejected} rejected"
         return (f"t {self.t_s:8.2f} s  {self.phase:<18}  err {err} m  robots {robots}  "
                 f"link {health} (rx {self.link.rx_accepted}, tx {self.link.sent_packets})")
