@@ -25,6 +25,9 @@
       <entry value="16" name="CS_ROBOT_STATUS_ARMED">
         <description>Motors armed (COMMAND_LONG MAV_CMD_COMPONENT_ARM_DISARM param1 = 1).</description>
       </entry>
+      <entry value="32" name="CS_ROBOT_STATUS_SENSOR_FAULT">
+        <description>A sensor read failed on the last control tick (no encoders: motors at zero); also set while no HIL sensor data has arrived.</description>
+      </entry>
     </enum>
   </enums>
   <messages>

@@ -144,6 +144,14 @@ int cs_robot_set_command(cs_robot_t *robot, float xdot_mps, float ydot_mps, uint
     return CS_OK;
 }
 
+void cs_robot_clear_command(cs_robot_t *robot) {
+    if (robot != NULL) {
+        robot->cmd_xdot_mps = 0.0f;
+        robot->cmd_ydot_mps = 0.0f;
+        robot->have_cmd = false;
+    }
+}
+
 int cs_robot_set_obstacles(cs_robot_t *robot, const cs_obstacle_t *list, size_t count, uint64_t now_us) {
     if (robot == NULL || count > CS_AVOIDANCE_MAX_OBSTACLES || (count > 0 && list == NULL)) {
         return CS_ERR_ARGUMENT;

@@ -106,6 +106,10 @@ int cs_robot_init(cs_robot_t *robot, const cs_robot_config_t *cfg);
 /// Returns CS_OK, or CS_ERR_ARGUMENT (nothing changed, watchdog not fed) for NULL or non-finite values.
 int cs_robot_set_command(cs_robot_t *robot, float xdot_mps, float ydot_mps, uint64_t now_us);
 
+/// Forgets the velocity command, as if none had come: from the next tick the robot is in failsafe (motors at zero)
+/// until the next cs_robot_set_command. Used for disarm and stop. Does nothing for NULL.
+void cs_robot_clear_command(cs_robot_t *robot);
+
 /// Replaces the obstacle list with count (0..CS_AVOIDANCE_MAX_OBSTACLES) obstacles, copied; list may be NULL when
 /// count is 0. Radii of 0 take AV_R_DETECT / AV_R_AVOID. The list stays until replaced.
 /// Returns CS_OK, or CS_ERR_ARGUMENT (old list kept) when count is too large or any obstacle fails cs_obstacle_check.

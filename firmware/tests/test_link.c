@@ -1,0 +1,452 @@
+/* Unity tests of the link module: signed dispatch to a real cs_robot_t, the signing policy and its counters,
+   the PARAM protocol, COMMAND_LONG arm/disarm/stop with COMMAND_ACK, obstacle list assembly, telemetry and
+   heartbeat contents, and the CAN FD transport. The station side is the real codec with the test key. */
+#include <math.h>
+#include <string.h>
+
+#include "link.h"
+#include "test_link_support.h"
+#include "unity.h"
+
+static tls_t t;
+static cs_link_t link;
+static cs_robot_t robot;
+
+static void init_link(bool use_radio, bool use_can, const uint8_t *key) {
+    tls_init(&t);
+    cs_robot_config_t rc;
+    cs_robot_config_default(&rc);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_robot_init(&robot, &rc));
+    cs_link_config_t cfg = {.system_id = 2u, .key = key, .link_id = 0u, .timestamp_base_10us = 0u,
+                            .use_radio = use_radio, .use_can = use_can};
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_link_init(&link, &cfg, &t.io));
+}
+
+void setUp(void) {
+    init_link(true, false, tls_key);
+}
+void tearDown(void) {}
+
+static int deliver(uint64_t now_us) {
+    return cs_link_radio_input(&link, &robot, t.packet, t.packet_len, now_us);
+}
+
+static int send_command_long_raw(cs_mav_tx_t *tx, uint16_t command, float p1, float p2) {
+    mavlink_command_long_t c;
+    memset(&c, 0, sizeof c);
+    c.target_system = 2u;
+    c.target_component = 1u;
+    c.command = command;
+    c.param1 = p1;
+    c.param2 = p2;
+    tls_pack(&t, tx, MAVLINK_MSG_ID_COMMAND_LONG, &c, sizeof c);
+    return deliver(0u);
+}
+
+static void send_command_long(cs_mav_tx_t *tx, uint16_t command, float p1, float p2) {
+    TEST_ASSERT_EQUAL_INT(1, send_command_long_raw(tx, command, p1, p2));
+}
+
+static void arm(void) {
+    send_command_long(&t.signer, MAV_CMD_COMPONENT_ARM_DISARM, 1.0f, 0.0f);
+    TEST_ASSERT_TRUE(cs_link_armed(&link));
+}
+
+static void send_velocity(cs_mav_tx_t *tx, uint16_t seq, uint8_t count, float vx, uint64_t now_us) {
+    mavlink_cs_velocity_cmd_t cmd;
+    tls_velocity(&cmd, seq, count, vx);
+    tls_pack(&t, tx, MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd);
+    (void)deliver(now_us);
+}
+
+static void last_state(mavlink_cs_robot_state_t *st) {
+    TEST_ASSERT_TRUE(cs_link_service(&link, &robot, 20000u, CS_LINK_DUE_TELEMETRY) >= 1);
+    mavlink_message_t msg;
+    tls_last(&t, MAVLINK_MSG_ID_CS_ROBOT_STATE, &msg);
+    mavlink_msg_cs_robot_state_decode(&msg, st);
+}
+
+static void test_init_refuses_bad_system_id_and_missing_transport(void) {
+    cs_link_t other;
+    cs_link_config_t cfg = {.system_id = 0u, .use_radio = true};
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_link_init(&other, &cfg, &t.io));
+    cfg.system_id = 5u;
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_link_init(&other, &cfg, &t.io));
+    cfg.system_id = 1u;
+    cfg.use_radio = false;
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_link_init(&other, &cfg, &t.io));
+    cs_hal_t no_can = t.io;
+    no_can.can_write = NULL;
+    cfg.use_can = true;
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_link_init(&other, &cfg, &no_can));
+}
+
+static void test_signed_velocity_command_reaches_the_robot_element_of_its_id(void) {
+    arm();
+    send_velocity(&t.signer, 77u, 3u, 0.2f, 5000u);
+    TEST_ASSERT_EQUAL_UINT32(1u, link.counters.commands_accepted);
+    TEST_ASSERT_TRUE(robot.have_cmd);
+    TEST_ASSERT_FLOAT_WITHIN(1e-6f, 0.21f, robot.cmd_xdot_mps); /* element 1 = robot 2 */
+    TEST_ASSERT_FLOAT_WITHIN(1e-6f, -0.02f, robot.cmd_ydot_mps);
+    TEST_ASSERT_EQUAL_UINT64(5000u, robot.cmd_us);
+    mavlink_cs_robot_state_t st;
+    last_state(&st);
+    TEST_ASSERT_EQUAL_UINT16(77u, st.cmd_seq);
+}
+
+static void test_velocity_command_ignored_while_disarmed_and_counted(void) {
+    send_velocity(&t.signer, 1u, 3u, 0.2f, 0u);
+    TEST_ASSERT_FALSE(robot.have_cmd);
+    TEST_ASSERT_EQUAL_UINT32(1u, link.counters.commands_disarmed);
+    TEST_ASSERT_EQUAL_UINT32(0u, link.counters.commands_accepted);
+}
+
+static void test_command_without_an_element_for_this_robot_is_not_applied(void) {
+    arm();
+    send_velocity(&t.signer, 1u, 1u, 0.2f, 0u); /* only robot 1 */
+    TEST_ASSERT_FALSE(robot.have_cmd);
+    TEST_ASSERT_EQUAL_UINT32(1u, link.counters.not_for_us);
+    send_velocity(&t.signer, 2u, 9u, 0.2f, 0u); /* count beyond the message's capacity */
+    TEST_ASSERT_FALSE(robot.have_cmd);
+    TEST_ASSERT_EQUAL_UINT32(1u, link.counters.commands_invalid);
+}
+
+static void test_non_finite_velocity_is_refused_and_counted(void) {
+    arm();
+    mavlink_cs_velocity_cmd_t cmd;
+    tls_velocity(&cmd, 3u, 3u, 0.1f);
+    cmd.xdot_mps[1] = NAN;
+    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd);
+    TEST_ASSERT_EQUAL_INT(1, deliver(0u));
+    TEST_ASSERT_FALSE(robot.have_cmd);
+    TEST_ASSERT_EQUAL_UINT32(1u, link.counters.commands_invalid);
+}
+
+static void test_unsigned_wrongly_signed_and_replayed_commands_are_dropped_and_reported(void) {
+    arm();
+    send_velocity(&t.plain, 1u, 3u, 0.2f, 0u);
+    send_velocity(&t.wrong_signer, 2u, 3u, 0.2f, 0u);
+    TEST_ASSERT_FALSE(robot.have_cmd);
+    send_velocity(&t.signer, 3u, 3u, 0.2f, 0u);
+    TEST_ASSERT_TRUE(robot.have_cmd);
+    cs_robot_clear_command(&robot);
+    TEST_ASSERT_EQUAL_INT(0, deliver(0u)); /* the same signed bytes again: a replay */
+    TEST_ASSERT_FALSE(robot.have_cmd);
+    mavlink_cs_robot_state_t st;
+    last_state(&st);
+    TEST_ASSERT_EQUAL_UINT16(1u, st.rx_unsigned);
+    TEST_ASSERT_EQUAL_UINT16(1u, st.rx_bad_signature);
+    TEST_ASSERT_EQUAL_UINT16(1u, st.rx_replayed);
+    TEST_ASSERT_EQUAL_UINT16(3u, st.cmd_seq);
+}
+
+static void test_corrupted_packet_counts_a_crc_error(void) {
+    arm();
+    mavlink_cs_velocity_cmd_t cmd;
+    tls_velocity(&cmd, 3u, 3u, 0.1f);
+    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd);
+    t.packet[14] ^= 0x20u;
+    TEST_ASSERT_EQUAL_INT(0, deliver(0u));
+    TEST_ASSERT_FALSE(robot.have_cmd);
+    mavlink_cs_robot_state_t st;
+    last_state(&st);
+    TEST_ASSERT_EQUAL_UINT16(1u, st.rx_crc_errors);
+}
+
+static void test_unsigned_heartbeat_is_accepted_and_changes_nothing(void) {
+    mavlink_heartbeat_t hb;
+    memset(&hb, 0, sizeof hb);
+    hb.type = MAV_TYPE_GCS;
+    hb.mavlink_version = 3u;
+    tls_pack(&t, &t.plain, MAVLINK_MSG_ID_HEARTBEAT, &hb, sizeof hb);
+    TEST_ASSERT_EQUAL_INT(1, deliver(0u));
+    TEST_ASSERT_FALSE(cs_link_armed(&link));
+    TEST_ASSERT_EQUAL_UINT32(0u, link.rx.counters.unsigned_rejected);
+}
+
+static void test_insecure_link_takes_unsigned_commands_and_sends_unsigned(void) {
+    init_link(true, false, NULL);
+    send_command_long(&t.plain, MAV_CMD_COMPONENT_ARM_DISARM, 1.0f, 0.0f);
+    send_velocity(&t.plain, 4u, 3u, 0.1f, 0u);
+    TEST_ASSERT_TRUE(robot.have_cmd);
+    TEST_ASSERT_TRUE(cs_link_service(&link, &robot, 0u, CS_LINK_DUE_HEARTBEAT) >= 1);
+    TEST_ASSERT_TRUE(t.radio_len > 0u);
+    TEST_ASSERT_EQUAL_HEX8(0u, t.radio[2] & MAVLINK_IFLAG_SIGNED);
+}
+
+static void test_param_request_list_sends_every_parameter_over_a_few_services(void) {
+    mavlink_param_request_list_t req = {.target_system = 2u, .target_component = 1u};
+    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_PARAM_REQUEST_LIST, &req, sizeof req);
+    TEST_ASSERT_EQUAL_INT(1, deliver(0u));
+    size_t services = 0;
+    while (link.params_pending != 0u && services < 20u) {
+        TEST_ASSERT_TRUE(cs_link_service(&link, &robot, 0u, 0u) <= (int)CS_LINK_PARAMS_PER_SERVICE);
+        services++;
+    }
+    TEST_ASSERT_EQUAL_UINT32((CS_PARAM_COUNT + CS_LINK_PARAMS_PER_SERVICE - 1u) / CS_LINK_PARAMS_PER_SERVICE,
+                             services);
+    cs_mav_rx_cfg_t r = {tls_key, NULL, 0u, 0u};
+    (void)cs_mav_rx_init(&t.rx, &r);
+    size_t offset = 0;
+    uint32_t seen = 0;
+    mavlink_message_t msg;
+    while (tls_next(&t, &offset, MAVLINK_MSG_ID_PARAM_VALUE, &msg)) {
+        mavlink_param_value_t pv;
+        mavlink_msg_param_value_decode(&msg, &pv);
+        TEST_ASSERT_EQUAL_UINT16(CS_PARAM_COUNT, pv.param_count);
+        TEST_ASSERT_TRUE(pv.param_index < CS_PARAM_COUNT);
+        const cs_param_def_t *def = cs_params_def(pv.param_index);
+        TEST_ASSERT_EQUAL_INT(0, strncmp(def->name, pv.param_id, CS_PARAM_NAME_MAX));
+        TEST_ASSERT_FLOAT_WITHIN(0.0f, def->default_value, pv.param_value);
+        TEST_ASSERT_EQUAL_UINT8(MAV_PARAM_TYPE_REAL32, pv.param_type);
+        seen |= 1u << pv.param_index;
+    }
+    TEST_ASSERT_EQUAL_HEX32((uint32_t)((1ull << CS_PARAM_COUNT) - 1u), seen);
+}
+
+static void set_param(cs_mav_tx_t *tx, const char *name, float value) {
+    mavlink_param_set_t ps;
+    memset(&ps, 0, sizeof ps);
+    ps.target_system = 2u;
+    ps.target_component = 1u;
+    strncpy(ps.param_id, name, sizeof ps.param_id);
+    ps.param_value = value;
+    ps.param_type = MAV_PARAM_TYPE_REAL32;
+    tls_pack(&t, tx, MAVLINK_MSG_ID_PARAM_SET, &ps, sizeof ps);
+    (void)deliver(0u);
+    (void)cs_link_service(&link, &robot, 0u, 0u);
+}
+
+static float answered_value(void) {
+    mavlink_message_t msg;
+    mavlink_param_value_t pv;
+    tls_last(&t, MAVLINK_MSG_ID_PARAM_VALUE, &msg);
+    mavlink_msg_param_value_decode(&msg, &pv);
+    return pv.param_value;
+}
+
+static void test_param_set_in_range_is_applied_and_answered(void) {
+    set_param(&t.signer, "WD_TIMEOUT", 0.8f);
+    TEST_ASSERT_FLOAT_WITHIN(1e-6f, 0.8f, cs_param(cs_robot_params(&robot), CS_PARAM_WD_TIMEOUT));
+    TEST_ASSERT_FLOAT_WITHIN(1e-6f, 0.8f, answered_value());
+    TEST_ASSERT_EQUAL_UINT32(0u, link.counters.params_rejected);
+}
+
+static void test_param_set_out_of_range_or_unsigned_is_refused_and_answers_the_old_value(void) {
+    const float before = cs_param(cs_robot_params(&robot), CS_PARAM_WD_TIMEOUT);
+    set_param(&t.signer, "WD_TIMEOUT", 1.0e6f);
+    TEST_ASSERT_FLOAT_WITHIN(0.0f, before, cs_param(cs_robot_params(&robot), CS_PARAM_WD_TIMEOUT));
+    TEST_ASSERT_FLOAT_WITHIN(0.0f, before, answered_value());
+    TEST_ASSERT_EQUAL_UINT32(1u, link.counters.params_rejected);
+    set_param(&t.signer, "NO_SUCH_PARAM", 1.0f);
+    TEST_ASSERT_EQUAL_UINT32(2u, link.counters.params_rejected);
+    t.radio_len = 0;
+    set_param(&t.plain, "WD_TIMEOUT", 0.7f);
+    TEST_ASSERT_FLOAT_WITHIN(0.0f, before, cs_param(cs_robot_params(&robot), CS_PARAM_WD_TIMEOUT));
+    TEST_ASSERT_EQUAL_UINT32(1u, link.rx.counters.unsigned_rejected);
+    TEST_ASSERT_EQUAL_size_t(0u, tls_count(&t, MAVLINK_MSG_ID_PARAM_VALUE));
+}
+
+static void test_param_request_read_by_name_and_by_index(void) {
+    mavlink_param_request_read_t rr;
+    memset(&rr, 0, sizeof rr);
+    rr.target_system = 2u;
+    rr.param_index = -1;
+    strncpy(rr.param_id, "AV_K", sizeof rr.param_id);
+    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_PARAM_REQUEST_READ, &rr, sizeof rr);
+    TEST_ASSERT_EQUAL_INT(1, deliver(0u));
+    rr.param_index = (int16_t)CS_PARAM_WD_TIMEOUT;
+    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_PARAM_REQUEST_READ, &rr, sizeof rr);
+    TEST_ASSERT_EQUAL_INT(1, deliver(0u));
+    TEST_ASSERT_EQUAL_INT(2, cs_link_service(&link, &robot, 0u, 0u));
+    TEST_ASSERT_EQUAL_size_t(2u, tls_count(&t, MAVLINK_MSG_ID_PARAM_VALUE));
+}
+
+static uint8_t last_ack_result(uint16_t *command) {
+    mavlink_message_t msg;
+    mavlink_command_ack_t ack;
+    (void)cs_link_service(&link, &robot, 0u, 0u);
+    tls_last(&t, MAVLINK_MSG_ID_COMMAND_ACK, &msg);
+    mavlink_msg_command_ack_decode(&msg, &ack);
+    *command = ack.command;
+    TEST_ASSERT_EQUAL_UINT8(TLS_STATION_SYSID, ack.target_system);
+    return ack.result;
+}
+
+static void test_arm_disarm_and_stop_are_acknowledged_and_drop_the_command(void) {
+    uint16_t command = 0;
+    arm();
+    TEST_ASSERT_EQUAL_UINT8(MAV_RESULT_ACCEPTED, last_ack_result(&command));
+    TEST_ASSERT_EQUAL_UINT16(MAV_CMD_COMPONENT_ARM_DISARM, command);
+    send_velocity(&t.signer, 1u, 3u, 0.2f, 0u);
+    TEST_ASSERT_TRUE(robot.have_cmd);
+    send_command_long(&t.signer, MAV_CMD_DO_PAUSE_CONTINUE, 0.0f, 0.0f); /* stop */
+    TEST_ASSERT_FALSE(robot.have_cmd);
+    TEST_ASSERT_TRUE(cs_link_armed(&link));
+    TEST_ASSERT_EQUAL_UINT8(MAV_RESULT_ACCEPTED, last_ack_result(&command));
+    TEST_ASSERT_EQUAL_UINT16(MAV_CMD_DO_PAUSE_CONTINUE, command);
+    send_velocity(&t.signer, 2u, 3u, 0.2f, 0u);
+    TEST_ASSERT_TRUE(robot.have_cmd);
+    send_command_long(&t.signer, MAV_CMD_COMPONENT_ARM_DISARM, 0.0f, 0.0f);
+    TEST_ASSERT_FALSE(cs_link_armed(&link));
+    TEST_ASSERT_FALSE(robot.have_cmd);
+}
+
+static void test_unknown_and_malformed_commands_are_answered_not_obeyed(void) {
+    uint16_t command = 0;
+    send_command_long(&t.signer, MAV_CMD_NAV_TAKEOFF, 0.0f, 0.0f);
+    TEST_ASSERT_EQUAL_UINT8(MAV_RESULT_UNSUPPORTED, last_ack_result(&command));
+    send_command_long(&t.signer, MAV_CMD_COMPONENT_ARM_DISARM, 0.5f, 0.0f);
+    TEST_ASSERT_EQUAL_UINT8(MAV_RESULT_DENIED, last_ack_result(&command));
+    TEST_ASSERT_FALSE(cs_link_armed(&link));
+    TEST_ASSERT_EQUAL_INT(0, send_command_long_raw(&t.plain, MAV_CMD_COMPONENT_ARM_DISARM, 1.0f, 0.0f));
+    TEST_ASSERT_FALSE(cs_link_armed(&link)); /* unsigned: dropped */
+}
+
+static void send_obstacle(uint64_t station_us, uint8_t index, uint8_t count, float x_m) {
+    mavlink_cs_obstacle_t ob;
+    memset(&ob, 0, sizeof ob);
+    ob.station_time_us = station_us;
+    ob.x_m = x_m;
+    ob.y_m = 1.0f;
+    ob.influence_radius_m = 1.2f;
+    ob.collision_radius_m = 0.4f;
+    ob.nu = 1.0f;
+    ob.xi = 1.0f;
+    ob.index = index;
+    ob.count = count;
+    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_CS_OBSTACLE, &ob, sizeof ob);
+    TEST_ASSERT_EQUAL_INT(1, deliver(0u));
+}
+
+static void test_obstacle_list_is_applied_only_when_complete(void) {
+    send_obstacle(100u, 2u, 3u, 3.0f);
+    send_obstacle(100u, 0u, 3u, 1.0f);
+    TEST_ASSERT_EQUAL_size_t(0u, robot.obstacle_count);
+    send_obstacle(100u, 1u, 3u, 2.0f);
+    TEST_ASSERT_EQUAL_size_t(3u, robot.obstacle_count);
+    TEST_ASSERT_FLOAT_WITHIN(0.0f, 2.0f, robot.obstacles[1].x_m);
+    TEST_ASSERT_FLOAT_WITHIN(1e-6f, 1.2f, robot.obstacles[1].detect_radius_m);
+    /* A newer list that never completes leaves the old one; an empty list clears it. */
+    send_obstacle(200u, 0u, 2u, 5.0f);
+    TEST_ASSERT_EQUAL_size_t(3u, robot.obstacle_count);
+    send_obstacle(300u, 0u, 0u, 0.0f);
+    TEST_ASSERT_EQUAL_size_t(0u, robot.obstacle_count);
+    TEST_ASSERT_EQUAL_UINT32(2u, link.counters.obstacle_lists);
+    send_obstacle(250u, 0u, 1u, 5.0f); /* older than the applied list */
+    TEST_ASSERT_EQUAL_size_t(0u, robot.obstacle_count);
+}
+
+static void test_robot_state_reports_status_bits_and_cpu_load(void) {
+    arm();
+    cs_link_set_cpu_load(&link, 373u);
+    mavlink_cs_robot_state_t st;
+    last_state(&st);
+    /* armed, no command yet (failsafe), estimator degraded (no fix yet) */
+    TEST_ASSERT_EQUAL_HEX16(CS_ROBOT_STATUS_ARMED | CS_ROBOT_STATUS_FAILSAFE | CS_ROBOT_STATUS_ESTIMATOR_DEGRADED,
+                            st.status);
+    TEST_ASSERT_EQUAL_UINT16(373u, st.cpu_load);
+    TEST_ASSERT_EQUAL_UINT64(20000u, st.time_us);
+    cs_link_set_cpu_load(&link, 5000u);
+    TEST_ASSERT_EQUAL_UINT16(1000u, link.cpu_load_dpct);
+    TEST_ASSERT_EQUAL_HEX16(CS_ROBOT_STATUS_SENSOR_FAULT | CS_ROBOT_STATUS_ARMED,
+                            cs_link_status_bits(&link, CS_ROBOT_FLAG_SENSOR_FAULT));
+}
+
+static void test_heartbeat_says_ground_rover_and_armed_state(void) {
+    mavlink_message_t msg;
+    mavlink_heartbeat_t hb;
+    TEST_ASSERT_EQUAL_INT(1, cs_link_service(&link, &robot, 0u, CS_LINK_DUE_HEARTBEAT));
+    tls_last(&t, MAVLINK_MSG_ID_HEARTBEAT, &msg);
+    mavlink_msg_heartbeat_decode(&msg, &hb);
+    TEST_ASSERT_EQUAL_UINT8(MAV_TYPE_GROUND_ROVER, hb.type);
+    TEST_ASSERT_EQUAL_UINT8(0u, hb.base_mode & MAV_MODE_FLAG_SAFETY_ARMED);
+    TEST_ASSERT_EQUAL_UINT8(2u, msg.sysid);
+    arm();
+    TEST_ASSERT_TRUE(cs_link_service(&link, &robot, 0u, CS_LINK_DUE_HEARTBEAT) >= 1);
+    tls_last(&t, MAVLINK_MSG_ID_HEARTBEAT, &msg);
+    mavlink_msg_heartbeat_decode(&msg, &hb);
+    TEST_ASSERT_EQUAL_UINT8(MAV_MODE_FLAG_SAFETY_ARMED, hb.base_mode & MAV_MODE_FLAG_SAFETY_ARMED);
+}
+
+static void test_outgoing_signatures_follow_the_newest_station_timestamp(void) {
+    arm(); /* station timestamp 1100 (10 us units) */
+    TEST_ASSERT_EQUAL_INT(2, cs_link_service(&link, &robot, 0u, CS_LINK_DUE_HEARTBEAT));
+    mavlink_message_t msg;
+    tls_last(&t, MAVLINK_MSG_ID_HEARTBEAT, &msg);
+    uint64_t ts = 0;
+    for (size_t i = 0; i < 6u; i++) {
+        ts |= (uint64_t)msg.signature[1u + i] << (8u * i);
+    }
+    TEST_ASSERT_TRUE(ts > t.station_ts_10us);
+}
+
+static void test_a_full_radio_queue_drops_packets_and_counts_them(void) {
+    t.radio_room = 10u;
+    TEST_ASSERT_EQUAL_INT(0, cs_link_service(&link, &robot, 0u, CS_LINK_DUE_HEARTBEAT | CS_LINK_DUE_TELEMETRY));
+    TEST_ASSERT_EQUAL_UINT32(2u, link.counters.tx_dropped);
+    TEST_ASSERT_EQUAL_UINT32(0u, link.counters.radio_tx_bytes);
+}
+
+static void test_can_transport_carries_commands_in_and_telemetry_out(void) {
+    init_link(false, true, tls_key);
+    cs_canfd_tx_t station_can;
+    cs_canfd_frame_t frames[CS_CANFD_FRAMES_PER_PACKET];
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_canfd_tx_init(&station_can, TLS_STATION_SYSID));
+    mavlink_command_long_t c;
+    memset(&c, 0, sizeof c);
+    c.target_system = 2u;
+    c.command = MAV_CMD_COMPONENT_ARM_DISARM;
+    c.param1 = 1.0f;
+    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_COMMAND_LONG, &c, sizeof c);
+    int n = cs_canfd_tx_segment(&station_can, CS_CANFD_PRIO_COMMAND, t.packet, t.packet_len, frames, 5u);
+    TEST_ASSERT_TRUE(n >= 1);
+    int accepted = 0;
+    for (int i = 0; i < n; i++) {
+        accepted += cs_link_can_input(&link, &robot, &frames[i], 0u);
+    }
+    TEST_ASSERT_EQUAL_INT(1, accepted);
+    TEST_ASSERT_TRUE(cs_link_armed(&link));
+    TEST_ASSERT_TRUE(cs_link_service(&link, &robot, 0u, CS_LINK_DUE_TELEMETRY) >= 1);
+    TEST_ASSERT_EQUAL_size_t(0u, t.radio_len);
+    TEST_ASSERT_EQUAL_UINT32(t.can_len, link.counters.can_tx_frames);
+    /* Reassemble the robot's frames and find its ack and its state. */
+    cs_canfd_rx_t rx;
+    cs_canfd_chunk_t chunk;
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_canfd_rx_init(&rx));
+    for (size_t i = 0; i < t.can_len; i++) {
+        TEST_ASSERT_EQUAL_HEX32(CS_CAN_EFF_FLAG, t.can[i].can_id & CS_CAN_EFF_FLAG);
+        TEST_ASSERT_EQUAL_INT(1, cs_canfd_rx_accept(&rx, &t.can[i], &chunk));
+        TEST_ASSERT_EQUAL_UINT8(2u, chunk.node_id);
+        memcpy(t.radio + t.radio_len, chunk.data, chunk.length);
+        t.radio_len += chunk.length;
+    }
+    TEST_ASSERT_EQUAL_size_t(1u, tls_count(&t, MAVLINK_MSG_ID_COMMAND_ACK));
+    TEST_ASSERT_EQUAL_size_t(1u, tls_count(&t, MAVLINK_MSG_ID_CS_ROBOT_STATE));
+}
+
+int main(void) {
+    UNITY_BEGIN();
+    RUN_TEST(test_init_refuses_bad_system_id_and_missing_transport);
+    RUN_TEST(test_signed_velocity_command_reaches_the_robot_element_of_its_id);
+    RUN_TEST(test_velocity_command_ignored_while_disarmed_and_counted);
+    RUN_TEST(test_command_without_an_element_for_this_robot_is_not_applied);
+    RUN_TEST(test_non_finite_velocity_is_refused_and_counted);
+    RUN_TEST(test_unsigned_wrongly_signed_and_replayed_commands_are_dropped_and_reported);
+    RUN_TEST(test_corrupted_packet_counts_a_crc_error);
+    RUN_TEST(test_unsigned_heartbeat_is_accepted_and_changes_nothing);
+    RUN_TEST(test_insecure_link_takes_unsigned_commands_and_sends_unsigned);
+    RUN_TEST(test_param_request_list_sends_every_parameter_over_a_few_services);
+    RUN_TEST(test_param_set_in_range_is_applied_and_answered);
+    RUN_TEST(test_param_set_out_of_range_or_unsigned_is_refused_and_answers_the_old_value);
+    RUN_TEST(test_param_request_read_by_name_and_by_index);
+    RUN_TEST(test_arm_disarm_and_stop_are_acknowledged_and_drop_the_command);
+    RUN_TEST(test_unknown_and_malformed_commands_are_answered_not_obeyed);
+    RUN_TEST(test_obstacle_list_is_applied_only_when_complete);
+    RUN_TEST(test_robot_state_reports_status_bits_and_cpu_load);
+    RUN_TEST(test_heartbeat_says_ground_rover_and_armed_state);
+    RUN_TEST(test_outgoing_signatures_follow_the_newest_station_timestamp);
+    RUN_TEST(test_a_full_radio_queue_drops_packets_and_counts_them);
+    RUN_TEST(test_can_transport_carries_commands_in_and_telemetry_out);
+    return UNITY_END();
+}
