@@ -55,9 +55,12 @@ def _positive(text: str) -> float:
 
 def _robot_ids(text: str) -> tuple[int, ...]:
     try:
-        return tuple(int(part) for part in text.split(","))
+        ids = tuple(int(part) for part in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be three system ids like 1,2,3, got {text!r}") from None
+        ids = ()
+    if len(ids) != 3 or len(set(ids)) != 3 or not all(1 <= i <= 4 for i in ids):
+        raise argparse.ArgumentTypeError(f"must be three distinct system ids in 1..4 like 1,2,3, got {text!r}")
+    return ids
 
 
 def build_parser() -> argparse.ArgumentParser:
