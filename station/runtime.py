@@ -31,6 +31,7 @@ from station.fleet import MAV_CMD_COMPONENT_ARM_DISARM, RobotStatus, RobotTrack
 from station.link import Link, LinkCounters, LinkError
 from station.link.codec import dialect
 from station.missions import Mission
+from station.tracker import TargetEstimate
 from station.trajectory import TrajectoryGenerator
 
 __all__ = ["POSITIONING_SYSTEM_ID", "RUNTIME_PHASES", "RuntimeConfig", "RuntimeStatus", "StationRuntime",
@@ -159,6 +160,7 @@ class StationRuntime:
         self._fault: str | None = None
         self._paused_by: tuple[int, ...] = ()
         self._result: StepResult | None = None
+        self._target: TargetEstimate = self.station.tracker.estimate()  # the tracker's answer of the last cycle
         self._commands = np.zeros((3, 2))
         self._seq = 0
         self._next_obstacles_s = -math.inf
@@ -197,7 +199,7 @@ class StationRuntime:
         else:
             self._step(t, fix)
         self._send_velocities(t)
-        if t >= self._next_obstacles_s or self._target_listed != self._target_valid():
+        if t >= self._next_obstacles_s or self._target_listed != self._target.valid:
             self._send_obstacles(t)
             self._next_obstacles_s = t + 1.0 / self.config.obstacle_rate_hz
         if t >= self._next_heartbeat_s:
@@ -268,7 +270,7 @@ class StationRuntime:
         """The status after the last cycle (see RuntimeStatus)."""
         t = self._t if self._t is not None else self.clock.now_s()
         res = self._result
-        target = self.station.tracker.estimate(t)
+        target = self._target
         err = math.nan
         errors: tuple[float, ...] = (0.0,) * 6
         scale = 1.0
@@ -326,7 +328,7 @@ class StationRuntime:
 
     def _hold(self, t: float, phase: str, fault: str | None, fix: tuple[float, float] | None) -> None:
         """Robots commanded zero; the tracker still takes the fix."""
-        self.station.tracker.update(t, fix)
+        self._target = self.station.tracker.update(t, fix)
         self._commands = np.zeros((3, 2))
         self._phase, self._fault = phase, fault
 
@@ -351,6 +353,7 @@ class StationRuntime:
         if res.fault and res.fault != self._fault:
             self._announce(f"{res.fault}: robots commanded to stop", t)
         self._result = res
+        self._target = res.target
         self._commands = np.array(res.robot_velocities, dtype=float)
         self._phase, self._fault = res.phase, res.fault
 
@@ -363,13 +366,10 @@ class StationRuntime:
             _time_us(t), xdot, ydot, self._seq, max(self.robot_ids)))
         self._seq = (self._seq + 1) % 65536
 
-    def _target_valid(self) -> bool:
-        return bool(self.station.tracker.estimate(self._t).valid)
-
     def _send_obstacles(self, t: float) -> None:
         """The obstacle list: the target (while the tracker has it) with the mission's R and r, then the statics."""
         entries: list[tuple[int, float, float, Any, float]] = []
-        target = self.station.tracker.estimate(t)
+        target = self._target
         ta = self.mission.target_avoidance
         if target.valid:
             entries.append((0, target.position[0], target.position[1], ta, target.age_s))
