@@ -143,11 +143,16 @@ static void test_actuators_answer_carries_time_and_the_bytes_the_robot_wrote(voi
 }
 
 static void test_one_second_of_steps_sends_twenty_states_and_one_heartbeat(void) {
+    size_t states = 0;
+    size_t beats = 0;
     for (int i = 0; i < 100; i++) {
         (void)step();
+        states += tls_count(&t, MAVLINK_MSG_ID_CS_ROBOT_STATE);
+        beats += tls_count(&t, MAVLINK_MSG_ID_HEARTBEAT);
+        t.radio_len = 0; /* each step's output counted once */
     }
-    TEST_ASSERT_EQUAL_size_t(20u, tls_count(&t, MAVLINK_MSG_ID_CS_ROBOT_STATE));
-    TEST_ASSERT_EQUAL_size_t(1u, tls_count(&t, MAVLINK_MSG_ID_HEARTBEAT));
+    TEST_ASSERT_EQUAL_size_t(20u, states);
+    TEST_ASSERT_EQUAL_size_t(1u, beats);
     TEST_ASSERT_EQUAL_UINT32(100u, app.counters.ticks);
 }
 

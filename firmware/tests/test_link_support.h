@@ -11,7 +11,7 @@
 #include "mav_codec.h"
 #include "unity.h"
 
-#define TLS_RADIO_CAP 2048u
+#define TLS_RADIO_CAP 1536u
 #define TLS_CAN_CAP 16u
 #define TLS_STATION_SYSID 255u
 #define TLS_STATION_COMPID 190u

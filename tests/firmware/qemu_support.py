@@ -18,6 +18,7 @@ ARM_BUILD = REPO / "build" / "arm"
 ROBOT_ELF = ARM_BUILD / "robot.elf"
 PROBE_ELF = ARM_BUILD / "probe.elf"
 BENCH_ELF = ARM_BUILD / "bench_cycles.elf"
+UART_SELFTEST_ELF = ARM_BUILD / "uart_selftest.elf"
 QEMU_BASE = [
     "qemu-system-arm",
     "-M",
@@ -108,8 +109,10 @@ def _connect(proc: subprocess.Popen[bytes], port: int, deadline: float) -> socke
 
 
 @contextlib.contextmanager
-def serial_qemu(elf: Path, uart_count: int, log_dir: Path) -> Iterator[SerialQemu]:
+def serial_qemu(elf: Path, uart_count: int, log_dir: Path, append: str | None = None) -> Iterator[SerialQemu]:
     """Start elf with uart_count UARTs as TCP servers (wait=on, nodelay=on) and connect to each in order.
+
+    append is QEMU's -append text (the image reads it through semihosting).
 
     A port taken by someone else between choosing and binding makes QEMU exit at once: then it starts again on
     new ports, at most START_ATTEMPTS times. QEMU is ended by its PID on leaving the block.
@@ -118,6 +121,8 @@ def serial_qemu(elf: Path, uart_count: int, log_dir: Path) -> Iterator[SerialQem
     for attempt in range(START_ATTEMPTS):
         ports = free_loopback_ports(uart_count)
         command = [*QEMU_BASE, "-kernel", str(elf)]
+        if append is not None:
+            command += ["-append", append]
         for port in ports:
             command += ["-serial", f"tcp:127.0.0.1:{port},server=on,wait=on,nodelay=on"]
         log_path = log_dir / f"qemu-{attempt}.log"

@@ -1,4 +1,4 @@
-"""The mps2 port's UART driver in QEMU: build/arm/robot.elf (selftest loop for now) greets and echoes on UART0
+"""The mps2 port's UART driver in QEMU: build/arm/uart_selftest.elf greets and echoes on UART0
 (the radio, through the cs_hal_t) and UART1 (the HIL link), over QEMU's TCP serial ports on loopback."""
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ IO_TIMEOUT_S = 10.0
 @pytest.fixture(scope="module")
 def robot_image() -> Path:
     q.build_images()
-    return q.ROBOT_ELF
+    return q.UART_SELFTEST_ELF
 
 
 def take_greeting(uart: socket.socket) -> None:

@@ -27,6 +27,7 @@ ARM_TEST_ELFS := $(patsubst firmware/tests/%.c,$(ARM_BUILD)/tests/%.elf,$(FW_TES
 ARM_ROBOT_ELF := $(ARM_BUILD)/robot.elf
 ARM_BENCH_ELF := $(ARM_BUILD)/bench_cycles.elf
 ARM_PROBE_ELF := $(ARM_BUILD)/probe.elf
+ARM_SELFTEST_ELF := $(ARM_BUILD)/uart_selftest.elf
 
 # QEMU: deterministic guest time, semihosting for output and exit status, no serial ports, no monitor.
 QEMU_ARM      := qemu-system-arm -M mps2-an386 -nographic -monitor none \
@@ -62,6 +63,10 @@ $(ARM_ROBOT_ELF): $(ARM_BUILD)/obj/port/main.o $(ARM_CORE_OBJ) $(ARM_PORT_OBJ)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_LDFLAGS) -Wl,-Map=$(@:.elf=.map) $^ $(ARM_LIBS) -o $@
 
+$(ARM_SELFTEST_ELF): $(ARM_BUILD)/obj/port/uart_selftest_main.o $(ARM_CORE_OBJ) $(ARM_PORT_OBJ)
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_LDFLAGS) -Wl,-Map=$(@:.elf=.map) $^ $(ARM_LIBS) -o $@
+
 # The bench measures the robot's control tick as soon as the robot application is there.
 ifneq ($(wildcard firmware/core/robot.h),)
 $(ARM_BUILD)/obj/port/bench_main.o: ARM_EXTRA_CFLAGS := -DMPS2_BENCH_ROBOT_TICK=1
@@ -79,14 +84,14 @@ $(ARM_PROBE_ELF): $(ARM_BUILD)/obj/port/probe_main.o $(ARM_CORE_OBJ) $(ARM_PORT_
 firmware-arm: $(ARM_ROBOT_ELF)
 firmware-arm-tests: $(ARM_TEST_ELFS)
 # Everything tests/firmware/test_qemu_*.py runs (pytest builds nothing itself).
-firmware-arm-images: $(ARM_ROBOT_ELF) $(ARM_PROBE_ELF) $(ARM_BENCH_ELF)
+firmware-arm-images: $(ARM_ROBOT_ELF) $(ARM_PROBE_ELF) $(ARM_BENCH_ELF) $(ARM_SELFTEST_ELF)
 
 test-fw-qemu: setup $(ARM_TEST_ELFS)
 	@$(PY) tests/run_unity.py --label qemu --timeout $(QEMU_TIMEOUT_S) \
 	  --runner '$(QEMU_ARM) -serial null -kernel {}' $(ARM_TEST_ELFS)
 
 # text = code + constants (+ .data's flash copy is in data), data = initialised RAM, bss = zeroed RAM incl. stack.
-size: $(ARM_ROBOT_ELF) $(ARM_BENCH_ELF) $(ARM_PROBE_ELF) $(ARM_TEST_ELFS)
+size: $(ARM_ROBOT_ELF) $(ARM_BENCH_ELF) $(ARM_PROBE_ELF) $(ARM_SELFTEST_ELF) $(ARM_TEST_ELFS)
 	@$(ARM_SIZE) $^
 	@$(ARM_SIZE) $^ | awk -v flash=$(ARM_FLASH_BUDGET) -v ram=$(ARM_RAM_BUDGET) 'NR > 1 { \
 	    f = $$1 + $$2; r = $$2 + $$3; bad = bad || f > flash || r > ram; \

@@ -3,7 +3,11 @@
 
 #include "cs_common.h"
 
+#define SEMIHOST_SYS_OPEN 0x01
+#define SEMIHOST_SYS_CLOSE 0x02
 #define SEMIHOST_SYS_WRITE0 0x04
+#define SEMIHOST_SYS_READ 0x06
+#define SEMIHOST_OPEN_MODE_RB 1u
 #define SEMIHOST_SYS_GET_CMDLINE 0x15
 #define SEMIHOST_SYS_EXIT_EXTENDED 0x20
 #define SEMIHOST_ADP_STOPPED_APPLICATION_EXIT 0x20026u
@@ -95,6 +99,33 @@ int mps2_semihost_cmdline(char *buffer, size_t capacity) {
     }
     buffer[block[1]] = '\0';
     return (int)block[1];
+}
+
+int mps2_semihost_read_file(const char *path, uint8_t *buffer, size_t capacity) {
+    if (path == NULL || buffer == NULL || capacity == 0u) {
+        return CS_ERR_ARGUMENT;
+    }
+    size_t path_len = 0u;
+    while (path_len < 4096u && path[path_len] != '\0') {
+        path_len++;
+    }
+    uint32_t open_block[3] = {(uint32_t)(uintptr_t)path, SEMIHOST_OPEN_MODE_RB, (uint32_t)path_len};
+    int handle = semihost_call(SEMIHOST_SYS_OPEN, open_block);
+    if (handle < 0) {
+        return CS_ERR_NOT_FOUND;
+    }
+    /* SYS_READ returns the number of bytes NOT read. One byte more than capacity tells a too-long file. */
+    uint8_t extra = 0u;
+    uint32_t read_block[3] = {(uint32_t)handle, (uint32_t)(uintptr_t)buffer, (uint32_t)capacity};
+    int missing = semihost_call(SEMIHOST_SYS_READ, read_block);
+    uint32_t extra_block[3] = {(uint32_t)handle, (uint32_t)(uintptr_t)&extra, 1u};
+    int extra_missing = semihost_call(SEMIHOST_SYS_READ, extra_block);
+    uint32_t close_block[1] = {(uint32_t)handle};
+    (void)semihost_call(SEMIHOST_SYS_CLOSE, close_block);
+    if (missing < 0 || (size_t)missing > capacity || extra_missing == 0) {
+        return CS_ERR_CAPACITY;
+    }
+    return (int)(capacity - (size_t)missing);
 }
 
 void mps2_exit(int status) {

@@ -34,6 +34,11 @@ void mps2_console_put_ratio(uint64_t numerator, uint64_t denominator);
 /// CS_ERR_CAPACITY when the line does not fit or the debugger refuses.
 int mps2_semihost_cmdline(char *buffer, size_t capacity);
 
+/// Reads the host file at path (SYS_OPEN "rb", SYS_READ, SYS_CLOSE) into buffer. Returns the byte count (>= 0),
+/// CS_ERR_ARGUMENT for NULL or capacity 0, CS_ERR_NOT_FOUND when the debugger cannot open it, CS_ERR_CAPACITY when
+/// the file holds more than capacity bytes or the read fails.
+int mps2_semihost_read_file(const char *path, uint8_t *buffer, size_t capacity);
+
 /// Flushes the console and ends the program: QEMU exits with status (0..255 are reported exactly). Never returns.
 void mps2_exit(int status) __attribute__((noreturn));
 
