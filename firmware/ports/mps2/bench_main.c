@@ -13,11 +13,13 @@
 #include "semihost.h"
 #include "systick.h"
 #if MPS2_BENCH_ROBOT_TICK
+#include "app.h"
 #include "robot.h"
 #endif
 
 #define BENCH_CALLS 20000u
 #define CALIBRATION_ITERATIONS 500000u
+#define APP_TICKS 2000u
 
 typedef struct {
     float sink;
@@ -86,6 +88,65 @@ static int bench_robot_setup(bench_context_t *context) {
         status = cs_robot_set_obstacles(&context->robot, obstacles, 3u, 0u);
     }
     return status;
+}
+#endif
+
+#if MPS2_BENCH_ROBOT_TICK
+static const uint8_t g_bench_key[CS_MAV_KEY_LEN] = {
+    0x40, 0x41, 0x42, 0x43, 0x44, 0x45, 0x46, 0x47, 0x48, 0x49, 0x4a, 0x4b, 0x4c, 0x4d, 0x4e, 0x4f,
+    0x50, 0x51, 0x52, 0x53, 0x54, 0x55, 0x56, 0x57, 0x58, 0x59, 0x5a, 0x5b, 0x5c, 0x5d, 0x5e, 0x5f};
+
+typedef struct {
+    cs_app_t app;
+    cs_mav_tx_t station;
+    uint8_t packet[CS_MAV_MAX_PACKET_LEN];
+} bench_app_t;
+
+/* Cycles per application tick (robot + link) over APP_TICKS lockstep ticks; 0 when setup fails. */
+static uint64_t measure_app_ticks(bench_app_t *b, const cs_hal_t *io, uint32_t *failsafe_ticks) {
+    cs_app_config_t cfg;
+    cs_app_config_default(&cfg);
+    cfg.link.key = g_bench_key;
+    cs_mav_tx_cfg_t st = {255u, 190u, 0u, 0u, g_bench_key};
+    if (cs_app_init(&b->app, &cfg, io) != CS_OK || cs_mav_tx_init(&b->station, &st) != CS_OK) {
+        return 0u;
+    }
+    mavlink_command_long_t arm = {.param1 = 1.0f, .command = MAV_CMD_COMPONENT_ARM_DISARM, .target_system = 1u};
+    int n = cs_mav_tx_pack(&b->station, MAVLINK_MSG_ID_COMMAND_LONG, &arm, sizeof arm, 1u, b->packet,
+                           sizeof b->packet);
+    (void)cs_app_radio_input(&b->app, b->packet, n > 0 ? (size_t)n : 0u);
+    mps2_cycle_meter_t meter;
+    mps2_cycle_meter_reset(&meter);
+    *failsafe_ticks = 0u;
+    for (uint32_t i = 0u; i < APP_TICKS; i++) {
+        cs_hil_sensors_t s = {
+            .sim_time_us = (uint64_t)i * 10000u,
+            .encoder_left_counts = (int32_t)(i * 94u),
+            .encoder_right_counts = (int32_t)(i * 96u),
+            .gyro_z_radps = 0.02f,
+            .compass_heading_rad = 0.001f * (float)(i % 1000u),
+            .uwb_x_m = 0.003f * (float)(i % 1000u),
+            .uwb_y_m = 0.0005f * (float)(i % 1000u),
+            .uwb_valid = (i % 10u) == 0u,
+        };
+        size_t cmd_len = 0u;
+        if (i % 5u == 0u) {
+            mavlink_cs_velocity_cmd_t cmd = {.station_time_us = s.sim_time_us, .xdot_mps = {0.3f, 0.0f, 0.0f, 0.0f},
+                                             .ydot_mps = {0.05f, 0.0f, 0.0f, 0.0f}, .seq = (uint16_t)i,
+                                             .robot_count = 3u};
+            n = cs_mav_tx_pack(&b->station, MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd, 10u + i, b->packet,
+                               sizeof b->packet);
+            cmd_len = n > 0 ? (size_t)n : 0u;
+        }
+        mps2_cycle_meter_start(&meter);
+        (void)cs_hil_hal_set_sensors(&b->app.hh, &s);
+        (void)cs_app_radio_input(&b->app, b->packet, cmd_len);
+        (void)cs_app_tick(&b->app);
+        mps2_cycle_meter_stop(&meter);
+        *failsafe_ticks += (b->app.robot.status.flags & CS_ROBOT_FLAG_FAILSAFE) != 0u ? 1u : 0u;
+        (void)mps2_board_poll(&g_board);
+    }
+    return mps2_cycle_meter_cycles(&meter);
 }
 #endif
 
@@ -169,6 +230,20 @@ int main(void) {
     mps2_console_put_hex32(robot_status.flags);
     mps2_console_puts(" (failsafe 0x01 or sensor fault 0x10 would void the number)\n");
     if ((robot_status.flags & (CS_ROBOT_FLAG_FAILSAFE | CS_ROBOT_FLAG_SENSOR_FAULT)) != 0u) {
+        status = 1;
+    }
+    static bench_app_t bench_app;
+    uint32_t failsafe_ticks = 0u;
+    uint64_t app_cycles = measure_app_ticks(&bench_app, &context.hal, &failsafe_ticks);
+    mps2_console_puts("bench-fw-cycles: cs_app_tick (robot + link, signed rx at 20 Hz, signed telemetry): ");
+    mps2_console_put_ratio(app_cycles, APP_TICKS);
+    mps2_console_puts(" cycles/tick over ");
+    mps2_console_put_u64(APP_TICKS);
+    mps2_console_puts(" ticks (target <= 10000; ");
+    mps2_console_put_ratio(app_cycles * 100u, (uint64_t)APP_TICKS * (MPS2_SYSCLK_HZ / 100u));
+    mps2_console_puts(" % of a 10 ms period at 25 MHz)\n");
+    if (app_cycles == 0u || failsafe_ticks > 1u || bench_app.app.link.counters.commands_accepted == 0u) {
+        mps2_console_puts("bench-fw-cycles: cs_app_tick: commands were not accepted; the number means nothing\n");
         status = 1;
     }
 #endif
