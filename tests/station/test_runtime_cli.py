@@ -119,8 +119,11 @@ class BusRig:
                 proc.send_signal(signal.SIGINT)
                 interrupt_after_s = None
             time.sleep(0.05)
-        for robot in self.robots:  # what the station sent while stopping
-            robot.step(time.monotonic() - start, 0.0)
+        # What the station sent while stopping may still be in the bus server: drain for a bounded while.
+        for _ in range(10):
+            time.sleep(0.05)
+            for robot in self.robots:
+                robot.step(time.monotonic() - start, 0.0)
 
     def close(self) -> None:
         for link in [self.positioning, *(r.link for r in self.robots)]:
