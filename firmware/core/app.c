@@ -121,10 +121,19 @@ int cs_app_can_input(cs_app_t *app, const cs_canfd_frame_t *frame) {
     return cs_link_can_input(&app->link, &app->robot, frame, app->hh.time_us);
 }
 
+/* TELEM_HZ is a parameter (PARAM_SET may change it at any time): follow it at the next tick boundary. */
+static void apply_telemetry_rate(cs_app_t *app) {
+    float hz = cs_param(cs_robot_params(&app->robot), CS_PARAM_TELEM_HZ);
+    float ticks = (float)CS_SCHEDULER_BASE_HZ / hz + 0.5f;
+    uint32_t divider = (uint32_t)cs_clamp_f(ticks, 1.0f, (float)CS_SCHEDULER_BASE_HZ);
+    (void)cs_scheduler_set_divider(&app->sched, app->rate_telemetry, divider);
+}
+
 int cs_app_tick(cs_app_t *app) {
     if (app == NULL) {
         return CS_ERR_ARGUMENT;
     }
+    apply_telemetry_rate(app);
     cs_scheduler_tick(&app->sched);
     if (cs_scheduler_due(&app->sched, app->rate_control)) {
         (void)cs_robot_tick(&app->robot, &app->robot_hal);

@@ -26,6 +26,8 @@ static const cs_param_def_t k_defs[CS_PARAM_COUNT] = {
     [CS_PARAM_EST_GATE_CMP] = {"EST_GATE_CMP", 1.0f, 1000.0f, 10.8f},
     [CS_PARAM_EST_FIX_TMO] = {"EST_FIX_TMO", 0.1f, 60.0f, 2.0f},
     [CS_PARAM_WD_TIMEOUT] = {"WD_TIMEOUT", 0.05f, 10.0f, 0.5f},
+    /* 10 Hz by default: three robots at 20 Hz overfill a 57600-baud radio (README, link budget). */
+    [CS_PARAM_TELEM_HZ] = {"TELEM_HZ", 1.0f, 50.0f, 10.0f},
 };
 
 void cs_params_init(cs_params_t *params) {

@@ -51,6 +51,18 @@ int cs_scheduler_add(cs_scheduler_t *sched, const char *name, uint32_t rate_hz) 
     return (int)(sched->count - 1u);
 }
 
+int cs_scheduler_set_divider(cs_scheduler_t *sched, int id, uint32_t divider) {
+    if (sched == NULL || id < 0 || (size_t)id >= sched->count || divider == 0u || divider > sched->base_hz) {
+        return CS_ERR_ARGUMENT;
+    }
+    cs_scheduler_rate_t *r = &sched->rates[id];
+    r->divider = divider;
+    if (r->countdown >= divider) {
+        r->countdown = divider - 1u;
+    }
+    return CS_OK;
+}
+
 void cs_scheduler_tick(cs_scheduler_t *sched) {
     if (sched == NULL) {
         return;

@@ -41,6 +41,10 @@ int cs_scheduler_init(cs_scheduler_t *sched, uint32_t base_hz);
 /// name is already used, or CS_ERR_CAPACITY when CS_SCHEDULER_MAX_RATES rates exist.
 int cs_scheduler_add(cs_scheduler_t *sched, const char *name, uint32_t rate_hz);
 
+/// Changes rate id to one period every divider base ticks (1..base rate); the new period starts after the present
+/// one ends. Returns CS_OK, or CS_ERR_ARGUMENT (nothing changed) for NULL, an unknown id or a divider out of range.
+int cs_scheduler_set_divider(cs_scheduler_t *sched, int id, uint32_t divider);
+
 /// Returns the id of the rate called name, or CS_ERR_NOT_FOUND (also for NULL).
 int cs_scheduler_find(const cs_scheduler_t *sched, const char *name);
 

@@ -142,18 +142,39 @@ static void test_actuators_answer_carries_time_and_the_bytes_the_robot_wrote(voi
     TEST_ASSERT_EQUAL_HEX16(CS_ROBOT_STATUS_FAILSAFE, act.status & CS_ROBOT_STATUS_FAILSAFE);
 }
 
-static void test_one_second_of_steps_sends_twenty_states_and_one_heartbeat(void) {
-    size_t states = 0;
-    size_t beats = 0;
+static void count_one_second(size_t *states, size_t *beats) {
+    *states = 0;
+    *beats = 0;
     for (int i = 0; i < 100; i++) {
         (void)step();
-        states += tls_count(&t, MAVLINK_MSG_ID_CS_ROBOT_STATE);
-        beats += tls_count(&t, MAVLINK_MSG_ID_HEARTBEAT);
+        *states += tls_count(&t, MAVLINK_MSG_ID_CS_ROBOT_STATE);
+        *beats += tls_count(&t, MAVLINK_MSG_ID_HEARTBEAT);
         t.radio_len = 0; /* each step's output counted once */
     }
-    TEST_ASSERT_EQUAL_size_t(20u, states);
+}
+
+static void test_one_second_of_steps_sends_ten_states_by_default_and_one_heartbeat(void) {
+    size_t states = 0;
+    size_t beats = 0;
+    count_one_second(&states, &beats);
+    TEST_ASSERT_EQUAL_size_t(10u, states);
     TEST_ASSERT_EQUAL_size_t(1u, beats);
     TEST_ASSERT_EQUAL_UINT32(100u, app.counters.ticks);
+}
+
+static void test_telemetry_rate_follows_the_telem_hz_parameter(void) {
+    int index = cs_params_find("TELEM_HZ");
+    TEST_ASSERT_TRUE(index >= 0);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_robot_param_set(&app.robot, (size_t)index, 20.0f));
+    size_t states = 0;
+    size_t beats = 0;
+    count_one_second(&states, &beats);
+    TEST_ASSERT_EQUAL_size_t(20u, states);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_robot_param_set(&app.robot, (size_t)index, 3.0f)); /* 33 ticks: 3.03 Hz */
+    (void)step(); /* let the present period end */
+    t.radio_len = 0;
+    count_one_second(&states, &beats);
+    TEST_ASSERT_TRUE(states == 3u || states == 4u);
 }
 
 static void test_signed_commands_drive_and_the_watchdog_stops_500_ms_after_the_last(void) {
@@ -218,7 +239,8 @@ int main(void) {
     UNITY_BEGIN();
     RUN_TEST(test_sensor_message_starts_a_step_with_its_totals_and_stops_there);
     RUN_TEST(test_actuators_answer_carries_time_and_the_bytes_the_robot_wrote);
-    RUN_TEST(test_one_second_of_steps_sends_twenty_states_and_one_heartbeat);
+    RUN_TEST(test_one_second_of_steps_sends_ten_states_by_default_and_one_heartbeat);
+    RUN_TEST(test_telemetry_rate_follows_the_telem_hz_parameter);
     RUN_TEST(test_signed_commands_drive_and_the_watchdog_stops_500_ms_after_the_last);
     RUN_TEST(test_without_hil_data_the_robot_reports_sensor_fault_with_motors_at_zero);
     RUN_TEST(test_bad_sensor_message_still_makes_a_step_and_other_messages_are_ignored);

@@ -78,6 +78,24 @@ static void test_table_full_is_refused(void) {
     TEST_ASSERT_EQUAL_INT(CS_ERR_CAPACITY, cs_scheduler_add(&s, names[8], 10u));
 }
 
+static void test_a_new_divider_takes_effect_after_the_present_period(void) {
+    cs_scheduler_t s;
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_scheduler_init(&s, 100u));
+    int telemetry = cs_scheduler_add(&s, "telemetry", 20u);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_scheduler_set_divider(&s, telemetry, 10u));
+    int due = 0;
+    for (int k = 0; k < 100; k++) {
+        cs_scheduler_tick(&s);
+        due += cs_scheduler_due(&s, telemetry) ? 1 : 0;
+    }
+    TEST_ASSERT_EQUAL_INT(10, due);
+    TEST_ASSERT_FLOAT_WITHIN(1e-7f, 0.1f, cs_scheduler_dt_s(&s, telemetry));
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_scheduler_set_divider(&s, telemetry, 0u));
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_scheduler_set_divider(&s, telemetry, 101u));
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_scheduler_set_divider(&s, 5, 10u));
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_scheduler_set_divider(NULL, telemetry, 10u));
+}
+
 int main(void) {
     UNITY_BEGIN();
     RUN_TEST(test_one_second_of_ticks_runs_each_rate_its_number_of_times);
@@ -85,5 +103,6 @@ int main(void) {
     RUN_TEST(test_rates_are_found_by_name);
     RUN_TEST(test_rate_that_does_not_divide_the_base_or_repeats_a_name_is_refused);
     RUN_TEST(test_table_full_is_refused);
+    RUN_TEST(test_a_new_divider_takes_effect_after_the_present_period);
     return UNITY_END();
 }

@@ -46,7 +46,7 @@ def test_robot_image_runs_lockstep_answers_params_and_drives_on_signed_commands(
         assert act.left_duty > 0.05 and act.right_duty > 0.05
         assert not act.status & d.CS_ROBOT_STATUS_FAILSAFE
         states = [m for m in got if m.get_type() == "CS_ROBOT_STATE"]
-        assert len(states) == 10  # 20 Hz over 50 steps of 10 ms
+        assert len(states) == 5  # TELEM_HZ 10 (default) over 50 steps of 10 ms
         assert 0 < states[-1].cpu_load < 1000, states[-1].cpu_load
 
 

@@ -118,7 +118,7 @@ def test_lockstep_signed_commands_drive_and_motors_stop_500_ms_after_the_last(tm
     left, right, status = by_time[max(by_time)]  # commands return
     assert not status & failsafe and left > 0.0
     states = [m for *_, msgs in steps for m in msgs if m.get_type() == "CS_ROBOT_STATE"]
-    assert len(states) == (len(steps) + 4) // 5  # 20 Hz on simulated time, the first on step 0
+    assert len(states) == (len(steps) + 9) // 10  # TELEM_HZ 10 (default) on sim time, the first on step 0
     assert states[-1].cmd_seq == 95  # the last command before the gap (seq 200 came after the last state)
 
 
