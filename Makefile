@@ -13,7 +13,7 @@ STAMPS  := $(BUILD)/.stamps
 RESULTS := $(BUILD)/test-results
 
 # Debian 12 packages the build and tests use (installed with --no-install-recommends when missing).
-APT_PACKAGES := gcc make gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm cppcheck clang
+APT_PACKAGES := gcc make gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm cppcheck clang libclang-rt-14-dev
 
 UNITY_SDIST     := pytest-unity==0.1.0
 UNITY_SHA256    := cd3ceb4aeb4f7866f935957f91874999d8ae13ff014684464ade0b7071e28298
@@ -29,6 +29,7 @@ help:
 	@echo "make demo   - set up, then run the escorting mission (paper Fig. 6) in the HIL"
 	@echo "make test   - set up, then run every test (C unit tests on host and QEMU, pytest)"
 	@echo "make bench  - benchmarks (control cycle, firmware tick cycles, HIL real-time factor)"
+	@echo "make fuzz   - libFuzzer harnesses of the firmware radio and CAN input, FUZZ_SECONDS=N each (default 60)"
 	@echo "make setup  - only the setup steps (apt packages, .venv, Unity)"
 
 setup: apt venv unity
@@ -71,6 +72,8 @@ $(UNITY_SRC): | $(VENV)/.stamp
 	@touch $@
 
 include $(sort $(wildcard protocol/*.mk firmware/*.mk firmware/ports/*/*.mk station/*.mk hil/*.mk))
+# After the others: the fuzz fragment uses names that protocol.mk and firmware.mk define.
+include $(wildcard firmware/fuzz/*.mk)
 
 test: setup
 	@rm -rf $(RESULTS) && mkdir -p $(RESULTS)

@@ -1,0 +1,162 @@
+"""Build the libFuzzer seed corpora and dictionary of firmware/fuzz/ from the shared vectors (protocol/vectors/*.json).
+
+Usage: make_corpus.py --out build/fuzz/seeds VECTOR.json...
+
+Writes OUT/radio/* and OUT/can/* in the operation formats of fuzz_radio.c and fuzz_can.c (and OUT/dispatch/* for
+fuzz_dispatch.c, which reads the radio format), plus OUT/mavlink.dict. The vector files must be given in the order
+of build/generated/c/cs_vectors.h (sorted by file name, as protocol.mk passes them), because the packet operations
+name a message by its index there. A malformed vector file is rejected with its name and the field.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+from pathlib import Path
+
+# Operation bytes (the low 2 bits choose; bit 2 asks for an unsigned packet).
+RADIO_RAW, RADIO_PACKET, RADIO_REPLAY, RADIO_GAP = 0, 1, 2, 3
+CAN_RAW, CAN_ID_FRAME, CAN_PACKET, CAN_REPLAY = 0, 1, 2, 3
+UNSIGNED_BIT = 4
+FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
+HEADER_LEN = 10
+
+
+class CorpusError(ValueError):
+    """A vector file cannot be turned into seeds; the message names the file and field."""
+
+
+class Vector:
+    """The parts of one vector file the seeds need."""
+
+    def __init__(self, path: Path) -> None:
+        try:
+            doc = json.loads(path.read_text())
+            self.name = str(doc["message"])
+            self.msgid = int(doc["msgid"])
+            self.unsigned = bytes.fromhex(doc["unsigned_hex"])
+            self.signed = bytes.fromhex(doc["signed_hex"])
+            header = doc["header"]
+            self.sysid, self.compid = int(header["sysid"]), int(header["compid"])
+            self.link_id = int(doc["signing"]["link_id"])
+            self.timestamp = int(doc["signing"]["timestamp_10us"])
+            can = doc["can"]
+            self.node_id, self.first_seq = int(can["node_id"]), int(can["first_seq"])
+            self.frames = [(int(f["can_id"], 16), int(f["len"]), int(f["flags"]), bytes.fromhex(f["data_hex"]))
+                           for f in can["frames"]]
+        except (OSError, KeyError, TypeError, ValueError) as exc:
+            raise CorpusError(f"{path}: missing or malformed field ({exc!r})") from exc
+        if len(self.unsigned) < HEADER_LEN + 2 or self.unsigned[0] != 0xFD:
+            raise CorpusError(f"{path}: unsigned_hex is not a MAVLink 2 packet")
+        for can_id, length, _flags, data in self.frames:
+            if length not in FD_LENGTHS or len(data) != length or not 0 <= can_id < 2**32:
+                raise CorpusError(f"{path}: can.frames: bad frame (id {can_id:#x}, len {length})")
+
+    @property
+    def payload(self) -> bytes:
+        return self.unsigned[HEADER_LEN:HEADER_LEN + self.unsigned[1]]
+
+
+def radio_raw(data: bytes) -> bytes:
+    out = bytearray()
+    for start in range(0, len(data), 255):
+        chunk = data[start:start + 255]
+        out += bytes([RADIO_RAW, len(chunk)]) + chunk
+    return bytes(out)
+
+
+def packet_desc(index: int, v: Vector, timestamp: int, sysid: int | None = None) -> bytes:
+    sys_id = v.sysid if sysid is None else sysid
+    return (bytes([index, sys_id, v.compid, v.link_id]) + timestamp.to_bytes(6, "little")
+            + bytes([len(v.payload)]) + v.payload)
+
+
+def can_raw(can_id: int, length: int, flags: int, data: bytes) -> bytes:
+    return bytes([CAN_RAW]) + can_id.to_bytes(4, "little") + bytes([FD_LENGTHS.index(length), flags]) + data
+
+
+def radio_seeds(vectors: list[Vector]) -> list[bytes]:
+    seeds = []
+    for index, v in enumerate(vectors):
+        seeds.append(radio_raw(v.unsigned))
+        seeds.append(radio_raw(v.signed))
+        seeds.append(bytes([RADIO_PACKET]) + packet_desc(index, v, v.timestamp))
+        seeds.append(bytes([RADIO_PACKET | UNSIGNED_BIT]) + packet_desc(index, v, v.timestamp))
+        damaged = bytearray(v.signed)
+        damaged[-1] ^= 0x01  # wrong signature
+        seeds.append(radio_raw(bytes(damaged)))
+        damaged = bytearray(v.signed)
+        damaged[HEADER_LEN] ^= 0x80  # bad CRC
+        seeds.append(radio_raw(bytes(damaged)) + radio_raw(v.signed[: len(v.signed) // 2]))  # then truncated
+    # A signed session: every message in time order, a replay, a gap, an old timestamp, a second stream.
+    session = bytearray()
+    for index, v in enumerate(vectors):
+        session += bytes([RADIO_PACKET]) + packet_desc(index, v, v.timestamp + index)
+    session += bytes([RADIO_REPLAY, RADIO_GAP])
+    session += bytes([RADIO_PACKET]) + packet_desc(0, vectors[0], vectors[0].timestamp - 1)
+    session += bytes([RADIO_PACKET]) + packet_desc(0, vectors[0], 1, sysid=(vectors[0].sysid + 1) % 256)
+    seeds.append(bytes(session))
+    return seeds
+
+
+def can_seeds(vectors: list[Vector]) -> list[bytes]:
+    seeds = []
+    for index, v in enumerate(vectors):
+        seeds.append(b"".join(can_raw(*frame) for frame in v.frames))
+        tail = bytes([v.node_id, v.first_seq])
+        seeds.append(bytes([CAN_PACKET]) + packet_desc(index, v, v.timestamp) + tail + b"\x00")
+        seeds.append(bytes([CAN_PACKET | UNSIGNED_BIT]) + packet_desc(index, v, v.timestamp) + tail + b"\x00")
+        if len(v.frames) > 1:  # the first frame lost
+            seeds.append(bytes([CAN_PACKET]) + packet_desc(index, v, v.timestamp) + tail + b"\x01")
+    session = bytearray()
+    for index, v in enumerate(vectors):
+        session += bytes([CAN_PACKET]) + packet_desc(index, v, v.timestamp + index) + bytes([index + 1, 0, 0])
+    session += bytes([CAN_REPLAY])
+    seeds.append(bytes(session))
+    return seeds
+
+
+def dictionary(vectors: list[Vector]) -> str:
+    tokens = {b"\xfd", b"\xfe", b"\xfd\x00\x01\x00", bytes([0x01])}
+    for v in vectors:
+        tokens.add(v.msgid.to_bytes(3, "little"))
+        tokens.add(v.unsigned[:HEADER_LEN])
+        tokens.add(v.signed[:HEADER_LEN])
+        tokens.add(v.signed[-13:-6])  # link id and timestamp
+    lines = ["# MAVLink 2 tokens of the clusterspace vectors (generated by firmware/fuzz/make_corpus.py)"]
+    for i, token in enumerate(sorted(tokens)):
+        lines.append(f'kw{i}="' + "".join(f"\\x{b:02x}" for b in token) + '"')
+    return "\n".join(lines) + "\n"
+
+
+def write_corpus(directory: Path, seeds: list[bytes]) -> None:
+    directory.mkdir(parents=True, exist_ok=True)
+    for old in directory.iterdir():
+        old.unlink()
+    for seed in seeds:
+        (directory / hashlib.sha1(seed).hexdigest()).write_bytes(seed)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", required=True, type=Path)
+    parser.add_argument("vectors", nargs="+", type=Path)
+    args = parser.parse_args()
+    try:
+        vectors = [Vector(path) for path in args.vectors]
+    except CorpusError as exc:
+        print(f"make_corpus: {exc}", file=sys.stderr)
+        return 1
+    radio = radio_seeds(vectors)
+    write_corpus(args.out / "radio", radio)
+    write_corpus(args.out / "dispatch", radio)
+    write_corpus(args.out / "can", can_seeds(vectors))
+    (args.out / "mavlink.dict").write_text(dictionary(vectors))
+    print(f"make_corpus: {len(radio)} radio and dispatch seeds, {len(can_seeds(vectors))} CAN seeds in {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
