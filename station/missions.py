@@ -55,6 +55,10 @@ EXAMPLES_DIR = Path(__file__).with_name("missions")
 SPEED_CONFIDENCE = 4.0
 # ... and only after this many fixes since the tracker (re)started (its first velocities are noise).
 HEADING_MIN_FIXES = 10
+# Formation sides: robots closer than two body radii (0.25 m each, firmware CS_ROBOT_BODY_RADIUS_M) touch; sides
+# beyond a kilometre are no formation (and p^2 overflows for absurd values, turning the kinematics into NaN).
+MIN_ROBOT_SPACING_M = 0.5
+MAX_SHAPE_SIDE_M = 1000.0
 
 
 class MissionError(ValueError):
@@ -119,6 +123,10 @@ class _Table:
         value = self.data[key]
         if isinstance(value, bool) or not isinstance(value, int | float):
             self.fail(key, f"must be a number, got {value!r}")
+        try:
+            value = float(value)
+        except OverflowError:  # a TOML integer of hundreds of digits
+            self.fail(key, "must be finite, got an integer too large for a float")
         if not math.isfinite(value):
             self.fail(key, f"must be finite, got {value!r}")
         if positive and value <= 0:
@@ -167,8 +175,8 @@ class _Table:
 def _shape(table: _Table, signed_beta: bool) -> Shape:
     lo = -180.0 if signed_beta else 0.0
     shape = Shape(
-        p_m=table.number("p_m", positive=True),
-        q_m=table.number("q_m", positive=True),
+        p_m=table.number("p_m", positive=True, maximum=MAX_SHAPE_SIDE_M),
+        q_m=table.number("q_m", positive=True, maximum=MAX_SHAPE_SIDE_M),
         beta_rad=math.radians(table.number("beta_deg", minimum=lo, maximum=180.0)),
     )
     table.finish()
@@ -176,6 +184,12 @@ def _shape(table: _Table, signed_beta: bool) -> Shape:
         check_shape(shape.p_m, shape.q_m, shape.beta_rad, signed_beta=signed_beta)
     except SingularConfigurationError as exc:
         table.fail("", f"singular shape: {exc}")
+    p, q, beta = shape.p_m, shape.q_m, shape.beta_rad
+    sides = {"1 and 2": p, "1 and 3": q, "2 and 3": math.sqrt(max(p * p + q * q - 2.0 * p * q * math.cos(beta), 0.0))}
+    for pair, distance_m in sides.items():
+        if distance_m < MIN_ROBOT_SPACING_M - 1e-9:  # rounding of cos(beta) may not refuse the limit itself
+            table.fail("", f"robots {pair} would be {distance_m:.3g} m apart, closer than {MIN_ROBOT_SPACING_M:g} m "
+                           "(their bodies touch)")
     return shape
 
 
