@@ -22,9 +22,14 @@ int cs_obstacle_check(const cs_avoidance_config_t *cfg, const cs_obstacle_t *obs
         return CS_ERR_ARGUMENT;
     }
     const cs_obstacle_t *o = obstacle;
-    if (!cs_is_finite_f(o->x_m) || !cs_is_finite_f(o->y_m) || !cs_is_finite_f(o->nu) || o->nu <= 0.0f ||
-        !cs_is_finite_f(o->xi) || o->xi <= 0.0f || !cs_is_finite_f(o->detect_radius_m) ||
-        o->detect_radius_m < 0.0f || !cs_is_finite_f(o->avoid_radius_m) || o->avoid_radius_m < 0.0f) {
+    /* Written so that NaN fails every range test. */
+    const bool in_range = o->x_m >= -CS_AVOIDANCE_MAX_COORD_M && o->x_m <= CS_AVOIDANCE_MAX_COORD_M &&
+                          o->y_m >= -CS_AVOIDANCE_MAX_COORD_M && o->y_m <= CS_AVOIDANCE_MAX_COORD_M &&
+                          o->nu >= CS_AVOIDANCE_MIN_STRETCH && o->nu <= CS_AVOIDANCE_MAX_STRETCH &&
+                          o->xi >= CS_AVOIDANCE_MIN_STRETCH && o->xi <= CS_AVOIDANCE_MAX_STRETCH &&
+                          o->detect_radius_m >= 0.0f && o->detect_radius_m <= CS_AVOIDANCE_MAX_RADIUS_M &&
+                          o->avoid_radius_m >= 0.0f && o->avoid_radius_m <= CS_AVOIDANCE_MAX_RADIUS_M;
+    if (!in_range) {
         return CS_ERR_ARGUMENT;
     }
     float big_r = effective(o->detect_radius_m, cfg->default_detect_radius_m);

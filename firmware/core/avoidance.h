@@ -16,6 +16,13 @@
 #include "cs_common.h"
 
 #define CS_AVOIDANCE_MAX_OBSTACLES 8u
+/// Accepted ranges of an obstacle's fields (cs_obstacle_check): stretch factors nu, xi in [MIN, MAX]_STRETCH (their
+/// squares stay normal single-precision numbers, so d^2 is never 0/0), radii at most MAX_RADIUS_M, centre
+/// coordinates within +-MAX_COORD_M.
+#define CS_AVOIDANCE_MIN_STRETCH 1.0e-3f
+#define CS_AVOIDANCE_MAX_STRETCH 1.0e3f
+#define CS_AVOIDANCE_MAX_RADIUS_M 1.0e3f
+#define CS_AVOIDANCE_MAX_COORD_M 1.0e6f
 
 typedef struct {
     float x_m;               ///< Centre, global frame.
@@ -47,8 +54,9 @@ typedef struct {
 /// Returns CS_OK or CS_ERR_ARGUMENT (also for NULL).
 int cs_avoidance_config_check(const cs_avoidance_config_t *cfg);
 
-/// Checks one obstacle against cfg: finite centre, nu > 0, xi > 0, radii >= 0, and the effective R > r > 0
-/// (a radius of 0 takes the configured default). Returns CS_OK or CS_ERR_ARGUMENT (also for NULL).
+/// Checks one obstacle against cfg: finite centre within +-CS_AVOIDANCE_MAX_COORD_M, nu and xi in
+/// [CS_AVOIDANCE_MIN_STRETCH, CS_AVOIDANCE_MAX_STRETCH], radii in [0, CS_AVOIDANCE_MAX_RADIUS_M], and the effective
+/// R > r > 0 (a radius of 0 takes the configured default). Returns CS_OK or CS_ERR_ARGUMENT (also for NULL).
 int cs_obstacle_check(const cs_avoidance_config_t *cfg, const cs_obstacle_t *obstacle);
 
 /// Computes the avoidance output for a robot at (x_m, y_m) and count obstacles (0..CS_AVOIDANCE_MAX_OBSTACLES;

@@ -130,12 +130,20 @@ int cs_robot_set_command(cs_robot_t *robot, float xdot_mps, float ydot_mps, uint
     if (robot == NULL || !cs_is_finite_f(xdot_mps) || !cs_is_finite_f(ydot_mps)) {
         return CS_ERR_ARGUMENT;
     }
-    float limit = cs_param(&robot->params, CS_PARAM_CMD_MAX_MPS);
-    float speed = sqrtf(xdot_mps * xdot_mps + ydot_mps * ydot_mps);
-    if (speed > limit) {
-        float s = limit / speed;
-        xdot_mps *= s;
-        ydot_mps *= s;
+    const float limit = cs_param(&robot->params, CS_PARAM_CMD_MAX_MPS);
+    /* Scaled by the larger component first: x^2 + y^2 would overflow to inf for |x| above about 1.8e19 and turn a
+       huge command into (0, 0) instead of CMD_MAX_MPS in its direction. */
+    const float ax = fabsf(xdot_mps);
+    const float ay = fabsf(ydot_mps);
+    const float big = ax > ay ? ax : ay;
+    if (big > 0.0f) {
+        const float ux = xdot_mps / big;
+        const float uy = ydot_mps / big;
+        const float unit_norm = sqrtf(ux * ux + uy * uy); /* in [1, sqrt(2)] */
+        if (big * unit_norm > limit) {
+            xdot_mps = ux * (limit / unit_norm);
+            ydot_mps = uy * (limit / unit_norm);
+        }
     }
     robot->cmd_xdot_mps = xdot_mps;
     robot->cmd_ydot_mps = ydot_mps;

@@ -2,8 +2,8 @@
 
 Usage: make_corpus.py --out build/fuzz/seeds VECTOR.json...
 
-Writes OUT/radio/* and OUT/can/* in the operation formats of fuzz_radio.c and fuzz_can.c (and OUT/dispatch/* for
-fuzz_dispatch.c, which reads the radio format), plus OUT/mavlink.dict. The vector files must be given in the order
+Writes OUT/radio/*, OUT/can/* and OUT/dispatch/* in the operation formats of fuzz_radio.c, fuzz_can.c and
+fuzz_dispatch.c, plus OUT/mavlink.dict. The vector files must be given in the order
 of build/generated/c/cs_vectors.h (sorted by file name, as protocol.mk passes them), because the packet operations
 name a message by its index there. A malformed vector file is rejected with its name and the field.
 """
@@ -13,12 +13,17 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import struct
 import sys
 from pathlib import Path
 
 # Operation bytes (the low 2 bits choose; bit 2 asks for an unsigned packet).
 RADIO_RAW, RADIO_PACKET, RADIO_REPLAY, RADIO_GAP = 0, 1, 2, 3
 CAN_RAW, CAN_ID_FRAME, CAN_PACKET, CAN_REPLAY = 0, 1, 2, 3
+D_RADIO, D_CAN, D_TRUSTED, D_REPLAY, D_TICK, D_GAP = 0, 1, 2, 3, 4, 5
+# fuzz_dispatch.c trusted kinds, and the fix-up byte that keeps the fields as given.
+D_KINDS = {"CS_VELOCITY_CMD": 0, "CS_OBSTACLE": 1, "PARAM_SET": 2, "COMMAND_LONG": 3}
+D_KIND_ARM, D_KEEP_FIELDS = 5, 1
 UNSIGNED_BIT = 4
 FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
 HEADER_LEN = 10
@@ -118,6 +123,28 @@ def can_seeds(vectors: list[Vector]) -> list[bytes]:
     return seeds
 
 
+def dispatch_tick(flags: int = 0x10) -> bytes:
+    """A tick with zero encoders, gyro, compass and a UWB fix at the origin (flags as fuzz_dispatch.c)."""
+    return bytes([D_TICK]) + bytes(8) + struct.pack("<ffff", 0.0, 0.0, 0.0, 0.0) + bytes([flags])
+
+
+def dispatch_seeds(vectors: list[Vector]) -> list[bytes]:
+    seeds = []
+    arm = bytes([D_TRUSTED, D_KIND_ARM, 0, 0])
+    for v in vectors:
+        # Validly signed for the vectors' key, wrongly signed for the robot: must change nothing.
+        seeds.append(arm + radio_raw(v.signed) + dispatch_tick())
+        if v.name in D_KINDS:
+            trusted = bytes([D_TRUSTED, D_KINDS[v.name], D_KEEP_FIELDS, len(v.payload)]) + v.payload
+            seeds.append(arm + trusted + dispatch_tick() * 3 + bytes([D_REPLAY]) + dispatch_tick())
+    can = b"".join(bytes([D_CAN]) + can_id.to_bytes(4, "little") + bytes([FD_LENGTHS.index(length), flags]) + data
+                   for v in vectors for can_id, length, flags, data in v.frames)
+    seeds.append(arm + can + dispatch_tick())
+    seeds.append(arm + bytes([D_TRUSTED, 0, 0, 0]) + dispatch_tick() * 2 + bytes([D_GAP, 250]) + dispatch_tick())
+    seeds.append(dispatch_tick(0x0F) * 3)  # every sensor failing
+    return seeds
+
+
 def dictionary(vectors: list[Vector]) -> str:
     tokens = {b"\xfd", b"\xfe", b"\xfd\x00\x01\x00", bytes([0x01])}
     for v in vectors:
@@ -151,10 +178,11 @@ def main() -> int:
         return 1
     radio = radio_seeds(vectors)
     write_corpus(args.out / "radio", radio)
-    write_corpus(args.out / "dispatch", radio)
+    write_corpus(args.out / "dispatch", dispatch_seeds(vectors))
     write_corpus(args.out / "can", can_seeds(vectors))
     (args.out / "mavlink.dict").write_text(dictionary(vectors))
-    print(f"make_corpus: {len(radio)} radio and dispatch seeds, {len(can_seeds(vectors))} CAN seeds in {args.out}")
+    print(f"make_corpus: seeds for radio ({len(radio)}), CAN ({len(can_seeds(vectors))}) and dispatch "
+          f"({len(dispatch_seeds(vectors))}) in {args.out}")
     return 0
 
 
