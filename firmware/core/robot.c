@@ -126,25 +126,28 @@ int cs_robot_init(cs_robot_t *robot, const cs_robot_config_t *cfg) {
     return CS_OK;
 }
 
+/* Scales (*x, *y) down to length limit when it is longer, keeping its direction. Scaled by the larger component
+   first: x^2 + y^2 would overflow to inf for |x| above about 1.8e19 and turn a huge command into (0, 0). */
+static void limit_speed(float *x_mps, float *y_mps, float limit_mps) {
+    const float ax = fabsf(*x_mps);
+    const float ay = fabsf(*y_mps);
+    const float big = ax > ay ? ax : ay;
+    if (big > 0.0f) {
+        const float ux = *x_mps / big;
+        const float uy = *y_mps / big;
+        const float unit_norm = sqrtf(ux * ux + uy * uy); /* in [1, sqrt(2)] */
+        if (big * unit_norm > limit_mps) {
+            *x_mps = ux * (limit_mps / unit_norm);
+            *y_mps = uy * (limit_mps / unit_norm);
+        }
+    }
+}
+
 int cs_robot_set_command(cs_robot_t *robot, float xdot_mps, float ydot_mps, uint64_t now_us) {
     if (robot == NULL || !cs_is_finite_f(xdot_mps) || !cs_is_finite_f(ydot_mps)) {
         return CS_ERR_ARGUMENT;
     }
-    const float limit = cs_param(&robot->params, CS_PARAM_CMD_MAX_MPS);
-    /* Scaled by the larger component first: x^2 + y^2 would overflow to inf for |x| above about 1.8e19 and turn a
-       huge command into (0, 0) instead of CMD_MAX_MPS in its direction. */
-    const float ax = fabsf(xdot_mps);
-    const float ay = fabsf(ydot_mps);
-    const float big = ax > ay ? ax : ay;
-    if (big > 0.0f) {
-        const float ux = xdot_mps / big;
-        const float uy = ydot_mps / big;
-        const float unit_norm = sqrtf(ux * ux + uy * uy); /* in [1, sqrt(2)] */
-        if (big * unit_norm > limit) {
-            xdot_mps = ux * (limit / unit_norm);
-            ydot_mps = uy * (limit / unit_norm);
-        }
-    }
+    limit_speed(&xdot_mps, &ydot_mps, cs_param(&robot->params, CS_PARAM_CMD_MAX_MPS));
     robot->cmd_xdot_mps = xdot_mps;
     robot->cmd_ydot_mps = ydot_mps;
     robot->cmd_us = now_us;
@@ -196,6 +199,8 @@ int cs_robot_param_set(cs_robot_t *robot, size_t index, float value) {
         return CS_ERR_REJECTED;
     }
     robot->params = next;
+    /* A lower CMD_MAX_MPS applies to the command in force too, not only to the next one. */
+    limit_speed(&robot->cmd_xdot_mps, &robot->cmd_ydot_mps, cs_param(&next, CS_PARAM_CMD_MAX_MPS));
     robot->track_cfg = d.track;
     robot->avoid_cfg = d.avoid;
     (void)cs_wheel_pid_configure(&robot->wheel_left, &d.wheel);

@@ -128,7 +128,7 @@ const cs_params_t *cs_robot_params(const cs_robot_t *robot);
 
 /// Sets parameter index and applies it to the controllers at once. Returns CS_OK, or the error of cs_params_set
 /// (nothing changed), or CS_ERR_REJECTED (nothing changed) when a new default radius would make a stored obstacle
-/// invalid.
+/// invalid. A lower CMD_MAX_MPS also scales down the command in force (keeping its direction).
 int cs_robot_param_set(cs_robot_t *robot, size_t index, float value);
 
 #endif

@@ -139,7 +139,12 @@ static void check_robot(const dispatch_t *d) {
     const cs_robot_t *r = &d->robot;
     FUZZ_CHECK(cs_is_finite_f(r->cmd_xdot_mps) && cs_is_finite_f(r->cmd_ydot_mps));
     const float limit = cs_param(&r->params, CS_PARAM_CMD_MAX_MPS);
-    FUZZ_CHECK(sqrtf(r->cmd_xdot_mps * r->cmd_xdot_mps + r->cmd_ydot_mps * r->cmd_ydot_mps) <= limit * 1.0001f);
+    const float speed = sqrtf(r->cmd_xdot_mps * r->cmd_xdot_mps + r->cmd_ydot_mps * r->cmd_ydot_mps);
+    if (!(speed <= limit * 1.0001f)) {
+        fprintf(stderr, "command (%a, %a) m/s, speed %a above CMD_MAX_MPS %a\n", (double)r->cmd_xdot_mps,
+                (double)r->cmd_ydot_mps, (double)speed, (double)limit);
+    }
+    FUZZ_CHECK(speed <= limit * 1.0001f);
     for (size_t i = 0; i < CS_PARAM_COUNT; i++) {
         const cs_param_def_t *def = cs_params_def(i);
         const float v = r->params.values[i];

@@ -153,6 +153,16 @@ static void test_huge_finite_velocity_is_limited_to_cmd_max_in_its_direction(voi
     run_ticks(3);
 }
 
+static void test_lowering_cmd_max_limits_the_command_in_force(void) {
+    /* Regression (fuzz_dispatch): a command accepted at 1 m/s stayed above a CMD_MAX_MPS lowered afterwards. */
+    arm();
+    velocity(3.0f, -4.0f, 1u);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_robot_param_set(&robot, CS_PARAM_CMD_MAX_MPS, 0.25f));
+    TEST_ASSERT_FLOAT_WITHIN(1e-6f, 0.15f, robot.cmd_xdot_mps);
+    TEST_ASSERT_FLOAT_WITHIN(1e-6f, -0.2f, robot.cmd_ydot_mps);
+    run_ticks(3);
+}
+
 static uint64_t obstacle_time_us = 100u;
 
 /* Sends one complete list of one obstacle (a fresh station time each call). */
@@ -376,6 +386,7 @@ int main(void) {
     UNITY_BEGIN();
     RUN_TEST(test_velocity_with_nan_inf_or_bad_count_is_refused_counted_and_the_good_command_kept);
     RUN_TEST(test_huge_finite_velocity_is_limited_to_cmd_max_in_its_direction);
+    RUN_TEST(test_lowering_cmd_max_limits_the_command_in_force);
     RUN_TEST(test_obstacle_with_bad_numbers_in_any_field_is_refused_counted_and_the_old_list_kept);
     RUN_TEST(test_obstacle_with_bad_index_or_oversize_count_is_refused_and_counted);
     RUN_TEST(test_param_set_with_nan_inf_or_out_of_range_value_is_refused_for_every_parameter);
