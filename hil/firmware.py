@@ -1,0 +1,326 @@
+"""The robots' firmware as processes: the host binary (``build/host/robot``) or QEMU running ``build/arm/robot.elf``.
+
+Each robot has a lockstep HIL link and either a radio byte stream or a CAN connection (lockstep.md):
+
+- host: the HIL listens (Unix stream socket for the HIL link, loopback TCP for the radio, a Unix SOCK_SEQPACKET
+  socket per robot for CAN) and passes the addresses on the command line; the firmware connects.
+- qemu: UART0 = radio, UART1 = HIL link, each ``-serial tcp:127.0.0.1:PORT,server=on,wait=on,nodelay=on``
+  (QEMU listens, the HIL connects); no CAN (the mps2 port has no CAN controller).
+
+Every wait is bounded; every process is ended by its PID (``close``), also when starting fails.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import socket
+import subprocess
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+HOST_BINARY = REPO / "build" / "host" / "robot"
+ARM_IMAGE = REPO / "build" / "arm" / "robot.elf"
+QEMU_COMMAND = ("qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none",
+                "-semihosting-config", "enable=on,target=native", "-icount", "shift=0,align=off,sleep=off")
+CONNECT_TIMEOUT_S = 10.0
+STOP_TIMEOUT_S = 5.0
+START_ATTEMPTS = 3
+SOCKET_BUFFER_BYTES = 1 << 20
+
+
+class FirmwareError(RuntimeError):
+    """A firmware process failed to start, exited, or broke the lockstep protocol; the message says which robot."""
+
+
+@dataclass(frozen=True)
+class FirmwareOptions:
+    """How to start the robots: ``kind`` "host" or "qemu", ``link`` "serial" or "can", the signing key file."""
+
+    kind: str
+    link: str
+    key_file: Path
+    workdir: Path
+    binary: Path = HOST_BINARY
+    image: Path = ARM_IMAGE
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("host", "qemu"):
+            raise ValueError(f"firmware must be 'host' or 'qemu', got {self.kind!r}")
+        if self.link not in ("serial", "can"):
+            raise ValueError(f"link must be 'serial' or 'can', got {self.link!r}")
+        if self.kind == "qemu" and self.link == "can":
+            raise ValueError("--link can needs --firmware host: the mps2 board has no CAN controller")
+
+
+def stop_process(proc: subprocess.Popen[bytes]) -> None:
+    """End one process by its PID: SIGTERM, then SIGKILL when it does not exit within STOP_TIMEOUT_S."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=STOP_TIMEOUT_S)
+
+
+def _tune(sock: socket.socket) -> socket.socket:
+    sock.setblocking(False)
+    for opt in (socket.SO_SNDBUF, socket.SO_RCVBUF):
+        sock.setsockopt(socket.SOL_SOCKET, opt, SOCKET_BUFFER_BYTES)
+    if sock.family in (socket.AF_INET, socket.AF_INET6):
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    return sock
+
+
+class Firmware(ABC):
+    """One robot's firmware process and its connections (non-blocking sockets, owned here)."""
+
+    def __init__(self, robot_id: int, log_path: Path) -> None:
+        self.robot_id = robot_id
+        self.log_path = log_path
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.hil: socket.socket | None = None
+        self.radio: socket.socket | None = None
+        self.can: socket.socket | None = None
+        self._listeners: list[socket.socket] = []
+        self._paths: list[Path] = []
+
+    @property
+    def pid(self) -> int | None:
+        return None if self.proc is None else self.proc.pid
+
+    @abstractmethod
+    def start(self) -> None:
+        """Start the process and connect every link; raises FirmwareError (the process is ended then)."""
+
+    def log_tail(self, lines: int = 5) -> str:
+        try:
+            text = self.log_path.read_text(errors="replace").strip().splitlines()
+        except OSError:
+            return ""
+        return " | ".join(text[-lines:])
+
+    def check_alive(self) -> None:
+        """Raise FirmwareError when the process has exited."""
+        if self.proc is not None and self.proc.poll() is not None:
+            raise FirmwareError(f"robot {self.robot_id} firmware exited with status {self.proc.returncode}: "
+                                f"{self.log_tail() or 'no output'}")
+
+    def close(self) -> None:
+        """Close the connections and end the process by its PID; safe to call twice."""
+        for sock in (self.hil, self.radio, self.can, *self._listeners):
+            if sock is not None:
+                sock.close()
+        self.hil = self.radio = self.can = None
+        self._listeners = []
+        if self.proc is not None:
+            stop_process(self.proc)
+        for path in self._paths:
+            path.unlink(missing_ok=True)
+        self._paths = []
+
+
+def _accept(listener: socket.socket, fw: Firmware, what: str, deadline: float) -> socket.socket:
+    for _ in range(100_000):
+        fw.check_alive()
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            break
+        readable, _, _ = select.select([listener], [], [], min(remaining, 0.05))
+        if readable:
+            conn, _ = listener.accept()
+            return _tune(conn)
+    raise FirmwareError(f"robot {fw.robot_id} firmware did not connect its {what} link within "
+                        f"{CONNECT_TIMEOUT_S:g} s: {fw.log_tail() or 'no output'}")
+
+
+class HostFirmware(Firmware):
+    """``build/host/robot --id N --hil unix:PATH --radio tcp:127.0.0.1:PORT | --can unix:PATH --key-file F``."""
+
+    def __init__(self, robot_id: int, options: FirmwareOptions) -> None:
+        super().__init__(robot_id, options.workdir / f"robot{robot_id}.log")
+        self.options = options
+
+    def command(self, hil_path: Path, radio_port: int | None, can_path: Path | None) -> list[str]:
+        o = self.options
+        cmd = [str(o.binary), "--id", str(self.robot_id), "--hil", f"unix:{hil_path}", "--key-file", str(o.key_file)]
+        cmd += ["--radio", f"tcp:127.0.0.1:{radio_port}"] if radio_port is not None else ["--radio", "none"]
+        if can_path is not None:
+            cmd += ["--can", f"unix:{can_path}"]
+        return cmd
+
+    def start(self) -> None:
+        o = self.options
+        if not o.binary.is_file():
+            raise FirmwareError(f"no host firmware at {o.binary}: build it with `make firmware`")
+        hil_path = o.workdir / f"hil{self.robot_id}.sock"
+        hil_l = self._unix_listener(hil_path, socket.SOCK_STREAM)
+        radio_l = can_l = None
+        radio_port = None
+        can_path = None
+        if o.link == "serial":
+            radio_l = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            self._listeners.append(radio_l)
+            radio_l.bind(("127.0.0.1", 0))
+            radio_l.listen(1)
+            radio_port = radio_l.getsockname()[1]
+        else:
+            can_path = o.workdir / f"can{self.robot_id}.sock"
+            can_l = self._unix_listener(can_path, socket.SOCK_SEQPACKET)
+        with self.log_path.open("wb") as log:
+            self.proc = subprocess.Popen(self.command(hil_path, radio_port, can_path), stdin=subprocess.DEVNULL,
+                                         stdout=log, stderr=subprocess.STDOUT, cwd=o.workdir)
+        try:
+            deadline = time.monotonic() + CONNECT_TIMEOUT_S
+            self.hil = _accept(hil_l, self, "HIL", deadline)
+            if radio_l is not None:
+                self.radio = _accept(radio_l, self, "radio", deadline)
+            if can_l is not None:
+                self.can = _accept(can_l, self, "CAN", deadline)
+        except BaseException:
+            self.close()
+            raise
+        for sock in self._listeners:
+            sock.close()
+        self._listeners = []
+
+    def _unix_listener(self, path: Path, kind: int) -> socket.socket:
+        path.unlink(missing_ok=True)
+        sock = socket.socket(socket.AF_UNIX, kind)
+        self._listeners.append(sock)
+        sock.bind(str(path))
+        sock.listen(1)
+        self._paths.append(path)
+        return sock
+
+
+def free_loopback_ports(count: int) -> list[int]:
+    """Distinct free ports on 127.0.0.1 (bound together, then released for QEMU to bind)."""
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_STREAM) for _ in range(count)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+class QemuFirmware(Firmware):
+    """QEMU mps2-an386 with robot.elf: UART0 radio, UART1 HIL link (TCP servers in QEMU, the HIL connects).
+
+    The robot id and key reach the image as its semihosting command line (``-append``): ``--id N --key HEX``.
+    """
+
+    def __init__(self, robot_id: int, options: FirmwareOptions) -> None:
+        super().__init__(robot_id, options.workdir / f"robot{robot_id}-qemu.log")
+        self.options = options
+
+    def command(self, ports: list[int]) -> list[str]:
+        key_hex = self.options.key_file.read_bytes().hex()
+        cmd = [*QEMU_COMMAND, "-kernel", str(self.options.image), "-append", f"--id {self.robot_id} --key {key_hex}"]
+        for port in ports:
+            cmd += ["-serial", f"tcp:127.0.0.1:{port},server=on,wait=on,nodelay=on"]
+        return cmd
+
+    def start(self) -> None:
+        if not self.options.image.is_file():
+            raise FirmwareError(f"no firmware image at {self.options.image}: build it with `make firmware-arm`")
+        last = ""
+        for _ in range(START_ATTEMPTS):
+            ports = free_loopback_ports(2)
+            with self.log_path.open("wb") as log:
+                self.proc = subprocess.Popen(self.command(ports), stdin=subprocess.DEVNULL, stdout=log,
+                                             stderr=subprocess.STDOUT)
+            try:
+                deadline = time.monotonic() + CONNECT_TIMEOUT_S
+                self.radio = self._connect(ports[0], deadline)
+                self.hil = self._connect(ports[1], deadline)
+                return
+            except FirmwareError as exc:
+                last = str(exc)
+                self.close()
+        raise FirmwareError(f"robot {self.robot_id}: QEMU did not start after {START_ATTEMPTS} attempts: {last}")
+
+    def _connect(self, port: int, deadline: float) -> socket.socket:
+        for _ in range(100_000):
+            self.check_alive()
+            if time.monotonic() > deadline:
+                break
+            try:
+                sock = socket.create_connection(("127.0.0.1", port), timeout=1.0)
+            except OSError:
+                time.sleep(0.02)
+                continue
+            return _tune(sock)
+        raise FirmwareError(f"robot {self.robot_id}: QEMU serial port {port} did not accept within "
+                            f"{CONNECT_TIMEOUT_S:g} s: {self.log_tail() or 'no output'}")
+
+
+def start_firmware(options: FirmwareOptions, robot_ids: list[int]) -> list[Firmware]:
+    """Start one firmware per robot id (all connected on return); on any failure every started one is ended."""
+    cls = HostFirmware if options.kind == "host" else QemuFirmware
+    started: list[Firmware] = []
+    try:
+        for rid in robot_ids:
+            fw = cls(rid, options)
+            started.append(fw)
+            fw.start()
+    except BaseException:
+        for fw in started:
+            fw.close()
+        raise
+    return started
+
+
+def recv_available(sock: socket.socket, limit: int = 1 << 20) -> bytes:
+    """Every byte readable now on a non-blocking stream socket (b"" if none); raises FirmwareError on EOF."""
+    chunks = []
+    total = 0
+    for _ in range(256):
+        try:
+            chunk = sock.recv(65536)
+        except (BlockingIOError, InterruptedError):
+            break
+        if not chunk:
+            raise ConnectionResetError("peer closed the connection")
+        chunks.append(chunk)
+        total += len(chunk)
+        if total >= limit or len(chunk) < 65536:
+            break
+    return b"".join(chunks)
+
+
+def wait_readable(socks: list[socket.socket], timeout_s: float) -> list[socket.socket]:
+    """The sockets of ``socks`` readable within ``timeout_s``."""
+    readable, _, _ = select.select(socks, [], [], max(timeout_s, 0.0))
+    return readable
+
+
+def send_all(sock: socket.socket, data: bytes, timeout_s: float) -> None:
+    """Write all of ``data`` to a non-blocking socket, waiting at most ``timeout_s`` for room."""
+    view = memoryview(data)
+    deadline = time.monotonic() + timeout_s
+    for _ in range(100_000):
+        if not view:
+            return
+        try:
+            n = sock.send(view)
+            view = view[n:]
+            continue
+        except (BlockingIOError, InterruptedError):
+            pass
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            break
+        select.select([], [sock], [], remaining)
+    raise TimeoutError(f"could not write {len(view)} bytes within {timeout_s:g} s")
+
+
+__all__ = ["ARM_IMAGE", "HOST_BINARY", "Firmware", "FirmwareError", "FirmwareOptions", "HostFirmware",
+           "QemuFirmware", "free_loopback_ports", "os", "recv_available", "send_all", "start_firmware",
+           "stop_process", "wait_readable"]
