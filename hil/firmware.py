@@ -12,7 +12,6 @@ Every wait is bounded; every process is ended by its PID (``close``), also when 
 
 from __future__ import annotations
 
-import os
 import select
 import socket
 import subprocess
@@ -322,5 +321,5 @@ def send_all(sock: socket.socket, data: bytes, timeout_s: float) -> None:
 
 
 __all__ = ["ARM_IMAGE", "HOST_BINARY", "Firmware", "FirmwareError", "FirmwareOptions", "HostFirmware",
-           "QemuFirmware", "free_loopback_ports", "os", "recv_available", "send_all", "start_firmware",
+           "QemuFirmware", "free_loopback_ports", "recv_available", "send_all", "start_firmware",
            "stop_process", "wait_readable"]

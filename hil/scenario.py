@@ -21,8 +21,9 @@ optional):
                 waypoints:  start = [x, y], start_s, waypoints = [{x_m, y_m, speed_mps, stop_s}, ...]
                 arc:        start = [x, y], heading_deg, speed_mps, turn_radius_m, start_s, duration_s
                 evasive:    start = [x, y], heading_deg, speed_mps, turn_rate_degps, sense_radius_m, start_s
-                and for all: body_radius_m, avoid_radius_m (r), detect_radius_m (R): the target as an obstacle
-    [[obstacles]] name, x_m, y_m, radius_m, avoid_radius_m (r), detect_radius_m (R)
+                and for all: body_radius_m; its radii r and R as an obstacle are the mission's [avoidance] ones
+    [[obstacles]] name, x_m, y_m, radius_m, avoid_radius_m (r), detect_radius_m (R): in the world, and added to
+                the mission's [[obstacles]] (the station's map, sent to the robots)
     [world]     physics_dt_s
     [sensors]   encoder/gyro/compass/uwb tables (hil.sensors.SensorConfig.from_dict)
     [radio]     hil.radio.RadioConfig fields
@@ -156,14 +157,13 @@ def _point(table: _Table, key: str) -> tuple[float, float]:
     return float(value[0]), float(value[1])  # type: ignore[index]
 
 
-def _target(top: _Table) -> TargetSpec:
+def _target(top: _Table, mission: Mission) -> TargetSpec:
+    """The target; its avoidance radii are the mission's (what the station sends the robots)."""
     t = top.table("target")
     kind = t.text("kind", choices=TARGET_KINDS)
     body = t.number("body_radius_m", default=ROBOT_BODY_RADIUS_M, positive=True)
-    avoid = t.number("avoid_radius_m", default=0.6, positive=True)
-    detect = t.number("detect_radius_m", default=1.0, positive=True)
-    if detect <= avoid:
-        t.fail("detect_radius_m", f"must be greater than avoid_radius_m ({avoid:g})")
+    avoid = mission.target_avoidance.collision_radius_m
+    detect = mission.target_avoidance.influence_radius_m
     p: dict[str, Any] = {}
     if kind == "stationary":
         p["x_m"] = t.number("x_m")
@@ -285,7 +285,7 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
 
 
-def _mission(top: _Table, base: Path) -> tuple[Mission, str]:
+def _mission(top: _Table, base: Path, obstacles: tuple[Obstacle, ...]) -> tuple[Mission, str]:
     """The mission: a file (relative path or a name in station/missions/) or an embedded table, then the
     scenario's [mission_changes] merged into it (same layout, e.g. orientation = {thc_deg = 120.0})."""
     top.used.update(("mission", "mission_changes"))
@@ -307,7 +307,11 @@ def _mission(top: _Table, base: Path) -> tuple[Mission, str]:
         top.fail("mission", "must be a mission file name/path or an embedded [mission] table")
     if changes:
         source += f" with {top.source} [mission_changes]"
-    return parse_mission(_merge(data, changes), source), source
+    merged = _merge(data, changes)
+    merged["obstacles"] = list(merged.get("obstacles", [])) + [
+        {"x_m": ob.x_m, "y_m": ob.y_m, "influence_radius_m": ob.detect_radius_m,
+         "collision_radius_m": ob.avoid_radius_m} for ob in obstacles]
+    return parse_mission(merged, source), source
 
 
 def parse_scenario(data: dict[str, Any], source: str = "scenario", base: Path | None = None) -> Scenario:
@@ -329,10 +333,10 @@ def parse_scenario(data: dict[str, Any], source: str = "scenario", base: Path | 
         seed_f = top.number("seed", default=1, minimum=0)
         if seed_f != int(seed_f):
             top.fail("seed", f"must be a whole number, got {seed_f!r}")
-        mission, mission_source = _mission(top, base or Path("."))
-        robots = _robots(top)
-        target = _target(top)
         obstacles = _obstacles(top)
+        mission, mission_source = _mission(top, base or Path("."), obstacles)
+        robots = _robots(top)
+        target = _target(top, mission)
         world_t = top.table("world", required=False)
         world = WorldConfig(physics_dt_s=world_t.number("physics_dt_s", default=0.001, positive=True,
                                                         maximum=0.002))

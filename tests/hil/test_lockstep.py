@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from hil.lockstep import Actuators, ActuatorParser, SensorEncoder, SensorSample
+from hil.lockstep import ActuatorParser, Actuators, SensorEncoder, SensorSample
 from station.link.codec import dialect
 
 

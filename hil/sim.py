@@ -1,0 +1,410 @@
+"""A lockstep HIL run: the world, the sensors, the radio or CAN model, N real firmware processes and the station.
+
+The run owns simulated time. Every firmware tick (10 ms) at time t:
+
+1. the sensors are sampled at t; the target's UWB fixes that became available go to the station as CS_TARGET_FIX
+   (injected at its end of the link: a wired positioning system);
+2. on the station's schedule (20 Hz) the SimClock is set to t and ``StationRuntime.cycle()`` runs: it drains its link
+   and sends its messages into the radio channel (or CAN bus) model at t;
+3. each robot gets the radio bytes (CAN frames) the model delivered to it by t, then its CS_HIL_SENSORS carrying
+   the running totals of those; all robots are sent their step before any answer is awaited (they run in
+   parallel); then each robot's CS_HIL_ACTUATORS is read, and its radio bytes (CAN frames) up to the totals in it,
+   which enter the model at t;
+4. the duties are applied and the world is stepped 10 ms (sub-steps at the scenario's physics rate); the safety
+   monitor checks every sub-step; the poses are recorded.
+
+Every wait is bounded (``step_timeout_s`` of wall time); a firmware that does not answer, exits or breaks the
+protocol ends the run with a FirmwareError naming the robot. Every process is ended by its PID on the way out.
+Same scenario, seed, link and firmware kind: the same report (wall times aside).
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from hil.canmodel import CanBusModel
+from hil.firmware import Firmware, FirmwareError, FirmwareOptions, recv_available, send_all, start_firmware
+from hil.lockstep import HIL_SYSTEM_ID, ActuatorParser, Actuators, SensorEncoder, SensorSample
+from hil.radio import RadioChannel
+from hil.scenario import Scenario
+from hil.sensors import Sensors, UwbFix
+from hil.station_link import CanStationLink, RadioStationLink
+from hil.world import TARGET_ID, SafetyMonitor, World
+from station.clock import SimClock
+from station.link.codec import Encoder, Verifier, dialect
+from station.link.keys import create_key_file, load_key_file
+from station.runtime import RuntimeConfig, RuntimeStatus, StationRuntime, station_unsigned_msgids
+
+TICK_US = 10_000
+TICK_S = TICK_US / 1e6
+STATION_SYSTEM_ID = 255
+STATION_COMPONENT_ID = 190
+CS_ROBOT_STATUS_FAILSAFE = 1
+CS_ROBOT_STATUS_INSIDE_COLLISION_RADIUS = 4
+MAX_READS_PER_WAIT = 10_000
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How to run a scenario: seed, link ("serial" or "can"), firmware ("host" or "qemu"), output directory."""
+
+    seed: int
+    link: str = "serial"
+    firmware: str = "host"
+    out_dir: Path = Path("out")
+    step_timeout_s: float = 10.0
+    duration_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if self.link not in ("serial", "can"):
+            raise ValueError(f"link must be 'serial' or 'can', got {self.link!r}")
+        if self.firmware not in ("host", "qemu"):
+            raise ValueError(f"firmware must be 'host' or 'qemu', got {self.firmware!r}")
+        if self.firmware == "qemu" and self.link == "can":
+            raise ValueError("--link can needs --firmware host: the mps2 board has no CAN controller")
+
+
+@dataclass
+class Recording:
+    """What the run recorded, one row per firmware tick (after the world step)."""
+
+    t_s: list[float] = field(default_factory=list)
+    robots: list[np.ndarray] = field(default_factory=list)
+    target: list[tuple[float, float]] = field(default_factory=list)
+    uwb: list[UwbFix] = field(default_factory=list)
+    status_flags: list[list[int]] = field(default_factory=list)
+    station: list[tuple[float, str, float]] = field(default_factory=list)  # t, phase, tracking error
+    events: list[tuple[float, str]] = field(default_factory=list)
+
+
+@dataclass
+class _Robot:
+    """The HIL's side of one robot: its firmware, lockstep encoders/parsers and running totals."""
+
+    index: int
+    fw: Firmware
+    name: str
+    encoder: SensorEncoder = field(default_factory=SensorEncoder)
+    parser: ActuatorParser = field(default_factory=ActuatorParser)
+    radio_rx_total: int = 0   # bytes written to the robot's radio connection
+    radio_tx_total: int = 0   # bytes read from it
+    can_rx_total: int = 0
+    can_tx_total: int = 0
+    compass_rad: float = 0.0
+    gyro_radps: float = 0.0
+    duties: tuple[float, float] = (0.0, 0.0)
+    status: int = 0
+    failsafe_seen_clear: bool = False
+    failsafe_events: int = 0
+    emergency_ticks: int = 0
+    radio_pending: bytearray = field(default_factory=bytearray)
+    actuators: Actuators | None = None
+
+
+class Simulation:
+    """One lockstep run of a scenario (see the module docstring). Use ``run()`` once; it closes everything."""
+
+    def __init__(self, scenario: Scenario, options: RunOptions,
+                 progress: Callable[[float, float], None] | None = None) -> None:
+        self.scenario = scenario if options.duration_s is None else scenario.with_duration(
+            options.duration_s, min(scenario.from_s, options.duration_s / 2))
+        self.options = options
+        self.progress = progress
+        self.recording = Recording()
+        self.wall_time_s = math.nan
+        self.sim_time_s = 0.0
+        self._robots: list[_Robot] = []
+        self._can_log: TextIO | None = None
+        self._station_every = int(round(100.0 / self.scenario.station.rate_hz))
+        self.final_status: RuntimeStatus | None = None
+
+    # -- life cycle -------------------------------------------------------------------------------------------
+    def run(self) -> dict[str, Any]:
+        """Run the scenario to its end and return the report (also written as out_dir/report.json by the CLI)."""
+        out = self.options.out_dir
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(prefix="hil-") as tmp:
+            workdir = Path(tmp)
+            try:
+                self._setup(workdir)
+                t0 = time.perf_counter()
+                self._loop()
+                self.wall_time_s = time.perf_counter() - t0
+            finally:
+                self._teardown()
+        from hil.summary import build_report
+
+        return build_report(self)
+
+    def _setup(self, workdir: Path) -> None:
+        sc, opt = self.scenario, self.options
+        seeds = np.random.SeedSequence(opt.seed).spawn(2)
+        self.world = World(np.array(sc.robots, dtype=float), target=sc.target.build(), obstacles=sc.obstacles,
+                           config=sc.world)
+        self.sensors = Sensors(sc.sensors, len(sc.robots), np.random.default_rng(seeds[0]))
+        self.monitor = SafetyMonitor()
+        self.monitor.update(self.world)
+        names = ["station"] + [f"robot{i + 1}" for i in range(len(sc.robots))]
+        key_path = workdir / "signing.key"
+        create_key_file(key_path)
+        key = load_key_file(key_path)
+        self.clock = SimClock()
+        self.radio: RadioChannel | None = None
+        self.canbus: CanBusModel | None = None
+        if opt.link == "serial":
+            self.radio = RadioChannel(sc.radio, names, np.random.default_rng(seeds[1]))
+        else:
+            self._can_log = (self.options.out_dir / "can.log").open("w", encoding="ascii")
+            self.canbus = CanBusModel(names, sc.can.bitrate, sc.can.data_bitrate, log=self._can_log)
+        self._fix_encoder = Encoder(HIL_SYSTEM_ID, 1, key=None)
+        self._setup_station(key)
+        fw_opts = FirmwareOptions(kind=opt.firmware, link=opt.link, key_file=key_path, workdir=workdir)
+        firmware = start_firmware(fw_opts, list(range(1, len(sc.robots) + 1)))
+        self._robots = [_Robot(i, fw, names[i + 1]) for i, fw in enumerate(firmware)]
+        self._set_params()
+
+    def _setup_station(self, key: bytes) -> None:
+        """The station in the loop: StationRuntime on the SimClock over an in-process link into the model."""
+        sc = self.scenario
+        encoder = Encoder(STATION_SYSTEM_ID, STATION_COMPONENT_ID, key=key,
+                          clock_10us=self.clock.signing_timestamp_10us)
+        verifier = Verifier(key, station_unsigned_msgids())
+        tlog = self.options.out_dir / "station.tlog"
+        tlog.unlink(missing_ok=True)
+        if self.radio is not None:
+            self.link: RadioStationLink | CanStationLink = RadioStationLink(self.radio, self.clock, encoder,
+                                                                            verifier, tlog=tlog)
+        else:
+            assert self.canbus is not None
+            self.link = CanStationLink(self.canbus, self.clock, encoder, verifier, tlog=tlog)
+        self.runtime = StationRuntime(
+            self.link, sc.mission, self.clock, robot_ids=tuple(range(1, len(sc.robots) + 1)),
+            config=RuntimeConfig(rate_hz=sc.station.rate_hz, obstacle_rate_hz=sc.station.obstacle_rate_hz),
+            log=lambda text: self.recording.events.append((self.clock.now_s(), text)))
+
+    def _station_tick(self, k: int, t: float) -> None:
+        """Run the station's cycle when it is due at tick k (time t)."""
+        if k % self._station_every == 0:
+            self.clock.set(t)
+            status = self.runtime.cycle()
+            self.final_status = status
+            self.recording.station.append((t, status.phase, status.tracking_error_m))
+
+    def _inject_fix(self, packet: bytes) -> None:
+        """A CS_TARGET_FIX packet to the station's end of its link (no airtime)."""
+        self.link.inject(packet)
+
+    def _after_tick(self, t_next: float) -> None:
+        """Called after each tick with the simulated time reached (a real-time subclass waits here)."""
+
+    def _teardown(self) -> None:
+        for robot in self._robots:
+            robot.fw.close()
+        link = getattr(self, "link", None)
+        if link is not None:
+            link.close()
+        if self._can_log is not None:
+            self._can_log.close()
+            self._can_log = None
+
+    def _set_params(self) -> None:
+        """The scenario's firmware parameters, sent (signed) to every robot before the first tick."""
+        d = dialect()
+        for robot in self._robots:
+            for name, value in self.scenario.firmware_params.items():
+                self.link.send(d.MAVLink_param_set_message(robot.index + 1, 1, name.encode("ascii"), float(value),
+                                                           d.MAV_PARAM_TYPE_REAL32))
+
+    # -- the loop ---------------------------------------------------------------------------------------------
+    def _loop(self) -> None:
+        sc = self.scenario
+        ticks = int(round(sc.duration_s / TICK_S))
+        progress_every = max(1, ticks // 200)
+        for k in range(ticks):
+            t_us = k * TICK_US
+            t = t_us / 1e6
+            frame = self.sensors.poll(self.world)
+            self._inject_target_fixes(frame.uwb)
+            self._station_tick(k, t)
+            self._step_robots(t_us, t, frame)
+            self.world.set_duties(np.array([r.duties for r in self._robots]))
+            self.world.step(TICK_S)
+            self.monitor.update(self.world)
+            self._record()
+            self.sim_time_s = (k + 1) * TICK_S
+            if self.progress is not None and k % progress_every == 0:
+                self.progress(t, sc.duration_s)
+            self._after_tick(self.sim_time_s)
+        if self.progress is not None:
+            self.progress(self.sim_time_s, sc.duration_s)
+
+    def _inject_target_fixes(self, fixes: list[UwbFix]) -> None:
+        d = dialect()
+        for fix in fixes:
+            self.recording.uwb.append(fix)
+            if fix.tag == TARGET_ID:
+                msg = d.MAVLink_cs_target_fix_message(int(round(fix.t_s * 1e6)), fix.x_m, fix.y_m, 1, 100)
+                self._inject_fix(self._fix_encoder.encode(msg))
+
+    def _step_robots(self, t_us: int, t: float, frame: Any) -> None:
+        enc = {r.robot: (r.left_counts, r.right_counts) for r in frame.encoders}
+        for g in frame.gyros:
+            self._robots[g.robot].gyro_radps = g.rate_radps
+        for c in frame.compasses:
+            self._robots[c.robot].compass_rad = c.heading_rad
+        uwb = {f.tag: f for f in frame.uwb if f.tag != TARGET_ID}
+        timeout = self.options.step_timeout_s
+        for robot in self._robots:
+            self._deliver_to_robot(robot, t, timeout)
+            left, right = enc[robot.index]
+            fix = uwb.get(robot.index)
+            sample = SensorSample(t_us, left, right, robot.gyro_radps, robot.compass_rad,
+                                  fix.x_m if fix else 0.0, fix.y_m if fix else 0.0, 1 if fix else 0,
+                                  robot.radio_rx_total, robot.can_rx_total)
+            assert robot.fw.hil is not None
+            try:
+                send_all(robot.fw.hil, robot.encoder.encode(sample), timeout)
+            except (OSError, TimeoutError) as exc:
+                robot.fw.check_alive()
+                raise FirmwareError(f"robot {robot.index + 1}: HIL link write failed at t={t:.2f} s: {exc}") from exc
+        self._collect_actuators(t_us, t, timeout)
+
+    def _deliver_to_robot(self, robot: _Robot, t: float, timeout: float) -> None:
+        if self.radio is not None:
+            data = self.radio.receive(robot.name, t)
+            if data:
+                assert robot.fw.radio is not None
+                send_all(robot.fw.radio, data, timeout)
+                robot.radio_rx_total += len(data)
+        elif self.canbus is not None:
+            assert robot.fw.can is not None
+            for raw in self.canbus.receive(robot.name, t):
+                send_all(robot.fw.can, raw, timeout)
+                robot.can_rx_total += 1
+
+    def _collect_actuators(self, t_us: int, t: float, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        waiting = {r.fw.hil: r for r in self._robots}
+        for _ in range(MAX_READS_PER_WAIT):
+            if not waiting:
+                break
+            for sock in list(waiting):
+                robot = waiting[sock]
+                try:
+                    data = recv_available(sock)  # type: ignore[arg-type]
+                except OSError:
+                    data = b""
+                    robot.fw.check_alive()
+                    raise FirmwareError(f"robot {robot.index + 1}: HIL link closed at t={t:.2f} s: "
+                                        f"{robot.fw.log_tail() or 'no output'}") from None
+                for act in robot.parser.feed(data) if data else ():
+                    if act.sim_time_us != t_us:
+                        raise FirmwareError(f"robot {robot.index + 1}: CS_HIL_ACTUATORS for t={act.sim_time_us} us "
+                                            f"while waiting for t={t_us} us")
+                    robot.actuators = act
+                    del waiting[sock]
+            if not waiting:
+                break
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                break
+            readable, _, _ = select.select(list(waiting), [], [], remaining)
+            if not readable:
+                for robot in waiting.values():
+                    robot.fw.check_alive()
+        if waiting:
+            ids = ", ".join(str(r.index + 1) for r in waiting.values())
+            raise FirmwareError(f"robot {ids}: no CS_HIL_ACTUATORS for t={t:.2f} s within {timeout:g} s")
+        for robot in self._robots:
+            self._take_outputs(robot, t, deadline)
+
+    def _take_outputs(self, robot: _Robot, t: float, deadline: float) -> None:
+        act = robot.actuators
+        assert act is not None
+        left = min(max(act.left_duty, -1.0), 1.0) if math.isfinite(act.left_duty) else 0.0
+        right = min(max(act.right_duty, -1.0), 1.0) if math.isfinite(act.right_duty) else 0.0
+        robot.duties = (left, right)
+        self._note_status(robot, act.status)
+        if self.radio is not None:
+            want = (act.radio_tx_bytes_total - robot.radio_tx_total) & 0xFFFFFFFF
+            data = self._read_stream(robot, robot.fw.radio, want, deadline, t)
+            robot.radio_tx_total = (robot.radio_tx_total + len(data)) & 0xFFFFFFFF
+            if data:
+                self.radio.push(robot.name, data, t)
+        elif self.canbus is not None:
+            want = (act.can_tx_frames_total - robot.can_tx_total) & 0xFFFFFFFF
+            for raw in self._read_frames(robot, want, deadline, t):
+                self.canbus.push(robot.name, raw, t)
+                robot.can_tx_total = (robot.can_tx_total + 1) & 0xFFFFFFFF
+
+    def _read_stream(self, robot: _Robot, sock: Any, want: int, deadline: float, t: float) -> bytes:
+        buf = robot.radio_pending
+        for _ in range(MAX_READS_PER_WAIT):
+            if len(buf) >= want:
+                break
+            try:
+                buf += recv_available(sock)
+            except OSError:
+                robot.fw.check_alive()
+                raise FirmwareError(f"robot {robot.index + 1}: radio connection closed at t={t:.2f} s") from None
+            if len(buf) >= want:
+                break
+            remaining = deadline - time.monotonic()
+            if remaining <= 0 or not select.select([sock], [], [], remaining)[0]:
+                robot.fw.check_alive()
+                raise FirmwareError(f"robot {robot.index + 1}: {want - len(buf)} radio bytes of step t={t:.2f} s "
+                                    "missing (radio_tx_bytes_total ahead of the bytes sent)")
+        data = bytes(buf[:want])
+        del buf[:want]
+        return data
+
+    def _read_frames(self, robot: _Robot, want: int, deadline: float, t: float) -> list[bytes]:
+        sock = robot.fw.can
+        out: list[bytes] = []
+        for _ in range(MAX_READS_PER_WAIT):
+            if len(out) >= want:
+                break
+            try:
+                raw = sock.recv(128)  # type: ignore[union-attr]
+            except (BlockingIOError, InterruptedError):
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or not select.select([sock], [], [], remaining)[0]:
+                    robot.fw.check_alive()
+                    raise FirmwareError(f"robot {robot.index + 1}: {want - len(out)} CAN frames of step "
+                                        f"t={t:.2f} s missing") from None
+                continue
+            if not raw:
+                robot.fw.check_alive()
+                raise FirmwareError(f"robot {robot.index + 1}: CAN connection closed at t={t:.2f} s")
+            out.append(raw)
+        return out
+
+    def _note_status(self, robot: _Robot, status: int) -> None:
+        failsafe = bool(status & CS_ROBOT_STATUS_FAILSAFE)
+        if not failsafe:
+            robot.failsafe_seen_clear = True
+        elif robot.failsafe_seen_clear and not robot.status & CS_ROBOT_STATUS_FAILSAFE:
+            robot.failsafe_events += 1
+            self.recording.events.append((self.clock.now_s(), f"robot {robot.index + 1} entered failsafe"))
+        if status & CS_ROBOT_STATUS_INSIDE_COLLISION_RADIUS:
+            robot.emergency_ticks += 1
+        robot.status = status
+
+    def _record(self) -> None:
+        rec = self.recording
+        rec.t_s.append(self.world.t_s)
+        rec.robots.append(self.world.poses())
+        ts = self.world.target_state()
+        rec.target.append((ts.x_m, ts.y_m) if ts is not None else (math.nan, math.nan))
+        rec.status_flags.append([r.status for r in self._robots])
