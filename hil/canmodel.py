@@ -1,15 +1,16 @@
 """The CAN FD bus on simulated time, for lockstep runs: arbitration, frame times, delivery and a candump log.
 
-Every node ("station", "robot1", ...) queues whole Linux frames (``hil.canbus.frames``) at a simulated time. One frame
-is on the bus at a time: when the bus is free the pending frame with the lowest arbitration key wins (ties: the
-earlier queued), occupies the bus for ``frame_time_s`` at the nominal / data bitrate, and at its end reaches every other
-node. ``candump -L`` lines are stamped with the simulated time of the frame's end (seconds since the run started), so
+Every node ("station", "robot1", ...) queues whole Linux frames (``hil.canbus.frames``) at a simulated time in its own
+transmit FIFO (a controller sends its frames in order, so a MAVLink packet cut into several frames stays in order).
+One frame is on the bus at a time: when the bus is free, of the nodes' oldest frames the one with the lowest
+arbitration key wins, occupies the bus for ``frame_time_s`` at the nominal / data bitrate, and at its end reaches every
+other node. ``candump -L`` lines are stamped with the simulated time of the frame's end (seconds since the start), so
 the same run gives the same log. Malformed datagrams are dropped and counted. No clocks, no randomness.
 """
 
 from __future__ import annotations
 
-import heapq
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TextIO
@@ -43,8 +44,8 @@ class CanBusModel:
         self.data_bitrate = int(data_bitrate)
         self._log = log
         self._channel = channel_name
-        self._pending: list[tuple[tuple[int, int, int, int], int, float, str, Frame]] = []
-        self._seq = 0
+        self._queues: dict[str, deque[tuple[float, Frame]]] = {n: deque() for n in names}
+        self._queued = 0
         self._inbox: dict[str, list[bytes]] = {n: [] for n in names}
         self._free_at_s = 0.0
         self._now_s = 0.0
@@ -60,8 +61,8 @@ class CanBusModel:
         except MalformedFrameError:
             self.counters.malformed += 1
             return False
-        heapq.heappush(self._pending, (frame.arbitration_key(), self._seq, t_s, sender, frame))
-        self._seq += 1
+        self._queues[sender].append((t_s, frame))
+        self._queued += 1
         self.counters.sent_by_node[sender] += 1
         return True
 
@@ -77,23 +78,25 @@ class CanBusModel:
         if t_s < self._now_s - TIME_EPS_S:
             raise ValueError(f"time must never decrease: got {t_s} after {self._now_s}")
         self._now_s = max(self._now_s, t_s)
-        for _ in range(len(self._pending) + 1):
-            if not self._pending:
+        for _ in range(self._queued + 1):
+            heads = [(q[0][0], name) for name, q in self._queues.items() if q]
+            if not heads:
                 return
-            # Arbitration among the frames queued by the time the bus is free.
-            start = max(self._free_at_s, min(p[2] for p in self._pending))
+            start = max(self._free_at_s, min(t for t, _ in heads))
             if start > t_s + TIME_EPS_S:
                 return
-            ready = [p for p in self._pending if p[2] <= start + TIME_EPS_S]
-            winner = min(ready)
-            duration = frame_time_s(winner[4], self.bitrate, self.data_bitrate)
+            # Arbitration among the nodes' oldest frames queued by the time the bus is free.
+            sender = min((self._queues[name][0][1].arbitration_key(), name) for t, name in heads
+                         if t <= start + TIME_EPS_S)[1]
+            frame = self._queues[sender][0][1]
+            duration = frame_time_s(frame, self.bitrate, self.data_bitrate)
             end = start + duration
             if end > t_s + TIME_EPS_S:
                 return
-            self._pending.remove(winner)
-            heapq.heapify(self._pending)
+            self._queues[sender].popleft()
+            self._queued -= 1
             self._free_at_s = end
-            self._deliver(winner[3], winner[4], end, duration)
+            self._deliver(sender, frame, end, duration)
 
     def _deliver(self, sender: str, frame: Frame, end_s: float, duration_s: float) -> None:
         c = self.counters

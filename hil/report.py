@@ -3,7 +3,9 @@
 - tracking: ground-truth centroid of the three robots minus the true target position, per axis, over the samples at
   or after ``from_s``: mean square error (m^2) and its root (m). The ``measured_`` figures are the same error from
   UWB fixes, as the paper measured it: for each UWB epoch where the fixes of all three robots and of the target came
-  through, the mean of the robots' fixes minus the target's fix (noise, outliers and all).
+  through, the mean of the robots' fixes minus the target's fix. Epochs whose error exceeds MEASURED_GATE_M are
+  gross UWB outliers (10 sigma of the default 0.05 m fixes) and are left out, as any positioning log is cleaned;
+  the ``measured_raw_`` figures keep them.
 - shape: RMS of (p, q, beta) of the true poses minus the mission's shape after ``from_s``.
 - entrapment: whether the true target lies inside the robots' triangle at each sample after ``from_s``.
 - paper: the paper's reported tracking errors beside ours, with how their unit was read.
@@ -22,6 +24,7 @@ from hil.world import TARGET_ID
 
 # Mas, Li, Acain, Kitts, section IV: "tracking mean square errors ... in x and y" of the escorting (Fig. 6) and
 # patrolling (Fig. 7) missions, "in meters".
+MEASURED_GATE_M = 0.5
 PAPER_TRACKING_M = {"escort": (0.027, 0.063), "patrol": (0.023, 0.013)}
 PAPER_UNITS_NOTE = (
     "The paper gives its tracking 'mean square errors' in metres. A mean square error has units of m^2, so the "
@@ -63,8 +66,13 @@ def measured_tracking_errors(fixes: Sequence[UwbFix], n_robots: int, from_s: flo
         if TARGET_ID in tags and all(i in tags for i in range(n_robots)):
             centroid = np.mean([tags[i] for i in range(n_robots)], axis=0)
             rows.append(centroid - np.array(tags[TARGET_ID]))
-    out = _axis_errors(np.array(rows).reshape(-1, 2))
-    out["epochs"] = len(rows)
+    err = np.array(rows).reshape(-1, 2)
+    kept = np.hypot(err[:, 0], err[:, 1]) <= MEASURED_GATE_M
+    out = _axis_errors(err[kept])
+    raw = _axis_errors(err)
+    out.update({f"raw_{k}": v for k, v in raw.items()})
+    out["epochs"] = int(kept.sum())
+    out["epochs_gated_out"] = int((~kept).sum())
     return out
 
 

@@ -311,7 +311,10 @@ def _mission(top: _Table, base: Path, obstacles: tuple[Obstacle, ...]) -> tuple[
     merged["obstacles"] = list(merged.get("obstacles", [])) + [
         {"x_m": ob.x_m, "y_m": ob.y_m, "influence_radius_m": ob.detect_radius_m,
          "collision_radius_m": ob.avoid_radius_m} for ob in obstacles]
-    return parse_mission(merged, source), source
+    try:
+        return parse_mission(merged, source), source
+    except MissionError as exc:
+        raise ScenarioError(f"{top.source}: mission: {exc}") from None
 
 
 def parse_scenario(data: dict[str, Any], source: str = "scenario", base: Path | None = None) -> Scenario:

@@ -32,7 +32,16 @@ from typing import Any, TextIO
 import numpy as np
 
 from hil.canmodel import CanBusModel
-from hil.firmware import Firmware, FirmwareError, FirmwareOptions, recv_available, send_all, start_firmware
+from hil.firmware import (
+    ARM_IMAGE,
+    HOST_BINARY,
+    Firmware,
+    FirmwareError,
+    FirmwareOptions,
+    recv_available,
+    send_all,
+    start_firmware,
+)
 from hil.lockstep import HIL_SYSTEM_ID, ActuatorParser, Actuators, SensorEncoder, SensorSample
 from hil.radio import RadioChannel
 from hil.scenario import Scenario
@@ -63,6 +72,8 @@ class RunOptions:
     out_dir: Path = Path("out")
     step_timeout_s: float = 10.0
     duration_s: float | None = None
+    host_binary: Path = HOST_BINARY
+    arm_image: Path = ARM_IMAGE
 
     def __post_init__(self) -> None:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -169,7 +180,8 @@ class Simulation:
             self.canbus = CanBusModel(names, sc.can.bitrate, sc.can.data_bitrate, log=self._can_log)
         self._fix_encoder = Encoder(HIL_SYSTEM_ID, 1, key=None)
         self._setup_station(key)
-        fw_opts = FirmwareOptions(kind=opt.firmware, link=opt.link, key_file=key_path, workdir=workdir)
+        fw_opts = FirmwareOptions(kind=opt.firmware, link=opt.link, key_file=key_path, workdir=workdir,
+                                  binary=opt.host_binary, image=opt.arm_image)
         firmware = start_firmware(fw_opts, list(range(1, len(sc.robots) + 1)))
         self._robots = [_Robot(i, fw, names[i + 1]) for i, fw in enumerate(firmware)]
         self._set_params()
@@ -231,21 +243,27 @@ class Simulation:
         sc = self.scenario
         ticks = int(round(sc.duration_s / TICK_S))
         progress_every = max(1, ticks // 200)
+        timeout = self.options.step_timeout_s
         for k in range(ticks):
             t_us = k * TICK_US
             t = t_us / 1e6
             frame = self.sensors.poll(self.world)
+            self._send_steps(t_us, t, frame)
+            # While the firmware computes its tick: book-keeping of the last world step, then the station.
+            if k > 0:
+                self.monitor.update(self.world)
+                self._record()
             self._inject_target_fixes(frame.uwb)
             self._station_tick(k, t)
-            self._step_robots(t_us, t, frame)
-            self.world.set_duties(np.array([r.duties for r in self._robots]))
+            self._collect_actuators(t_us, t, timeout)
+            self.world.set_duties([r.duties for r in self._robots])
             self.world.step(TICK_S)
-            self.monitor.update(self.world)
-            self._record()
             self.sim_time_s = (k + 1) * TICK_S
             if self.progress is not None and k % progress_every == 0:
                 self.progress(t, sc.duration_s)
             self._after_tick(self.sim_time_s)
+        self.monitor.update(self.world)
+        self._record()
         if self.progress is not None:
             self.progress(self.sim_time_s, sc.duration_s)
 
@@ -257,7 +275,8 @@ class Simulation:
                 msg = d.MAVLink_cs_target_fix_message(int(round(fix.t_s * 1e6)), fix.x_m, fix.y_m, 1, 100)
                 self._inject_fix(self._fix_encoder.encode(msg))
 
-    def _step_robots(self, t_us: int, t: float, frame: Any) -> None:
+    def _send_steps(self, t_us: int, t: float, frame: Any) -> None:
+        """Every robot's radio bytes or CAN frames due by t, then its CS_HIL_SENSORS (no waiting for answers)."""
         enc = {r.robot: (r.left_counts, r.right_counts) for r in frame.encoders}
         for g in frame.gyros:
             self._robots[g.robot].gyro_radps = g.rate_radps
@@ -278,7 +297,6 @@ class Simulation:
             except (OSError, TimeoutError) as exc:
                 robot.fw.check_alive()
                 raise FirmwareError(f"robot {robot.index + 1}: HIL link write failed at t={t:.2f} s: {exc}") from exc
-        self._collect_actuators(t_us, t, timeout)
 
     def _deliver_to_robot(self, robot: _Robot, t: float, timeout: float) -> None:
         if self.radio is not None:

@@ -416,9 +416,11 @@ class World:
             raise ValueError(f"obstacle names must be unique, got {names}")
         self.t_s = 0.0
         self.contacts: list[Contact] = []
+        self._substep_cache: tuple[float, tuple[int, float, np.ndarray, float]] | None = None
+        self._sub_times = np.zeros(1)
         self._build_contact_candidates()
         ts = self.target_state()
-        self._record_contacts(np.array([0.0]), self._pose[None, :, :2].copy(),
+        self._record_contacts(np.array([0.0]), (self._pose[:, 0] + 1j * self._pose[:, 1])[None, :],
                               None if ts is None else np.array([[ts.x_m, ts.y_m]]))
 
     # --- reading -----------------------------------------------------------------------------------------------
@@ -456,12 +458,17 @@ class World:
 
         Raises ValueError (and keeps the previous duties) for a wrong shape, a non-finite value or one outside [-1, 1].
         """
-        d = np.asarray(duties, dtype=float)
-        if d.shape != (self.n, 2):
-            raise ValueError(f"duties must have shape ({self.n}, 2), got {d.shape}")
-        if not np.all(np.isfinite(d)) or np.any(np.abs(d) > 1.0):
+        rows = duties.tolist() if isinstance(duties, np.ndarray) else duties
+        try:
+            shape_ok = len(rows) == self.n and all(len(row) == 2 for row in rows)
+            flat = [float(v) for row in rows for v in row] if shape_ok else []
+        except TypeError:
+            shape_ok = False
+        if not shape_ok:
+            raise ValueError(f"duties must have shape ({self.n}, 2), got {np.shape(duties)}")
+        if not all(math.isfinite(v) and -1.0 <= v <= 1.0 for v in flat):
             raise ValueError("duties must be finite and within [-1, 1]")
-        self._duty = d.copy()
+        self._duty = np.array(flat).reshape(self.n, 2)
 
     def set_robot_duty(self, robot: int, left: float, right: float) -> None:
         """Set one robot's duties (same rules as ``set_duties``)."""
@@ -479,41 +486,57 @@ class World:
         advances sub-step by sub-step, seeing the robots where they were at the start of each sub-step.
         """
         dt_s = _require_positive("dt_s", dt_s)
-        n_sub = max(1, math.ceil(dt_s / self.config.physics_dt_s - 1e-9))
-        h = dt_s / n_sub
+        n_sub, h, weights, decay_n = self._substep_constants(dt_s)
         t0 = self.t_s
         p = self.params
-        tau = p.motor_time_constant_s
         w_ss = self._duty * p.max_wheel_speed_radps
         offset = self._wheel_radps - w_ss
-        decay = math.exp(-h / tau)
-        decay_k = decay ** np.arange(n_sub)  # lag decay at the start of each sub-step
-        # Exact mean of the exponential over each sub-step, shape (n_sub, n, 2).
-        w_mean = w_ss + offset * (decay_k * ((tau / h) * (1.0 - decay)))[:, None, None]
-        self._wheel_radps = w_ss + offset * decay ** n_sub
+        # Exact mean of the exponential lag over each sub-step, shape (n_sub, n, 2).
+        w_mean = w_ss + offset * weights
+        self._wheel_radps = w_ss + offset * decay_n
         self._wheel_angle_rad += w_mean.sum(axis=0) * h
-        v = p.wheel_radius_m * (w_mean[..., 0] + w_mean[..., 1]) / 2.0
-        dth = p.wheel_radius_m * (w_mean[..., 1] - w_mean[..., 0]) / p.track_width_m * h
-        th_after = self._pose[:, 2] + np.cumsum(dth, axis=0)
-        mid = th_after - dth / 2.0
-        # Exact arc: chord length v h sin(dth/2) / (dth/2) along the mid-step heading (limit v h for dth -> 0).
-        half = dth / 2.0
-        straight = np.abs(half) < 1e-9
-        chord = v * h * np.where(straight, 1.0, np.sin(half) / np.where(straight, 1.0, half))
-        xy = np.empty((n_sub, self.n, 2))
-        xy[..., 0] = self._pose[:, 0] + np.cumsum(chord * np.cos(mid), axis=0)
-        xy[..., 1] = self._pose[:, 1] + np.cumsum(chord * np.sin(mid), axis=0)
-        times = t0 + h * np.arange(1, n_sub + 1)
+        wl, wr = w_mean[..., 0], w_mean[..., 1]
+        v_h = (wl + wr) * (0.5 * p.wheel_radius_m * h)
+        dth = (wr - wl) * (p.wheel_radius_m * h / p.track_width_m)
+        th_after = np.cumsum(dth, axis=0)
+        th_after += self._pose[:, 2]
+        half = 0.5 * dth
+        # Exact arc: chord v h sin(dth/2) / (dth/2) along the mid-step heading (np.sinc is 1 at dth = 0).
+        steps = (v_h * np.sinc(half / math.pi)) * np.exp(1j * (th_after - half))
+        z = np.cumsum(steps, axis=0)
+        z += self._pose[:, 0] + 1j * self._pose[:, 1]
+        times = t0 + self._sub_times
         times[-1] = t0 + dt_s
         target_xy = None
         if self.target is not None:
-            before = np.concatenate([self._pose[None, :, :2], xy[:-1]], axis=0)
+            before = np.empty((n_sub, self.n, 2))
+            before[0] = self._pose[:, :2]
+            before[1:, :, 0] = z[:-1].real
+            before[1:, :, 1] = z[:-1].imag
             target_xy = self.target.advance_substeps(t0, times, before)
-        self._pose[:, :2] = xy[-1]
+        self._pose[:, 0] = z[-1].real
+        self._pose[:, 1] = z[-1].imag
         th = np.remainder(th_after[-1] + math.pi, 2.0 * math.pi) - math.pi
-        self._pose[:, 2] = np.where(th == -math.pi, math.pi, th)
+        th[th == -math.pi] = math.pi
+        self._pose[:, 2] = th
         self.t_s = float(times[-1])
-        self._record_contacts(times, xy, target_xy)
+        self._record_contacts(times, z, target_xy)
+
+    def _substep_constants(self, dt_s: float) -> tuple[int, float, np.ndarray, float]:
+        """Sub-step count, length, the lag's mean weights per sub-step (n_sub, 1, 1) and its decay over dt_s,
+        cached for the last dt_s (the harness steps with one dt)."""
+        cached = self._substep_cache
+        if cached is not None and cached[0] == dt_s:
+            return cached[1]
+        n_sub = max(1, math.ceil(dt_s / self.config.physics_dt_s - 1e-9))
+        h = dt_s / n_sub
+        tau = self.params.motor_time_constant_s
+        decay = math.exp(-h / tau)
+        weights = (decay ** np.arange(n_sub) * ((tau / h) * (1.0 - decay)))[:, None, None]
+        self._sub_times = h * np.arange(1, n_sub + 1)
+        value = (n_sub, h, weights, decay ** n_sub)
+        self._substep_cache = (dt_s, value)
+        return value
 
     def _build_contact_candidates(self) -> None:
         r_body = self.params.body_radius_m
@@ -530,23 +553,35 @@ class World:
         if self.target is not None:
             avoid[TARGET_ID] = self.target.avoid_radius_m
         self._avoid_radii = np.array([avoid[m[2]] if m[0] != "robot-robot" else np.nan for m in meta])
-        self._obstacle_xy = np.array([[ob.x_m, ob.y_m] for ob in self.obstacles]).reshape(-1, 2)
+        # Body columns: robots 0..n-1, the target (if any), then the obstacles; pairs index into them.
+        target_col = self.n if self.target is not None else None
+        first_ob = self.n + (1 if self.target is not None else 0)
+        self._n_bodies = first_ob + len(self.obstacles)
+        self._obstacle_cols = np.arange(first_ob, self._n_bodies)
+        self._obstacle_z = np.array([ob.x_m + 1j * ob.y_m for ob in self.obstacles], dtype=complex)
+        ob_col = {ob.name: first_ob + k for k, ob in enumerate(self.obstacles)}
+        cols_b = [int(b) if kind == "robot-robot" else (target_col if kind == "robot-target" else ob_col[b])
+                  for kind, _, b, _ in meta]
+        self._pair_a = np.array([int(a) for _, a, _, _ in meta], dtype=int)
+        self._pair_b = np.array(cols_b, dtype=int)
         self._touching = np.zeros(len(meta), dtype=bool)
 
-    def _record_contacts(self, times: np.ndarray, xy: np.ndarray, target_xy: np.ndarray | None) -> None:
-        """Record a Contact for every body pair that starts touching in one of the sub-steps (xy: (K, n, 2))."""
-        k_steps = xy.shape[0]
-        rel = xy[:, self._pair_i] - xy[:, self._pair_j]
-        parts = [np.hypot(rel[..., 0], rel[..., 1])]
+    def _record_contacts(self, times: np.ndarray, z: np.ndarray, target_xy: np.ndarray | None) -> None:
+        """Record a Contact for every body pair that starts touching in one of the sub-steps.
+
+        ``z`` (K, n) holds the robots' positions as complex numbers x + iy, ``target_xy`` (K, 2) the target's.
+        """
+        k_steps = z.shape[0]
+        bodies = np.empty((k_steps, self._n_bodies), dtype=complex)
+        bodies[:, :self.n] = z
         if target_xy is not None:
-            rel = xy - target_xy[:, None, :]
-            parts.append(np.hypot(rel[..., 0], rel[..., 1]))
-        if self._obstacle_xy.shape[0]:
-            rel = xy[:, None, :, :] - self._obstacle_xy[None, :, None, :]  # (K, obstacles, robots, 2)
-            parts.append(np.hypot(rel[..., 0], rel[..., 1]).reshape(k_steps, -1))
-        dist = np.concatenate(parts, axis=1)
+            bodies[:, self.n] = target_xy[:, 0] + 1j * target_xy[:, 1]
+        bodies[:, self._obstacle_cols] = self._obstacle_z
+        dist = np.abs(bodies[:, self._pair_a] - bodies[:, self._pair_b])
         self._step_min_dist = dist.min(axis=0)
         touching = dist < self._limits
+        if not touching.any() and not self._touching.any():
+            return
         previous = np.concatenate([self._touching[None, :], touching[:-1]], axis=0)
         for k, c in np.argwhere(touching & ~previous):
             kind, a, b, limit = self._candidates[c]

@@ -1,0 +1,88 @@
+"""Scenario files: every shipped scenario loads; a bad field is refused with one line naming it."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from hil.scenario import SCENARIOS_DIR, ScenarioError, load_scenario, parse_scenario
+
+SHIPPED = sorted(p.stem for p in SCENARIOS_DIR.glob("*.toml"))
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _base() -> dict:
+    return tomllib.loads((SCENARIOS_DIR / "fig6_escort.toml").read_text())
+
+
+def test_all_paper_scenarios_are_shipped() -> None:
+    assert set(SHIPPED) >= {"fig3_obstacle", "fig4_obstacle_split", "fig6_escort", "fig7_patrol",
+                            "fig8_escort_obstacle", "oriented_escort", "entrapment"}
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_scenario_loads_with_mission_and_consistent_radii(name: str) -> None:
+    sc = load_scenario(SCENARIOS_DIR / f"{name}.toml")
+    assert sc.name == name and len(sc.robots) == 3 and 0 <= sc.from_s < sc.duration_s
+    # The world's target radii are the ones the station sends to the robots.
+    assert sc.target.avoid_radius_m == sc.mission.target_avoidance.collision_radius_m
+    assert sc.target.detect_radius_m == sc.mission.target_avoidance.influence_radius_m
+    # Every world obstacle is on the station's map with the same radii.
+    for ob in sc.obstacles:
+        assert any(m.x_m == ob.x_m and m.y_m == ob.y_m and m.collision_radius_m == ob.avoid_radius_m
+                   and m.influence_radius_m == ob.detect_radius_m for m in sc.mission.obstacles)
+
+
+def test_scenario_name_resolves_in_the_scenarios_directory() -> None:
+    assert load_scenario("fig6_escort").name == "fig6_escort"
+
+
+def test_mission_changes_are_merged_into_the_referenced_mission() -> None:
+    sc = load_scenario("fig4_obstacle_split")
+    assert math.isclose(sc.mission.thc_rad, math.radians(120.0))
+    assert sc.mission.gains["xc"].kp == load_scenario("fig6_escort").mission.gains["xc"].kp
+
+
+@pytest.mark.parametrize(("change", "field"), [
+    (lambda d: d.update(duration_s=-1.0), "duration_s"),
+    (lambda d: d.update(from_s=400.0), "from_s"),
+    (lambda d: d.update(colour="red"), "colour"),
+    (lambda d: d["target"].update(kind="teleport"), "target.kind"),
+    (lambda d: d["target"].update(speed_mps="fast"), "target.speed_mps"),
+    (lambda d: d["target"].update(stop_s=1.0), "target.stop_s"),
+    (lambda d: d["robots"][0].update(x_m=float("nan")), "robots[0].x_m"),
+    (lambda d: d["robots"].pop(), "robots"),
+    (lambda d: d.update(robots=[d["robots"][1], d["robots"][0], d["robots"][2]]), "robots"),
+    (lambda d: d.update(mission="no_such_mission"), "mission"),
+    (lambda d: d.update(mission_changes={"shape": {"p_m": -2.0}}), "shape.p_m"),
+    (lambda d: d.update(sensors={"uwb": {"sigma_m": -0.1}}), "uwb"),
+    (lambda d: d.update(radio={"baud": 0}), "radio"),
+    (lambda d: d.update(station={"rate_hz": 30.0}), "station.rate_hz"),
+    (lambda d: d.update(obstacles=[{"x_m": 0.0, "y_m": 0.0, "avoid_radius_m": 2.0, "detect_radius_m": 1.0}]),
+     "obstacles[0]"),
+    (lambda d: d.update(firmware={"params": {"A_VERY_LONG_PARAMETER_NAME": 1.0}}), "firmware.params"),
+])
+def test_bad_field_is_refused_with_one_line_naming_it(change, field: str) -> None:
+    data = _base()
+    change(data)
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(data, "bad.toml", SCENARIOS_DIR)
+    text = str(err.value)
+    assert "\n" not in text and text.startswith("bad.toml") and field in text
+
+
+def test_cli_reports_a_bad_scenario_in_one_line_with_exit_status_2(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text((SCENARIOS_DIR / "fig6_escort.toml").read_text().replace("duration_s = 300.0",
+                                                                            "duration_s = \"long\""))
+    result = subprocess.run([sys.executable, "-m", "hil", "run", str(bad), "--out", str(tmp_path / "out")],
+                            capture_output=True, text=True, timeout=60, cwd=REPO, check=False)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert "duration_s" in result.stderr
+    assert not (tmp_path / "out" / "report.json").exists()
