@@ -212,7 +212,8 @@ def free_loopback_ports(count: int) -> list[int]:
 class QemuFirmware(Firmware):
     """QEMU mps2-an386 with robot.elf: UART0 radio, UART1 HIL link (TCP servers in QEMU, the HIL connects).
 
-    The robot id and key reach the image as its semihosting command line (``-append``): ``--id N --key HEX``.
+    The robot id and key file reach the image as its semihosting command line (``-append "--id N --key-file F"``;
+    the image reads the key file through semihosting).
     """
 
     def __init__(self, robot_id: int, options: FirmwareOptions) -> None:
@@ -220,8 +221,8 @@ class QemuFirmware(Firmware):
         self.options = options
 
     def command(self, ports: list[int]) -> list[str]:
-        key_hex = self.options.key_file.read_bytes().hex()
-        cmd = [*QEMU_COMMAND, "-kernel", str(self.options.image), "-append", f"--id {self.robot_id} --key {key_hex}"]
+        cmd = [*QEMU_COMMAND, "-kernel", str(self.options.image), "-append",
+               f"--id {self.robot_id} --key-file {self.options.key_file}"]
         for port in ports:
             cmd += ["-serial", f"tcp:127.0.0.1:{port},server=on,wait=on,nodelay=on"]
         return cmd

@@ -3,3 +3,17 @@
 BENCH_TARGETS += bench-hil-world
 bench-hil-world: venv
 	@$(PY) -m hil.bench_world --seconds 300
+
+# The main job: the paper's escorting mission (Fig. 6) in lockstep HIL with the host firmware.
+DEMO_OUT := out/demo
+demo: setup firmware
+	@$(PY) -m hil run hil/scenarios/fig6_escort.toml --out $(DEMO_OUT)
+
+# Real-time factor of fig6_escort (3 robots): 300 s with host firmware; QEMU over 20 s (its rate is steady; a
+# 300 s QEMU run takes several minutes on 2 cores).
+.PHONY: bench-hil-rtf
+BENCH_TARGETS += bench-hil-rtf
+bench-hil-rtf: setup firmware firmware-arm
+	@$(PY) -m hil.bench --firmware host --seconds 300
+	@$(PY) -m hil.bench --firmware qemu --seconds 20
+test-py: firmware-arm

@@ -139,6 +139,7 @@ class Simulation:
         self._can_log: TextIO | None = None
         self._station_every = int(round(100.0 / self.scenario.station.rate_hz))
         self.final_status: RuntimeStatus | None = None
+        self.wall_breakdown_s: dict[str, float] = {}
 
     # -- life cycle -------------------------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -244,24 +245,40 @@ class Simulation:
         ticks = int(round(sc.duration_s / TICK_S))
         progress_every = max(1, ticks // 200)
         timeout = self.options.step_timeout_s
+        clock = time.perf_counter
+        spent = dict.fromkeys(("sensors", "send", "bookkeeping", "station", "firmware_wait", "world"), 0.0)
         for k in range(ticks):
             t_us = k * TICK_US
             t = t_us / 1e6
+            c0 = clock()
             frame = self.sensors.poll(self.world)
+            c1 = clock()
             self._send_steps(t_us, t, frame)
+            c2 = clock()
             # While the firmware computes its tick: book-keeping of the last world step, then the station.
             if k > 0:
                 self.monitor.update(self.world)
                 self._record()
             self._inject_target_fixes(frame.uwb)
+            c3 = clock()
             self._station_tick(k, t)
+            c4 = clock()
             self._collect_actuators(t_us, t, timeout)
+            c5 = clock()
             self.world.set_duties([r.duties for r in self._robots])
             self.world.step(TICK_S)
+            c6 = clock()
+            spent["sensors"] += c1 - c0
+            spent["send"] += c2 - c1
+            spent["bookkeeping"] += c3 - c2
+            spent["station"] += c4 - c3
+            spent["firmware_wait"] += c5 - c4
+            spent["world"] += c6 - c5
             self.sim_time_s = (k + 1) * TICK_S
             if self.progress is not None and k % progress_every == 0:
                 self.progress(t, sc.duration_s)
             self._after_tick(self.sim_time_s)
+        self.wall_breakdown_s = spent
         self.monitor.update(self.world)
         self._record()
         if self.progress is not None:

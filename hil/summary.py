@@ -64,6 +64,7 @@ def build_report(sim: Simulation) -> dict[str, Any]:
         "sim_time_s": sim.sim_time_s,
         "wall_time_s": wall,
         "real_time_factor": sim.sim_time_s / wall if wall > 0 else math.nan,
+        "wall_breakdown_s": {k: round(v, 3) for k, v in sim.wall_breakdown_s.items()},
         "tracking": {
             "from_s": sc.from_s,
             "rms_x_m": truth["rms_x_m"], "rms_y_m": truth["rms_y_m"],

@@ -1,0 +1,44 @@
+"""Benchmark: the real-time factor of a lockstep HIL run and where its wall time goes.
+
+``python -m hil.bench [--scenario fig6_escort] [--firmware host|qemu] [--seconds S] [--link serial|can]`` runs the
+scenario (3 robots, the real firmware, the station in the loop) and prints simulated seconds per wall second and the
+wall time of each part of the loop (sensors, sending the steps, book-keeping, station, waiting for the firmware,
+world). The seed is the scenario's; nothing here is a pass/fail check.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import tempfile
+from pathlib import Path
+
+from hil.scenario import load_scenario
+from hil.sim import RunOptions, Simulation
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m hil.bench")
+    parser.add_argument("--scenario", default="fig6_escort")
+    parser.add_argument("--firmware", choices=("host", "qemu"), default="host")
+    parser.add_argument("--link", choices=("serial", "can"), default="serial")
+    parser.add_argument("--seconds", type=float, help="simulated seconds (default: the scenario's duration)")
+    args = parser.parse_args(argv)
+    if args.seconds is not None and not args.seconds > 0:
+        parser.error("--seconds must be > 0")
+    scenario = load_scenario(args.scenario)
+    with tempfile.TemporaryDirectory(prefix="hil-bench-") as out:
+        sim = Simulation(scenario, RunOptions(seed=scenario.seed, link=args.link, firmware=args.firmware,
+                                              out_dir=Path(out), duration_s=args.seconds, step_timeout_s=60.0))
+        report = sim.run()
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    wall = report["wall_time_s"]
+    parts = ", ".join(f"{k} {v:.1f} s ({v / wall:.0%})" for k, v in report["wall_breakdown_s"].items())
+    print(f"hil run {scenario.name} ({args.firmware} firmware, {args.link}, 3 robots, {report['sim_time_s']:.0f} s "
+          f"simulated): {report['real_time_factor']:.1f}x real time ({wall:.1f} s wall)")
+    print(f"  wall time: {parts}; firmware processes used {children.ru_utime + children.ru_stime:.1f} s CPU")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,137 @@
+"""The paper's missions end to end in lockstep HIL: real firmware binaries, the station runtime in the loop.
+
+Durations are shortened where the criterion allows (the transient `from_s` stays as in the scenario). Criteria
+(issue 5): no collision and no robot inside any avoidance radius r in every scenario; escort, patrol and oriented
+escort track the target within 0.05 m RMS per axis (ground truth) after the transient; shape errors bounded; the
+entrapped target never leaves the robots' triangle. Each run's report is computed once per module.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from hil.firmware import ARM_IMAGE, HOST_BINARY
+from hil.scenario import load_scenario
+from hil.sim import RunOptions, Simulation
+
+TRACKING_LIMIT_M = 0.05
+RUNS: dict[str, tuple[float | None, str, str]] = {
+    # name: (simulated seconds, link, firmware)
+    "fig6_escort": (100.0, "serial", "host"),
+    "fig7_patrol": (100.0, "serial", "host"),
+    "oriented_escort": (120.0, "serial", "host"),
+    "fig3_obstacle": (60.0, "serial", "host"),
+    "fig4_obstacle_split": (60.0, "serial", "host"),
+    "fig8_escort_obstacle": (150.0, "serial", "host"),
+    "entrapment": (90.0, "serial", "host"),
+}
+
+
+def _need(path: Path, make_target: str) -> None:
+    if not path.is_file():
+        pytest.fail(f"{path} is missing: build it with `make {make_target}` (make test does)")
+
+
+@pytest.fixture(scope="module")
+def reports(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, Any]]:
+    _need(HOST_BINARY, "firmware")
+    cache: dict[str, dict[str, Any]] = {}
+
+    def get(name: str) -> dict[str, Any]:
+        if name not in cache:
+            duration, link, firmware = RUNS[name]
+            out = tmp_path_factory.mktemp(name)
+            sim = Simulation(load_scenario(name), RunOptions(seed=3, link=link, firmware=firmware, out_dir=out,
+                                                             duration_s=duration))
+            cache[name] = sim.run()
+        return cache[name]
+
+    return get  # type: ignore[return-value]
+
+
+def _assert_safe(report: dict[str, Any]) -> None:
+    assert report["collisions"] == 0, report["collision_list"]
+    assert report["avoidance_violations"] == 0, report["avoidance_violation_list"]
+    assert report["failsafe_events"] == 0 and report["station_pauses"] == 0, report["events"]
+    assert report["link"]["rejected"] == 0
+
+
+@pytest.mark.parametrize("name", sorted(RUNS))
+def test_scenario_has_no_collision_and_no_robot_inside_an_avoidance_radius(reports, name: str) -> None:
+    _assert_safe(reports(name))
+
+
+@pytest.mark.parametrize("name", ["fig6_escort", "fig7_patrol", "oriented_escort"])
+def test_tracking_stays_within_five_centimetres_rms_per_axis_after_the_transient(reports, name: str) -> None:
+    tr = reports(name)["tracking"]
+    assert tr["rms_x_m"] <= TRACKING_LIMIT_M and tr["rms_y_m"] <= TRACKING_LIMIT_M, tr
+    assert tr["measured_epochs"] > 100  # the UWB-based figures are computed too
+    assert math.isfinite(tr["measured_mse_x_m2"]) and math.isfinite(tr["measured_mse_y_m2"])
+
+
+@pytest.mark.parametrize("name", ["fig6_escort", "fig7_patrol", "oriented_escort", "entrapment"])
+def test_formation_shape_is_held_after_the_transient(reports, name: str) -> None:
+    sh = reports(name)["shape"]
+    assert sh["rms_p_m"] < 0.05 and sh["rms_q_m"] < 0.05 and sh["rms_beta_rad"] < 0.05, sh
+    assert sh["max_p_m"] < 0.2 and sh["max_q_m"] < 0.2 and sh["max_beta_rad"] < 0.2, sh
+
+
+@pytest.mark.parametrize("name", ["fig3_obstacle", "fig4_obstacle_split", "fig8_escort_obstacle"])
+def test_robots_enter_the_obstacle_field_keep_out_of_r_and_recover_the_shape(reports, name: str) -> None:
+    report = reports(name)
+    sc = load_scenario(name)
+    ob = sc.obstacles[0]
+    # Some robot met the field (inside R) but none came within r; the shape is bounded throughout the pass.
+    assert ob.avoid_radius_m < report["min_obstacle_distance_m"] < ob.detect_radius_m
+    assert report["shape"]["max_p_m"] < 1.0 and report["shape"]["max_q_m"] < 1.0
+
+
+def test_entrapped_target_never_leaves_the_robots_triangle(reports) -> None:
+    ent = reports("entrapment")["entrapment"]
+    assert ent["samples"] > 5000 and ent["outside_samples"] == 0, ent
+
+
+def test_escort_over_can_fd_tracks_and_writes_a_candump_log(tmp_path: Path) -> None:
+    _need(HOST_BINARY, "firmware")
+    sim = Simulation(load_scenario("fig6_escort"), RunOptions(seed=5, link="can", out_dir=tmp_path,
+                                                              duration_s=60.0))
+    report = sim.run()
+    _assert_safe(report)
+    assert report["link"]["kind"] == "can" and report["link"]["packets_sent"] > 1000
+    assert report["tracking"]["rms_x_m"] <= TRACKING_LIMIT_M and report["tracking"]["rms_y_m"] <= TRACKING_LIMIT_M
+    lines = (tmp_path / "can.log").read_text().splitlines()
+    assert len(lines) == report["link"]["packets_sent"] and lines[0].startswith("(0.0")
+
+
+def test_same_seed_gives_the_same_report_except_wall_time(tmp_path: Path) -> None:
+    _need(HOST_BINARY, "firmware")
+    sc = load_scenario("fig8_escort_obstacle")
+
+    def run(seed: int, out: str) -> dict[str, Any]:
+        report = Simulation(sc, RunOptions(seed=seed, out_dir=tmp_path / out, duration_s=12.0)).run()
+        for key in ("wall_time_s", "real_time_factor"):
+            report.pop(key)
+        return report
+
+    first, second, other = run(7, "a"), run(7, "b"), run(8, "c")
+    assert first == second
+    assert first["tracking"] != other["tracking"]  # the seed matters
+
+
+def test_qemu_firmware_runs_the_escort_start_in_lockstep(tmp_path: Path) -> None:
+    _need(ARM_IMAGE, "firmware-arm")
+    sim = Simulation(load_scenario("fig6_escort"), RunOptions(seed=1, firmware="qemu", out_dir=tmp_path,
+                                                              duration_s=3.0, step_timeout_s=30.0))
+    report = sim.run()
+    _assert_safe(report)
+    assert report["firmware"] == "qemu" and report["station_final_phase"] in ("forming", "tracking")
+    received = report["link"]["station_received"]
+    assert received.get("CS_ROBOT_STATE", 0) >= 3 * 20 * 2 and received.get("COMMAND_ACK", 0) == 3
+    # The robots drove toward their places around the target.
+    start = sim.recording.robots[0][:, :2]
+    end = sim.recording.robots[-1][:, :2]
+    assert max(math.dist(a, b) for a, b in zip(start, end, strict=True)) > 0.2
