@@ -82,8 +82,9 @@ def _parser() -> argparse.ArgumentParser:
     serve.add_argument("--seed", type=_nonneg_int, help="random seed (default: the scenario's)")
     serve.add_argument("--duration", type=_positive_float, help="stop after this many seconds (default: the "
                                                                 "scenario's)")
-    serve.add_argument("--workdir", type=Path, help="directory for the key file and sockets (default: a new "
-                                                    "temporary one)")
+    serve.add_argument("--workdir", type=Path, help="directory for the key file, mission file and sockets "
+                                                    "(default: a new temporary one)")
+    serve.add_argument("--out", type=Path, help="write report.json and trajectory.png here at the end")
     return parser
 
 

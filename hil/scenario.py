@@ -139,6 +139,7 @@ class Scenario:
     can: CanConfig
     station: StationConfig
     firmware_params: dict[str, float] = field(default_factory=dict)
+    mission_data: dict[str, Any] = field(default_factory=dict)  # the mission as TOML data (changes merged)
 
     def with_duration(self, duration_s: float, from_s: float | None = None) -> Scenario:
         """A copy with another duration (and transient); raises ValueError when from_s is not below duration_s."""
@@ -285,7 +286,7 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
 
 
-def _mission(top: _Table, base: Path, obstacles: tuple[Obstacle, ...]) -> tuple[Mission, str]:
+def _mission(top: _Table, base: Path, obstacles: tuple[Obstacle, ...]) -> tuple[Mission, str, dict[str, Any]]:
     """The mission: a file (relative path or a name in station/missions/) or an embedded table, then the
     scenario's [mission_changes] merged into it (same layout, e.g. orientation = {thc_deg = 120.0})."""
     top.used.update(("mission", "mission_changes"))
@@ -312,7 +313,7 @@ def _mission(top: _Table, base: Path, obstacles: tuple[Obstacle, ...]) -> tuple[
         {"x_m": ob.x_m, "y_m": ob.y_m, "influence_radius_m": ob.detect_radius_m,
          "collision_radius_m": ob.avoid_radius_m} for ob in obstacles]
     try:
-        return parse_mission(merged, source), source
+        return parse_mission(merged, source), source, merged
     except MissionError as exc:
         raise ScenarioError(f"{top.source}: mission: {exc}") from None
 
@@ -337,7 +338,7 @@ def parse_scenario(data: dict[str, Any], source: str = "scenario", base: Path | 
         if seed_f != int(seed_f):
             top.fail("seed", f"must be a whole number, got {seed_f!r}")
         obstacles = _obstacles(top)
-        mission, mission_source = _mission(top, base or Path("."), obstacles)
+        mission, mission_source, mission_data = _mission(top, base or Path("."), obstacles)
         robots = _robots(top)
         target = _target(top, mission)
         world_t = top.table("world", required=False)
@@ -377,7 +378,7 @@ def parse_scenario(data: dict[str, Any], source: str = "scenario", base: Path | 
     return Scenario(name=name, description=description, source=source, duration_s=duration, from_s=from_s,
                     seed=int(seed_f), mission=mission, mission_source=mission_source, robots=robots, target=target,
                     obstacles=obstacles, world=world, sensors=sensors, radio=radio, can=can_cfg, station=station,
-                    firmware_params=params)
+                    firmware_params=params, mission_data=mission_data)
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -74,6 +74,7 @@ class RunOptions:
     duration_s: float | None = None
     host_binary: Path = HOST_BINARY
     arm_image: Path = ARM_IMAGE
+    workdir: Path | None = None  # key file and sockets; None: a temporary directory removed at the end
 
     def __post_init__(self) -> None:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -147,9 +148,11 @@ class Simulation:
         out = self.options.out_dir
         out.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(prefix="hil-") as tmp:
-            workdir = Path(tmp)
+            workdir = self.options.workdir or Path(tmp)
+            workdir.mkdir(parents=True, exist_ok=True)
             try:
                 self._setup(workdir)
+                self._on_ready()
                 t0 = time.perf_counter()
                 self._loop()
                 self.wall_time_s = time.perf_counter() - t0
@@ -168,7 +171,9 @@ class Simulation:
         self.monitor = SafetyMonitor()
         self.monitor.update(self.world)
         names = ["station"] + [f"robot{i + 1}" for i in range(len(sc.robots))]
-        key_path = workdir / "signing.key"
+        self.workdir = workdir
+        key_path = self.key_path = workdir / "signing.key"
+        key_path.unlink(missing_ok=True)
         create_key_file(key_path)
         key = load_key_file(key_path)
         self.clock = SimClock()
@@ -186,6 +191,9 @@ class Simulation:
         firmware = start_firmware(fw_opts, list(range(1, len(sc.robots) + 1)))
         self._robots = [_Robot(i, fw, names[i + 1]) for i, fw in enumerate(firmware)]
         self._set_params()
+
+    def _on_ready(self) -> None:
+        """Called once everything is started, before the first tick."""
 
     def _setup_station(self, key: bytes) -> None:
         """The station in the loop: StationRuntime on the SimClock over an in-process link into the model."""

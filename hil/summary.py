@@ -78,10 +78,14 @@ def build_report(sim: Simulation) -> dict[str, Any]:
             "measured_raw_mse_x_m2": measured["raw_mse_x_m2"], "measured_raw_mse_y_m2": measured["raw_mse_y_m2"],
         },
         "shape": {"target": {"p_m": shape.p_m, "q_m": shape.q_m, "beta_rad": shape.beta_rad},
-                  **rep.shape_errors(t, robots, (shape.p_m, shape.q_m, shape.beta_rad), sc.from_s)},
+                  **rep.shape_errors(t, robots, (shape.p_m, shape.q_m, shape.beta_rad), sc.from_s),
+                  "last_10s": rep.shape_errors(t, robots, (shape.p_m, shape.q_m, shape.beta_rad),
+                                               max(sc.from_s, sim.sim_time_s - 10.0))},
         "min_target_distance_m": mon.min_target_distance_m,
         "min_robot_distance_m": mon.min_robot_distance_m,
         "min_obstacle_distance_m": mon.min_obstacle_distance_m if sc.obstacles else None,
+        "robot_travel_m": [float(v) for v in np.sum(np.hypot(*np.diff(robots, axis=0).transpose(2, 0, 1)), axis=0)]
+        if len(robots) > 1 else [0.0] * len(sc.robots),
         "collisions": len(sim.world.contacts),
         "collision_list": [{"t_s": c.t_s, "kind": c.kind, "a": c.a, "b": c.b, "distance_m": c.distance_m}
                            for c in sim.world.contacts[:20]],

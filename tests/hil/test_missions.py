@@ -26,7 +26,7 @@ RUNS: dict[str, tuple[float | None, str, str]] = {
     "oriented_escort": (120.0, "serial", "host"),
     "fig3_obstacle": (60.0, "serial", "host"),
     "fig4_obstacle_split": (60.0, "serial", "host"),
-    "fig8_escort_obstacle": (150.0, "serial", "host"),
+    "fig8_escort_obstacle": (170.0, "serial", "host"),
     "entrapment": (90.0, "serial", "host"),
 }
 
@@ -85,9 +85,14 @@ def test_robots_enter_the_obstacle_field_keep_out_of_r_and_recover_the_shape(rep
     report = reports(name)
     sc = load_scenario(name)
     ob = sc.obstacles[0]
-    # Some robot met the field (inside R) but none came within r; the shape is bounded throughout the pass.
+    # Some robot met the field (inside R) but none came within r; the detour bends the shape by less than the
+    # obstacle's field (R) and the shape is back (RMS within 5 cm and 0.05 rad) over the last 10 s.
     assert ob.avoid_radius_m < report["min_obstacle_distance_m"] < ob.detect_radius_m
-    assert report["shape"]["max_p_m"] < 1.0 and report["shape"]["max_q_m"] < 1.0
+    sh = report["shape"]
+    assert sh["max_p_m"] < ob.detect_radius_m and sh["max_q_m"] < ob.detect_radius_m, sh
+    end = sh["last_10s"]
+    assert end["rms_p_m"] < 0.05 and end["rms_q_m"] < 0.05 and end["rms_beta_rad"] < 0.05, end
+    assert end["max_p_m"] < 0.15 and end["max_q_m"] < 0.15, end
 
 
 def test_entrapped_target_never_leaves_the_robots_triangle(reports) -> None:

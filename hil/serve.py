@@ -1,0 +1,199 @@
+"""``python -m hil serve``: the world, the sensors and the robots' firmware in real time, for a station started by hand.
+
+The robots run in lockstep with the HIL exactly as in ``hil run``; the loop is paced to the wall clock (a tick every
+10 ms) and the station is not in the process: its end of the radio is a loopback TCP server or a pseudo-terminal that
+``python -m station --link ...`` (or any MAVLink ground station) opens like a radio modem, and with ``--link can``
+a user-space CAN FD bus (hil.canbus.BusServer) that python-can's ``clusterspace`` interface joins. The HIL moves the
+station's bytes (frames) through the same radio channel (CAN bus) model at the tick's time. Target fixes go to the
+station as CS_TARGET_FIX at its end of the link, between whole MAVLink packets (no airtime).
+
+It prints what to start: the endpoint, the key file and the mission file (the scenario's mission with its changes
+and obstacles, written out), e.g.
+
+    python -m station --link tcp:127.0.0.1:40123 --mission /tmp/hil-serve-x/mission.toml --key-file /tmp/.../key
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import select
+import socket
+import tempfile
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+from hil.canbus.server import BusServer
+from hil.radio import PtyEndpoint, StationEndpoint, TcpEndpoint
+from hil.scenario import Scenario, load_scenario
+from hil.sim import RunOptions, Simulation
+from hil.summary import summary_lines, write_outputs
+from hil.tomlwrite import dumps as toml_dumps
+
+MAX_SLEEP_S = 0.05
+MAX_FRAMES_PER_TICK = 4096
+
+
+class MavlinkFramer:
+    """Splits a byte stream into whole MAVLink 1/2 packets (other bytes pass one by one), so that packets from
+    elsewhere can be put between them without cutting one."""
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+
+    def feed(self, data: bytes) -> list[bytes]:
+        buf = self._buf
+        buf += data
+        out: list[bytes] = []
+        for _ in range(len(buf)):
+            if not buf:
+                break
+            stx = buf[0]
+            if stx not in (0xFD, 0xFE):
+                out.append(bytes(buf[:1]))
+                del buf[:1]
+                continue
+            if len(buf) < 3:
+                break
+            total = (12 + buf[1] + (13 if buf[2] & 0x01 else 0)) if stx == 0xFD else 8 + buf[1]
+            if len(buf) < total:
+                break
+            out.append(bytes(buf[:total]))
+            del buf[:total]
+        return out
+
+    @property
+    def at_boundary(self) -> bool:
+        return not self._buf
+
+
+class ServeSimulation(Simulation):
+    """A Simulation paced to the wall clock whose station is outside the process (see the module docstring)."""
+
+    def __init__(self, scenario: Scenario, options: RunOptions, radio_kind: str) -> None:
+        super().__init__(scenario, options)
+        self.radio_kind = radio_kind
+        self.endpoint: StationEndpoint | None = None
+        self.bus_server: BusServer | None = None
+        self._bus_client: socket.socket | None = None
+        self._framer = MavlinkFramer()
+        self._fixes: deque[bytes] = deque()
+        self._wall_start = math.nan
+        self.announcement: list[str] = []
+
+    # -- station side ---------------------------------------------------------------------------------------------
+    def _setup_station(self, key: bytes) -> None:
+        mission_path = self.workdir / "mission.toml"
+        mission_path.write_text(toml_dumps(self.scenario.mission_data), encoding="utf-8")
+        key_path = self.key_path
+        if self.options.link == "serial":
+            self.endpoint = TcpEndpoint() if self.radio_kind == "tcp" else PtyEndpoint()
+            url = self.endpoint.address
+            where = f"radio endpoint {url}"
+        else:
+            bus_path = self.workdir / "bus.sock"
+            self.bus_server = BusServer(str(bus_path)).start()
+            client = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+            client.connect(str(bus_path))
+            client.setblocking(False)
+            self._bus_client = client
+            url = f"can:clusterspace:{bus_path}"
+            where = f"CAN bus {bus_path} (python-can: interface 'clusterspace', channel '{bus_path}')"
+        self.announcement = [
+            f"hil serve: {self.scenario.name}: {where}",
+            f"hil serve: key file {key_path}, mission {mission_path}",
+            f"hil serve: start the station with: python -m station --link {url} --mission {mission_path} "
+            f"--key-file {key_path}",
+        ]
+
+    def _on_ready(self) -> None:
+        for line in self.announcement:
+            print(line, flush=True)
+
+    def _set_params(self) -> None:
+        """Firmware parameters are the station's business when it runs outside (nothing sent from here)."""
+
+    def _station_tick(self, k: int, t: float) -> None:
+        if self.endpoint is not None and self.radio is not None:
+            data = self.endpoint.read()
+            if data:
+                self.radio.push("station", data, t)
+            out: list[bytes] = []
+            for packet in self._framer.feed(self.radio.receive("station", t)):
+                out.append(packet)
+            if self._framer.at_boundary:
+                out.extend(self._fixes)
+                self._fixes.clear()
+            if out:
+                self.endpoint.write(b"".join(out))
+        elif self._bus_client is not None and self.canbus is not None:
+            for _ in range(MAX_FRAMES_PER_TICK):
+                try:
+                    raw = self._bus_client.recv(128)
+                except (BlockingIOError, InterruptedError):
+                    break
+                if not raw:
+                    break
+                self.canbus.push("station", raw, t)
+            frames = self.canbus.receive("station", t) + self._fix_frames()
+            for raw in frames:
+                try:
+                    self._bus_client.send(raw)
+                except (BlockingIOError, InterruptedError):
+                    select.select([], [self._bus_client], [], MAX_SLEEP_S)
+                    self._bus_client.send(raw)
+
+    def _fix_frames(self) -> list[bytes]:
+        from station.link import canfd
+        from station.link.can_stream import priority_for
+
+        if not self._fixes:
+            return []
+        seg = self._fix_segmenter = getattr(self, "_fix_segmenter", None) or canfd.Segmenter(250)
+        frames = []
+        for packet in self._fixes:
+            frames += [f.to_canfd_bytes() for f in seg.segment(packet, priority_for(None))]
+        self._fixes.clear()
+        return frames
+
+    def _inject_fix(self, packet: bytes) -> None:
+        self._fixes.append(packet)
+
+    def _after_tick(self, t_next: float) -> None:
+        if math.isnan(self._wall_start):
+            self._wall_start = time.monotonic()
+        for _ in range(100):
+            remaining = self._wall_start + t_next - time.monotonic()
+            if remaining <= 0:
+                break
+            time.sleep(min(remaining, MAX_SLEEP_S))
+
+    def _teardown(self) -> None:
+        try:
+            super()._teardown()
+        finally:
+            if self.endpoint is not None:
+                self.endpoint.close()
+            if self._bus_client is not None:
+                self._bus_client.close()
+            if self.bus_server is not None:
+                self.bus_server.stop()
+
+
+def serve(args: argparse.Namespace) -> int:
+    """The ``serve`` command (see the module docstring): runs until the scenario's duration (or --duration) ends."""
+    scenario = load_scenario(args.scenario)
+    with tempfile.TemporaryDirectory(prefix="hil-serve-") as tmp:
+        out = Path(args.out) if args.out else Path(tmp) / "out"
+        options = RunOptions(seed=scenario.seed if args.seed is None else args.seed, link=args.link, out_dir=out,
+                             duration_s=args.duration, workdir=Path(args.workdir) if args.workdir else None)
+        sim = ServeSimulation(scenario, options, args.radio)
+        report: dict[str, Any] = sim.run()
+        write_outputs(sim, report)
+        print("\n".join(summary_lines(report, out)), flush=True)
+    return 0
+
+
+__all__ = ["MavlinkFramer", "ServeSimulation", "serve"]

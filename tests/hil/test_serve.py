@@ -1,0 +1,72 @@
+"""`python -m hil serve` in real time with a separately started `python -m station` (both as subprocesses):
+over the radio (loopback TCP and a pty) and over CAN FD, the station connects, arms the robots and flies the escort."""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from hil.firmware import HOST_BINARY, stop_process
+
+REPO = Path(__file__).resolve().parents[2]
+ANNOUNCE_TIMEOUT_S = 30.0
+
+
+def _read_command(proc: subprocess.Popen[bytes]) -> list[str]:
+    """The station command line that serve prints once it is ready (read unbuffered, bounded in time)."""
+    deadline = time.monotonic() + ANNOUNCE_TIMEOUT_S
+    fd = proc.stdout.fileno()  # type: ignore[union-attr]
+    seen = b""
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([fd], [], [], 0.5)
+        if not ready:
+            if proc.poll() is not None:
+                break
+            continue
+        chunk = os.read(fd, 4096)
+        if not chunk:
+            break
+        seen += chunk
+        for line in seen.decode(errors="replace").splitlines():
+            if "start the station with: python -m station" in line and seen.endswith(b"\n"):
+                return line.split("python -m station", 1)[1].split()
+    raise AssertionError(f"hil serve did not announce its endpoint: {seen.decode(errors='replace')}")
+
+
+@pytest.mark.parametrize(("link", "radio"), [("serial", "tcp"), ("serial", "pty"), ("can", "tcp")])
+def test_station_started_by_hand_connects_to_serve_and_flies_the_escort(tmp_path: Path, link: str,
+                                                                        radio: str) -> None:
+    if not HOST_BINARY.is_file():
+        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware`")
+    out = tmp_path / "out"
+    serve = subprocess.Popen(
+        [sys.executable, "-m", "hil", "serve", "fig6_escort", "--link", link, "--radio", radio, "--duration", "9",
+         "--workdir", str(tmp_path / "work"), "--out", str(out)],
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, bufsize=0)
+    station = None
+    try:
+        args = _read_command(serve)
+        if link == "serial":
+            assert args[1].startswith("tcp:127.0.0.1:" if radio == "tcp" else "/dev/pts/")
+        else:
+            assert args[1].startswith("can:clusterspace:")
+        station = subprocess.run([sys.executable, "-m", "station", *args, "--duration", "5", "--quiet"], cwd=REPO,
+                                 capture_output=True, text=True, timeout=60, check=False)
+        serve_out = serve.communicate(timeout=60)[0].decode(errors="replace")
+    finally:
+        stop_process(serve)  # type: ignore[arg-type]
+    assert station is not None and station.returncode == 0, station.stderr if station else ""
+    assert "all robots reporting: mission started" in station.stderr + station.stdout
+    assert serve.returncode == 0, serve_out
+    report = json.loads((out / "report.json").read_text())
+    assert report["collisions"] == 0 and report["link"]["kind"] == link
+    assert report["link"]["rejected"] == 0
+    # The station's commands reached the robots: they drove toward their places around the target.
+    assert max(report["robot_travel_m"]) > 0.5, report["robot_travel_m"]
