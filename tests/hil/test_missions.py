@@ -118,7 +118,7 @@ def test_same_seed_gives_the_same_report_except_wall_time(tmp_path: Path) -> Non
 
     def run(seed: int, out: str) -> dict[str, Any]:
         report = Simulation(sc, RunOptions(seed=seed, out_dir=tmp_path / out, duration_s=12.0)).run()
-        for key in ("wall_time_s", "real_time_factor"):
+        for key in ("wall_time_s", "real_time_factor", "wall_breakdown_s"):
             report.pop(key)
         return report
 
