@@ -123,6 +123,8 @@ class RadioChannel:
         self._last_sender_index = len(names) - 1
         self._now_s = 0.0
         self._busy_done_s = 0.0
+        self._queued_packets = 0
+        self._pushed = False
         self.counters = RadioCounters()
 
     # --- public API ----------------------------------------------------------------------------------------------
@@ -141,7 +143,9 @@ class RadioChannel:
         step = self.config.max_packet_bytes
         for i in range(0, len(accepted), step):
             self._queues[sender].append(_Packet(sender, t_s, accepted[i:i + step]))
+            self._queued_packets += 1
         self._queued_bytes[sender] += len(accepted)
+        self._pushed = True
         self.advance(t_s)
         return len(accepted)
 
@@ -158,9 +162,14 @@ class RadioChannel:
         t_s = float(t_s)
         if not math.isfinite(t_s) or t_s < self._now_s - TIME_EPS_S:
             raise ValueError(f"time must be finite and never decrease: got {t_s} after {self._now_s}")
+        if t_s <= self._now_s and not self._pushed:
+            return  # nothing queued and no time passed since the last call: nothing can change
         self._now_s = max(self._now_s, t_s)
-        bound = 2 * sum(len(q) for q in self._queues.values()) + 2
-        for _ in range(bound):
+        self._pushed = False
+        current = self._current
+        busy = current is not None and current.end_s > t_s + TIME_EPS_S
+        idle = current is None and self._queued_packets == 0
+        for _ in range(0 if busy or idle else 2 * self._queued_packets + 2):
             if self._current is not None:
                 if self._current.end_s > t_s + TIME_EPS_S:
                     break
@@ -214,6 +223,7 @@ class RadioChannel:
         index = min(ready, key=lambda i: (i - self._last_sender_index - 1) % n)
         sender = self.endpoints[index]
         packet = self._queues[sender].popleft()
+        self._queued_packets -= 1
         self._queued_bytes[sender] -= len(packet.data)
         self._last_sender_index = index
         duration = len(packet.data) * self.config.byte_time_s

@@ -20,6 +20,7 @@ Same scenario, seed, link and firmware kind: the same report (wall times aside).
 
 from __future__ import annotations
 
+import gc
 import math
 import select
 import tempfile
@@ -153,9 +154,19 @@ class Simulation:
             try:
                 self._setup(workdir)
                 self._on_ready()
+                # The loop allocates many short-lived, acyclic objects: move what exists out of the collector's
+                # view and collect less often (restored afterwards).
+                gc.collect()
+                gc.freeze()
+                thresholds = gc.get_threshold()
+                gc.set_threshold(50_000, 50, 100)
                 t0 = time.perf_counter()
-                self._loop()
-                self.wall_time_s = time.perf_counter() - t0
+                try:
+                    self._loop()
+                finally:
+                    self.wall_time_s = time.perf_counter() - t0
+                    gc.set_threshold(*thresholds)
+                    gc.unfreeze()
             finally:
                 self._teardown()
         from hil.summary import build_report

@@ -334,17 +334,20 @@ class EvasiveTarget(Target):
 
     def desired_heading(self, robots_xy: np.ndarray) -> float:
         """Return the bisector of the widest gap between the robots' bearings (the current heading if none)."""
-        rel = np.asarray(robots_xy, dtype=float).reshape(-1, 2) - np.array([self._x, self._y])
-        dist = np.hypot(rel[:, 0], rel[:, 1])
-        rel = rel[dist <= self.sense_radius_m]
-        if rel.shape[0] == 0:
+        # Plain floats: called every physics sub-step with a handful of robots.
+        points = robots_xy.tolist() if isinstance(robots_xy, np.ndarray) else list(robots_xy)
+        x0, y0, sense = self._x, self._y, self.sense_radius_m
+        bearings = sorted(math.atan2(py - y0, px - x0) for px, py in points if math.hypot(px - x0, py - y0) <= sense)
+        if not bearings:
             return self._h
-        bearings = np.sort(np.arctan2(rel[:, 1], rel[:, 0]))
-        if bearings.shape[0] == 1:
-            return wrap_pi(float(bearings[0]) + math.pi)
-        gaps = np.diff(np.concatenate([bearings, bearings[:1] + 2.0 * math.pi]))
-        widest = int(np.argmax(gaps))
-        return wrap_pi(float(bearings[widest] + 0.5 * gaps[widest]))
+        if len(bearings) == 1:
+            return wrap_pi(bearings[0] + math.pi)
+        widest, gap = 0, -1.0
+        for k, b in enumerate(bearings):
+            nxt = bearings[k + 1] if k + 1 < len(bearings) else bearings[0] + 2.0 * math.pi
+            if nxt - b > gap:
+                widest, gap = k, nxt - b
+        return wrap_pi(bearings[widest] + 0.5 * gap)
 
     def state(self) -> TargetState:
         return TargetState(self._x, self._y, self._h, self._v * math.cos(self._h), self._v * math.sin(self._h))
