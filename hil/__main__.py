@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TextIO
 
 from hil.firmware import FirmwareError
 from hil.scenario import ScenarioError, load_scenario
@@ -21,8 +22,8 @@ from hil.scenario import ScenarioError, load_scenario
 class Progress:
     """A progress bar on stderr: redrawn in place on a terminal, a line per 10 % otherwise."""
 
-    def __init__(self, stream=sys.stderr, width: int = 30) -> None:  # noqa: ANN001
-        self.stream = stream
+    def __init__(self, stream: TextIO | None = None, width: int = 30) -> None:
+        self.stream = sys.stderr if stream is None else stream
         self.tty = bool(getattr(stream, "isatty", lambda: False)())
         self.width = width
         self._last_decile = -1
@@ -97,10 +98,9 @@ def _run(args: argparse.Namespace) -> int:
                          firmware=args.firmware, out_dir=args.out, duration_s=args.duration)
     sim = Simulation(scenario, options, progress=None if args.quiet else Progress())
     report = sim.run()
-    picture = write_outputs(sim, report)
+    write_outputs(sim, report)
     if not args.quiet:
         print("\n".join(summary_lines(report, args.out)))
-        del picture
     return 0
 
 

@@ -26,11 +26,14 @@ from pathlib import Path
 from typing import Any
 
 from hil.canbus.server import BusServer
+from hil.lockstep import HIL_SYSTEM_ID
 from hil.radio import PtyEndpoint, StationEndpoint, TcpEndpoint
 from hil.scenario import Scenario, load_scenario
 from hil.sim import RunOptions, Simulation
 from hil.summary import summary_lines, write_outputs
 from hil.tomlwrite import dumps as toml_dumps
+from station.link import canfd
+from station.link.can_stream import priority_for
 
 MAX_SLEEP_S = 0.05
 MAX_FRAMES_PER_TICK = 4096
@@ -80,6 +83,7 @@ class ServeSimulation(Simulation):
         self._bus_client: socket.socket | None = None
         self._framer = MavlinkFramer()
         self._fixes: deque[bytes] = deque()
+        self._fix_segmenter = canfd.Segmenter(HIL_SYSTEM_ID)
         self._wall_start = math.nan
         self.announcement: list[str] = []
 
@@ -146,15 +150,10 @@ class ServeSimulation(Simulation):
                     self._bus_client.send(raw)
 
     def _fix_frames(self) -> list[bytes]:
-        from station.link import canfd
-        from station.link.can_stream import priority_for
-
-        if not self._fixes:
-            return []
-        seg = self._fix_segmenter = getattr(self, "_fix_segmenter", None) or canfd.Segmenter(250)
+        """The pending target fixes as CAN frames of the positioning system's node (its own stream)."""
         frames = []
         for packet in self._fixes:
-            frames += [f.to_canfd_bytes() for f in seg.segment(packet, priority_for(None))]
+            frames += [f.to_canfd_bytes() for f in self._fix_segmenter.segment(packet, priority_for(None))]
         self._fixes.clear()
         return frames
 

@@ -96,7 +96,6 @@ class Recording:
     robots: list[np.ndarray] = field(default_factory=list)
     target: list[tuple[float, float]] = field(default_factory=list)
     uwb: list[UwbFix] = field(default_factory=list)
-    status_flags: list[list[int]] = field(default_factory=list)
     station: list[tuple[float, str, float]] = field(default_factory=list)  # t, phase, tracking error
     events: list[tuple[float, str]] = field(default_factory=list)
 
@@ -461,4 +460,3 @@ class Simulation:
         rec.robots.append(self.world.poses())
         ts = self.world.target_state()
         rec.target.append((ts.x_m, ts.y_m) if ts is not None else (math.nan, math.nan))
-        rec.status_flags.append([r.status for r in self._robots])

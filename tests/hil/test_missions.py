@@ -9,13 +9,14 @@ entrapped target never leaves the robots' triangle. Each run's report is compute
 from __future__ import annotations
 
 import math
+import tomllib
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from hil.firmware import ARM_IMAGE, HOST_BINARY
-from hil.scenario import load_scenario
+from hil.scenario import SCENARIOS_DIR, load_scenario, parse_scenario
 from hil.sim import RunOptions, Simulation
 
 TRACKING_LIMIT_M = 0.05
@@ -140,3 +141,14 @@ def test_qemu_firmware_runs_the_escort_start_in_lockstep(tmp_path: Path) -> None
     start = sim.recording.robots[0][:, :2]
     end = sim.recording.robots[-1][:, :2]
     assert max(math.dist(a, b) for a, b in zip(start, end, strict=True)) > 0.2
+
+
+def test_scenario_firmware_parameters_are_set_through_the_param_protocol(tmp_path: Path) -> None:
+    _need(HOST_BINARY, "firmware")
+    data = tomllib.loads((SCENARIOS_DIR / "fig6_escort.toml").read_text())
+    data["firmware"] = {"params": {"VT_V_MAX": 0.05}}  # the robots' speed limit, m/s
+    sc = parse_scenario(data, "slow.toml", SCENARIOS_DIR)
+    sim = Simulation(sc, RunOptions(seed=2, out_dir=tmp_path, duration_s=8.0))
+    report = sim.run()
+    assert report["link"]["station_received"].get("PARAM_VALUE") == 3  # each robot answered its PARAM_SET
+    assert max(report["robot_travel_m"]) < 0.05 * 8.0 + 0.05, report["robot_travel_m"]
