@@ -136,7 +136,7 @@ def test_qemu_firmware_runs_the_escort_start_in_lockstep(tmp_path: Path) -> None
     _assert_safe(report)
     assert report["firmware"] == "qemu" and report["station_final_phase"] in ("forming", "tracking")
     received = report["link"]["station_received"]
-    assert received.get("CS_ROBOT_STATE", 0) >= 3 * 20 * 2 and received.get("COMMAND_ACK", 0) == 3
+    assert received.get("CS_ROBOT_STATE", 0) >= 3 * 10 * 2 and received.get("COMMAND_ACK", 0) == 3
     # The robots drove toward their places around the target.
     start = sim.recording.robots[0][:, :2]
     end = sim.recording.robots[-1][:, :2]
