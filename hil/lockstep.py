@@ -1,31 +1,18 @@
-"""The HIL link's lockstep messages, framed by hand for speed: CS_HIL_SENSORS out, CS_HIL_ACTUATORS in.
+"""The HIL link's lockstep messages: CS_HIL_SENSORS out, CS_HIL_ACTUATORS in, through pymavlink.
 
-The HIL link is unsigned and point to point (lockstep.md). These are ordinary MAVLink 2 frames of the generated
-clusterspace dialect (layout, CRC extra and field order taken from it), built with ``struct`` and a C CRC
-(fastcrc's CRC-16/MCRF4XX, which is MAVLink's X.25 checksum) instead of pymavlink's per-message objects: the HIL
-sends 300 of them per simulated second. ``tests/hil/test_lockstep.py`` checks them against pymavlink byte for byte.
+The HIL link is unsigned and point to point (protocol/README.md, "HIL lockstep totals"). Encoding and framing are
+pymavlink's own (the generated clusterspace dialect), so these are exactly the bytes any MAVLink tool produces.
 """
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass
-
-from fastcrc import crc16
 
 from station.link.codec import dialect
 
-MAVLINK2_STX = 0xFD
-HEADER_LEN = 10
-CRC_LEN = 2
-SIGNATURE_LEN = 13
-IFLAG_SIGNED = 0x01
 HIL_SYSTEM_ID = 250  # the HIL and the positioning system speak as system 250
 HIL_COMPONENT_ID = 1
-
-
-def _crc(frame_wo_stx: bytes, crc_extra: int) -> int:
-    return crc16.mcrf4xx(frame_wo_stx + bytes((crc_extra,)))
+UINT32_MASK = 0xFFFFFFFF
 
 
 @dataclass(frozen=True)
@@ -56,32 +43,27 @@ class Actuators:
     can_tx_frames_total: int
 
 
+def _int32(value: int) -> int:
+    return (int(value) + 2**31) % 2**32 - 2**31
+
+
 class SensorEncoder:
     """Encodes CS_HIL_SENSORS frames for one robot's HIL link (its own sequence numbers)."""
 
     def __init__(self, system_id: int = HIL_SYSTEM_ID, component_id: int = HIL_COMPONENT_ID) -> None:
-        cls = dialect().MAVLink_cs_hil_sensors_message
-        self._payload = cls.unpacker
-        self._crc_extra = cls.crc_extra
-        self._msgid = cls.id.to_bytes(3, "little")
-        self._sys = system_id
-        self._comp = component_id
-        self._seq = 0
+        d = dialect()
+        self._mav = d.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self._message = d.MAVLink_cs_hil_sensors_message
 
     def encode(self, s: SensorSample) -> bytes:
-        """The MAVLink 2 frame of ``s`` (payload trailing zeros truncated, as MAVLink 2 requires)."""
-        payload = self._payload.pack(
+        """The MAVLink 2 frame of ``s`` (32-bit counts wrap as the wire types do)."""
+        msg = self._message(
             s.sim_time_us, _int32(s.encoder_left_counts), _int32(s.encoder_right_counts), s.gyro_z_radps,
-            s.compass_heading_rad, s.uwb_x_m, s.uwb_y_m, s.uwb_valid, s.radio_rx_bytes_total & 0xFFFFFFFF,
-            s.can_rx_frames_total & 0xFFFFFFFF).rstrip(b"\0") or b"\0"
-        header = bytes((len(payload), 0, 0, self._seq, self._sys, self._comp)) + self._msgid
-        self._seq = (self._seq + 1) & 0xFF
-        body = header + payload
-        return b"\xfd" + body + struct.pack("<H", _crc(body, self._crc_extra))
-
-
-def _int32(value: int) -> int:
-    return (int(value) + 2**31) % 2**32 - 2**31
+            s.compass_heading_rad, s.uwb_x_m, s.uwb_y_m, s.uwb_valid, s.radio_rx_bytes_total & UINT32_MASK,
+            s.can_rx_frames_total & UINT32_MASK)
+        frame = bytes(msg.pack(self._mav))
+        self._mav.seq = (self._mav.seq + 1) % 256  # pack() uses the sequence number; send() would advance it
+        return frame
 
 
 class LinkProtocolError(RuntimeError):
@@ -89,54 +71,33 @@ class LinkProtocolError(RuntimeError):
 
 
 class ActuatorParser:
-    """Frames the bytes of one robot's HIL link into CS_HIL_ACTUATORS messages.
+    """Frames the bytes of one robot's HIL link into CS_HIL_ACTUATORS messages (pymavlink's parser).
 
-    Frames with a bad CRC or of another message id are counted (``crc_errors``, ``other_messages``) and skipped.
+    Frames with a bad CRC are counted in ``crc_errors``, other messages in ``other_messages``, bytes that belong to
+    no frame in ``garbage_bytes``; all are skipped.
     """
 
     def __init__(self) -> None:
-        cls = dialect().MAVLink_cs_hil_actuators_message
-        self._unpacker = cls.unpacker
-        self._size = cls.unpacker.size
-        self._crc_extra = cls.crc_extra
-        self._msgid = cls.id
-        self._buf = bytearray()
+        d = dialect()
+        self._mav = d.MAVLink(None)
+        self._mav.robust_parsing = True  # damaged input becomes BAD_DATA messages, never an exception
+        self._actuators_id = d.MAVLINK_MSG_ID_CS_HIL_ACTUATORS
         self.crc_errors = 0
         self.other_messages = 0
         self.garbage_bytes = 0
 
     def feed(self, data: bytes) -> list[Actuators]:
         """Add received bytes; return the complete actuator messages among them, in order."""
-        buf = self._buf
-        buf += data
         out: list[Actuators] = []
-        for _ in range(len(buf)):
-            start = buf.find(b"\xfd")
-            if start < 0:
-                self.garbage_bytes += len(buf)
-                buf.clear()
-                break
-            if start:
-                self.garbage_bytes += start
-                del buf[:start]
-            if len(buf) < HEADER_LEN:
-                break
-            length = buf[1]
-            total = HEADER_LEN + length + CRC_LEN + (SIGNATURE_LEN if buf[2] & IFLAG_SIGNED else 0)
-            if len(buf) < total:
-                break
-            msgid = buf[7] | (buf[8] << 8) | (buf[9] << 16)
-            if msgid != self._msgid:
+        for msg in self._mav.parse_buffer(data) or ():
+            if msg.get_type() == "BAD_DATA":
+                if "CRC" in msg.reason:
+                    self.crc_errors += 1
+                else:
+                    self.garbage_bytes += len(msg.data)
+            elif msg.get_msgId() == self._actuators_id:
+                out.append(Actuators(msg.sim_time_us, msg.left_duty, msg.right_duty, msg.status,
+                                     msg.radio_tx_bytes_total, msg.can_tx_frames_total))
+            else:
                 self.other_messages += 1
-                del buf[:total]
-                continue
-            body = bytes(buf[1:HEADER_LEN + length])
-            crc = buf[HEADER_LEN + length] | (buf[HEADER_LEN + length + 1] << 8)
-            if _crc(body, self._crc_extra) != crc or length > self._size:
-                self.crc_errors += 1
-                del buf[:1]
-                continue
-            payload = body[HEADER_LEN - 1:] + bytes(self._size - length)
-            out.append(Actuators(*self._unpacker.unpack(payload)))
-            del buf[:total]
         return out

@@ -1,4 +1,4 @@
-"""The hand-framed lockstep messages are byte-identical to pymavlink's and parse back from a byte stream."""
+"""The lockstep messages are byte-identical to pymavlink's and parse back from a byte stream."""
 
 from __future__ import annotations
 
