@@ -68,26 +68,59 @@ int cs_canfd_rx_init(cs_canfd_rx_t *rx) {
         return CS_ERR_ARGUMENT;
     }
     memset(rx, 0, sizeof(*rx));
+    rx->capacity = CS_CANFD_MAX_SOURCES;
     return CS_OK;
 }
 
-/// Returns the index of node_id's entry, creating it when absent; CS_CANFD_MAX_SOURCES when the table is full.
-static size_t source_slot(cs_canfd_rx_t *rx, uint8_t node_id) {
-    size_t found = CS_CANFD_MAX_SOURCES;
-    size_t free_slot = CS_CANFD_MAX_SOURCES;
-    for (size_t i = CS_CANFD_MAX_SOURCES; i > 0u; i--) {
-        const cs_canfd_source_t *s = &rx->sources[i - 1u];
+int cs_canfd_rx_limit(cs_canfd_rx_t *rx, size_t capacity) {
+    if (rx == NULL || capacity == 0u || capacity > CS_CANFD_MAX_SOURCES) {
+        return CS_ERR_ARGUMENT;
+    }
+    for (size_t i = capacity; i < CS_CANFD_MAX_SOURCES; i++) {
+        rx->sources[i].in_use = false;
+    }
+    rx->capacity = capacity;
+    return CS_OK;
+}
+
+int cs_canfd_rx_trust(cs_canfd_rx_t *rx, size_t source_index) {
+    if (rx == NULL || source_index >= rx->capacity || !rx->sources[source_index].in_use) {
+        return CS_ERR_ARGUMENT;
+    }
+    rx->sources[source_index].trusted = true;
+    return CS_OK;
+}
+
+/// Returns the index of node_id's entry, creating it when absent (for a start frame, in a free entry or in place of
+/// the least recently heard untrusted source); rx->capacity when there is none to be had.
+static size_t source_slot(cs_canfd_rx_t *rx, uint8_t node_id, bool start) {
+    size_t found = rx->capacity;
+    size_t free_slot = rx->capacity;
+    size_t oldest_untrusted = rx->capacity;
+    for (size_t i = 0; i < rx->capacity; i++) {
+        const cs_canfd_source_t *s = &rx->sources[i];
         if (s->in_use && s->node_id == node_id) {
-            found = i - 1u;
+            found = i;
         } else if (!s->in_use) {
-            free_slot = i - 1u;
+            free_slot = free_slot < rx->capacity ? free_slot : i;
+        } else if (!s->trusted && (oldest_untrusted == rx->capacity ||
+                                   (uint32_t)(rx->counters.frames - s->last_frame) >
+                                       (uint32_t)(rx->counters.frames - rx->sources[oldest_untrusted].last_frame))) {
+            oldest_untrusted = i;
         }
     }
-    if (found == CS_CANFD_MAX_SOURCES && free_slot < CS_CANFD_MAX_SOURCES) {
-        found = free_slot;
-        rx->sources[found].in_use = true;
-        rx->sources[found].synced = false;
-        rx->sources[found].node_id = node_id;
+    if (found == rx->capacity && start) {
+        if (free_slot == rx->capacity && oldest_untrusted < rx->capacity) {
+            free_slot = oldest_untrusted;
+            rx->counters.evicted++;
+        }
+        if (free_slot < rx->capacity) {
+            found = free_slot;
+            rx->sources[found].in_use = true;
+            rx->sources[found].synced = false;
+            rx->sources[found].trusted = false;
+            rx->sources[found].node_id = node_id;
+        }
     }
     return found;
 }
@@ -110,12 +143,17 @@ int cs_canfd_rx_accept(cs_canfd_rx_t *rx, const cs_canfd_frame_t *frame, cs_canf
     const uint8_t node_id = (uint8_t)((id >> ID_NODE_SHIFT) & 0xFFu);
     const uint8_t seq = (uint8_t)(id & 0xFFu);
     const bool start = (id & ID_START_BIT) != 0u;
-    const size_t slot = source_slot(rx, node_id);
-    if (slot == CS_CANFD_MAX_SOURCES) {
-        rx->counters.sources_full++;
+    const size_t slot = source_slot(rx, node_id, start);
+    if (slot == rx->capacity) {
+        if (start) {
+            rx->counters.sources_full++;
+        } else {
+            rx->counters.unsynced++; /* a new source's first frame must be a start frame */
+        }
         return 0;
     }
     cs_canfd_source_t *src = &rx->sources[slot];
+    src->last_frame = rx->counters.frames;
     if (src->synced && seq != src->next_seq) {
         rx->counters.lost += (uint8_t)(seq - src->next_seq);
         src->synced = false;

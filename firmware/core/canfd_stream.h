@@ -9,6 +9,9 @@
 /// A receiver keeps one entry per source (fixed table); a sequence gap or a new source makes it wait for the next
 /// start frame and tells the caller to reset that source's MAVLink parser, so a lost frame costs the packets it
 /// touched and nothing else (the MAVLink CRC and signature catch what remains). Nothing blocks or allocates.
+/// A full table is never a permanent lock-out: the start frame of a new source takes the entry of the least
+/// recently heard source that the caller has not marked trusted (cs_canfd_rx_trust, e.g. after a correctly signed
+/// packet), so made-up node ids can only push out each other, never the station.
 #ifndef CS_CANFD_STREAM_H
 #define CS_CANFD_STREAM_H
 
@@ -53,18 +56,22 @@ typedef struct {
     uint32_t malformed;    ///< Frames dropped: byte count 0 or above the frame's length.
     uint32_t lost;         ///< Frames missing, from sequence gaps.
     uint32_t unsynced;     ///< Frames dropped while waiting for a start frame.
-    uint32_t sources_full; ///< Frames dropped because the source table was full.
+    uint32_t sources_full; ///< Frames dropped because the source table was full of trusted sources.
+    uint32_t evicted;      ///< Untrusted sources pushed out of a full table by a new source.
 } cs_canfd_rx_counters_t;
 
 typedef struct {
     bool in_use;
     bool synced;
+    bool trusted;          ///< Set by cs_canfd_rx_trust; a trusted entry is never evicted.
     uint8_t node_id;
     uint8_t next_seq;
+    uint32_t last_frame;   ///< Value of the receiver's frame counter when this source was last heard.
 } cs_canfd_source_t;
 
 typedef struct {
     cs_canfd_source_t sources[CS_CANFD_MAX_SOURCES];
+    size_t capacity;       ///< Entries in use of sources[] (CS_CANFD_MAX_SOURCES unless limited).
     cs_canfd_rx_counters_t counters;
 } cs_canfd_rx_t;
 
@@ -77,8 +84,17 @@ typedef struct {
     size_t length;        ///< 1..64.
 } cs_canfd_chunk_t;
 
-/// Empties the source table and the counters. Returns CS_OK or CS_ERR_ARGUMENT.
+/// Empties the source table and the counters; the table holds CS_CANFD_MAX_SOURCES sources. Returns CS_OK or
+/// CS_ERR_ARGUMENT.
 int cs_canfd_rx_init(cs_canfd_rx_t *rx);
+
+/// Limits the table to capacity sources (1..CS_CANFD_MAX_SOURCES), e.g. to the parsers a caller keeps; chunk
+/// source indices then stay below capacity. Call after cs_canfd_rx_init. Returns CS_OK or CS_ERR_ARGUMENT.
+int cs_canfd_rx_limit(cs_canfd_rx_t *rx, size_t capacity);
+
+/// Marks the source at source_index (a chunk's) as trusted: it keeps its entry while the receiver lives.
+/// Returns CS_OK, or CS_ERR_ARGUMENT for NULL or an index that holds no source.
+int cs_canfd_rx_trust(cs_canfd_rx_t *rx, size_t source_index);
 
 /// Takes one received frame (CAN FD or classic). Returns 1 and fills chunk with the stream bytes to feed to the
 /// parser of chunk->source_index, 0 when the frame was ignored or dropped (counted), CS_ERR_ARGUMENT for NULL.

@@ -37,6 +37,7 @@ int cs_link_init(cs_link_t *link, const cs_link_config_t *cfg, const cs_hal_t *i
         cs_mav_parser_reset(&link->can_parsers[i]);
     }
     (void)cs_canfd_rx_init(&link->can_rx);
+    (void)cs_canfd_rx_limit(&link->can_rx, CS_LINK_CAN_PARSERS); /* one MAVLink parser per source entry */
     (void)cs_canfd_tx_init(&link->can_tx, cfg->system_id);
     return CS_OK;
 }
@@ -384,14 +385,16 @@ static void dispatch(cs_link_t *link, cs_robot_t *robot, const mavlink_message_t
     }
 }
 
+/* Returns the count of accepted messages; *signed_accepted tells whether one of them carried a good signature. */
 static int feed(cs_link_t *link, cs_robot_t *robot, cs_mav_parser_t *parser, const uint8_t *bytes, size_t length,
-                uint64_t now_us) {
+                uint64_t now_us, bool *signed_accepted) {
     int accepted = 0;
     size_t offset = 0;
     mavlink_message_t msg;
     while (offset < length) { /* each pass consumes at least one byte */
         size_t used = 0;
         if (cs_mav_rx_bytes(&link->rx, parser, bytes + offset, length - offset, &used, &msg) == 1) {
+            *signed_accepted = *signed_accepted || (msg.incompat_flags & MAVLINK_IFLAG_SIGNED) != 0u;
             dispatch(link, robot, &msg, now_us);
             accepted++;
         }
@@ -404,7 +407,8 @@ int cs_link_radio_input(cs_link_t *link, cs_robot_t *robot, const uint8_t *bytes
     if (link == NULL || robot == NULL || (bytes == NULL && length > 0u)) {
         return CS_ERR_ARGUMENT;
     }
-    return feed(link, robot, &link->radio_parser, bytes, length, now_us);
+    bool signed_accepted = false;
+    return feed(link, robot, &link->radio_parser, bytes, length, now_us, &signed_accepted);
 }
 
 int cs_link_can_input(cs_link_t *link, cs_robot_t *robot, const cs_canfd_frame_t *frame, uint64_t now_us) {
@@ -423,7 +427,12 @@ int cs_link_can_input(cs_link_t *link, cs_robot_t *robot, const cs_canfd_frame_t
     if (chunk.restart) {
         cs_mav_parser_reset(parser);
     }
-    return feed(link, robot, parser, chunk.data, chunk.length, now_us);
+    bool signed_accepted = false;
+    int accepted = feed(link, robot, parser, chunk.data, chunk.length, now_us, &signed_accepted);
+    if (signed_accepted) { /* a source that proved it holds the key keeps its reassembly entry */
+        (void)cs_canfd_rx_trust(&link->can_rx, chunk.source_index);
+    }
+    return accepted;
 }
 
 void cs_link_set_cpu_load(cs_link_t *link, uint32_t load_dpct) {

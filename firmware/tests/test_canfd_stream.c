@@ -92,6 +92,71 @@ static void test_sequence_wraps_without_counting_a_loss(void) {
     TEST_ASSERT_EQUAL_UINT32(0u, rx.counters.lost);
 }
 
+static void accept_start_from(uint8_t node, int expected) {
+    cs_canfd_chunk_t chunk;
+    cs_canfd_frame_t f;
+    memset(&f, 0, sizeof(f));
+    f.len = 8u;
+    f.can_id = cs_canfd_make_id(4u, true, 8u, node, 0u);
+    TEST_ASSERT_EQUAL_INT(expected, cs_canfd_rx_accept(&rx, &f, &chunk));
+}
+
+static void test_full_table_gives_the_least_recently_heard_untrusted_entry_to_a_new_source(void) {
+    for (uint8_t node = 10; node < 10u + CS_CANFD_MAX_SOURCES; node++) {
+        accept_start_from(node, 1);
+    }
+    accept_start_from(10u, 1); /* node 10 heard again: node 11 is now the least recently heard */
+    accept_start_from(99u, 1);
+    TEST_ASSERT_EQUAL_UINT32(1u, rx.counters.evicted);
+    TEST_ASSERT_EQUAL_UINT32(0u, rx.counters.sources_full);
+    bool has_10 = false;
+    bool has_11 = false;
+    for (size_t i = 0; i < CS_CANFD_MAX_SOURCES; i++) {
+        has_10 = has_10 || rx.sources[i].node_id == 10u;
+        has_11 = has_11 || rx.sources[i].node_id == 11u;
+    }
+    TEST_ASSERT_TRUE(has_10);
+    TEST_ASSERT_FALSE(has_11);
+}
+
+static void test_trusted_sources_keep_their_entries_against_any_number_of_made_up_ids(void) {
+    cs_canfd_chunk_t chunk;
+    cs_canfd_frame_t f;
+    memset(&f, 0, sizeof(f));
+    f.len = 8u;
+    f.can_id = cs_canfd_make_id(2u, true, 8u, 255u, 0u); /* the station */
+    TEST_ASSERT_EQUAL_INT(1, cs_canfd_rx_accept(&rx, &f, &chunk));
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_canfd_rx_trust(&rx, chunk.source_index));
+    for (uint32_t rogue = 0; rogue < 200u; rogue++) { /* a flood of made-up node ids */
+        accept_start_from((uint8_t)(rogue % 200u), 1);
+    }
+    f.can_id = cs_canfd_make_id(2u, true, 8u, 255u, 1u);
+    TEST_ASSERT_EQUAL_INT(1, cs_canfd_rx_accept(&rx, &f, &chunk));
+    TEST_ASSERT_FALSE(chunk.restart); /* same entry, still in sequence */
+    for (size_t i = 0; i < CS_CANFD_MAX_SOURCES; i++) {
+        TEST_ASSERT_EQUAL_INT(CS_OK, cs_canfd_rx_trust(&rx, i));
+    }
+    accept_start_from(201u, 0);
+    TEST_ASSERT_EQUAL_UINT32(1u, rx.counters.sources_full);
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_canfd_rx_trust(&rx, CS_CANFD_MAX_SOURCES));
+}
+
+static void test_limited_table_keeps_source_indices_below_its_capacity(void) {
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_canfd_rx_limit(&rx, 2u));
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_canfd_rx_limit(&rx, 0u));
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_canfd_rx_limit(&rx, CS_CANFD_MAX_SOURCES + 1u));
+    cs_canfd_chunk_t chunk;
+    cs_canfd_frame_t f;
+    memset(&f, 0, sizeof(f));
+    f.len = 8u;
+    for (uint8_t node = 1; node <= 5u; node++) {
+        f.can_id = cs_canfd_make_id(4u, true, 8u, node, 0u);
+        TEST_ASSERT_EQUAL_INT(1, cs_canfd_rx_accept(&rx, &f, &chunk));
+        TEST_ASSERT_TRUE(chunk.source_index < 2u);
+    }
+    TEST_ASSERT_EQUAL_UINT32(3u, rx.counters.evicted);
+}
+
 static void test_foreign_malformed_and_excess_sources_are_counted_and_ignored(void) {
     cs_canfd_chunk_t chunk;
     cs_canfd_frame_t f;
@@ -112,9 +177,15 @@ static void test_foreign_malformed_and_excess_sources_are_counted_and_ignored(vo
         TEST_ASSERT_EQUAL_INT(1, cs_canfd_rx_accept(&rx, &f, &chunk));
         TEST_ASSERT_EQUAL_size_t(node, chunk.source_index);
     }
+    for (size_t i = 0; i < CS_CANFD_MAX_SOURCES; i++) {
+        TEST_ASSERT_EQUAL_INT(CS_OK, cs_canfd_rx_trust(&rx, i));
+    }
     f.can_id = cs_canfd_make_id(1u, true, 8u, 200u, 0u);
     TEST_ASSERT_EQUAL_INT(0, cs_canfd_rx_accept(&rx, &f, &chunk));
     TEST_ASSERT_EQUAL_UINT32(1u, rx.counters.sources_full);
+    f.can_id = cs_canfd_make_id(1u, false, 8u, 201u, 0u); /* a new source's non-start frame waits for a start */
+    TEST_ASSERT_EQUAL_INT(0, cs_canfd_rx_accept(&rx, &f, &chunk));
+    TEST_ASSERT_EQUAL_UINT32(1u, rx.counters.unsynced);
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_canfd_rx_accept(&rx, NULL, &chunk));
 }
 
@@ -127,5 +198,8 @@ int main(void) {
     RUN_TEST(test_reassembly_passes_bytes_in_order_and_restarts_after_a_lost_frame);
     RUN_TEST(test_sequence_wraps_without_counting_a_loss);
     RUN_TEST(test_foreign_malformed_and_excess_sources_are_counted_and_ignored);
+    RUN_TEST(test_full_table_gives_the_least_recently_heard_untrusted_entry_to_a_new_source);
+    RUN_TEST(test_trusted_sources_keep_their_entries_against_any_number_of_made_up_ids);
+    RUN_TEST(test_limited_table_keeps_source_indices_below_its_capacity);
     return UNITY_END();
 }

@@ -425,6 +425,45 @@ static void test_can_transport_carries_commands_in_and_telemetry_out(void) {
     TEST_ASSERT_EQUAL_size_t(1u, tls_count(&t, MAVLINK_MSG_ID_CS_ROBOT_STATE));
 }
 
+static int station_can_command(cs_canfd_tx_t *station_can, float param1) {
+    cs_canfd_frame_t frames[CS_CANFD_FRAMES_PER_PACKET];
+    mavlink_command_long_t c;
+    memset(&c, 0, sizeof c);
+    c.target_system = 2u;
+    c.command = MAV_CMD_COMPONENT_ARM_DISARM;
+    c.param1 = param1;
+    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_COMMAND_LONG, &c, sizeof c);
+    int n = cs_canfd_tx_segment(station_can, CS_CANFD_PRIO_COMMAND, t.packet, t.packet_len, frames, 5u);
+    int accepted = 0;
+    for (int i = 0; i < n; i++) {
+        accepted += cs_link_can_input(&link, &robot, &frames[i], 0u);
+    }
+    return accepted;
+}
+
+static void rogue_can_flood(uint8_t first_node, uint32_t count) {
+    cs_canfd_frame_t f;
+    memset(&f, 0x5A, sizeof f);
+    f.len = 64u;
+    for (uint32_t k = 0; k < count; k++) {
+        f.can_id = cs_canfd_make_id(0u, true, 64u, (uint8_t)(first_node + k), 0u);
+        (void)cs_link_can_input(&link, &robot, &f, 0u);
+    }
+}
+
+static void test_made_up_can_node_ids_cannot_lock_the_station_out(void) {
+    init_link(false, true, tls_key);
+    cs_canfd_tx_t station_can;
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_canfd_tx_init(&station_can, TLS_STATION_SYSID));
+    rogue_can_flood(100u, CS_LINK_CAN_PARSERS); /* the rogue speaks first and fills every entry */
+    TEST_ASSERT_EQUAL_INT(1, station_can_command(&station_can, 1.0f));
+    TEST_ASSERT_TRUE(cs_link_armed(&link));
+    rogue_can_flood(1u, 250u); /* now the station holds a trusted entry: a flood cannot push it out */
+    TEST_ASSERT_EQUAL_INT(1, station_can_command(&station_can, 0.0f));
+    TEST_ASSERT_FALSE(cs_link_armed(&link));
+    TEST_ASSERT_TRUE(link.can_rx.counters.evicted > 0u);
+}
+
 int main(void) {
     UNITY_BEGIN();
     RUN_TEST(test_init_refuses_bad_system_id_and_missing_transport);
@@ -448,5 +487,6 @@ int main(void) {
     RUN_TEST(test_outgoing_signatures_follow_the_newest_station_timestamp);
     RUN_TEST(test_a_full_radio_queue_drops_packets_and_counts_them);
     RUN_TEST(test_can_transport_carries_commands_in_and_telemetry_out);
+    RUN_TEST(test_made_up_can_node_ids_cannot_lock_the_station_out);
     return UNITY_END();
 }
