@@ -141,3 +141,13 @@ int mps2_board_poll(mps2_board_t *board) {
     (void)mps2_uart_poll(&board->hil);
     return CS_OK;
 }
+
+void mps2_board_wait_input(const mps2_board_t *board) {
+    if (board != NULL) {
+        uint32_t primask = mps2_irq_save();
+        if (mps2_uart_rx_available(&board->radio) == 0u && mps2_uart_rx_available(&board->hil) == 0u) {
+            mps2_sleep_masked();
+        }
+        mps2_irq_restore(primask);
+    }
+}

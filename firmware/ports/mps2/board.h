@@ -46,8 +46,12 @@ int mps2_board_fill_hal(mps2_board_t *board, cs_hal_t *hal);
 /// CS_ERR_ARGUMENT when a pointer is NULL or a float is not finite (then nothing changes).
 int mps2_board_set_sensors(mps2_board_t *board, const mps2_sensors_t *sensors);
 
-/// Moves queued transmit bytes of both UARTs into the hardware. Call it every pass of the main loop. Returns
-/// CS_OK or CS_ERR_ARGUMENT for a NULL board.
+/// Counts and clears the overrun flags of both UARTs and restarts their transmitters (their interrupts move the
+/// bytes otherwise; calling it now and then suffices). Returns CS_OK or CS_ERR_ARGUMENT for a NULL board.
 int mps2_board_poll(mps2_board_t *board);
+
+/// Sleeps (WFI) until the next interrupt unless either UART already holds received bytes; returns at once then,
+/// and for a NULL board. The interrupt's handler has run when it returns.
+void mps2_board_wait_input(const mps2_board_t *board);
 
 #endif

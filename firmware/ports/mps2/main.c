@@ -5,7 +5,9 @@
  * --insecure-unsigned. Lockstep exactly as the host port: for each CS_HIL_SENSORS the radio is read until the
  * received byte total reaches radio_rx_bytes_total (bounded: LOCKSTEP_TIMEOUT_US of guest time, then a console
  * message and exit status 1), one tick runs (robot + link), its radio bytes are queued first, then
- * CS_HIL_ACTUATORS. The CPU load in telemetry is the SysTick cycle meter's count over the previous tick (robot +
+ * CS_HIL_ACTUATORS. Every wait sleeps (WFI) until a UART interrupt instead of polling, so QEMU sleeps too; guest
+ * time does not advance while asleep (mps2_sleep_masked()), so the timeouts bound the guest's own work, and a
+ * HIL that stops answering is left to end QEMU (hil/firmware.py does, by its PID, and QEMU dies with the HIL). The CPU load in telemetry is the SysTick cycle meter's count over the previous tick (robot +
  * link), per 10 ms period. Needs QEMU's semihosting (-semihosting-config enable=on,target=native). */
 #include <stdint.h>
 #include <string.h>
@@ -84,9 +86,11 @@ static void parse_options(char *line, options_t *o) {
     }
 }
 
-static void poll_until_free(mps2_uart_t *uart, size_t length) {
+/* Sleeps until the transmit queue has room for length bytes (its interrupt drains it). */
+static void wait_until_free(mps2_uart_t *uart, size_t length) {
     const uint64_t deadline = mps2_time_us() + LOCKSTEP_TIMEOUT_US;
     while (mps2_uart_tx_free(uart) < length) { /* bounded by the deadline */
+        mps2_uart_wait_tx_free(uart, length);
         (void)mps2_board_poll(&g_board);
         if (mps2_time_us() > deadline) {
             fail("lockstep timeout: a UART does not drain", EXIT_FAIL);
@@ -104,8 +108,9 @@ static void radio_until(cs_app_t *app, uint32_t *rx_total, uint32_t target) {
         if (n > 0) {
             *rx_total += (uint32_t)n;
             (void)cs_app_radio_input(app, chunk, (size_t)n);
+        } else {
+            mps2_uart_wait_rx(&g_board.radio);
         }
-        (void)mps2_board_poll(&g_board);
         if (mps2_time_us() > deadline) {
             fail("lockstep timeout: radio bytes of the step did not arrive", EXIT_FAIL);
         }
@@ -147,11 +152,13 @@ int main(void) {
     size_t hil_off = 0u;
     mps2_cycle_meter_t meter;
     for (;;) { /* runs until QEMU is ended */
-        (void)mps2_board_poll(&g_board);
         if (hil_off >= hil_len) {
             int n = mps2_uart_read(&g_board.hil, hil, sizeof hil);
             hil_len = n > 0 ? (size_t)n : 0u;
             hil_off = 0u;
+            if (n <= 0) {
+                mps2_uart_wait_rx(&g_board.hil);
+            }
             continue;
         }
         size_t used = 0u;
@@ -172,8 +179,9 @@ int main(void) {
         uint8_t out[CS_MAV_MAX_PACKET_LEN];
         int len = cs_app_hil_actuators(&g_app, out, sizeof out);
         if (len > 0) {
-            poll_until_free(&g_board.hil, (size_t)len);
+            wait_until_free(&g_board.hil, (size_t)len);
             (void)mps2_uart_write(&g_board.hil, out, (size_t)len);
         }
+        (void)mps2_board_poll(&g_board); /* overrun counts, once per tick */
     }
 }

@@ -25,8 +25,18 @@
 #define MPS2_UART_STATE_RXOVERRUN 0x08u
 #define MPS2_UART_CTRL_TXEN 0x01u
 #define MPS2_UART_CTRL_RXEN 0x02u
+#define MPS2_UART_CTRL_TXINTEN 0x04u
+#define MPS2_UART_CTRL_RXINTEN 0x08u
+#define MPS2_UART_INT_TX 0x01u  ///< INTSTATUS / INTCLEAR (write one to clear): a byte left the transmitter.
+#define MPS2_UART_INT_RX 0x02u  ///< A byte arrived.
+#define MPS2_UART_BASE_STRIDE 0x1000u
+/* QEMU's mps2-an386 wires UART n's receive interrupt to IRQ 2n and its transmit interrupt to IRQ 2n + 1. */
+#define MPS2_UART_IRQ_RX(index) (2u * (index))
+#define MPS2_UART_IRQ_TX(index) (2u * (index) + 1u)
 
 /* System control space. */
+#define MPS2_NVIC_ISER0 0xE000E100u  ///< Write one to enable IRQ n (bit n, n < 32).
+#define MPS2_EXCEPTION_IRQ0 16u      ///< IPSR exception number of IRQ 0.
 #define MPS2_SYST_CSR 0xE000E010u
 #define MPS2_SYST_RVR 0xE000E014u
 #define MPS2_SYST_CVR 0xE000E018u

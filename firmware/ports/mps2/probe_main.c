@@ -28,6 +28,7 @@
 #define PROBE_TIME_MAX_READS 100000u
 #define PROBE_NVIC_ISPR0 0xE000E200u
 #define PROBE_NVIC_ISER0 0xE000E100u
+#define PROBE_UNUSED_IRQ 31u /* IRQ 0..5 belong to the UARTs */
 
 typedef struct {
     volatile uint32_t divisor;
@@ -135,8 +136,8 @@ int main(void) {
         __asm__ volatile("udf #0");
         status = 0;
     } else if (strcmp(name, "unexpected-irq") == 0) {
-        MPS2_REG32(PROBE_NVIC_ISER0) = 1u;
-        MPS2_REG32(PROBE_NVIC_ISPR0) = 1u;
+        MPS2_REG32(PROBE_NVIC_ISER0) = 1u << PROBE_UNUSED_IRQ;
+        MPS2_REG32(PROBE_NVIC_ISPR0) = 1u << PROBE_UNUSED_IRQ;
         __asm__ volatile("dsb\n\tisb" ::: "memory");
         status = 0;
     } else if (strcmp(name, "unity-failure") == 0) {

@@ -6,6 +6,7 @@
 #include "semihost.h"
 #include "startup.h"
 #include "systick.h"
+#include "uart.h"
 
 #define STACK_FILL_WORD 0xA5A5C3C3u
 #define STACK_FILL_MARGIN_WORDS 16u
@@ -46,7 +47,12 @@ __attribute__((section(".vectors"), used)) static const vector_t g_vectors[15u +
     mps2_fault_entry,
     mps2_fault_entry, /* PendSV */
     mps2_systick_handler,
-    FAULT16, FAULT16, FAULT16, /* the board's 48 interrupts: none is used yet */
+    /* The board's 48 interrupts: IRQ 0..5 are the receive and transmit interrupts of UART0..UART2. */
+    mps2_uart_irq_handler, mps2_uart_irq_handler, mps2_uart_irq_handler,
+    mps2_uart_irq_handler, mps2_uart_irq_handler, mps2_uart_irq_handler,
+    mps2_fault_entry, mps2_fault_entry, mps2_fault_entry, mps2_fault_entry, mps2_fault_entry, mps2_fault_entry,
+    mps2_fault_entry, mps2_fault_entry, mps2_fault_entry, mps2_fault_entry,
+    FAULT16, FAULT16,
 };
 
 /* Words between two linker symbols, computed on addresses (the symbols are distinct objects to C). */

@@ -5,6 +5,7 @@
 
 #define SYSTICK_PERIOD_TICKS ((uint64_t)MPS2_SYST_RELOAD_MAX + 1u)
 #define SYSTICK_READ_TRIES 4u
+#define SYSTICK_SLEEP_MIN_COUNT 1u
 
 typedef struct {
     volatile uint32_t wraps;
@@ -46,6 +47,16 @@ uint64_t mps2_systick_ticks(void) {
 
 uint64_t mps2_time_us(void) {
     return mps2_systick_ticks() / (MPS2_SYSCLK_HZ / 1000000u);
+}
+
+void mps2_sleep_masked(void) {
+    const uint32_t running = MPS2_SYST_CSR_CLKSOURCE | MPS2_SYST_CSR_TICKINT | MPS2_SYST_CSR_ENABLE;
+    if (MPS2_REG32(MPS2_SYST_CVR) <= SYSTICK_SLEEP_MIN_COUNT) {
+        return;
+    }
+    MPS2_REG32(MPS2_SYST_CSR) = running & ~MPS2_SYST_CSR_ENABLE;
+    __asm__ volatile("dsb\n\twfi\n\tisb" ::: "memory");
+    MPS2_REG32(MPS2_SYST_CSR) = running;
 }
 
 void mps2_cycle_meter_reset(mps2_cycle_meter_t *meter) {

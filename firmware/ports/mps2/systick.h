@@ -30,6 +30,26 @@ uint64_t mps2_systick_ticks(void);
 /// Returns microseconds since mps2_systick_init(), monotonic (ticks / 25). Does not block.
 uint64_t mps2_time_us(void);
 
+/// Masks interrupts (PRIMASK = 1) and returns the previous PRIMASK for mps2_irq_restore(). Does not block.
+static inline uint32_t mps2_irq_save(void) {
+    uint32_t primask;
+    __asm__ volatile("mrs %0, primask\n\tcpsid i" : "=r"(primask)::"memory");
+    return primask;
+}
+
+/// Restores PRIMASK as mps2_irq_save() returned it; interrupts pending meanwhile run now if it unmasks.
+static inline void mps2_irq_restore(uint32_t primask) {
+    __asm__ volatile("msr primask, %0" ::"r"(primask) : "memory");
+}
+
+/// Called with interrupts masked (mps2_irq_save()): sleeps (WFI) until an interrupt is pending, which wakes the
+/// core although PRIMASK masks it; its handler runs when the caller restores PRIMASK. SysTick is stopped while
+/// asleep, so time counts executed instructions only: under `-icount shift=0,align=off,sleep=off` QEMU then
+/// neither advances guest time nor warps it to the next SysTick wrap while the core sleeps, and guest time stays
+/// a pure function of the executed code (on silicon, keep SysTick running instead). Returns at once, without
+/// sleeping, when SysTick is about to wrap (count <= 1), so no wrap is lost or counted twice.
+void mps2_sleep_masked(void);
+
 /// Accumulates the cycles spent between start and stop over any number of sections.
 typedef struct {
     uint64_t start_ticks;

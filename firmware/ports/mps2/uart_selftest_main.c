@@ -49,5 +49,6 @@ int main(void) {
         echo_hal_radio(&hal, &g_board.radio);
         echo_uart(&g_board.hil);
         (void)mps2_board_poll(&g_board);
+        mps2_board_wait_input(&g_board);
     }
 }
