@@ -12,7 +12,9 @@ Every wait is bounded; every process is ended by its PID (``close``), also when 
 
 from __future__ import annotations
 
+import ctypes
 import select
+import signal
 import socket
 import subprocess
 import time
@@ -29,6 +31,7 @@ CONNECT_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 5.0
 START_ATTEMPTS = 3
 SOCKET_BUFFER_BYTES = 1 << 20
+PR_SET_PDEATHSIG = 1  # prctl(2) option: signal to this process when its parent dies
 
 
 class FirmwareError(RuntimeError):
@@ -197,6 +200,13 @@ class HostFirmware(Firmware):
         return sock
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the HIL process dies. The guest sleeps while it waits for the HIL and
+    its guest time stands still meanwhile, so without the HIL it would wait forever."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
 def free_loopback_ports(count: int) -> list[int]:
     """Distinct free ports on 127.0.0.1 (bound together, then released for QEMU to bind)."""
     socks = [socket.socket(socket.AF_INET, socket.SOCK_STREAM) for _ in range(count)]
@@ -235,7 +245,7 @@ class QemuFirmware(Firmware):
             ports = free_loopback_ports(2)
             with self.log_path.open("wb") as log:
                 self.proc = subprocess.Popen(self.command(ports), stdin=subprocess.DEVNULL, stdout=log,
-                                             stderr=subprocess.STDOUT)
+                                             stderr=subprocess.STDOUT, preexec_fn=_die_with_parent)
             try:
                 deadline = time.monotonic() + CONNECT_TIMEOUT_S
                 self.radio = self._connect(ports[0], deadline)

@@ -3,11 +3,11 @@
  * UART0 carries the radio (signed MAVLink), UART1 the HIL lockstep link. Options come from the semihosting
  * command line (QEMU -append): --id N (1..4), and --key-file PATH (read through semihosting, 32 bytes) or
  * --insecure-unsigned. Lockstep exactly as the host port: for each CS_HIL_SENSORS the radio is read until the
- * received byte total reaches radio_rx_bytes_total (bounded: LOCKSTEP_TIMEOUT_US of guest time, then a console
- * message and exit status 1), one tick runs (robot + link), its radio bytes are queued first, then
- * CS_HIL_ACTUATORS. Every wait sleeps (WFI) until a UART interrupt instead of polling, so QEMU sleeps too; guest
- * time does not advance while asleep (mps2_sleep_masked()), so the timeouts bound the guest's own work, and a
- * HIL that stops answering is left to end QEMU (hil/firmware.py does, by its PID, and QEMU dies with the HIL). The CPU load in telemetry is the SysTick cycle meter's count over the previous tick (robot +
+ * received byte total reaches radio_rx_bytes_total, one tick runs (robot + link), its radio bytes are queued
+ * first, then CS_HIL_ACTUATORS. Every wait sleeps (WFI) until a UART interrupt instead of polling, so QEMU sleeps
+ * too. Guest time stands still while the core sleeps (mps2_sleep_masked()), so a wait is bounded by a count of
+ * wake-ups (LOCKSTEP_WAKEUPS_MAX, then a console message and exit status 1), and a HIL that stops sending is
+ * left to end QEMU (hil/firmware.py does, by its PID after its own step timeout; QEMU also dies with the HIL). The CPU load in telemetry is the SysTick cycle meter's count over the previous tick (robot +
  * link), per 10 ms period. Needs QEMU's semihosting (-semihosting-config enable=on,target=native). */
 #include <stdint.h>
 #include <string.h>
@@ -21,7 +21,7 @@
 
 #define CMDLINE_BYTES 256u
 #define CHUNK_BYTES 64u
-#define LOCKSTEP_TIMEOUT_US 2000000u
+#define LOCKSTEP_WAKEUPS_MAX 1000000u /* interrupts while one step waits; a step needs a few hundred */
 #define TICK_CYCLES (MPS2_SYSCLK_HZ / CS_RATE_CONTROL_HZ)
 #define EXIT_FAIL 1
 #define EXIT_USAGE 2
@@ -86,23 +86,25 @@ static void parse_options(char *line, options_t *o) {
     }
 }
 
-/* Sleeps until the transmit queue has room for length bytes (its interrupt drains it). */
+/* Sleeps until the transmit queue has room for length bytes (its interrupt drains it). Guest time stands still
+ * while the core sleeps, so the bound is a count of wake-ups. */
 static void wait_until_free(mps2_uart_t *uart, size_t length) {
-    const uint64_t deadline = mps2_time_us() + LOCKSTEP_TIMEOUT_US;
-    while (mps2_uart_tx_free(uart) < length) { /* bounded by the deadline */
-        mps2_uart_wait_tx_free(uart, length);
-        (void)mps2_board_poll(&g_board);
-        if (mps2_time_us() > deadline) {
+    for (uint32_t wakeups = 0u; mps2_uart_tx_free(uart) < length; wakeups++) {
+        if (wakeups >= LOCKSTEP_WAKEUPS_MAX) {
             fail("lockstep timeout: a UART does not drain", EXIT_FAIL);
         }
+        mps2_uart_wait_tx_free(uart, length);
     }
 }
 
-/* Reads the radio until rx_total reaches target (never beyond: later bytes belong to later steps). */
+/* Reads the radio until rx_total reaches target (never beyond: later bytes belong to later steps), sleeping
+ * between bytes; bounded by a count of wake-ups. */
 static void radio_until(cs_app_t *app, uint32_t *rx_total, uint32_t target) {
-    const uint64_t deadline = mps2_time_us() + LOCKSTEP_TIMEOUT_US;
     uint8_t chunk[CHUNK_BYTES];
-    while ((int32_t)(target - *rx_total) > 0) { /* bounded by the deadline */
+    for (uint32_t wakeups = 0u; (int32_t)(target - *rx_total) > 0; wakeups++) {
+        if (wakeups >= LOCKSTEP_WAKEUPS_MAX) {
+            fail("lockstep timeout: radio bytes of the step did not arrive", EXIT_FAIL);
+        }
         uint32_t need = target - *rx_total;
         int n = mps2_uart_read(&g_board.radio, chunk, need < CHUNK_BYTES ? need : CHUNK_BYTES);
         if (n > 0) {
@@ -110,9 +112,6 @@ static void radio_until(cs_app_t *app, uint32_t *rx_total, uint32_t target) {
             (void)cs_app_radio_input(app, chunk, (size_t)n);
         } else {
             mps2_uart_wait_rx(&g_board.radio);
-        }
-        if (mps2_time_us() > deadline) {
-            fail("lockstep timeout: radio bytes of the step did not arrive", EXIT_FAIL);
         }
     }
 }

@@ -6,9 +6,11 @@
 #define SYSTICK_PERIOD_TICKS ((uint64_t)MPS2_SYST_RELOAD_MAX + 1u)
 #define SYSTICK_READ_TRIES 4u
 #define SYSTICK_SLEEP_MIN_COUNT 1u
+#define SYSTICK_CSR_RUNNING (MPS2_SYST_CSR_CLKSOURCE | MPS2_SYST_CSR_TICKINT | MPS2_SYST_CSR_ENABLE)
 
 typedef struct {
     volatile uint32_t wraps;
+    volatile uint32_t paused; /* stopped by mps2_sleep_masked(), restarted by the next time reading */
 } systick_state_t;
 
 /* The one SysTick of this core; its interrupt handler has no other way to reach it. */
@@ -19,7 +21,8 @@ void mps2_systick_init(void) {
     MPS2_REG32(MPS2_SYST_RVR) = MPS2_SYST_RELOAD_MAX;
     MPS2_REG32(MPS2_SYST_CVR) = 0u; /* any write clears the counter; it reloads on the next tick */
     g_systick.wraps = 0u;
-    MPS2_REG32(MPS2_SYST_CSR) = MPS2_SYST_CSR_CLKSOURCE | MPS2_SYST_CSR_TICKINT | MPS2_SYST_CSR_ENABLE;
+    g_systick.paused = 0u;
+    MPS2_REG32(MPS2_SYST_CSR) = SYSTICK_CSR_RUNNING;
 }
 
 void mps2_systick_handler(void) {
@@ -29,6 +32,10 @@ void mps2_systick_handler(void) {
 /* The counter runs RELOAD, RELOAD - 1, ..., 1, 0, RELOAD, ...; reaching 0 ends a period and pends the interrupt that
  * counts it. A value of 0 is therefore the start of a period, and a pending interrupt is a wrap not yet counted. */
 uint64_t mps2_systick_ticks(void) {
+    if (g_systick.paused != 0u) {
+        MPS2_REG32(MPS2_SYST_CSR) = SYSTICK_CSR_RUNNING;
+        g_systick.paused = 0u;
+    }
     uint32_t wraps = 0u;
     uint32_t count = 0u;
     uint32_t pending = 0u;
@@ -50,13 +57,11 @@ uint64_t mps2_time_us(void) {
 }
 
 void mps2_sleep_masked(void) {
-    const uint32_t running = MPS2_SYST_CSR_CLKSOURCE | MPS2_SYST_CSR_TICKINT | MPS2_SYST_CSR_ENABLE;
-    if (MPS2_REG32(MPS2_SYST_CVR) <= SYSTICK_SLEEP_MIN_COUNT) {
-        return;
+    if (g_systick.paused == 0u && MPS2_REG32(MPS2_SYST_CVR) > SYSTICK_SLEEP_MIN_COUNT) {
+        MPS2_REG32(MPS2_SYST_CSR) = SYSTICK_CSR_RUNNING & ~MPS2_SYST_CSR_ENABLE;
+        g_systick.paused = 1u;
     }
-    MPS2_REG32(MPS2_SYST_CSR) = running & ~MPS2_SYST_CSR_ENABLE;
     __asm__ volatile("dsb\n\twfi\n\tisb" ::: "memory");
-    MPS2_REG32(MPS2_SYST_CSR) = running;
 }
 
 void mps2_cycle_meter_reset(mps2_cycle_meter_t *meter) {

@@ -24,7 +24,8 @@ void mps2_systick_init(void);
 /// SysTick exception handler (vector 15): counts one wrap.
 void mps2_systick_handler(void);
 
-/// Returns SysTick ticks since mps2_systick_init(), monotonic. Does not block.
+/// Returns SysTick ticks since mps2_systick_init(), monotonic; restarts SysTick if a sleep stopped it. Does not
+/// block.
 uint64_t mps2_systick_ticks(void);
 
 /// Returns microseconds since mps2_systick_init(), monotonic (ticks / 25). Does not block.
@@ -43,11 +44,12 @@ static inline void mps2_irq_restore(uint32_t primask) {
 }
 
 /// Called with interrupts masked (mps2_irq_save()): sleeps (WFI) until an interrupt is pending, which wakes the
-/// core although PRIMASK masks it; its handler runs when the caller restores PRIMASK. SysTick is stopped while
-/// asleep, so time counts executed instructions only: under `-icount shift=0,align=off,sleep=off` QEMU then
-/// neither advances guest time nor warps it to the next SysTick wrap while the core sleeps, and guest time stays
-/// a pure function of the executed code (on silicon, keep SysTick running instead). Returns at once, without
-/// sleeping, when SysTick is about to wrap (count <= 1), so no wrap is lost or counted twice.
+/// core although PRIMASK masks it; its handler runs when the caller restores PRIMASK. It stops SysTick first, and
+/// the next reading of time (mps2_systick_ticks(), mps2_time_us(), the cycle meter) starts it again, so guest
+/// time counts executed instructions only and stands still across any number of sleeps in a row: under
+/// `-icount shift=0,align=off,sleep=off` QEMU then neither advances guest time nor warps it to the next SysTick
+/// wrap while the core sleeps, and guest time stays a pure function of the executed code (on silicon, keep SysTick
+/// running instead). SysTick about to wrap (count <= 1) is left running, so no wrap is lost or counted twice.
 void mps2_sleep_masked(void);
 
 /// Accumulates the cycles spent between start and stop over any number of sections.

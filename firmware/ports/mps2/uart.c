@@ -7,7 +7,6 @@
 
 #define UART_REG(uart, offset) MPS2_REG32((uart)->base + (offset))
 #define UART_BAUD_DIVISOR_MIN 16u
-#define UART_RX_DRAIN_MAX 4u /* the CMSDK UART holds one byte; a few reads cover one arriving meanwhile */
 
 /* The UARTs being driven, by index (UART0 = 0): the interrupt handler has no other way to reach them. */
 static mps2_uart_t *g_uarts[MPS2_UART_COUNT];
@@ -23,19 +22,31 @@ static int uart_index(uintptr_t base, uint32_t *index) {
     return found;
 }
 
-/* Interrupt handler or interrupts masked: moves the hardware's received byte(s) into the ring. */
-static void rx_drain(mps2_uart_t *uart) {
-    for (uint32_t i = 0u; i < UART_RX_DRAIN_MAX && (UART_REG(uart, MPS2_UART_STATE) & MPS2_UART_STATE_RXFULL) != 0u;
-         i++) {
-        uint8_t byte = (uint8_t)(UART_REG(uart, MPS2_UART_DATA) & 0xFFu);
-        uint32_t head = uart->rx_head;
-        if (head - uart->rx_tail >= MPS2_UART_RX_RING_BYTES) {
-            uart->rx_overruns++;
-        } else {
-            uart->rx_ring[head % MPS2_UART_RX_RING_BYTES] = byte;
-            __asm__ volatile("" ::: "memory"); /* the byte is stored before the reader can see it */
-            uart->rx_head = head + 1u;
+/* Interrupt handler or interrupts masked: moves the hardware's received byte into the ring. Under QEMU every
+ * register access is an exit into the emulator, so this takes one look at STATE and at most one DATA read.
+ * A full ring leaves the byte in the hardware and turns the receive interrupt off: the sender then waits (QEMU
+ * delivers nothing while the hardware holds a byte) until mps2_uart_read() makes room and turns it on again. */
+static void rx_take(mps2_uart_t *uart) {
+    uint32_t head = uart->rx_head;
+    if (head - uart->rx_tail >= MPS2_UART_RX_RING_BYTES) {
+        if ((uart->ctrl & MPS2_UART_CTRL_RXINTEN) != 0u) {
+            uart->ctrl &= ~MPS2_UART_CTRL_RXINTEN;
+            UART_REG(uart, MPS2_UART_CTRL) = uart->ctrl;
         }
+    } else if ((UART_REG(uart, MPS2_UART_STATE) & MPS2_UART_STATE_RXFULL) != 0u) {
+        uart->rx_ring[head % MPS2_UART_RX_RING_BYTES] = (uint8_t)(UART_REG(uart, MPS2_UART_DATA) & 0xFFu);
+        __asm__ volatile("" ::: "memory"); /* the byte is stored before the reader can see it */
+        uart->rx_head = head + 1u;
+    }
+}
+
+/* Interrupts masked: after the reader made room, turns a receive interrupt that a full ring turned off on again,
+ * then takes the byte the hardware held meanwhile (one arriving after that interrupts as usual). */
+static void rx_resume(mps2_uart_t *uart) {
+    if ((uart->ctrl & MPS2_UART_CTRL_RXINTEN) == 0u) {
+        uart->ctrl |= MPS2_UART_CTRL_RXINTEN;
+        UART_REG(uart, MPS2_UART_CTRL) = uart->ctrl;
+        rx_take(uart);
     }
 }
 
@@ -43,7 +54,7 @@ static void rx_drain(mps2_uart_t *uart) {
  * exactly while bytes wait for a busy transmitter; enabling it is followed by a fresh look at TXFULL, so a byte
  * that finished in between is not missed. Each pass sends at least one byte or returns. */
 static void tx_refill(mps2_uart_t *uart) {
-    uint32_t ctrl = UART_REG(uart, MPS2_UART_CTRL);
+    uint32_t ctrl = uart->ctrl;
     for (uint32_t pass = 0u; pass <= MPS2_UART_TX_QUEUE_BYTES; pass++) {
         while (uart->tx_count > 0u && (UART_REG(uart, MPS2_UART_STATE) & MPS2_UART_STATE_TXFULL) == 0u) {
             UART_REG(uart, MPS2_UART_DATA) = uart->tx_queue[uart->tx_head];
@@ -53,12 +64,14 @@ static void tx_refill(mps2_uart_t *uart) {
         }
         if (uart->tx_count == 0u) {
             if ((ctrl & MPS2_UART_CTRL_TXINTEN) != 0u) {
-                UART_REG(uart, MPS2_UART_CTRL) = ctrl & ~MPS2_UART_CTRL_TXINTEN;
+                uart->ctrl = ctrl & ~MPS2_UART_CTRL_TXINTEN;
+                UART_REG(uart, MPS2_UART_CTRL) = uart->ctrl;
             }
             return;
         }
         if ((ctrl & MPS2_UART_CTRL_TXINTEN) == 0u) {
             ctrl |= MPS2_UART_CTRL_TXINTEN;
+            uart->ctrl = ctrl;
             UART_REG(uart, MPS2_UART_CTRL) = ctrl;
         }
         if ((UART_REG(uart, MPS2_UART_STATE) & MPS2_UART_STATE_TXFULL) != 0u) {
@@ -67,13 +80,12 @@ static void tx_refill(mps2_uart_t *uart) {
     }
 }
 
+/* Clears both interrupts first (a byte arriving later interrupts again), takes the received byte, refills the
+ * transmitter when bytes wait for it. */
 static void uart_service(mps2_uart_t *uart) {
-    uint32_t status = UART_REG(uart, MPS2_UART_INTSTATUS) & (MPS2_UART_INT_TX | MPS2_UART_INT_RX);
-    if (status != 0u) {
-        UART_REG(uart, MPS2_UART_INTSTATUS) = status; /* cleared first: a byte arriving later interrupts again */
-    }
-    rx_drain(uart);
-    if ((status & MPS2_UART_INT_TX) != 0u) {
+    UART_REG(uart, MPS2_UART_INTSTATUS) = MPS2_UART_INT_TX | MPS2_UART_INT_RX;
+    rx_take(uart);
+    if (uart->tx_count > 0u) {
         tx_refill(uart);
     }
 }
@@ -115,7 +127,8 @@ int mps2_uart_init(mps2_uart_t *uart, uintptr_t base, uint32_t baud_divisor) {
     UART_REG(uart, MPS2_UART_INTSTATUS) = MPS2_UART_INT_TX | MPS2_UART_INT_RX;
     (void)UART_REG(uart, MPS2_UART_DATA);
     g_uarts[index] = uart;
-    UART_REG(uart, MPS2_UART_CTRL) = MPS2_UART_CTRL_TXEN | MPS2_UART_CTRL_RXEN | MPS2_UART_CTRL_RXINTEN;
+    uart->ctrl = MPS2_UART_CTRL_TXEN | MPS2_UART_CTRL_RXEN | MPS2_UART_CTRL_RXINTEN;
+    UART_REG(uart, MPS2_UART_CTRL) = uart->ctrl;
     MPS2_REG32(MPS2_NVIC_ISER0) = (1u << MPS2_UART_IRQ_RX(index)) | (1u << MPS2_UART_IRQ_TX(index));
     mps2_irq_restore(primask);
     return CS_OK;
@@ -140,6 +153,11 @@ int mps2_uart_read(mps2_uart_t *uart, uint8_t *buffer, size_t capacity) {
     __asm__ volatile("" ::: "memory"); /* and before their room is handed back */
     uart->rx_tail = tail + (uint32_t)count;
     uart->rx_bytes += (uint32_t)count;
+    if (count > 0u && (uart->ctrl & MPS2_UART_CTRL_RXINTEN) == 0u) {
+        uint32_t primask = mps2_irq_save();
+        rx_resume(uart);
+        mps2_irq_restore(primask);
+    }
     return (int)count;
 }
 

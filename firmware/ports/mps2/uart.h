@@ -1,7 +1,8 @@
 /// clusterspace mps2 port: CMSDK APB UART driver, interrupt driven, with fixed-size receive and transmit rings.
 ///
 /// The CMSDK UART holds one byte each way. Its receive interrupt moves each arriving byte into the receive ring
-/// (MPS2_UART_RX_RING_BYTES); its transmit interrupt moves queued bytes (MPS2_UART_TX_QUEUE_BYTES) into the hardware
+/// (MPS2_UART_RX_RING_BYTES; while the ring is full the byte stays in the hardware, so the sender waits and
+/// nothing is lost); its transmit interrupt moves queued bytes (MPS2_UART_TX_QUEUE_BYTES) into the hardware
 /// whenever it has room, so the main loop may sleep (mps2_uart_wait_rx(), mps2_uart_wait_tx_free()) instead of
 /// polling. QEMU then sleeps too until a byte arrives. mps2_uart_irq_handler() is the handler of the board's UART
 /// interrupts (vector table, startup.c). No function allocates; only the two wait functions block.
@@ -12,12 +13,13 @@
 #include <stdint.h>
 
 #define MPS2_UART_TX_QUEUE_BYTES 512u
-#define MPS2_UART_RX_RING_BYTES 256u  ///< Received bytes held until read; a byte arriving when it is full is lost.
+#define MPS2_UART_RX_RING_BYTES 256u  ///< Received bytes held until read; while it is full the sender waits.
 #define MPS2_UART_READ_BURST_MAX 64u  ///< At most this many bytes per mps2_uart_read() call.
 #define MPS2_UART_COUNT 3u            ///< UART0 .. UART2 of the board can be driven.
 
 typedef struct {
     uintptr_t base;
+    uint32_t ctrl;  ///< The CTRL register as last written (read back without a register access).
     uint8_t tx_queue[MPS2_UART_TX_QUEUE_BYTES];
     uint32_t tx_head;  ///< Index of the next byte to send (changed by the interrupt handler).
     uint32_t tx_count;
@@ -26,7 +28,7 @@ typedef struct {
     volatile uint32_t rx_tail;  ///< Bytes the reader has taken out since init (free-running).
     uint32_t rx_bytes;          ///< Bytes received since init.
     uint32_t tx_bytes;          ///< Bytes handed to the hardware since init.
-    uint32_t rx_overruns;       ///< Received bytes lost: the hardware reported an overrun, or the ring was full.
+    uint32_t rx_overruns;       ///< Times the hardware reported a lost received byte.
     uint32_t tx_dropped_bytes;  ///< Bytes refused because the queue was full.
 } mps2_uart_t;
 
