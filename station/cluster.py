@@ -91,13 +91,20 @@ def finite_vector(values: object, size: int, name: str) -> list[float]:
 
     Raises ValueError naming the argument when the values are not numbers, not `size` of them, or not finite.
     """
-    try:
-        arr = np.asarray(values, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: must be {size} numbers ({exc})") from None
-    if arr.size != size:
-        raise ValueError(f"{name}: must hold {size} numbers, got shape {np.shape(values)}")
-    out = arr.tolist()
+    kind = type(values)
+    if kind is np.ndarray and values.dtype == np.float64 and values.size == size:  # type: ignore[attr-defined]
+        out = values.ravel().tolist()  # type: ignore[attr-defined]
+    elif (kind is list or kind is tuple) and len(values) == size and all(  # type: ignore[arg-type]
+            isinstance(x, float) or type(x) is int for x in values):  # type: ignore[attr-defined]
+        out = [float(x) for x in values]  # type: ignore[attr-defined]  # what numpy would make of them
+    else:
+        try:
+            arr = np.asarray(values, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name}: must be {size} numbers ({exc})") from None
+        if arr.size != size:
+            raise ValueError(f"{name}: must hold {size} numbers, got shape {np.shape(values)}")
+        out = arr.tolist()
     if not all(math.isfinite(x) for x in out):
         raise ValueError(f"{name}: must be finite, got {out}")
     return out

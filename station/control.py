@@ -162,9 +162,11 @@ class ClusterController:
         """
         if not (isinstance(dt_s, int | float) and math.isfinite(dt_s) and dt_s > 0.0):
             raise ValueError(f"dt_s: must be a finite number > 0, got {dt_s!r}")
-        r = finite_vector(robots, 9, "robots")
-        c_des = finite_vector(desired, 6, "desired")
-        rate_des = finite_vector(desired_rate, 6, "desired_rate")
+        return self._update(float(dt_s), finite_vector(robots, 9, "robots"), finite_vector(desired, 6, "desired"),
+                            finite_vector(desired_rate, 6, "desired_rate"))
+
+    def _update(self, dt_s: float, r: list[float], c_des: list[float], rate_des: list[float]) -> ControlOutput:
+        """update() on inputs already checked (dt_s > 0, lists of 9, 6 and 6 finite floats): station.cycle's path."""
         cfg = self.config
         c = forward_scalar(*r, signed_beta=cfg.signed_beta)
         check_shape(c[6], c[7], c[8], signed_beta=cfg.signed_beta, limits=cfg.limits)

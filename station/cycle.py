@@ -101,11 +101,11 @@ class ClusterStation:
             # First cycle with a target: no interval to integrate over yet.
             dt = 1e-3
         ref, ref_rate = self.profile.reference(t_s, target, self._formed)
-        desired, desired_rate, formed = self.generator.step(dt, ref, ref_rate)
+        # Everything below works on values checked above or computed from them: the unchecked paths.
+        desired, desired_rate, formed = self.generator._step(dt, ref, ref_rate)
         self._formed = self._formed or formed
-        out = self.controller.update(dt, r, desired, desired_rate)
-        desired_c = measured.copy()
-        desired_c[list(_REGULATED_IDX)] = desired
+        out = self.controller._update(dt, r, desired, desired_rate)
+        desired_c = np.array([*desired[:3], c[3], c[4], c[5], *desired[3:]])
         return StepResult(
             t_s=t_s,
             phase="tracking" if formed else "forming",

@@ -5,14 +5,14 @@ Each fix is gated by its Mahalanobis distance (innovation' S^-1 innovation > gat
 Without fixes the filter predicts, so its covariance grows. After reacquire_after_s without an accepted fix the
 filter restarts from the next fix (re-acquisition). While acquiring (fewer than confirm_fixes accepted since the
 start) a fix that fails the gate replaces the start, so a single outlier cannot capture the filter.
+The x and y axes never couple, so the filter runs as two 2-state filters in plain floats (no matrices, no
+eigen-decomposition: this is on the station's per-cycle path).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-
-import numpy as np
 
 from station.cluster import finite_vector
 
@@ -69,38 +69,71 @@ class TargetEstimate:
     restarts: int
 
 
+@dataclass
+class _Axis:
+    """One axis of the filter: position and velocity with their 2x2 covariance [[pp, pv], [pv, vv]].
+
+    The x and y axes never couple (the motion model, the process noise and the isotropic fix noise act on each axis
+    alone and the covariance starts diagonal), so the 4-state filter is exactly two of these, in plain floats.
+    """
+
+    pos: float = 0.0
+    vel: float = 0.0
+    pp: float = 1.0
+    pv: float = 0.0
+    vv: float = 1.0
+
+    def propagated(self, dt_s: float, q11: float, q12: float, q22: float) -> _Axis:
+        # F P F^T + Q with F = [[1, dt], [0, 1]], in the order (F P) F^T.
+        fp_pp = self.pp + dt_s * self.pv
+        fp_pv = self.pv + dt_s * self.vv
+        return _Axis(self.pos + dt_s * self.vel, self.vel, fp_pp + dt_s * fp_pv + q11, fp_pv + q12, self.vv + q22)
+
+    def fused(self, z: float, r: float) -> _Axis:
+        """The Kalman update with a position fix z of variance r (Joseph form)."""
+        inv_s = 1.0 / (self.pp + r)
+        k0, k1 = self.pp * inv_s, self.pv * inv_s
+        innovation = z - self.pos
+        # (I - K H) P (I - K H)^T + K r K^T with H = [1, 0].
+        a00 = (1.0 - k0) * self.pp
+        a10, a11 = self.pv - k1 * self.pp, self.vv - k1 * self.pv
+        return _Axis(self.pos + k0 * innovation, self.vel + k1 * innovation,
+                     a00 * (1.0 - k0) + k0 * r * k0,
+                     a10 * (1.0 - k0) + k0 * r * k1,
+                     a11 - a10 * k1 + k1 * r * k1)
+
+
 class TargetTracker:
     """Constant-velocity Kalman filter with outlier gating, dropout prediction and re-acquisition."""
 
     def __init__(self, config: TrackerConfig | None = None) -> None:
         self.config = config or TrackerConfig()
-        self._x = np.zeros(4)
-        self._p = np.eye(4)
+        self._ax = _Axis()
+        self._ay = _Axis()
         self._t: float | None = None
         self._t_accept = -math.inf
         self._since_start = 0
         self.accepted = 0
         self.rejected = 0
         self.restarts = 0
+        self._estimate: TargetEstimate | None = None  # the estimate at self._t, kept until the state changes
 
-    def _start(self, t_s: float, z: np.ndarray, *, new_acquisition: bool = True) -> None:
+    def _start(self, t_s: float, x: float, y: float, *, new_acquisition: bool = True) -> None:
         cfg = self.config
-        self._x = np.array([z[0], z[1], 0.0, 0.0])
-        self._p = np.diag([cfg.fix_sigma_m**2] * 2 + [cfg.initial_speed_sigma_mps**2] * 2)
+        p0, v0 = cfg.fix_sigma_m**2, cfg.initial_speed_sigma_mps**2
+        self._ax = _Axis(x, 0.0, p0, 0.0, v0)
+        self._ay = _Axis(y, 0.0, p0, 0.0, v0)
         self._t = t_s
         self._t_accept = t_s
         self._since_start = 1
         if new_acquisition:
             self.restarts += 1
 
-    def _propagate(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """State and covariance dt_s (>= 0) ahead of the filter's time, without changing the filter."""
-        f = np.eye(4)
-        f[0, 2] = f[1, 3] = dt_s
+    def _propagated(self, dt_s: float) -> tuple[_Axis, _Axis]:
+        """Both axes dt_s (>= 0) ahead of the filter's time, without changing the filter."""
         qa = self.config.accel_sigma_mps2**2
         q11, q12, q22 = qa * dt_s**3 / 3.0, qa * dt_s**2 / 2.0, qa * dt_s
-        q = np.array([[q11, 0, q12, 0], [0, q11, 0, q12], [q12, 0, q22, 0], [0, q12, 0, q22]])
-        return f @ self._x, f @ self._p @ f.T + q
+        return self._ax.propagated(dt_s, q11, q12, q22), self._ay.propagated(dt_s, q11, q12, q22)
 
     def update(self, t_s: float, fix: object | None = None) -> TargetEstimate:
         """Advance to t_s and use the fix (x, y) in metres if given (None: a dropout, predict only).
@@ -111,32 +144,29 @@ class TargetTracker:
             raise ValueError(f"t_s: must be a finite number, got {t_s!r}")
         if self._t is not None and t_s < self._t:
             raise ValueError(f"t_s: went backwards from {self._t} to {t_s}")
-        z = None if fix is None else np.array(finite_vector(fix, 2, "fix"))
+        z = None if fix is None else finite_vector(fix, 2, "fix")
+        self._estimate = None
         if self._t is None:
             if z is not None:
-                self._start(t_s, z)
+                self._start(t_s, z[0], z[1])
             return self.estimate(t_s)
-        self._x, self._p = self._propagate(t_s - self._t)
+        self._ax, self._ay = self._propagated(t_s - self._t)
         self._t = t_s
         if z is None:
             return self.estimate(t_s)
         if t_s - self._t_accept > self.config.reacquire_after_s:
-            self._start(t_s, z)
+            self._start(t_s, z[0], z[1])
             return self.estimate(t_s)
         r = self.config.fix_sigma_m**2
-        s = self._p[:2, :2] + np.eye(2) * r
-        innovation = z - self._x[:2]
-        d2 = float(innovation @ np.linalg.solve(s, innovation))
+        # Mahalanobis distance of the innovation; S = P_pos + r I is diagonal (the axes never couple).
+        ix, iy = z[0] - self._ax.pos, z[1] - self._ay.pos
+        d2 = ix * ix / (self._ax.pp + r) + iy * iy / (self._ay.pp + r)
         if d2 > self.config.gate_chi2:
             self.rejected += 1
             if self._since_start < self.config.confirm_fixes:
-                self._start(t_s, z, new_acquisition=False)
+                self._start(t_s, z[0], z[1], new_acquisition=False)
             return self.estimate(t_s)
-        gain = self._p[:, :2] @ np.linalg.inv(s)
-        self._x = self._x + gain @ innovation
-        ikh = np.eye(4)
-        ikh[:, :2] -= gain
-        self._p = ikh @ self._p @ ikh.T + gain @ (np.eye(2) * r) @ gain.T  # Joseph form
+        self._ax, self._ay = self._ax.fused(z[0], r), self._ay.fused(z[1], r)
         self._t_accept = t_s
         self._since_start += 1
         self.accepted += 1
@@ -147,19 +177,23 @@ class TargetTracker:
         if self._t is None:
             return TargetEstimate(t_s or 0.0, False, (0.0, 0.0), (0.0, 0.0), math.inf, math.inf, math.inf, 0, 0, 0, 0)
         t = self._t if t_s is None or t_s < self._t else t_s
-        x, p = self._propagate(t - self._t)
-        pos_var = float(np.max(np.linalg.eigvalsh(p[:2, :2])))
-        vel_var = float(np.max(np.linalg.eigvalsh(p[2:, 2:])))
-        return TargetEstimate(
+        if t == self._t and self._estimate is not None:
+            return self._estimate
+        ax, ay = self._propagated(t - self._t) if t > self._t else (self._ax, self._ay)
+        # The position (velocity) covariance is diagonal: its larger eigenvalue is the larger diagonal entry.
+        est = TargetEstimate(
             t_s=t,
             valid=True,
-            position=(float(x[0]), float(x[1])),
-            velocity=(float(x[2]), float(x[3])),
-            position_sigma_m=math.sqrt(max(pos_var, 0.0)),
-            velocity_sigma_mps=math.sqrt(max(vel_var, 0.0)),
+            position=(ax.pos, ay.pos),
+            velocity=(ax.vel, ay.vel),
+            position_sigma_m=math.sqrt(max(ax.pp, ay.pp, 0.0)),
+            velocity_sigma_mps=math.sqrt(max(ax.vv, ay.vv, 0.0)),
             age_s=t - self._t_accept,
             fixes_since_start=self._since_start,
             accepted=self.accepted,
             rejected=self.rejected,
             restarts=self.restarts,
         )
+        if t == self._t:
+            self._estimate = est
+        return est

@@ -87,10 +87,15 @@ class TrajectoryGenerator:
             raise ValueError("TrajectoryGenerator.step: call reset() with the start state first")
         if not (isinstance(dt_s, int | float) and math.isfinite(dt_s) and dt_s > 0.0):
             raise ValueError(f"dt_s: must be a finite number > 0, got {dt_s!r}")
-        ref = finite_vector(reference, 6, "reference")
-        ref_rate = finite_vector(reference_rate, 6, "reference_rate")
+        return self._step(float(dt_s), finite_vector(reference, 6, "reference"),
+                          finite_vector(reference_rate, 6, "reference_rate"))
+
+    def _step(self, dt_s: float, ref: list[float], ref_rate: list[float]) -> tuple[list[float], list[float], bool]:
+        """step() on inputs already checked (started, dt_s > 0, two lists of 6 finite floats): station.cycle's path."""
         lim = self.limits
         c, v = self._c, self._v
+        if c is None:
+            raise ValueError("TrajectoryGenerator.step: call reset() with the start state first")
         # Centroid as a vector.
         ex, ey = ref[0] - c[0], ref[1] - c[1]
         dist = math.hypot(ex, ey)

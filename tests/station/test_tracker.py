@@ -117,3 +117,82 @@ def test_bad_tracker_config_names_the_field() -> None:
         TrackerConfig(fix_sigma_m=0.0)
     with pytest.raises(ValueError, match="confirm_fixes"):
         TrackerConfig(confirm_fixes=2.5)  # type: ignore[arg-type]
+
+
+class _MatrixKalman:
+    """The textbook 4-state filter (x, y, vx, vy) with full matrices, numpy solve and eigvalsh: the reference the
+    tracker's per-axis plain-float filter must reproduce."""
+
+    def __init__(self, cfg: TrackerConfig) -> None:
+        self.cfg = cfg
+        self.t: float | None = None
+        self.t_accept = -math.inf
+        self.since_start = 0
+        self.x = np.zeros(4)
+        self.p = np.eye(4)
+
+    def start(self, t: float, z: np.ndarray) -> None:
+        self.x = np.array([z[0], z[1], 0.0, 0.0])
+        self.p = np.diag([self.cfg.fix_sigma_m**2] * 2 + [self.cfg.initial_speed_sigma_mps**2] * 2)
+        self.t = self.t_accept = t
+        self.since_start = 1
+
+    def update(self, t: float, z: np.ndarray | None) -> tuple[np.ndarray, float, float]:
+        cfg = self.cfg
+        if self.t is None:
+            if z is not None:
+                self.start(t, z)
+        else:
+            dt = t - self.t
+            f = np.eye(4)
+            f[0, 2] = f[1, 3] = dt
+            qa = cfg.accel_sigma_mps2**2
+            q11, q12, q22 = qa * dt**3 / 3.0, qa * dt**2 / 2.0, qa * dt
+            q = np.array([[q11, 0, q12, 0], [0, q11, 0, q12], [q12, 0, q22, 0], [0, q12, 0, q22]])
+            self.x, self.p, self.t = f @ self.x, f @ self.p @ f.T + q, t
+            if z is not None and t - self.t_accept > cfg.reacquire_after_s:
+                self.start(t, z)
+            elif z is not None:
+                r = cfg.fix_sigma_m**2
+                s = self.p[:2, :2] + np.eye(2) * r
+                innovation = z - self.x[:2]
+                if float(innovation @ np.linalg.solve(s, innovation)) > cfg.gate_chi2:
+                    if self.since_start < cfg.confirm_fixes:
+                        self.start(t, z)
+                else:
+                    gain = self.p[:, :2] @ np.linalg.inv(s)
+                    self.x = self.x + gain @ innovation
+                    ikh = np.eye(4)
+                    ikh[:, :2] -= gain
+                    self.p = ikh @ self.p @ ikh.T + gain @ (np.eye(2) * r) @ gain.T
+                    self.t_accept = t
+                    self.since_start += 1
+        pos_sigma = math.sqrt(max(float(np.max(np.linalg.eigvalsh(self.p[:2, :2]))), 0.0))
+        vel_sigma = math.sqrt(max(float(np.max(np.linalg.eigvalsh(self.p[2:, 2:]))), 0.0))
+        return self.x.copy(), pos_sigma, vel_sigma
+
+
+def test_per_axis_filter_reproduces_the_full_matrix_kalman_filter_through_outliers_gaps_and_restarts() -> None:
+    rng = np.random.default_rng(7)
+    cfg = TrackerConfig()
+    tracker, reference = TargetTracker(cfg), _MatrixKalman(cfg)
+    t = 0.0
+    for k in range(3000):
+        t += float(rng.choice([0.05, 0.1, 0.1, 0.13]))
+        if 1200 <= k < 1260:
+            fix = None  # a gap longer than reacquire_after_s: the next fix restarts the filter
+        elif rng.random() < 0.05:
+            fix = truth(t) + rng.normal(0.0, 2.0, 2)  # an outlier
+        elif rng.random() < 0.2:
+            fix = None
+        else:
+            fix = truth(t) + rng.normal(0.0, SIGMA_M, 2)
+        est = tracker.update(t, fix)
+        x, pos_sigma, vel_sigma = reference.update(t, fix)
+        assert est.position == pytest.approx(x[:2], abs=1e-12)
+        assert est.velocity == pytest.approx(x[2:], abs=1e-12)
+        assert est.position_sigma_m == pytest.approx(pos_sigma, rel=1e-12)
+        assert est.velocity_sigma_mps == pytest.approx(vel_sigma, rel=1e-12)
+        ahead = tracker.estimate(t + 0.5)
+        assert ahead.position == pytest.approx((x[0] + 0.5 * x[2], x[1] + 0.5 * x[3]), abs=1e-12)
+    assert tracker.rejected > 50 and tracker.restarts >= 2
