@@ -3,9 +3,11 @@
  * UART0 carries the radio (signed MAVLink), UART1 the HIL lockstep link. Options come from the semihosting
  * command line (QEMU -append): --id N (1..4), and --key-file PATH (read through semihosting, 32 bytes) or
  * --insecure-unsigned. Lockstep exactly as the host port: for each CS_HIL_SENSORS the radio is read until the
- * received byte total reaches radio_rx_bytes_total (bounded: LOCKSTEP_TIMEOUT_US of guest time, then a console
- * message and exit status 1), one tick runs (robot + link), its radio bytes are queued first, then
- * CS_HIL_ACTUATORS. The CPU load in telemetry is the SysTick cycle meter's count over the previous tick (robot +
+ * received byte total reaches radio_rx_bytes_total, one tick runs (robot + link), its radio bytes are queued
+ * first, then CS_HIL_ACTUATORS. Every wait sleeps (WFI) until a UART interrupt instead of polling, so QEMU sleeps
+ * too. Guest time stands still while the core sleeps (mps2_sleep_masked()), so a wait is bounded by a count of
+ * wake-ups (LOCKSTEP_WAKEUPS_MAX, then a console message and exit status 1), and a HIL that stops sending is
+ * left to end QEMU (hil/firmware.py does, by its PID after its own step timeout; QEMU also dies with the HIL). The CPU load in telemetry is the SysTick cycle meter's count over the previous tick (robot +
  * link), per 10 ms period. Needs QEMU's semihosting (-semihosting-config enable=on,target=native). */
 #include <stdint.h>
 #include <string.h>
@@ -19,7 +21,7 @@
 
 #define CMDLINE_BYTES 256u
 #define CHUNK_BYTES 64u
-#define LOCKSTEP_TIMEOUT_US 2000000u
+#define LOCKSTEP_WAKEUPS_MAX 1000000u /* interrupts while one step waits; a step needs a few hundred */
 #define TICK_CYCLES (MPS2_SYSCLK_HZ / CS_RATE_CONTROL_HZ)
 #define EXIT_FAIL 1
 #define EXIT_USAGE 2
@@ -84,30 +86,32 @@ static void parse_options(char *line, options_t *o) {
     }
 }
 
-static void poll_until_free(mps2_uart_t *uart, size_t length) {
-    const uint64_t deadline = mps2_time_us() + LOCKSTEP_TIMEOUT_US;
-    while (mps2_uart_tx_free(uart) < length) { /* bounded by the deadline */
-        (void)mps2_board_poll(&g_board);
-        if (mps2_time_us() > deadline) {
+/* Sleeps until the transmit queue has room for length bytes (its interrupt drains it). Guest time stands still
+ * while the core sleeps, so the bound is a count of wake-ups. */
+static void wait_until_free(mps2_uart_t *uart, size_t length) {
+    for (uint32_t wakeups = 0u; mps2_uart_tx_free(uart) < length; wakeups++) {
+        if (wakeups >= LOCKSTEP_WAKEUPS_MAX) {
             fail("lockstep timeout: a UART does not drain", EXIT_FAIL);
         }
+        mps2_uart_wait_tx_free(uart, length);
     }
 }
 
-/* Reads the radio until rx_total reaches target (never beyond: later bytes belong to later steps). */
+/* Reads the radio until rx_total reaches target (never beyond: later bytes belong to later steps), sleeping
+ * between bytes; bounded by a count of wake-ups. */
 static void radio_until(cs_app_t *app, uint32_t *rx_total, uint32_t target) {
-    const uint64_t deadline = mps2_time_us() + LOCKSTEP_TIMEOUT_US;
     uint8_t chunk[CHUNK_BYTES];
-    while ((int32_t)(target - *rx_total) > 0) { /* bounded by the deadline */
+    for (uint32_t wakeups = 0u; (int32_t)(target - *rx_total) > 0; wakeups++) {
+        if (wakeups >= LOCKSTEP_WAKEUPS_MAX) {
+            fail("lockstep timeout: radio bytes of the step did not arrive", EXIT_FAIL);
+        }
         uint32_t need = target - *rx_total;
         int n = mps2_uart_read(&g_board.radio, chunk, need < CHUNK_BYTES ? need : CHUNK_BYTES);
         if (n > 0) {
             *rx_total += (uint32_t)n;
             (void)cs_app_radio_input(app, chunk, (size_t)n);
-        }
-        (void)mps2_board_poll(&g_board);
-        if (mps2_time_us() > deadline) {
-            fail("lockstep timeout: radio bytes of the step did not arrive", EXIT_FAIL);
+        } else {
+            mps2_uart_wait_rx(&g_board.radio);
         }
     }
 }
@@ -147,11 +151,13 @@ int main(void) {
     size_t hil_off = 0u;
     mps2_cycle_meter_t meter;
     for (;;) { /* runs until QEMU is ended */
-        (void)mps2_board_poll(&g_board);
         if (hil_off >= hil_len) {
             int n = mps2_uart_read(&g_board.hil, hil, sizeof hil);
             hil_len = n > 0 ? (size_t)n : 0u;
             hil_off = 0u;
+            if (n <= 0) {
+                mps2_uart_wait_rx(&g_board.hil);
+            }
             continue;
         }
         size_t used = 0u;
@@ -172,8 +178,9 @@ int main(void) {
         uint8_t out[CS_MAV_MAX_PACKET_LEN];
         int len = cs_app_hil_actuators(&g_app, out, sizeof out);
         if (len > 0) {
-            poll_until_free(&g_board.hil, (size_t)len);
+            wait_until_free(&g_board.hil, (size_t)len);
             (void)mps2_uart_write(&g_board.hil, out, (size_t)len);
         }
+        (void)mps2_board_poll(&g_board); /* overrun counts, once per tick */
     }
 }
