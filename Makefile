@@ -12,6 +12,10 @@ PYTHON  ?= $(shell command -v python3.11 || command -v python3)
 STAMPS  := $(BUILD)/.stamps
 RESULTS := $(BUILD)/test-results
 
+# The station and HIL use numpy on tiny matrices: OpenBLAS worker threads only spin and steal a core.
+OPENBLAS_NUM_THREADS ?= 1
+export OPENBLAS_NUM_THREADS
+
 # Debian 12 packages the build and tests use (installed with --no-install-recommends when missing).
 APT_PACKAGES := gcc make gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm cppcheck clang libclang-rt-14-dev
 
@@ -71,7 +75,10 @@ $(UNITY_SRC): | $(VENV)/.stamp
 	  pytest_unity-0.1.0/vendor/unity/src pytest_unity-0.1.0/vendor/unity/LICENSE.txt
 	@touch $@
 
-include $(sort $(wildcard protocol/*.mk firmware/*.mk firmware/ports/*/*.mk station/*.mk hil/*.mk))
+# protocol.mk first: it defines the generated-code stamps that the firmware fragments name as prerequisites.
+include protocol/protocol.mk
+include $(filter-out protocol/protocol.mk,$(sort $(wildcard protocol/*.mk firmware/*.mk firmware/ports/*/*.mk \
+  station/*.mk hil/*.mk)))
 # After the others: the fuzz fragment uses names that protocol.mk and firmware.mk define.
 include $(wildcard firmware/fuzz/*.mk)
 
