@@ -119,11 +119,14 @@ class BusRig:
                 proc.send_signal(signal.SIGINT)
                 interrupt_after_s = None
             time.sleep(0.05)
-        # What the station sent while stopping may still be in the bus server: drain for a bounded while.
-        for _ in range(10):
+        # What the station sent while stopping may still be in the bus server (a thread of this process that a
+        # loaded machine schedules late): drain until every robot saw the stop, bounded by 5 s.
+        for _ in range(100):
             time.sleep(0.05)
             for robot in self.robots:
                 robot.step(time.monotonic() - start, 0.0)
+            if all(robot.command == (0.0, 0.0) and not robot.armed for robot in self.robots):
+                break
 
     def close(self) -> None:
         for link in [self.positioning, *(r.link for r in self.robots)]:
