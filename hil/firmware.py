@@ -45,8 +45,11 @@ class FirmwareOptions:
     workdir: Path
     binary: Path = HOST_BINARY
     image: Path = ARM_IMAGE
+    sign_base_10us: int | None = None  # signing time at simulated time 0 (the station's time base), 10 us units
 
     def __post_init__(self) -> None:
+        if self.sign_base_10us is not None and not 0 <= self.sign_base_10us < 1 << 48:
+            raise ValueError(f"sign_base_10us must be 0..2^48-1, got {self.sign_base_10us!r}")
         if self.kind not in ("host", "qemu"):
             raise ValueError(f"firmware must be 'host' or 'qemu', got {self.kind!r}")
         if self.link not in ("serial", "can"):
@@ -150,6 +153,8 @@ class HostFirmware(Firmware):
         cmd += ["--radio", f"tcp:127.0.0.1:{radio_port}"] if radio_port is not None else ["--radio", "none"]
         if can_path is not None:
             cmd += ["--can", f"unix:{can_path}"]
+        if o.sign_base_10us is not None:
+            cmd += ["--sign-base-10us", str(o.sign_base_10us)]
         return cmd
 
     def start(self) -> None:
@@ -221,8 +226,10 @@ class QemuFirmware(Firmware):
         self.options = options
 
     def command(self, ports: list[int]) -> list[str]:
+        base = self.options.sign_base_10us
+        extra = f" --sign-base-10us {base}" if base is not None else ""
         cmd = [*QEMU_COMMAND, "-kernel", str(self.options.image), "-append",
-               f"--id {self.robot_id} --key-file {self.options.key_file}"]
+               f"--id {self.robot_id} --key-file {self.options.key_file}{extra}"]
         for port in ports:
             cmd += ["-serial", f"tcp:127.0.0.1:{port},server=on,wait=on,nodelay=on"]
         return cmd

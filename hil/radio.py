@@ -125,6 +125,7 @@ class RadioChannel:
         self._busy_done_s = 0.0
         self._queued_packets = 0
         self._pushed = False
+        self._loss_prob = config.packet_loss_prob
         self.counters = RadioCounters()
 
     # --- public API ----------------------------------------------------------------------------------------------
@@ -181,6 +182,15 @@ class RadioChannel:
             _, receiver, data = self._in_flight.popleft()
             self._inbox[receiver] += data
             self.counters.bytes_delivered += len(data)
+
+    def set_packet_loss(self, prob: float | None) -> None:
+        """Packet loss probability for the packets whose transmission ends from now on (a fault schedule's radio
+        loss or outage); None restores the configured ``packet_loss_prob``. Raises ValueError outside [0, 1]."""
+        if prob is None:
+            prob = self.config.packet_loss_prob
+        if not (isinstance(prob, int | float) and 0.0 <= prob <= 1.0):
+            raise ValueError(f"packet loss probability must be within [0, 1], got {prob!r}")
+        self._loss_prob = float(prob)
 
     def utilization(self, t_s: float | None = None) -> float:
         """Fraction of the time from 0 to ``t_s`` (default: now) the channel was transmitting."""
@@ -246,7 +256,7 @@ class RadioChannel:
         for receiver in self._receivers(tx.packet.sender):
             # Per receiver, a fixed number of draws for each effect that is switched on (probability > 0), whatever
             # the outcome, so a given configuration and seed always give the same stream.
-            if c.packet_loss_prob > 0.0 and self._rng.random() < c.packet_loss_prob:
+            if self._loss_prob > 0.0 and self._rng.random() < self._loss_prob:
                 self.counters.packets_lost += 1
                 self.counters.bytes_lost += data.size
                 continue

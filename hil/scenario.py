@@ -6,6 +6,8 @@ the run's duration and the transient time ``from_s`` after which tracking errors
 File layout (angles in degrees in the file, radians in the dataclasses; every table but [target] and [[robots]]
 optional):
 
+    base = "nominal.toml"           # optional: another scenario file (relative to this one) this file's tables are
+                                    # merged over (tables merged key by key, arrays such as [[faults]] replaced)
     name = "fig6_escort"            # optional, default: the file's stem
     description = "..."             # optional
     duration_s = 300.0              # simulated run time
@@ -30,6 +32,7 @@ optional):
     [can]       bitrate, data_bitrate (bit/s; the bus model's arbitration and frame times)
     [station]   rate_hz (20), obstacle_rate_hz (2)
     [firmware]  params = {NAME = value, ...}: set in every robot through the PARAM protocol before the mission
+    [[faults]]  kind, start_s, duration_s, ...: a fault schedule (hil.faults); [checks] read_params_s
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from hil.faults import Fault, parse_checks, parse_faults
 from hil.radio import RadioConfig
 from hil.sensors import SensorConfig
 from hil.world import (
@@ -140,6 +144,8 @@ class Scenario:
     station: StationConfig
     firmware_params: dict[str, float] = field(default_factory=dict)
     mission_data: dict[str, Any] = field(default_factory=dict)  # the mission as TOML data (changes merged)
+    faults: tuple[Fault, ...] = ()
+    read_params_s: float | None = None
 
     def with_duration(self, duration_s: float, from_s: float | None = None) -> Scenario:
         """A copy with another duration (and transient); raises ValueError when from_s is not below duration_s."""
@@ -318,11 +324,34 @@ def _mission(top: _Table, base: Path, obstacles: tuple[Obstacle, ...]) -> tuple[
         raise ScenarioError(f"{top.source}: mission: {exc}") from None
 
 
+MAX_BASE_DEPTH = 4
+
+
+def _with_base(data: dict[str, Any], source: str, base: Path) -> dict[str, Any]:
+    """``data`` merged over the scenario files its ``base`` keys name (at most MAX_BASE_DEPTH deep)."""
+    for _ in range(MAX_BASE_DEPTH):
+        if "base" not in data:
+            return data
+        name = data["base"]
+        if not isinstance(name, str) or not name:
+            raise ScenarioError(f"{source}: base: must be the path of a scenario file, got {name!r}")
+        path = base / name
+        if not path.is_file():
+            raise ScenarioError(f"{source}: base: no scenario file {str(path)!r}")
+        rest = {k: v for k, v in data.items() if k != "base"}
+        data, source, base = _merge(_read_toml(path), rest), str(path), path.parent
+    if "base" in data:
+        raise ScenarioError(f"{source}: base: more than {MAX_BASE_DEPTH} base files deep (a cycle?)")
+    return data
+
+
 def parse_scenario(data: dict[str, Any], source: str = "scenario", base: Path | None = None) -> Scenario:
-    """Validate a parsed TOML document; ``source`` names it in messages, ``base`` resolves a relative mission path.
+    """Validate a parsed TOML document; ``source`` names it in messages, ``base`` resolves a relative mission path
+    and a ``base`` scenario file.
 
     Raises ScenarioError (one line: source, field, reason).
     """
+    data = _with_base(data, source, base or Path("."))
     try:
         top = _Table(source, "", data)
         name = top.text("name", default=Path(source).stem or "scenario")
@@ -372,13 +401,16 @@ def parse_scenario(data: dict[str, Any], source: str = "scenario", base: Path | 
         for k in params:
             if len(k) > 16:
                 params_t.fail(k, "parameter names have at most 16 characters (MAVLink param_id)")
+        faults = parse_faults(top, duration, len(robots))
+        read_params_s = parse_checks(top, duration)
         top.finish()
     except MissionError as exc:
         raise ScenarioError(str(exc)) from None
     return Scenario(name=name, description=description, source=source, duration_s=duration, from_s=from_s,
                     seed=int(seed_f), mission=mission, mission_source=mission_source, robots=robots, target=target,
                     obstacles=obstacles, world=world, sensors=sensors, radio=radio, can=can_cfg, station=station,
-                    firmware_params=params, mission_data=mission_data)
+                    firmware_params=params, mission_data=mission_data, faults=faults,
+                    read_params_s=read_params_s)
 
 
 def load_scenario(path: str | Path) -> Scenario:

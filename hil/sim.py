@@ -43,6 +43,7 @@ from hil.firmware import (
     send_all,
     start_firmware,
 )
+from hil.injector import FaultInjector
 from hil.lockstep import HIL_SYSTEM_ID, ActuatorParser, Actuators, SensorEncoder, SensorSample
 from hil.radio import RadioChannel
 from hil.scenario import Scenario
@@ -122,6 +123,7 @@ class _Robot:
     emergency_ticks: int = 0
     radio_pending: bytearray = field(default_factory=bytearray)
     actuators: Actuators | None = None
+    down: bool = False        # its firmware was killed (fault schedule) and not restarted yet
 
 
 class Simulation:
@@ -141,6 +143,9 @@ class Simulation:
         self._station_every = int(round(100.0 / self.scenario.station.rate_hz))
         self.final_status: RuntimeStatus | None = None
         self.wall_breakdown_s: dict[str, float] = {}
+        sc = self.scenario
+        self.faults = FaultInjector(sc.faults, sc.read_params_s, options.link) if (
+            sc.faults or sc.read_params_s is not None) else None
 
     # -- life cycle -------------------------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -174,13 +179,14 @@ class Simulation:
 
     def _setup(self, workdir: Path) -> None:
         sc, opt = self.scenario, self.options
-        seeds = np.random.SeedSequence(opt.seed).spawn(2)
+        seeds = np.random.SeedSequence(opt.seed).spawn(3)
         self.world = World(np.array(sc.robots, dtype=float), target=sc.target.build(), obstacles=sc.obstacles,
                            config=sc.world)
         self.sensors = Sensors(sc.sensors, len(sc.robots), np.random.default_rng(seeds[0]))
         self.monitor = SafetyMonitor()
         self.monitor.update(self.world)
         names = ["station"] + [f"robot{i + 1}" for i in range(len(sc.robots))]
+        names += self.faults.extra_endpoints if self.faults is not None else []
         self.workdir = workdir
         key_path = self.key_path = workdir / "signing.key"
         key_path.unlink(missing_ok=True)
@@ -196,11 +202,36 @@ class Simulation:
             self.canbus = CanBusModel(names, sc.can.bitrate, sc.can.data_bitrate, log=self._can_log)
         self._fix_encoder = Encoder(HIL_SYSTEM_ID, 1, key=None)
         self._setup_station(key)
-        fw_opts = FirmwareOptions(kind=opt.firmware, link=opt.link, key_file=key_path, workdir=workdir,
-                                  binary=opt.host_binary, image=opt.arm_image)
+        # The robots sign on the station's time base (lockstep.md: one time base in HIL), so the timestamps of a
+        # robot restarted mid-run continue above those of its earlier life and the others accept it at once.
+        fw_opts = self._fw_opts = FirmwareOptions(kind=opt.firmware, link=opt.link, key_file=key_path,
+                                                  workdir=workdir, binary=opt.host_binary, image=opt.arm_image,
+                                                  sign_base_10us=SimClock().signing_timestamp_10us())
         firmware = start_firmware(fw_opts, list(range(1, len(sc.robots) + 1)))
         self._robots = [_Robot(i, fw, names[i + 1]) for i, fw in enumerate(firmware)]
         self._set_params()
+        if self.faults is not None:
+            other_key = np.random.default_rng(seeds[2]).bytes(32)  # the rogue's own key, never the installation's
+            self.faults.attach(self, key, other_key if other_key != key else bytes(32))
+
+    def kill_robot(self, index: int) -> int | None:
+        """Fault schedule: end robot ``index``'s firmware by its PID now (returned); its motors get no power until
+        restart_robot."""
+        robot = self._robots[index]
+        pid = robot.fw.pid
+        robot.fw.close()
+        robot.down = True
+        robot.duties = (0.0, 0.0)
+        return pid
+
+    def restart_robot(self, index: int) -> int | None:
+        """Fault schedule: start a new firmware process for robot ``index`` and wire it in (fresh lockstep totals);
+        returns its PID."""
+        old = self._robots[index]
+        fw = start_firmware(self._fw_opts, [index + 1])[0]
+        self._robots[index] = _Robot(index, fw, old.name, failsafe_events=old.failsafe_events,
+                                     emergency_ticks=old.emergency_ticks)
+        return fw.pid
 
     def _on_ready(self) -> None:
         """Called once everything is started, before the first tick."""
@@ -227,10 +258,14 @@ class Simulation:
     def _station_tick(self, k: int, t: float) -> None:
         """Run the station's cycle when it is due at tick k (time t)."""
         if k % self._station_every == 0:
+            if self.faults is not None and not self.faults.station_running(t):
+                return
             self.clock.set(t)
             status = self.runtime.cycle()
             self.final_status = status
             self.recording.station.append((t, status.phase, status.tracking_error_m))
+            if self.faults is not None:
+                self.faults.after_station(t, status)
 
     def _inject_fix(self, packet: bytes) -> None:
         """A CS_TARGET_FIX packet to the station's end of its link (no airtime)."""
@@ -269,7 +304,11 @@ class Simulation:
             t_us = k * TICK_US
             t = t_us / 1e6
             c0 = clock()
+            if self.faults is not None:
+                self.faults.before_tick(t)
             frame = self.sensors.poll(self.world)
+            if self.faults is not None:
+                frame.uwb = self.faults.filter_uwb(frame.uwb, t)
             c1 = clock()
             self._send_steps(t_us, t, frame)
             c2 = clock()
@@ -321,6 +360,8 @@ class Simulation:
         timeout = self.options.step_timeout_s
         for robot in self._robots:
             self._deliver_to_robot(robot, t, timeout)
+            if robot.down:
+                continue
             left, right = enc[robot.index]
             fix = uwb.get(robot.index)
             sample = SensorSample(t_us, left, right, robot.gyro_radps, robot.compass_rad,
@@ -334,21 +375,29 @@ class Simulation:
                 raise FirmwareError(f"robot {robot.index + 1}: HIL link write failed at t={t:.2f} s: {exc}") from exc
 
     def _deliver_to_robot(self, robot: _Robot, t: float, timeout: float) -> None:
+        """What the model delivered to the robot by t, written to its firmware (dropped while it is down)."""
         if self.radio is not None:
             data = self.radio.receive(robot.name, t)
-            if data:
+            if data and not robot.down:
                 assert robot.fw.radio is not None
                 send_all(robot.fw.radio, data, timeout)
                 robot.radio_rx_total += len(data)
+                if self.faults is not None:
+                    self.faults.delivered(robot.index, data, t)
         elif self.canbus is not None:
+            frames = self.canbus.receive(robot.name, t)
+            if robot.down:
+                return
             assert robot.fw.can is not None
-            for raw in self.canbus.receive(robot.name, t):
+            for raw in frames:
                 send_all(robot.fw.can, raw, timeout)
                 robot.can_rx_total += 1
+            if self.faults is not None and frames:
+                self.faults.delivered(robot.index, frames, t)
 
     def _collect_actuators(self, t_us: int, t: float, timeout: float) -> None:
         deadline = time.monotonic() + timeout
-        waiting = {r.fw.hil: r for r in self._robots}
+        waiting = {r.fw.hil: r for r in self._robots if not r.down}
         for _ in range(MAX_READS_PER_WAIT):
             if not waiting:
                 break
@@ -380,7 +429,8 @@ class Simulation:
             ids = ", ".join(str(r.index + 1) for r in waiting.values())
             raise FirmwareError(f"robot {ids}: no CS_HIL_ACTUATORS for t={t:.2f} s within {timeout:g} s")
         for robot in self._robots:
-            self._take_outputs(robot, t, deadline)
+            if not robot.down:
+                self._take_outputs(robot, t, deadline)
 
     def _take_outputs(self, robot: _Robot, t: float, deadline: float) -> None:
         act = robot.actuators
@@ -388,18 +438,24 @@ class Simulation:
         left = min(max(act.left_duty, -1.0), 1.0) if math.isfinite(act.left_duty) else 0.0
         right = min(max(act.right_duty, -1.0), 1.0) if math.isfinite(act.right_duty) else 0.0
         robot.duties = (left, right)
-        self._note_status(robot, act.status)
+        self._note_status(robot, act.status, t)
+        sent: bytes | list[bytes] = b""
         if self.radio is not None:
             want = (act.radio_tx_bytes_total - robot.radio_tx_total) & 0xFFFFFFFF
-            data = self._read_stream(robot, robot.fw.radio, want, deadline, t)
+            sent = data = self._read_stream(robot, robot.fw.radio, want, deadline, t)
             robot.radio_tx_total = (robot.radio_tx_total + len(data)) & 0xFFFFFFFF
             if data:
                 self.radio.push(robot.name, data, t)
         elif self.canbus is not None:
             want = (act.can_tx_frames_total - robot.can_tx_total) & 0xFFFFFFFF
-            for raw in self._read_frames(robot, want, deadline, t):
+            sent = self._read_frames(robot, want, deadline, t)
+            for raw in sent:
                 self.canbus.push(robot.name, raw, t)
                 robot.can_tx_total = (robot.can_tx_total + 1) & 0xFFFFFFFF
+        if self.faults is not None:
+            self.faults.actuated(robot.index, act.status, robot.duties, t)
+            if sent:
+                self.faults.sent(robot.index, sent, t)
 
     def _read_stream(self, robot: _Robot, sock: Any, want: int, deadline: float, t: float) -> bytes:
         buf = robot.radio_pending
@@ -443,13 +499,13 @@ class Simulation:
             out.append(raw)
         return out
 
-    def _note_status(self, robot: _Robot, status: int) -> None:
+    def _note_status(self, robot: _Robot, status: int, t: float) -> None:
         failsafe = bool(status & CS_ROBOT_STATUS_FAILSAFE)
         if not failsafe:
             robot.failsafe_seen_clear = True
         elif robot.failsafe_seen_clear and not robot.status & CS_ROBOT_STATUS_FAILSAFE:
             robot.failsafe_events += 1
-            self.recording.events.append((self.clock.now_s(), f"robot {robot.index + 1} entered failsafe"))
+            self.recording.events.append((t, f"robot {robot.index + 1} entered failsafe"))
         if status & CS_ROBOT_STATUS_INSIDE_COLLISION_RADIUS:
             robot.emergency_ticks += 1
         robot.status = status

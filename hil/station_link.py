@@ -7,11 +7,13 @@ from what the model delivered to the "station" endpoint by then. Nothing here wa
 
 ``inject(packet)`` hands a packet to the station as if it came over a wire at its end of the link (the positioning
 system's CS_TARGET_FIX, lockstep.md): it takes no radio airtime and goes through the same signing policy.
+``observers`` (callables) see every message the station accepts, in order (the HIL's fault measurements).
 """
 
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +36,15 @@ class _SimLink(Link):
         self._clock = clock
         self._inject_parser = Parser()
         self._injected: deque[bytes] = deque()
+        self.observers: list[Callable[[Any], None]] = []  # called with each message the station accepts
         super().__init__(encoder, verifier, tlog)
+
+    def recv(self, timeout_s: float = 0.0) -> Any | None:
+        msg = super().recv(timeout_s)
+        if msg is not None:
+            for observe in self.observers:
+                observe(msg)
+        return msg
 
     def inject(self, packet: bytes) -> None:
         """Deliver ``packet`` (whole MAVLink bytes) to the station at its next recv, without airtime."""
@@ -81,8 +91,7 @@ class CanStationLink(_SimLink):
             raise ValueError(f"the CAN bus model has no {STATION_ENDPOINT!r} node")
         self._bus = bus
         self._segmenter = canfd.Segmenter(encoder.system_id)
-        self._reassembler = canfd.Reassembler()
-        self._parsers: dict[int, Parser] = {}
+        self._frames = CanReceiver()
         super().__init__(clock, encoder, verifier, tlog)
 
     def _send_packet(self, packet: bytes, msgid: int | None) -> None:
@@ -93,17 +102,30 @@ class CanStationLink(_SimLink):
     def _recv_internal(self, timeout_s: float) -> list[Any]:
         out: list[Any] = []
         for raw in self._bus.receive(STATION_ENDPOINT, self._clock.now_s()):
-            frame = decode(raw)  # the bus model only carries frames that decoded
-            if frame.is_remote:
-                continue
-            chunk = self._reassembler.accept(frame.can_id, frame.is_extended, frame.data)
-            if chunk is None:
-                continue
-            if chunk.restart or chunk.node_id not in self._parsers:
-                self._parsers[chunk.node_id] = Parser()
-            out += self._parsers[chunk.node_id].feed(chunk.data)
+            out += self._frames.feed(raw)
         return out + self._take_injected()
 
     def _transport_counters(self) -> tuple[int, int]:
-        c = self._reassembler.counters
+        c = self._frames.reassembler.counters
         return c.lost, c.foreign + c.malformed + c.unsynced + c.sources_full
+
+
+class CanReceiver:
+    """MAVLink messages out of the CAN frames one node receives: reassembled per source (station.link.canfd), one
+    parser per source node (restarted with its stream)."""
+
+    def __init__(self) -> None:
+        self.reassembler = canfd.Reassembler()
+        self._parsers: dict[int, Parser] = {}
+
+    def feed(self, raw: bytes) -> list[Any]:
+        """The messages completed by one frame (Linux canfd_frame bytes that decoded on the bus model)."""
+        frame = decode(raw)
+        if frame.is_remote:
+            return []
+        chunk = self.reassembler.accept(frame.can_id, frame.is_extended, frame.data)
+        if chunk is None:
+            return []
+        if chunk.restart or chunk.node_id not in self._parsers:
+            self._parsers[chunk.node_id] = Parser()
+        return self._parsers[chunk.node_id].feed(chunk.data)

@@ -103,6 +103,8 @@ def build_report(sim: Simulation) -> dict[str, Any]:
         "events": [{"t_s": te, "text": text} for te, text in rec.events[:50]],
         "paper": rep.paper_comparison(sc.mission.kind, measured, truth),
     }
+    if sim.faults is not None:
+        report["faults"] = sim.faults.summary()
     return rep.json_safe(report)
 
 

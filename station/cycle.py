@@ -62,6 +62,17 @@ class ClusterStation:
         )
         self._t: float | None = None
         self._formed = False
+        self._fresh = True  # the next step integrates over no elapsed time (first step, or after restart())
+
+    def restart(self) -> None:
+        """Start over from the next step's measured formation, as at the first step: a new trajectory generator,
+        the controller's integrators cleared, and no time integrated into that step (after a pause the robots
+        stood still: the pause must not enter the trajectory or the controller as one long step). The target
+        tracker keeps running."""
+        self.generator = TrajectoryGenerator(self.mission.trajectory)
+        self.controller.reset()
+        self._formed = False
+        self._fresh = True
 
     @classmethod
     def from_file(cls, path: str | Path) -> ClusterStation:
@@ -83,8 +94,9 @@ class ClusterStation:
         r = finite_vector(robot_poses, 9, "robot_poses")
         if target_fix is not None:
             finite_vector(target_fix, 2, "target_fix")
-        dt = 0.0 if self._t is None else t_s - self._t
+        dt = 0.0 if self._t is None or self._fresh else t_s - self._t
         self._t = t_s
+        self._fresh = False
         target = self.tracker.update(t_s, target_fix)
         signed = self.mission.signed_beta
         c = forward_scalar(*r, signed_beta=signed)

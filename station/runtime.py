@@ -6,9 +6,11 @@ list (CS_OBSTACLE: the target with the mission's R, r, then the mission's static
 HEARTBEAT at heartbeat_rate_hz; arming (COMMAND_LONG) of each robot once it is heard.
 
 A robot silent for more than silent_after_s pauses the mission: every robot is commanded zero from that cycle on
-and one message says which robot and why. When it reports again the mission resumes (the trajectory restarts from
-the measured formation). On wall time run() repeats cycle() at rate_hz; on simulated time (HIL lockstep) the owner
-advances a SimClock and calls cycle() itself.
+and one message says which robot and why. When it reports again, is armed again (a rebooted robot boots disarmed:
+the runtime re-arms it) and knows its position (no ESTIMATOR_DEGRADED bit: a rebooted robot's first reports carry
+its boot pose), the mission resumes (the trajectory restarts from the measured formation, ClusterStation.restart).
+On wall time run() repeats cycle() at rate_hz; on simulated time (HIL lockstep) the owner advances a SimClock and
+calls cycle() itself.
 
     runtime = StationRuntime(link, mission, SimClock(), robot_ids=(1, 2, 3), log=print)
     status = runtime.cycle()        # status.phase, status.tracking_error_m, status.link ...
@@ -32,7 +34,6 @@ from station.link import Link, LinkCounters, LinkError
 from station.link.codec import dialect
 from station.missions import Mission
 from station.tracker import TargetEstimate
-from station.trajectory import TrajectoryGenerator
 
 __all__ = ["POSITIONING_SYSTEM_ID", "RUNTIME_PHASES", "RuntimeConfig", "RuntimeStatus", "StationRuntime",
            "station_unsigned_msgids"]
@@ -40,6 +41,8 @@ __all__ = ["POSITIONING_SYSTEM_ID", "RUNTIME_PHASES", "RuntimeConfig", "RuntimeS
 POSITIONING_SYSTEM_ID = 250  # sender of CS_TARGET_FIX
 MAX_VELOCITY_ELEMENTS = 4  # CS_VELOCITY_CMD carries robots 1..4
 MAX_EVENTS = 200  # operator messages kept for the status/report (oldest dropped)
+CS_ROBOT_STATUS_ESTIMATOR_DEGRADED = 8
+ARM_WAIT_STATES = ("unknown", "pending")  # arm states in which a returning robot is not yet ready to drive
 MAX_WAIT_STEPS = 1000  # bound on sleep_until() calls while waiting for one cycle's start
 # waiting_for_robots: not every robot has reported yet (all commanded zero). paused: some robot went silent (all
 # commanded zero). stopped: stop() was called. Others: ClusterStation's phases (station.cycle.PHASES).
@@ -196,6 +199,8 @@ class StationRuntime:
             self._hold(t, "waiting_for_robots", None, fix)
         elif silent:
             self._pause(t, silent, fix)
+        elif self._paused_by and (unready := self._unready()):
+            self._wait_ready(t, unready, fix)
         else:
             self._step(t, fix)
         self._send_velocities(t)
@@ -339,13 +344,23 @@ class StationRuntime:
             self._paused_by = silent
         self._hold(t, "paused", "silent robot " + ", ".join(map(str, silent)), fix)
 
+    def _unready(self) -> tuple[int, ...]:
+        """Robots heard but not ready to drive: arming not settled (when the runtime arms) or position unknown."""
+        return tuple(i for i in self.robot_ids if (self.config.arm and self._robots[i].arm_state in ARM_WAIT_STATES)
+                     or self._robots[i].status_flags & CS_ROBOT_STATUS_ESTIMATOR_DEGRADED)
+
+    def _wait_ready(self, t: float, unready: tuple[int, ...], fix: tuple[float, float] | None) -> None:
+        fault = "robot " + ", ".join(map(str, unready)) + " back: waiting for it to be armed and locate itself"
+        if fault != self._fault:
+            self._announce(f"{fault} (mission still paused)", t)
+        self._hold(t, "paused", fault, fix)
+
     def _step(self, t: float, fix: tuple[float, float] | None) -> None:
         if self._paused_by:
             self._announce(f"robot {', '.join(map(str, self._paused_by))} reporting again: mission resumed", t)
             self._paused_by = ()
-            # Restart the desired trajectory from where the stopped robots are; clear the integrators.
-            self.station.generator = TrajectoryGenerator(self.mission.trajectory)
-            self.station.controller.reset()
+            # Restart the desired trajectory from where the stopped robots are (no time integrated over the pause).
+            self.station.restart()
         elif self._phase == "waiting_for_robots":
             self._announce("all robots reporting: mission started", t)
         poses = np.array([self._robots[i].pose for i in self.robot_ids], dtype=float)

@@ -46,4 +46,25 @@ static inline bool cs_is_finite_f(float value) {
     return (value == value) && (value <= 3.402823466e38f) && (value >= -3.402823466e38f);
 }
 
+/// Parses text as a decimal whole number of at most 20 digits, no sign or spaces, into *out when it is <= max.
+/// Returns CS_OK, or CS_ERR_ARGUMENT (*out untouched) for NULL, an empty string, a non-digit or a value above max.
+static inline int cs_parse_u64_dec(const char *text, uint64_t max, uint64_t *out) {
+    if (text == NULL || out == NULL || text[0] == '\0') {
+        return CS_ERR_ARGUMENT;
+    }
+    uint64_t value = 0u;
+    for (size_t i = 0; text[i] != '\0'; i++) { /* bounded: returns after 20 digits at most */
+        if (i >= 20u || text[i] < '0' || text[i] > '9') {
+            return CS_ERR_ARGUMENT;
+        }
+        const uint64_t digit = (uint64_t)(text[i] - '0');
+        if (value > (max - digit) / 10u) {
+            return CS_ERR_ARGUMENT;
+        }
+        value = value * 10u + digit;
+    }
+    *out = value;
+    return CS_OK;
+}
+
 #endif

@@ -79,6 +79,28 @@ static void nan_and_infinities_are_not_finite(void) {
     TEST_ASSERT_FALSE(cs_is_finite_f(-INFINITY));
 }
 
+static void decimal_whole_numbers_parse_up_to_the_limit(void) {
+    uint64_t v = 7u;
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_parse_u64_dec("0", 10u, &v));
+    TEST_ASSERT_TRUE(v == 0u);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_parse_u64_dec("281474976710655", 0xFFFFFFFFFFFFull, &v));
+    TEST_ASSERT_TRUE(v == 0xFFFFFFFFFFFFull);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_parse_u64_dec("18446744073709551615", UINT64_MAX, &v));
+    TEST_ASSERT_TRUE(v == UINT64_MAX);
+}
+
+static void bad_or_too_large_numbers_are_refused_and_leave_the_output(void) {
+    uint64_t v = 7u;
+    const char *bad[] = {"", "-1", "+1", " 1", "1 ", "1.5", "0x10", "281474976710656", "18446744073709551616",
+                         "000000000000000000001"};
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_parse_u64_dec(bad[i], 0xFFFFFFFFFFFFull, &v));
+        TEST_ASSERT_TRUE(v == 7u);
+    }
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_parse_u64_dec(NULL, 10u, &v));
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_parse_u64_dec("1", 10u, NULL));
+}
+
 int main(void) {
     UNITY_BEGIN();
     RUN_TEST(angle_inside_range_is_returned_unchanged);
@@ -91,5 +113,7 @@ int main(void) {
     RUN_TEST(clamp_of_infinity_gives_the_bound);
     RUN_TEST(finite_values_are_finite_including_extremes);
     RUN_TEST(nan_and_infinities_are_not_finite);
+    RUN_TEST(decimal_whole_numbers_parse_up_to_the_limit);
+    RUN_TEST(bad_or_too_large_numbers_are_refused_and_leave_the_output);
     return UNITY_END();
 }

@@ -49,11 +49,13 @@ typedef struct {
     const char *key_file;
     bool insecure;
     double timeout_s;
+    bool have_sign_base;
+    uint64_t sign_base_10us;
 } options_t;
 
 static const char *const g_usage =
     "usage: robot --id N (--key-file FILE | --insecure-unsigned) [--radio EP] [--can EP] [--hil EP]\n"
-    "             [--timeout-s S] [--help]\n"
+    "             [--timeout-s S] [--sign-base-10us T] [--help]\n"
     "One clusterspace robot's firmware on the host.\n"
     "  --id N                robot id 1..4 (MAVLink system id, CAN node id, velocity element N-1)\n"
     "  --radio EP            tcp:HOST:PORT (connect), tcpin:HOST:PORT (listen), pty (prints the slave path),\n"
@@ -64,6 +66,9 @@ static const char *const g_usage =
     "  --key-file FILE       32-byte MAVLink signing key (mode 0600); required unless --insecure-unsigned\n"
     "  --insecure-unsigned   accept unsigned commands and send unsigned (testing only)\n"
     "  --timeout-s S         bound of every lockstep wait, seconds (default 10)\n"
+    "  --sign-base-10us T    signing time at clock 0, 10 us units since 2015-01-01 UTC (default: 0 in lockstep,\n"
+    "                        the host's clock otherwise); the HIL passes its own so that all nodes share one\n"
+    "                        time base and a restarted robot signs above its earlier packets\n"
     "Hosts must be loopback (127.0.0.1, ::1, localhost). Radio or CAN is required.\n";
 
 static int usage_error(const char *message, const char *arg) {
@@ -84,7 +89,8 @@ static int parse_options(int argc, char **argv, options_t *o) {
             o->insecure = true;
             continue;
         }
-        static const char *const with_value[] = {"--id", "--radio", "--can", "--hil", "--key-file", "--timeout-s"};
+        static const char *const with_value[] = {"--id", "--radio", "--can", "--hil", "--key-file", "--timeout-s",
+                                                    "--sign-base-10us"};
         bool known = false;
         for (size_t k = 0; k < sizeof with_value / sizeof with_value[0]; k++) {
             known = known || strcmp(a, with_value[k]) == 0;
@@ -110,6 +116,11 @@ static int parse_options(int argc, char **argv, options_t *o) {
                 return usage_error("--timeout-s must be a number of seconds in (0, 3600], got", v);
             }
             o->timeout_s = s;
+        } else if (strcmp(a, "--sign-base-10us") == 0) {
+            if (cs_parse_u64_dec(v, CS_MAV_TIMESTAMP_MAX, &o->sign_base_10us) != CS_OK) {
+                return usage_error("--sign-base-10us must be a whole number 0..2^48-1, got", v);
+            }
+            o->have_sign_base = true;
         } else if (strcmp(a, "--radio") == 0) {
             o->radio = v;
         } else if (strcmp(a, "--can") == 0) {
@@ -368,6 +379,9 @@ int main(int argc, char **argv) {
     cfg.link.use_can = h->can.kind != HOST_EP_NONE;
     /* Lockstep signs with simulated time (deterministic); the wall-clock mode with real time. */
     cfg.link.timestamp_base_10us = h->hil.kind == HOST_EP_NONE ? host_unix_timestamp_10us() : 0u;
+    if (o.have_sign_base) {
+        cfg.link.timestamp_base_10us = o.sign_base_10us;
+    }
     if (cs_app_init(&g_app, &cfg, &h->io) != CS_OK) {
         fprintf(stderr, "robot: application setup failed\n");
         status = EXIT_FAIL;

@@ -2,7 +2,7 @@
  *
  * UART0 carries the radio (signed MAVLink), UART1 the HIL lockstep link. Options come from the semihosting
  * command line (QEMU -append): --id N (1..4), and --key-file PATH (read through semihosting, 32 bytes) or
- * --insecure-unsigned. Lockstep exactly as the host port: for each CS_HIL_SENSORS the radio is read until the
+ * --insecure-unsigned, optionally --sign-base-10us T (signing time at guest time 0, as the host port's option). Lockstep exactly as the host port: for each CS_HIL_SENSORS the radio is read until the
  * received byte total reaches radio_rx_bytes_total (bounded: LOCKSTEP_TIMEOUT_US of guest time, then a console
  * message and exit status 1), one tick runs (robot + link), its radio bytes are queued first, then
  * CS_HIL_ACTUATORS. The CPU load in telemetry is the SysTick cycle meter's count over the previous tick (robot +
@@ -33,6 +33,7 @@ typedef struct {
     unsigned id;
     const char *key_file;
     int insecure;
+    uint64_t sign_base_10us;
 } options_t;
 
 static void fail(const char *message, int status) {
@@ -70,10 +71,14 @@ static void parse_options(char *line, options_t *o) {
             }
         } else if (strcmp(words[i], "--key-file") == 0 && i + 1u < count) {
             o->key_file = words[++i];
+        } else if (strcmp(words[i], "--sign-base-10us") == 0 && i + 1u < count) {
+            if (cs_parse_u64_dec(words[++i], CS_MAV_TIMESTAMP_MAX, &o->sign_base_10us) != CS_OK) {
+                fail("--sign-base-10us must be a whole number 0..2^48-1", EXIT_USAGE);
+            }
         } else {
             mps2_console_puts("robot.elf: unknown option ");
             mps2_console_puts(words[i]);
-            fail("(options: --id N, --key-file PATH or --insecure-unsigned)", EXIT_USAGE);
+            fail("(options: --id N, --key-file PATH or --insecure-unsigned, --sign-base-10us T)", EXIT_USAGE);
         }
     }
     if (o->id == 0u) {
@@ -113,7 +118,7 @@ static void radio_until(cs_app_t *app, uint32_t *rx_total, uint32_t target) {
 }
 
 int main(void) {
-    options_t o = {0u, NULL, 0};
+    options_t o = {0u, NULL, 0, 0u};
     if (mps2_semihost_cmdline(g_cmdline, sizeof g_cmdline) < 0) {
         fail("cannot read the semihosting command line", EXIT_USAGE);
     }
@@ -131,6 +136,7 @@ int main(void) {
     cfg.link.system_id = (uint8_t)o.id;
     cfg.link.key = o.key_file != NULL ? key : NULL;
     cfg.link.use_radio = true;
+    cfg.link.timestamp_base_10us = o.sign_base_10us;
     if (cs_app_init(&g_app, &cfg, &io) != CS_OK) {
         fail("application setup failed", EXIT_FAIL);
     }

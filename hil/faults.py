@@ -1,0 +1,119 @@
+"""Fault schedules of HIL scenarios: the ``[[faults]]`` tables and the ``[checks]`` table of a scenario file.
+
+Each fault has a ``kind``, a ``start_s`` (simulated seconds) and, for the kinds that end, a ``duration_s``:
+
+    [[faults]]
+    kind = "radio_loss"        # packet loss on the emulated radio: every air packet is lost for each receiver
+    start_s = 15.0             # independently with loss_prob (serial link only)
+    duration_s = 20.0
+    loss_prob = 0.1
+    kind = "radio_outage"      # the radio carries nothing at all for duration_s (serial link only)
+    kind = "station_kill"      # the in-process station stops cycling at start_s and sends nothing more (no duration)
+    kind = "firmware_restart"  # robot N's firmware process is killed by its PID at start_s (motors unpowered) and
+    robot = 2                  # a new one is started and wired in duration_s later (its state starts from scratch)
+    kind = "uwb_outage"        # robot N gets no UWB fixes for duration_s
+    kind = "target_lost"       # no target fixes reach the station for duration_s
+    kind = "rogue"             # a rogue node on the radio channel / the CAN bus (hil.rogue) sends forged, wrongly
+    period_s = 1.0             # signed and replayed commands, one round every period_s, replaying genuine station
+    replay_delay_s = 2.0       # packets it recorded at least replay_delay_s earlier
+
+    [checks]
+    read_params_s = 36.0       # the station asks every robot for all its parameters (PARAM_REQUEST_LIST, one robot
+                               # per second from then) and the report lists what they answered
+
+``parse_faults`` validates (one line per mistake: "FILE: faults[i].field: reason"); hil.injector runs them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from station.missions import _Table
+
+__all__ = ["FAULT_KINDS", "RADIO_FAULTS", "ROBOT_FAULTS", "Fault", "parse_checks", "parse_faults"]
+
+FAULT_KINDS = ("radio_loss", "radio_outage", "station_kill", "firmware_restart", "uwb_outage", "target_lost", "rogue")
+RADIO_FAULTS = ("radio_loss", "radio_outage")
+ROBOT_FAULTS = ("firmware_restart", "uwb_outage")
+_ENDLESS = ("station_kill",)
+_FIELDS = {
+    "radio_loss": {"loss_prob"},
+    "rogue": {"period_s", "replay_delay_s"},
+    "firmware_restart": {"robot"},
+    "uwb_outage": {"robot"},
+}
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One scheduled fault (see the module docstring); robot is 1..3 for robot faults, 0 otherwise."""
+
+    kind: str
+    start_s: float
+    duration_s: float = math.inf
+    robot: int = 0
+    loss_prob: float = 1.0
+    period_s: float = 1.0
+    replay_delay_s: float = 2.0
+
+    @property
+    def end_s(self) -> float:
+        return self.start_s + self.duration_s
+
+    def active(self, t_s: float) -> bool:
+        """True at simulated time t_s within [start_s, start_s + duration_s)."""
+        return self.start_s <= t_s < self.end_s
+
+
+def _one(t: _Table, duration_s: float, robots: int) -> Fault:
+    kind = t.text("kind", choices=FAULT_KINDS)
+    for key in t.data:
+        if key not in {"kind", "start_s", "duration_s"} | _FIELDS.get(kind, set()):
+            t.fail(key, f"unknown key for a {kind} fault")
+    start = t.number("start_s", minimum=0.0)
+    if start >= duration_s:
+        t.fail("start_s", f"must be below the scenario's duration_s ({duration_s:g})")
+    if kind in _ENDLESS:
+        return Fault(kind, start)
+    length = t.number("duration_s", positive=True)
+    robot = int(t.number("robot", minimum=1, maximum=robots)) if kind in ROBOT_FAULTS else 0
+    if kind in ROBOT_FAULTS and t.data["robot"] != robot:
+        t.fail("robot", f"must be a whole robot number 1..{robots}, got {t.data['robot']!r}")
+    loss = t.number("loss_prob", positive=True, maximum=1.0) if kind == "radio_loss" else 1.0
+    period = t.number("period_s", default=1.0, minimum=0.05, maximum=60.0) if kind == "rogue" else 1.0
+    delay = t.number("replay_delay_s", default=2.0, minimum=0.1, maximum=600.0) if kind == "rogue" else 2.0
+    return Fault(kind, start, length, robot, loss, period, delay)
+
+
+def parse_faults(top: _Table, duration_s: float, robots: int) -> tuple[Fault, ...]:
+    """The scenario's ``[[faults]]`` (none when absent), validated; raises MissionError naming the field."""
+    top.used.add("faults")
+    raw = top.data.get("faults", [])
+    if not isinstance(raw, list):
+        top.fail("faults", "must be an array of tables [[faults]] with kind, start_s, ...")
+    out: list[Fault] = []
+    for i, item in enumerate(raw):
+        t = _Table(top.source, f"faults[{i}]", item)
+        fault = _one(t, duration_s, robots)
+        t.finish()
+        for j, other in enumerate(out):
+            same_robot = fault.kind in ROBOT_FAULTS and other.kind == fault.kind and other.robot == fault.robot
+            exclusive = fault.kind in ("station_kill", "rogue") and other.kind == fault.kind
+            radio = fault.kind in RADIO_FAULTS and other.kind in RADIO_FAULTS
+            overlap = fault.start_s < other.end_s and other.start_s < fault.end_s
+            if exclusive or ((same_robot or radio) and overlap):
+                t.fail("start_s", f"overlaps faults[{j}] ({other.kind} from {other.start_s:g} s)")
+        out.append(fault)
+    return tuple(out)
+
+
+def parse_checks(top: _Table, duration_s: float) -> float | None:
+    """``[checks] read_params_s`` (None when absent); it must leave the robots time to answer."""
+    t = top.table("checks", required=False)
+    value = t.number("read_params_s", minimum=0.0, maximum=duration_s) if t.has("read_params_s") else None
+    t.finish()
+    if value is not None and value > duration_s - 4.0:
+        t.fail("read_params_s", f"must be at most duration_s - 4 ({duration_s - 4.0:g}): one robot per second "
+                                "answers, with a second to spare")
+    return value

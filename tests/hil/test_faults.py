@@ -1,0 +1,190 @@
+"""Fault scenarios in lockstep HIL (issue 6, item 1): real firmware binaries, the station runtime in the loop.
+
+Every scenario is hil/scenarios/faults/*.toml (the escort mission from formation, faults from 10-15 s); each run
+happens once per module and its report.json "faults" block holds what the fault did, as measured. Pass criteria:
+
+- radio loss 10 %: tracking RMS (ground truth, per axis) at most twice the nominal run's; 30 %: bounded (0.1 m);
+  2 s outage: the robots' watchdogs stop them, the station pauses and resumes, the formation comes back; no
+  collision and no robot inside an avoidance radius in any of them;
+- station killed: every robot stopped (zero duties, failsafe) within 0.5 s of the last command it accepted, by
+  its own watchdog, and its wheels have stopped 0.5 s later;
+- a robot's firmware restarted: the station pauses within 1.2 s with everyone stopped, re-arms the new process and
+  resumes once it is armed and located, without a lunge; none of its packets is rejected;
+- UWB outage of 3 s: the robot's estimator dead-reckons (degraded flag after EST_FIX_TMO = 2 s), error bounded,
+  flag cleared and error back to nominal when fixes return;
+- target lost for 2 s: no lunge (commands and robot speeds bounded, no jump of the station's target reference), then
+  tracking again.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from hil.firmware import HOST_BINARY
+from hil.scenario import SCENARIOS_DIR, ScenarioError, load_scenario, parse_scenario
+from hil.sim import RunOptions, Simulation
+
+FAULTS_DIR = SCENARIOS_DIR / "faults"
+SEED = 4
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    if not HOST_BINARY.is_file():
+        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware` (make test does)")
+    cache: dict[str, tuple[dict[str, Any], Simulation]] = {}
+
+    def get(name: str) -> tuple[dict[str, Any], Simulation]:
+        if name not in cache:
+            sim = Simulation(load_scenario(FAULTS_DIR / f"{name}.toml"),
+                             RunOptions(seed=SEED, out_dir=tmp_path_factory.mktemp(name)))
+            cache[name] = (sim.run(), sim)
+        return cache[name]
+
+    return get
+
+
+def _safe(report: dict[str, Any]) -> None:
+    assert report["collisions"] == 0, report["collision_list"]
+    assert report["avoidance_violations"] == 0, report["avoidance_violation_list"]
+
+
+def _measurement(report: dict[str, Any]) -> dict[str, Any]:
+    (m,) = report["faults"]["measurements"]
+    return m
+
+
+def test_radio_loss_of_10_percent_keeps_tracking_within_twice_nominal(runs) -> None:
+    nominal, _ = runs("nominal")
+    lossy, _ = runs("radio_loss_10")
+    _safe(nominal)
+    _safe(lossy)
+    assert 0.08 < _measurement(lossy)["loss_fraction"] < 0.12  # per packet and receiver, in the fault's window
+    for axis in ("rms_x_m", "rms_y_m"):
+        assert lossy["tracking"][axis] <= 2.0 * nominal["tracking"][axis], (lossy["tracking"], nominal["tracking"])
+    assert lossy["station_pauses"] == 0 and lossy["shape"]["max_p_m"] < 0.15
+
+
+def test_radio_loss_of_30_percent_keeps_tracking_bounded_and_nobody_collides(runs) -> None:
+    report, _ = runs("radio_loss_30")
+    _safe(report)
+    assert 0.27 < _measurement(report)["loss_fraction"] < 0.33
+    assert report["tracking"]["rms_x_m"] < 0.1 and report["tracking"]["rms_y_m"] < 0.1, report["tracking"]
+    assert report["tracking"]["max_error_m"] < 0.3
+    assert report["shape"]["max_p_m"] < 0.2 and report["shape"]["max_q_m"] < 0.2
+
+
+def test_two_second_radio_outage_stops_the_robots_pauses_and_recovers_the_formation(runs) -> None:
+    report, sim = runs("radio_outage")
+    _safe(report)
+    events = [e["text"] for e in report["events"]]
+    assert report["failsafe_events"] == 3, events  # every robot's watchdog stopped it once
+    # One pause message per robot as each falls silent, one resume when they report again.
+    assert report["station_pauses"] >= 1 and sum("mission resumed" in e for e in events) == 1, events
+    m = _measurement(report)
+    assert m["end_centroid_error_m"] < 0.06, m  # 5 s after the outage the centroid is back on the target
+    assert report["shape"]["last_10s"]["max_p_m"] < 0.1 and report["shape"]["last_10s"]["max_q_m"] < 0.1
+
+
+def test_killed_station_leaves_every_robot_stopped_by_its_own_watchdog_within_half_a_second(runs) -> None:
+    report, _ = runs("station_kill")
+    _safe(report)
+    m = _measurement(report)
+    assert len(m["robots"]) == 3
+    for robot in m["robots"]:
+        # The last command sent before the kill reached the robot and was accepted (reported as cmd_seq) ...
+        assert robot["last_command_s"] <= m["killed_s"] + 0.1 and robot["last_command_seq_reported"] == \
+            robot["last_command_seq"], robot
+        # ... then the watchdog (WD_TIMEOUT 0.5 s), not anything sooner, put the duties to zero and failsafe on.
+        assert 0.4 < robot["stop_latency_s"] <= 0.5 + 1e-9, robot
+        assert robot["wheel_radps_at_stop"] > 0.1  # it was driving
+        assert robot["wheel_radps_after_0_5s"] < 0.02, robot  # the wheels have run down (motor lag 0.08 s)
+
+
+def test_restarted_firmware_pauses_the_mission_and_resumes_once_rearmed_without_a_lunge(runs) -> None:
+    report, _ = runs("firmware_restart")
+    _safe(report)
+    m = _measurement(report)
+    old_pid, new_pid = m["pids"]
+    assert old_pid and new_pid and old_pid != new_pid
+    # Silent > 1 s after its last report (10 Hz telemetry: at most 0.1 s before the kill).
+    assert m["killed_s"] + 0.9 < m["station_paused_s"] <= m["killed_s"] + 1.2, m
+    assert m["paused_motion"]["max_robot_speed_mps"] < 0.01, m  # everyone stopped while paused
+    assert m["restarted_s"] < m["rearmed_s"] <= m["station_resumed_s"] < m["restarted_s"] + 1.0, m
+    assert m["max_robot_speed_mps"] < 0.3 and m["end_centroid_error_m"] < 0.05, m
+    # The new process signs on the network's time base: nothing it sent was taken for a replay.
+    assert report["link"]["rejected"] == 0, report["link"]
+    assert report["station_final_phase"] == "tracking"
+
+
+def test_uwb_outage_dead_reckons_flags_degraded_and_recovers(runs) -> None:
+    report, _ = runs("uwb_outage")
+    _safe(report)
+    m = _measurement(report)
+    assert m["start_s"] + 2.0 <= m["degraded_from_s"] <= m["start_s"] + 2.2, m  # EST_FIX_TMO = 2 s
+    assert m["end_s"] <= m["degraded_cleared_s"] <= m["end_s"] + 0.3, m
+    assert m["estimate_error_max_during_m"] < 0.25, m  # dead reckoning on encoders and gyro
+    assert m["estimate_error_after_m"] < 2.0 * m["estimate_error_before_m"] + 0.02, m
+    assert report["station_pauses"] == 0
+
+
+def test_lost_target_holds_the_cluster_without_a_lunge_and_reacquires(runs) -> None:
+    report, _ = runs("target_lost")
+    nominal, _ = runs("nominal")
+    _safe(report)
+    m = _measurement(report)
+    assert m["station_phases"] == ["tracking"], m  # the tracker predicts through the gap
+    # No jump of the centroid reference (desired centroid, rate-limited to 0.4 m/s: 0.02 m per cycle) at
+    # re-acquisition; the target estimate itself moves by one fix's noise then (sigma 0.05 m per axis).
+    assert m["max_reference_step_m"] <= 0.021 and m["max_reference_step_m"] <= 2 * m["max_reference_step_before_m"], m
+    assert m["max_estimate_step_m"] < 0.2, m
+    assert m["max_command_mps_during_and_after"] < m["max_command_mps_before"] + 0.1, m
+    assert m["max_robot_speed_mps"] < 0.3 and m["end_centroid_error_m"] < 0.06, m
+    assert report["tracking"]["rms_x_m"] < 2.0 * nominal["tracking"]["rms_x_m"]
+
+
+def _scenario_data(**faults: Any) -> dict[str, Any]:
+    return {"base": "nominal.toml", "faults": [faults]}
+
+
+@pytest.mark.parametrize(("fault", "message"), [
+    ({"kind": "radio_loss", "start_s": 1.0, "duration_s": 1.0}, "faults[0].loss_prob: is missing"),
+    ({"kind": "radio_loss", "start_s": 1.0, "duration_s": 1.0, "loss_prob": 1.5}, "faults[0].loss_prob: must be in"),
+    ({"kind": "uwb_outage", "start_s": 1.0, "duration_s": 1.0, "robot": 4}, "faults[0].robot: must be in [1, 3]"),
+    ({"kind": "uwb_outage", "start_s": 1.0, "duration_s": 1.0, "robot": 1.5}, "faults[0].robot: must be a whole"),
+    ({"kind": "station_kill", "start_s": 99.0}, "faults[0].start_s: must be below the scenario's duration_s"),
+    ({"kind": "earthquake", "start_s": 1.0}, "faults[0].kind: must be one of"),
+    ({"kind": "target_lost", "start_s": 1.0}, "faults[0].duration_s: is missing"),
+    ({"kind": "target_lost", "start_s": 1.0, "duration_s": 1.0, "robot": 2}, "faults[0].robot: unknown key"),
+])
+def test_bad_fault_entries_are_rejected_naming_the_field(fault: dict[str, Any], message: str) -> None:
+    with pytest.raises(ScenarioError, match=r"faults\[0\]") as err:
+        parse_scenario(_scenario_data(**fault), "bad.toml", FAULTS_DIR)
+    assert message in str(err.value)
+
+
+def test_overlapping_faults_of_one_robot_are_rejected() -> None:
+    data = {"base": "nominal.toml", "faults": [
+        {"kind": "firmware_restart", "robot": 1, "start_s": 5.0, "duration_s": 3.0},
+        {"kind": "firmware_restart", "robot": 1, "start_s": 7.0, "duration_s": 3.0}]}
+    with pytest.raises(ScenarioError, match=r"faults\[1\]\.start_s: overlaps faults\[0\]"):
+        parse_scenario(data, "bad.toml", FAULTS_DIR)
+
+
+def test_radio_faults_need_the_serial_link(tmp_path: Path) -> None:
+    sc = load_scenario(FAULTS_DIR / "radio_outage.toml")
+    with pytest.raises(ValueError, match=r"faults\[0\]: radio_outage needs --link serial"):
+        Simulation(sc, RunOptions(seed=1, link="can", out_dir=tmp_path))
+
+
+def test_scenario_base_file_is_merged_under_the_file_and_a_missing_base_is_named() -> None:
+    sc = load_scenario(FAULTS_DIR / "station_kill.toml")
+    assert sc.name == "faults_station_kill" and sc.duration_s == 20.0 and sc.from_s == 10.0
+    assert sc.robots == load_scenario(FAULTS_DIR / "nominal.toml").robots
+    with pytest.raises(ScenarioError, match="base: no scenario file"):
+        parse_scenario({"base": "nope.toml"}, "x.toml", FAULTS_DIR)
+    assert math.isinf(sc.faults[0].duration_s)
