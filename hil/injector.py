@@ -181,6 +181,7 @@ class FaultInjector:
             return
         if t >= self.read_params_s + self._reads_sent * READ_PARAMS_EVERY_S - 1e-9 and self.station_running(t):
             d = dialect()
+            sim.clock.set(t)  # the station's link sends at its clock's time: now, between two station cycles
             sim.link.send(d.MAVLink_param_request_list_message(self._reads_sent + 1, 0))
             self._reads_sent += 1
 

@@ -1,0 +1,127 @@
+"""A rogue node on the radio and on CAN (issue 6, item 2), in lockstep HIL with the real firmware binaries.
+
+hil/scenarios/faults/rogue.toml: from 5 s to 30 s the rogue (hil.rogue) sends, once a second, forged velocity
+commands, PARAM_SETs (VT_V_MAX 0.01, WD_TIMEOUT 10) and disarm commands, unsigned and signed with its own key, as
+the station and as itself, and replays genuine station packets it recorded 2 s or more earlier. Then the station
+reads every robot's parameters back (PARAM_REQUEST_LIST). Each run is compared with the same scenario without the
+rogue: no robot moved because of it, no parameter changed, no forged command was taken (cmd_seq), every robot stayed
+armed, and each packet is counted in the robots' telemetry (rx_unsigned, rx_bad_signature, rx_replayed). The
+signing key appears nowhere in the output, the logs or the repository.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hil.firmware import HOST_BINARY
+from hil.rogue import ROGUE_SEQ_BASE
+from hil.scenario import SCENARIOS_DIR, Scenario, load_scenario, parse_scenario
+from hil.sim import RunOptions, Simulation
+from hil.summary import summary_lines, write_outputs
+
+ROGUE = SCENARIOS_DIR / "faults" / "rogue.toml"
+REPO = Path(__file__).resolve().parents[2]
+PARAM_COUNT = 23
+SEED = 6
+
+
+def _clean_scenario() -> Scenario:
+    """rogue.toml without its [[faults]]: the run without the rogue (the parameter read-back kept)."""
+    data = tomllib.loads(ROGUE.read_text())
+    data.pop("faults")
+    return parse_scenario(data, "rogue-free.toml", ROGUE.parent)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    if not HOST_BINARY.is_file():
+        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware` (make test does)")
+    cache: dict[tuple[str, bool], tuple[dict[str, Any], Simulation]] = {}
+
+    def get(link: str, rogue: bool) -> tuple[dict[str, Any], Simulation]:
+        if (link, rogue) not in cache:
+            tmp = tmp_path_factory.mktemp(f"{link}-{'rogue' if rogue else 'clean'}")
+            sc = load_scenario(ROGUE) if rogue else _clean_scenario()
+            sim = Simulation(sc, RunOptions(seed=SEED, link=link, out_dir=tmp))
+            cache[(link, rogue)] = (sim.run(), sim)
+        return cache[(link, rogue)]
+
+    return get
+
+
+@pytest.mark.parametrize("link", ["serial", "can"])
+def test_rogue_commands_move_no_robot_and_change_no_parameter(runs, link: str) -> None:
+    attacked, sim_a = runs(link, True)
+    clean, sim_c = runs(link, False)
+    for report in (attacked, clean):
+        assert report["collisions"] == 0 and report["avoidance_violations"] == 0
+    f = attacked["faults"]
+    assert f["rogue"]["rounds"] == 25 and f["rogue"]["replayed"] > 25 * 3, f["rogue"]
+    # No forged command was ever accepted (its seq would be reported) and no robot was disarmed.
+    assert all(seq < ROGUE_SEQ_BASE for seq in f["robot_cmd_seq_max"]), f["robot_cmd_seq_max"]
+    assert f["robot_armed_last"] == [True, True, True]
+    # Same motion as without the rogue: its packets only take air time (or bus time) from the genuine ones.
+    a = np.array(sim_a.recording.robots)[:, :, :2]
+    c = np.array(sim_c.recording.robots)[:, :, :2]
+    assert a.shape == c.shape
+    assert float(np.max(np.hypot(*(a - c).transpose(2, 0, 1)))) < 0.05
+    assert abs(attacked["tracking"]["rms_x_m"] - clean["tracking"]["rms_x_m"]) < 0.01
+    # Every parameter read back at the end (PARAM_REQUEST_LIST) as in the clean run: VT_V_MAX and WD_TIMEOUT too.
+    read = f["params_read"]
+    assert read == clean["faults"]["params_read"]
+    for robot in ("1", "2", "3"):
+        assert len(read[robot]) == PARAM_COUNT, read[robot]
+        assert read[robot]["VT_V_MAX"] == pytest.approx(0.8) and read[robot]["WD_TIMEOUT"] == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("link", ["serial", "can"])
+def test_every_rogue_packet_is_counted_in_the_robots_telemetry(runs, link: str) -> None:
+    attacked, _ = runs(link, True)
+    clean, _ = runs(link, False)
+    rogue = attacked["faults"]["rogue"]
+    for rejects in attacked["faults"]["robot_rejects"]:
+        assert rejects == {"crc": 0, "unsigned": rogue["unsigned"], "bad_signature": rogue["bad_signature"],
+                           "replayed": rogue["replayed"]}, (rejects, rogue)
+    assert all(r == {"crc": 0, "unsigned": 0, "bad_signature": 0, "replayed": 0}
+               for r in clean["faults"]["robot_rejects"])
+    # The report's link block shows them too (the station's view of the robots' counters plus its own rejects).
+    assert attacked["link"]["rejected_by_robots"] == 3 * (rogue["unsigned"] + rogue["bad_signature"]
+                                                          + rogue["replayed"])
+
+
+def _key_forms(key: bytes) -> list[bytes]:
+    import base64
+
+    return [key, key.hex().encode(), key.hex().upper().encode(), base64.b64encode(key),
+            ", ".join(str(b) for b in key).encode()]
+
+
+def test_signing_key_appears_in_no_output_log_report_or_repository_file(tmp_path: Path, capfd) -> None:
+    if not HOST_BINARY.is_file():
+        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware`")
+    work, out = tmp_path / "work", tmp_path / "out"
+    sc = load_scenario(ROGUE).with_duration(12.0, 5.0)
+    sim = Simulation(sc, RunOptions(seed=SEED, out_dir=out, workdir=work))
+    report = sim.run()
+    write_outputs(sim, report)
+    print("\n".join(summary_lines(report, out)))
+    key = (work / "signing.key").read_bytes()
+    assert len(key) == 32
+    captured = capfd.readouterr()
+    files = [p for p in [*out.rglob("*"), *work.rglob("*")] if p.is_file() and p.name != "signing.key"]
+    assert any(p.name == "station.tlog" for p in files) and any(p.name.endswith(".log") for p in files)
+    blobs = {str(p): p.read_bytes() for p in files}
+    blobs["stdout"], blobs["stderr"] = captured.out.encode(), captured.err.encode()
+    tracked = subprocess.run(["git", "ls-files", "-z"], cwd=REPO, capture_output=True, check=True).stdout
+    for name in tracked.decode().split("\0"):
+        if name and (REPO / name).is_file():
+            blobs[name] = (REPO / name).read_bytes()
+    for form in _key_forms(key):
+        leaks = [name for name, blob in blobs.items() if form in blob]
+        assert not leaks, f"the key ({len(form)}-byte form) appears in {leaks}"
