@@ -66,11 +66,14 @@ def test_rogue_commands_move_no_robot_and_change_no_parameter(runs, link: str) -
     # No forged command was ever accepted (its seq would be reported) and no robot was disarmed.
     assert all(seq < ROGUE_SEQ_BASE for seq in f["robot_cmd_seq_max"]), f["robot_cmd_seq_max"]
     assert f["robot_armed_last"] == [True, True, True]
-    # Same motion as without the rogue: its packets only take air time (or bus time) from the genuine ones.
+    # Same motion as without the rogue. On CAN its frames take little bus time (the runs matched exactly when this
+    # was written); on the 57600-baud radio its ~1 kB a second of air time delays genuine packets by up to a few
+    # ticks, so the closed loop drifts by centimetres (4.8 cm measured with seed 6), far from what a forged 0.4 m/s
+    # command, a disarm or VT_V_MAX = 0.01 would do.
     a = np.array(sim_a.recording.robots)[:, :, :2]
     c = np.array(sim_c.recording.robots)[:, :, :2]
     assert a.shape == c.shape
-    assert float(np.max(np.hypot(*(a - c).transpose(2, 0, 1)))) < 0.05
+    assert float(np.max(np.hypot(*(a - c).transpose(2, 0, 1)))) < (0.1 if link == "serial" else 0.01)
     assert abs(attacked["tracking"]["rms_x_m"] - clean["tracking"]["rms_x_m"]) < 0.01
     # Every parameter read back at the end (PARAM_REQUEST_LIST) as in the clean run: VT_V_MAX and WD_TIMEOUT too.
     read = f["params_read"]
