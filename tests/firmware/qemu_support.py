@@ -13,6 +13,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hil.firmware import free_loopback_ports
+
 REPO = Path(__file__).resolve().parents[2]
 ARM_BUILD = REPO / "build" / "arm"
 ROBOT_ELF = ARM_BUILD / "robot.elf"
@@ -58,18 +60,6 @@ def run_image(elf: Path, append: str | None = None, timeout_s: float = 30.0) -> 
     if append is not None:
         command += ["-append", append]
     return subprocess.run(command, capture_output=True, text=True, timeout=timeout_s, check=False)
-
-
-def free_loopback_ports(count: int) -> list[int]:
-    """Ports the kernel just handed out on 127.0.0.1 (bound together, so distinct; then released for QEMU)."""
-    sockets = [socket.socket(socket.AF_INET, socket.SOCK_STREAM) for _ in range(count)]
-    try:
-        for sock in sockets:
-            sock.bind(("127.0.0.1", 0))
-        return [sock.getsockname()[1] for sock in sockets]
-    finally:
-        for sock in sockets:
-            sock.close()
 
 
 def stop_process(proc: subprocess.Popen[bytes]) -> None:
