@@ -72,6 +72,13 @@ DEFAULT_TARGET_COLLISION_RADIUS_M = 0.6
 # beyond a kilometre are no formation (and p^2 overflows for absurd values, turning the kinematics into NaN).
 MIN_ROBOT_SPACING_M = 0.5
 MAX_SHAPE_SIDE_M = 1000.0
+# Gains: the loop integrates its command once per cycle, so the error shrinks by (1 - kp dt) per cycle: at 20 Hz it
+# rings above kp = 20 /s and diverges above 40 /s. 10 /s keeps a factor two for the link's delay and for faster
+# loops; ki and kd are bounded alike (kd: at 20 Hz, 1 s multiplies UWB noise by 20), i_limit by any robot's speed.
+MAX_KP_PER_S = 10.0
+MAX_KI_PER_S2 = 10.0
+MAX_KD_S = 1.0
+MAX_I_LIMIT = 2.0
 
 
 class MissionError(ValueError):
@@ -306,10 +313,10 @@ def parse_mission(data: dict[str, Any], source: str = "mission") -> Mission:
     for var in REGULATED_NAMES:
         g = gains_t.table(var)
         gains[var] = PidGains(
-            kp=g.number("kp", minimum=0.0),
-            ki=g.number("ki", default=0.0, minimum=0.0),
-            kd=g.number("kd", default=0.0, minimum=0.0),
-            i_limit=g.number("i_limit", default=0.0, minimum=0.0),
+            kp=g.number("kp", minimum=0.0, maximum=MAX_KP_PER_S),
+            ki=g.number("ki", default=0.0, minimum=0.0, maximum=MAX_KI_PER_S2),
+            kd=g.number("kd", default=0.0, minimum=0.0, maximum=MAX_KD_S),
+            i_limit=g.number("i_limit", default=0.0, minimum=0.0, maximum=MAX_I_LIMIT),
         )
         g.finish()
     gains_t.finish()
