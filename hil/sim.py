@@ -350,16 +350,22 @@ class Simulation:
                 self._inject_fix(self._fix_encoder.encode(msg))
 
     def _send_steps(self, t_us: int, t: float, frame: Any) -> None:
-        """Every robot's radio bytes or CAN frames due by t, then its CS_HIL_SENSORS (no waiting for answers)."""
-        enc = {r.robot: (r.left_counts, r.right_counts) for r in frame.encoders}
+        """Every robot's radio bytes or CAN frames due by t, then every robot's CS_HIL_SENSORS (no waiting for
+        answers). The deliveries all go first: a firmware blocks on its HIL link, so only the sensor messages wake
+        the firmware processes, one after the other at the end."""
+        robots = self._robots
+        enc: list[tuple[int, int] | None] = [None] * len(robots)
+        for r in frame.encoders:
+            enc[r.robot] = (r.left_counts, r.right_counts)
         for g in frame.gyros:
-            self._robots[g.robot].gyro_radps = g.rate_radps
+            robots[g.robot].gyro_radps = g.rate_radps
         for c in frame.compasses:
-            self._robots[c.robot].compass_rad = c.heading_rad
+            robots[c.robot].compass_rad = c.heading_rad
         uwb = {f.tag: f for f in frame.uwb if f.tag != TARGET_ID}
         timeout = self.options.step_timeout_s
-        for robot in self._robots:
+        for robot in robots:
             self._deliver_to_robot(robot, t, timeout)
+        for robot in robots:
             if robot.down:
                 continue
             left, right = enc[robot.index]

@@ -419,7 +419,7 @@ class World:
             raise ValueError(f"obstacle names must be unique, got {names}")
         self.t_s = 0.0
         self.contacts: list[Contact] = []
-        self._substep_cache: tuple[float, tuple[int, float, np.ndarray, float]] | None = None
+        self._substep_cache: tuple[float, tuple[int, float, list[float], float]] | None = None
         self._sub_times = np.zeros(1)
         self._build_contact_candidates()
         ts = self.target_state()
@@ -485,29 +485,51 @@ class World:
     def step(self, dt_s: float) -> None:
         """Advance the world by ``dt_s`` seconds (split into sub-steps of at most ``physics_dt_s``).
 
-        The robots' sub-steps are computed together (closed form of the lag, cumulative sums of the arcs); the target
-        advances sub-step by sub-step, seeing the robots where they were at the start of each sub-step.
+        The robots' sub-steps are computed in plain floats (a handful of robots: numpy's per-call cost would
+        dominate), in the same operations and order as the closed form of the lag and the cumulative sums of the
+        arcs; the target advances sub-step by sub-step, seeing the robots where they were at the start of each.
         """
         dt_s = _require_positive("dt_s", dt_s)
         n_sub, h, weights, decay_n = self._substep_constants(dt_s)
         t0 = self.t_s
         p = self.params
-        w_ss = self._duty * p.max_wheel_speed_radps
-        offset = self._wheel_radps - w_ss
-        # Exact mean of the exponential lag over each sub-step, shape (n_sub, n, 2).
-        w_mean = w_ss + offset * weights
-        self._wheel_radps = w_ss + offset * decay_n
-        self._wheel_angle_rad += w_mean.sum(axis=0) * h
-        wl, wr = w_mean[..., 0], w_mean[..., 1]
-        v_h = (wl + wr) * (0.5 * p.wheel_radius_m * h)
-        dth = (wr - wl) * (p.wheel_radius_m * h / p.track_width_m)
-        th_after = np.cumsum(dth, axis=0)
-        th_after += self._pose[:, 2]
-        half = 0.5 * dth
-        # Exact arc: chord v h sin(dth/2) / (dth/2) along the mid-step heading (np.sinc is 1 at dth = 0).
-        steps = (v_h * np.sinc(half / math.pi)) * np.exp(1j * (th_after - half))
-        z = np.cumsum(steps, axis=0)
-        z += self._pose[:, 0] + 1j * self._pose[:, 1]
+        w_max = p.max_wheel_speed_radps
+        k_v = 0.5 * p.wheel_radius_m * h
+        k_th = p.wheel_radius_m * h / p.track_width_m
+        pi, sin, cos = math.pi, math.sin, math.cos
+        wheel = self._wheel_radps.tolist()
+        angle = self._wheel_angle_rad.tolist()
+        pose = self._pose.tolist()
+        z_cols: list[list[complex]] = []
+        for i, (dl, dr) in enumerate(self._duty.tolist()):
+            ss_l, ss_r = dl * w_max, dr * w_max
+            off_l, off_r = wheel[i][0] - ss_l, wheel[i][1] - ss_r
+            wheel[i] = [ss_l + off_l * decay_n, ss_r + off_r * decay_n]
+            x0, y0, th0 = pose[i]
+            sum_l = sum_r = 0.0
+            th_sum = x_sum = y_sum = 0.0
+            col: list[complex] = []
+            for wk in weights:
+                wl, wr = ss_l + off_l * wk, ss_r + off_r * wk  # exact mean of the lag over the sub-step
+                sum_l += wl
+                sum_r += wr
+                dth = (wr - wl) * k_th
+                th_sum += dth
+                th_after = th_sum + th0
+                half = 0.5 * dth
+                # Exact arc: chord v h sin(dth/2) / (dth/2) along the mid-step heading (as np.sinc: 1 at dth = 0).
+                y = pi * (half / pi)
+                chord = (wl + wr) * k_v * (sin(y) / y if y else 1.0)
+                heading = th_after - half
+                sx, sy = chord * cos(heading), chord * sin(heading)
+                x_sum += sx
+                y_sum += sy
+                col.append(complex(x_sum + x0, y_sum + y0))
+            angle[i] = [angle[i][0] + sum_l * h, angle[i][1] + sum_r * h]
+            th = (th_after + pi) % (2.0 * pi) - pi
+            pose[i] = [col[-1].real, col[-1].imag, pi if th == -pi else th]
+            z_cols.append(col)
+        z = np.array(z_cols, dtype=complex).T.copy()  # (n_sub, n), C order as the contact check expects
         times = t0 + self._sub_times
         times[-1] = t0 + dt_s
         target_xy = None
@@ -517,17 +539,15 @@ class World:
             before[1:, :, 0] = z[:-1].real
             before[1:, :, 1] = z[:-1].imag
             target_xy = self.target.advance_substeps(t0, times, before)
-        self._pose[:, 0] = z[-1].real
-        self._pose[:, 1] = z[-1].imag
-        th = np.remainder(th_after[-1] + math.pi, 2.0 * math.pi) - math.pi
-        th[th == -math.pi] = math.pi
-        self._pose[:, 2] = th
+        self._wheel_radps = np.array(wheel)
+        self._wheel_angle_rad = np.array(angle)
+        self._pose = np.array(pose)
         self.t_s = float(times[-1])
         self._record_contacts(times, z, target_xy)
 
-    def _substep_constants(self, dt_s: float) -> tuple[int, float, np.ndarray, float]:
-        """Sub-step count, length, the lag's mean weights per sub-step (n_sub, 1, 1) and its decay over dt_s,
-        cached for the last dt_s (the harness steps with one dt)."""
+    def _substep_constants(self, dt_s: float) -> tuple[int, float, list[float], float]:
+        """Sub-step count, length, the lag's mean weight of each sub-step and its decay over dt_s, cached for the
+        last dt_s (the harness steps with one dt)."""
         cached = self._substep_cache
         if cached is not None and cached[0] == dt_s:
             return cached[1]
@@ -535,7 +555,7 @@ class World:
         h = dt_s / n_sub
         tau = self.params.motor_time_constant_s
         decay = math.exp(-h / tau)
-        weights = (decay ** np.arange(n_sub) * ((tau / h) * (1.0 - decay)))[:, None, None]
+        weights = (decay ** np.arange(n_sub) * ((tau / h) * (1.0 - decay))).tolist()
         self._sub_times = h * np.arange(1, n_sub + 1)
         value = (n_sub, h, weights, decay ** n_sub)
         self._substep_cache = (dt_s, value)
