@@ -320,7 +320,13 @@ def wait_readable(socks: list[socket.socket], timeout_s: float) -> list[socket.s
 
 def send_all(sock: socket.socket, data: bytes, timeout_s: float) -> None:
     """Write all of ``data`` to a non-blocking socket, waiting at most ``timeout_s`` for room."""
-    view = memoryview(data)
+    try:  # the common case: room for all of it at once
+        sent = sock.send(data)
+    except (BlockingIOError, InterruptedError):
+        sent = 0
+    if sent == len(data):
+        return
+    view = memoryview(data)[sent:]
     deadline = time.monotonic() + timeout_s
     for _ in range(100_000):
         if not view:

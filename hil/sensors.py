@@ -272,8 +272,8 @@ class Sensors:
             self._gyro_bias = self._gyro_bias + self._rng.normal(0.0, g.bias_walk_radps_per_sqrt_s * math.sqrt(dt),
                                                                  self.n)
         noise = self._rng.normal(0.0, g.noise_std_radps, self.n) if g.noise_std_radps > 0 else np.zeros(self.n)
-        rate = world.body_rates()[:, 1] + self._gyro_bias + noise
-        return [GyroReading(t, i, float(rate[i])) for i in range(self.n)]
+        rate = (world.yaw_rates_radps() + self._gyro_bias + noise).tolist()
+        return [GyroReading(t, i, r) for i, r in enumerate(rate)]
 
     def _measure_uwb(self, world: World, t: float) -> None:
         u = self.config.uwb

@@ -439,7 +439,12 @@ class World:
         """Return each robot's forward speed (m/s) and yaw rate (rad/s) now, shape (n, 2)."""
         p = self.params
         wl, wr = self._wheel_radps[:, 0], self._wheel_radps[:, 1]
-        return np.column_stack([p.wheel_radius_m * (wl + wr) / 2.0, p.wheel_radius_m * (wr - wl) / p.track_width_m])
+        return np.column_stack([p.wheel_radius_m * (wl + wr) / 2.0, self.yaw_rates_radps()])
+
+    def yaw_rates_radps(self) -> np.ndarray:
+        """Return each robot's yaw rate (rad/s) now, shape (n,): column 1 of ``body_rates()``."""
+        p = self.params
+        return p.wheel_radius_m * (self._wheel_radps[:, 1] - self._wheel_radps[:, 0]) / p.track_width_m
 
     def encoder_counts(self) -> np.ndarray:
         """Return the encoder counts since the start, shape (n, 2) int64 (left, right): wheel angle quantized."""
@@ -635,26 +640,28 @@ class SafetyMonitor:
         self.min_target_distance_m = math.inf
         self.min_obstacle_distance_m = math.inf
         self.violations: list[Violation] = []
-        self._inside: np.ndarray | None = None
+        self._inside: list[bool] | None = None
         self._pairs: tuple[tuple[str, int | str, int | str], ...] | None = None
-        self._masks: list[tuple[np.ndarray, str]] = []
+        self._groups: list[tuple[list[int], str]] = []
 
     def update(self, world: World) -> None:
         """Record the world's last-step distances and any new avoidance-radius entries."""
-        pairs, dist, avoid = world.pair_distances()
+        pairs, dist_a, avoid_a = world.pair_distances()
         if pairs is not self._pairs:
-            kinds = np.array([p[0] for p in pairs])
             self._pairs = pairs
-            self._masks = [(kinds == kind, attr) for kind, attr in (
+            groups = [([c for c, pair in enumerate(pairs) if pair[0] == kind], attr) for kind, attr in (
                 ("robot-robot", "min_robot_distance_m"), ("robot-target", "min_target_distance_m"),
-                ("robot-obstacle", "min_obstacle_distance_m")) if np.any(kinds == kind)]
+                ("robot-obstacle", "min_obstacle_distance_m"))]
+            self._groups = [(cols, attr) for cols, attr in groups if cols]
             self._inside = None
-        for mask, attr in self._masks:
-            setattr(self, attr, min(getattr(self, attr), float(dist[mask].min())))
-        with np.errstate(invalid="ignore"):
-            inside = dist < avoid  # NaN radius (robot-robot) compares False
-        entered = inside if self._inside is None else inside & ~self._inside
-        for c in np.flatnonzero(entered):
-            _, robot, what = pairs[c]
-            self.violations.append(Violation(world.t_s, int(robot), str(what), float(dist[c]), float(avoid[c])))
+        # Plain floats: a handful of pairs per step.
+        dist, avoid = dist_a.tolist(), avoid_a.tolist()
+        for cols, attr in self._groups:
+            setattr(self, attr, min(getattr(self, attr), min(dist[c] for c in cols)))
+        inside = [d < r for d, r in zip(dist, avoid, strict=True)]  # NaN radius (robot-robot) compares False
+        was = self._inside
+        for c, now in enumerate(inside):
+            if now and (was is None or not was[c]):
+                _, robot, what = pairs[c]
+                self.violations.append(Violation(world.t_s, int(robot), str(what), dist[c], avoid[c]))
         self._inside = inside
