@@ -419,7 +419,7 @@ class World:
             raise ValueError(f"obstacle names must be unique, got {names}")
         self.t_s = 0.0
         self.contacts: list[Contact] = []
-        self._substep_cache: tuple[float, tuple[int, float, np.ndarray, float]] | None = None
+        self._substep_cache: tuple[float, tuple[int, float, list[float], float]] | None = None
         self._sub_times = np.zeros(1)
         self._build_contact_candidates()
         ts = self.target_state()
@@ -439,7 +439,12 @@ class World:
         """Return each robot's forward speed (m/s) and yaw rate (rad/s) now, shape (n, 2)."""
         p = self.params
         wl, wr = self._wheel_radps[:, 0], self._wheel_radps[:, 1]
-        return np.column_stack([p.wheel_radius_m * (wl + wr) / 2.0, p.wheel_radius_m * (wr - wl) / p.track_width_m])
+        return np.column_stack([p.wheel_radius_m * (wl + wr) / 2.0, self.yaw_rates_radps()])
+
+    def yaw_rates_radps(self) -> np.ndarray:
+        """Return each robot's yaw rate (rad/s) now, shape (n,): column 1 of ``body_rates()``."""
+        p = self.params
+        return p.wheel_radius_m * (self._wheel_radps[:, 1] - self._wheel_radps[:, 0]) / p.track_width_m
 
     def encoder_counts(self) -> np.ndarray:
         """Return the encoder counts since the start, shape (n, 2) int64 (left, right): wheel angle quantized."""
@@ -485,29 +490,51 @@ class World:
     def step(self, dt_s: float) -> None:
         """Advance the world by ``dt_s`` seconds (split into sub-steps of at most ``physics_dt_s``).
 
-        The robots' sub-steps are computed together (closed form of the lag, cumulative sums of the arcs); the target
-        advances sub-step by sub-step, seeing the robots where they were at the start of each sub-step.
+        The robots' sub-steps are computed in plain floats (a handful of robots: numpy's per-call cost would
+        dominate), in the same operations and order as the closed form of the lag and the cumulative sums of the
+        arcs; the target advances sub-step by sub-step, seeing the robots where they were at the start of each.
         """
         dt_s = _require_positive("dt_s", dt_s)
         n_sub, h, weights, decay_n = self._substep_constants(dt_s)
         t0 = self.t_s
         p = self.params
-        w_ss = self._duty * p.max_wheel_speed_radps
-        offset = self._wheel_radps - w_ss
-        # Exact mean of the exponential lag over each sub-step, shape (n_sub, n, 2).
-        w_mean = w_ss + offset * weights
-        self._wheel_radps = w_ss + offset * decay_n
-        self._wheel_angle_rad += w_mean.sum(axis=0) * h
-        wl, wr = w_mean[..., 0], w_mean[..., 1]
-        v_h = (wl + wr) * (0.5 * p.wheel_radius_m * h)
-        dth = (wr - wl) * (p.wheel_radius_m * h / p.track_width_m)
-        th_after = np.cumsum(dth, axis=0)
-        th_after += self._pose[:, 2]
-        half = 0.5 * dth
-        # Exact arc: chord v h sin(dth/2) / (dth/2) along the mid-step heading (np.sinc is 1 at dth = 0).
-        steps = (v_h * np.sinc(half / math.pi)) * np.exp(1j * (th_after - half))
-        z = np.cumsum(steps, axis=0)
-        z += self._pose[:, 0] + 1j * self._pose[:, 1]
+        w_max = p.max_wheel_speed_radps
+        k_v = 0.5 * p.wheel_radius_m * h
+        k_th = p.wheel_radius_m * h / p.track_width_m
+        pi, sin, cos = math.pi, math.sin, math.cos
+        wheel = self._wheel_radps.tolist()
+        angle = self._wheel_angle_rad.tolist()
+        pose = self._pose.tolist()
+        z_cols: list[list[complex]] = []
+        for i, (dl, dr) in enumerate(self._duty.tolist()):
+            ss_l, ss_r = dl * w_max, dr * w_max
+            off_l, off_r = wheel[i][0] - ss_l, wheel[i][1] - ss_r
+            wheel[i] = [ss_l + off_l * decay_n, ss_r + off_r * decay_n]
+            x0, y0, th0 = pose[i]
+            sum_l = sum_r = 0.0
+            th_sum = x_sum = y_sum = 0.0
+            col: list[complex] = []
+            for wk in weights:
+                wl, wr = ss_l + off_l * wk, ss_r + off_r * wk  # exact mean of the lag over the sub-step
+                sum_l += wl
+                sum_r += wr
+                dth = (wr - wl) * k_th
+                th_sum += dth
+                th_after = th_sum + th0
+                half = 0.5 * dth
+                # Exact arc: chord v h sin(dth/2) / (dth/2) along the mid-step heading (as np.sinc: 1 at dth = 0).
+                y = pi * (half / pi)
+                chord = (wl + wr) * k_v * (sin(y) / y if y else 1.0)
+                heading = th_after - half
+                sx, sy = chord * cos(heading), chord * sin(heading)
+                x_sum += sx
+                y_sum += sy
+                col.append(complex(x_sum + x0, y_sum + y0))
+            angle[i] = [angle[i][0] + sum_l * h, angle[i][1] + sum_r * h]
+            th = (th_after + pi) % (2.0 * pi) - pi
+            pose[i] = [col[-1].real, col[-1].imag, pi if th == -pi else th]
+            z_cols.append(col)
+        z = np.array(z_cols, dtype=complex).T.copy()  # (n_sub, n), C order as the contact check expects
         times = t0 + self._sub_times
         times[-1] = t0 + dt_s
         target_xy = None
@@ -517,17 +544,15 @@ class World:
             before[1:, :, 0] = z[:-1].real
             before[1:, :, 1] = z[:-1].imag
             target_xy = self.target.advance_substeps(t0, times, before)
-        self._pose[:, 0] = z[-1].real
-        self._pose[:, 1] = z[-1].imag
-        th = np.remainder(th_after[-1] + math.pi, 2.0 * math.pi) - math.pi
-        th[th == -math.pi] = math.pi
-        self._pose[:, 2] = th
+        self._wheel_radps = np.array(wheel)
+        self._wheel_angle_rad = np.array(angle)
+        self._pose = np.array(pose)
         self.t_s = float(times[-1])
         self._record_contacts(times, z, target_xy)
 
-    def _substep_constants(self, dt_s: float) -> tuple[int, float, np.ndarray, float]:
-        """Sub-step count, length, the lag's mean weights per sub-step (n_sub, 1, 1) and its decay over dt_s,
-        cached for the last dt_s (the harness steps with one dt)."""
+    def _substep_constants(self, dt_s: float) -> tuple[int, float, list[float], float]:
+        """Sub-step count, length, the lag's mean weight of each sub-step and its decay over dt_s, cached for the
+        last dt_s (the harness steps with one dt)."""
         cached = self._substep_cache
         if cached is not None and cached[0] == dt_s:
             return cached[1]
@@ -535,7 +560,7 @@ class World:
         h = dt_s / n_sub
         tau = self.params.motor_time_constant_s
         decay = math.exp(-h / tau)
-        weights = (decay ** np.arange(n_sub) * ((tau / h) * (1.0 - decay)))[:, None, None]
+        weights = (decay ** np.arange(n_sub) * ((tau / h) * (1.0 - decay))).tolist()
         self._sub_times = h * np.arange(1, n_sub + 1)
         value = (n_sub, h, weights, decay ** n_sub)
         self._substep_cache = (dt_s, value)
@@ -615,26 +640,28 @@ class SafetyMonitor:
         self.min_target_distance_m = math.inf
         self.min_obstacle_distance_m = math.inf
         self.violations: list[Violation] = []
-        self._inside: np.ndarray | None = None
+        self._inside: list[bool] | None = None
         self._pairs: tuple[tuple[str, int | str, int | str], ...] | None = None
-        self._masks: list[tuple[np.ndarray, str]] = []
+        self._groups: list[tuple[list[int], str]] = []
 
     def update(self, world: World) -> None:
         """Record the world's last-step distances and any new avoidance-radius entries."""
-        pairs, dist, avoid = world.pair_distances()
+        pairs, dist_a, avoid_a = world.pair_distances()
         if pairs is not self._pairs:
-            kinds = np.array([p[0] for p in pairs])
             self._pairs = pairs
-            self._masks = [(kinds == kind, attr) for kind, attr in (
+            groups = [([c for c, pair in enumerate(pairs) if pair[0] == kind], attr) for kind, attr in (
                 ("robot-robot", "min_robot_distance_m"), ("robot-target", "min_target_distance_m"),
-                ("robot-obstacle", "min_obstacle_distance_m")) if np.any(kinds == kind)]
+                ("robot-obstacle", "min_obstacle_distance_m"))]
+            self._groups = [(cols, attr) for cols, attr in groups if cols]
             self._inside = None
-        for mask, attr in self._masks:
-            setattr(self, attr, min(getattr(self, attr), float(dist[mask].min())))
-        with np.errstate(invalid="ignore"):
-            inside = dist < avoid  # NaN radius (robot-robot) compares False
-        entered = inside if self._inside is None else inside & ~self._inside
-        for c in np.flatnonzero(entered):
-            _, robot, what = pairs[c]
-            self.violations.append(Violation(world.t_s, int(robot), str(what), float(dist[c]), float(avoid[c])))
+        # Plain floats: a handful of pairs per step.
+        dist, avoid = dist_a.tolist(), avoid_a.tolist()
+        for cols, attr in self._groups:
+            setattr(self, attr, min(getattr(self, attr), min(dist[c] for c in cols)))
+        inside = [d < r for d, r in zip(dist, avoid, strict=True)]  # NaN radius (robot-robot) compares False
+        was = self._inside
+        for c, now in enumerate(inside):
+            if now and (was is None or not was[c]):
+                _, robot, what = pairs[c]
+                self.violations.append(Violation(world.t_s, int(robot), str(what), dist[c], avoid[c]))
         self._inside = inside
