@@ -241,7 +241,7 @@ class Simulation:
         sc = self.scenario
         encoder = Encoder(STATION_SYSTEM_ID, STATION_COMPONENT_ID, key=key,
                           clock_10us=self.clock.signing_timestamp_10us)
-        verifier = Verifier(key, station_unsigned_msgids())
+        verifier = Verifier(key, station_unsigned_msgids(), own_system_id=STATION_SYSTEM_ID)
         tlog = self.options.out_dir / "station.tlog"
         tlog.unlink(missing_ok=True)
         if self.radio is not None:

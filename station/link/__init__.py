@@ -56,7 +56,7 @@ def open_link(
     if not signing:
         key = None
     encoder = Encoder(system_id, component_id, key=key, link_id=link_id, clock_10us=clock_10us)
-    verifier = Verifier(key, unsigned_msgids, new_stream_window_10us)
+    verifier = Verifier(key, unsigned_msgids, new_stream_window_10us, own_system_id=system_id)
     if url.startswith("can:"):
         parts = url.split(":", 2)
         if len(parts) != 3 or not parts[1] or not parts[2]:

@@ -80,8 +80,10 @@ class Verifier:
         key: bytes | None,
         unsigned_msgids: Iterable[int] | None = None,
         new_stream_window_10us: int = 0,
+        own_system_id: int | None = None,
     ) -> None:
         self._key = None if key is None else check_key(key)
+        self._own_sysid = own_system_id
         self._unsigned = default_unsigned_msgids() if unsigned_msgids is None else frozenset(unsigned_msgids)
         self._window = int(new_stream_window_10us)
         self._streams: dict[tuple[int, int, int], int] = {}
@@ -98,6 +100,11 @@ class Verifier:
             return False
         if msg.get_type() == "UNKNOWN" or msg.get_msgId() < 0:
             self.counters.crc_errors += 1  # as the C parser: no CRC extra for an unknown id
+            return False
+        if msg.get_srcSystem() == self._own_sysid:
+            # Only this node sends with its system id: a copy heard back is an echo or a replay of its own packet
+            # (and a new stream id would otherwise take a replay window slot).
+            self.counters.replayed += 1
             return False
         buf = bytes(msg.get_msgbuf())
         is_signed = buf[0] == 0xFD and bool(buf[2] & IFLAG_SIGNED)

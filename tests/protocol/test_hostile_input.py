@@ -192,3 +192,13 @@ def test_parser_and_verifier_survive_mutated_packets_and_accept_only_genuine_new
     fresh = signed_state(100, 10_000)
     msgs = [m for m in Parser().feed(fresh) if verifier.accept(m)]
     assert len(msgs) == 1 and msgs[0].time_us == 100
+
+
+def test_a_packet_claiming_the_receivers_own_system_id_is_counted_as_replayed_and_takes_no_stream():
+    own = Encoder(255, 190, key=KEY).encode(robot_state(7), timestamp_10us=5_000)
+    verifier = Verifier(KEY, own_system_id=255)
+    assert not [m for m in Parser().feed(own) if verifier.accept(m)]
+    assert verifier.counters.replayed == 1 and verifier.counters.accepted == 0
+    # A robot's genuine packet is still taken, and a receiver without an own id takes the station's packet.
+    assert len([m for m in Parser().feed(signed_state(8, 6_000)) if verifier.accept(m)]) == 1
+    assert len([m for m in Parser().feed(own) if Verifier(KEY).accept(m)]) == 1
