@@ -86,6 +86,9 @@ def wrap_pi(angle_rad: float) -> float:
     return wrapped - math.pi
 
 
+_PLAIN_NUMBERS = frozenset((float, int))  # exact types: bool and numpy scalars take the general path
+
+
 def finite_vector(values: object, size: int, name: str) -> list[float]:
     """Flatten values (any shape holding `size` numbers, e.g. R as 9 or 3x3) to a list of finite floats.
 
@@ -94,8 +97,8 @@ def finite_vector(values: object, size: int, name: str) -> list[float]:
     kind = type(values)
     if kind is np.ndarray and values.dtype == np.float64 and values.size == size:  # type: ignore[attr-defined]
         out = values.ravel().tolist()  # type: ignore[attr-defined]
-    elif (kind is list or kind is tuple) and len(values) == size and all(  # type: ignore[arg-type]
-            isinstance(x, float) or type(x) is int for x in values):  # type: ignore[attr-defined]
+    elif (kind is list or kind is tuple) and len(values) == size and _PLAIN_NUMBERS.issuperset(  # type: ignore[arg-type]
+            map(type, values)):  # type: ignore[arg-type]
         out = [float(x) for x in values]  # type: ignore[attr-defined]  # what numpy would make of them
     else:
         try:
@@ -105,7 +108,8 @@ def finite_vector(values: object, size: int, name: str) -> list[float]:
         if arr.size != size:
             raise ValueError(f"{name}: must hold {size} numbers, got shape {np.shape(values)}")
         out = arr.tolist()
-    if not all(math.isfinite(x) for x in out):
+    # A finite sum has no NaN or infinity among its terms; only a non-finite sum (or an overflow) needs the look.
+    if not math.isfinite(sum(out)) and not all(math.isfinite(x) for x in out):
         raise ValueError(f"{name}: must be finite, got {out}")
     return out
 
@@ -330,13 +334,24 @@ def position_rates_scalar(
     Hot-path form of inverse_jacobian on plain floats (phi_i do not enter robot positions). No checks: the caller
     has run check_shape on (p, q, beta). hand=-1 selects the mirror formation for unsigned beta.
     """
-    parts = _position_partials(thc, p, q, beta if hand == 1 else -beta)
-    bd = beta_dot if hand == 1 else -beta_dot
-    out = []
-    for i, part in enumerate(parts):
-        base = xc_dot if i % 2 == 0 else yc_dot
-        out.append(base + part[0] * thc_dot + part[1] * p_dot + part[2] * q_dot + part[3] * bd)
-    return tuple(out)  # type: ignore[return-value]
+    # The rows of _position_partials contracted with Cdot by hand: the angle a of the formation changes at
+    # a_dot = a_p p_dot + a_q q_dot + a_b beta_dot, which robots 2 and 3 share (about a third of the work).
+    if hand != 1:
+        beta, beta_dot = -beta, -beta_dot
+    cb, sb = math.cos(beta), math.sin(beta)
+    m, _, g2, g3 = _inverse_terms(thc, p, q, beta)
+    kappa = m * m
+    st, ct = math.sin(thc), math.cos(thc)
+    m_dot3 = ((p + q * cb) * p_dot + (q + p * cb) * q_dot - p * q * sb * beta_dot) / (3.0 * m)
+    a_dot = (-q * sb * p_dot + p * sb * q_dot + q * (q + p * cb) * beta_dot) / kappa
+    m3_thd = m / 3.0 * thc_dot
+    x1 = xc_dot + m3_thd * ct + m_dot3 * st
+    y1 = yc_dot - m3_thd * st + m_dot3 * ct
+    w2 = p * (thc_dot + a_dot)
+    w3 = q * (thc_dot + a_dot - beta_dot)
+    s2, c2, s3, c3 = math.sin(g2), math.cos(g2), math.sin(g3), math.cos(g3)
+    return (x1, y1, x1 - w2 * c2 - s2 * p_dot, y1 + w2 * s2 - c2 * p_dot,
+            x1 - w3 * c3 - s3 * q_dot, y1 + w3 * s3 - c3 * q_dot)
 
 
 def condition_number(c_in: np.ndarray, *, signed_beta: bool = False, handedness: int = 1) -> float:

@@ -77,7 +77,8 @@ class ControllerConfig:
 
 @dataclass(frozen=True)
 class ControlOutput:
-    """One cycle's result. Arrays are fresh numpy copies; the 6-vectors are ordered (xc, yc, thc, p, q, beta).
+    """One cycle's result. Arrays are fresh (views into one array owned by this result); the 6-vectors are ordered
+    (xc, yc, thc, p, q, beta).
 
     robot_velocities: 3x2 commanded (xdot_i, ydot_i) in m/s, after the speed limit.
     measured_c: the measured C (9). errors: desired - measured (6, angles wrapped).
@@ -176,23 +177,25 @@ class ClusterController:
         errors = [0.0] * 6
         command = [0.0] * 6
         candidate = [0.0] * 6
+        angle, ilim, kp, ki, kd, integral = self._angle, self._ilim, self._kp, self._ki, self._kd, self._integral
         for k in range(6):
             e = c_des[k] - meas[k]
-            if self._angle[k]:
+            if angle[k]:
                 e = wrap_pi(e)
             errors[k] = e
-            integ = self._integral[k]
-            if self._ilim[k] > 0.0:
-                new = integ + self._ki[k] * e * dt_s
+            integ = integral[k]
+            lim = ilim[k]
+            if lim > 0.0:
+                new = integ + ki[k] * e * dt_s
                 if math.isfinite(new):
-                    integ = min(max(new, -self._ilim[k]), self._ilim[k])
+                    integ = min(max(new, -lim), lim)
             candidate[k] = integ
-            u = rate_des[k] + self._kp[k] * e + integ
-            if prev is not None and self._kd[k] != 0.0:
+            u = rate_des[k] + kp[k] * e + integ
+            if prev is not None and kd[k] != 0.0:
                 d = meas[k] - prev[k]
-                if self._angle[k]:
+                if angle[k]:
                     d = wrap_pi(d)
-                u += self._kd[k] * (rate_des[k] - d / dt_s)
+                u += kd[k] * (rate_des[k] - d / dt_s)
             command[k] = u
         rates = position_rates_scalar(c[2], c[6], c[7], c[8], *command, hand=hand)
         fastest = max(math.hypot(rates[0], rates[1]), math.hypot(rates[2], rates[3]), math.hypot(rates[4], rates[5]))
@@ -204,11 +207,13 @@ class ClusterController:
             if scale == 1.0 or not grows:
                 self._integral[k] = candidate[k]
         self._prev = list(meas)
+        # One array for all four results (each np.array call costs about as much as the whole PID), cut into views.
+        out = np.array([v * scale for v in rates] + list(c) + errors + command)
         return ControlOutput(
-            robot_velocities=np.array(rates).reshape(3, 2) * scale,
-            measured_c=np.array(c),
-            errors=np.array(errors),
-            cluster_command=np.array(command),
+            robot_velocities=out[:6].reshape(3, 2),
+            measured_c=out[6:15],
+            errors=out[15:21],
+            cluster_command=out[21:27],
             scale=scale,
         )
 
