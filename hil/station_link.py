@@ -37,7 +37,7 @@ class _SimLink(Link):
         self._inject_parser = Parser()
         self._injected: deque[bytes] = deque()
         self.observers: list[Callable[[Any], None]] = []  # called with each message the station accepts
-        super().__init__(encoder, verifier, tlog)
+        super().__init__(encoder, verifier, tlog, tlog_time_us=clock.unix_time_us)
 
     def recv(self, timeout_s: float = 0.0) -> Any | None:
         msg = super().recv(timeout_s)

@@ -96,6 +96,10 @@ class SimClock:
         if t > self._t:
             self._t = t
 
+    def unix_time_us(self) -> int:
+        """Simulated time as Unix time in microseconds from SIM_SIGNING_EPOCH_UNIX_S (for .tlog stamps)."""
+        return int(round((SIM_SIGNING_EPOCH_UNIX_S + self._t) * 1e6))
+
     def signing_timestamp_10us(self) -> int:
         """Deterministic signing time: SIM_SIGNING_EPOCH_UNIX_S + simulated time, in 10 us units."""
         return int(round((SIM_SIGNING_EPOCH_UNIX_S - MAVLINK_EPOCH_UNIX_S + self._t) * 100_000))

@@ -11,6 +11,7 @@ import struct
 import time
 from abc import ABC, abstractmethod
 from collections import deque
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -52,15 +53,25 @@ class LinkCounters:
         return asdict(self)
 
 
-class TlogWriter:
-    """Writes packets as a standard .tlog: 8-byte big-endian Unix time in microseconds, then the raw packet."""
+def wall_time_us() -> int:
+    """Unix time in microseconds (the .tlog time stamp of a link on wall time)."""
+    return int(time.time() * 1e6)
 
-    def __init__(self, path: str | Path) -> None:
+
+class TlogWriter:
+    """Writes packets as a standard .tlog: 8-byte big-endian Unix time in microseconds, then the raw packet.
+
+    time_us gives the stamp: wall time by default; a link on simulated time passes its clock, so a HIL log is
+    stamped with the simulated instants (and the same seed gives the same file).
+    """
+
+    def __init__(self, path: str | Path, time_us: Callable[[], int] = wall_time_us) -> None:
         self._file: BinaryIO | None = open(path, "ab")  # noqa: SIM115 (closed in close())
+        self._time_us = time_us
 
     def write(self, packet: bytes) -> None:
         if self._file is not None:
-            self._file.write(struct.pack(">Q", int(time.time() * 1e6)) + packet)
+            self._file.write(struct.pack(">Q", self._time_us()) + packet)
             self._file.flush()
 
     def close(self) -> None:
@@ -72,14 +83,15 @@ class TlogWriter:
 class Link(ABC):
     """A signed MAVLink 2 link. send(msg), recv(timeout_s), counters, close(); usable with `with`."""
 
-    def __init__(self, encoder: Encoder, verifier: Verifier, tlog: str | Path | None = None) -> None:
+    def __init__(self, encoder: Encoder, verifier: Verifier, tlog: str | Path | None = None,
+                 tlog_time_us: Callable[[], int] = wall_time_us) -> None:
         self._encoder = encoder
         self._verifier = verifier
         self._pending: deque[Any] = deque()
         self._sent_packets = 0
         self._sent_bytes = 0
         self._closed = False
-        self._tlog = TlogWriter(tlog) if tlog is not None else None
+        self._tlog = TlogWriter(tlog, tlog_time_us) if tlog is not None else None
 
     # -- public API -------------------------------------------------------------------------------------------
     def send(self, msg: Any, timestamp_10us: int | None = None) -> None:

@@ -14,10 +14,12 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from pymavlink import mavutil
 
 from hil.firmware import ARM_IMAGE, HOST_BINARY
 from hil.scenario import SCENARIOS_DIR, load_scenario, parse_scenario
 from hil.sim import RunOptions, Simulation
+from station.clock import SIM_SIGNING_EPOCH_UNIX_S
 
 TRACKING_LIMIT_M = 0.05
 RUNS: dict[str, tuple[float | None, str, str]] = {
@@ -126,6 +128,25 @@ def test_same_seed_gives_the_same_report_except_wall_time(tmp_path: Path) -> Non
     first, second, other = run(7, "a"), run(7, "b"), run(8, "c")
     assert first == second
     assert first["tracking"] != other["tracking"]  # the seed matters
+    # The station's .tlog is stamped with simulated time: the same seed logs the same messages at the same
+    # instants (the bytes differ only by the signatures: each run makes its own key), spanning the run.
+    entries = _tlog_entries(tmp_path / "a" / "station.tlog")
+    assert entries == _tlog_entries(tmp_path / "b" / "station.tlog")
+    stamps_s = [t_us / 1e6 - SIM_SIGNING_EPOCH_UNIX_S for t_us, _ in entries]
+    assert stamps_s == sorted(stamps_s) and stamps_s[0] >= 0.0 and 11.0 < stamps_s[-1] <= 12.0
+
+
+def _tlog_entries(path: Path) -> list[tuple[int, str]]:
+    """(time stamp in us, message type) of each .tlog entry, as pymavlink's log reader sees them."""
+    log = mavutil.mavlink_connection(str(path), dialect="clusterspace")
+    entries = []
+    for _ in range(1_000_000):
+        msg = log.recv_match()
+        if msg is None:
+            break
+        entries.append((int(round(msg._timestamp * 1e6)), msg.get_type()))
+    log.close()
+    return entries
 
 
 def test_qemu_firmware_runs_the_escort_start_in_lockstep(tmp_path: Path) -> None:
