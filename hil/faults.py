@@ -15,7 +15,8 @@ Each fault has a ``kind``, a ``start_s`` (simulated seconds) and, for the kinds 
     kind = "target_lost"       # no target fixes reach the station for duration_s
     kind = "rogue"             # a rogue node on the radio channel / the CAN bus (hil.rogue) sends forged, wrongly
     period_s = 1.0             # signed and replayed commands, one round every period_s, replaying genuine station
-    replay_delay_s = 2.0       # packets it recorded at least replay_delay_s earlier
+    replay_delay_s = 2.0       # packets it recorded at least replay_delay_s earlier; on CAN it sends from
+    can_node_id = 66           # this node id (255: the station's, so its frames interleave with the station's)
 
     [checks]
     read_params_s = 36.0       # the station asks every robot for all its parameters (PARAM_REQUEST_LIST, one robot
@@ -37,9 +38,10 @@ FAULT_KINDS = ("radio_loss", "radio_outage", "station_kill", "firmware_restart",
 RADIO_FAULTS = ("radio_loss", "radio_outage")
 ROBOT_FAULTS = ("firmware_restart", "uwb_outage")
 _ENDLESS = ("station_kill",)
+ROGUE_CAN_NODE_ID = 66  # a node id of its own (hil.rogue.ROGUE_SYSTEM_ID)
 _FIELDS = {
     "radio_loss": {"loss_prob"},
-    "rogue": {"period_s", "replay_delay_s"},
+    "rogue": {"period_s", "replay_delay_s", "can_node_id"},
     "firmware_restart": {"robot"},
     "uwb_outage": {"robot"},
 }
@@ -56,6 +58,7 @@ class Fault:
     loss_prob: float = 1.0
     period_s: float = 1.0
     replay_delay_s: float = 2.0
+    can_node_id: int = ROGUE_CAN_NODE_ID
 
     @property
     def end_s(self) -> float:
@@ -83,7 +86,12 @@ def _one(t: _Table, duration_s: float, robots: int) -> Fault:
     loss = t.number("loss_prob", positive=True, maximum=1.0) if kind == "radio_loss" else 1.0
     period = t.number("period_s", default=1.0, minimum=0.05, maximum=60.0) if kind == "rogue" else 1.0
     delay = t.number("replay_delay_s", default=2.0, minimum=0.1, maximum=600.0) if kind == "rogue" else 2.0
-    return Fault(kind, start, length, robot, loss, period, delay)
+    node = ROGUE_CAN_NODE_ID
+    if kind == "rogue" and t.has("can_node_id"):
+        node = int(t.number("can_node_id", minimum=0, maximum=255))
+        if t.data["can_node_id"] != node:
+            t.fail("can_node_id", f"must be a whole CAN node id 0..255, got {t.data['can_node_id']!r}")
+    return Fault(kind, start, length, robot, loss, period, delay, node)
 
 
 def parse_faults(top: _Table, duration_s: float, robots: int) -> tuple[Fault, ...]:

@@ -11,8 +11,9 @@ system id 255) by message type. While its fault is active it sends one round eve
   PARAM_SET) that is at least ``replay_delay_s`` old, byte for byte.
 
 ``counters`` say how many of each went out, so a test can compare them with the robots' reject counters
-(rx_unsigned, rx_bad_signature, rx_replayed). On CAN it sends from its own node id ROGUE_SYSTEM_ID (the MAVLink
-sender inside is spoofed as above). Deterministic: no randomness but the key given to it.
+(rx_unsigned, rx_bad_signature, rx_replayed). On CAN it sends from the fault's can_node_id, by default its own
+ROGUE_SYSTEM_ID (the MAVLink sender inside is spoofed as above); with the station's node id its frames interleave
+with the station's in every receiver's reassembly. Deterministic: no randomness but the key given to it.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from hil.canmodel import CanBusModel
-from hil.faults import Fault
+from hil.faults import ROGUE_CAN_NODE_ID, Fault
 from hil.radio import RadioChannel
 from hil.station_link import CanReceiver
 from station.link import canfd
@@ -33,7 +34,7 @@ from station.link.codec import IFLAG_SIGNED, Encoder, Parser, dialect
 __all__ = ["ROGUE_ENDPOINT", "ROGUE_SEQ_BASE", "ROGUE_SYSTEM_ID", "RogueCounters", "RogueNode"]
 
 ROGUE_ENDPOINT = "rogue"
-ROGUE_SYSTEM_ID = 66
+ROGUE_SYSTEM_ID = ROGUE_CAN_NODE_ID  # its MAVLink system id and, by default, its CAN node id
 ROGUE_SEQ_BASE = 40000  # far above the station's seq in a short run: a robot reporting it took a forged command
 STATION_SYSTEM_ID = 255
 STATION_COMPONENT_ID = 190
@@ -71,7 +72,7 @@ class RogueNode:
         self._canbus = canbus
         self._parser = Parser()
         self._can_rx = CanReceiver()
-        self._segmenter = canfd.Segmenter(ROGUE_SYSTEM_ID)
+        self._segmenter = canfd.Segmenter(fault.can_node_id)
         self._recorded: dict[str, deque[tuple[float, bytes, int]]] = {
             k: deque(maxlen=RECORDED_PER_TYPE) for k in REPLAYED_TYPES}
         self._next_round_s = fault.start_s

@@ -160,6 +160,10 @@ def _scenario_data(**faults: Any) -> dict[str, Any]:
     ({"kind": "earthquake", "start_s": 1.0}, "faults[0].kind: must be one of"),
     ({"kind": "target_lost", "start_s": 1.0}, "faults[0].duration_s: is missing"),
     ({"kind": "target_lost", "start_s": 1.0, "duration_s": 1.0, "robot": 2}, "faults[0].robot: unknown key"),
+    ({"kind": "rogue", "start_s": 1.0, "duration_s": 1.0, "can_node_id": 256}, "faults[0].can_node_id: must be in"),
+    ({"kind": "rogue", "start_s": 1.0, "duration_s": 1.0, "can_node_id": 2.5}, "can_node_id: must be a whole"),
+    ({"kind": "uwb_outage", "start_s": 1.0, "duration_s": 1.0, "robot": 1, "can_node_id": 3},
+     "faults[0].can_node_id: unknown key"),
 ])
 def test_bad_fault_entries_are_rejected_naming_the_field(fault: dict[str, Any], message: str) -> None:
     with pytest.raises(ScenarioError, match=r"faults\[0\]") as err:

@@ -31,6 +31,13 @@ PARAM_COUNT = 23
 SEED = 6
 
 
+def _spoofing_scenario() -> Scenario:
+    """rogue.toml with the rogue sending its CAN frames from the station's node id (255)."""
+    data = tomllib.loads(ROGUE.read_text())
+    data["faults"][0]["can_node_id"] = 255
+    return parse_scenario(data, "rogue-spoofing.toml", ROGUE.parent)
+
+
 def _clean_scenario() -> Scenario:
     """rogue.toml without its [[faults]]: the run without the rogue (the parameter read-back kept)."""
     data = tomllib.loads(ROGUE.read_text())
@@ -42,12 +49,13 @@ def _clean_scenario() -> Scenario:
 def runs(tmp_path_factory: pytest.TempPathFactory) -> Any:
     if not HOST_BINARY.is_file():
         pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware` (make test does)")
-    cache: dict[tuple[str, bool], tuple[dict[str, Any], Simulation]] = {}
+    cache: dict[tuple[str, bool | str], tuple[dict[str, Any], Simulation]] = {}
 
-    def get(link: str, rogue: bool) -> tuple[dict[str, Any], Simulation]:
+    def get(link: str, rogue: bool | str) -> tuple[dict[str, Any], Simulation]:
+        """rogue: True (rogue.toml), False (without the rogue) or "spoofing" (CAN frames from the station's id)."""
         if (link, rogue) not in cache:
-            tmp = tmp_path_factory.mktemp(f"{link}-{'rogue' if rogue else 'clean'}")
-            sc = load_scenario(ROGUE) if rogue else _clean_scenario()
+            tmp = tmp_path_factory.mktemp(f"{link}-{'clean' if rogue is False else 'rogue'}")
+            sc = _spoofing_scenario() if rogue == "spoofing" else load_scenario(ROGUE) if rogue else _clean_scenario()
             sim = Simulation(sc, RunOptions(seed=SEED, link=link, out_dir=tmp))
             cache[(link, rogue)] = (sim.run(), sim)
         return cache[(link, rogue)]
@@ -96,6 +104,25 @@ def test_every_rogue_packet_is_counted_in_the_robots_telemetry(runs, link: str) 
     # The report's link block shows them too (the station's view of the robots' counters plus its own rejects).
     assert attacked["link"]["rejected_by_robots"] == 3 * (rogue["unsigned"] + rogue["bad_signature"]
                                                           + rogue["replayed"])
+
+
+def test_rogue_sending_from_the_stations_can_node_id_is_rejected_and_counted_and_moves_nothing(runs) -> None:
+    # Its frames enter the robots' reassembly of the station's own stream (CAN ids are not authenticated): each
+    # packet it completes still fails the signature or replay check, and the station's packets still pass.
+    spoofed, sim_s = runs("can", "spoofing")
+    clean, sim_c = runs("can", False)
+    f = spoofed["faults"]
+    assert f["schedule"][0]["can_node_id"] == 255 and f["rogue"]["rounds"] == 25
+    assert spoofed["collisions"] == 0 and spoofed["failsafe_events"] == 0 and spoofed["station_pauses"] == 0
+    assert all(seq < ROGUE_SEQ_BASE for seq in f["robot_cmd_seq_max"]) and f["robot_armed_last"] == [True] * 3
+    assert f["params_read"] == clean["faults"]["params_read"]
+    rogue = f["rogue"]
+    for rejects in f["robot_rejects"]:
+        assert rejects == {"crc": 0, "unsigned": rogue["unsigned"], "bad_signature": rogue["bad_signature"],
+                           "replayed": rogue["replayed"]}, (rejects, rogue)
+    a = np.array(sim_s.recording.robots)[:, :, :2]
+    c = np.array(sim_c.recording.robots)[:, :, :2]
+    assert float(np.max(np.hypot(*(a - c).transpose(2, 0, 1)))) < 0.01
 
 
 def _key_forms(key: bytes) -> list[bytes]:
