@@ -189,10 +189,11 @@ def test_per_axis_filter_reproduces_the_full_matrix_kalman_filter_through_outlie
             fix = truth(t) + rng.normal(0.0, SIGMA_M, 2)
         est = tracker.update(t, fix)
         x, pos_sigma, vel_sigma = reference.update(t, fix)
-        assert est.position == pytest.approx(x[:2], abs=1e-12)
-        assert est.velocity == pytest.approx(x[2:], abs=1e-12)
-        assert est.position_sigma_m == pytest.approx(pos_sigma, rel=1e-12)
-        assert est.velocity_sigma_mps == pytest.approx(vel_sigma, rel=1e-12)
+        # Plain comparisons (pytest.approx costs more than both filters in a loop of 3000).
         ahead = tracker.estimate(t + 0.5)
-        assert ahead.position == pytest.approx((x[0] + 0.5 * x[2], x[1] + 0.5 * x[3]), abs=1e-12)
+        got = (*est.position, *est.velocity, *ahead.position)
+        want = (*x, x[0] + 0.5 * x[2], x[1] + 0.5 * x[3])
+        assert max(abs(a - b) for a, b in zip(got, want, strict=True)) <= 1e-12, (k, got, want)
+        assert math.isclose(est.position_sigma_m, pos_sigma, rel_tol=1e-12), (k, est.position_sigma_m, pos_sigma)
+        assert math.isclose(est.velocity_sigma_mps, vel_sigma, rel_tol=1e-12), (k, est.velocity_sigma_mps, vel_sigma)
     assert tracker.rejected > 50 and tracker.restarts >= 2
