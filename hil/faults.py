@@ -80,18 +80,21 @@ def _one(t: _Table, duration_s: float, robots: int) -> Fault:
     if kind in _ENDLESS:
         return Fault(kind, start)
     length = t.number("duration_s", positive=True)
-    robot = int(t.number("robot", minimum=1, maximum=robots)) if kind in ROBOT_FAULTS else 0
-    if kind in ROBOT_FAULTS and t.data["robot"] != robot:
-        t.fail("robot", f"must be a whole robot number 1..{robots}, got {t.data['robot']!r}")
+    robot = _whole(t, "robot", 1, robots, "robot number") if kind in ROBOT_FAULTS else 0
     loss = t.number("loss_prob", positive=True, maximum=1.0) if kind == "radio_loss" else 1.0
     period = t.number("period_s", default=1.0, minimum=0.05, maximum=60.0) if kind == "rogue" else 1.0
     delay = t.number("replay_delay_s", default=2.0, minimum=0.1, maximum=600.0) if kind == "rogue" else 2.0
-    node = ROGUE_CAN_NODE_ID
-    if kind == "rogue" and t.has("can_node_id"):
-        node = int(t.number("can_node_id", minimum=0, maximum=255))
-        if t.data["can_node_id"] != node:
-            t.fail("can_node_id", f"must be a whole CAN node id 0..255, got {t.data['can_node_id']!r}")
+    rogue_node = kind == "rogue" and t.has("can_node_id")
+    node = _whole(t, "can_node_id", 0, 255, "CAN node id") if rogue_node else ROGUE_CAN_NODE_ID
     return Fault(kind, start, length, robot, loss, period, delay, node)
+
+
+def _whole(t: _Table, key: str, lowest: int, highest: int, what: str) -> int:
+    """An integer field in lowest..highest (a float such as 1.5 is refused, naming the field)."""
+    value = int(t.number(key, minimum=lowest, maximum=highest))
+    if t.data[key] != value:
+        t.fail(key, f"must be a whole {what} {lowest}..{highest}, got {t.data[key]!r}")
+    return value
 
 
 def parse_faults(top: _Table, duration_s: float, robots: int) -> tuple[Fault, ...]:

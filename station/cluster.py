@@ -339,8 +339,10 @@ def position_rates_scalar(
     if hand != 1:
         beta, beta_dot = -beta, -beta_dot
     cb, sb = math.cos(beta), math.sin(beta)
-    m, _, g2, g3 = _inverse_terms(thc, p, q, beta)
-    kappa = m * m
+    kappa = p * p + q * q + 2.0 * p * q * cb  # as _inverse_terms, sharing cos and sin of beta
+    m = math.sqrt(kappa)
+    a = math.atan2(q * sb, p + q * cb)
+    g2, g3 = thc + a, thc - (beta - a)
     st, ct = math.sin(thc), math.cos(thc)
     m_dot3 = ((p + q * cb) * p_dot + (q + p * cb) * q_dot - p * q * sb * beta_dot) / (3.0 * m)
     a_dot = (-q * sb * p_dot + p * sb * q_dot + q * (q + p * cb) * beta_dot) / kappa

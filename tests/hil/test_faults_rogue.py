@@ -49,39 +49,35 @@ def _clean_scenario() -> Scenario:
 def runs(tmp_path_factory: pytest.TempPathFactory) -> Any:
     if not HOST_BINARY.is_file():
         pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware` (make test does)")
-    cache: dict[tuple[str, bool | str], tuple[dict[str, Any], Simulation]] = {}
+    cache: dict[tuple[str, str], tuple[dict[str, Any], Simulation]] = {}
+    scenarios = {"rogue": lambda: load_scenario(ROGUE), "clean": _clean_scenario, "spoofing": _spoofing_scenario}
 
-    def get(link: str, rogue: bool | str) -> tuple[dict[str, Any], Simulation]:
-        """rogue: True (rogue.toml), False (without the rogue) or "spoofing" (CAN frames from the station's id)."""
-        if (link, rogue) not in cache:
-            tmp = tmp_path_factory.mktemp(f"{link}-{'clean' if rogue is False else 'rogue'}")
-            sc = _spoofing_scenario() if rogue == "spoofing" else load_scenario(ROGUE) if rogue else _clean_scenario()
-            sim = Simulation(sc, RunOptions(seed=SEED, link=link, out_dir=tmp))
-            cache[(link, rogue)] = (sim.run(), sim)
-        return cache[(link, rogue)]
+    def get(link: str, variant: str) -> tuple[dict[str, Any], Simulation]:
+        """variant: "rogue" (rogue.toml), "clean" (without the rogue) or "spoofing" (CAN frames from the station's
+        node id)."""
+        if (link, variant) not in cache:
+            tmp = tmp_path_factory.mktemp(f"{link}-{variant}")
+            sim = Simulation(scenarios[variant](), RunOptions(seed=SEED, link=link, out_dir=tmp))
+            cache[(link, variant)] = (sim.run(), sim)
+        return cache[(link, variant)]
 
     return get
 
 
 @pytest.mark.parametrize("link", ["serial", "can"])
 def test_rogue_commands_move_no_robot_and_change_no_parameter(runs, link: str) -> None:
-    attacked, sim_a = runs(link, True)
-    clean, sim_c = runs(link, False)
+    attacked, sim_a = runs(link, "rogue")
+    clean, sim_c = runs(link, "clean")
     for report in (attacked, clean):
         assert report["collisions"] == 0 and report["avoidance_violations"] == 0
     f = attacked["faults"]
     assert f["rogue"]["rounds"] == 25 and f["rogue"]["replayed"] > 25 * 3, f["rogue"]
-    # No forged command was ever accepted (its seq would be reported) and no robot was disarmed.
-    assert all(seq < ROGUE_SEQ_BASE for seq in f["robot_cmd_seq_max"]), f["robot_cmd_seq_max"]
-    assert f["robot_armed_last"] == [True, True, True]
+    _assert_no_forged_command_taken(f)
     # Same motion as without the rogue. On CAN its frames take little bus time (the runs matched exactly when this
     # was written); on the 57600-baud radio its ~1 kB a second of air time delays genuine packets by up to a few
     # ticks, so the closed loop drifts by centimetres (4.8 cm measured with seed 6), far from what a forged 0.4 m/s
     # command, a disarm or VT_V_MAX = 0.01 would do.
-    a = np.array(sim_a.recording.robots)[:, :, :2]
-    c = np.array(sim_c.recording.robots)[:, :, :2]
-    assert a.shape == c.shape
-    assert float(np.max(np.hypot(*(a - c).transpose(2, 0, 1)))) < (0.1 if link == "serial" else 0.01)
+    assert _largest_deviation_m(sim_a, sim_c) < (0.1 if link == "serial" else 0.01)
     assert abs(attacked["tracking"]["rms_x_m"] - clean["tracking"]["rms_x_m"]) < 0.01
     # Every parameter read back at the end (PARAM_REQUEST_LIST) as in the clean run: VT_V_MAX and WD_TIMEOUT too.
     read = f["params_read"]
@@ -93,12 +89,10 @@ def test_rogue_commands_move_no_robot_and_change_no_parameter(runs, link: str) -
 
 @pytest.mark.parametrize("link", ["serial", "can"])
 def test_every_rogue_packet_is_counted_in_the_robots_telemetry(runs, link: str) -> None:
-    attacked, _ = runs(link, True)
-    clean, _ = runs(link, False)
+    attacked, _ = runs(link, "rogue")
+    clean, _ = runs(link, "clean")
     rogue = attacked["faults"]["rogue"]
-    for rejects in attacked["faults"]["robot_rejects"]:
-        assert rejects == {"crc": 0, "unsigned": rogue["unsigned"], "bad_signature": rogue["bad_signature"],
-                           "replayed": rogue["replayed"]}, (rejects, rogue)
+    _assert_every_robot_counted_every_rogue_packet(attacked["faults"])
     assert all(r == {"crc": 0, "unsigned": 0, "bad_signature": 0, "replayed": 0}
                for r in clean["faults"]["robot_rejects"])
     # The report's link block shows them too (the station's view of the robots' counters plus its own rejects).
@@ -110,19 +104,35 @@ def test_rogue_sending_from_the_stations_can_node_id_is_rejected_and_counted_and
     # Its frames enter the robots' reassembly of the station's own stream (CAN ids are not authenticated): each
     # packet it completes still fails the signature or replay check, and the station's packets still pass.
     spoofed, sim_s = runs("can", "spoofing")
-    clean, sim_c = runs("can", False)
+    clean, sim_c = runs("can", "clean")
     f = spoofed["faults"]
     assert f["schedule"][0]["can_node_id"] == 255 and f["rogue"]["rounds"] == 25
     assert spoofed["collisions"] == 0 and spoofed["failsafe_events"] == 0 and spoofed["station_pauses"] == 0
-    assert all(seq < ROGUE_SEQ_BASE for seq in f["robot_cmd_seq_max"]) and f["robot_armed_last"] == [True] * 3
+    _assert_no_forged_command_taken(f)
     assert f["params_read"] == clean["faults"]["params_read"]
-    rogue = f["rogue"]
-    for rejects in f["robot_rejects"]:
+    _assert_every_robot_counted_every_rogue_packet(f)
+    assert _largest_deviation_m(sim_s, sim_c) < 0.01
+
+
+def _assert_no_forged_command_taken(faults: dict[str, Any]) -> None:
+    """No forged command was ever accepted (its seq would be reported) and no robot was disarmed."""
+    assert all(seq < ROGUE_SEQ_BASE for seq in faults["robot_cmd_seq_max"]), faults["robot_cmd_seq_max"]
+    assert faults["robot_armed_last"] == [True, True, True]
+
+
+def _assert_every_robot_counted_every_rogue_packet(faults: dict[str, Any]) -> None:
+    rogue = faults["rogue"]
+    for rejects in faults["robot_rejects"]:
         assert rejects == {"crc": 0, "unsigned": rogue["unsigned"], "bad_signature": rogue["bad_signature"],
                            "replayed": rogue["replayed"]}, (rejects, rogue)
-    a = np.array(sim_s.recording.robots)[:, :, :2]
-    c = np.array(sim_c.recording.robots)[:, :, :2]
-    assert float(np.max(np.hypot(*(a - c).transpose(2, 0, 1)))) < 0.01
+
+
+def _largest_deviation_m(sim: Simulation, reference: Simulation) -> float:
+    """The largest distance between a robot's position in one run and in the other at the same tick."""
+    a = np.array(sim.recording.robots)[:, :, :2]
+    c = np.array(reference.recording.robots)[:, :, :2]
+    assert a.shape == c.shape
+    return float(np.max(np.hypot(*(a - c).transpose(2, 0, 1))))
 
 
 def _key_forms(key: bytes) -> list[bytes]:
