@@ -1,0 +1,23 @@
+# The HIL's native core: build/hil/libhilnative.so, C99 loaded by the Python HIL with ctypes (hil/native.py).
+# It holds the per-tick hot paths of the lockstep loop (the HIL link's MAVLink framing with the firmware's own
+# mav_codec.c, the world's physics sub-steps); the Python classes keep their interfaces and own every policy.
+# Same warnings as the firmware; -fPIC for the shared object. Uses FW_* from firmware/firmware.mk.
+
+HIL_NATIVE_SRC    := $(sort $(wildcard hil/native/*.c))
+HIL_NATIVE_HDR    := $(sort $(wildcard hil/native/*.h))
+HIL_NATIVE_SHARED := firmware/core/mav_codec.c
+HIL_NATIVE_LIB    := $(BUILD)/hil/libhilnative.so
+HIL_NATIVE_CFLAGS := $(FW_STD) $(FW_WARN) -O2 -g -fPIC -fvisibility=hidden $(FW_INC) -Ihil/native \
+                     -D_POSIX_C_SOURCE=200809L
+
+$(HIL_NATIVE_LIB): $(HIL_NATIVE_SRC) $(HIL_NATIVE_HDR) $(HIL_NATIVE_SHARED) $(FW_CORE_HDR) | $(FW_GENERATED)
+	@mkdir -p $(@D)
+	$(FW_CC) $(HIL_NATIVE_CFLAGS) -shared $(HIL_NATIVE_SRC) $(HIL_NATIVE_SHARED) -lm -o $@
+$(HIL_NATIVE_LIB): $(PROTO_STAMP)
+
+.PHONY: hil-native
+hil-native: $(HIL_NATIVE_LIB)
+# Everything that runs the HIL needs it: `make firmware` builds what a HIL run starts and loads.
+firmware: hil-native
+test-py: hil-native
+bench-hil-world: hil-native

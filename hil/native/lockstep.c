@@ -1,0 +1,311 @@
+/// clusterspace HIL native core: the HIL's end of the lockstep links (see lockstep.h).
+#include "lockstep.h"
+
+#include <errno.h>
+#include <math.h>
+#include <poll.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "mav_codec.h"
+
+#define HIL_SYSTEM_ID 250u
+#define HIL_COMPONENT_ID 1u
+#define RX_CHUNK 1024u
+/* Bounds of the wait loops, beside their deadlines: every pass either makes progress or sleeps in poll(). */
+#define MAX_WAIT_PASSES 100000
+
+typedef struct {
+    int fd;  /* -1: detached */
+    cs_mav_tx_t tx;
+    cs_mav_rx_t rx;
+    cs_mav_parser_t parser;
+    uint8_t pending[RX_CHUNK];  /* bytes read after a step's answer: the next step's */
+    size_t pending_len;
+    uint32_t other_messages;
+} robot_link_t;
+
+typedef struct {
+    robot_link_t robots[HIL_MAX_ROBOTS];
+} hil_lockstep_t;
+
+static robot_link_t *link_at(void *ls, int index) {
+    if (ls == NULL || index < 0 || index >= (int)HIL_MAX_ROBOTS) {
+        return NULL;
+    }
+    return &((hil_lockstep_t *)ls)->robots[index];
+}
+
+static uint64_t monotonic_ms(void) {
+    struct timespec ts;
+    (void)clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (uint64_t)ts.tv_sec * 1000u + (uint64_t)ts.tv_nsec / 1000000u;
+}
+
+static int remaining_ms(uint64_t deadline_ms) {
+    const uint64_t now = monotonic_ms();
+    return now >= deadline_ms ? 0 : (int)(deadline_ms - now);
+}
+
+size_t hil_lockstep_sizeof(void) {
+    return sizeof(hil_lockstep_t);
+}
+
+static void reset_link(robot_link_t *link, int fd) {
+    memset(link, 0, sizeof(*link));
+    link->fd = fd;
+    const cs_mav_tx_cfg_t tx_cfg = {HIL_SYSTEM_ID, HIL_COMPONENT_ID, 0u, 0u, NULL};
+    (void)cs_mav_tx_init(&link->tx, &tx_cfg);
+    const cs_mav_rx_cfg_t rx_cfg = {NULL, NULL, 0u, 0u};  /* the HIL link is unsigned and point to point */
+    (void)cs_mav_rx_init(&link->rx, &rx_cfg);
+    cs_mav_parser_reset(&link->parser);
+}
+
+int hil_lockstep_init(void *ls) {
+    if (ls == NULL) {
+        return HIL_ERR_ARGUMENT;
+    }
+    for (int i = 0; i < (int)HIL_MAX_ROBOTS; i++) {
+        reset_link(link_at(ls, i), -1);
+    }
+    return HIL_OK;
+}
+
+int hil_lockstep_attach(void *ls, int index, int fd) {
+    robot_link_t *link = link_at(ls, index);
+    if (link == NULL || fd < 0) {
+        return HIL_ERR_ARGUMENT;
+    }
+    reset_link(link, fd);
+    return HIL_OK;
+}
+
+int hil_lockstep_detach(void *ls, int index) {
+    robot_link_t *link = link_at(ls, index);
+    if (link == NULL) {
+        return HIL_ERR_ARGUMENT;
+    }
+    reset_link(link, -1);
+    return HIL_OK;
+}
+
+/* The wire's 32-bit wrap of a whole number carried as a double (|value| < 2^53). */
+static uint32_t wrap_u32(double value) {
+    return (uint32_t)(uint64_t)(int64_t)value;
+}
+
+int hil_lockstep_encode(void *ls, int index, const double *sample, uint8_t *out, size_t capacity) {
+    robot_link_t *link = link_at(ls, index);
+    if (link == NULL || sample == NULL || out == NULL || !(sample[0] >= 0.0)) {
+        return HIL_ERR_ARGUMENT;
+    }
+    mavlink_cs_hil_sensors_t m;
+    memset(&m, 0, sizeof m);
+    m.sim_time_us = (uint64_t)sample[0];
+    m.encoder_left_counts = (int32_t)wrap_u32(sample[1]);
+    m.encoder_right_counts = (int32_t)wrap_u32(sample[2]);
+    m.gyro_z_radps = (float)sample[3];
+    m.compass_heading_rad = (float)sample[4];
+    m.uwb_x_m = (float)sample[5];
+    m.uwb_y_m = (float)sample[6];
+    m.uwb_valid = sample[7] != 0.0 ? 1u : 0u;
+    m.radio_rx_bytes_total = wrap_u32(sample[8]);
+    m.can_rx_frames_total = wrap_u32(sample[9]);
+    const int n = cs_mav_tx_pack(&link->tx, MAVLINK_MSG_ID_CS_HIL_SENSORS, &m, sizeof m, 0u, out, capacity);
+    if (n == CS_ERR_CAPACITY) {
+        return HIL_ERR_CAPACITY;
+    }
+    return n > 0 ? n : HIL_ERR_ARGUMENT;
+}
+
+/* Parses bytes until one CS_HIL_ACTUATORS completes (stored in row, *used = bytes taken) or the bytes run out. */
+static bool parse_until_answer(robot_link_t *link, const uint8_t *bytes, size_t length, size_t *used, double *row) {
+    size_t i = 0u;
+    bool found = false;
+    mavlink_message_t msg;
+    while (i < length && !found) {
+        if (cs_mav_rx_byte(&link->rx, &link->parser, bytes[i], &msg) == 1) {
+            if (msg.msgid == MAVLINK_MSG_ID_CS_HIL_ACTUATORS) {
+                mavlink_cs_hil_actuators_t a;
+                mavlink_msg_cs_hil_actuators_decode(&msg, &a);
+                row[0] = (double)a.sim_time_us;
+                row[1] = (double)a.left_duty;
+                row[2] = (double)a.right_duty;
+                row[3] = (double)a.status;
+                row[4] = (double)a.radio_tx_bytes_total;
+                row[5] = (double)a.can_tx_frames_total;
+                found = true;
+            } else {
+                link->other_messages++;
+            }
+        }
+        i++;
+    }
+    *used = i;
+    return found;
+}
+
+int hil_lockstep_feed(void *ls, int index, const uint8_t *bytes, size_t length, double *out, size_t max_messages) {
+    robot_link_t *link = link_at(ls, index);
+    if (link == NULL || (bytes == NULL && length > 0u) || (out == NULL && max_messages > 0u)) {
+        return HIL_ERR_ARGUMENT;
+    }
+    size_t off = 0u;
+    size_t count = 0u;
+    double row[HIL_ACTUATOR_FIELDS];
+    while (off < length) {  /* each pass consumes at least one byte */
+        size_t used = 0u;
+        if (parse_until_answer(link, bytes + off, length - off, &used, row) && count < max_messages) {
+            memcpy(out + count * HIL_ACTUATOR_FIELDS, row, sizeof row);
+            count++;
+        }
+        off += used;
+    }
+    return (int)count;
+}
+
+int hil_lockstep_counters(const void *ls, int index, uint32_t *out) {
+    const robot_link_t *link = link_at((void *)(uintptr_t)ls, index);
+    if (link == NULL || out == NULL) {
+        return HIL_ERR_ARGUMENT;
+    }
+    out[0] = link->rx.counters.crc_errors;
+    out[1] = link->other_messages;
+    out[2] = link->parser.status.parse_error;
+    return HIL_OK;
+}
+
+static int write_all(int fd, const uint8_t *bytes, size_t length, uint64_t deadline_ms) {
+    size_t done = 0u;
+    for (int pass = 0; pass < MAX_WAIT_PASSES && done < length; pass++) {
+        const ssize_t n = write(fd, bytes + done, length - done);
+        if (n > 0) {
+            done += (size_t)n;
+            continue;
+        }
+        if (n < 0 && errno == EPIPE) {
+            return HIL_ERR_CLOSED;
+        }
+        if (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR) {
+            return HIL_ERR_IO;
+        }
+        const int wait_ms = remaining_ms(deadline_ms);
+        struct pollfd p = {fd, POLLOUT, 0};
+        if (wait_ms == 0 || poll(&p, 1, wait_ms) == 0) {
+            return HIL_ERR_TIMEOUT;
+        }
+    }
+    return done == length ? HIL_OK : HIL_ERR_TIMEOUT;
+}
+
+int hil_lockstep_send(void *ls, const double *samples, int timeout_ms, int *failed) {
+    if (ls == NULL || samples == NULL || failed == NULL || timeout_ms < 0) {
+        return HIL_ERR_ARGUMENT;
+    }
+    const uint64_t deadline_ms = monotonic_ms() + (uint64_t)timeout_ms;
+    for (int i = 0; i < (int)HIL_MAX_ROBOTS; i++) {
+        robot_link_t *link = link_at(ls, i);
+        if (link->fd < 0) {
+            continue;
+        }
+        uint8_t frame[CS_MAV_MAX_PACKET_LEN];
+        int n = hil_lockstep_encode(ls, i, samples + (size_t)i * HIL_SAMPLE_FIELDS, frame, sizeof frame);
+        if (n > 0) {
+            n = write_all(link->fd, frame, (size_t)n, deadline_ms);
+        }
+        if (n < 0) {
+            *failed = i;
+            return n;
+        }
+    }
+    return HIL_OK;
+}
+
+/* Takes robot i's answer from its buffered bytes, then from what its socket holds now. Returns 1 (answer in row),
+   0 (none yet) or a negative error. */
+static int try_answer(robot_link_t *link, double *row) {
+    size_t used = 0u;
+    if (link->pending_len > 0u) {
+        const bool found = parse_until_answer(link, link->pending, link->pending_len, &used, row);
+        memmove(link->pending, link->pending + used, link->pending_len - used);
+        link->pending_len -= used;
+        if (found) {
+            return 1;
+        }
+    }
+    for (int pass = 0; pass < 64; pass++) {  /* 64 KiB per step at most: far more than one answer */
+        const ssize_t n = read(link->fd, link->pending, sizeof link->pending);
+        if (n == 0) {
+            return HIL_ERR_CLOSED;
+        }
+        if (n < 0) {
+            return errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR ? 0 : HIL_ERR_IO;
+        }
+        const bool found = parse_until_answer(link, link->pending, (size_t)n, &used, row);
+        link->pending_len = (size_t)n - used;
+        memmove(link->pending, link->pending + used, link->pending_len);
+        if (found) {
+            return 1;
+        }
+    }
+    return 0;
+}
+
+int hil_lockstep_collect(void *ls, uint64_t sim_time_us, int timeout_ms, double *out, int *failed) {
+    if (ls == NULL || out == NULL || failed == NULL || timeout_ms < 0) {
+        return HIL_ERR_ARGUMENT;
+    }
+    bool waiting[HIL_MAX_ROBOTS];
+    int missing = 0;
+    for (int i = 0; i < (int)HIL_MAX_ROBOTS; i++) {
+        waiting[i] = link_at(ls, i)->fd >= 0;
+        missing += waiting[i] ? 1 : 0;
+    }
+    const uint64_t deadline_ms = monotonic_ms() + (uint64_t)timeout_ms;
+    for (int pass = 0; pass < MAX_WAIT_PASSES && missing > 0; pass++) {
+        struct pollfd fds[HIL_MAX_ROBOTS];
+        int index_of[HIL_MAX_ROBOTS];
+        nfds_t nfds = 0u;
+        for (int i = 0; i < (int)HIL_MAX_ROBOTS; i++) {
+            if (!waiting[i]) {
+                continue;
+            }
+            robot_link_t *link = link_at(ls, i);
+            double *row = out + (size_t)i * HIL_ACTUATOR_FIELDS;
+            const int r = try_answer(link, row);
+            if (r < 0 || (r == 1 && row[0] != (double)sim_time_us)) {
+                *failed = i;
+                return r < 0 ? r : HIL_ERR_PROTOCOL;
+            }
+            if (r == 1) {
+                waiting[i] = false;
+                missing--;
+            } else {
+                fds[nfds].fd = link->fd;
+                fds[nfds].events = POLLIN;
+                fds[nfds].revents = 0;
+                index_of[nfds] = i;
+                nfds++;
+            }
+        }
+        if (missing == 0) {
+            break;
+        }
+        const int wait_ms = remaining_ms(deadline_ms);
+        if (wait_ms == 0 || poll(fds, nfds, wait_ms) == 0) {
+            *failed = index_of[0];
+            return HIL_ERR_TIMEOUT;
+        }
+    }
+    if (missing > 0) {
+        for (int i = 0; i < (int)HIL_MAX_ROBOTS; i++) {
+            if (waiting[i]) {
+                *failed = i;
+                break;
+            }
+        }
+        return HIL_ERR_TIMEOUT;
+    }
+    return HIL_OK;
+}
