@@ -1,18 +1,34 @@
-"""The HIL link's lockstep messages: CS_HIL_SENSORS out, CS_HIL_ACTUATORS in, through pymavlink.
+"""The HIL's end of the robots' lockstep links: CS_HIL_SENSORS out, CS_HIL_ACTUATORS in (protocol/README.md,
+"HIL lockstep totals").
 
-The HIL link is unsigned and point to point (protocol/README.md, "HIL lockstep totals"). Encoding and framing are
-pymavlink's own (the generated clusterspace dialect), so these are exactly the bytes any MAVLink tool produces.
+The framing runs in the HIL's native core (hil/native/lockstep.c) on the firmware's own MAVLink codec
+(firmware/core/mav_codec.c over the mavgen-generated dialect): the bytes are those the firmware parses and produces,
+and tests/hil/test_lockstep.py checks them against pymavlink's. The link is unsigned and point to point.
+``LockstepLinks`` writes every robot's sensor message and waits for every answer in one call each, so a tick costs two
+calls into C however many robots there are.
 """
 
 from __future__ import annotations
 
+import ctypes
 from dataclasses import dataclass
 
-from station.link.codec import dialect
+import numpy as np
+
+from hil import native
 
 HIL_SYSTEM_ID = 250  # the HIL and the positioning system speak as system 250
 HIL_COMPONENT_ID = 1
-UINT32_MASK = 0xFFFFFFFF
+MAX_ROBOTS = 8            # HIL_MAX_ROBOTS
+SAMPLE_FIELDS = 10        # HIL_SAMPLE_FIELDS
+ACTUATOR_FIELDS = 6       # HIL_ACTUATOR_FIELDS
+MAX_FRAME_BYTES = 280
+
+HIL_ERR_ARGUMENT = -1
+HIL_ERR_TIMEOUT = -2
+HIL_ERR_CLOSED = -3
+HIL_ERR_IO = -4
+HIL_ERR_PROTOCOL = -5
 
 
 @dataclass(frozen=True)
@@ -30,6 +46,12 @@ class SensorSample:
     radio_rx_bytes_total: int
     can_rx_frames_total: int
 
+    def row(self) -> list[float]:
+        """The message as the native core's sample row (SAMPLE_FIELDS numbers, in field order)."""
+        return [float(self.sim_time_us), float(self.encoder_left_counts), float(self.encoder_right_counts),
+                self.gyro_z_radps, self.compass_heading_rad, self.uwb_x_m, self.uwb_y_m, float(self.uwb_valid),
+                float(self.radio_rx_bytes_total), float(self.can_rx_frames_total)]
+
 
 @dataclass(frozen=True)
 class Actuators:
@@ -42,62 +64,91 @@ class Actuators:
     radio_tx_bytes_total: int
     can_tx_frames_total: int
 
-
-def _int32(value: int) -> int:
-    return (int(value) + 2**31) % 2**32 - 2**31
-
-
-class SensorEncoder:
-    """Encodes CS_HIL_SENSORS frames for one robot's HIL link (its own sequence numbers)."""
-
-    def __init__(self, system_id: int = HIL_SYSTEM_ID, component_id: int = HIL_COMPONENT_ID) -> None:
-        d = dialect()
-        self._mav = d.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
-        self._message = d.MAVLink_cs_hil_sensors_message
-
-    def encode(self, s: SensorSample) -> bytes:
-        """The MAVLink 2 frame of ``s`` (32-bit counts wrap as the wire types do)."""
-        msg = self._message(
-            s.sim_time_us, _int32(s.encoder_left_counts), _int32(s.encoder_right_counts), s.gyro_z_radps,
-            s.compass_heading_rad, s.uwb_x_m, s.uwb_y_m, s.uwb_valid, s.radio_rx_bytes_total & UINT32_MASK,
-            s.can_rx_frames_total & UINT32_MASK)
-        frame = bytes(msg.pack(self._mav))
-        self._mav.seq = (self._mav.seq + 1) % 256  # pack() uses the sequence number; send() would advance it
-        return frame
+    @classmethod
+    def from_row(cls, row: np.ndarray) -> Actuators:
+        """From one answer row of the native core (ACTUATOR_FIELDS numbers)."""
+        t, left, right, status, radio, can = row.tolist()
+        return cls(int(t), left, right, int(status), int(radio), int(can))
 
 
-class LinkProtocolError(RuntimeError):
-    """The firmware sent something on its HIL link that is not the expected lockstep message."""
+class LockstepError(RuntimeError):
+    """A lockstep send or wait failed: ``robot`` (0-based index) and ``code`` (HIL_ERR_*) say where and how."""
+
+    def __init__(self, robot: int, code: int) -> None:
+        super().__init__(f"robot index {robot}: lockstep error {code}")
+        self.robot = robot
+        self.code = code
 
 
-class ActuatorParser:
-    """Frames the bytes of one robot's HIL link into CS_HIL_ACTUATORS messages (pymavlink's parser).
+class LockstepLinks:
+    """Every robot's lockstep link (robot index 0..MAX_ROBOTS-1), each attached to a connected non-blocking stream
+    socket's file descriptor that the caller keeps owning.
 
-    Frames with a bad CRC are counted in ``crc_errors``, other messages in ``other_messages``, bytes that belong to
-    no frame in ``garbage_bytes``; all are skipped.
+    ``samples`` (MAX_ROBOTS, SAMPLE_FIELDS) is what ``send`` writes: row i to robot i, field order as SensorSample;
+    ``answers`` (MAX_ROBOTS, ACTUATOR_FIELDS) is what ``collect`` filled in: row i from robot i, field order as
+    Actuators. Detached robots are skipped by both.
     """
 
     def __init__(self) -> None:
-        d = dialect()
-        self._mav = d.MAVLink(None)
-        self._mav.robust_parsing = True  # damaged input becomes BAD_DATA messages, never an exception
-        self._actuators_id = d.MAVLINK_MSG_ID_CS_HIL_ACTUATORS
-        self.crc_errors = 0
-        self.other_messages = 0
-        self.garbage_bytes = 0
+        self._lib = native.load()
+        self._mem = ctypes.create_string_buffer(self._lib.hil_lockstep_sizeof())
+        self._lib.hil_lockstep_init(self._mem)
+        self.samples = np.zeros((MAX_ROBOTS, SAMPLE_FIELDS))
+        self.answers = np.zeros((MAX_ROBOTS, ACTUATOR_FIELDS))
+        self._samples_p = native.double_pointer(self.samples)
+        self._answers_p = native.double_pointer(self.answers)
+        self._failed = ctypes.c_int(-1)
+        self._failed_p = ctypes.pointer(self._failed)
 
-    def feed(self, data: bytes) -> list[Actuators]:
-        """Add received bytes; return the complete actuator messages among them, in order."""
-        out: list[Actuators] = []
-        for msg in self._mav.parse_buffer(data) or ():
-            if msg.get_type() == "BAD_DATA":
-                if "CRC" in msg.reason:
-                    self.crc_errors += 1
-                else:
-                    self.garbage_bytes += len(msg.data)
-            elif msg.get_msgId() == self._actuators_id:
-                out.append(Actuators(msg.sim_time_us, msg.left_duty, msg.right_duty, msg.status,
-                                     msg.radio_tx_bytes_total, msg.can_tx_frames_total))
-            else:
-                self.other_messages += 1
-        return out
+    def _index(self, index: int) -> int:
+        if not 0 <= index < MAX_ROBOTS:
+            raise ValueError(f"robot index must be in [0, {MAX_ROBOTS}), got {index}")
+        return index
+
+    def attach(self, index: int, fd: int) -> None:
+        """Connect robot ``index`` to ``fd`` with a fresh sequence number and parser (a new firmware process)."""
+        if self._lib.hil_lockstep_attach(self._mem, self._index(index), fd) != 0:
+            raise ValueError(f"cannot attach robot index {index} to file descriptor {fd}")
+
+    def detach(self, index: int) -> None:
+        """Stop sending to and waiting for robot ``index`` (its firmware was stopped)."""
+        self._lib.hil_lockstep_detach(self._mem, self._index(index))
+
+    def encode(self, index: int, sample: SensorSample) -> bytes:
+        """Robot ``index``'s next CS_HIL_SENSORS frame of ``sample``, without I/O (its sequence number advances)."""
+        row = np.array(sample.row())
+        out = ctypes.create_string_buffer(MAX_FRAME_BYTES)
+        n = self._lib.hil_lockstep_encode(self._mem, self._index(index), native.double_pointer(row), out,
+                                          MAX_FRAME_BYTES)
+        if n <= 0:
+            raise ValueError(f"cannot encode {sample}")
+        return out.raw[:n]
+
+    def feed(self, index: int, data: bytes, max_messages: int = 64) -> list[Actuators]:
+        """Parse received bytes of robot ``index`` without I/O; the CS_HIL_ACTUATORS messages completed, in order."""
+        rows = np.zeros((max_messages, ACTUATOR_FIELDS))
+        n = self._lib.hil_lockstep_feed(self._mem, self._index(index), data, len(data), native.double_pointer(rows),
+                                        max_messages)
+        return [Actuators.from_row(rows[k]) for k in range(n)]
+
+    def counters(self, index: int) -> dict[str, int]:
+        """Robot ``index``'s skipped input: frames with a bad CRC, other messages, bytes outside any frame."""
+        out = (ctypes.c_uint32 * 3)()
+        self._lib.hil_lockstep_counters(self._mem, self._index(index), out)
+        return {"crc_errors": out[0], "other_messages": out[1], "parse_errors": out[2]}
+
+    def send(self, timeout_s: float) -> None:
+        """Write row i of ``samples`` to every attached robot i; raises LockstepError (the robot, the code)."""
+        rc = self._lib.hil_lockstep_send(self._mem, self._samples_p, _ms(timeout_s), self._failed_p)
+        if rc != 0:
+            raise LockstepError(self._failed.value, rc)
+
+    def collect(self, sim_time_us: int, timeout_s: float) -> None:
+        """Wait until every attached robot answered for ``sim_time_us`` (rows of ``answers``); raises LockstepError."""
+        rc = self._lib.hil_lockstep_collect(self._mem, sim_time_us, _ms(timeout_s), self._answers_p, self._failed_p)
+        if rc != 0:
+            raise LockstepError(self._failed.value, rc)
+
+
+def _ms(timeout_s: float) -> int:
+    return max(0, min(int(timeout_s * 1000.0), 2**31 - 1))

@@ -44,7 +44,15 @@ from hil.firmware import (
     start_firmware,
 )
 from hil.injector import FaultInjector
-from hil.lockstep import HIL_SYSTEM_ID, ActuatorParser, Actuators, SensorEncoder, SensorSample
+from hil.lockstep import (
+    HIL_ERR_CLOSED,
+    HIL_ERR_IO,
+    HIL_ERR_PROTOCOL,
+    HIL_ERR_TIMEOUT,
+    HIL_SYSTEM_ID,
+    LockstepError,
+    LockstepLinks,
+)
 from hil.radio import RadioChannel
 from hil.scenario import Scenario
 from hil.sensors import Sensors, UwbFix
@@ -62,6 +70,8 @@ STATION_COMPONENT_ID = 190
 CS_ROBOT_STATUS_FAILSAFE = 1
 CS_ROBOT_STATUS_INSIDE_COLLISION_RADIUS = 4
 MAX_READS_PER_WAIT = 10_000
+_LOCKSTEP_FAILURES = {HIL_ERR_TIMEOUT: "timed out", HIL_ERR_CLOSED: "closed by the firmware",
+                      HIL_ERR_IO: "I/O error", HIL_ERR_PROTOCOL: "answer for another time"}
 
 
 @dataclass(frozen=True)
@@ -103,13 +113,12 @@ class Recording:
 
 @dataclass
 class _Robot:
-    """The HIL's side of one robot: its firmware, lockstep encoders/parsers and running totals."""
+    """The HIL's side of one robot: its firmware and running totals (its lockstep link is row ``index`` of the
+    Simulation's LockstepLinks)."""
 
     index: int
     fw: Firmware
     name: str
-    encoder: SensorEncoder = field(default_factory=SensorEncoder)
-    parser: ActuatorParser = field(default_factory=ActuatorParser)
     radio_rx_total: int = 0   # bytes written to the robot's radio connection
     radio_tx_total: int = 0   # bytes read from it
     can_rx_total: int = 0
@@ -122,7 +131,6 @@ class _Robot:
     failsafe_events: int = 0
     emergency_ticks: int = 0
     radio_pending: bytearray = field(default_factory=bytearray)
-    actuators: Actuators | None = None
     down: bool = False        # its firmware was killed (fault schedule) and not restarted yet
 
 
@@ -179,6 +187,7 @@ class Simulation:
 
     def _setup(self, workdir: Path) -> None:
         sc, opt = self.scenario, self.options
+        self._lockstep = LockstepLinks()  # first: a missing native library stops the run before anything starts
         seeds = np.random.SeedSequence(opt.seed).spawn(3)
         self.world = World(np.array(sc.robots, dtype=float), target=sc.target.build(), obstacles=sc.obstacles,
                            config=sc.world)
@@ -209,6 +218,9 @@ class Simulation:
                                                   sign_base_10us=SimClock().signing_timestamp_10us())
         firmware = start_firmware(fw_opts, list(range(1, len(sc.robots) + 1)))
         self._robots = [_Robot(i, fw, names[i + 1]) for i, fw in enumerate(firmware)]
+        for robot in self._robots:
+            assert robot.fw.hil is not None
+            self._lockstep.attach(robot.index, robot.fw.hil.fileno())
         self._set_params()
         if self.faults is not None:
             other_key = np.random.default_rng(seeds[2]).bytes(32)  # the rogue's own key, never the installation's
@@ -219,6 +231,7 @@ class Simulation:
         restart_robot."""
         robot = self._robots[index]
         pid = robot.fw.pid
+        self._lockstep.detach(index)  # before the socket closes: its descriptor number may be reused
         robot.fw.close()
         robot.down = True
         robot.duties = (0.0, 0.0)
@@ -231,6 +244,8 @@ class Simulation:
         fw = start_firmware(self._fw_opts, [index + 1])[0]
         self._robots[index] = _Robot(index, fw, old.name, failsafe_events=old.failsafe_events,
                                      emergency_ticks=old.emergency_ticks)
+        assert fw.hil is not None
+        self._lockstep.attach(index, fw.hil.fileno())
         return fw.pid
 
     def _on_ready(self) -> None:
@@ -276,6 +291,7 @@ class Simulation:
 
     def _teardown(self) -> None:
         for robot in self._robots:
+            self._lockstep.detach(robot.index)  # before the sockets close: their descriptor numbers may be reused
             robot.fw.close()
         link = getattr(self, "link", None)
         if link is not None:
@@ -365,20 +381,25 @@ class Simulation:
         timeout = self.options.step_timeout_s
         for robot in robots:
             self._deliver_to_robot(robot, t, timeout)
+        samples = self._lockstep.samples
         for robot in robots:
             if robot.down:
                 continue
             left, right = enc[robot.index]
             fix = uwb.get(robot.index)
-            sample = SensorSample(t_us, left, right, robot.gyro_radps, robot.compass_rad,
-                                  fix.x_m if fix else 0.0, fix.y_m if fix else 0.0, 1 if fix else 0,
-                                  robot.radio_rx_total, robot.can_rx_total)
-            assert robot.fw.hil is not None
-            try:
-                send_all(robot.fw.hil, robot.encoder.encode(sample), timeout)
-            except (OSError, TimeoutError) as exc:
-                robot.fw.check_alive()
-                raise FirmwareError(f"robot {robot.index + 1}: HIL link write failed at t={t:.2f} s: {exc}") from exc
+            if fix is None:
+                samples[robot.index] = (t_us, left, right, robot.gyro_radps, robot.compass_rad, 0.0, 0.0, 0,
+                                        robot.radio_rx_total, robot.can_rx_total)
+            else:
+                samples[robot.index] = (t_us, left, right, robot.gyro_radps, robot.compass_rad, fix.x_m, fix.y_m, 1,
+                                        robot.radio_rx_total, robot.can_rx_total)
+        try:
+            self._lockstep.send(timeout)
+        except LockstepError as exc:
+            robot = robots[exc.robot]
+            robot.fw.check_alive()
+            raise FirmwareError(f"robot {robot.index + 1}: HIL link write failed at t={t:.2f} s "
+                                f"({_LOCKSTEP_FAILURES.get(exc.code, exc.code)})") from None
 
     def _deliver_to_robot(self, robot: _Robot, t: float, timeout: float) -> None:
         """What the model delivered to the robot by t, written to its firmware (dropped while it is down)."""
@@ -402,64 +423,54 @@ class Simulation:
                 self.faults.delivered(robot.index, frames, t)
 
     def _collect_actuators(self, t_us: int, t: float, timeout: float) -> None:
+        try:
+            self._lockstep.collect(t_us, timeout)
+        except LockstepError as exc:
+            raise self._lockstep_failure(exc, t_us, t, timeout) from None
         deadline = time.monotonic() + timeout
-        waiting = {r.fw.hil: r for r in self._robots if not r.down}
-        for _ in range(MAX_READS_PER_WAIT):
-            if not waiting:
-                break
-            for sock in list(waiting):
-                robot = waiting[sock]
-                try:
-                    data = recv_available(sock)  # type: ignore[arg-type]
-                except OSError:
-                    data = b""
-                    robot.fw.check_alive()
-                    raise FirmwareError(f"robot {robot.index + 1}: HIL link closed at t={t:.2f} s: "
-                                        f"{robot.fw.log_tail() or 'no output'}") from None
-                for act in robot.parser.feed(data) if data else ():
-                    if act.sim_time_us != t_us:
-                        raise FirmwareError(f"robot {robot.index + 1}: CS_HIL_ACTUATORS for t={act.sim_time_us} us "
-                                            f"while waiting for t={t_us} us")
-                    robot.actuators = act
-                    del waiting[sock]
-            if not waiting:
-                break
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                break
-            readable, _, _ = select.select(list(waiting), [], [], remaining)
-            if not readable:
-                for robot in waiting.values():
-                    robot.fw.check_alive()
-        if waiting:
-            ids = ", ".join(str(r.index + 1) for r in waiting.values())
-            raise FirmwareError(f"robot {ids}: no CS_HIL_ACTUATORS for t={t:.2f} s within {timeout:g} s")
+        answers = self._lockstep.answers
         for robot in self._robots:
             if not robot.down:
-                self._take_outputs(robot, t, deadline)
+                self._take_outputs(robot, answers[robot.index].tolist(), t, deadline)
 
-    def _take_outputs(self, robot: _Robot, t: float, deadline: float) -> None:
-        act = robot.actuators
-        assert act is not None
-        left = min(max(act.left_duty, -1.0), 1.0) if math.isfinite(act.left_duty) else 0.0
-        right = min(max(act.right_duty, -1.0), 1.0) if math.isfinite(act.right_duty) else 0.0
+    def _lockstep_failure(self, exc: LockstepError, t_us: int, t: float, timeout: float) -> FirmwareError:
+        """The FirmwareError for a failed wait for the answers (an exited firmware raises its own at once)."""
+        robot = self._robots[exc.robot]
+        robot.fw.check_alive()
+        n = robot.index + 1
+        if exc.code == HIL_ERR_TIMEOUT:
+            for other in self._robots:
+                if not other.down:
+                    other.fw.check_alive()
+            return FirmwareError(f"robot {n}: no CS_HIL_ACTUATORS for t={t:.2f} s within {timeout:g} s")
+        if exc.code == HIL_ERR_PROTOCOL:
+            answered = int(self._lockstep.answers[robot.index, 0])
+            return FirmwareError(f"robot {n}: CS_HIL_ACTUATORS for t={answered} us while waiting for t={t_us} us")
+        return FirmwareError(f"robot {n}: HIL link closed at t={t:.2f} s "
+                             f"({_LOCKSTEP_FAILURES.get(exc.code, exc.code)}): {robot.fw.log_tail() or 'no output'}")
+
+    def _take_outputs(self, robot: _Robot, answer: list[float], t: float, deadline: float) -> None:
+        _, left_duty, right_duty, status_f, radio_total, can_total = answer
+        left = min(max(left_duty, -1.0), 1.0) if math.isfinite(left_duty) else 0.0
+        right = min(max(right_duty, -1.0), 1.0) if math.isfinite(right_duty) else 0.0
         robot.duties = (left, right)
-        self._note_status(robot, act.status, t)
+        status = int(status_f)
+        self._note_status(robot, status, t)
         sent: bytes | list[bytes] = b""
         if self.radio is not None:
-            want = (act.radio_tx_bytes_total - robot.radio_tx_total) & 0xFFFFFFFF
+            want = (int(radio_total) - robot.radio_tx_total) & 0xFFFFFFFF
             sent = data = self._read_stream(robot, robot.fw.radio, want, deadline, t)
             robot.radio_tx_total = (robot.radio_tx_total + len(data)) & 0xFFFFFFFF
             if data:
                 self.radio.push(robot.name, data, t)
         elif self.canbus is not None:
-            want = (act.can_tx_frames_total - robot.can_tx_total) & 0xFFFFFFFF
+            want = (int(can_total) - robot.can_tx_total) & 0xFFFFFFFF
             sent = self._read_frames(robot, want, deadline, t)
             for raw in sent:
                 self.canbus.push(robot.name, raw, t)
                 robot.can_tx_total = (robot.can_tx_total + 1) & 0xFFFFFFFF
         if self.faults is not None:
-            self.faults.actuated(robot.index, act.status, robot.duties, t)
+            self.faults.actuated(robot.index, status, robot.duties, t)
             if sent:
                 self.faults.sent(robot.index, sent, t)
 
