@@ -81,8 +81,8 @@ class LockstepError(RuntimeError):
 
 
 class LockstepLinks:
-    """Every robot's lockstep link (robot index 0..MAX_ROBOTS-1), each attached to a connected non-blocking stream
-    socket's file descriptor that the caller keeps owning.
+    """Every robot's lockstep link (robot index 0..MAX_ROBOTS-1), each attached to non-blocking file descriptors the
+    caller keeps owning: a connected stream socket's, or the two ends of a pair of FIFOs.
 
     ``samples`` (MAX_ROBOTS, SAMPLE_FIELDS) is what ``send`` writes: row i to robot i, field order as SensorSample;
     ``answers`` (MAX_ROBOTS, ACTUATOR_FIELDS) is what ``collect`` filled in: row i from robot i, field order as
@@ -105,10 +105,12 @@ class LockstepLinks:
             raise ValueError(f"robot index must be in [0, {MAX_ROBOTS}), got {index}")
         return index
 
-    def attach(self, index: int, fd: int) -> None:
-        """Connect robot ``index`` to ``fd`` with a fresh sequence number and parser (a new firmware process)."""
-        if self._lib.hil_lockstep_attach(self._mem, self._index(index), fd) != 0:
-            raise ValueError(f"cannot attach robot index {index} to file descriptor {fd}")
+    def attach(self, index: int, fd: int, write_fd: int | None = None) -> None:
+        """Connect robot ``index`` to ``fd`` (and ``write_fd`` for the sensor messages when it is another descriptor)
+        with a fresh sequence number and parser (a new firmware process)."""
+        out = fd if write_fd is None else write_fd
+        if self._lib.hil_lockstep_attach(self._mem, self._index(index), fd, out) != 0:
+            raise ValueError(f"cannot attach robot index {index} to file descriptors {fd}, {out}")
 
     def detach(self, index: int) -> None:
         """Stop sending to and waiting for robot ``index`` (its firmware was stopped)."""

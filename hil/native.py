@@ -12,7 +12,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 LIBRARY = REPO / "build" / "hil" / "libhilnative.so"
-ABI_VERSION = 1  # hil_native_abi_version() of the sources this module was written against
+ABI_VERSION = 2  # hil_native_abi_version() of the sources this module was written against
 
 _c_double_p = ctypes.POINTER(ctypes.c_double)
 _c_int_p = ctypes.POINTER(ctypes.c_int)
@@ -22,7 +22,7 @@ _SIGNATURES: dict[str, tuple[object, list[object]]] = {
     "hil_native_abi_version": (ctypes.c_int, []),
     "hil_lockstep_sizeof": (ctypes.c_size_t, []),
     "hil_lockstep_init": (ctypes.c_int, [ctypes.c_void_p]),
-    "hil_lockstep_attach": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_int, ctypes.c_int]),
+    "hil_lockstep_attach": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_int]),
     "hil_lockstep_detach": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_int]),
     "hil_lockstep_encode": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_int, _c_double_p, ctypes.c_char_p,
                                            ctypes.c_size_t]),

@@ -13,7 +13,7 @@
 #define HIL_API
 #endif
 
-#define HIL_NATIVE_ABI_VERSION 1
+#define HIL_NATIVE_ABI_VERSION 2
 
 #define HIL_OK 0
 #define HIL_ERR_ARGUMENT (-1)  ///< NULL pointer, robot index out of range, detached robot, bad value.

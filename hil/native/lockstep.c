@@ -17,7 +17,8 @@
 #define MAX_WAIT_PASSES 100000
 
 typedef struct {
-    int fd;  /* -1: detached */
+    int fd;        /* read end; -1: detached */
+    int write_fd;  /* write end: the same descriptor for a socket, another for a pair of FIFOs */
     cs_mav_tx_t tx;
     cs_mav_rx_t rx;
     cs_mav_parser_t parser;
@@ -52,9 +53,10 @@ size_t hil_lockstep_sizeof(void) {
     return sizeof(hil_lockstep_t);
 }
 
-static void reset_link(robot_link_t *link, int fd) {
+static void reset_link(robot_link_t *link, int fd, int write_fd) {
     memset(link, 0, sizeof(*link));
     link->fd = fd;
+    link->write_fd = write_fd;
     const cs_mav_tx_cfg_t tx_cfg = {HIL_SYSTEM_ID, HIL_COMPONENT_ID, 0u, 0u, NULL};
     (void)cs_mav_tx_init(&link->tx, &tx_cfg);
     const cs_mav_rx_cfg_t rx_cfg = {NULL, NULL, 0u, 0u};  /* the HIL link is unsigned and point to point */
@@ -67,17 +69,17 @@ int hil_lockstep_init(void *ls) {
         return HIL_ERR_ARGUMENT;
     }
     for (int i = 0; i < (int)HIL_MAX_ROBOTS; i++) {
-        reset_link(link_at(ls, i), -1);
+        reset_link(link_at(ls, i), -1, -1);
     }
     return HIL_OK;
 }
 
-int hil_lockstep_attach(void *ls, int index, int fd) {
+int hil_lockstep_attach(void *ls, int index, int read_fd, int write_fd) {
     robot_link_t *link = link_at(ls, index);
-    if (link == NULL || fd < 0) {
+    if (link == NULL || read_fd < 0 || write_fd < 0) {
         return HIL_ERR_ARGUMENT;
     }
-    reset_link(link, fd);
+    reset_link(link, read_fd, write_fd);
     return HIL_OK;
 }
 
@@ -86,7 +88,7 @@ int hil_lockstep_detach(void *ls, int index) {
     if (link == NULL) {
         return HIL_ERR_ARGUMENT;
     }
-    reset_link(link, -1);
+    reset_link(link, -1, -1);
     return HIL_OK;
 }
 
@@ -212,7 +214,7 @@ int hil_lockstep_send(void *ls, const double *samples, int timeout_ms, int *fail
         uint8_t frame[CS_MAV_MAX_PACKET_LEN];
         int n = hil_lockstep_encode(ls, i, samples + (size_t)i * HIL_SAMPLE_FIELDS, frame, sizeof frame);
         if (n > 0) {
-            n = write_all(link->fd, frame, (size_t)n, deadline_ms);
+            n = write_all(link->write_fd, frame, (size_t)n, deadline_ms);
         }
         if (n < 0) {
             *failed = i;

@@ -2,8 +2,8 @@
 /// CS_HIL_ACTUATORS in, framed by the firmware's own mav_codec.c over the mavgen-generated dialect, so the bytes are
 /// the ones the firmware parses and produces.
 ///
-/// One hil_lockstep_t holds up to HIL_MAX_ROBOTS links, each a connected non-blocking file descriptor (a Unix or
-/// TCP stream socket), its sender (system 250, component 1, unsigned) and its parser. A sensor sample is
+/// One hil_lockstep_t holds up to HIL_MAX_ROBOTS links, each a pair of non-blocking file descriptors (the same
+/// connected Unix or TCP stream socket twice, or the two ends of a pair of FIFOs), its sender (system 250, component 1, unsigned) and its parser. A sensor sample is
 /// HIL_SAMPLE_FIELDS doubles: sim_time_us, encoder_left_counts, encoder_right_counts, gyro_z_radps,
 /// compass_heading_rad, uwb_x_m, uwb_y_m, uwb_valid, radio_rx_bytes_total, can_rx_frames_total (the counts wrap to
 /// 32 bits as on the wire). An actuator answer is HIL_ACTUATOR_FIELDS doubles: sim_time_us, left_duty, right_duty,
@@ -24,9 +24,10 @@ HIL_API size_t hil_lockstep_sizeof(void);
 /// Initialises ls with every link detached. Returns HIL_OK or HIL_ERR_ARGUMENT for NULL.
 HIL_API int hil_lockstep_init(void *ls);
 
-/// Attaches robot index (0-based) to fd with a fresh sender (sequence 0) and parser; the caller keeps owning fd.
-/// Returns HIL_OK or HIL_ERR_ARGUMENT (NULL, index out of range, fd < 0).
-HIL_API int hil_lockstep_attach(void *ls, int index, int fd);
+/// Attaches robot index (0-based) to read_fd (answers) and write_fd (sensor messages) with a fresh sender
+/// (sequence 0) and parser; the caller keeps owning both. Returns HIL_OK or HIL_ERR_ARGUMENT (NULL, index out of
+/// range, a descriptor < 0).
+HIL_API int hil_lockstep_attach(void *ls, int index, int read_fd, int write_fd);
 
 /// Detaches robot index (its firmware was stopped): send and collect skip it. Returns HIL_OK or HIL_ERR_ARGUMENT.
 HIL_API int hil_lockstep_detach(void *ls, int index);
