@@ -343,6 +343,7 @@ class FaultInjector:
         after = [r[4] for r in rows if r[0] >= f.start_s]
         return {"kind": f.kind, "start_s": f.start_s, "end_s": f.end_s,
                 "station_phases": sorted({r[1] for r in rows if r[0] >= f.start_s}),
+                "station_phases_during": sorted({r[1] for r in rows if f.start_s <= r[0] < f.end_s}),
                 "max_estimate_step_before_m": max((d for late, d in estimate if not late), default=None),
                 "max_estimate_step_m": max((d for late, d in estimate if late), default=None),
                 "max_reference_step_before_m": max((d for late, d in desired if not late), default=None),

@@ -247,34 +247,42 @@ class RadioChannel:
 
     def _finish(self, tx: _Transmission) -> None:
         c = self.config
-        data = np.frombuffer(tx.packet.data, dtype=np.uint8)
+        raw = tx.packet.data
         self.counters.packets_sent += 1
-        self.counters.bytes_sent += data.size
+        self.counters.bytes_sent += len(raw)
         self._busy_done_s += tx.end_s - tx.start_s
         self.counters.busy_s = self._busy_done_s
         self._free_at_s = tx.end_s + c.turnaround_s
+        damages = c.byte_corrupt_prob > 0.0 or c.byte_loss_prob > 0.0
         for receiver in self._receivers(tx.packet.sender):
             # Per receiver, a fixed number of draws for each effect that is switched on (probability > 0), whatever
             # the outcome, so a given configuration and seed always give the same stream.
             if self._loss_prob > 0.0 and self._rng.random() < self._loss_prob:
                 self.counters.packets_lost += 1
-                self.counters.bytes_lost += data.size
+                self.counters.bytes_lost += len(raw)
                 continue
-            received = data
-            if c.byte_corrupt_prob > 0.0:
-                flip = self._rng.random(data.size) < c.byte_corrupt_prob
-                bits = self._rng.integers(0, 8, data.size, dtype=np.uint8)
-                received = np.where(flip, data ^ (np.uint8(1) << bits), data)
-                corrupted = flip
-            else:
-                corrupted = np.zeros(data.size, dtype=bool)
-            if c.byte_loss_prob > 0.0:
-                keep = self._rng.random(data.size) >= c.byte_loss_prob
-                received = received[keep]
-                corrupted = corrupted[keep]
-                self.counters.bytes_lost += int(data.size - keep.sum())
-            self.counters.bytes_corrupted += int(corrupted.sum())
-            self._in_flight.append((tx.end_s + c.latency_s, receiver, received.tobytes()))
+            received = self._damage(raw) if damages else raw
+            self._in_flight.append((tx.end_s + c.latency_s, receiver, received))
+
+    def _damage(self, raw: bytes) -> bytes:
+        """One receiver's copy of a packet after byte corruption and byte loss (counted)."""
+        c = self.config
+        data = np.frombuffer(raw, dtype=np.uint8)
+        received = data
+        if c.byte_corrupt_prob > 0.0:
+            flip = self._rng.random(data.size) < c.byte_corrupt_prob
+            bits = self._rng.integers(0, 8, data.size, dtype=np.uint8)
+            received = np.where(flip, data ^ (np.uint8(1) << bits), data)
+            corrupted = flip
+        else:
+            corrupted = np.zeros(data.size, dtype=bool)
+        if c.byte_loss_prob > 0.0:
+            keep = self._rng.random(data.size) >= c.byte_loss_prob
+            received = received[keep]
+            corrupted = corrupted[keep]
+            self.counters.bytes_lost += int(data.size - keep.sum())
+        self.counters.bytes_corrupted += int(corrupted.sum())
+        return received.tobytes()
 
 
 class StationEndpoint(ABC):

@@ -194,6 +194,9 @@ class SensorCounters:
     uwb_outliers: int = 0
 
 
+GYRO_NORMALS_BLOCK = 250  # gyro readings whose random numbers are drawn at once
+
+
 def _wrap_int32(value: int) -> int:
     return (value + 2**31) % 2**32 - 2**31
 
@@ -227,6 +230,8 @@ class Sensors:
         self._enc = _Schedule(config.encoder.rate_hz)
         self._gyro = _Schedule(config.gyro.rate_hz)
         self._gyro_last_t = 0.0
+        self._gyro_block = np.empty((0, 2, n_robots))
+        self._gyro_next = 0
         self._compass = _Schedule(config.compass.rate_hz)
         self._uwb = _Schedule(config.uwb.rate_hz)
         self._pending: deque[UwbFix] = deque()
@@ -248,8 +253,8 @@ class Sensors:
             if self.config.encoder.counts_per_rev != world.params.encoder_counts_per_wheel_rev:
                 scale = self.config.encoder.counts_per_rev / world.params.encoder_counts_per_wheel_rev
                 counts = np.floor(counts * scale).astype(np.int64)
-            frame.encoders = [EncoderReading(t, i, _wrap_int32(int(c[0])), _wrap_int32(int(c[1])))
-                              for i, c in enumerate(counts)]
+            frame.encoders = [EncoderReading(t, i, _wrap_int32(left), _wrap_int32(right))
+                              for i, (left, right) in enumerate(counts.tolist())]
         if self._gyro.due(t):
             frame.gyros = self._read_gyros(world, t)
         if self._compass.due(t):
@@ -268,12 +273,22 @@ class Sensors:
         g = self.config.gyro
         dt = max(t - self._gyro_last_t, 0.0)
         self._gyro_last_t = t
-        if g.bias_walk_radps_per_sqrt_s > 0 and dt > 0:
-            self._gyro_bias = self._gyro_bias + self._rng.normal(0.0, g.bias_walk_radps_per_sqrt_s * math.sqrt(dt),
-                                                                 self.n)
-        noise = self._rng.normal(0.0, g.noise_std_radps, self.n) if g.noise_std_radps > 0 else np.zeros(self.n)
-        rate = (world.yaw_rates_radps() + self._gyro_bias + noise).tolist()
+        walk, noise = self._gyro_normals()
+        if dt > 0:
+            self._gyro_bias = self._gyro_bias + (g.bias_walk_radps_per_sqrt_s * math.sqrt(dt)) * walk
+        rate = (world.yaw_rates_radps() + self._gyro_bias + g.noise_std_radps * noise).tolist()
         return [GyroReading(t, i, r) for i, r in enumerate(rate)]
+
+    def _gyro_normals(self) -> np.ndarray:
+        """The next gyro reading's standard normals (bias walk, white noise) per robot, shape (2, n): drawn
+        GYRO_NORMALS_BLOCK readings at a time (one generator call instead of two per reading), the same count
+        whatever the settings, so the stream depends only on the seed and the number of readings."""
+        if self._gyro_next >= len(self._gyro_block):
+            self._gyro_block = self._rng.standard_normal((GYRO_NORMALS_BLOCK, 2, self.n))
+            self._gyro_next = 0
+        row = self._gyro_block[self._gyro_next]
+        self._gyro_next += 1
+        return row
 
     def _measure_uwb(self, world: World, t: float) -> None:
         u = self.config.uwb

@@ -137,7 +137,9 @@ def test_lost_target_holds_the_cluster_without_a_lunge_and_reacquires(runs) -> N
     nominal, _ = runs("nominal")
     _safe(report)
     m = _measurement(report)
-    assert m["station_phases"] == ["tracking"], m  # the tracker predicts through the gap
+    assert m["station_phases_during"] == ["tracking"], m  # the tracker predicts through the gap
+    # At re-acquisition the estimate may move by a fix's error: the cluster may re-form (rate-limited), never stop.
+    assert set(m["station_phases"]) <= {"forming", "tracking"} and report["station_final_phase"] == "tracking", m
     # No jump of the centroid reference (desired centroid, rate-limited to 0.4 m/s: 0.02 m per cycle) at
     # re-acquisition; the target estimate itself moves by one fix's noise then (sigma 0.05 m per axis).
     assert m["max_reference_step_m"] <= 0.021 and m["max_reference_step_m"] <= 2 * m["max_reference_step_before_m"], m
