@@ -233,3 +233,152 @@ def test_safety_monitor_sees_closest_approach_between_steps():
     monitor.update(world)
     assert monitor.min_robot_distance_m == pytest.approx(0.1, abs=1e-3)
     assert world.contacts[0].kind == "robot-robot"
+
+
+# --- World.step against a straightforward reference of the same model ----------------------------------------------
+# The reference below is written from the documented model, one sub-step at a time, with no shared code: the wheel
+# speed relaxes by exp(-h / tau) per sub-step and its mean over the sub-step is ss + (w - ss) (tau / h) (1 - e^-h/tau);
+# the wheel angle advances by mean * h; the pose moves along the exact arc (chord v h sinc(dth / 2) at the mid-step
+# heading); the target advances sub-step by sub-step seeing the robots where they were at the start of each; a contact
+# is recorded in the first sub-step a pair is closer than the sum of its radii. It is slow and readable on purpose.
+
+
+def _reference_run(world: World, target, obstacles, steps, duties):
+    """Replay ``steps`` (dt_s, duties (n, 2) or None to keep) on a plain-Python copy of ``world``'s initial state;
+    return per step (t_s, poses, wheel speeds, encoder counts, per-pair minimum distance) and the contacts."""
+    p, tau = world.params, world.params.motor_time_constant_s
+    pose = [list(row) for row in world.poses().tolist()]
+    wheel = [[0.0, 0.0] for _ in pose]
+    angle = [[0.0, 0.0] for _ in pose]
+    duty = [[0.0, 0.0] for _ in pose]
+    n = len(pose)
+    st = target.state() if target is not None else None
+    bodies = [(i, p.body_radius_m) for i in range(n)]  # (key, radius): robots, the target, obstacles
+    if target is not None:
+        bodies.append(("target", target.body_radius_m))
+    bodies += [(ob.name, ob.radius_m) for ob in obstacles]
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    pairs += [(i, n) for i in range(n)] if target is not None else []
+    first_ob = n + (1 if target is not None else 0)
+    pairs += [(i, first_ob + k) for k in range(len(obstacles)) for i in range(n)]
+    kinds = {n: "robot-target", **{first_ob + k: "robot-obstacle" for k in range(len(obstacles))}}
+
+    def positions():
+        xy = [(x, y) for x, y, _ in pose]
+        if target is not None:
+            xy.append((st.x_m, st.y_m))
+        return xy + [(ob.x_m, ob.y_m) for ob in obstacles]
+
+    def distances(xy):
+        return [math.hypot(xy[a][0] - xy[b][0], xy[a][1] - xy[b][1]) for a, b in pairs]
+
+    def limit(a, b):
+        return bodies[a][1] + bodies[b][1]
+
+    touching = [d < limit(a, b) for d, (a, b) in zip(distances(positions()), pairs, strict=True)]
+    contacts = [(0.0, kinds.get(b, "robot-robot"), bodies[a][0], bodies[b][0], d, limit(a, b) - d)
+                for d, (a, b), now in zip(distances(positions()), pairs, touching, strict=True) if now]
+    t, out = 0.0, []
+    for dt, new_duty in zip(steps, duties, strict=True):
+        duty = new_duty.tolist() if new_duty is not None else duty
+        n_sub = max(1, math.ceil(dt / world.config.physics_dt_s - 1e-9))
+        h = dt / n_sub
+        decay = math.exp(-h / tau)
+        mean_gain = (tau / h) * (1.0 - decay)
+        min_dist = [math.inf] * len(pairs)
+        for k in range(n_sub):
+            robots_before = np.array([[x, y] for x, y, _ in pose])
+            for i in range(n):
+                ss = [duty[i][0] * p.max_wheel_speed_radps, duty[i][1] * p.max_wheel_speed_radps]
+                mean = [ss[s] + (wheel[i][s] - ss[s]) * mean_gain for s in range(2)]
+                wheel[i] = [ss[s] + (wheel[i][s] - ss[s]) * decay for s in range(2)]
+                angle[i] = [angle[i][s] + mean[s] * h for s in range(2)]
+                dth = p.wheel_radius_m * (mean[1] - mean[0]) * h / p.track_width_m
+                v = p.wheel_radius_m * (mean[0] + mean[1]) / 2.0
+                chord = v * h * (math.sin(dth / 2) / (dth / 2) if dth != 0.0 else 1.0)
+                x, y, th = pose[i]
+                pose[i] = [x + chord * math.cos(th + dth / 2), y + chord * math.sin(th + dth / 2), th + dth]
+            t_from = t + k * h
+            t_sub = t + dt if k == n_sub - 1 else t + (k + 1) * h
+            if target is not None:
+                target.advance(t_from, t_sub - t_from, robots_before)
+                st = target.state()
+            for c, d in enumerate(distances(positions())):
+                a, b = pairs[c]
+                min_dist[c] = min(min_dist[c], d)
+                if d < limit(a, b) and not touching[c]:
+                    contacts.append((t_sub, kinds.get(b, "robot-robot"), bodies[a][0], bodies[b][0], d,
+                                     limit(a, b) - d))
+                touching[c] = d < limit(a, b)
+        t += dt
+        for row in pose:
+            row[2] = math.remainder(row[2], 2.0 * math.pi)
+        counts = [[math.floor(a * p.encoder_counts_per_wheel_rev / (2.0 * math.pi)) for a in row] for row in angle]
+        out.append((t, [row[:] for row in pose], [row[:] for row in wheel], counts, min_dist))
+    return out, contacts
+
+
+def _compare_with_reference(world, make_target, obstacles, steps, duties):
+    reference, ref_contacts = _reference_run(world, make_target(), obstacles, steps, duties)
+    tol = 1e-12
+    for (dt, duty), (t_ref, poses_ref, wheel_ref, counts_ref, dmin_ref) in zip(
+            zip(steps, duties, strict=True), reference, strict=True):
+        if duty is not None:
+            world.set_duties(duty)
+        world.step(dt)
+        assert world.t_s == pytest.approx(t_ref, abs=tol)
+        poses = world.poses()
+        np.testing.assert_allclose(poses[:, :2], np.array(poses_ref)[:, :2], rtol=0.0, atol=tol)
+        heading_err = [math.remainder(a - b, 2.0 * math.pi) for a, b in zip(poses[:, 2], np.array(poses_ref)[:, 2],
+                                                                           strict=True)]
+        assert max(abs(e) for e in heading_err) <= tol
+        assert np.all((-math.pi < poses[:, 2]) & (poses[:, 2] <= math.pi))
+        np.testing.assert_allclose(world.wheel_speeds_radps(), wheel_ref, rtol=0.0, atol=tol)
+        np.testing.assert_array_equal(world.encoder_counts(), counts_ref)
+        np.testing.assert_allclose(world.pair_distances()[1], dmin_ref, rtol=0.0, atol=tol)
+    for got, (t_s, kind, a, b, dist, overlap) in zip(world.contacts, ref_contacts, strict=True):
+        assert (got.kind, got.a, got.b) == (kind, a, b)
+        assert got.t_s == pytest.approx(t_s, abs=tol)
+        assert got.distance_m == pytest.approx(dist, abs=tol)
+        assert got.overlap_m == pytest.approx(overlap, abs=tol)
+    return world.contacts
+
+
+def _random_duties(rng, n, count, every, scale=1.0):
+    return [np.clip(rng.normal(0.3, 0.5, (n, 2)) * scale, -1.0, 1.0) if k % every == 0 else None
+            for k in range(count)]
+
+
+def test_world_step_matches_reference_with_target_obstacles_and_contacts():
+    rng = np.random.default_rng(11)
+    poses = np.array([[-1.0, 0.0, 0.0], [1.0, 0.0, math.pi], [0.0, -1.0, math.pi / 2]])
+    obstacles = [Obstacle(0.3, 0.6, name="a"), Obstacle(-0.6, -0.7, radius_m=0.3, name="b")]
+
+    def make_target():
+        return ScriptedTarget(line_trajectory((0.0, 0.5), 0.0, 0.2, 0.5, 20.0))
+
+    world = World(poses, target=make_target(), obstacles=obstacles)
+    contacts = _compare_with_reference(world, make_target, obstacles, [0.01] * 600,
+                                       _random_duties(rng, 3, 600, 7, scale=0.6))
+    assert {c.kind for c in contacts} == {"robot-robot", "robot-target", "robot-obstacle"}
+
+
+def test_world_step_matches_reference_with_evasive_target_and_uneven_steps():
+    rng = np.random.default_rng(3)
+    poses = np.array([[-1.0, -1.0, 0.3], [1.0, -1.0, 2.0], [1.0, 1.0, -2.5], [-1.0, 1.0, 3.1]])
+    obstacles = [Obstacle(0.0, 1.5)]
+
+    def make_target():
+        return EvasiveTarget((0.0, 0.0), speed_mps=0.3, turn_rate_radps=1.0)
+
+    world = World(poses, target=make_target(), obstacles=obstacles, config=WorldConfig(physics_dt_s=0.002))
+    steps = [0.01, 0.003, 0.02, 0.0137] * 100
+    contacts = _compare_with_reference(world, make_target, obstacles, steps, _random_duties(rng, 4, len(steps), 5))
+    assert contacts
+
+
+def test_world_step_matches_reference_for_one_robot_and_long_steps():
+    rng = np.random.default_rng(11)
+    world = World(np.array([[2.0, -1.0, -3.0]]), config=WorldConfig(physics_dt_s=0.0015))
+    steps = [1.0, 0.01, 0.25, 2.0, 0.001] * 4
+    _compare_with_reference(world, lambda: None, [], steps, _random_duties(rng, 1, len(steps), 2))
