@@ -32,6 +32,13 @@ _SIGNATURES: dict[str, tuple[object, list[object]]] = {
     "hil_lockstep_send": (ctypes.c_int, [ctypes.c_void_p, _c_double_p, ctypes.c_int, _c_int_p]),
     "hil_lockstep_collect": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_uint64, ctypes.c_int, _c_double_p,
                                             _c_int_p]),
+    "hil_world_substeps": (ctypes.c_int, [ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, _c_double_p,
+                                          ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                                          _c_double_p, _c_double_p, _c_double_p, _c_double_p, _c_double_p,
+                                          _c_double_p, _c_double_p, _c_double_p, _c_double_p]),
+    "hil_world_contacts": (ctypes.c_int, [ctypes.c_int, ctypes.c_int, _c_double_p, _c_double_p, ctypes.c_int,
+                                          _c_double_p, _c_double_p, _c_double_p, _c_double_p, _c_double_p,
+                                          _c_double_p, ctypes.c_int]),
 }
 
 

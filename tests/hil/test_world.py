@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from hil import native
 from hil.world import (
     ENCODER_COUNTS_PER_WHEEL_REV,
     MAX_WHEEL_SPEED_RADPS,
@@ -382,3 +383,23 @@ def test_world_step_matches_reference_for_one_robot_and_long_steps():
     world = World(np.array([[2.0, -1.0, -3.0]]), config=WorldConfig(physics_dt_s=0.0015))
     steps = [1.0, 0.01, 0.25, 2.0, 0.001] * 4
     _compare_with_reference(world, lambda: None, [], steps, _random_duties(rng, 1, len(steps), 2))
+
+
+def test_native_contact_check_rejects_bad_pairs_and_small_buffers_without_writing():
+    lib = native.load()
+    x, y = np.array([[0.0, 0.1], [0.0, 1.0], [0.0, 0.1]]), np.zeros((3, 2))
+    limits, min_dist, touching = np.array([0.5]), np.full(1, -1.0), np.zeros(1)
+    onsets = np.full((2, 3), -1.0)
+    ptr = native.double_pointer
+
+    def check(pair_b, max_onsets):
+        return lib.hil_world_contacts(3, 2, ptr(x), ptr(y), 1, ptr(np.zeros(1)), ptr(np.array([pair_b])),
+                                      ptr(limits), ptr(min_dist), ptr(touching), ptr(onsets), max_onsets)
+
+    assert check(2.0, 2) == -1 and check(0.5, 2) == -1  # HIL_ERR_ARGUMENT: body index out of range, not whole
+    assert check(1.0, 1) == -6  # HIL_ERR_CAPACITY: two onsets can happen in three sub-steps
+    assert min_dist[0] == -1.0 and touching[0] == 0.0 and np.all(onsets == -1.0)
+    assert check(1.0, 2) == 2
+    np.testing.assert_array_equal(onsets, [[0.0, 0.0, 0.1], [2.0, 0.0, 0.1]])
+    assert (min_dist[0], touching[0]) == (0.1, 1.0)
+
