@@ -20,6 +20,10 @@ the exact integral of the wheel speeds. Encoder counts are the wheel angles quan
 Bodies do not push each other: contacts are detected and recorded as ``Contact`` events (one event when two bodies
 start touching), the motion is not altered. ``SafetyMonitor`` keeps minimum distances and avoidance-radius violations.
 Everything runs on simulated time: nothing here reads a clock, and nothing here draws random numbers.
+
+The sub-steps and the contact checks run in the HIL's native core (hil/native/world_core.c, loaded by ``hil.native``),
+in the operations and order of the closed forms above; a world holds at most 64 robots and 1024 bodies (robots, the
+target, obstacles), and one step at most 100000 sub-steps (100 s at 1 kHz).
 """
 
 from __future__ import annotations
@@ -31,6 +35,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hil import native
+
 WHEEL_RADIUS_M = 0.0975
 TRACK_WIDTH_M = 0.33
 ENCODER_COUNTS_PER_WHEEL_REV = 19150
@@ -39,6 +45,11 @@ MOTOR_TIME_CONSTANT_S = 0.08
 ROBOT_BODY_RADIUS_M = 0.25
 
 TARGET_ID = "target"
+
+# Bounds of the native core (HIL_WORLD_MAX_* in hil/native/world_core.h); with these the pairs stay within its bound.
+_MAX_ROBOTS = 64
+_MAX_BODIES = 1024
+_MAX_SUBSTEPS = 100000
 
 
 def _require_finite(name: str, value: float) -> float:
@@ -399,19 +410,28 @@ class World:
 
     def __init__(self, initial_poses: np.ndarray, target: Target | None = None,
                  obstacles: Sequence[Obstacle] = (), config: WorldConfig | None = None) -> None:
-        poses = np.array(initial_poses, dtype=float)
+        poses = np.array(initial_poses, dtype=float, order="C")  # row-major, as the native core reads it
         if poses.ndim != 2 or poses.shape[1] != 3 or poses.shape[0] < 1:
             raise ValueError(f"initial_poses must have shape (n, 3) with n >= 1, got {poses.shape}")
         if not np.all(np.isfinite(poses)):
             raise ValueError("initial_poses must be finite")
+        if poses.shape[0] > _MAX_ROBOTS:
+            raise ValueError(f"a world holds at most {_MAX_ROBOTS} robots, got {poses.shape[0]}")
+        self._native = native.load()
         self.config = config or WorldConfig()
         self.params = self.config.robot
         self.n = poses.shape[0]
         self._pose = poses
         self._pose[:, 2] = [wrap_pi(a) for a in poses[:, 2]]
-        self._duty = np.zeros((self.n, 2))  # columns: left, right
+        self._duty = np.zeros((self.n, 2))  # columns: left, right; set_duties writes into it
+        self._duty_p = native.double_pointer(self._duty)
         self._wheel_radps = np.zeros((self.n, 2))
         self._wheel_angle_rad = np.zeros((self.n, 2))
+        # Two banks of (wheel_radps, wheel_angle_rad, pose) and their pointers: a step reads the first, writes the
+        # second and swaps them once the target has advanced.
+        spare = (np.zeros((self.n, 2)), np.zeros((self.n, 2)), np.zeros((self.n, 3)))
+        self._banks = tuple((*bank, *(native.double_pointer(a) for a in bank)) for bank in (
+            (self._wheel_radps, self._wheel_angle_rad, self._pose), spare))
         self.target = target
         self.obstacles = tuple(obstacles)
         names = [o.name for o in self.obstacles]
@@ -419,12 +439,15 @@ class World:
             raise ValueError(f"obstacle names must be unique, got {names}")
         self.t_s = 0.0
         self.contacts: list[Contact] = []
-        self._substep_cache: tuple[float, tuple[int, float, list[float], float]] | None = None
+        self._substep_cache: tuple[float, tuple[int, float, object, float]] | None = None
         self._sub_times = np.zeros(1)
         self._build_contact_candidates()
+        self._buf: _SubstepBuffers | None = None
+        buf = self._buffers(1)
+        buf.x[0, :self.n] = self._pose[:, 0]
+        buf.y[0, :self.n] = self._pose[:, 1]
         ts = self.target_state()
-        self._record_contacts(np.array([0.0]), (self._pose[:, 0] + 1j * self._pose[:, 1])[None, :],
-                              None if ts is None else np.array([[ts.x_m, ts.y_m]]))
+        self._record_contacts(np.array([0.0]), buf, None if ts is None else np.array([[ts.x_m, ts.y_m]]))
 
     # --- reading -----------------------------------------------------------------------------------------------
     def poses(self) -> np.ndarray:
@@ -476,7 +499,7 @@ class World:
             raise ValueError(f"duties must have shape ({self.n}, 2), got {np.shape(duties)}")
         if not all(math.isfinite(v) and -1.0 <= v <= 1.0 for v in flat):
             raise ValueError("duties must be finite and within [-1, 1]")
-        self._duty = np.array(flat).reshape(self.n, 2)
+        self._duty[...] = np.reshape(flat, (self.n, 2))
 
     def set_robot_duty(self, robot: int, left: float, right: float) -> None:
         """Set one robot's duties (same rules as ``set_duties``)."""
@@ -490,79 +513,53 @@ class World:
     def step(self, dt_s: float) -> None:
         """Advance the world by ``dt_s`` seconds (split into sub-steps of at most ``physics_dt_s``).
 
-        The robots' sub-steps are computed in plain floats (a handful of robots: numpy's per-call cost would
-        dominate), in the same operations and order as the closed form of the lag and the cumulative sums of the
-        arcs; the target advances sub-step by sub-step, seeing the robots where they were at the start of each.
+        The robots' sub-steps run in the native core (``hil_world_substeps``), in the same operations and order as
+        the closed form of the lag and the cumulative sums of the arcs; the target advances sub-step by sub-step,
+        seeing the robots where they were at the start of each. Raises ValueError for more than 100000 sub-steps.
         """
         dt_s = _require_positive("dt_s", dt_s)
-        n_sub, h, weights, decay_n = self._substep_constants(dt_s)
+        n_sub, h, weights_p, decay_n = self._substep_constants(dt_s)
+        buf = self._buffers(n_sub)
         t0 = self.t_s
         p = self.params
-        w_max = p.max_wheel_speed_radps
-        k_v = 0.5 * p.wheel_radius_m * h
-        k_th = p.wheel_radius_m * h / p.track_width_m
-        pi, sin, cos = math.pi, math.sin, math.cos
-        wheel = self._wheel_radps.tolist()
-        angle = self._wheel_angle_rad.tolist()
-        pose = self._pose.tolist()
-        z_cols: list[list[complex]] = []
-        for i, (dl, dr) in enumerate(self._duty.tolist()):
-            ss_l, ss_r = dl * w_max, dr * w_max
-            off_l, off_r = wheel[i][0] - ss_l, wheel[i][1] - ss_r
-            wheel[i] = [ss_l + off_l * decay_n, ss_r + off_r * decay_n]
-            x0, y0, th0 = pose[i]
-            sum_l = sum_r = 0.0
-            th_sum = x_sum = y_sum = 0.0
-            col: list[complex] = []
-            for wk in weights:
-                wl, wr = ss_l + off_l * wk, ss_r + off_r * wk  # exact mean of the lag over the sub-step
-                sum_l += wl
-                sum_r += wr
-                dth = (wr - wl) * k_th
-                th_sum += dth
-                th_after = th_sum + th0
-                half = 0.5 * dth
-                # Exact arc: chord v h sin(dth/2) / (dth/2) along the mid-step heading (as np.sinc: 1 at dth = 0).
-                y = pi * (half / pi)
-                chord = (wl + wr) * k_v * (sin(y) / y if y else 1.0)
-                heading = th_after - half
-                sx, sy = chord * cos(heading), chord * sin(heading)
-                x_sum += sx
-                y_sum += sy
-                col.append(complex(x_sum + x0, y_sum + y0))
-            angle[i] = [angle[i][0] + sum_l * h, angle[i][1] + sum_r * h]
-            th = (th_after + pi) % (2.0 * pi) - pi
-            pose[i] = [col[-1].real, col[-1].imag, pi if th == -pi else th]
-            z_cols.append(col)
-        z = np.array(z_cols, dtype=complex).T.copy()  # (n_sub, n), C order as the contact check expects
+        n = self.n
+        before = None
+        if self.target is not None:
+            before = np.empty((n_sub, n, 2))
+            before[0] = self._pose[:, :2]
+        now, after = self._banks
+        rc = self._native.hil_world_substeps(n, n_sub, self._n_bodies, h, weights_p, decay_n,
+                                             p.max_wheel_speed_radps, p.wheel_radius_m, p.track_width_m,
+                                             self._duty_p, *now[3:], *after[3:], buf.x_p, buf.y_p)
+        if rc != 0:
+            raise RuntimeError(f"hil_world_substeps failed with {rc}")
         times = t0 + self._sub_times
         times[-1] = t0 + dt_s
         target_xy = None
         if self.target is not None:
-            before = np.empty((n_sub, self.n, 2))
-            before[0] = self._pose[:, :2]
-            before[1:, :, 0] = z[:-1].real
-            before[1:, :, 1] = z[:-1].imag
+            before[1:, :, 0] = buf.x[:-1, :n]
+            before[1:, :, 1] = buf.y[:-1, :n]
             target_xy = self.target.advance_substeps(t0, times, before)
-        self._wheel_radps = np.array(wheel)
-        self._wheel_angle_rad = np.array(angle)
-        self._pose = np.array(pose)
+        self._banks = (after, now)
+        self._wheel_radps, self._wheel_angle_rad, self._pose = after[:3]
         self.t_s = float(times[-1])
-        self._record_contacts(times, z, target_xy)
+        self._record_contacts(times, buf, target_xy)
 
-    def _substep_constants(self, dt_s: float) -> tuple[int, float, list[float], float]:
-        """Sub-step count, length, the lag's mean weight of each sub-step and its decay over dt_s, cached for the
-        last dt_s (the harness steps with one dt)."""
+    def _substep_constants(self, dt_s: float) -> tuple[int, float, object, float]:
+        """Sub-step count, length, a pointer to the lag's mean weight of each sub-step and its decay over dt_s, cached
+        for the last dt_s (the harness steps with one dt)."""
         cached = self._substep_cache
         if cached is not None and cached[0] == dt_s:
             return cached[1]
         n_sub = max(1, math.ceil(dt_s / self.config.physics_dt_s - 1e-9))
+        if n_sub > _MAX_SUBSTEPS:
+            raise ValueError(f"dt_s ({dt_s}) is {n_sub} physics sub-steps, a step takes at most {_MAX_SUBSTEPS}")
         h = dt_s / n_sub
         tau = self.params.motor_time_constant_s
         decay = math.exp(-h / tau)
-        weights = (decay ** np.arange(n_sub) * ((tau / h) * (1.0 - decay))).tolist()
+        self._weights = decay ** np.arange(n_sub) * ((tau / h) * (1.0 - decay))  # kept alive for its pointer
         self._sub_times = h * np.arange(1, n_sub + 1)
-        value = (n_sub, h, weights, decay ** n_sub)
+        value = (n_sub, h, native.double_pointer(self._weights), decay ** n_sub)
         self._substep_cache = (dt_s, value)
         return value
 
@@ -585,36 +582,63 @@ class World:
         target_col = self.n if self.target is not None else None
         first_ob = self.n + (1 if self.target is not None else 0)
         self._n_bodies = first_ob + len(self.obstacles)
-        self._obstacle_cols = np.arange(first_ob, self._n_bodies)
-        self._obstacle_z = np.array([ob.x_m + 1j * ob.y_m for ob in self.obstacles], dtype=complex)
+        if self._n_bodies > _MAX_BODIES:
+            raise ValueError(f"a world holds at most {_MAX_BODIES} bodies (robots, target, obstacles), "
+                             f"got {self._n_bodies}")
+        self._first_obstacle = first_ob
+        self._obstacle_xy = np.array([(ob.x_m, ob.y_m) for ob in self.obstacles]).reshape(-1, 2)
         ob_col = {ob.name: first_ob + k for k, ob in enumerate(self.obstacles)}
         cols_b = [int(b) if kind == "robot-robot" else (target_col if kind == "robot-target" else ob_col[b])
                   for kind, _, b, _ in meta]
-        self._pair_a = np.array([int(a) for _, a, _, _ in meta], dtype=int)
-        self._pair_b = np.array(cols_b, dtype=int)
-        self._touching = np.zeros(len(meta), dtype=bool)
+        # The native contact check's arrays (indices as whole doubles, touching as 1.0 / 0.0) and their pointers.
+        self._pair_a = np.array([int(a) for _, a, _, _ in meta], dtype=float)
+        self._pair_b = np.array(cols_b, dtype=float)
+        self._touching = np.zeros(len(meta))
+        self._step_min_dist = np.zeros(len(meta))
+        self._contact_p = tuple(native.double_pointer(a) for a in (
+            self._pair_a, self._pair_b, self._limits, self._step_min_dist, self._touching))
 
-    def _record_contacts(self, times: np.ndarray, z: np.ndarray, target_xy: np.ndarray | None) -> None:
+    def _buffers(self, k_steps: int) -> _SubstepBuffers:
+        """The bodies' positions and the contact onsets for steps of ``k_steps`` sub-steps (kept for the last one)."""
+        buf = self._buf
+        if buf is None or buf.k != k_steps:
+            buf = self._buf = _SubstepBuffers(k_steps, self._n_bodies, self._first_obstacle, self._obstacle_xy,
+                                              len(self._candidates))
+        return buf
+
+    def _record_contacts(self, times: np.ndarray, buf: _SubstepBuffers, target_xy: np.ndarray | None) -> None:
         """Record a Contact for every body pair that starts touching in one of the sub-steps.
 
-        ``z`` (K, n) holds the robots' positions as complex numbers x + iy, ``target_xy`` (K, 2) the target's.
+        ``buf`` holds the robots' positions of each sub-step (columns 0..n-1), ``target_xy`` (K, 2) the target's.
         """
-        k_steps = z.shape[0]
-        bodies = np.empty((k_steps, self._n_bodies), dtype=complex)
-        bodies[:, :self.n] = z
         if target_xy is not None:
-            bodies[:, self.n] = target_xy[:, 0] + 1j * target_xy[:, 1]
-        bodies[:, self._obstacle_cols] = self._obstacle_z
-        dist = np.abs(bodies[:, self._pair_a] - bodies[:, self._pair_b])
-        self._step_min_dist = dist.min(axis=0)
-        touching = dist < self._limits
-        if not touching.any() and not self._touching.any():
-            return
-        previous = np.concatenate([self._touching[None, :], touching[:-1]], axis=0)
-        for k, c in np.argwhere(touching & ~previous):
-            kind, a, b, limit = self._candidates[c]
-            self.contacts.append(Contact(float(times[k]), kind, a, b, float(dist[k, c]), float(limit - dist[k, c])))
-        self._touching = touching[-1].copy()
+            buf.x[:, self.n] = target_xy[:, 0]
+            buf.y[:, self.n] = target_xy[:, 1]
+        pair_a_p, pair_b_p, limits_p, min_dist_p, touching_p = self._contact_p
+        count = self._native.hil_world_contacts(buf.k, self._n_bodies, buf.x_p, buf.y_p, len(self._candidates),
+                                                pair_a_p, pair_b_p, limits_p, min_dist_p, touching_p, buf.onsets_p,
+                                                buf.max_onsets)
+        if count < 0:
+            raise RuntimeError(f"hil_world_contacts failed with {count}")
+        if count:
+            for k, c, dist in buf.onsets[:count].tolist():
+                kind, a, b, limit = self._candidates[int(c)]
+                self.contacts.append(Contact(float(times[int(k)]), kind, a, b, dist, limit - dist))
+
+
+class _SubstepBuffers:
+    """A step's memory for the native core: the bodies' positions of each of its ``k`` sub-steps, (k, n_bodies) x and
+    y with the obstacles' columns filled in, and room for the most contact onsets there can be; with pointers."""
+
+    def __init__(self, k: int, n_bodies: int, first_obstacle: int, obstacle_xy: np.ndarray, n_pairs: int) -> None:
+        self.k = k
+        self.x = np.zeros((k, n_bodies))
+        self.y = np.zeros((k, n_bodies))
+        self.x[:, first_obstacle:] = obstacle_xy[:, 0]
+        self.y[:, first_obstacle:] = obstacle_xy[:, 1]
+        self.max_onsets = n_pairs * ((k + 1) // 2)
+        self.onsets = np.zeros((max(1, self.max_onsets), 3))  # sub-step, pair, distance_m
+        self.x_p, self.y_p, self.onsets_p = (native.double_pointer(a) for a in (self.x, self.y, self.onsets))
 
 
 @dataclass(frozen=True)

@@ -385,6 +385,18 @@ def test_world_step_matches_reference_for_one_robot_and_long_steps():
     _compare_with_reference(world, lambda: None, [], steps, _random_duties(rng, 1, len(steps), 2))
 
 
+def test_world_limits_of_the_native_core_are_value_errors():
+    World(np.column_stack([np.arange(64.0), np.zeros(64), np.zeros(64)])).step(0.01)
+    with pytest.raises(ValueError, match="at most 64 robots"):
+        World(np.zeros((65, 3)))
+    with pytest.raises(ValueError, match="at most 1024 bodies"):
+        World(np.zeros((1, 3)), obstacles=[Obstacle(float(k), 5.0, name=f"o{k}") for k in range(1024)])
+    world = World(np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="sub-steps"):
+        world.step(100.001)
+    assert world.t_s == 0.0
+
+
 def test_native_contact_check_rejects_bad_pairs_and_small_buffers_without_writing():
     lib = native.load()
     x, y = np.array([[0.0, 0.1], [0.0, 1.0], [0.0, 0.1]]), np.zeros((3, 2))
@@ -403,3 +415,11 @@ def test_native_contact_check_rejects_bad_pairs_and_small_buffers_without_writin
     np.testing.assert_array_equal(onsets, [[0.0, 0.0, 0.1], [2.0, 0.0, 0.1]])
     assert (min_dist[0], touching[0]) == (0.1, 1.0)
 
+
+def test_world_from_a_column_major_array_steps_as_from_a_row_major_one():
+    poses = np.array([[0.0, 1.0], [0.0, 2.0], [0.0, 3.0]]).T  # (2, 3) in Fortran order
+    worlds = [World(poses), World(np.ascontiguousarray(poses))]
+    for w in worlds:
+        w.set_duties(np.array([[0.5, 0.5], [0.5, 0.6]]))
+        w.step(0.05)
+    np.testing.assert_array_equal(worlds[0].poses(), worlds[1].poses())
