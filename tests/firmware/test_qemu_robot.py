@@ -1,9 +1,15 @@
-"""build/arm/robot.elf in QEMU (mps2-an386): UART0 = radio, UART1 = HIL link, both as TCP serial ports on loopback.
+"""build/arm/robot.elf in QEMU (mps2-an386): UART0 = radio, UART1 = HIL link, both as TCP serial ports on loopback,
+or the HIL link on two FIFOs through semihosting (--hil-fifos IN OUT).
 The test plays the HIL (lockstep steps) and the station (signed MAVLink): HEARTBEAT, the parameter list, arming,
-a signed command that moves the motors, and the CPU load from the port's cycle meter in telemetry."""
+a signed command that moves the motors, and the CPU load from the port's cycle meter in telemetry; over the FIFOs,
+lockstep with arming, and exit status 1 when a FIFO cannot be opened or the HIL closes it."""
 
 from __future__ import annotations
 
+import errno
+import os
+import select
+import time
 from pathlib import Path
 
 import pytest
@@ -54,3 +60,97 @@ def test_robot_image_without_options_says_what_is_missing(robot_image: Path) -> 
     result = q.run_image(robot_image, timeout_s=30.0)
     assert result.returncode == 2
     assert "--id N is required" in result.stdout + result.stderr
+
+
+class FifoLink:
+    """The HIL's ends of the image's --hil-fifos pair, with the socket calls rb.Hil uses (sendall, settimeout,
+    recv); every wait bounded by the timeout."""
+
+    def __init__(self, read_fd: int, write_fd: int) -> None:
+        self.read_fd = read_fd
+        self.write_fd = write_fd
+        self.timeout_s = rb.IO_TIMEOUT_S
+
+    def settimeout(self, timeout_s: float) -> None:
+        self.timeout_s = timeout_s
+
+    def sendall(self, data: bytes) -> None:
+        view = memoryview(data)
+        deadline = time.monotonic() + rb.IO_TIMEOUT_S
+        while view:
+            _, ready, _ = select.select([], [self.write_fd], [], max(0.0, deadline - time.monotonic()))
+            if not ready:
+                raise TimeoutError("the IN FIFO stays full")
+            view = view[os.write(self.write_fd, view):]
+
+    def recv(self, size: int) -> bytes:
+        ready, _, _ = select.select([self.read_fd], [], [], self.timeout_s)
+        if not ready:
+            raise TimeoutError("nothing on the OUT FIFO")
+        return os.read(self.read_fd, size)
+
+
+def _open_fifo_writer(path: Path, qemu: q.SerialQemu) -> int:
+    """IN's write end, once the image waits in its open of IN (ENXIO until then)."""
+    deadline = time.monotonic() + q.CONNECT_TIMEOUT_S
+    while time.monotonic() < deadline and qemu.proc.poll() is None:
+        try:
+            return os.open(path, os.O_WRONLY | os.O_NONBLOCK)
+        except OSError as exc:
+            if exc.errno != errno.ENXIO:
+                raise
+        time.sleep(0.01)
+    raise AssertionError(f"the image did not open {path}: {qemu.log()}")
+
+
+def test_robot_image_runs_lockstep_over_hil_fifos_and_exits_one_when_the_hil_closes_them(
+        robot_image: Path, tmp_path: Path) -> None:
+    key_file, key = rb.make_key(tmp_path)
+    fifo_in, fifo_out = tmp_path / "in.fifo", tmp_path / "out.fifo"
+    os.mkfifo(fifo_in)
+    os.mkfifo(fifo_out)
+    read_fd = os.open(fifo_out, os.O_RDONLY | os.O_NONBLOCK)
+    write_fd = -1
+    try:
+        with q.serial_qemu(robot_image, 1, tmp_path,
+                           append=f"--id 2 --key-file {key_file} --hil-fifos {fifo_in} {fifo_out}") as qemu:
+            write_fd = _open_fifo_writer(fifo_in, qemu)
+            st = rb.Station(key, qemu.uarts[0])
+            d = st.dialect
+            hil = rb.Hil(FifoLink(read_fd, write_fd), st)  # type: ignore[arg-type]
+            st.send(d.MAVLink_command_long_message(2, 1, d.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+            got = []
+            for _ in range(20):
+                act, msgs = hil.step()
+                got += msgs
+            kinds = [m.get_type() for m in got]
+            assert "HEARTBEAT" in kinds and "COMMAND_ACK" in kinds, qemu.log()
+            assert act.status & d.CS_ROBOT_STATUS_ARMED
+            assert "HIL lockstep on semihosting FIFOs" in qemu.log()
+            os.close(write_fd)  # the HIL goes away: the image's blocking read of IN ends with end of file
+            write_fd = -1
+            assert qemu.proc.wait(timeout=q.STOP_TIMEOUT_S) == 1
+            assert "HIL FIFO IN: end of file" in qemu.log()
+    finally:
+        for fd in (read_fd, write_fd):
+            if fd >= 0:
+                os.close(fd)
+
+
+@pytest.mark.parametrize("case", ["missing OUT", "missing IN", "IN at its end"])
+def test_robot_image_ends_with_status_one_when_a_hil_fifo_fails(robot_image: Path, tmp_path: Path,
+                                                                  case: str) -> None:
+    fifo_out = tmp_path / "out.fifo"
+    fifo_in = tmp_path / "in"
+    if case != "missing OUT":
+        os.mkfifo(fifo_out)
+    if case == "IN at its end":
+        fifo_in.write_bytes(b"")  # a regular file: every read of it gives nothing, like a FIFO without a writer
+    result = q.run_image(robot_image, f"--id 1 --insecure-unsigned --hil-fifos {fifo_in} {fifo_out}",
+                         timeout_s=30.0)
+    output = result.stdout + result.stderr
+    assert result.returncode == 1, output
+    expected = {"missing OUT": f"--hil-fifos OUT: cannot open {fifo_out}",
+                "missing IN": f"--hil-fifos IN: cannot open {fifo_in}",
+                "IN at its end": "HIL FIFO IN: end of file"}[case]
+    assert expected in output

@@ -2,7 +2,16 @@
  *
  * UART0 carries the radio (signed MAVLink), UART1 the HIL lockstep link. Options come from the semihosting
  * command line (QEMU -append): --id N (1..4), and --key-file PATH (read through semihosting, 32 bytes) or
- * --insecure-unsigned, optionally --sign-base-10us T (signing time at guest time 0, as the host port's option).
+ * --insecure-unsigned, optionally --sign-base-10us T (signing time at guest time 0, as the host port's option),
+ * optionally --hil-fifos IN OUT: the HIL lockstep link over two host FIFOs through semihosting instead of UART1
+ * (IN: HIL -> robot, CS_HIL_SENSORS; OUT: robot -> HIL, CS_HIL_ACTUATORS), one SYS_READ or SYS_WRITE per message
+ * instead of an interrupt per byte. OUT is opened first ("r+b": never blocks, never creates), then IN ("rb": blocks
+ * until the HIL opens its write end, which the HIL does once IN has a reader, so then OUT is open too). A SYS_READ
+ * of IN blocks the whole emulator (QEMU holds its big lock meanwhile), so before it the radio's transmit queue is
+ * emptied: the HIL waits for those bytes before it sends the next step (QEMU's CMSDK UART hands each byte to its
+ * chardev at once; only a full host socket could hold the last one back, and the HIL's step timeout would tell). Reads or writes that move nothing
+ * HIL_FIFO_CALLS_MAX times in a row (the HIL closed its end, or the call failed) end the program: a console
+ * message and exit status 1, as an IN or OUT that cannot be opened does.
  * Lockstep exactly as the host port: for each CS_HIL_SENSORS the radio is read until the received byte total
  * reaches radio_rx_bytes_total, one tick runs (robot + link), its radio bytes are queued first, then
  * CS_HIL_ACTUATORS. Every wait sleeps (WFI) until a UART interrupt instead of polling, so QEMU sleeps too. Guest
@@ -21,9 +30,10 @@
 #include "systick.h"
 #include "uart.h"
 
-#define CMDLINE_BYTES 256u
+#define CMDLINE_BYTES 512u /* the kernel path, the key file and two FIFO paths */
 #define CHUNK_BYTES 64u
 #define LOCKSTEP_WAKEUPS_MAX 1000000u /* interrupts while one step waits; a step needs a few hundred */
+#define HIL_FIFO_CALLS_MAX 4u /* SYS_READ / SYS_WRITE calls in a row that move nothing before giving up */
 #define TICK_CYCLES (MPS2_SYSCLK_HZ / CS_RATE_CONTROL_HZ)
 #define EXIT_FAIL 1
 #define EXIT_USAGE 2
@@ -38,9 +48,17 @@ typedef struct {
     const char *key_file;
     int insecure;
     uint64_t sign_base_10us;
+    const char *hil_in; /* --hil-fifos IN OUT; NULL: the HIL link is UART1 */
+    const char *hil_out;
 } options_t;
 
-static void fail(const char *message, int status) {
+/* The HIL lockstep link: UART1 (both handles -1) or two host FIFOs (semihosting handles). */
+typedef struct {
+    int in;
+    int out;
+} hil_link_t;
+
+__attribute__((noreturn)) static void fail(const char *message, int status) {
     mps2_console_puts("robot.elf: ");
     mps2_console_puts(message);
     mps2_console_putc('\n');
@@ -73,6 +91,9 @@ static void parse_options(char *line, options_t *o) {
             if (o->id == 0u) {
                 fail("--id must be 1..4", EXIT_USAGE);
             }
+        } else if (strcmp(words[i], "--hil-fifos") == 0 && i + 2u < count) {
+            o->hil_in = words[++i];
+            o->hil_out = words[++i];
         } else if (strcmp(words[i], "--key-file") == 0 && i + 1u < count) {
             o->key_file = words[++i];
         } else if (strcmp(words[i], "--sign-base-10us") == 0 && i + 1u < count) {
@@ -82,7 +103,8 @@ static void parse_options(char *line, options_t *o) {
         } else {
             mps2_console_puts("robot.elf: unknown option ");
             mps2_console_puts(words[i]);
-            fail("(options: --id N, --key-file PATH or --insecure-unsigned, --sign-base-10us T)", EXIT_USAGE);
+            fail("(options: --id N, --key-file PATH or --insecure-unsigned, --sign-base-10us T, --hil-fifos IN OUT)",
+                 EXIT_USAGE);
         }
     }
     if (o->id == 0u) {
@@ -123,8 +145,73 @@ static void radio_until(cs_app_t *app, uint32_t *rx_total, uint32_t target) {
     }
 }
 
+__attribute__((noreturn)) static void fail_open(const char *path, const char *which) {
+    mps2_console_puts("robot.elf: --hil-fifos ");
+    mps2_console_puts(which);
+    mps2_console_puts(": cannot open ");
+    mps2_console_puts(path);
+    mps2_console_puts(" through semihosting\n");
+    mps2_exit(EXIT_FAIL);
+}
+
+/* --hil-fifos: OUT first (see the top of this file), then IN. Without the option both handles stay -1 (UART1). */
+static void hil_open(hil_link_t *link, const options_t *o) {
+    link->in = -1;
+    link->out = -1;
+    if (o->hil_in == NULL) {
+        return;
+    }
+    link->out = mps2_semihost_open(o->hil_out, MPS2_SEMIHOST_MODE_RPLUSB);
+    if (link->out < 0) {
+        fail_open(o->hil_out, "OUT");
+    }
+    link->in = mps2_semihost_open(o->hil_in, MPS2_SEMIHOST_MODE_RB);
+    if (link->in < 0) {
+        fail_open(o->hil_in, "IN");
+    }
+}
+
+/* Takes the next HIL bytes into buffer: returns their count, or 0 after sleeping until an interrupt (UART1, no
+ * bytes yet). A FIFO read blocks until bytes are there; HIL_FIFO_CALLS_MAX empty reads in a row end the program. */
+static size_t hil_receive(const hil_link_t *link, uint8_t *buffer, size_t capacity) {
+    if (link->in < 0) {
+        int n = mps2_uart_read(&g_board.hil, buffer, capacity);
+        if (n <= 0) {
+            mps2_uart_wait_rx(&g_board.hil);
+            return 0u;
+        }
+        return (size_t)n;
+    }
+    wait_until_free(&g_board.radio, MPS2_UART_TX_QUEUE_BYTES); /* nothing may stay queued while QEMU blocks */
+    for (uint32_t call = 0u; call < HIL_FIFO_CALLS_MAX; call++) {
+        int n = mps2_semihost_read(link->in, buffer, capacity);
+        if (n > 0) {
+            return (size_t)n;
+        }
+    }
+    fail("HIL FIFO IN: end of file or read error (the HIL closed it)", EXIT_FAIL);
+}
+
+/* Sends one whole HIL message: UART1 once the transmit queue has room, or SYS_WRITE to the OUT FIFO (up to
+ * HIL_FIFO_CALLS_MAX calls; fewer than all bytes by then end the program). */
+static void hil_send(const hil_link_t *link, const uint8_t *bytes, size_t length) {
+    if (link->out < 0) {
+        wait_until_free(&g_board.hil, length);
+        (void)mps2_uart_write(&g_board.hil, bytes, length);
+        return;
+    }
+    size_t done = 0u;
+    for (uint32_t call = 0u; call < HIL_FIFO_CALLS_MAX && done < length; call++) {
+        int n = mps2_semihost_write(link->out, bytes + done, length - done);
+        done += n > 0 ? (size_t)n : 0u;
+    }
+    if (done < length) {
+        fail("HIL FIFO OUT: write error (the HIL closed it)", EXIT_FAIL);
+    }
+}
+
 int main(void) {
-    options_t o = {0u, NULL, 0, 0u};
+    options_t o = {0u, NULL, 0, 0u, NULL, NULL};
     if (mps2_semihost_cmdline(g_cmdline, sizeof g_cmdline) < 0) {
         fail("cannot read the semihosting command line", EXIT_USAGE);
     }
@@ -147,10 +234,12 @@ int main(void) {
         fail("application setup failed", EXIT_FAIL);
     }
     memset(key, 0, sizeof key);
+    hil_link_t link;
+    hil_open(&link, &o);
     mps2_console_puts("robot.elf: robot ");
     mps2_console_put_u64(o.id);
-    mps2_console_puts(o.key_file != NULL ? ": HIL lockstep on UART1, signed radio on UART0\n"
-                                         : ": HIL lockstep on UART1, INSECURE unsigned radio on UART0\n");
+    mps2_console_puts(link.in >= 0 ? ": HIL lockstep on semihosting FIFOs" : ": HIL lockstep on UART1");
+    mps2_console_puts(o.key_file != NULL ? ", signed radio on UART0\n" : ", INSECURE unsigned radio on UART0\n");
     mps2_console_flush();
 
     uint32_t radio_rx_total = 0u;
@@ -160,12 +249,8 @@ int main(void) {
     mps2_cycle_meter_t meter;
     for (;;) { /* runs until QEMU is ended */
         if (hil_off >= hil_len) {
-            int n = mps2_uart_read(&g_board.hil, hil, sizeof hil);
-            hil_len = n > 0 ? (size_t)n : 0u;
+            hil_len = hil_receive(&link, hil, sizeof hil);
             hil_off = 0u;
-            if (n <= 0) {
-                mps2_uart_wait_rx(&g_board.hil);
-            }
             continue;
         }
         size_t used = 0u;
@@ -186,8 +271,7 @@ int main(void) {
         uint8_t out[CS_MAV_MAX_PACKET_LEN];
         int len = cs_app_hil_actuators(&g_app, out, sizeof out);
         if (len > 0) {
-            wait_until_free(&g_board.hil, (size_t)len);
-            (void)mps2_uart_write(&g_board.hil, out, (size_t)len);
+            hil_send(&link, out, (size_t)len);
         }
         (void)mps2_board_poll(&g_board); /* overrun counts, once per tick */
     }

@@ -6,8 +6,10 @@
 #define SEMIHOST_SYS_OPEN 0x01
 #define SEMIHOST_SYS_CLOSE 0x02
 #define SEMIHOST_SYS_WRITE0 0x04
+#define SEMIHOST_SYS_WRITE 0x05
 #define SEMIHOST_SYS_READ 0x06
-#define SEMIHOST_OPEN_MODE_RB 1u
+#define SEMIHOST_OPEN_MODE_MAX 11u
+#define SEMIHOST_PATH_MAX 4096u
 #define SEMIHOST_SYS_GET_CMDLINE 0x15
 #define SEMIHOST_SYS_EXIT_EXTENDED 0x20
 #define SEMIHOST_ADP_STOPPED_APPLICATION_EXIT 0x20026u
@@ -101,31 +103,68 @@ int mps2_semihost_cmdline(char *buffer, size_t capacity) {
     return (int)block[1];
 }
 
+int mps2_semihost_open(const char *path, uint32_t mode) {
+    if (path == NULL || mode > SEMIHOST_OPEN_MODE_MAX) {
+        return CS_ERR_ARGUMENT;
+    }
+    size_t path_len = 0u;
+    while (path_len < SEMIHOST_PATH_MAX && path[path_len] != '\0') {
+        path_len++;
+    }
+    if (path_len >= SEMIHOST_PATH_MAX) {
+        return CS_ERR_ARGUMENT;
+    }
+    uint32_t block[3] = {(uint32_t)(uintptr_t)path, mode, (uint32_t)path_len};
+    int handle = semihost_call(SEMIHOST_SYS_OPEN, block);
+    return handle >= 0 ? handle : CS_ERR_NOT_FOUND;
+}
+
+int mps2_semihost_close(int handle) {
+    uint32_t block[1] = {(uint32_t)handle};
+    return semihost_call(SEMIHOST_SYS_CLOSE, block) == 0 ? CS_OK : CS_ERR_ARGUMENT;
+}
+
+/* SYS_READ and SYS_WRITE return the number of bytes NOT transferred (all of them for an error). */
+static int semihost_transfer(int operation, int handle, const void *data, size_t length) {
+    uint32_t block[3] = {(uint32_t)handle, (uint32_t)(uintptr_t)data, (uint32_t)length};
+    int missing = semihost_call(operation, block);
+    if (missing < 0 || (size_t)missing > length) {
+        return 0;
+    }
+    return (int)(length - (size_t)missing);
+}
+
+int mps2_semihost_read(int handle, uint8_t *buffer, size_t capacity) {
+    if (handle < 0 || buffer == NULL || capacity == 0u || capacity > (size_t)INT32_MAX) {
+        return CS_ERR_ARGUMENT;
+    }
+    return semihost_transfer(SEMIHOST_SYS_READ, handle, buffer, capacity);
+}
+
+int mps2_semihost_write(int handle, const uint8_t *bytes, size_t length) {
+    if (handle < 0 || bytes == NULL || length == 0u || length > (size_t)INT32_MAX) {
+        return CS_ERR_ARGUMENT;
+    }
+    return semihost_transfer(SEMIHOST_SYS_WRITE, handle, bytes, length);
+}
+
 int mps2_semihost_read_file(const char *path, uint8_t *buffer, size_t capacity) {
     if (path == NULL || buffer == NULL || capacity == 0u) {
         return CS_ERR_ARGUMENT;
     }
-    size_t path_len = 0u;
-    while (path_len < 4096u && path[path_len] != '\0') {
-        path_len++;
-    }
-    uint32_t open_block[3] = {(uint32_t)(uintptr_t)path, SEMIHOST_OPEN_MODE_RB, (uint32_t)path_len};
-    int handle = semihost_call(SEMIHOST_SYS_OPEN, open_block);
+    int handle = mps2_semihost_open(path, MPS2_SEMIHOST_MODE_RB);
     if (handle < 0) {
         return CS_ERR_NOT_FOUND;
     }
-    /* SYS_READ returns the number of bytes NOT read. One byte more than capacity tells a too-long file. */
+    /* One byte more than capacity tells a too-long file. */
     uint8_t extra = 0u;
-    uint32_t read_block[3] = {(uint32_t)handle, (uint32_t)(uintptr_t)buffer, (uint32_t)capacity};
-    int missing = semihost_call(SEMIHOST_SYS_READ, read_block);
-    uint32_t extra_block[3] = {(uint32_t)handle, (uint32_t)(uintptr_t)&extra, 1u};
-    int extra_missing = semihost_call(SEMIHOST_SYS_READ, extra_block);
-    uint32_t close_block[1] = {(uint32_t)handle};
-    (void)semihost_call(SEMIHOST_SYS_CLOSE, close_block);
-    if (missing < 0 || (size_t)missing > capacity || extra_missing == 0) {
+    int got = mps2_semihost_read(handle, buffer, capacity);
+    int extra_got = mps2_semihost_read(handle, &extra, 1u);
+    (void)mps2_semihost_close(handle);
+    if (got < 0 || extra_got != 0) {
         return CS_ERR_CAPACITY;
     }
-    return (int)(capacity - (size_t)missing);
+    return got;
 }
 
 void mps2_exit(int status) {
