@@ -4,8 +4,13 @@ Each robot has a lockstep HIL link and either a radio byte stream or a CAN conne
 
 - host: the HIL listens (Unix stream socket for the HIL link, loopback TCP for the radio, a Unix SOCK_SEQPACKET
   socket per robot for CAN) and passes the addresses on the command line; the firmware connects.
-- qemu: UART0 = radio, UART1 = HIL link, each ``-serial tcp:127.0.0.1:PORT,server=on,wait=on,nodelay=on``
-  (QEMU listens, the HIL connects); no CAN (the mps2 port has no CAN controller).
+- qemu: UART0 = radio as ``-serial tcp:127.0.0.1:PORT,server=on,wait=on,nodelay=on`` (QEMU listens, the HIL
+  connects); the HIL link over two FIFOs in the workdir that the image reads and writes through semihosting
+  (``--hil-fifos IN OUT``: one call per message), or (``qemu_hil="uart"``) on UART1 as a second TCP serial port;
+  no CAN (the mps2 port has no CAN controller).
+
+The HIL's end of the lockstep link is ``hil_read_fd``/``hil_write_fd``: a socket's descriptor twice, or the read end
+of the firmware's OUT FIFO and the write end of its IN FIFO (all non-blocking, owned by the Firmware).
 
 Every wait is bounded; every process is ended by its PID (``close``), also when starting fails.
 """
@@ -13,6 +18,8 @@ Every wait is bounded; every process is ended by its PID (``close``), also when 
 from __future__ import annotations
 
 import ctypes
+import errno
+import os
 import select
 import signal
 import socket
@@ -27,6 +34,8 @@ HOST_BINARY = REPO / "build" / "host" / "robot"
 ARM_IMAGE = REPO / "build" / "arm" / "robot.elf"
 QEMU_COMMAND = ("qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none",
                 "-semihosting-config", "enable=on,target=native", "-icount", "shift=0,align=off,sleep=off")
+QEMU_HIL_LINKS = ("fifo", "uart")
+QEMU_CMDLINE_MAX = 511  # CMDLINE_BYTES - 1 in firmware/ports/mps2/main.c: the kernel path, a space, the -append text
 CONNECT_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 5.0
 START_ATTEMPTS = 3
@@ -40,7 +49,8 @@ class FirmwareError(RuntimeError):
 
 @dataclass(frozen=True)
 class FirmwareOptions:
-    """How to start the robots: ``kind`` "host" or "qemu", ``link`` "serial" or "can", the signing key file."""
+    """How to start the robots: ``kind`` "host" or "qemu", ``link`` "serial" or "can", the signing key file;
+    ``qemu_hil``: the QEMU image's HIL link, "fifo" (semihosting on FIFOs) or "uart" (UART1)."""
 
     kind: str
     link: str
@@ -49,8 +59,11 @@ class FirmwareOptions:
     binary: Path = HOST_BINARY
     image: Path = ARM_IMAGE
     sign_base_10us: int | None = None  # signing time at simulated time 0 (the station's time base), 10 us units
+    qemu_hil: str = "fifo"
 
     def __post_init__(self) -> None:
+        if self.qemu_hil not in QEMU_HIL_LINKS:
+            raise ValueError(f"qemu_hil must be 'fifo' or 'uart', got {self.qemu_hil!r}")
         if self.sign_base_10us is not None and not 0 <= self.sign_base_10us < 1 << 48:
             raise ValueError(f"sign_base_10us must be 0..2^48-1, got {self.sign_base_10us!r}")
         if self.kind not in ("host", "qemu"):
@@ -93,10 +106,29 @@ class Firmware(ABC):
         self.can: socket.socket | None = None
         self._listeners: list[socket.socket] = []
         self._paths: list[Path] = []
+        self._fifo_fds: list[int] = []  # descriptors of FIFO ends, closed with the connections
+        self._hil_fifos: tuple[int, int] | None = None  # (read fd, write fd) when the HIL link is a FIFO pair
 
     @property
     def pid(self) -> int | None:
         return None if self.proc is None else self.proc.pid
+
+    def _hil_fds(self) -> tuple[int, int]:
+        if self._hil_fifos is not None:
+            return self._hil_fifos
+        if self.hil is None:
+            raise FirmwareError(f"robot {self.robot_id}: the HIL link is not connected")
+        return self.hil.fileno(), self.hil.fileno()
+
+    @property
+    def hil_read_fd(self) -> int:
+        """The non-blocking descriptor the firmware's CS_HIL_ACTUATORS arrive on (owned here: do not close)."""
+        return self._hil_fds()[0]
+
+    @property
+    def hil_write_fd(self) -> int:
+        """The non-blocking descriptor the firmware's CS_HIL_SENSORS go to (the read one for a socket)."""
+        return self._hil_fds()[1]
 
     @abstractmethod
     def start(self) -> None:
@@ -122,6 +154,10 @@ class Firmware(ABC):
                 sock.close()
         self.hil = self.radio = self.can = None
         self._listeners = []
+        for fd in self._fifo_fds:  # before the process ends: a guest waiting on its IN FIFO sees its end
+            os.close(fd)
+        self._fifo_fds = []
+        self._hil_fifos = None
         if self.proc is not None:
             stop_process(self.proc)
         for path in self._paths:
@@ -206,10 +242,11 @@ class HostFirmware(Firmware):
 
 
 def _die_with_parent() -> None:
-    """In the child before exec: SIGTERM when the HIL process dies. The guest sleeps while it waits for the HIL and
-    its guest time stands still meanwhile, so without the HIL it would wait forever."""
+    """In the child before exec: SIGKILL when the HIL process dies. The guest sleeps while it waits for the HIL and
+    its guest time stands still meanwhile, so without the HIL it would wait forever; a guest inside a semihosting
+    call that blocks (opening its IN FIFO) holds QEMU's big lock, so QEMU could not act on a SIGTERM."""
     libc = ctypes.CDLL(None, use_errno=True)
-    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
 
 
 def free_loopback_ports(count: int) -> list[int]:
@@ -225,43 +262,105 @@ def free_loopback_ports(count: int) -> list[int]:
 
 
 class QemuFirmware(Firmware):
-    """QEMU mps2-an386 with robot.elf: UART0 radio, UART1 HIL link (TCP servers in QEMU, the HIL connects).
+    """QEMU mps2-an386 with robot.elf: UART0 radio (a TCP server in QEMU, the HIL connects); the HIL link on two
+    FIFOs (``qemu_hil="fifo"``) or on UART1 (``"uart"``, a second TCP server).
 
-    The robot id and key file reach the image as its semihosting command line (``-append "--id N --key-file F"``;
-    the image reads the key file through semihosting).
+    The robot id, the key file and the FIFO paths reach the image as its semihosting command line (``-append "--id N
+    --key-file F --hil-fifos IN OUT"``; the image reads the key file through semihosting). FIFO start-up without a
+    deadlock: the HIL opens OUT's read end (non-blocking) before QEMU starts; the guest opens OUT, then IN, which
+    blocks until a writer comes; the HIL retries opening IN's write end (non-blocking: ENXIO while IN has no reader)
+    until the guest waits in that open, and so has opened OUT.
     """
 
     def __init__(self, robot_id: int, options: FirmwareOptions) -> None:
         super().__init__(robot_id, options.workdir / f"robot{robot_id}-qemu.log")
         self.options = options
 
+    def fifo_paths(self) -> tuple[Path, Path]:
+        """(IN, OUT): the HIL writes CS_HIL_SENSORS into IN and reads CS_HIL_ACTUATORS from OUT."""
+        workdir = self.options.workdir
+        return workdir / f"hil{self.robot_id}-in.fifo", workdir / f"hil{self.robot_id}-out.fifo"
+
     def command(self, ports: list[int]) -> list[str]:
-        base = self.options.sign_base_10us
-        extra = f" --sign-base-10us {base}" if base is not None else ""
-        cmd = [*QEMU_COMMAND, "-kernel", str(self.options.image), "-append",
-               f"--id {self.robot_id} --key-file {self.options.key_file}{extra}"]
+        """QEMU's command line: a radio port, and a HIL port unless the HIL link is the FIFO pair."""
+        o = self.options
+        append = f"--id {self.robot_id} --key-file {o.key_file}"
+        if o.sign_base_10us is not None:
+            append += f" --sign-base-10us {o.sign_base_10us}"
+        if o.qemu_hil == "fifo":
+            fifo_in, fifo_out = self.fifo_paths()
+            append += f" --hil-fifos {fifo_in} {fifo_out}"
+        if len(f"{o.image} {append}") > QEMU_CMDLINE_MAX:
+            raise FirmwareError(f"robot {self.robot_id}: the image's command line would exceed {QEMU_CMDLINE_MAX} "
+                                f"characters (shorter paths for the image, key file and workdir): {append!r}")
+        cmd = [*QEMU_COMMAND, "-kernel", str(o.image), "-append", append]
         for port in ports:
             cmd += ["-serial", f"tcp:127.0.0.1:{port},server=on,wait=on,nodelay=on"]
+        if o.qemu_hil == "fifo":
+            cmd += ["-serial", "null"]  # UART1 unused
         return cmd
 
     def start(self) -> None:
-        if not self.options.image.is_file():
-            raise FirmwareError(f"no firmware image at {self.options.image}: build it with `make firmware-arm`")
+        o = self.options
+        if not o.image.is_file():
+            raise FirmwareError(f"no firmware image at {o.image}: build it with `make firmware-arm`")
+        fifo = o.qemu_hil == "fifo"
         last = ""
         for _ in range(START_ATTEMPTS):
-            ports = free_loopback_ports(2)
+            ports = free_loopback_ports(1 if fifo else 2)
+            try:
+                read_fd = self._make_fifos() if fifo else -1
+                cmd = self.command(ports)
+            except BaseException:
+                self.close()
+                raise
             with self.log_path.open("wb") as log:
-                self.proc = subprocess.Popen(self.command(ports), stdin=subprocess.DEVNULL, stdout=log,
+                self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log,
                                              stderr=subprocess.STDOUT, preexec_fn=_die_with_parent)
             try:
                 deadline = time.monotonic() + CONNECT_TIMEOUT_S
                 self.radio = self._connect(ports[0], deadline)
-                self.hil = self._connect(ports[1], deadline)
+                if fifo:
+                    self._hil_fifos = (read_fd, self._open_fifo_writer(deadline))
+                else:
+                    self.hil = self._connect(ports[1], deadline)
                 return
             except FirmwareError as exc:
                 last = str(exc)
                 self.close()
+            except BaseException:
+                self.close()
+                raise
         raise FirmwareError(f"robot {self.robot_id}: QEMU did not start after {START_ATTEMPTS} attempts: {last}")
+
+    def _make_fifos(self) -> int:
+        """Create (anew) the IN and OUT FIFOs and open OUT's read end; returns that descriptor."""
+        for path in self.fifo_paths():
+            path.unlink(missing_ok=True)
+            os.mkfifo(path, 0o600)
+            self._paths.append(path)
+        fd = os.open(self.fifo_paths()[1], os.O_RDONLY | os.O_NONBLOCK)
+        self._fifo_fds.append(fd)
+        return fd
+
+    def _open_fifo_writer(self, deadline: float) -> int:
+        """Open IN's write end once the guest waits in its open of IN (ENXIO until then)."""
+        path = self.fifo_paths()[0]
+        for _ in range(100_000):
+            self.check_alive()
+            if time.monotonic() > deadline:
+                break
+            try:
+                fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)
+            except OSError as exc:
+                if exc.errno != errno.ENXIO:
+                    raise FirmwareError(f"robot {self.robot_id}: cannot open {path}: {exc}") from exc
+                time.sleep(0.005)
+                continue
+            self._fifo_fds.append(fd)
+            return fd
+        raise FirmwareError(f"robot {self.robot_id}: QEMU did not open its HIL FIFO {path} within "
+                            f"{CONNECT_TIMEOUT_S:g} s: {self.log_tail() or 'no output'}")
 
     def _connect(self, port: int, deadline: float) -> socket.socket:
         for _ in range(100_000):
@@ -344,6 +443,6 @@ def send_all(sock: socket.socket, data: bytes, timeout_s: float) -> None:
     raise TimeoutError(f"could not write {len(view)} bytes within {timeout_s:g} s")
 
 
-__all__ = ["ARM_IMAGE", "HOST_BINARY", "Firmware", "FirmwareError", "FirmwareOptions", "HostFirmware",
+__all__ = ["ARM_IMAGE", "HOST_BINARY", "QEMU_HIL_LINKS", "Firmware", "FirmwareError", "FirmwareOptions", "HostFirmware",
            "QemuFirmware", "free_loopback_ports", "recv_available", "send_all", "start_firmware",
            "stop_process", "wait_readable"]

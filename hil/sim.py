@@ -219,8 +219,7 @@ class Simulation:
         firmware = start_firmware(fw_opts, list(range(1, len(sc.robots) + 1)))
         self._robots = [_Robot(i, fw, names[i + 1]) for i, fw in enumerate(firmware)]
         for robot in self._robots:
-            assert robot.fw.hil is not None
-            self._lockstep.attach(robot.index, robot.fw.hil.fileno())
+            self._lockstep.attach(robot.index, robot.fw.hil_read_fd, robot.fw.hil_write_fd)
         self._set_params()
         if self.faults is not None:
             other_key = np.random.default_rng(seeds[2]).bytes(32)  # the rogue's own key, never the installation's
@@ -244,8 +243,7 @@ class Simulation:
         fw = start_firmware(self._fw_opts, [index + 1])[0]
         self._robots[index] = _Robot(index, fw, old.name, failsafe_events=old.failsafe_events,
                                      emergency_ticks=old.emergency_ticks)
-        assert fw.hil is not None
-        self._lockstep.attach(index, fw.hil.fileno())
+        self._lockstep.attach(index, fw.hil_read_fd, fw.hil_write_fd)
         return fw.pid
 
     def _on_ready(self) -> None:

@@ -8,6 +8,7 @@ entrapped target never leaves the robots' triangle. Each run's report is compute
 
 from __future__ import annotations
 
+import functools
 import math
 import tomllib
 from pathlib import Path
@@ -16,7 +17,8 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
-from hil.firmware import ARM_IMAGE, HOST_BINARY
+import hil.sim
+from hil.firmware import ARM_IMAGE, HOST_BINARY, FirmwareOptions
 from hil.scenario import SCENARIOS_DIR, load_scenario, parse_scenario
 from hil.sim import RunOptions, Simulation
 from station.clock import SIM_SIGNING_EPOCH_UNIX_S
@@ -149,11 +151,20 @@ def _tlog_entries(path: Path) -> list[tuple[int, str]]:
     return entries
 
 
+def _qemu_log_says(workdir: Path, text: str) -> None:
+    for robot_id in (1, 2, 3):
+        log = (workdir / f"robot{robot_id}-qemu.log").read_text(errors="replace")
+        assert text in log, log
+        assert not list(workdir.glob("*.fifo"))  # removed on close
+
+
 def test_qemu_firmware_runs_the_escort_start_in_lockstep(tmp_path: Path) -> None:
     _need(ARM_IMAGE, "firmware-arm")
-    sim = Simulation(load_scenario("fig6_escort"), RunOptions(seed=1, firmware="qemu", out_dir=tmp_path,
-                                                              duration_s=3.0, step_timeout_s=30.0))
+    sim = Simulation(load_scenario("fig6_escort"), RunOptions(seed=1, firmware="qemu", out_dir=tmp_path / "out",
+                                                              workdir=tmp_path / "work", duration_s=3.0,
+                                                              step_timeout_s=30.0))
     report = sim.run()
+    _qemu_log_says(tmp_path / "work", "HIL lockstep on semihosting FIFOs")
     _assert_safe(report)
     assert report["firmware"] == "qemu" and report["station_final_phase"] in ("forming", "tracking")
     received = report["link"]["station_received"]
@@ -162,6 +173,21 @@ def test_qemu_firmware_runs_the_escort_start_in_lockstep(tmp_path: Path) -> None
     start = sim.recording.robots[0][:, :2]
     end = sim.recording.robots[-1][:, :2]
     assert max(math.dist(a, b) for a, b in zip(start, end, strict=True)) > 0.2
+
+
+def test_qemu_firmware_runs_lockstep_over_uart1_too(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    _need(ARM_IMAGE, "firmware-arm")
+    # RunOptions has no field for the QEMU image's HIL link: the run's FirmwareOptions get qemu_hil="uart".
+    monkeypatch.setattr(hil.sim, "FirmwareOptions", functools.partial(FirmwareOptions, qemu_hil="uart"))
+    sim = Simulation(load_scenario("fig6_escort"), RunOptions(seed=1, firmware="qemu", out_dir=tmp_path / "out",
+                                                              workdir=tmp_path / "work", duration_s=2.0,
+                                                              step_timeout_s=30.0))
+    report = sim.run()
+    _qemu_log_says(tmp_path / "work", "HIL lockstep on UART1")
+    _assert_safe(report)
+    assert report["firmware"] == "qemu" and report["sim_time_s"] == pytest.approx(2.0)
+    received = report["link"]["station_received"]
+    assert received.get("CS_ROBOT_STATE", 0) >= 3 * 10 * 1 and received.get("COMMAND_ACK", 0) == 3
 
 
 def test_scenario_firmware_parameters_are_set_through_the_param_protocol(tmp_path: Path) -> None:
