@@ -362,6 +362,16 @@ class QemuFirmware(Firmware):
         raise FirmwareError(f"robot {self.robot_id}: QEMU did not open its HIL FIFO {path} within "
                             f"{CONNECT_TIMEOUT_S:g} s: {self.log_tail() or 'no output'}")
 
+    def close(self) -> None:
+        """As Firmware.close; a guest still waiting in its open of IN (a failed start) is let out of it first, as
+        QEMU acts on no signal but SIGKILL meanwhile: it then reads the end of IN and exits with status 1."""
+        if self._fifo_fds and self._hil_fifos is None and self.proc is not None and self.proc.poll() is None:
+            try:
+                self._fifo_fds.append(os.open(self.fifo_paths()[0], os.O_WRONLY | os.O_NONBLOCK))
+            except OSError:
+                pass  # no reader on IN: the guest is not inside that open
+        super().close()
+
     def _connect(self, port: int, deadline: float) -> socket.socket:
         for _ in range(100_000):
             self.check_alive()
