@@ -38,7 +38,7 @@ test-fw-host: setup $(FW_TEST_BINS)
 
 cppcheck: apt
 	@cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,portability,performance \
-	  --inline-suppr --suppress=missingIncludeSystem $(FW_INC) firmware/core firmware/ports \
+	  --inline-suppr --suppress=missingIncludeSystem --suppress=toomanyconfigs $(FW_INC) -Ihil/native firmware/core firmware/ports hil/native \
 	  && echo "cppcheck: clean"
 
 TEST_C_TARGETS += test-fw-host cppcheck
