@@ -21,3 +21,23 @@ hil-native: $(HIL_NATIVE_LIB)
 firmware: hil-native
 test-py: hil-native
 bench-hil-world: hil-native
+
+# The same sources under ASan and UBSan, loaded by the tests of the two Python classes that drive them
+# (tests/hil/test_lockstep.py, tests/hil/test_world.py): the sanitizer runtimes are preloaded into Python, which
+# is not instrumented itself (leak checks off: they would report the interpreter's own allocations).
+HIL_NATIVE_SAN_LIB := $(BUILD)/hil-san/libhilnative.so
+HIL_NATIVE_SAN_CFLAGS := $(FW_STD) $(FW_WARN) -O1 -g -fPIC -fvisibility=hidden $(FW_SAN) $(FW_INC) -Ihil/native \
+                         -D_POSIX_C_SOURCE=200809L
+$(HIL_NATIVE_SAN_LIB): $(HIL_NATIVE_SRC) $(HIL_NATIVE_HDR) $(HIL_NATIVE_SHARED) $(FW_CORE_HDR) | $(FW_GENERATED)
+	@mkdir -p $(@D)
+	$(FW_CC) $(HIL_NATIVE_SAN_CFLAGS) -shared $(HIL_NATIVE_SRC) $(HIL_NATIVE_SHARED) -lm -o $@
+$(HIL_NATIVE_SAN_LIB): $(PROTO_STAMP)
+
+.PHONY: test-hil-native-san
+test-hil-native-san: setup $(HIL_NATIVE_SAN_LIB)
+	@mkdir -p $(RESULTS)
+	@LD_PRELOAD="$$($(FW_CC) -print-file-name=libasan.so):$$($(FW_CC) -print-file-name=libubsan.so)" \
+	  ASAN_OPTIONS=detect_leaks=0 UBSAN_OPTIONS=halt_on_error=1 CLUSTERSPACE_HIL_NATIVE=$(HIL_NATIVE_SAN_LIB) \
+	  $(PY) -m pytest -q -p no:cacheprovider --junitxml=$(RESULTS)/pytest-hil-native-san.xml \
+	  tests/hil/test_lockstep.py tests/hil/test_world.py
+TEST_C_TARGETS += test-hil-native-san

@@ -8,10 +8,12 @@ stale library is a ``NativeLibraryError`` that says how to build it, never a cty
 from __future__ import annotations
 
 import ctypes
+import os
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 LIBRARY = REPO / "build" / "hil" / "libhilnative.so"
+LIBRARY_ENV = "CLUSTERSPACE_HIL_NATIVE"  # another build of the library (make test runs one under ASan and UBSan)
 ABI_VERSION = 2  # hil_native_abi_version() of the sources this module was written against
 
 _c_double_p = ctypes.POINTER(ctypes.c_double)
@@ -46,8 +48,11 @@ class NativeLibraryError(RuntimeError):
     """The native library is missing, cannot be loaded, or is older than this Python code."""
 
 
-def load(path: Path = LIBRARY) -> ctypes.CDLL:
-    """Open the library and declare its functions; raises NativeLibraryError with the fix when it cannot."""
+def load(path: Path | None = None) -> ctypes.CDLL:
+    """Open the library (``path``, else $CLUSTERSPACE_HIL_NATIVE, else build/hil/libhilnative.so) and declare its
+    functions; raises NativeLibraryError with the fix when it cannot."""
+    if path is None:
+        path = Path(os.environ[LIBRARY_ENV]) if os.environ.get(LIBRARY_ENV) else LIBRARY
     if not path.is_file():
         raise NativeLibraryError(f"no HIL native library at {path}: build it with `make firmware`")
     try:

@@ -15,8 +15,7 @@ def main() -> int:
         counts = json.loads(path.read_text())
         passed += counts["passed"]
         failed += counts["failed"]
-    junit = results / "pytest.xml"
-    if junit.exists():
+    for junit in sorted(results.glob("pytest*.xml")):  # pytest.xml, and pytest-*.xml of the C targets' runs
         for suite in ET.parse(junit).getroot().iter("testsuite"):
             tests = int(suite.get("tests", 0))
             bad = int(suite.get("failures", 0)) + int(suite.get("errors", 0))

@@ -139,3 +139,13 @@ def test_bad_robot_index_is_a_value_error() -> None:
         links.detach(8)
     with pytest.raises(ValueError, match="cannot attach"):
         links.attach(0, -1)
+
+
+def test_a_missing_native_library_says_how_to_build_it(tmp_path) -> None:
+    from hil import native
+
+    with pytest.raises(native.NativeLibraryError, match="make firmware"):
+        native.load(tmp_path / "libhilnative.so")
+    (tmp_path / "libhilnative.so").write_bytes(b"not a shared object")
+    with pytest.raises(native.NativeLibraryError, match="cannot load"):
+        native.load(tmp_path / "libhilnative.so")
