@@ -1,8 +1,9 @@
 """build/arm/robot.elf in QEMU (mps2-an386): UART0 = radio, UART1 = HIL link, both as TCP serial ports on loopback,
-or the HIL link on two FIFOs through semihosting (--hil-fifos IN OUT).
+or the HIL link on two FIFOs through semihosting (--hil-fifos IN OUT), and the radio too (--radio-fifos IN OUT).
 The test plays the HIL (lockstep steps) and the station (signed MAVLink): HEARTBEAT, the parameter list, arming,
 a signed command that moves the motors, and the CPU load from the port's cycle meter in telemetry; over the FIFOs,
-lockstep with arming, and exit status 1 when a FIFO cannot be opened or the HIL closes it."""
+lockstep with arming (and the parameter list over the radio FIFOs), and exit status 1 when a FIFO cannot be opened,
+the HIL closes it or a write fails."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from station.link.codec import dialect
 from tests.firmware import qemu_support as q
 from tests.firmware import robot_binary_support as rb
 
@@ -154,3 +156,81 @@ def test_robot_image_ends_with_status_one_when_a_hil_fifo_fails(robot_image: Pat
                 "missing IN": f"--hil-fifos IN: cannot open {fifo_in}",
                 "IN at its end": "HIL FIFO IN: end of file"}[case]
     assert expected in output
+
+
+def test_robot_image_runs_lockstep_with_the_radio_on_fifos_too_and_exits_one_when_the_hil_closes_radio_in(
+        robot_image: Path, tmp_path: Path) -> None:
+    key_file, key = rb.make_key(tmp_path)
+    paths = {name: tmp_path / f"{name}.fifo" for name in ("hil-in", "hil-out", "radio-in", "radio-out")}
+    for path in paths.values():
+        os.mkfifo(path)
+    fds = {"hil-out": os.open(paths["hil-out"], os.O_RDONLY | os.O_NONBLOCK),
+           "radio-out": os.open(paths["radio-out"], os.O_RDONLY | os.O_NONBLOCK)}
+    append = (f"--id 3 --key-file {key_file} --hil-fifos {paths['hil-in']} {paths['hil-out']} "
+              f"--radio-fifos {paths['radio-in']} {paths['radio-out']}")
+    try:
+        with q.serial_qemu(robot_image, 1, tmp_path, append=append) as qemu:
+            fds["hil-in"] = _open_fifo_writer(paths["hil-in"], qemu)  # the image opens the HIL's IN first
+            fds["radio-in"] = _open_fifo_writer(paths["radio-in"], qemu)
+            st = rb.Station(key, FifoLink(fds["radio-out"], fds["radio-in"]))  # type: ignore[arg-type]
+            d = st.dialect
+            hil = rb.Hil(FifoLink(fds["hil-out"], fds["hil-in"]), st)  # type: ignore[arg-type]
+            st.send(d.MAVLink_param_request_list_message(3, 1))
+            st.send(d.MAVLink_command_long_message(3, 1, d.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+            got = []
+            for _ in range(20):
+                act, msgs = hil.step()
+                got += msgs
+            kinds = [m.get_type() for m in got]
+            assert "HEARTBEAT" in kinds and "COMMAND_ACK" in kinds, qemu.log()
+            assert {m.param_id for m in got if m.get_type() == "PARAM_VALUE"} == set(rb.firmware_params())
+            assert act.status & d.CS_ROBOT_STATUS_ARMED
+            assert hil.robot_radio_total > 64 * 4  # several reads of the radio's IN per step, many packets out
+            assert "HIL lockstep on semihosting FIFOs, signed radio on semihosting FIFOs" in qemu.log()
+            qemu.uarts[0].settimeout(0.1)
+            with pytest.raises(TimeoutError):
+                qemu.uarts[0].recv(1)  # nothing on UART0
+            os.close(fds.pop("radio-in"))  # the HIL goes away, then announces one radio byte more than it sent
+            st.sent_bytes += 1
+            with pytest.raises(AssertionError, match="robot closed the HIL link"):
+                hil.step()
+            assert qemu.proc.wait(timeout=q.STOP_TIMEOUT_S) == 1
+            assert "radio FIFO IN: end of file" in qemu.log()
+    finally:
+        for fd in fds.values():
+            os.close(fd)
+
+
+def _sensor_messages(steps: int, radio_total: int) -> bytes:
+    """steps CS_HIL_SENSORS, 10 ms apart, all with the same radio_rx_bytes_total, as the HIL packs them."""
+    d = dialect()
+    mav = d.MAVLink(None, srcSystem=rb.HIL_SYSID, srcComponent=1)
+    return b"".join(d.MAVLink_cs_hil_sensors_message(k * rb.STEP_US, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, radio_total, 0)
+                    .pack(mav) for k in range(steps))
+
+
+@pytest.mark.parametrize("case", ["missing OUT", "missing IN", "IN at its end", "OUT write error"])
+def test_robot_image_ends_with_status_one_when_a_radio_fifo_fails(robot_image: Path, tmp_path: Path,
+                                                                   case: str) -> None:
+    """The HIL pair as regular files (OUT takes the answers, IN holds the steps), the radio pair as the case needs:
+    IN at its end is an empty file while a step wants 10 bytes; the write error is OUT on /dev/full."""
+    hil_in, hil_out = tmp_path / "hil-in", tmp_path / "hil-out"
+    hil_out.write_bytes(b"")
+    hil_in.write_bytes(_sensor_messages(300, 10 if case == "IN at its end" else 0))
+    radio_in = tmp_path / "radio-in"
+    radio_out = Path("/dev/full") if case == "OUT write error" else tmp_path / "radio-out"
+    if case != "missing OUT" and radio_out != Path("/dev/full"):
+        radio_out.write_bytes(b"")
+    if case != "missing IN":
+        radio_in.write_bytes(b"")
+    start = time.monotonic()
+    result = q.run_image(robot_image, f"--id 1 --insecure-unsigned --hil-fifos {hil_in} {hil_out} "
+                                      f"--radio-fifos {radio_in} {radio_out}", timeout_s=30.0)
+    output = result.stdout + result.stderr
+    assert result.returncode == 1, output
+    expected = {"missing OUT": f"--radio-fifos OUT: cannot open {radio_out}",
+                "missing IN": f"--radio-fifos IN: cannot open {radio_in}",
+                "IN at its end": "radio FIFO IN: end of file",
+                "OUT write error": "radio FIFO OUT: write error"}[case]
+    assert expected in output
+    assert time.monotonic() - start < 10.0

@@ -1,8 +1,9 @@
 /// clusterspace mps2 port: the robot board on `mps2-an386` and its cs_hal_t.
 ///
-/// UART0 carries the radio-modem byte stream, UART1 the HIL link (QEMU: the first and second `-serial`), SysTick
-/// gives time. The board has no CAN controller and no sensors of its own: until the HIL link supplies sensor data
-/// (mps2_board_set_sensors()), the sensor reads return CS_ERR_STATE; motor duties are kept for the HIL link to send.
+/// UART0 carries the radio-modem byte stream, UART1 the HIL link (QEMU: the first and second `-serial`; main.c may move
+/// either to semihosting FIFOs in HIL runs and replaces radio_write then), SysTick gives time. The board has no CAN
+/// controller and no sensors of its own: until the HIL link supplies sensor data (mps2_board_set_sensors()), the sensor
+/// reads return CS_ERR_STATE; motor duties are kept for the HIL link to send.
 #ifndef MPS2_BOARD_H
 #define MPS2_BOARD_H
 

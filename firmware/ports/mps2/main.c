@@ -5,16 +5,24 @@
  * --insecure-unsigned, optionally --sign-base-10us T (signing time at guest time 0, as the host port's option),
  * optionally --hil-fifos IN OUT: the HIL lockstep link over two host FIFOs through semihosting instead of UART1
  * (IN: HIL -> robot, CS_HIL_SENSORS; OUT: robot -> HIL, CS_HIL_ACTUATORS), one SYS_READ or SYS_WRITE per message
- * instead of an interrupt per byte. OUT is opened first ("r+b": never blocks, never creates), then IN ("rb": blocks
- * until the HIL opens its write end, which the HIL does once IN has a reader, so then OUT is open too). A SYS_READ
- * of IN blocks the whole emulator (QEMU holds its big lock meanwhile), so before it the radio's transmit queue is
- * emptied: the HIL waits for those bytes before it sends the next step (QEMU's CMSDK UART hands each byte to its
- * chardev at once; only a full host socket could hold the last one back, and the HIL's step timeout would tell). Reads or writes that move nothing
- * HIL_FIFO_CALLS_MAX times in a row (the HIL closed its end, or the call failed) end the program: a console
- * message and exit status 1, as an IN or OUT that cannot be opened does.
+ * instead of an interrupt per byte, and optionally --radio-fifos IN OUT: the radio's byte stream the same way
+ * instead of UART0 (IN: the bytes the HIL's radio model delivers to this robot; OUT: the bytes it sends), read in
+ * lockstep with blocking SYS_READs of exactly the step's missing count and written with one SYS_WRITE per packet
+ * (the board's cs_hal_t radio_write is replaced; UART0 then carries nothing).
+ * Both OUTs are opened first ("r+b": never blocks, never creates), then the HIL's IN, then the radio's IN ("rb":
+ * blocks until the HIL opens its write end, which the HIL does once that IN has a reader, so then every earlier
+ * FIFO is open too). A SYS_READ of a FIFO blocks the whole emulator (QEMU holds its big lock meanwhile), so with the
+ * radio on UART0 its transmit queue is emptied before each blocking read of the HIL's IN: the HIL waits for those
+ * bytes before it sends the next step (QEMU's CMSDK UART hands each byte to its chardev at once; only a full host
+ * socket could hold the last one back, and the HIL's step timeout would tell). With the radio on its FIFOs there is
+ * no queue: SYS_WRITE is synchronous, so a step's radio bytes are in the OUT FIFO before its CS_HIL_ACTUATORS (which
+ * tells the HIL how many to read), and the HIL writes a step's radio bytes into IN before its CS_HIL_SENSORS; a
+ * FIFO holds 64 KiB, far more than a step's bytes, so neither side waits for the other. Reads or writes that move
+ * nothing FIFO_CALLS_MAX times in a row (the HIL closed its end, or the call failed) end the program: a console
+ * message and exit status 1, as a FIFO that cannot be opened does.
  * Lockstep exactly as the host port: for each CS_HIL_SENSORS the radio is read until the received byte total
- * reaches radio_rx_bytes_total, one tick runs (robot + link), its radio bytes are queued first, then
- * CS_HIL_ACTUATORS. Every wait sleeps (WFI) until a UART interrupt instead of polling, so QEMU sleeps too. Guest
+ * reaches radio_rx_bytes_total, one tick runs (robot + link), its radio bytes are queued (or written) first, then
+ * CS_HIL_ACTUATORS. Every UART wait sleeps (WFI) until a UART interrupt instead of polling, so QEMU sleeps too. Guest
  * time stands still while the core sleeps (mps2_sleep_masked()), so a wait is bounded by a count of wake-ups
  * (LOCKSTEP_WAKEUPS_MAX, then a console message and exit status 1), and a HIL that stops sending is left to end
  * QEMU (hil/firmware.py does, by its PID after its own step timeout; QEMU also dies with the HIL). The CPU load in
@@ -30,18 +38,28 @@
 #include "systick.h"
 #include "uart.h"
 
-#define CMDLINE_BYTES 512u /* the kernel path, the key file and two FIFO paths */
+#define CMDLINE_BYTES 1024u /* the kernel path, the key file and four FIFO paths */
 #define CHUNK_BYTES 64u
 #define LOCKSTEP_WAKEUPS_MAX 1000000u /* interrupts while one step waits; a step needs a few hundred */
-#define HIL_FIFO_CALLS_MAX 4u /* SYS_READ / SYS_WRITE calls in a row that move nothing before giving up */
+#define FIFO_CALLS_MAX 4u /* SYS_READ / SYS_WRITE calls in a row that move nothing before giving up */
 #define TICK_CYCLES (MPS2_SYSCLK_HZ / CS_RATE_CONTROL_HZ)
 #define EXIT_FAIL 1
 #define EXIT_USAGE 2
 
-/* Port state in .bss, so `make size` counts it against the RAM budget. */
+/* One link over two host FIFOs (semihosting handles), or on its UART (both handles -1). */
+typedef struct {
+    int in;
+    int out;
+    const char *name; /* "HIL" or "radio", for the console messages */
+    const char *option; /* "--hil-fifos" or "--radio-fifos" */
+} fifo_pair_t;
+
+/* Port state in .bss, so `make size` counts it against the RAM budget. The radio pair is here and not in main():
+ * the cs_hal_t radio_write that writes to it has only the board as its user pointer. */
 static mps2_board_t g_board;
 static cs_app_t g_app;
 static char g_cmdline[CMDLINE_BYTES];
+static fifo_pair_t g_radio_fifos = {-1, -1, "radio", "--radio-fifos"};
 
 typedef struct {
     unsigned id;
@@ -50,13 +68,9 @@ typedef struct {
     uint64_t sign_base_10us;
     const char *hil_in; /* --hil-fifos IN OUT; NULL: the HIL link is UART1 */
     const char *hil_out;
+    const char *radio_in; /* --radio-fifos IN OUT; NULL: the radio is UART0 */
+    const char *radio_out;
 } options_t;
-
-/* The HIL lockstep link: UART1 (both handles -1) or two host FIFOs (semihosting handles). */
-typedef struct {
-    int in;
-    int out;
-} hil_link_t;
 
 __attribute__((noreturn)) static void fail(const char *message, int status) {
     mps2_console_puts("robot.elf: ");
@@ -94,6 +108,9 @@ static void parse_options(char *line, options_t *o) {
         } else if (strcmp(words[i], "--hil-fifos") == 0 && i + 2u < count) {
             o->hil_in = words[++i];
             o->hil_out = words[++i];
+        } else if (strcmp(words[i], "--radio-fifos") == 0 && i + 2u < count) {
+            o->radio_in = words[++i];
+            o->radio_out = words[++i];
         } else if (strcmp(words[i], "--key-file") == 0 && i + 1u < count) {
             o->key_file = words[++i];
         } else if (strcmp(words[i], "--sign-base-10us") == 0 && i + 1u < count) {
@@ -103,7 +120,8 @@ static void parse_options(char *line, options_t *o) {
         } else {
             mps2_console_puts("robot.elf: unknown option ");
             mps2_console_puts(words[i]);
-            fail("(options: --id N, --key-file PATH or --insecure-unsigned, --sign-base-10us T, --hil-fifos IN OUT)",
+            fail("(options: --id N, --key-file PATH or --insecure-unsigned, --sign-base-10us T, --hil-fifos IN OUT, "
+                 "--radio-fifos IN OUT)",
                  EXIT_USAGE);
         }
     }
@@ -126,8 +144,86 @@ static void wait_until_free(mps2_uart_t *uart, size_t length) {
     }
 }
 
-/* Reads the radio until rx_total reaches target (never beyond: later bytes belong to later steps), sleeping
- * between bytes; bounded by a count of wake-ups. */
+/* "robot.elf: <name> FIFO <what>", exit status 1. */
+__attribute__((noreturn)) static void fail_fifo(const fifo_pair_t *pair, const char *what) {
+    mps2_console_puts("robot.elf: ");
+    mps2_console_puts(pair->name);
+    mps2_console_puts(" FIFO ");
+    mps2_console_puts(what);
+    mps2_console_putc('\n');
+    mps2_exit(EXIT_FAIL);
+}
+
+__attribute__((noreturn)) static void fail_open(const fifo_pair_t *pair, const char *path, const char *which) {
+    mps2_console_puts("robot.elf: ");
+    mps2_console_puts(pair->option);
+    mps2_console_puts(" ");
+    mps2_console_puts(which);
+    mps2_console_puts(": cannot open ");
+    mps2_console_puts(path);
+    mps2_console_puts(" through semihosting\n");
+    mps2_exit(EXIT_FAIL);
+}
+
+/* Opens the pair's OUT ("r+b") or IN ("rb"); without the option (path NULL) the handle stays -1. */
+static void fifo_open_out(fifo_pair_t *pair, const char *path) {
+    if (path != NULL) {
+        pair->out = mps2_semihost_open(path, MPS2_SEMIHOST_MODE_RPLUSB);
+        if (pair->out < 0) {
+            fail_open(pair, path, "OUT");
+        }
+    }
+}
+
+static void fifo_open_in(fifo_pair_t *pair, const char *path) {
+    if (path != NULL) {
+        pair->in = mps2_semihost_open(path, MPS2_SEMIHOST_MODE_RB);
+        if (pair->in < 0) {
+            fail_open(pair, path, "IN");
+        }
+    }
+}
+
+/* One blocking read of up to capacity bytes from the pair's IN: returns their count (> 0); FIFO_CALLS_MAX empty
+ * reads in a row end the program. */
+static size_t fifo_read(const fifo_pair_t *pair, uint8_t *buffer, size_t capacity) {
+    for (uint32_t call = 0u; call < FIFO_CALLS_MAX; call++) {
+        int n = mps2_semihost_read(pair->in, buffer, capacity);
+        if (n > 0) {
+            return (size_t)n;
+        }
+    }
+    fail_fifo(pair, "IN: end of file or read error (the HIL closed it)");
+}
+
+/* Writes all bytes to the pair's OUT (up to FIFO_CALLS_MAX calls; fewer than all bytes by then end the program). */
+static void fifo_write(const fifo_pair_t *pair, const uint8_t *bytes, size_t length) {
+    size_t done = 0u;
+    for (uint32_t call = 0u; call < FIFO_CALLS_MAX && done < length; call++) {
+        int n = mps2_semihost_write(pair->out, bytes + done, length - done);
+        done += n > 0 ? (size_t)n : 0u;
+    }
+    if (done < length) {
+        fail_fifo(pair, "OUT: write error (the HIL closed it)");
+    }
+}
+
+/* The cs_hal_t radio_write with --radio-fifos: the whole packet to the radio's OUT FIFO at once (SYS_WRITE returns
+ * when the bytes are in the FIFO), so all bytes are always accepted; a failed write ends the program. */
+static int radio_fifo_write(void *user, const uint8_t *bytes, size_t length) {
+    (void)user;
+    if (bytes == NULL || length > (size_t)INT32_MAX) {
+        return CS_ERR_ARGUMENT;
+    }
+    if (length > 0u) {
+        fifo_write(&g_radio_fifos, bytes, length);
+    }
+    return (int)length;
+}
+
+/* Reads the radio until rx_total reaches target (never beyond: later bytes belong to later steps). UART0: sleeping
+ * between bytes, bounded by a count of wake-ups; the FIFO: blocking reads of the missing count (the HIL wrote the
+ * step's bytes before its CS_HIL_SENSORS), each of them moving at least one byte or ending the program. */
 static void radio_until(cs_app_t *app, uint32_t *rx_total, uint32_t target) {
     uint8_t chunk[CHUNK_BYTES];
     for (uint32_t wakeups = 0u; (int32_t)(target - *rx_total) > 0; wakeups++) {
@@ -135,7 +231,9 @@ static void radio_until(cs_app_t *app, uint32_t *rx_total, uint32_t target) {
             fail("lockstep timeout: radio bytes of the step did not arrive", EXIT_FAIL);
         }
         uint32_t need = target - *rx_total;
-        int n = mps2_uart_read(&g_board.radio, chunk, need < CHUNK_BYTES ? need : CHUNK_BYTES);
+        size_t want = need < CHUNK_BYTES ? (size_t)need : CHUNK_BYTES;
+        int n = g_radio_fifos.in >= 0 ? (int)fifo_read(&g_radio_fifos, chunk, want)
+                                      : mps2_uart_read(&g_board.radio, chunk, want);
         if (n > 0) {
             *rx_total += (uint32_t)n;
             (void)cs_app_radio_input(app, chunk, (size_t)n);
@@ -145,35 +243,9 @@ static void radio_until(cs_app_t *app, uint32_t *rx_total, uint32_t target) {
     }
 }
 
-__attribute__((noreturn)) static void fail_open(const char *path, const char *which) {
-    mps2_console_puts("robot.elf: --hil-fifos ");
-    mps2_console_puts(which);
-    mps2_console_puts(": cannot open ");
-    mps2_console_puts(path);
-    mps2_console_puts(" through semihosting\n");
-    mps2_exit(EXIT_FAIL);
-}
-
-/* --hil-fifos: OUT first (see the top of this file), then IN. Without the option both handles stay -1 (UART1). */
-static void hil_open(hil_link_t *link, const options_t *o) {
-    link->in = -1;
-    link->out = -1;
-    if (o->hil_in == NULL) {
-        return;
-    }
-    link->out = mps2_semihost_open(o->hil_out, MPS2_SEMIHOST_MODE_RPLUSB);
-    if (link->out < 0) {
-        fail_open(o->hil_out, "OUT");
-    }
-    link->in = mps2_semihost_open(o->hil_in, MPS2_SEMIHOST_MODE_RB);
-    if (link->in < 0) {
-        fail_open(o->hil_in, "IN");
-    }
-}
-
 /* Takes the next HIL bytes into buffer: returns their count, or 0 after sleeping until an interrupt (UART1, no
- * bytes yet). A FIFO read blocks until bytes are there; HIL_FIFO_CALLS_MAX empty reads in a row end the program. */
-static size_t hil_receive(const hil_link_t *link, uint8_t *buffer, size_t capacity) {
+ * bytes yet). A FIFO read blocks until bytes are there (see fifo_read). */
+static size_t hil_receive(const fifo_pair_t *link, uint8_t *buffer, size_t capacity) {
     if (link->in < 0) {
         int n = mps2_uart_read(&g_board.hil, buffer, capacity);
         if (n <= 0) {
@@ -182,36 +254,24 @@ static size_t hil_receive(const hil_link_t *link, uint8_t *buffer, size_t capaci
         }
         return (size_t)n;
     }
-    wait_until_free(&g_board.radio, MPS2_UART_TX_QUEUE_BYTES); /* nothing may stay queued while QEMU blocks */
-    for (uint32_t call = 0u; call < HIL_FIFO_CALLS_MAX; call++) {
-        int n = mps2_semihost_read(link->in, buffer, capacity);
-        if (n > 0) {
-            return (size_t)n;
-        }
+    if (g_radio_fifos.out < 0) {
+        wait_until_free(&g_board.radio, MPS2_UART_TX_QUEUE_BYTES); /* nothing may stay queued while QEMU blocks */
     }
-    fail("HIL FIFO IN: end of file or read error (the HIL closed it)", EXIT_FAIL);
+    return fifo_read(link, buffer, capacity);
 }
 
-/* Sends one whole HIL message: UART1 once the transmit queue has room, or SYS_WRITE to the OUT FIFO (up to
- * HIL_FIFO_CALLS_MAX calls; fewer than all bytes by then end the program). */
-static void hil_send(const hil_link_t *link, const uint8_t *bytes, size_t length) {
+/* Sends one whole HIL message: UART1 once the transmit queue has room, or to the OUT FIFO (see fifo_write). */
+static void hil_send(const fifo_pair_t *link, const uint8_t *bytes, size_t length) {
     if (link->out < 0) {
         wait_until_free(&g_board.hil, length);
         (void)mps2_uart_write(&g_board.hil, bytes, length);
         return;
     }
-    size_t done = 0u;
-    for (uint32_t call = 0u; call < HIL_FIFO_CALLS_MAX && done < length; call++) {
-        int n = mps2_semihost_write(link->out, bytes + done, length - done);
-        done += n > 0 ? (size_t)n : 0u;
-    }
-    if (done < length) {
-        fail("HIL FIFO OUT: write error (the HIL closed it)", EXIT_FAIL);
-    }
+    fifo_write(link, bytes, length);
 }
 
 int main(void) {
-    options_t o = {0u, NULL, 0, 0u, NULL, NULL};
+    options_t o = {0u, NULL, 0, 0u, NULL, NULL, NULL, NULL};
     if (mps2_semihost_cmdline(g_cmdline, sizeof g_cmdline) < 0) {
         fail("cannot read the semihosting command line", EXIT_USAGE);
     }
@@ -224,6 +284,9 @@ int main(void) {
     if (mps2_board_init(&g_board) != CS_OK || mps2_board_fill_hal(&g_board, &io) != CS_OK) {
         fail("board setup failed", EXIT_FAIL);
     }
+    if (o.radio_in != NULL) {
+        io.radio_write = radio_fifo_write; /* radio_read stays UART0's: the lockstep reads the FIFO itself */
+    }
     cs_app_config_t cfg;
     cs_app_config_default(&cfg);
     cfg.link.system_id = (uint8_t)o.id;
@@ -234,12 +297,16 @@ int main(void) {
         fail("application setup failed", EXIT_FAIL);
     }
     memset(key, 0, sizeof key);
-    hil_link_t link;
-    hil_open(&link, &o);
+    fifo_pair_t link = {-1, -1, "HIL", "--hil-fifos"};
+    fifo_open_out(&link, o.hil_out); /* the open order of the top of this file */
+    fifo_open_out(&g_radio_fifos, o.radio_out);
+    fifo_open_in(&link, o.hil_in);
+    fifo_open_in(&g_radio_fifos, o.radio_in);
     mps2_console_puts("robot.elf: robot ");
     mps2_console_put_u64(o.id);
     mps2_console_puts(link.in >= 0 ? ": HIL lockstep on semihosting FIFOs" : ": HIL lockstep on UART1");
-    mps2_console_puts(o.key_file != NULL ? ", signed radio on UART0\n" : ", INSECURE unsigned radio on UART0\n");
+    mps2_console_puts(o.key_file != NULL ? ", signed radio on " : ", INSECURE unsigned radio on ");
+    mps2_console_puts(g_radio_fifos.in >= 0 ? "semihosting FIFOs\n" : "UART0\n");
     mps2_console_flush();
 
     uint32_t radio_rx_total = 0u;

@@ -2,10 +2,10 @@
 ///
 /// The console collects characters into one fixed line buffer and hands each complete line to the debugger with
 /// SYS_WRITE0 (QEMU prints it on its standard error). mps2_exit() ends the emulation with SYS_EXIT_EXTENDED, so QEMU's
-/// own exit status is the program's. SYS_OPEN/SYS_READ/SYS_WRITE/SYS_CLOSE reach host files (QEMU: the host's
-/// open(), read() and write() in its CPU thread, paths relative to QEMU's working directory), FIFOs included: main.c's
-/// HIL lockstep link over --hil-fifos. Without a debugger attached these calls stop the core (BKPT): use them only
-/// in test, bench and selftest images, never in a flight image that runs without semihosting.
+/// own exit status is the program's. SYS_OPEN/SYS_READ/SYS_WRITE/SYS_CLOSE reach host files (QEMU: the host's open(),
+/// read() and write() in its CPU thread, paths relative to QEMU's working directory), FIFOs included: main.c's HIL
+/// lockstep link and radio over --hil-fifos and --radio-fifos. Without a debugger attached these calls stop the core
+/// (BKPT): use them only in test, bench and selftest images, never in a flight image that runs without semihosting.
 #ifndef MPS2_SEMIHOST_H
 #define MPS2_SEMIHOST_H
 
