@@ -4,13 +4,15 @@ Each robot has a lockstep HIL link and either a radio byte stream or a CAN conne
 
 - host: the HIL listens (Unix stream socket for the HIL link, loopback TCP for the radio, a Unix SOCK_SEQPACKET
   socket per robot for CAN) and passes the addresses on the command line; the firmware connects.
-- qemu: UART0 = radio as ``-serial tcp:127.0.0.1:PORT,server=on,wait=on,nodelay=on`` (QEMU listens, the HIL
-  connects); the HIL link over two FIFOs in the workdir that the image reads and writes through semihosting
-  (``--hil-fifos IN OUT``: one call per message), or (``qemu_hil="uart"``) on UART1 as a second TCP serial port;
-  no CAN (the mps2 port has no CAN controller).
+- qemu (``qemu_links="fifo"``, the default): the HIL link and the radio each over two FIFOs in the workdir that the
+  image reads and writes through semihosting (``--hil-fifos IN OUT --radio-fifos IN OUT``: one call per message or
+  radio packet, no UART); or (``qemu_links="uart"``) UART0 = radio and UART1 = HIL link, each as
+  ``-serial tcp:127.0.0.1:PORT,server=on,wait=on,nodelay=on`` (QEMU listens, the HIL connects); no CAN (the mps2
+  port has no CAN controller).
 
-The HIL's end of the lockstep link is ``hil_read_fd``/``hil_write_fd``: a socket's descriptor twice, or the read end
-of the firmware's OUT FIFO and the write end of its IN FIFO (all non-blocking, owned by the Firmware).
+The HIL's end of the lockstep link is ``hil_read_fd``/``hil_write_fd``, of the radio ``radio_read_fd``/
+``radio_write_fd``: a socket's descriptor twice, or the read end of the firmware's OUT FIFO and the write end of its
+IN FIFO (all non-blocking, owned by the Firmware).
 
 Every wait is bounded; every process is ended by its PID (``close``), also when starting fails.
 """
@@ -34,11 +36,12 @@ HOST_BINARY = REPO / "build" / "host" / "robot"
 ARM_IMAGE = REPO / "build" / "arm" / "robot.elf"
 QEMU_COMMAND = ("qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none",
                 "-semihosting-config", "enable=on,target=native", "-icount", "shift=0,align=off,sleep=off")
-QEMU_HIL_LINKS = ("fifo", "uart")
-QEMU_CMDLINE_MAX = 511  # CMDLINE_BYTES - 1 in firmware/ports/mps2/main.c: the kernel path, a space, the -append text
+QEMU_LINKS = ("fifo", "uart")
+QEMU_CMDLINE_MAX = 1023  # CMDLINE_BYTES - 1 in firmware/ports/mps2/main.c: the kernel path, a space, the -append text
 CONNECT_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 5.0
 START_ATTEMPTS = 3
+LET_OUT_S = 1.0  # a failed start: how long the guest may take from one FIFO open to the next
 SOCKET_BUFFER_BYTES = 1 << 20
 PR_SET_PDEATHSIG = 1  # prctl(2) option: signal to this process when its parent dies
 
@@ -50,7 +53,7 @@ class FirmwareError(RuntimeError):
 @dataclass(frozen=True)
 class FirmwareOptions:
     """How to start the robots: ``kind`` "host" or "qemu", ``link`` "serial" or "can", the signing key file;
-    ``qemu_hil``: the QEMU image's HIL link, "fifo" (semihosting on FIFOs) or "uart" (UART1)."""
+    ``qemu_links``: the QEMU image's HIL link and radio, "fifo" (semihosting on FIFOs) or "uart" (UART1, UART0)."""
 
     kind: str
     link: str
@@ -59,11 +62,11 @@ class FirmwareOptions:
     binary: Path = HOST_BINARY
     image: Path = ARM_IMAGE
     sign_base_10us: int | None = None  # signing time at simulated time 0 (the station's time base), 10 us units
-    qemu_hil: str = "fifo"
+    qemu_links: str = "fifo"
 
     def __post_init__(self) -> None:
-        if self.qemu_hil not in QEMU_HIL_LINKS:
-            raise ValueError(f"qemu_hil must be 'fifo' or 'uart', got {self.qemu_hil!r}")
+        if self.qemu_links not in QEMU_LINKS:
+            raise ValueError(f"qemu_links must be 'fifo' or 'uart', got {self.qemu_links!r}")
         if self.sign_base_10us is not None and not 0 <= self.sign_base_10us < 1 << 48:
             raise ValueError(f"sign_base_10us must be 0..2^48-1, got {self.sign_base_10us!r}")
         if self.kind not in ("host", "qemu"):
@@ -108,6 +111,7 @@ class Firmware(ABC):
         self._paths: list[Path] = []
         self._fifo_fds: list[int] = []  # descriptors of FIFO ends, closed with the connections
         self._hil_fifos: tuple[int, int] | None = None  # (read fd, write fd) when the HIL link is a FIFO pair
+        self._radio_fifos: tuple[int, int] | None = None  # the same for the radio
 
     @property
     def pid(self) -> int | None:
@@ -129,6 +133,23 @@ class Firmware(ABC):
     def hil_write_fd(self) -> int:
         """The non-blocking descriptor the firmware's CS_HIL_SENSORS go to (the read one for a socket)."""
         return self._hil_fds()[1]
+
+    def _radio_fds(self) -> tuple[int, int]:
+        if self._radio_fifos is not None:
+            return self._radio_fifos
+        if self.radio is None:
+            raise FirmwareError(f"robot {self.robot_id}: the radio is not connected")
+        return self.radio.fileno(), self.radio.fileno()
+
+    @property
+    def radio_read_fd(self) -> int:
+        """The non-blocking descriptor the firmware's radio bytes arrive on (owned here: do not close)."""
+        return self._radio_fds()[0]
+
+    @property
+    def radio_write_fd(self) -> int:
+        """The non-blocking descriptor the radio bytes for the firmware go to (the read one for a socket)."""
+        return self._radio_fds()[1]
 
     @abstractmethod
     def start(self) -> None:
@@ -157,7 +178,7 @@ class Firmware(ABC):
         for fd in self._fifo_fds:  # before the process ends: a guest waiting on its IN FIFO sees its end
             os.close(fd)
         self._fifo_fds = []
-        self._hil_fifos = None
+        self._hil_fifos = self._radio_fifos = None
         if self.proc is not None:
             stop_process(self.proc)
         for path in self._paths:
@@ -262,14 +283,15 @@ def free_loopback_ports(count: int) -> list[int]:
 
 
 class QemuFirmware(Firmware):
-    """QEMU mps2-an386 with robot.elf: UART0 radio (a TCP server in QEMU, the HIL connects); the HIL link on two
-    FIFOs (``qemu_hil="fifo"``) or on UART1 (``"uart"``, a second TCP server).
+    """QEMU mps2-an386 with robot.elf: the HIL link and the radio on a FIFO pair each (``qemu_links="fifo"``), or on
+    UART1 and UART0 (``"uart"``, TCP servers in QEMU that the HIL connects to).
 
     The robot id, the key file and the FIFO paths reach the image as its semihosting command line (``-append "--id N
-    --key-file F --hil-fifos IN OUT"``; the image reads the key file through semihosting). FIFO start-up without a
-    deadlock: the HIL opens OUT's read end (non-blocking) before QEMU starts; the guest opens OUT, then IN, which
-    blocks until a writer comes; the HIL retries opening IN's write end (non-blocking: ENXIO while IN has no reader)
-    until the guest waits in that open, and so has opened OUT.
+    --key-file F --hil-fifos IN OUT --radio-fifos IN OUT"``; the image reads the key file through semihosting). FIFO
+    start-up without a deadlock: the HIL opens both OUTs' read ends (non-blocking) before QEMU starts; the guest
+    opens both OUTs, then the HIL's IN, then the radio's IN, each of which blocks until a writer comes; the HIL
+    retries opening each IN's write end in that order (non-blocking: ENXIO while it has no reader) until the guest
+    waits in that open, and so has opened everything before it.
     """
 
     def __init__(self, robot_id: int, options: FirmwareOptions) -> None:
@@ -277,39 +299,45 @@ class QemuFirmware(Firmware):
         self.options = options
 
     def fifo_paths(self) -> tuple[Path, Path]:
-        """(IN, OUT): the HIL writes CS_HIL_SENSORS into IN and reads CS_HIL_ACTUATORS from OUT."""
+        """(IN, OUT) of the HIL link: the HIL writes CS_HIL_SENSORS into IN and reads CS_HIL_ACTUATORS from OUT."""
         workdir = self.options.workdir
         return workdir / f"hil{self.robot_id}-in.fifo", workdir / f"hil{self.robot_id}-out.fifo"
 
+    def radio_fifo_paths(self) -> tuple[Path, Path]:
+        """(IN, OUT) of the radio: the HIL writes the bytes its radio model delivers into IN, reads the robot's from
+        OUT."""
+        workdir = self.options.workdir
+        return workdir / f"radio{self.robot_id}-in.fifo", workdir / f"radio{self.robot_id}-out.fifo"
+
     def command(self, ports: list[int]) -> list[str]:
-        """QEMU's command line: a radio port, and a HIL port unless the HIL link is the FIFO pair."""
+        """QEMU's command line: the FIFO pairs (no ports), or a radio port and a HIL port (UART0, UART1)."""
         o = self.options
         append = f"--id {self.robot_id} --key-file {o.key_file}"
         if o.sign_base_10us is not None:
             append += f" --sign-base-10us {o.sign_base_10us}"
-        if o.qemu_hil == "fifo":
-            fifo_in, fifo_out = self.fifo_paths()
-            append += f" --hil-fifos {fifo_in} {fifo_out}"
+        if o.qemu_links == "fifo":
+            (hil_in, hil_out), (radio_in, radio_out) = self.fifo_paths(), self.radio_fifo_paths()
+            append += f" --hil-fifos {hil_in} {hil_out} --radio-fifos {radio_in} {radio_out}"
         if len(f"{o.image} {append}") > QEMU_CMDLINE_MAX:
             raise FirmwareError(f"robot {self.robot_id}: the image's command line would exceed {QEMU_CMDLINE_MAX} "
                                 f"characters (shorter paths for the image, key file and workdir): {append!r}")
         cmd = [*QEMU_COMMAND, "-kernel", str(o.image), "-append", append]
         for port in ports:
             cmd += ["-serial", f"tcp:127.0.0.1:{port},server=on,wait=on,nodelay=on"]
-        if o.qemu_hil == "fifo":
-            cmd += ["-serial", "null"]  # UART1 unused
+        if o.qemu_links == "fifo":
+            cmd += ["-serial", "null", "-serial", "null"]  # UART0 and UART1 unused
         return cmd
 
     def start(self) -> None:
         o = self.options
         if not o.image.is_file():
             raise FirmwareError(f"no firmware image at {o.image}: build it with `make firmware-arm`")
-        fifo = o.qemu_hil == "fifo"
+        fifo = o.qemu_links == "fifo"
         last = ""
         for _ in range(START_ATTEMPTS):
-            ports = free_loopback_ports(1 if fifo else 2)
+            ports = [] if fifo else free_loopback_ports(2)
             try:
-                read_fd = self._make_fifos() if fifo else -1
+                hil_read, radio_read = self._make_fifos() if fifo else (-1, -1)
                 cmd = self.command(ports)
             except BaseException:
                 self.close()
@@ -319,10 +347,11 @@ class QemuFirmware(Firmware):
                                              stderr=subprocess.STDOUT, preexec_fn=_die_with_parent)
             try:
                 deadline = time.monotonic() + CONNECT_TIMEOUT_S
-                self.radio = self._connect(ports[0], deadline)
-                if fifo:
-                    self._hil_fifos = (read_fd, self._open_fifo_writer(deadline))
+                if fifo:  # the guest's order: the HIL's IN, then the radio's
+                    self._hil_fifos = (hil_read, self._open_fifo_writer(self.fifo_paths()[0], deadline))
+                    self._radio_fifos = (radio_read, self._open_fifo_writer(self.radio_fifo_paths()[0], deadline))
                 else:
+                    self.radio = self._connect(ports[0], deadline)
                     self.hil = self._connect(ports[1], deadline)
                 return
             except FirmwareError as exc:
@@ -333,19 +362,20 @@ class QemuFirmware(Firmware):
                 raise
         raise FirmwareError(f"robot {self.robot_id}: QEMU did not start after {START_ATTEMPTS} attempts: {last}")
 
-    def _make_fifos(self) -> int:
-        """Create (anew) the IN and OUT FIFOs and open OUT's read end; returns that descriptor."""
-        for path in self.fifo_paths():
+    def _make_fifos(self) -> tuple[int, int]:
+        """Create (anew) both pairs' IN and OUT FIFOs and open the OUTs' read ends; returns (HIL's, radio's)."""
+        for path in (*self.fifo_paths(), *self.radio_fifo_paths()):
             path.unlink(missing_ok=True)
             os.mkfifo(path, 0o600)
             self._paths.append(path)
-        fd = os.open(self.fifo_paths()[1], os.O_RDONLY | os.O_NONBLOCK)
-        self._fifo_fds.append(fd)
-        return fd
+        fds = []
+        for path in (self.fifo_paths()[1], self.radio_fifo_paths()[1]):
+            fds.append(os.open(path, os.O_RDONLY | os.O_NONBLOCK))
+            self._fifo_fds.append(fds[-1])
+        return fds[0], fds[1]
 
-    def _open_fifo_writer(self, deadline: float) -> int:
-        """Open IN's write end once the guest waits in its open of IN (ENXIO until then)."""
-        path = self.fifo_paths()[0]
+    def _open_fifo_writer(self, path: Path, deadline: float) -> int:
+        """Open the write end of the IN FIFO at path once the guest waits in its open of it (ENXIO until then)."""
         for _ in range(100_000):
             self.check_alive()
             if time.monotonic() > deadline:
@@ -359,18 +389,34 @@ class QemuFirmware(Firmware):
                 continue
             self._fifo_fds.append(fd)
             return fd
-        raise FirmwareError(f"robot {self.robot_id}: QEMU did not open its HIL FIFO {path} within "
+        raise FirmwareError(f"robot {self.robot_id}: QEMU did not open its FIFO {path} within "
                             f"{CONNECT_TIMEOUT_S:g} s: {self.log_tail() or 'no output'}")
 
     def close(self) -> None:
-        """As Firmware.close; a guest still waiting in its open of IN (a failed start) is let out of it first, as
-        QEMU acts on no signal but SIGKILL meanwhile: it then reads the end of IN and exits with status 1."""
-        if self._fifo_fds and self._hil_fifos is None and self.proc is not None and self.proc.poll() is None:
-            try:
-                self._fifo_fds.append(os.open(self.fifo_paths()[0], os.O_WRONLY | os.O_NONBLOCK))
-            except OSError:
-                pass  # no reader on IN: the guest is not inside that open
+        """As Firmware.close; a guest still waiting in its open of an IN (a failed start) is let out of it first, as
+        QEMU acts on no signal but SIGKILL meanwhile: it then reads the end of the HIL's IN and exits with status
+        1."""
+        if self._fifo_fds and self._radio_fifos is None and self.proc is not None and self.proc.poll() is None:
+            self._let_guest_out()
         super().close()
+
+    def _let_guest_out(self) -> None:
+        """Open the write end of each IN the HIL does not hold yet, in the guest's order: an IN without a reader
+        (ENXIO) ends this unless the HIL holds an earlier IN (the guest is then past that open and reaches the next
+        at once: retried for up to LET_OUT_S while QEMU runs)."""
+        held = self._hil_fifos is not None  # the only IN writer start() may hold here is the HIL's
+        deadline = time.monotonic() + LET_OUT_S
+        for path in (self.radio_fifo_paths()[0],) if held else (self.fifo_paths()[0], self.radio_fifo_paths()[0]):
+            for _ in range(100_000):
+                try:
+                    self._fifo_fds.append(os.open(path, os.O_WRONLY | os.O_NONBLOCK))
+                    held = True
+                    break
+                except OSError:
+                    assert self.proc is not None
+                    if not held or time.monotonic() > deadline or self.proc.poll() is not None:
+                        return  # no reader: the guest is not inside that open (and will not reach it soon)
+                    time.sleep(0.001)
 
     def _connect(self, port: int, deadline: float) -> socket.socket:
         for _ in range(100_000):
@@ -453,6 +499,51 @@ def send_all(sock: socket.socket, data: bytes, timeout_s: float) -> None:
     raise TimeoutError(f"could not write {len(view)} bytes within {timeout_s:g} s")
 
 
-__all__ = ["ARM_IMAGE", "HOST_BINARY", "QEMU_HIL_LINKS", "Firmware", "FirmwareError", "FirmwareOptions", "HostFirmware",
-           "QemuFirmware", "free_loopback_ports", "recv_available", "send_all", "start_firmware",
-           "stop_process", "wait_readable"]
+def read_available(fd: int, limit: int = 1 << 20) -> bytes:
+    """Every byte readable now on a non-blocking descriptor (a stream socket or a FIFO's read end; b"" if none);
+    raises ConnectionResetError at the end of the stream (the peer closed it, or a FIFO has no writer)."""
+    chunks = []
+    total = 0
+    for _ in range(256):
+        try:
+            chunk = os.read(fd, 65536)
+        except (BlockingIOError, InterruptedError):
+            break
+        if not chunk:
+            raise ConnectionResetError("peer closed the connection")
+        chunks.append(chunk)
+        total += len(chunk)
+        if total >= limit or len(chunk) < 65536:
+            break
+    return b"".join(chunks)
+
+
+def write_all(fd: int, data: bytes, timeout_s: float) -> None:
+    """Write all of ``data`` to a non-blocking descriptor (a stream socket or a FIFO's write end), waiting at most
+    ``timeout_s`` for room; TimeoutError then, OSError when the peer is gone."""
+    try:  # the common case: room for all of it at once
+        sent = os.write(fd, data)
+    except (BlockingIOError, InterruptedError):
+        sent = 0
+    if sent == len(data):
+        return
+    view = memoryview(data)[sent:]
+    deadline = time.monotonic() + timeout_s
+    for _ in range(100_000):
+        if not view:
+            return
+        try:
+            view = view[os.write(fd, view):]
+            continue
+        except (BlockingIOError, InterruptedError):
+            pass
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            break
+        select.select([], [fd], [], remaining)
+    raise TimeoutError(f"could not write {len(view)} bytes within {timeout_s:g} s")
+
+
+__all__ = ["ARM_IMAGE", "HOST_BINARY", "QEMU_LINKS", "Firmware", "FirmwareError", "FirmwareOptions", "HostFirmware",
+           "QemuFirmware", "free_loopback_ports", "read_available", "recv_available", "send_all", "start_firmware",
+           "stop_process", "wait_readable", "write_all"]

@@ -36,12 +36,14 @@ from hil.canmodel import CanBusModel
 from hil.firmware import (
     ARM_IMAGE,
     HOST_BINARY,
+    QEMU_LINKS,
     Firmware,
     FirmwareError,
     FirmwareOptions,
-    recv_available,
+    read_available,
     send_all,
     start_firmware,
+    write_all,
 )
 from hil.injector import FaultInjector
 from hil.lockstep import (
@@ -76,7 +78,8 @@ _LOCKSTEP_FAILURES = {HIL_ERR_TIMEOUT: "timed out", HIL_ERR_CLOSED: "closed by t
 
 @dataclass(frozen=True)
 class RunOptions:
-    """How to run a scenario: seed, link ("serial" or "can"), firmware ("host" or "qemu"), output directory."""
+    """How to run a scenario: seed, link ("serial" or "can"), firmware ("host" or "qemu"), output directory;
+    ``qemu_links``: how QEMU firmware's HIL link and radio are carried, "fifo" (semihosting FIFOs) or "uart"."""
 
     seed: int
     link: str = "serial"
@@ -87,6 +90,7 @@ class RunOptions:
     host_binary: Path = HOST_BINARY
     arm_image: Path = ARM_IMAGE
     workdir: Path | None = None  # key file and sockets; None: a temporary directory removed at the end
+    qemu_links: str = "fifo"
 
     def __post_init__(self) -> None:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -97,6 +101,8 @@ class RunOptions:
             raise ValueError(f"firmware must be 'host' or 'qemu', got {self.firmware!r}")
         if self.firmware == "qemu" and self.link == "can":
             raise ValueError("--link can needs --firmware host: the mps2 board has no CAN controller")
+        if self.qemu_links not in QEMU_LINKS:
+            raise ValueError(f"qemu_links must be 'fifo' or 'uart', got {self.qemu_links!r}")
 
 
 @dataclass
@@ -215,7 +221,8 @@ class Simulation:
         # robot restarted mid-run continue above those of its earlier life and the others accept it at once.
         fw_opts = self._fw_opts = FirmwareOptions(kind=opt.firmware, link=opt.link, key_file=key_path,
                                                   workdir=workdir, binary=opt.host_binary, image=opt.arm_image,
-                                                  sign_base_10us=SimClock().signing_timestamp_10us())
+                                                  sign_base_10us=SimClock().signing_timestamp_10us(),
+                                                  qemu_links=opt.qemu_links)
         firmware = start_firmware(fw_opts, list(range(1, len(sc.robots) + 1)))
         self._robots = [_Robot(i, fw, names[i + 1]) for i, fw in enumerate(firmware)]
         for robot in self._robots:
@@ -404,8 +411,11 @@ class Simulation:
         if self.radio is not None:
             data = self.radio.receive(robot.name, t)
             if data and not robot.down:
-                assert robot.fw.radio is not None
-                send_all(robot.fw.radio, data, timeout)
+                try:
+                    write_all(robot.fw.radio_write_fd, data, timeout)
+                except OSError as exc:
+                    robot.fw.check_alive()
+                    raise FirmwareError(f"robot {robot.index + 1}: radio write failed at t={t:.2f} s: {exc}") from None
                 robot.radio_rx_total += len(data)
                 if self.faults is not None:
                     self.faults.delivered(robot.index, data, t)
@@ -457,7 +467,7 @@ class Simulation:
         sent: bytes | list[bytes] = b""
         if self.radio is not None:
             want = (int(radio_total) - robot.radio_tx_total) & 0xFFFFFFFF
-            sent = data = self._read_stream(robot, robot.fw.radio, want, deadline, t)
+            sent = data = self._read_stream(robot, robot.fw.radio_read_fd, want, deadline, t)
             robot.radio_tx_total = (robot.radio_tx_total + len(data)) & 0xFFFFFFFF
             if data:
                 self.radio.push(robot.name, data, t)
@@ -472,20 +482,21 @@ class Simulation:
             if sent:
                 self.faults.sent(robot.index, sent, t)
 
-    def _read_stream(self, robot: _Robot, sock: Any, want: int, deadline: float, t: float) -> bytes:
+    def _read_stream(self, robot: _Robot, fd: int, want: int, deadline: float, t: float) -> bytes:
+        """The robot's next ``want`` radio bytes from fd (bytes read beyond them wait in radio_pending)."""
         buf = robot.radio_pending
         for _ in range(MAX_READS_PER_WAIT):
             if len(buf) >= want:
                 break
             try:
-                buf += recv_available(sock)
+                buf += read_available(fd)
             except OSError:
                 robot.fw.check_alive()
                 raise FirmwareError(f"robot {robot.index + 1}: radio connection closed at t={t:.2f} s") from None
             if len(buf) >= want:
                 break
             remaining = deadline - time.monotonic()
-            if remaining <= 0 or not select.select([sock], [], [], remaining)[0]:
+            if remaining <= 0 or not select.select([fd], [], [], remaining)[0]:
                 robot.fw.check_alive()
                 raise FirmwareError(f"robot {robot.index + 1}: {want - len(buf)} radio bytes of step t={t:.2f} s "
                                     "missing (radio_tx_bytes_total ahead of the bytes sent)")

@@ -8,7 +8,6 @@ entrapped target never leaves the robots' triangle. Each run's report is compute
 
 from __future__ import annotations
 
-import functools
 import math
 import tomllib
 from pathlib import Path
@@ -17,8 +16,7 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
-import hil.sim
-from hil.firmware import ARM_IMAGE, HOST_BINARY, FirmwareOptions
+from hil.firmware import ARM_IMAGE, HOST_BINARY
 from hil.scenario import SCENARIOS_DIR, load_scenario, parse_scenario
 from hil.sim import RunOptions, Simulation
 from station.clock import SIM_SIGNING_EPOCH_UNIX_S
@@ -164,7 +162,7 @@ def test_qemu_firmware_runs_the_escort_start_in_lockstep(tmp_path: Path) -> None
                                                               workdir=tmp_path / "work", duration_s=3.0,
                                                               step_timeout_s=30.0))
     report = sim.run()
-    _qemu_log_says(tmp_path / "work", "HIL lockstep on semihosting FIFOs")
+    _qemu_log_says(tmp_path / "work", "HIL lockstep on semihosting FIFOs, signed radio on semihosting FIFOs")
     _assert_safe(report)
     assert report["firmware"] == "qemu" and report["station_final_phase"] in ("forming", "tracking")
     received = report["link"]["station_received"]
@@ -175,15 +173,13 @@ def test_qemu_firmware_runs_the_escort_start_in_lockstep(tmp_path: Path) -> None
     assert max(math.dist(a, b) for a, b in zip(start, end, strict=True)) > 0.2
 
 
-def test_qemu_firmware_runs_lockstep_over_uart1_too(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_qemu_firmware_runs_lockstep_over_uart1_and_uart0_too(tmp_path: Path) -> None:
     _need(ARM_IMAGE, "firmware-arm")
-    # RunOptions has no field for the QEMU image's HIL link: the run's FirmwareOptions get qemu_hil="uart".
-    monkeypatch.setattr(hil.sim, "FirmwareOptions", functools.partial(FirmwareOptions, qemu_hil="uart"))
     sim = Simulation(load_scenario("fig6_escort"), RunOptions(seed=1, firmware="qemu", out_dir=tmp_path / "out",
                                                               workdir=tmp_path / "work", duration_s=2.0,
-                                                              step_timeout_s=30.0))
+                                                              step_timeout_s=30.0, qemu_links="uart"))
     report = sim.run()
-    _qemu_log_says(tmp_path / "work", "HIL lockstep on UART1")
+    _qemu_log_says(tmp_path / "work", "HIL lockstep on UART1, signed radio on UART0")
     _assert_safe(report)
     assert report["firmware"] == "qemu" and report["sim_time_s"] == pytest.approx(2.0)
     received = report["link"]["station_received"]

@@ -1,28 +1,33 @@
-"""hil.firmware.QemuFirmware on its default HIL link, the FIFO pair: the HIL's ends, and a start that fails while the
-guest waits in its open of IN (QEMU then ignores SIGTERM) still ends QEMU at once. Starts real QEMU; every process
-is ended by its PID."""
+"""hil.firmware.QemuFirmware on its default links, the two FIFO pairs (HIL link and radio): the HIL's ends; a start
+that fails while the guest waits in its open of either IN (QEMU then ignores SIGTERM) still ends QEMU at once; a
+radio FIFO the image cannot open ends the start with the image's message; a QEMU that dies mid-run ends the run with
+a FirmwareError naming its robot. The UART links give each socket twice. Starts real QEMU; every process is ended
+by its PID."""
 
 from __future__ import annotations
 
 import os
+import signal
 import time
 from pathlib import Path
 
 import pytest
 
 from hil.firmware import ARM_IMAGE, STOP_TIMEOUT_S, FirmwareError, FirmwareOptions, QemuFirmware
+from hil.scenario import load_scenario
+from hil.sim import RunOptions, Simulation
 from station.link.keys import create_key_file
 
 WAIT_S = 10.0
 
 
-def _options(tmp_path: Path, qemu_hil: str = "fifo") -> FirmwareOptions:
+def _options(tmp_path: Path, qemu_links: str = "fifo") -> FirmwareOptions:
     if not ARM_IMAGE.is_file():
         pytest.fail(f"{ARM_IMAGE} is missing: build it with `make firmware-arm`")
     key_file = tmp_path / "signing.key"
     if not key_file.exists():
         create_key_file(key_file)
-    return FirmwareOptions(kind="qemu", link="serial", key_file=key_file, workdir=tmp_path, qemu_hil=qemu_hil)
+    return FirmwareOptions(kind="qemu", link="serial", key_file=key_file, workdir=tmp_path, qemu_links=qemu_links)
 
 
 def _waits_in_open(pid: int) -> bool:
@@ -36,46 +41,56 @@ def _waits_in_open(pid: int) -> bool:
     return False
 
 
-def test_fifo_link_gives_the_two_ends_and_removes_the_fifos(tmp_path: Path) -> None:
+def test_fifo_links_give_the_ends_of_both_pairs_and_remove_the_fifos(tmp_path: Path) -> None:
     fw = QemuFirmware(1, _options(tmp_path))
+    paths = (*fw.fifo_paths(), *fw.radio_fifo_paths())
     try:
         fw.start()
-        assert fw.hil is None and fw.radio is not None
-        assert fw.hil_read_fd != fw.hil_write_fd
-        assert all(path.exists() for path in fw.fifo_paths())
-        assert os.get_blocking(fw.hil_read_fd) is False and os.get_blocking(fw.hil_write_fd) is False
+        assert fw.hil is None and fw.radio is None
+        fds = (fw.hil_read_fd, fw.hil_write_fd, fw.radio_read_fd, fw.radio_write_fd)
+        assert len(set(fds)) == 4
+        assert all(path.exists() for path in paths)
+        assert not any(os.get_blocking(fd) for fd in fds)
     finally:
         fw.close()
-    assert not any(path.exists() for path in fw.fifo_paths())
+    assert not any(path.exists() for path in paths)
     assert fw.proc is not None and fw.proc.poll() is not None
     with pytest.raises(FirmwareError):
         _ = fw.hil_read_fd
+    with pytest.raises(FirmwareError):
+        _ = fw.radio_write_fd
 
 
-def test_uart_link_gives_the_socket_twice(tmp_path: Path) -> None:
+def test_uart_links_give_each_socket_twice(tmp_path: Path) -> None:
     fw = QemuFirmware(1, _options(tmp_path, "uart"))
     try:
         fw.start()
-        assert fw.hil is not None
+        assert fw.hil is not None and fw.radio is not None
         assert fw.hil_read_fd == fw.hil_write_fd == fw.hil.fileno()
-        assert not any(path.exists() for path in fw.fifo_paths())
+        assert fw.radio_read_fd == fw.radio_write_fd == fw.radio.fileno()
+        assert not any(path.exists() for path in (*fw.fifo_paths(), *fw.radio_fifo_paths()))
     finally:
         fw.close()
 
 
-def test_failed_start_ends_qemu_waiting_in_its_fifo_open_without_the_sigkill_delay(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("stuck", ["HIL", "radio"])
+def test_failed_start_ends_qemu_waiting_in_a_fifo_open_without_the_sigkill_delay(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, stuck: str) -> None:
     waited = []
+    open_writer = QemuFirmware._open_fifo_writer
 
-    def no_writer(self: QemuFirmware, deadline: float) -> int:
-        """Let the guest reach its open of IN, then fail as a timeout would."""
+    def no_writer(self: QemuFirmware, path: Path, deadline: float) -> int:
+        """Open the IN FIFOs before the stuck one; let the guest reach the open of that one, then fail as a
+        timeout would."""
+        if path != (self.fifo_paths() if stuck == "HIL" else self.radio_fifo_paths())[0]:
+            return open_writer(self, path, deadline)
         start = time.monotonic()
         assert self.proc is not None
         while not _waits_in_open(self.proc.pid) and time.monotonic() - start < WAIT_S:
             time.sleep(0.01)
         assert _waits_in_open(self.proc.pid), self.log_tail()
         waited.append(time.monotonic() - start)
-        raise FirmwareError("test: IN's write end is never opened")
+        raise FirmwareError(f"test: {path}'s write end is never opened")
 
     monkeypatch.setattr(QemuFirmware, "_open_fifo_writer", no_writer)
     fw = QemuFirmware(1, _options(tmp_path))
@@ -88,4 +103,46 @@ def test_failed_start_ends_qemu_waiting_in_its_fifo_open_without_the_sigkill_del
     spent = time.monotonic() - start - sum(waited)
     assert len(waited) == 3
     assert spent < STOP_TIMEOUT_S, spent  # SIGTERM, then SIGKILL after STOP_TIMEOUT_S, would take 3 times that
-    assert not any(path.exists() for path in fw.fifo_paths())
+    assert not any(path.exists() for path in (*fw.fifo_paths(), *fw.radio_fifo_paths()))
+
+
+def test_a_radio_fifo_the_image_cannot_open_ends_the_start_with_its_message(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    command = QemuFirmware.command
+    missing = tmp_path / "missing-radio-out.fifo"
+
+    def missing_radio_out(self: QemuFirmware, ports: list[int]) -> list[str]:
+        return [word.replace(str(self.radio_fifo_paths()[1]), str(missing)) for word in command(self, ports)]
+
+    monkeypatch.setattr(QemuFirmware, "command", missing_radio_out)
+    fw = QemuFirmware(2, _options(tmp_path))
+    start = time.monotonic()
+    try:
+        with pytest.raises(FirmwareError, match=f"robot 2 firmware exited with status 1: .*--radio-fifos OUT: "
+                                                f"cannot open {missing}"):
+            fw.start()
+    finally:
+        fw.close()
+    assert time.monotonic() - start < WAIT_S
+
+
+class _KillRobot2(Simulation):
+    """Ends robot 2's QEMU by its PID (SIGKILL, behind the HIL's back) once 0.5 s are simulated."""
+
+    def _after_tick(self, t_next: float) -> None:
+        if abs(t_next - 0.5) < 1e-9:
+            pid = self._robots[1].fw.pid
+            assert pid is not None
+            os.kill(pid, signal.SIGKILL)
+
+
+def test_a_qemu_dying_mid_run_ends_the_run_naming_its_robot(tmp_path: Path) -> None:
+    _options(tmp_path)  # the image is there
+    sim = _KillRobot2(load_scenario("fig6_escort"), RunOptions(seed=1, firmware="qemu", out_dir=tmp_path / "out",
+                                                               workdir=tmp_path / "work", duration_s=2.0,
+                                                               step_timeout_s=WAIT_S))
+    start = time.monotonic()
+    with pytest.raises(FirmwareError, match="robot 2"):
+        sim.run()
+    assert time.monotonic() - start < 4 * WAIT_S
+    assert not list((tmp_path / "work").glob("*.fifo"))
