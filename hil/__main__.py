@@ -1,6 +1,7 @@
 """Command line of the HIL harness.
 
     python -m hil run SCENARIO.toml --out DIR [--seed N] [--link serial|can] [--firmware host|qemu] [--duration S]
+                      [--qemu-links fifo|uart]
     python -m hil serve SCENARIO.toml --link serial|can [--radio pty|tcp] [--duration S]
 
 ``run`` is a lockstep run on simulated time (as fast as it goes): DIR/report.json, DIR/trajectory.png,
@@ -73,6 +74,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--firmware", choices=("host", "qemu"), default="host",
                      help="build/host/robot processes or QEMU running build/arm/robot.elf")
     run.add_argument("--duration", type=_positive_float, help="simulated seconds (default: the scenario's)")
+    run.add_argument("--qemu-links", choices=("fifo", "uart"), default="fifo",
+                     help="with --firmware qemu: the HIL link and radio on semihosting FIFOs, or on UART1 and UART0")
     run.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     serve = sub.add_parser("serve", help="run the world and the firmware in real time for a separately started "
                                          "station (python -m station)")
@@ -95,7 +98,8 @@ def _run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     options = RunOptions(seed=scenario.seed if args.seed is None else args.seed, link=args.link,
-                         firmware=args.firmware, out_dir=args.out, duration_s=args.duration)
+                         firmware=args.firmware, out_dir=args.out, duration_s=args.duration,
+                         qemu_links=args.qemu_links)
     sim = Simulation(scenario, options, progress=None if args.quiet else Progress())
     report = sim.run()
     write_outputs(sim, report)

@@ -1,9 +1,10 @@
 """Benchmark: the real-time factor of a lockstep HIL run and where its wall time goes.
 
-``python -m hil.bench [--scenario fig6_escort] [--firmware host|qemu] [--seconds S] [--link serial|can]`` runs the
-scenario (3 robots, the real firmware, the station in the loop) and prints simulated seconds per wall second and the
-wall time of each part of the loop (sensors, sending the steps, book-keeping, station, waiting for the firmware,
-world). The seed is the scenario's; nothing here is a pass/fail check.
+``python -m hil.bench [--scenario fig6_escort] [--firmware host|qemu] [--seconds S] [--link serial|can]
+[--qemu-links fifo|uart]`` runs the scenario (3 robots, the real firmware, the station in the loop) and prints
+simulated seconds per wall second, the wall time of each part of the loop (sensors, sending the steps, book-keeping,
+station, waiting for the firmware, world) and the firmware processes' CPU time (also per robot and step). The seed is
+the scenario's; nothing here is a pass/fail check.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import resource
 import tempfile
 from pathlib import Path
 
+from hil.firmware import QEMU_LINKS
 from hil.scenario import load_scenario
 from hil.sim import RunOptions, Simulation
 
@@ -23,20 +25,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--firmware", choices=("host", "qemu"), default="host")
     parser.add_argument("--link", choices=("serial", "can"), default="serial")
     parser.add_argument("--seconds", type=float, help="simulated seconds (default: the scenario's duration)")
+    parser.add_argument("--qemu-links", choices=QEMU_LINKS, default="fifo",
+                        help="QEMU firmware's HIL link and radio: semihosting FIFOs or UART1 and UART0")
     args = parser.parse_args(argv)
     if args.seconds is not None and not args.seconds > 0:
         parser.error("--seconds must be > 0")
     scenario = load_scenario(args.scenario)
     with tempfile.TemporaryDirectory(prefix="hil-bench-") as out:
         sim = Simulation(scenario, RunOptions(seed=scenario.seed, link=args.link, firmware=args.firmware,
-                                              out_dir=Path(out), duration_s=args.seconds, step_timeout_s=60.0))
+                                              out_dir=Path(out), duration_s=args.seconds, step_timeout_s=60.0,
+                                              qemu_links=args.qemu_links))
         report = sim.run()
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     wall = report["wall_time_s"]
     parts = ", ".join(f"{k} {v:.1f} s ({v / wall:.0%})" for k, v in report["wall_breakdown_s"].items())
     print(f"hil run {scenario.name} ({args.firmware} firmware, {args.link}, 3 robots, {report['sim_time_s']:.0f} s "
           f"simulated): {report['real_time_factor']:.1f}x real time ({wall:.1f} s wall)")
-    print(f"  wall time: {parts}; firmware processes used {children.ru_utime + children.ru_stime:.1f} s CPU")
+    cpu = children.ru_utime + children.ru_stime
+    robot_steps = len(scenario.robots) * round(report["sim_time_s"] * 100)
+    print(f"  wall time: {parts}; firmware processes used {cpu:.1f} s CPU "
+          f"({cpu / max(robot_steps, 1) * 1e3:.2f} ms per robot and step)")
     return 0
 
 
