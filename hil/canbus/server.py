@@ -213,6 +213,8 @@ class BusServer:
 
     def _read_client(self, sock: socket.socket) -> None:
         fd = sock.fileno()
+        if fd < 0:
+            return  # dropped earlier in this poll (a failed delivery to it): its select event is stale
         for _ in range(256):
             try:
                 # One byte more than the largest frame: an oversize datagram reads as 73 bytes and is rejected.

@@ -215,3 +215,26 @@ def test_command_line_rejects_bad_arguments_without_traceback(short_dir):
     proc = subprocess.run([sys.executable, "-m", "hil.canbus", "serve", str(short_dir / "b.sock"), "--bitrate", "-5"],
                           capture_output=True, text=True, timeout=30)
     assert proc.returncode == 2 and "must be > 0" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_client_that_left_while_a_frame_was_relayed_to_it_is_dropped_once(short_dir):
+    """A frame arrives, then the receiver hangs up: in one poll the relay to it fails (it is dropped) and its own
+    hang-up event, now stale, must be skipped rather than crash the server's loop."""
+    path = short_dir / "bus.sock"
+    server = BusServer(str(path))
+    server.open()  # polled by hand here: no background thread, so the order of events is fixed
+    try:
+        tx, rx = _raw_client(path), _raw_client(path)
+        with tx:
+            for _ in range(20):
+                server.poll(0.01)
+                if server.counters.clients_connected == 2:
+                    break
+            tx.send(encode(0x42, b"hi", is_extended=False, is_fd=True))
+            rx.close()
+            time.sleep(0.05)
+            server.poll(0.1)  # raised ValueError (fd -1) before the fix
+            server.poll(0.01)
+            assert server.counters.clients_connected == 1 and server.counters.frames_on_bus == 1
+    finally:
+        server.close()
