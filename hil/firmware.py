@@ -117,39 +117,33 @@ class Firmware(ABC):
     def pid(self) -> int | None:
         return None if self.proc is None else self.proc.pid
 
-    def _hil_fds(self) -> tuple[int, int]:
-        if self._hil_fifos is not None:
-            return self._hil_fifos
-        if self.hil is None:
-            raise FirmwareError(f"robot {self.robot_id}: the HIL link is not connected")
-        return self.hil.fileno(), self.hil.fileno()
+    def _fds(self, fifos: tuple[int, int] | None, sock: socket.socket | None, what: str) -> tuple[int, int]:
+        """A link's (read fd, write fd): its FIFO pair, or its socket's descriptor twice."""
+        if fifos is not None:
+            return fifos
+        if sock is None:
+            raise FirmwareError(f"robot {self.robot_id}: the {what} is not connected")
+        return sock.fileno(), sock.fileno()
 
     @property
     def hil_read_fd(self) -> int:
         """The non-blocking descriptor the firmware's CS_HIL_ACTUATORS arrive on (owned here: do not close)."""
-        return self._hil_fds()[0]
+        return self._fds(self._hil_fifos, self.hil, "HIL link")[0]
 
     @property
     def hil_write_fd(self) -> int:
         """The non-blocking descriptor the firmware's CS_HIL_SENSORS go to (the read one for a socket)."""
-        return self._hil_fds()[1]
-
-    def _radio_fds(self) -> tuple[int, int]:
-        if self._radio_fifos is not None:
-            return self._radio_fifos
-        if self.radio is None:
-            raise FirmwareError(f"robot {self.robot_id}: the radio is not connected")
-        return self.radio.fileno(), self.radio.fileno()
+        return self._fds(self._hil_fifos, self.hil, "HIL link")[1]
 
     @property
     def radio_read_fd(self) -> int:
         """The non-blocking descriptor the firmware's radio bytes arrive on (owned here: do not close)."""
-        return self._radio_fds()[0]
+        return self._fds(self._radio_fifos, self.radio, "radio")[0]
 
     @property
     def radio_write_fd(self) -> int:
         """The non-blocking descriptor the radio bytes for the firmware go to (the read one for a socket)."""
-        return self._radio_fds()[1]
+        return self._fds(self._radio_fifos, self.radio, "radio")[1]
 
     @abstractmethod
     def start(self) -> None:

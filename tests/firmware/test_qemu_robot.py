@@ -12,6 +12,7 @@ import os
 import select
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -26,6 +27,22 @@ def robot_image() -> Path:
     return q.ROBOT_ELF
 
 
+def _arm_and_list_params(st: Any, hil: Any, robot_id: int, steps: int, qemu: Any) -> tuple[Any, list[Any]]:
+    """Ask robot_id for its parameters and arm it, run ``steps`` lockstep steps; the last answer and every message.
+    Checks that it sent heartbeats, acknowledged the arming and is armed."""
+    d = st.dialect
+    st.send(d.MAVLink_param_request_list_message(robot_id, 1))
+    st.send(d.MAVLink_command_long_message(robot_id, 1, d.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+    got: list[Any] = []
+    for _ in range(steps):
+        act, msgs = hil.step()
+        got += msgs
+    kinds = [m.get_type() for m in got]
+    assert "HEARTBEAT" in kinds and "COMMAND_ACK" in kinds, qemu.log()
+    assert act.status & d.CS_ROBOT_STATUS_ARMED
+    return act, got
+
+
 def test_robot_image_runs_lockstep_answers_params_and_drives_on_signed_commands(
         robot_image: Path, tmp_path: Path) -> None:
     key_file, key = rb.make_key(tmp_path)
@@ -35,17 +52,9 @@ def test_robot_image_runs_lockstep_answers_params_and_drives_on_signed_commands(
         st = rb.Station(key, radio)
         d = st.dialect
         hil = rb.Hil(hil_sock, st)
-        st.send(d.MAVLink_param_request_list_message(2, 1))
-        st.send(d.MAVLink_command_long_message(2, 1, d.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
-        got = []
-        for _ in range(10):
-            act, msgs = hil.step()
-            got += msgs
-        kinds = [m.get_type() for m in got]
-        assert "HEARTBEAT" in kinds and "COMMAND_ACK" in kinds, qemu.log()
+        act, got = _arm_and_list_params(st, hil, 2, 10, qemu)
         values = {m.param_id: m.param_value for m in got if m.get_type() == "PARAM_VALUE"}
         assert set(values) == set(expected)
-        assert act.status & d.CS_ROBOT_STATUS_ARMED
         for i in range(40):
             if i % 5 == 0:
                 st.send(d.MAVLink_cs_velocity_cmd_message(0, [0.0, 0.3, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], i, 3))
@@ -173,18 +182,9 @@ def test_robot_image_runs_lockstep_with_the_radio_on_fifos_too_and_exits_one_whe
             fds["hil-in"] = _open_fifo_writer(paths["hil-in"], qemu)  # the image opens the HIL's IN first
             fds["radio-in"] = _open_fifo_writer(paths["radio-in"], qemu)
             st = rb.Station(key, FifoLink(fds["radio-out"], fds["radio-in"]))  # type: ignore[arg-type]
-            d = st.dialect
             hil = rb.Hil(FifoLink(fds["hil-out"], fds["hil-in"]), st)  # type: ignore[arg-type]
-            st.send(d.MAVLink_param_request_list_message(3, 1))
-            st.send(d.MAVLink_command_long_message(3, 1, d.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
-            got = []
-            for _ in range(20):
-                act, msgs = hil.step()
-                got += msgs
-            kinds = [m.get_type() for m in got]
-            assert "HEARTBEAT" in kinds and "COMMAND_ACK" in kinds, qemu.log()
+            _, got = _arm_and_list_params(st, hil, 3, 20, qemu)
             assert {m.param_id for m in got if m.get_type() == "PARAM_VALUE"} == set(rb.firmware_params())
-            assert act.status & d.CS_ROBOT_STATUS_ARMED
             assert hil.robot_radio_total > 64 * 4  # several reads of the radio's IN per step, many packets out
             assert "HIL lockstep on semihosting FIFOs, signed radio on semihosting FIFOs" in qemu.log()
             qemu.uarts[0].settimeout(0.1)
