@@ -34,7 +34,7 @@ $(HIL_NATIVE_SAN_LIB): $(HIL_NATIVE_SRC) $(HIL_NATIVE_HDR) $(HIL_NATIVE_SHARED) 
 $(HIL_NATIVE_SAN_LIB): $(PROTO_STAMP)
 
 .PHONY: test-hil-native-san
-test-hil-native-san: setup $(HIL_NATIVE_SAN_LIB)
+test-hil-native-san: setup $(HIL_NATIVE_SAN_LIB) $(PROTO_PY_STAMP)
 	@mkdir -p $(RESULTS)
 	@LD_PRELOAD="$$($(FW_CC) -print-file-name=libasan.so):$$($(FW_CC) -print-file-name=libubsan.so)" \
 	  ASAN_OPTIONS=detect_leaks=0 UBSAN_OPTIONS=halt_on_error=1 CLUSTERSPACE_HIL_NATIVE=$(HIL_NATIVE_SAN_LIB) \
