@@ -54,3 +54,5 @@ FW_GENERATED := $(PROTO_STAMP) $(PROTO_VEC_H)
 $(patsubst firmware/core/%.c,$(BUILD)/host/obj/%.o,$(wildcard firmware/core/*.c)): $(PROTO_STAMP)
 $(BUILD)/host/tests/test_vectors $(BUILD)/host/tests/test_mav_codec $(BUILD)/host/tests/test_canfd_stream: $(PROTO_VEC_H)
 test-py: $(PROTO_PY_STAMP)
+# Everything that runs the station or the HIL imports the generated dialect.
+demo bench-hil-rtf bench-hil-world bench-station: $(PROTO_PY_STAMP)
