@@ -443,56 +443,6 @@ def start_firmware(options: FirmwareOptions, robot_ids: list[int]) -> list[Firmw
     return started
 
 
-def recv_available(sock: socket.socket, limit: int = 1 << 20) -> bytes:
-    """Every byte readable now on a non-blocking stream socket (b"" if none); raises FirmwareError on EOF."""
-    chunks = []
-    total = 0
-    for _ in range(256):
-        try:
-            chunk = sock.recv(65536)
-        except (BlockingIOError, InterruptedError):
-            break
-        if not chunk:
-            raise ConnectionResetError("peer closed the connection")
-        chunks.append(chunk)
-        total += len(chunk)
-        if total >= limit or len(chunk) < 65536:
-            break
-    return b"".join(chunks)
-
-
-def wait_readable(socks: list[socket.socket], timeout_s: float) -> list[socket.socket]:
-    """The sockets of ``socks`` readable within ``timeout_s``."""
-    readable, _, _ = select.select(socks, [], [], max(timeout_s, 0.0))
-    return readable
-
-
-def send_all(sock: socket.socket, data: bytes, timeout_s: float) -> None:
-    """Write all of ``data`` to a non-blocking socket, waiting at most ``timeout_s`` for room."""
-    try:  # the common case: room for all of it at once
-        sent = sock.send(data)
-    except (BlockingIOError, InterruptedError):
-        sent = 0
-    if sent == len(data):
-        return
-    view = memoryview(data)[sent:]
-    deadline = time.monotonic() + timeout_s
-    for _ in range(100_000):
-        if not view:
-            return
-        try:
-            n = sock.send(view)
-            view = view[n:]
-            continue
-        except (BlockingIOError, InterruptedError):
-            pass
-        remaining = deadline - time.monotonic()
-        if remaining <= 0:
-            break
-        select.select([], [sock], [], remaining)
-    raise TimeoutError(f"could not write {len(view)} bytes within {timeout_s:g} s")
-
-
 def read_available(fd: int, limit: int = 1 << 20) -> bytes:
     """Every byte readable now on a non-blocking descriptor (a stream socket or a FIFO's read end; b"" if none);
     raises ConnectionResetError at the end of the stream (the peer closed it, or a FIFO has no writer)."""
@@ -513,8 +463,9 @@ def read_available(fd: int, limit: int = 1 << 20) -> bytes:
 
 
 def write_all(fd: int, data: bytes, timeout_s: float) -> None:
-    """Write all of ``data`` to a non-blocking descriptor (a stream socket or a FIFO's write end), waiting at most
-    ``timeout_s`` for room; TimeoutError then, OSError when the peer is gone."""
+    """Write all of ``data`` to a non-blocking descriptor (a stream socket, a FIFO's write end, or one datagram to
+    a SOCK_SEQPACKET socket), waiting at most ``timeout_s`` for room; TimeoutError then, OSError when the peer is
+    gone."""
     try:  # the common case: room for all of it at once
         sent = os.write(fd, data)
     except (BlockingIOError, InterruptedError):
@@ -539,5 +490,4 @@ def write_all(fd: int, data: bytes, timeout_s: float) -> None:
 
 
 __all__ = ["ARM_IMAGE", "HOST_BINARY", "QEMU_LINKS", "Firmware", "FirmwareError", "FirmwareOptions", "HostFirmware",
-           "QemuFirmware", "free_loopback_ports", "read_available", "recv_available", "send_all", "start_firmware",
-           "stop_process", "wait_readable", "write_all"]
+           "QemuFirmware", "free_loopback_ports", "read_available", "start_firmware", "stop_process", "write_all"]

@@ -71,13 +71,19 @@ class Actuators:
         return cls(int(t), left, right, int(status), int(radio), int(can))
 
 
+_REASONS = {HIL_ERR_ARGUMENT: "bad argument", HIL_ERR_TIMEOUT: "timed out", HIL_ERR_CLOSED: "closed by the firmware",
+            HIL_ERR_IO: "I/O error", HIL_ERR_PROTOCOL: "answer for another time"}
+
+
 class LockstepError(RuntimeError):
-    """A lockstep send or wait failed: ``robot`` (0-based index) and ``code`` (HIL_ERR_*) say where and how."""
+    """A lockstep send or wait failed: ``robot`` (0-based index) and ``code`` (HIL_ERR_*) say where and how,
+    ``reason`` in words."""
 
     def __init__(self, robot: int, code: int) -> None:
-        super().__init__(f"robot index {robot}: lockstep error {code}")
         self.robot = robot
         self.code = code
+        self.reason = _REASONS.get(code, f"error {code}")
+        super().__init__(f"robot index {robot}: {self.reason}")
 
 
 class LockstepLinks:

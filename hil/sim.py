@@ -41,20 +41,11 @@ from hil.firmware import (
     FirmwareError,
     FirmwareOptions,
     read_available,
-    send_all,
     start_firmware,
     write_all,
 )
 from hil.injector import FaultInjector
-from hil.lockstep import (
-    HIL_ERR_CLOSED,
-    HIL_ERR_IO,
-    HIL_ERR_PROTOCOL,
-    HIL_ERR_TIMEOUT,
-    HIL_SYSTEM_ID,
-    LockstepError,
-    LockstepLinks,
-)
+from hil.lockstep import HIL_ERR_PROTOCOL, HIL_ERR_TIMEOUT, HIL_SYSTEM_ID, LockstepError, LockstepLinks
 from hil.radio import RadioChannel
 from hil.scenario import Scenario
 from hil.sensors import Sensors, UwbFix
@@ -72,8 +63,6 @@ STATION_COMPONENT_ID = 190
 CS_ROBOT_STATUS_FAILSAFE = 1
 CS_ROBOT_STATUS_INSIDE_COLLISION_RADIUS = 4
 MAX_READS_PER_WAIT = 10_000
-_LOCKSTEP_FAILURES = {HIL_ERR_TIMEOUT: "timed out", HIL_ERR_CLOSED: "closed by the firmware",
-                      HIL_ERR_IO: "I/O error", HIL_ERR_PROTOCOL: "answer for another time"}
 
 
 @dataclass(frozen=True)
@@ -392,19 +381,16 @@ class Simulation:
                 continue
             left, right = enc[robot.index]
             fix = uwb.get(robot.index)
-            if fix is None:
-                samples[robot.index] = (t_us, left, right, robot.gyro_radps, robot.compass_rad, 0.0, 0.0, 0,
-                                        robot.radio_rx_total, robot.can_rx_total)
-            else:
-                samples[robot.index] = (t_us, left, right, robot.gyro_radps, robot.compass_rad, fix.x_m, fix.y_m, 1,
-                                        robot.radio_rx_total, robot.can_rx_total)
+            x, y, valid = (fix.x_m, fix.y_m, 1) if fix is not None else (0.0, 0.0, 0)
+            samples[robot.index] = (t_us, left, right, robot.gyro_radps, robot.compass_rad, x, y, valid,
+                                    robot.radio_rx_total, robot.can_rx_total)
         try:
             self._lockstep.send(timeout)
         except LockstepError as exc:
             robot = robots[exc.robot]
             robot.fw.check_alive()
             raise FirmwareError(f"robot {robot.index + 1}: HIL link write failed at t={t:.2f} s "
-                                f"({_LOCKSTEP_FAILURES.get(exc.code, exc.code)})") from None
+                                f"({exc.reason})") from None
 
     def _deliver_to_robot(self, robot: _Robot, t: float, timeout: float) -> None:
         """What the model delivered to the robot by t, written to its firmware (dropped while it is down)."""
@@ -425,7 +411,7 @@ class Simulation:
                 return
             assert robot.fw.can is not None
             for raw in frames:
-                send_all(robot.fw.can, raw, timeout)
+                write_all(robot.fw.can.fileno(), raw, timeout)
                 robot.can_rx_total += 1
             if self.faults is not None and frames:
                 self.faults.delivered(robot.index, frames, t)
@@ -455,7 +441,7 @@ class Simulation:
             answered = int(self._lockstep.answers[robot.index, 0])
             return FirmwareError(f"robot {n}: CS_HIL_ACTUATORS for t={answered} us while waiting for t={t_us} us")
         return FirmwareError(f"robot {n}: HIL link closed at t={t:.2f} s "
-                             f"({_LOCKSTEP_FAILURES.get(exc.code, exc.code)}): {robot.fw.log_tail() or 'no output'}")
+                             f"({exc.reason}): {robot.fw.log_tail() or 'no output'}")
 
     def _take_outputs(self, robot: _Robot, answer: list[float], t: float, deadline: float) -> None:
         _, left_duty, right_duty, status_f, radio_total, can_total = answer
