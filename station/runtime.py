@@ -254,7 +254,8 @@ class StationRuntime:
 
     def stop(self, reason: str = "stop requested") -> None:
         """Command zero to every robot (stop_repeats times), send each MAV_CMD_DO_PAUSE_CONTINUE 0 ("stop") and
-        disarm the armed ones; no cycle() after this. Raises LinkError when the link fails."""
+        disarm the ones that are armed or were sent an arm command; no cycle() after this. Raises LinkError when the
+        link fails."""
         if self._stopped:
             return
         t = self.clock.now_s()
@@ -264,7 +265,9 @@ class StationRuntime:
         for track in self._robots.values():
             self._send(self._mav.MAVLink_command_long_message(
                 track.robot_id, 0, self._mav.MAV_CMD_DO_PAUSE_CONTINUE, 0, 0.0, 0, 0, 0, 0, 0, 0))
-            if track.arm_state == "armed":
+            # Pending or unanswered: the robot may have armed and its answer be lost or on the way (a slow link).
+            # Disarming a robot that is not armed does nothing; leaving one armed leaves it to its watchdog alone.
+            if track.arm_state in ("armed", "pending", "no_answer"):
                 self._send(self._mav.MAVLink_command_long_message(
                     track.robot_id, 0, MAV_CMD_COMPONENT_ARM_DISARM, 0, 0.0, 0, 0, 0, 0, 0, 0))
         self._stopped = True

@@ -198,6 +198,23 @@ def test_stop_commands_zero_and_disarms_and_no_cycle_runs_after_it(run) -> None:
         r.runtime.cycle()
 
 
+def test_stop_disarms_a_robot_whose_arm_answer_has_not_arrived(run) -> None:
+    r = run("escort")
+    for _ in range(100):
+        status = r.step()
+        if status.robots[1].arm_state == "pending":
+            break
+    assert status.robots[1].arm_state == "pending"
+    r.bed.robots[1].silent = True  # it executes the arm command but its answer and reports never arrive
+    r.clock.advance(DT_S)
+    r.bed.step(r.clock.now_s(), DT_S, None)
+    assert r.bed.robots[1].armed
+    r.runtime.stop("test over")
+    r.clock.advance(DT_S)
+    r.bed.step(r.clock.now_s(), DT_S, None)
+    assert not r.bed.robots[1].armed and r.bed.robots[1].command == (0.0, 0.0)
+
+
 def test_cycle_refuses_a_clock_that_did_not_advance(run) -> None:
     r = run("escort")
     r.step()
