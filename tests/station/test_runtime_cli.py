@@ -180,7 +180,7 @@ def test_ctrl_c_stops_the_robots_first_and_the_tlog_is_readable_by_mavlogdump(ri
     assert rc == 0, err
     assert "Traceback" not in err and "interrupted after" in err and "robots stopped" in err
     assert all(robot.command == (0.0, 0.0) and not robot.armed for robot in rig.robots), (
-        [(r.command, r.armed, r.arm_commands) for r in rig.robots], err[-2000:])
+        [(r.command, r.armed, r.arm_commands, r.link.counters) for r in rig.robots], rig.bus.counters, err[-2000:])
     (tlog,) = log_dir.glob("station-*.tlog")
     dump = subprocess.run([sys.executable, str(Path(sys.executable).with_name("mavlogdump.py")), "--dialect",
                            "clusterspace", str(tlog)], capture_output=True, text=True, timeout=60, check=True)
