@@ -32,6 +32,7 @@ __all__ = ["main"]
 EXIT_OK, EXIT_LINK_FAILED, EXIT_USAGE = 0, 1, 2
 STATUS_PERIOD_TTY_S = 0.2  # status line refresh on a terminal
 STATUS_PERIOD_LOG_S = 1.0  # one status line per second when stderr is not a terminal
+STOP_CONFIRM_S = 2.0  # at the end, how long to wait for the robots to report disarmed (repeating the stop)
 
 
 class UsageError(Exception):
@@ -149,7 +150,8 @@ def _open(args: argparse.Namespace, tlog: Path | None) -> Link:
 def _run(args: argparse.Namespace, out: TextIO) -> int:
     try:
         config = RuntimeConfig(rate_hz=args.rate_hz, obstacle_rate_hz=min(2.0, args.rate_hz),
-                               heartbeat_rate_hz=min(1.0, args.rate_hz), arm=not args.no_arm)
+                               heartbeat_rate_hz=min(1.0, args.rate_hz), arm=not args.no_arm,
+                               stop_confirm_s=STOP_CONFIRM_S)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     mission = load_mission(args.mission)

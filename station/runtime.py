@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -29,7 +30,7 @@ import numpy as np
 
 from station.clock import Clock
 from station.cycle import ClusterStation, StepResult
-from station.fleet import MAV_CMD_COMPONENT_ARM_DISARM, RobotStatus, RobotTrack
+from station.fleet import CS_ROBOT_STATUS_ARMED, MAV_CMD_COMPONENT_ARM_DISARM, RobotStatus, RobotTrack
 from station.link import Link, LinkCounters, LinkError
 from station.link.codec import dialect
 from station.missions import Mission
@@ -44,6 +45,7 @@ MAX_EVENTS = 200  # operator messages kept for the status/report (oldest dropped
 CS_ROBOT_STATUS_ESTIMATOR_DEGRADED = 8
 ARM_WAIT_STATES = ("unknown", "pending")  # arm states in which a returning robot is not yet ready to drive
 MAX_WAIT_STEPS = 1000  # bound on sleep_until() calls while waiting for one cycle's start
+MAX_STOP_CONFIRM_READS = 10_000  # bound on link reads while stop() waits for the robots to report disarmed
 # waiting_for_robots: not every robot has reported yet (all commanded zero). paused: some robot went silent (all
 # commanded zero). stopped: stop() was called. Others: ClusterStation's phases (station.cycle.PHASES).
 RUNTIME_PHASES = ("waiting_for_robots", "paused", "stopped", "waiting_for_target", "forming", "tracking", "singular")
@@ -63,6 +65,10 @@ class RuntimeConfig:
     arm_retry_s: float = 1.0
     arm_attempts: int = 5
     stop_repeats: int = 3
+    # > 0: stop() waits up to this long (wall time, on the link) for each robot it disarmed to report a state without
+    # the ARMED bit, and repeats the stop to the others every stop_retry_s (a lost frame must not leave one armed).
+    stop_confirm_s: float = 0.0
+    stop_retry_s: float = 0.2
 
     def __post_init__(self) -> None:
         for name in ("rate_hz", "obstacle_rate_hz", "heartbeat_rate_hz", "silent_after_s", "arm_retry_s"):
@@ -73,6 +79,12 @@ class RuntimeConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name}: must be an integer >= 1, got {value!r}")
+        if isinstance(self.stop_confirm_s, bool) or not isinstance(self.stop_confirm_s, int | float) or not (
+                math.isfinite(self.stop_confirm_s) and self.stop_confirm_s >= 0):
+            raise ValueError(f"stop_confirm_s: must be a finite number >= 0, got {self.stop_confirm_s!r}")
+        if isinstance(self.stop_retry_s, bool) or not isinstance(self.stop_retry_s, int | float) or not (
+                math.isfinite(self.stop_retry_s) and self.stop_retry_s > 0):
+            raise ValueError(f"stop_retry_s: must be a finite number > 0, got {self.stop_retry_s!r}")
         if self.obstacle_rate_hz > self.rate_hz or self.heartbeat_rate_hz > self.rate_hz:
             raise ValueError(f"obstacle_rate_hz and heartbeat_rate_hz must not exceed rate_hz ({self.rate_hz})")
 
@@ -254,25 +266,61 @@ class StationRuntime:
 
     def stop(self, reason: str = "stop requested") -> None:
         """Command zero to every robot (stop_repeats times), send each MAV_CMD_DO_PAUSE_CONTINUE 0 ("stop") and
-        disarm the ones that are armed or were sent an arm command; no cycle() after this. Raises LinkError when the
-        link fails."""
+        disarm the ones that are armed or were sent an arm command; with stop_confirm_s, wait for those to report
+        disarmed (see RuntimeConfig). No cycle() after this. Raises LinkError when the link fails."""
         if self._stopped:
             return
         t = self.clock.now_s()
         self._commands = np.zeros((3, 2))
-        for _ in range(self.config.stop_repeats):
-            self._send_velocities(t)
-        for track in self._robots.values():
-            self._send(self._mav.MAVLink_command_long_message(
-                track.robot_id, 0, self._mav.MAV_CMD_DO_PAUSE_CONTINUE, 0, 0.0, 0, 0, 0, 0, 0, 0))
-            # Pending or unanswered: the robot may have armed and its answer be lost or on the way (a slow link).
-            # Disarming a robot that is not armed does nothing; leaving one armed leaves it to its watchdog alone.
-            if track.arm_state in ("armed", "pending", "no_answer"):
-                self._send(self._mav.MAVLink_command_long_message(
-                    track.robot_id, 0, MAV_CMD_COMPONENT_ARM_DISARM, 0, 0.0, 0, 0, 0, 0, 0, 0))
+        # Pending or unanswered: the robot may have armed and its answer be lost or on the way (a slow link).
+        # Disarming a robot that is not armed does nothing; leaving one armed leaves it to its watchdog alone.
+        disarm = [i for i in self.robot_ids if self._robots[i].arm_state in ("armed", "pending", "no_answer")]
+        self._send_stop(t, self.robot_ids, disarm, self.config.stop_repeats)
         self._stopped = True
         self._phase, self._fault = "stopped", reason
-        self._announce(f"robots stopped ({reason})", t)
+        unconfirmed = self._confirm_stop(set(disarm))
+        if unconfirmed:
+            ids = ", ".join(str(i) for i in sorted(unconfirmed))
+            self._announce(f"robots stopped ({reason}); robot {ids} did not report disarmed within "
+                           f"{self.config.stop_confirm_s:g} s", self.clock.now_s())
+        else:
+            self._announce(f"robots stopped ({reason})", t)
+
+    def _send_stop(self, t: float, robot_ids: Sequence[int], disarm: Sequence[int], repeats: int) -> None:
+        for _ in range(repeats):
+            self._send_velocities(t)
+        for robot_id in robot_ids:
+            self._send(self._mav.MAVLink_command_long_message(
+                robot_id, 0, self._mav.MAV_CMD_DO_PAUSE_CONTINUE, 0, 0.0, 0, 0, 0, 0, 0, 0))
+            if robot_id in disarm:
+                self._send(self._mav.MAVLink_command_long_message(
+                    robot_id, 0, MAV_CMD_COMPONENT_ARM_DISARM, 0, 0.0, 0, 0, 0, 0, 0, 0))
+
+    def _confirm_stop(self, pending: set[int]) -> set[int]:
+        """Wait (stop_confirm_s of wall time, bounded in reads) until each robot in ``pending`` reports a state
+        without the ARMED bit, repeating the stop to the others every stop_retry_s; return those that did not.
+        A COMMAND_ACK does not count: one for the earlier arm command may still arrive and reads the same."""
+        cfg = self.config
+        if cfg.stop_confirm_s <= 0.0 or not pending:
+            return pending
+        start = time.monotonic()
+        deadline, next_retry = start + cfg.stop_confirm_s, start + cfg.stop_retry_s
+        for _ in range(MAX_STOP_CONFIRM_READS):
+            now = time.monotonic()
+            if not pending or now >= deadline:
+                break
+            if now >= next_retry:
+                ids = sorted(pending)
+                self._send_stop(self.clock.now_s(), ids, ids, 1)
+                next_retry = now + cfg.stop_retry_s
+            msg = self.link.recv(max(0.0, min(deadline, next_retry) - now))
+            if msg is None:
+                continue
+            kind, src = msg.get_type(), msg.get_srcSystem()
+            self._received[kind] += 1
+            if kind == "CS_ROBOT_STATE" and src in pending and not int(msg.status) & CS_ROBOT_STATUS_ARMED:
+                pending.discard(src)
+        return pending
 
     def status(self) -> RuntimeStatus:
         """The status after the last cycle (see RuntimeStatus)."""

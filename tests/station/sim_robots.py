@@ -39,6 +39,7 @@ class SimRobot:
     obstacles: dict[int, tuple[float, float, float, float]] = field(default_factory=dict)
     obstacle_count: int = -1
     arm_commands: int = 0
+    disarms_to_drop: int = 0  # the next that many disarm commands are ignored, as if lost on the link
 
     def step(self, t: float, dt: float) -> None:
         mav = dialect()
@@ -54,6 +55,9 @@ class SimRobot:
                 self.commands_seen.append((t, *self.command))
             elif kind == "COMMAND_LONG" and msg.target_system == self.robot_id:
                 if msg.command == mav.MAV_CMD_COMPONENT_ARM_DISARM:
+                    if msg.param1 != 1.0 and self.disarms_to_drop > 0:
+                        self.disarms_to_drop -= 1
+                        continue
                     self.arm_commands += 1
                     self.armed = msg.param1 == 1.0
                     if not self.silent:

@@ -269,3 +269,8 @@ def test_runtime_rejects_bad_robot_ids_and_bad_rates() -> None:
         RuntimeConfig(rate_hz=1.0, obstacle_rate_hz=2.0)
     with pytest.raises(ValueError, match="arm_attempts"):
         RuntimeConfig(arm_attempts=0)
+    for bad in (-1.0, math.inf, True):
+        with pytest.raises(ValueError, match="stop_confirm_s"):
+            RuntimeConfig(stop_confirm_s=bad)
+    with pytest.raises(ValueError, match="stop_retry_s"):
+        RuntimeConfig(stop_retry_s=0.0)

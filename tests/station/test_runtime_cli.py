@@ -107,6 +107,7 @@ class BusRig:
         """Step the robots at 20 Hz on wall time until the station exits (bounded by RUN_LIMIT_S)."""
         start = time.monotonic()
         t_prev = 0.0
+        flying_since: float | None = None  # Ctrl-C comes that long after every robot is armed and commanded
         for _ in range(int(RUN_LIMIT_S * 20)):
             if proc.poll() is not None:
                 break
@@ -114,8 +115,11 @@ class BusRig:
             for robot in self.robots:
                 robot.step(t, t - t_prev)
             self.positioning.send(dialect().MAVLink_cs_target_fix_message(int(t * 1e6), 0.05 * t, 0.0, 1, 100))
+            self._drain_positioning()
             t_prev = t
-            if interrupt_after_s is not None and t > interrupt_after_s:
+            if flying_since is None and all(robot.armed and robot.commands_seen for robot in self.robots):
+                flying_since = t
+            if interrupt_after_s is not None and flying_since is not None and t > flying_since + interrupt_after_s:
                 proc.send_signal(signal.SIGINT)
                 interrupt_after_s = None
             time.sleep(0.05)
@@ -127,6 +131,20 @@ class BusRig:
                 robot.step(time.monotonic() - start, 0.0)
             if all(robot.command == (0.0, 0.0) and not robot.armed for robot in self.robots):
                 break
+
+    def describe(self) -> str:
+        """What the robots saw and the bus counted, for a failure message."""
+        robots = "; ".join(f"robot {r.robot_id}: command {r.command}, armed {r.armed}, {r.arm_commands} arm commands, "
+                           f"rx {r.link.counters.rx_accepted}" for r in self.robots)
+        bus = self.bus.counters
+        return f"{robots}; bus: {bus.frames_on_bus} frames, {bus.deliveries} deliveries, {bus.overruns} overruns\n"
+
+    def _drain_positioning(self) -> None:
+        """The positioning system only sends, but the bus gives it every frame: read them, so that its full socket
+        does not count overruns (and the bus counters show only the robots' and station's)."""
+        for _ in range(1000):
+            if self.positioning.recv(0.0) is None:
+                return
 
     def close(self) -> None:
         for link in [self.positioning, *(r.link for r in self.robots)]:
@@ -167,23 +185,36 @@ def test_station_flies_robots_over_the_can_bus_for_its_duration_then_stops_them(
     assert "done after 60 cycles" in err and "robots stopped (end of run)" in err
     assert "robots 1:ok 2:ok 3:ok" in err  # status lines (one a second: stderr is not a terminal)
     for robot in rig.robots:
-        assert robot.arm_commands >= 2 and not robot.armed  # armed at start, disarmed at the end
+        # armed at start, disarmed at the end
+        assert robot.arm_commands >= 2 and not robot.armed, rig.describe() + err[-1000:]
         assert any(abs(x) + abs(y) > 0.0 for _, x, y in robot.commands_seen)
         assert robot.command == (0.0, 0.0)
 
 
 def test_ctrl_c_stops_the_robots_first_and_the_tlog_is_readable_by_mavlogdump(rig: BusRig) -> None:
     log_dir = rig.dir / "logs"
+    rig.robots[1].disarms_to_drop = 2  # the station repeats the stop until robot 2 reports disarmed
     proc = start_station(rig, "--log", str(log_dir))
-    rig.fly(proc, interrupt_after_s=3.0)
+    rig.fly(proc, interrupt_after_s=2.0)
     rc, err = finish(proc)
     assert rc == 0, err
     assert "Traceback" not in err and "interrupted after" in err and "robots stopped" in err
-    assert all(robot.command == (0.0, 0.0) and not robot.armed for robot in rig.robots), (
-        [(r.command, r.armed, r.arm_commands, r.link.counters) for r in rig.robots], rig.bus.counters, err[-2000:])
+    assert all(robot.command == (0.0, 0.0) and not robot.armed for robot in rig.robots), rig.describe() + err[-1000:]
+    assert "did not report disarmed" not in err and rig.robots[1].disarms_to_drop == 0
     (tlog,) = log_dir.glob("station-*.tlog")
     dump = subprocess.run([sys.executable, str(Path(sys.executable).with_name("mavlogdump.py")), "--dialect",
                            "clusterspace", str(tlog)], capture_output=True, text=True, timeout=60, check=True)
     for kind in ("CS_VELOCITY_CMD", "CS_ROBOT_STATE", "CS_TARGET_FIX", "CS_OBSTACLE", "HEARTBEAT", "COMMAND_LONG",
                  "COMMAND_ACK"):
         assert kind in dump.stdout, kind
+
+
+def test_a_robot_that_never_reports_disarmed_is_named_after_the_stop_is_repeated(rig: BusRig) -> None:
+    rig.robots[2].disarms_to_drop = 1000
+    proc = start_station(rig, "--duration", "2")
+    rig.fly(proc)
+    rc, err = finish(proc)
+    assert rc == 0, err
+    assert "robots stopped (end of run); robot 3 did not report disarmed within 2 s" in err
+    assert rig.robots[2].armed and 1000 - rig.robots[2].disarms_to_drop >= 5  # first stop, then every 0.2 s
+    assert not rig.robots[0].armed and not rig.robots[1].armed
