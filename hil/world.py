@@ -203,7 +203,10 @@ class WaypointTrajectory(Trajectory):
     def positions(self, times_s: np.ndarray) -> np.ndarray:
         k = self._knots
         t = np.asarray(times_s, dtype=float)
-        return np.column_stack([np.interp(t, k[:, 0], k[:, 1]), np.interp(t, k[:, 0], k[:, 2])])
+        out = np.empty((t.size, 2))
+        out[:, 0] = np.interp(t, k[:, 0], k[:, 1])
+        out[:, 1] = np.interp(t, k[:, 0], k[:, 2])
+        return out
 
     def state(self, t_s: float) -> TargetState:
         if t_s < self._start_s or not self._segments:
@@ -270,6 +273,7 @@ class Target(ABC):
     body_radius_m: float
     avoid_radius_m: float
     detect_radius_m: float
+    sees_robots: bool = True  # False: advance_substeps ignores robots_before (the world need not build it)
 
     def _set_radii(self, body_radius_m: float, avoid_radius_m: float, detect_radius_m: float) -> None:
         self.body_radius_m = _require_positive("target body_radius_m", body_radius_m)
@@ -287,9 +291,11 @@ class Target(ABC):
     def advance(self, t_s: float, dt_s: float, robots_xy: np.ndarray) -> None:
         """Move the target from time ``t_s`` to ``t_s + dt_s``; ``robots_xy`` is the robots' (n, 2) positions."""
 
-    def advance_substeps(self, t_start_s: float, times_s: np.ndarray, robots_before: np.ndarray) -> np.ndarray:
+    def advance_substeps(self, t_start_s: float, times_s: np.ndarray,
+                         robots_before: np.ndarray | None) -> np.ndarray:
         """Advance from ``t_start_s`` through the sub-step end times ``times_s`` (K,); ``robots_before`` (K, n, 2) are
-        the robots at the start of each sub-step. Return the target's positions at ``times_s``, shape (K, 2)."""
+        the robots at the start of each sub-step (None if ``sees_robots`` is False). Return the target's positions at
+        ``times_s``, shape (K, 2)."""
         out = np.empty((len(times_s), 2))
         t_from = float(t_start_s)
         for k, t in enumerate(times_s):
@@ -303,6 +309,8 @@ class Target(ABC):
 class ScriptedTarget(Target):
     """A target that follows a ``Trajectory`` regardless of the robots."""
 
+    sees_robots = False
+
     def __init__(self, trajectory: Trajectory, body_radius_m: float = ROBOT_BODY_RADIUS_M,
                  avoid_radius_m: float = 0.8, detect_radius_m: float = 1.6) -> None:
         self.trajectory = trajectory
@@ -315,7 +323,8 @@ class ScriptedTarget(Target):
     def advance(self, t_s: float, dt_s: float, robots_xy: np.ndarray) -> None:
         self._state = self.trajectory.state(t_s + dt_s)
 
-    def advance_substeps(self, t_start_s: float, times_s: np.ndarray, robots_before: np.ndarray) -> np.ndarray:
+    def advance_substeps(self, t_start_s: float, times_s: np.ndarray,
+                         robots_before: np.ndarray | None) -> np.ndarray:
         self._state = self.trajectory.state(float(times_s[-1]))
         return self.trajectory.positions(times_s)
 
@@ -489,17 +498,16 @@ class World:
 
         Raises ValueError (and keeps the previous duties) for a wrong shape, a non-finite value or one outside [-1, 1].
         """
-        rows = duties.tolist() if isinstance(duties, np.ndarray) else duties
         try:
-            shape_ok = len(rows) == self.n and all(len(row) == 2 for row in rows)
-            flat = [float(v) for row in rows for v in row] if shape_ok else []
-        except TypeError:
-            shape_ok = False
-        if not shape_ok:
-            raise ValueError(f"duties must have shape ({self.n}, 2), got {np.shape(duties)}")
-        if not all(math.isfinite(v) and -1.0 <= v <= 1.0 for v in flat):
+            arr = np.array(duties, dtype=float)
+        except (TypeError, ValueError):  # ragged or not numbers
+            arr = None
+        if arr is None or arr.shape != (self.n, 2):
+            got = arr.shape if arr is not None else "rows of different lengths or not numbers"
+            raise ValueError(f"duties must have shape ({self.n}, 2), got {got}")
+        if not (np.abs(arr) <= 1.0).all():  # NaN compares False
             raise ValueError("duties must be finite and within [-1, 1]")
-        self._duty[...] = np.reshape(flat, (self.n, 2))
+        self._duty[...] = arr
 
     def set_robot_duty(self, robot: int, left: float, right: float) -> None:
         """Set one robot's duties (same rules as ``set_duties``)."""
@@ -524,7 +532,7 @@ class World:
         p = self.params
         n = self.n
         before = None
-        if self.target is not None:
+        if self.target is not None and self.target.sees_robots:
             before = np.empty((n_sub, n, 2))
             before[0] = self._pose[:, :2]
         now, after = self._banks
@@ -537,8 +545,9 @@ class World:
         times[-1] = t0 + dt_s
         target_xy = None
         if self.target is not None:
-            before[1:, :, 0] = buf.x[:-1, :n]
-            before[1:, :, 1] = buf.y[:-1, :n]
+            if before is not None:
+                before[1:, :, 0] = buf.x[:-1, :n]
+                before[1:, :, 1] = buf.y[:-1, :n]
             target_xy = self.target.advance_substeps(t0, times, before)
         self._banks = (after, now)
         self._wheel_radps, self._wheel_angle_rad, self._pose = after[:3]

@@ -423,3 +423,20 @@ def test_world_from_a_column_major_array_steps_as_from_a_row_major_one():
         w.set_duties(np.array([[0.5, 0.5], [0.5, 0.6]]))
         w.step(0.05)
     np.testing.assert_array_equal(worlds[0].poses(), worlds[1].poses())
+
+
+def test_bad_duties_are_rejected_and_the_previous_ones_kept() -> None:
+    world = World(np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]))
+    world.set_duties([(0.5, -0.5), (1.0, -1.0)])
+    for bad, match in (([(0.1, 0.2)], "shape \\(2, 2\\), got \\(1, 2\\)"),
+                       ([(0.1, 0.2), (0.3,)], "different lengths"), ([("a", 0.2), (0.1, 0.2)], "not numbers"),
+                       ([(0.1, math.nan), (0.1, 0.2)], "finite"), ([(0.1, 1.01), (0.1, 0.2)], "within \\[-1, 1\\]"),
+                       ([(math.inf, 0.0), (0.0, 0.0)], "finite")):
+        with pytest.raises(ValueError, match=match):
+            world.set_duties(bad)
+    twin = World(np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]))
+    twin.set_duties(np.array([[0.5, -0.5], [1.0, -1.0]]))
+    world.step(0.1)
+    twin.step(0.1)
+    assert np.abs(world.wheel_speeds_radps()).min() > 0.0
+    assert world.poses().tolist() == twin.poses().tolist()  # the rejected calls changed nothing
