@@ -63,7 +63,10 @@ def test_station_started_by_hand_connects_to_serve_and_flies_the_escort(tmp_path
     finally:
         stop_process(serve)  # type: ignore[arg-type]
     assert station is not None and station.returncode == 0, station.stderr if station else ""
-    assert "all robots reporting: mission started" in station.stderr + station.stdout
+    said = station.stderr + station.stdout
+    assert "all robots reporting: mission started" in said
+    # The firmware confirmed the stop: each robot reported a state without the ARMED bit within the wait.
+    assert "robots stopped (end of run)" in said and "did not report disarmed" not in said, said
     assert serve.returncode == 0, serve_out
     report = json.loads((out / "report.json").read_text())
     assert report["collisions"] == 0 and report["link"]["kind"] == link
