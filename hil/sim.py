@@ -352,6 +352,8 @@ class Simulation:
             self.progress(self.sim_time_s, sc.duration_s)
 
     def _inject_target_fixes(self, fixes: list[UwbFix]) -> None:
+        if not fixes:
+            return  # most ticks: UWB fixes come at 10 Hz
         d = dialect()
         for fix in fixes:
             self.recording.uwb.append(fix)

@@ -4,6 +4,7 @@
 #include <errno.h>
 #include <math.h>
 #include <poll.h>
+#include <sched.h>
 #include <string.h>
 #include <time.h>
 #include <unistd.h>
@@ -13,8 +14,12 @@
 #define HIL_SYSTEM_ID 250u
 #define HIL_COMPONENT_ID 1u
 #define RX_CHUNK 1024u
-/* Bounds of the wait loops, beside their deadlines: every pass either makes progress or sleeps in poll(). */
+/* Bounds of the wait loops, beside their deadlines: every pass either makes progress, yields the CPU (the first
+   WAIT_SPIN_US of a collect) or sleeps in poll(). */
 #define MAX_WAIT_PASSES 100000
+/* A collect yields the CPU instead of sleeping for this long: the answers usually come within tens of microseconds,
+   and falling asleep in poll() and being woken costs about as much again (see `make bench`). */
+#define WAIT_SPIN_US 200u
 
 typedef struct {
     int fd;        /* read end; -1: detached */
@@ -42,6 +47,12 @@ static uint64_t monotonic_ms(void) {
     struct timespec ts;
     (void)clock_gettime(CLOCK_MONOTONIC, &ts);
     return (uint64_t)ts.tv_sec * 1000u + (uint64_t)ts.tv_nsec / 1000000u;
+}
+
+static uint64_t monotonic_us(void) {
+    struct timespec ts;
+    (void)clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (uint64_t)ts.tv_sec * 1000000u + (uint64_t)ts.tv_nsec / 1000u;
 }
 
 static int remaining_ms(uint64_t deadline_ms) {
@@ -265,6 +276,7 @@ int hil_lockstep_collect(void *ls, uint64_t sim_time_us, int timeout_ms, double 
         missing += waiting[i] ? 1 : 0;
     }
     const uint64_t deadline_ms = monotonic_ms() + (uint64_t)timeout_ms;
+    const uint64_t spin_until_us = monotonic_us() + WAIT_SPIN_US;
     for (int pass = 0; pass < MAX_WAIT_PASSES && missing > 0; pass++) {
         struct pollfd fds[HIL_MAX_ROBOTS];
         int index_of[HIL_MAX_ROBOTS];
@@ -293,6 +305,10 @@ int hil_lockstep_collect(void *ls, uint64_t sim_time_us, int timeout_ms, double 
         }
         if (missing == 0) {
             break;
+        }
+        if (monotonic_us() < spin_until_us) {
+            (void)sched_yield();
+            continue;
         }
         const int wait_ms = remaining_ms(deadline_ms);
         if (wait_ms == 0 || poll(fds, nfds, wait_ms) == 0) {
