@@ -44,6 +44,9 @@ MAX_VELOCITY_ELEMENTS = 4  # CS_VELOCITY_CMD carries robots 1..4
 MAX_EVENTS = 200  # operator messages kept for the status/report (oldest dropped)
 CS_ROBOT_STATUS_ESTIMATOR_DEGRADED = 8
 ARM_WAIT_STATES = ("unknown", "pending")  # arm states in which a returning robot is not yet ready to drive
+# Arm states of the robots stop() disarms. Pending or unanswered: the robot may have armed and its answer be lost or on
+# the way (a slow link); disarming one that is not armed does nothing, leaving one armed leaves it to its watchdog.
+DISARM_AT_STOP_STATES = ("armed", "pending", "no_answer")
 MAX_WAIT_STEPS = 1000  # bound on sleep_until() calls while waiting for one cycle's start
 MAX_STOP_CONFIRM_READS = 10_000  # bound on link reads while stop() waits for the robots to report disarmed
 # waiting_for_robots: not every robot has reported yet (all commanded zero). paused: some robot went silent (all
@@ -71,7 +74,8 @@ class RuntimeConfig:
     stop_retry_s: float = 0.2
 
     def __post_init__(self) -> None:
-        for name in ("rate_hz", "obstacle_rate_hz", "heartbeat_rate_hz", "silent_after_s", "arm_retry_s"):
+        for name in ("rate_hz", "obstacle_rate_hz", "heartbeat_rate_hz", "silent_after_s", "arm_retry_s",
+                     "stop_retry_s"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
                 raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
@@ -82,9 +86,6 @@ class RuntimeConfig:
         if isinstance(self.stop_confirm_s, bool) or not isinstance(self.stop_confirm_s, int | float) or not (
                 math.isfinite(self.stop_confirm_s) and self.stop_confirm_s >= 0):
             raise ValueError(f"stop_confirm_s: must be a finite number >= 0, got {self.stop_confirm_s!r}")
-        if isinstance(self.stop_retry_s, bool) or not isinstance(self.stop_retry_s, int | float) or not (
-                math.isfinite(self.stop_retry_s) and self.stop_retry_s > 0):
-            raise ValueError(f"stop_retry_s: must be a finite number > 0, got {self.stop_retry_s!r}")
         if self.obstacle_rate_hz > self.rate_hz or self.heartbeat_rate_hz > self.rate_hz:
             raise ValueError(f"obstacle_rate_hz and heartbeat_rate_hz must not exceed rate_hz ({self.rate_hz})")
 
@@ -272,9 +273,7 @@ class StationRuntime:
             return
         t = self.clock.now_s()
         self._commands = np.zeros((3, 2))
-        # Pending or unanswered: the robot may have armed and its answer be lost or on the way (a slow link).
-        # Disarming a robot that is not armed does nothing; leaving one armed leaves it to its watchdog alone.
-        disarm = [i for i in self.robot_ids if self._robots[i].arm_state in ("armed", "pending", "no_answer")]
+        disarm = [i for i in self.robot_ids if self._robots[i].arm_state in DISARM_AT_STOP_STATES]
         self._send_stop(t, self.robot_ids, disarm, self.config.stop_repeats)
         self._stopped = True
         self._phase, self._fault = "stopped", reason

@@ -43,16 +43,14 @@ static robot_link_t *link_at(void *ls, int index) {
     return &((hil_lockstep_t *)ls)->robots[index];
 }
 
-static uint64_t monotonic_ms(void) {
-    struct timespec ts;
-    (void)clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (uint64_t)ts.tv_sec * 1000u + (uint64_t)ts.tv_nsec / 1000000u;
-}
-
 static uint64_t monotonic_us(void) {
     struct timespec ts;
     (void)clock_gettime(CLOCK_MONOTONIC, &ts);
     return (uint64_t)ts.tv_sec * 1000000u + (uint64_t)ts.tv_nsec / 1000u;
+}
+
+static uint64_t monotonic_ms(void) {
+    return monotonic_us() / 1000u;
 }
 
 static int remaining_ms(uint64_t deadline_ms) {
