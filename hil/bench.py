@@ -3,8 +3,9 @@
 ``python -m hil.bench [--scenario fig6_escort] [--firmware host|qemu] [--seconds S] [--link serial|can]
 [--qemu-links fifo|uart]`` runs the scenario (3 robots, the real firmware, the station in the loop) and prints
 simulated seconds per wall second, the wall time of each part of the loop (sensors, sending the steps, book-keeping,
-station, waiting for the firmware, world) and the firmware processes' CPU time (also per robot and step). The seed is
-the scenario's; nothing here is a pass/fail check.
+station, waiting for the firmware, world) and the firmware processes' CPU time (also per robot and step; host
+firmware polls for its next step instead of sleeping, see RunOptions.firmware_spin_us, and that CPU time counts
+too). The seed is the scenario's; nothing here is a pass/fail check.
 """
 
 from __future__ import annotations
@@ -43,8 +44,9 @@ def main(argv: list[str] | None = None) -> int:
           f"simulated): {report['real_time_factor']:.1f}x real time ({wall:.1f} s wall)")
     cpu = children.ru_utime + children.ru_stime
     robot_steps = len(scenario.robots) * round(report["sim_time_s"] * 100)
+    spin = f", polling up to {sim.options.firmware_spin_us} us for each step" if args.firmware == "host" else ""
     print(f"  wall time: {parts}; firmware processes used {cpu:.1f} s CPU "
-          f"({cpu / max(robot_steps, 1) * 1e3:.2f} ms per robot and step)")
+          f"({cpu / max(robot_steps, 1) * 1e3:.2f} ms per robot and step{spin})")
     return 0
 
 

@@ -42,6 +42,7 @@ CONNECT_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 5.0
 START_ATTEMPTS = 3
 LET_OUT_S = 1.0  # a failed start: how long the guest may take from one FIFO open to the next
+MAX_SPIN_US = 100_000  # the host firmware's bound of --spin-us (MAX_SPIN_US in firmware/ports/host/main.c)
 SOCKET_BUFFER_BYTES = 1 << 20
 PR_SET_PDEATHSIG = 1  # prctl(2) option: signal to this process when its parent dies
 
@@ -63,8 +64,11 @@ class FirmwareOptions:
     image: Path = ARM_IMAGE
     sign_base_10us: int | None = None  # signing time at simulated time 0 (the station's time base), 10 us units
     qemu_links: str = "fifo"
+    spin_us: int = 0  # host firmware: poll for the next lockstep step this long before sleeping (--spin-us)
 
     def __post_init__(self) -> None:
+        if isinstance(self.spin_us, bool) or not isinstance(self.spin_us, int) or not 0 <= self.spin_us <= MAX_SPIN_US:
+            raise ValueError(f"spin_us must be a whole number 0..{MAX_SPIN_US}, got {self.spin_us!r}")
         if self.qemu_links not in QEMU_LINKS:
             raise ValueError(f"qemu_links must be 'fifo' or 'uart', got {self.qemu_links!r}")
         if self.sign_base_10us is not None and not 0 <= self.sign_base_10us < 1 << 48:
@@ -209,6 +213,8 @@ class HostFirmware(Firmware):
             cmd += ["--can", f"unix:{can_path}"]
         if o.sign_base_10us is not None:
             cmd += ["--sign-base-10us", str(o.sign_base_10us)]
+        if o.spin_us > 0:
+            cmd += ["--spin-us", str(o.spin_us)]
         return cmd
 
     def start(self) -> None:

@@ -187,7 +187,8 @@ def serve(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="hil-serve-") as tmp:
         out = Path(args.out) if args.out else Path(tmp) / "out"
         options = RunOptions(seed=scenario.seed if args.seed is None else args.seed, link=args.link, out_dir=out,
-                             duration_s=args.duration, workdir=Path(args.workdir) if args.workdir else None)
+                             duration_s=args.duration, workdir=Path(args.workdir) if args.workdir else None,
+                             firmware_spin_us=0)  # a step every 10 ms of wall time: spinning would only burn CPU
         sim = ServeSimulation(scenario, options, args.radio)
         report: dict[str, Any] = sim.run()
         write_outputs(sim, report)

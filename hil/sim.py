@@ -36,6 +36,7 @@ from hil.canmodel import CanBusModel
 from hil.firmware import (
     ARM_IMAGE,
     HOST_BINARY,
+    MAX_SPIN_US,
     QEMU_LINKS,
     Firmware,
     FirmwareError,
@@ -68,7 +69,11 @@ MAX_READS_PER_WAIT = 10_000
 @dataclass(frozen=True)
 class RunOptions:
     """How to run a scenario: seed, link ("serial" or "can"), firmware ("host" or "qemu"), output directory;
-    ``qemu_links``: how QEMU firmware's HIL link and radio are carried, "fifo" (semihosting FIFOs) or "uart"."""
+    ``qemu_links``: how QEMU firmware's HIL link and radio are carried, "fifo" (semihosting FIFOs) or "uart";
+    ``firmware_spin_us``: how long host firmware polls for its next step before it sleeps (``--spin-us``): on a
+    virtual machine, waking a process whose CPU went idle costs tens of microseconds, several times a step's
+    firmware work, so a lockstep run that hands out a step every ~150 us is faster when the robots never sleep
+    (``make bench``); 0 for a run paced to the wall clock."""
 
     seed: int
     link: str = "serial"
@@ -80,6 +85,7 @@ class RunOptions:
     arm_image: Path = ARM_IMAGE
     workdir: Path | None = None  # key file and sockets; None: a temporary directory removed at the end
     qemu_links: str = "fifo"
+    firmware_spin_us: int = 2000
 
     def __post_init__(self) -> None:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -92,6 +98,9 @@ class RunOptions:
             raise ValueError("--link can needs --firmware host: the mps2 board has no CAN controller")
         if self.qemu_links not in QEMU_LINKS:
             raise ValueError(f"qemu_links must be 'fifo' or 'uart', got {self.qemu_links!r}")
+        spin = self.firmware_spin_us
+        if isinstance(spin, bool) or not isinstance(spin, int) or not 0 <= spin <= MAX_SPIN_US:
+            raise ValueError(f"firmware_spin_us must be a whole number 0..{MAX_SPIN_US}, got {spin!r}")
 
 
 @dataclass
@@ -211,7 +220,7 @@ class Simulation:
         fw_opts = self._fw_opts = FirmwareOptions(kind=opt.firmware, link=opt.link, key_file=key_path,
                                                   workdir=workdir, binary=opt.host_binary, image=opt.arm_image,
                                                   sign_base_10us=SimClock().signing_timestamp_10us(),
-                                                  qemu_links=opt.qemu_links)
+                                                  qemu_links=opt.qemu_links, spin_us=opt.firmware_spin_us)
         firmware = start_firmware(fw_opts, list(range(1, len(sc.robots) + 1)))
         self._robots = [_Robot(i, fw, names[i + 1]) for i, fw in enumerate(firmware)]
         for robot in self._robots:

@@ -73,14 +73,17 @@ class Robot:
 
 
 @contextlib.contextmanager
-def robot(tmp_path: Path, robot_id: int, key_file: Path | None, hil: bool) -> Iterator[Robot]:
-    """Start the robot connecting to our radio (and HIL) listeners; end it by its PID on leaving."""
+def robot(tmp_path: Path, robot_id: int, key_file: Path | None, hil: bool,
+          extra_args: tuple[str, ...] = ()) -> Iterator[Robot]:
+    """Start the robot connecting to our radio (and HIL) listeners, with extra_args after the others; end it by its
+    PID on leaving."""
     radio_l = listener()
     hil_l = listener() if hil else None
     args = [str(ROBOT), "--id", str(robot_id), "--radio", f"tcp:127.0.0.1:{radio_l.getsockname()[1]}"]
     args += ["--key-file", str(key_file)] if key_file is not None else ["--insecure-unsigned"]
     if hil_l is not None:
         args += ["--hil", f"tcp:127.0.0.1:{hil_l.getsockname()[1]}", "--timeout-s", "5"]
+    args += extra_args
     log_path = tmp_path / f"robot{robot_id}.log"
     with log_path.open("wb") as log_file:
         proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=log_file, stderr=subprocess.STDOUT)

@@ -79,10 +79,11 @@ def test_param_set_in_range_is_accepted_out_of_range_and_unsigned_are_refused(tm
         assert state.status & d.CS_ROBOT_STATUS_SENSOR_FAULT  # no HIL: no sensors
 
 
-def run_watchdog_session(tmp_path: Path, key_file: Path, key: bytes) -> tuple[bytes, bytes, list]:
+def run_watchdog_session(tmp_path: Path, key_file: Path, key: bytes,
+                         extra_args: tuple[str, ...] = ()) -> tuple[bytes, bytes, list]:
     """Arms, commands at 20 Hz for 1 s, then stops commanding; returns the HIL and radio bytes and per-step data."""
     steps = []
-    with rb.robot(tmp_path, 1, key_file, hil=True) as r:
+    with rb.robot(tmp_path, 1, key_file, hil=True, extra_args=extra_args) as r:
         st = rb.Station(key, r.radio)
         d = st.dialect
         hil = rb.Hil(r.hil, st)
@@ -122,12 +123,13 @@ def test_lockstep_signed_commands_drive_and_motors_stop_500_ms_after_the_last(tm
     assert states[-1].cmd_seq == 95  # the last command before the gap (seq 200 came after the last state)
 
 
-def test_lockstep_is_deterministic_byte_for_byte(tmp_path: Path) -> None:
+def test_lockstep_is_deterministic_byte_for_byte_sleeping_or_spinning(tmp_path: Path) -> None:
     key_file, key = rb.make_key(tmp_path)
     first = run_watchdog_session(tmp_path, key_file, key)
     second = run_watchdog_session(tmp_path, key_file, key)
-    assert first[0] == second[0]  # every CS_HIL_ACTUATORS
-    assert first[1] == second[1]  # every radio byte, signatures included
+    spinning = run_watchdog_session(tmp_path, key_file, key, ("--spin-us", "5000"))
+    assert first[0] == second[0] == spinning[0]  # every CS_HIL_ACTUATORS
+    assert first[1] == second[1] == spinning[1]  # every radio byte, signatures included
 
 
 def test_lockstep_ignores_and_counts_unsigned_wrongly_signed_and_replayed_commands(tmp_path: Path) -> None:
@@ -176,6 +178,8 @@ def test_robot_exits_cleanly_when_the_hil_disconnects(tmp_path: Path) -> None:
         (["--id", "1", "--insecure-unsigned", "--can", "socketcan:vcan0"], 1, "this kernel has no SocketCAN"),
         (["--id", "1", "--insecure-unsigned"], 2, "--radio or --can is required"),
         (["--id", "1", "--insecure-unsigned", "--radio", "serial:/dev/x"], 2, "unknown endpoint"),
+        (["--id", "1", "--insecure-unsigned", "--radio", "stdio", "--spin-us", "100001"], 2, "--spin-us must be"),
+        (["--id", "1", "--insecure-unsigned", "--radio", "stdio", "--spin-us", "-1"], 2, "--spin-us must be"),
     ],
 )
 def test_bad_options_give_one_clear_line_and_a_status(args: list[str], status: int, text: str) -> None:

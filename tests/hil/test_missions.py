@@ -119,14 +119,15 @@ def test_same_seed_gives_the_same_report_except_wall_time(tmp_path: Path) -> Non
     _need(HOST_BINARY, "firmware")
     sc = load_scenario("fig8_escort_obstacle")
 
-    def run(seed: int, out: str) -> dict[str, Any]:
-        report = Simulation(sc, RunOptions(seed=seed, out_dir=tmp_path / out, duration_s=12.0)).run()
+    def run(seed: int, out: str, spin_us: int = 2000) -> dict[str, Any]:
+        report = Simulation(sc, RunOptions(seed=seed, out_dir=tmp_path / out, duration_s=12.0,
+                                           firmware_spin_us=spin_us)).run()
         for key in ("wall_time_s", "real_time_factor", "wall_breakdown_s"):
             report.pop(key)
         return report
 
-    first, second, other = run(7, "a"), run(7, "b"), run(8, "c")
-    assert first == second
+    first, second, other = run(7, "a"), run(7, "b", spin_us=0), run(8, "c")
+    assert first == second  # also whether the firmware spins or sleeps between steps
     assert first["tracking"] != other["tracking"]  # the seed matters
     # The station's .tlog is stamped with simulated time: the same seed logs the same messages at the same
     # instants (the bytes differ only by the signatures: each run makes its own key), spanning the run.
@@ -195,3 +196,9 @@ def test_scenario_firmware_parameters_are_set_through_the_param_protocol(tmp_pat
     report = sim.run()
     assert report["link"]["station_received"].get("PARAM_VALUE") == 3  # each robot answered its PARAM_SET
     assert max(report["robot_travel_m"]) < 0.05 * 8.0 + 0.05, report["robot_travel_m"]
+
+
+@pytest.mark.parametrize("bad", [-1, 100_001, 2.5, True])
+def test_run_options_refuse_a_firmware_spin_outside_the_firmwares_range(bad: object) -> None:
+    with pytest.raises(ValueError, match="firmware_spin_us must be a whole number 0..100000"):
+        RunOptions(seed=1, firmware_spin_us=bad)  # type: ignore[arg-type]

@@ -10,6 +10,7 @@
 #include <netinet/in.h>
 #include <netinet/tcp.h>
 #include <poll.h>
+#include <sched.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -347,6 +348,24 @@ static int wait_fd(int fd, short events, int timeout_ms) {
         return 0;
     }
     return rc;
+}
+
+bool host_spin_until_readable(const host_ep_t *ep, uint32_t spin_us) {
+    if (ep->fd < 0) {
+        return false;
+    }
+    const uint64_t until_us = host_monotonic_us() + spin_us;
+    for (uint32_t pass = 0u; pass <= spin_us; pass++) { /* a pass takes at least a microsecond (two system calls) */
+        struct pollfd p = {ep->fd, POLLIN, 0};
+        if (poll(&p, 1, 0) > 0) {
+            return true;
+        }
+        if (host_monotonic_us() >= until_us) {
+            break;
+        }
+        (void)sched_yield();
+    }
+    return false;
 }
 
 int host_read_bytes(host_ep_t *ep, uint8_t *buffer, size_t capacity, int timeout_ms) {

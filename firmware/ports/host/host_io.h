@@ -62,6 +62,12 @@ void host_ep_close(host_ep_t *ep);
 /// -1 on end of stream or error (then the connection is dropped).
 int host_read_bytes(host_ep_t *ep, uint8_t *buffer, size_t capacity, int timeout_ms);
 
+/// Polls ep for input without sleeping, yielding the CPU between polls, for at most spin_us. Returns true as soon as
+/// input is waiting (or the stream ended), false when spin_us passed without any. A process that sleeps in poll()
+/// is woken through its CPU's idle state, which costs tens of microseconds on a virtual machine; a lockstep step
+/// that comes within spin_us avoids that.
+bool host_spin_until_readable(const host_ep_t *ep, uint32_t spin_us);
+
 /// Writes all bytes, waiting at most timeout_ms in total. Returns length, or -1 (nothing more can be sent:
 /// not connected, error or timeout).
 int host_write_bytes(host_ep_t *ep, const uint8_t *bytes, size_t length, int timeout_ms);

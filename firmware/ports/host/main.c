@@ -19,6 +19,7 @@
 #define EXIT_OK 0
 #define EXIT_FAIL 1
 #define EXIT_USAGE 2
+#define MAX_SPIN_US 100000u
 
 static volatile sig_atomic_t g_stop = 0;
 
@@ -39,6 +40,7 @@ typedef struct {
     size_t hil_len;
     size_t hil_off;
     int timeout_ms;
+    uint32_t spin_us;         /* lockstep: how long to poll for the next step before sleeping */
 } host_t;
 
 typedef struct {
@@ -51,11 +53,12 @@ typedef struct {
     double timeout_s;
     bool have_sign_base;
     uint64_t sign_base_10us;
+    uint64_t spin_us;
 } options_t;
 
 static const char *const g_usage =
     "usage: robot --id N (--key-file FILE | --insecure-unsigned) [--radio EP] [--can EP] [--hil EP]\n"
-    "             [--timeout-s S] [--sign-base-10us T] [--help]\n"
+    "             [--timeout-s S] [--sign-base-10us T] [--spin-us N] [--help]\n"
     "One clusterspace robot's firmware on the host.\n"
     "  --id N                robot id 1..4 (MAVLink system id, CAN node id, velocity element N-1)\n"
     "  --radio EP            tcp:HOST:PORT (connect), tcpin:HOST:PORT (listen), pty (prints the slave path),\n"
@@ -69,6 +72,8 @@ static const char *const g_usage =
     "  --sign-base-10us T    signing time at clock 0, 10 us units since 2015-01-01 UTC (default: 0 in lockstep,\n"
     "                        the host's clock otherwise); the HIL passes its own so that all nodes share one\n"
     "                        time base and a restarted robot signs above its earlier packets\n"
+    "  --spin-us N           lockstep: poll for the next step for up to N us (yielding the CPU) before sleeping;\n"
+    "                        waking from sleep costs tens of us on a virtual machine (default 0, max 100000)\n"
     "Hosts must be loopback (127.0.0.1, ::1, localhost). Radio or CAN is required.\n";
 
 static int usage_error(const char *message, const char *arg) {
@@ -90,7 +95,7 @@ static int parse_options(int argc, char **argv, options_t *o) {
             continue;
         }
         static const char *const with_value[] = {"--id", "--radio", "--can", "--hil", "--key-file", "--timeout-s",
-                                                    "--sign-base-10us"};
+                                                    "--sign-base-10us", "--spin-us"};
         bool known = false;
         for (size_t k = 0; k < sizeof with_value / sizeof with_value[0]; k++) {
             known = known || strcmp(a, with_value[k]) == 0;
@@ -121,6 +126,10 @@ static int parse_options(int argc, char **argv, options_t *o) {
                 return usage_error("--sign-base-10us must be a whole number 0..2^48-1, got", v);
             }
             o->have_sign_base = true;
+        } else if (strcmp(a, "--spin-us") == 0) {
+            if (cs_parse_u64_dec(v, MAX_SPIN_US, &o->spin_us) != CS_OK) {
+                return usage_error("--spin-us must be a whole number 0..100000, got", v);
+            }
         } else if (strcmp(a, "--radio") == 0) {
             o->radio = v;
         } else if (strcmp(a, "--can") == 0) {
@@ -261,6 +270,7 @@ static bool lockstep_inputs(host_t *h, cs_app_t *app, uint32_t radio_total, uint
 static int run_lockstep(host_t *h, cs_app_t *app) {
     while (!g_stop) {
         if (h->hil_off >= h->hil_len) {
+            (void)host_spin_until_readable(&h->hil, h->spin_us);
             int n = host_read_bytes(&h->hil, h->hil_buf, sizeof h->hil_buf, h->timeout_ms);
             if (n < 0) {
                 fprintf(stderr, "robot: HIL disconnected after %u steps\n", (unsigned)app->counters.steps);
@@ -358,6 +368,7 @@ int main(int argc, char **argv) {
     }
     host_t *h = &g_host;
     h->timeout_ms = (int)(o.timeout_s * 1000.0);
+    h->spin_us = (uint32_t)o.spin_us;
     int status = EXIT_OK;
     signal(SIGPIPE, SIG_IGN);
     signal(SIGTERM, on_signal);
