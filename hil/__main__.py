@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 from typing import TextIO
 
-from hil.firmware import FirmwareError
+from hil.firmware import DEFAULT_SPIN_US, FirmwareError
 from hil.scenario import ScenarioError, load_scenario
 
 
@@ -76,6 +76,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=_positive_float, help="simulated seconds (default: the scenario's)")
     run.add_argument("--qemu-links", choices=("fifo", "uart"), default="fifo",
                      help="with --firmware qemu: the HIL link and radio on semihosting FIFOs, or on UART1 and UART0")
+    run.add_argument("--spin-us", type=_nonneg_int, default=DEFAULT_SPIN_US,
+                     help="host firmware polls this long for each lockstep step before it sleeps (0: always sleeps; "
+                          f"default {DEFAULT_SPIN_US}, faster on virtual machines, see README)")
     run.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     serve = sub.add_parser("serve", help="run the world and the firmware in real time for a separately started "
                                          "station (python -m station)")
@@ -99,7 +102,7 @@ def _run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     options = RunOptions(seed=scenario.seed if args.seed is None else args.seed, link=args.link,
                          firmware=args.firmware, out_dir=args.out, duration_s=args.duration,
-                         qemu_links=args.qemu_links)
+                         qemu_links=args.qemu_links, firmware_spin_us=args.spin_us)
     sim = Simulation(scenario, options, progress=None if args.quiet else Progress())
     report = sim.run()
     write_outputs(sim, report)

@@ -15,7 +15,7 @@ import resource
 import tempfile
 from pathlib import Path
 
-from hil.firmware import QEMU_LINKS
+from hil.firmware import DEFAULT_SPIN_US, QEMU_LINKS
 from hil.scenario import load_scenario
 from hil.sim import RunOptions, Simulation
 
@@ -28,6 +28,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, help="simulated seconds (default: the scenario's duration)")
     parser.add_argument("--qemu-links", choices=QEMU_LINKS, default="fifo",
                         help="QEMU firmware's HIL link and radio: semihosting FIFOs or UART1 and UART0")
+    parser.add_argument("--spin-us", type=int, default=DEFAULT_SPIN_US,
+                        help="host firmware polls this long for each step before it sleeps "
+                             f"(default {DEFAULT_SPIN_US})")
     args = parser.parse_args(argv)
     if args.seconds is not None and not args.seconds > 0:
         parser.error("--seconds must be > 0")
@@ -35,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="hil-bench-") as out:
         sim = Simulation(scenario, RunOptions(seed=scenario.seed, link=args.link, firmware=args.firmware,
                                               out_dir=Path(out), duration_s=args.seconds, step_timeout_s=60.0,
-                                              qemu_links=args.qemu_links))
+                                              qemu_links=args.qemu_links, firmware_spin_us=args.spin_us))
         report = sim.run()
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     wall = report["wall_time_s"]

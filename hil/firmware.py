@@ -42,6 +42,7 @@ CONNECT_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 5.0
 START_ATTEMPTS = 3
 LET_OUT_S = 1.0  # a failed start: how long the guest may take from one FIFO open to the next
+DEFAULT_SPIN_US = 2000  # lockstep runs: longer than a whole lockstep step takes here (~150 us of wall time)
 MAX_SPIN_US = 100_000  # the host firmware's bound of --spin-us (MAX_SPIN_US in firmware/ports/host/main.c)
 SOCKET_BUFFER_BYTES = 1 << 20
 PR_SET_PDEATHSIG = 1  # prctl(2) option: signal to this process when its parent dies
@@ -495,5 +496,6 @@ def write_all(fd: int, data: bytes, timeout_s: float) -> None:
     raise TimeoutError(f"could not write {len(view)} bytes within {timeout_s:g} s")
 
 
-__all__ = ["ARM_IMAGE", "HOST_BINARY", "QEMU_LINKS", "Firmware", "FirmwareError", "FirmwareOptions", "HostFirmware",
-           "QemuFirmware", "free_loopback_ports", "read_available", "start_firmware", "stop_process", "write_all"]
+__all__ = ["ARM_IMAGE", "DEFAULT_SPIN_US", "HOST_BINARY", "MAX_SPIN_US", "QEMU_LINKS", "Firmware", "FirmwareError",
+           "FirmwareOptions", "HostFirmware", "QemuFirmware", "free_loopback_ports", "read_available", "start_firmware",
+           "stop_process", "write_all"]

@@ -35,6 +35,7 @@ import numpy as np
 from hil.canmodel import CanBusModel
 from hil.firmware import (
     ARM_IMAGE,
+    DEFAULT_SPIN_US,
     HOST_BINARY,
     MAX_SPIN_US,
     QEMU_LINKS,
@@ -85,7 +86,7 @@ class RunOptions:
     arm_image: Path = ARM_IMAGE
     workdir: Path | None = None  # key file and sockets; None: a temporary directory removed at the end
     qemu_links: str = "fifo"
-    firmware_spin_us: int = 2000
+    firmware_spin_us: int = DEFAULT_SPIN_US
 
     def __post_init__(self) -> None:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
