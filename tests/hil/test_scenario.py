@@ -86,3 +86,13 @@ def test_cli_reports_a_bad_scenario_in_one_line_with_exit_status_2(tmp_path: Pat
     assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
     assert "duration_s" in result.stderr
     assert not (tmp_path / "out" / "report.json").exists()
+
+
+@pytest.mark.parametrize(("value", "text"), [("-5", "must be >= 0"), ("many", "not an integer"),
+                                             ("100001", "firmware_spin_us must be a whole number 0..100000")])
+def test_cli_refuses_a_bad_spin_in_one_line_and_runs_nothing(tmp_path: Path, value: str, text: str) -> None:
+    result = subprocess.run([sys.executable, "-m", "hil", "run", "fig6_escort", "--out", str(tmp_path / "out"),
+                             "--spin-us", value], capture_output=True, text=True, timeout=60, cwd=REPO, check=False)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr and text in result.stderr
+    assert not (tmp_path / "out" / "report.json").exists()
