@@ -350,22 +350,26 @@ static int wait_fd(int fd, short events, int timeout_ms) {
     return rc;
 }
 
-bool host_spin_until_readable(const host_ep_t *ep, uint32_t spin_us) {
+int host_spin_until_readable(const host_ep_t *ep, uint32_t spin_us) {
     if (ep->fd < 0) {
-        return false;
+        return HOST_SPIN_EXPIRED;
     }
     const uint64_t until_us = host_monotonic_us() + spin_us;
     for (uint32_t pass = 0u; pass <= spin_us; pass++) { /* a pass takes at least a microsecond (two system calls) */
         struct pollfd p = {ep->fd, POLLIN, 0};
         if (poll(&p, 1, 0) > 0) {
-            return true;
+            return HOST_SPIN_READABLE;
         }
-        if (host_monotonic_us() >= until_us) {
+        const uint64_t before_us = host_monotonic_us();
+        if (before_us >= until_us) {
             break;
         }
         (void)sched_yield();
+        if (host_monotonic_us() - before_us > HOST_CONTENDED_YIELD_US) {
+            return HOST_SPIN_CONTENDED;
+        }
     }
-    return false;
+    return HOST_SPIN_EXPIRED;
 }
 
 int host_read_bytes(host_ep_t *ep, uint8_t *buffer, size_t capacity, int timeout_ms) {

@@ -62,11 +62,21 @@ void host_ep_close(host_ep_t *ep);
 /// -1 on end of stream or error (then the connection is dropped).
 int host_read_bytes(host_ep_t *ep, uint8_t *buffer, size_t capacity, int timeout_ms);
 
-/// Polls ep for input without sleeping, yielding the CPU between polls, for at most spin_us. Returns true as soon as
-/// input is waiting (or the stream ended), false when spin_us passed without any. A process that sleeps in poll()
-/// is woken through its CPU's idle state, which costs tens of microseconds on a virtual machine; a lockstep step
-/// that comes within spin_us avoids that.
-bool host_spin_until_readable(const host_ep_t *ep, uint32_t spin_us);
+/// host_spin_until_readable results.
+#define HOST_SPIN_READABLE 1
+#define HOST_SPIN_EXPIRED 0
+#define HOST_SPIN_CONTENDED (-1)
+/// A yield that gives the CPU away for longer than this means other processes want it (a whole time slice of
+/// theirs); an idle machine gives it back within microseconds.
+#define HOST_CONTENDED_YIELD_US 1000u
+
+/// Polls ep for input without sleeping, yielding the CPU between polls, for at most spin_us. Returns
+/// HOST_SPIN_READABLE as soon as input is waiting (or the stream ended), HOST_SPIN_EXPIRED when spin_us passed
+/// without any, HOST_SPIN_CONTENDED when one yield took longer than HOST_CONTENDED_YIELD_US: then spinning only
+/// delays this process behind the others and the caller should sleep instead. A process that sleeps in poll() is
+/// woken through its CPU's idle state, which costs tens of microseconds on a virtual machine; a lockstep step that
+/// comes within spin_us avoids that.
+int host_spin_until_readable(const host_ep_t *ep, uint32_t spin_us);
 
 /// Writes all bytes, waiting at most timeout_ms in total. Returns length, or -1 (nothing more can be sent:
 /// not connected, error or timeout).

@@ -20,6 +20,8 @@
 #define EXIT_FAIL 1
 #define EXIT_USAGE 2
 #define MAX_SPIN_US 100000u
+#define MIN_BACKOFF_STEPS 200u
+#define MAX_BACKOFF_STEPS 12800u
 
 static volatile sig_atomic_t g_stop = 0;
 
@@ -41,6 +43,9 @@ typedef struct {
     size_t hil_off;
     int timeout_ms;
     uint32_t spin_us;         /* lockstep: how long to poll for the next step before sleeping */
+    uint32_t sleep_only_steps; /* steps left without spinning: the CPU was found contended */
+    uint32_t backoff_steps;    /* the next such pause: doubles while contention lasts */
+    bool last_wait_contended;
 } host_t;
 
 typedef struct {
@@ -73,7 +78,9 @@ static const char *const g_usage =
     "                        the host's clock otherwise); the HIL passes its own so that all nodes share one\n"
     "                        time base and a restarted robot signs above its earlier packets\n"
     "  --spin-us N           lockstep: poll for the next step for up to N us (yielding the CPU) before sleeping;\n"
-    "                        waking from sleep costs tens of us on a virtual machine (default 0, max 100000)\n"
+    "                        waking from sleep costs tens of us on a virtual machine (default 0, max 100000);\n"
+    "                        it sleeps for the next 200 steps or more instead when yields show the CPU is\n"
+    "                        contended (by other processes' time slices)\n"
     "Hosts must be loopback (127.0.0.1, ::1, localhost). Radio or CAN is required.\n";
 
 static int usage_error(const char *message, const char *arg) {
@@ -267,10 +274,32 @@ static bool lockstep_inputs(host_t *h, cs_app_t *app, uint32_t radio_total, uint
     return true;
 }
 
+/* Spins for the next step (--spin-us) unless the CPU was found contended in two waits in a row (one is noise: it
+   happens a few times a minute on an idle machine). On a contended CPU a spinner has used up its share and queues
+   behind the other processes' time slices, while a sleeper is run as soon as its step comes; so it then sleeps for
+   backoff_steps steps and tries again, the pause doubling (up to MAX_BACKOFF_STEPS) while the contention lasts. */
+static void wait_for_step(host_t *h) {
+    if (h->spin_us == 0u) {
+        return;
+    }
+    if (h->sleep_only_steps > 0u) {
+        h->sleep_only_steps--;
+        return;
+    }
+    const bool contended = host_spin_until_readable(&h->hil, h->spin_us) == HOST_SPIN_CONTENDED;
+    if (!contended) {
+        h->backoff_steps = MIN_BACKOFF_STEPS;
+    } else if (h->last_wait_contended) {
+        h->sleep_only_steps = h->backoff_steps;
+        h->backoff_steps = h->backoff_steps < MAX_BACKOFF_STEPS ? 2u * h->backoff_steps : MAX_BACKOFF_STEPS;
+    }
+    h->last_wait_contended = contended && !h->last_wait_contended;
+}
+
 static int run_lockstep(host_t *h, cs_app_t *app) {
     while (!g_stop) {
         if (h->hil_off >= h->hil_len) {
-            (void)host_spin_until_readable(&h->hil, h->spin_us);
+            wait_for_step(h);
             int n = host_read_bytes(&h->hil, h->hil_buf, sizeof h->hil_buf, h->timeout_ms);
             if (n < 0) {
                 fprintf(stderr, "robot: HIL disconnected after %u steps\n", (unsigned)app->counters.steps);
@@ -369,6 +398,7 @@ int main(int argc, char **argv) {
     host_t *h = &g_host;
     h->timeout_ms = (int)(o.timeout_s * 1000.0);
     h->spin_us = (uint32_t)o.spin_us;
+    h->backoff_steps = MIN_BACKOFF_STEPS;
     int status = EXIT_OK;
     signal(SIGPIPE, SIG_IGN);
     signal(SIGTERM, on_signal);
