@@ -5,7 +5,7 @@
 
 HIL_NATIVE_SRC    := $(sort $(wildcard hil/native/*.c))
 HIL_NATIVE_HDR    := $(sort $(wildcard hil/native/*.h))
-HIL_NATIVE_SHARED := firmware/core/mav_codec.c
+HIL_NATIVE_SHARED := firmware/core/mav_codec.c firmware/core/spin_backoff.c
 HIL_NATIVE_LIB    := $(BUILD)/hil/libhilnative.so
 HIL_NATIVE_CFLAGS := $(FW_STD) $(FW_WARN) -O2 -g -fPIC -fvisibility=hidden $(FW_INC) -Ihil/native \
                      -D_POSIX_C_SOURCE=200809L

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include "mav_codec.h"
+#include "spin_backoff.h"
 
 #define HIL_SYSTEM_ID 250u
 #define HIL_COMPONENT_ID 1u
@@ -20,11 +21,6 @@
 /* A collect yields the CPU instead of sleeping for this long: the answers usually come within tens of microseconds,
    and falling asleep in poll() and being woken costs about as much again (see `make bench`). */
 #define WAIT_SPIN_US 200u
-/* A yield that gave the CPU away for longer than this found other processes wanting it (a time slice of theirs):
-   then spinning only queues the HIL behind them, and sleeping lets it run as soon as an answer comes. */
-#define CONTENDED_YIELD_US 1000u
-#define MIN_BACKOFF_COLLECTS 200u
-#define MAX_BACKOFF_COLLECTS 12800u
 
 typedef struct {
     int fd;        /* read end; -1: detached */
@@ -39,8 +35,7 @@ typedef struct {
 
 typedef struct {
     robot_link_t robots[HIL_MAX_ROBOTS];
-    uint32_t sleep_only_collects;  /* collects left that sleep at once: a yield found the CPU contended */
-    uint32_t backoff_collects;     /* the next such pause: doubles while the contention lasts */
+    cs_spin_backoff_t backoff;  /* collects sleep at once while the CPU is found contended */
 } hil_lockstep_t;
 
 static robot_link_t *link_at(void *ls, int index) {
@@ -87,8 +82,7 @@ int hil_lockstep_init(void *ls) {
     for (int i = 0; i < (int)HIL_MAX_ROBOTS; i++) {
         reset_link(link_at(ls, i), -1, -1);
     }
-    ((hil_lockstep_t *)ls)->sleep_only_collects = 0u;
-    ((hil_lockstep_t *)ls)->backoff_collects = MIN_BACKOFF_COLLECTS;
+    (void)cs_spin_backoff_init(&((hil_lockstep_t *)ls)->backoff);
     return HIL_OK;
 }
 
@@ -272,25 +266,6 @@ static int try_answer(robot_link_t *link, double *row) {
     return 0;
 }
 
-/* When this collect may spin until: none while a contention pause lasts (on a contended CPU a yield hands a whole
-   time slice to another process, and a sleeper is run as soon as its answer comes). */
-static uint64_t spin_deadline_us(hil_lockstep_t *state) {
-    if (state->sleep_only_collects > 0u) {
-        state->sleep_only_collects--;
-        return 0u;
-    }
-    return monotonic_us() + WAIT_SPIN_US;
-}
-
-/* A yield found the CPU contended: sleep at once in the next backoff_collects collects, the pause doubling (up to
-   MAX_BACKOFF_COLLECTS) each time the contention is found again right after one. */
-static void note_contention(hil_lockstep_t *state) {
-    state->sleep_only_collects = state->backoff_collects;
-    if (state->backoff_collects < MAX_BACKOFF_COLLECTS) {
-        state->backoff_collects *= 2u;
-    }
-}
-
 int hil_lockstep_collect(void *ls, uint64_t sim_time_us, int timeout_ms, double *out, int *failed) {
     if (ls == NULL || out == NULL || failed == NULL || timeout_ms < 0) {
         return HIL_ERR_ARGUMENT;
@@ -303,8 +278,9 @@ int hil_lockstep_collect(void *ls, uint64_t sim_time_us, int timeout_ms, double 
     }
     const uint64_t deadline_ms = monotonic_ms() + (uint64_t)timeout_ms;
     hil_lockstep_t *state = ls;
-    uint64_t spin_until_us = spin_deadline_us(state);
-    const bool may_spin = spin_until_us != 0u;
+    const bool may_spin = cs_spin_backoff_may_spin(&state->backoff);
+    uint64_t spin_until_us = may_spin ? monotonic_us() + WAIT_SPIN_US : 0u;
+    bool contended = false;
     for (int pass = 0; pass < MAX_WAIT_PASSES && missing > 0; pass++) {
         struct pollfd fds[HIL_MAX_ROBOTS];
         int index_of[HIL_MAX_ROBOTS];
@@ -337,9 +313,9 @@ int hil_lockstep_collect(void *ls, uint64_t sim_time_us, int timeout_ms, double 
         const uint64_t before_us = monotonic_us();
         if (before_us < spin_until_us) {
             (void)sched_yield();
-            if (monotonic_us() - before_us > CONTENDED_YIELD_US) {
-                spin_until_us = 0u;
-                note_contention(state);
+            if (monotonic_us() - before_us > CS_SPIN_CONTENDED_YIELD_US) {
+                spin_until_us = 0u;  /* sleep in poll() from now on (spin_backoff.h says why) */
+                contended = true;
             }
             continue;
         }
@@ -358,8 +334,8 @@ int hil_lockstep_collect(void *ls, uint64_t sim_time_us, int timeout_ms, double 
         }
         return HIL_ERR_TIMEOUT;
     }
-    if (may_spin && spin_until_us != 0u) {
-        state->backoff_collects = MIN_BACKOFF_COLLECTS;  /* spun without finding the CPU contended */
+    if (may_spin) {
+        cs_spin_backoff_report(&state->backoff, contended);
     }
     return HIL_OK;
 }

@@ -1,5 +1,6 @@
 /// clusterspace host port: endpoints and bounded I/O (see host_io.h).
 #include "host_io.h"
+#include "spin_backoff.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -365,7 +366,7 @@ int host_spin_until_readable(const host_ep_t *ep, uint32_t spin_us) {
             break;
         }
         (void)sched_yield();
-        if (host_monotonic_us() - before_us > HOST_CONTENDED_YIELD_US) {
+        if (host_monotonic_us() - before_us > CS_SPIN_CONTENDED_YIELD_US) {
             return HOST_SPIN_CONTENDED;
         }
     }

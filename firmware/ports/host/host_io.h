@@ -66,16 +66,11 @@ int host_read_bytes(host_ep_t *ep, uint8_t *buffer, size_t capacity, int timeout
 #define HOST_SPIN_READABLE 1
 #define HOST_SPIN_EXPIRED 0
 #define HOST_SPIN_CONTENDED (-1)
-/// A yield that gives the CPU away for longer than this means other processes want it (a whole time slice of
-/// theirs); an idle machine gives it back within microseconds.
-#define HOST_CONTENDED_YIELD_US 1000u
 
 /// Polls ep for input without sleeping, yielding the CPU between polls, for at most spin_us. Returns
 /// HOST_SPIN_READABLE as soon as input is waiting (or the stream ended), HOST_SPIN_EXPIRED when spin_us passed
-/// without any, HOST_SPIN_CONTENDED when one yield took longer than HOST_CONTENDED_YIELD_US: then spinning only
-/// delays this process behind the others and the caller should sleep instead. A process that sleeps in poll() is
-/// woken through its CPU's idle state, which costs tens of microseconds on a virtual machine; a lockstep step that
-/// comes within spin_us avoids that.
+/// without any, HOST_SPIN_CONTENDED when one yield took longer than CS_SPIN_CONTENDED_YIELD_US: then spinning only
+/// delays this process behind the others (spin_backoff.h says when to spin again).
 int host_spin_until_readable(const host_ep_t *ep, uint32_t spin_us);
 
 /// Writes all bytes, waiting at most timeout_ms in total. Returns length, or -1 (nothing more can be sent:

@@ -12,6 +12,7 @@
 
 #include "app.h"
 #include "host_io.h"
+#include "spin_backoff.h"
 
 #define TICK_US 10000u
 #define IO_CHUNK 512u
@@ -20,8 +21,6 @@
 #define EXIT_FAIL 1
 #define EXIT_USAGE 2
 #define MAX_SPIN_US 100000u
-#define MIN_BACKOFF_STEPS 200u
-#define MAX_BACKOFF_STEPS 12800u
 
 static volatile sig_atomic_t g_stop = 0;
 
@@ -43,9 +42,7 @@ typedef struct {
     size_t hil_off;
     int timeout_ms;
     uint32_t spin_us;         /* lockstep: how long to poll for the next step before sleeping */
-    uint32_t sleep_only_steps; /* steps left without spinning: the CPU was found contended */
-    uint32_t backoff_steps;    /* the next such pause: doubles while contention lasts */
-    bool last_wait_contended;
+    cs_spin_backoff_t backoff; /* sleeps instead while the CPU is found contended */
 } host_t;
 
 typedef struct {
@@ -274,26 +271,12 @@ static bool lockstep_inputs(host_t *h, cs_app_t *app, uint32_t radio_total, uint
     return true;
 }
 
-/* Spins for the next step (--spin-us) unless the CPU was found contended in two waits in a row (one is noise: it
-   happens a few times a minute on an idle machine). On a contended CPU a spinner has used up its share and queues
-   behind the other processes' time slices, while a sleeper is run as soon as its step comes; so it then sleeps for
-   backoff_steps steps and tries again, the pause doubling (up to MAX_BACKOFF_STEPS) while the contention lasts. */
+/* Spins for the next step (--spin-us) unless the CPU was found contended (spin_backoff.h says why and how). */
 static void wait_for_step(host_t *h) {
-    if (h->spin_us == 0u) {
-        return;
+    if (h->spin_us > 0u && cs_spin_backoff_may_spin(&h->backoff)) {
+        const int spin = host_spin_until_readable(&h->hil, h->spin_us);
+        cs_spin_backoff_report(&h->backoff, spin == HOST_SPIN_CONTENDED);
     }
-    if (h->sleep_only_steps > 0u) {
-        h->sleep_only_steps--;
-        return;
-    }
-    const bool contended = host_spin_until_readable(&h->hil, h->spin_us) == HOST_SPIN_CONTENDED;
-    if (!contended) {
-        h->backoff_steps = MIN_BACKOFF_STEPS;
-    } else if (h->last_wait_contended) {
-        h->sleep_only_steps = h->backoff_steps;
-        h->backoff_steps = h->backoff_steps < MAX_BACKOFF_STEPS ? 2u * h->backoff_steps : MAX_BACKOFF_STEPS;
-    }
-    h->last_wait_contended = contended && !h->last_wait_contended;
 }
 
 static int run_lockstep(host_t *h, cs_app_t *app) {
@@ -398,7 +381,7 @@ int main(int argc, char **argv) {
     host_t *h = &g_host;
     h->timeout_ms = (int)(o.timeout_s * 1000.0);
     h->spin_us = (uint32_t)o.spin_us;
-    h->backoff_steps = MIN_BACKOFF_STEPS;
+    (void)cs_spin_backoff_init(&h->backoff);
     int status = EXIT_OK;
     signal(SIGPIPE, SIG_IGN);
     signal(SIGTERM, on_signal);
