@@ -15,7 +15,7 @@ import resource
 import tempfile
 from pathlib import Path
 
-from hil.firmware import DEFAULT_SPIN_US, QEMU_LINKS
+from hil.firmware import DEFAULT_SPIN_US, MAX_SPIN_US, QEMU_LINKS
 from hil.scenario import load_scenario
 from hil.sim import RunOptions, Simulation
 
@@ -34,6 +34,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.seconds is not None and not args.seconds > 0:
         parser.error("--seconds must be > 0")
+    if not 0 <= args.spin_us <= MAX_SPIN_US:
+        parser.error(f"--spin-us must be 0..{MAX_SPIN_US}")
     scenario = load_scenario(args.scenario)
     with tempfile.TemporaryDirectory(prefix="hil-bench-") as out:
         sim = Simulation(scenario, RunOptions(seed=scenario.seed, link=args.link, firmware=args.firmware,

@@ -74,7 +74,8 @@ class RunOptions:
     ``firmware_spin_us``: how long host firmware polls for its next step before it sleeps (``--spin-us``): on a
     virtual machine, waking a process whose CPU went idle costs tens of microseconds, several times a step's
     firmware work, so a lockstep run that hands out a step every ~150 us is faster when the robots never sleep
-    (``make bench``); 0 for a run paced to the wall clock."""
+    (``make bench``); while the CPUs are found contended they sleep anyway (firmware/core/spin_backoff.h); 0 for a
+    run paced to the wall clock."""
 
     seed: int
     link: str = "serial"
