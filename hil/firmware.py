@@ -319,6 +319,10 @@ class QemuFirmware(Firmware):
         if o.qemu_links == "fifo":
             (hil_in, hil_out), (radio_in, radio_out) = self.fifo_paths(), self.radio_fifo_paths()
             append += f" --hil-fifos {hil_in} {hil_out} --radio-fifos {radio_in} {radio_out}"
+        spaced = [str(p) for p in (o.key_file, o.workdir) if any(c.isspace() for c in str(p))]
+        if spaced:  # the image splits its options at spaces (only the kernel path before them may hold some)
+            raise FirmwareError(f"robot {self.robot_id}: QEMU firmware needs a key file and work directory without "
+                                f"spaces in their paths, got {spaced[0]!r}")
         if len(f"{o.image} {append}") > QEMU_CMDLINE_MAX:
             raise FirmwareError(f"robot {self.robot_id}: the image's command line would exceed {QEMU_CMDLINE_MAX} "
                                 f"characters (shorter paths for the image, key file and workdir): {append!r}")

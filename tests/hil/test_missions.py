@@ -9,6 +9,7 @@ entrapped target never leaves the robots' triangle. Each run's report is compute
 from __future__ import annotations
 
 import math
+import shutil
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -16,7 +17,7 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
-from hil.firmware import ARM_IMAGE, HOST_BINARY
+from hil.firmware import ARM_IMAGE, HOST_BINARY, FirmwareError
 from hil.scenario import SCENARIOS_DIR, load_scenario, parse_scenario
 from hil.sim import RunOptions, Simulation
 from station.clock import SIM_SIGNING_EPOCH_UNIX_S
@@ -172,6 +173,27 @@ def test_qemu_firmware_runs_the_escort_start_in_lockstep(tmp_path: Path) -> None
     start = sim.recording.robots[0][:, :2]
     end = sim.recording.robots[-1][:, :2]
     assert max(math.dist(a, b) for a, b in zip(start, end, strict=True)) > 0.2
+
+
+def test_qemu_firmware_image_may_live_under_a_path_with_spaces(tmp_path: Path) -> None:
+    _need(ARM_IMAGE, "firmware-arm")
+    image = tmp_path / "My Projects" / "robot.elf"  # a checkout under such a folder
+    image.parent.mkdir()
+    shutil.copyfile(ARM_IMAGE, image)
+    sim = Simulation(load_scenario("fig6_escort"), RunOptions(seed=1, firmware="qemu", out_dir=tmp_path / "out",
+                                                              workdir=tmp_path / "work", duration_s=1.0,
+                                                              step_timeout_s=30.0, arm_image=image))
+    report = sim.run()
+    assert report["sim_time_s"] == pytest.approx(1.0)
+    assert report["link"]["station_received"].get("COMMAND_ACK", 0) == 3  # every robot parsed its id and key
+
+
+def test_qemu_firmware_refuses_a_work_directory_with_spaces_before_starting(tmp_path: Path) -> None:
+    _need(ARM_IMAGE, "firmware-arm")
+    sim = Simulation(load_scenario("fig6_escort"), RunOptions(seed=1, firmware="qemu", out_dir=tmp_path / "out",
+                                                              workdir=tmp_path / "my work", duration_s=1.0))
+    with pytest.raises(FirmwareError, match="without spaces in their paths, got '.*my work"):
+        sim.run()
 
 
 def test_qemu_firmware_runs_lockstep_over_uart1_and_uart0_too(tmp_path: Path) -> None:

@@ -79,11 +79,13 @@ __attribute__((noreturn)) static void fail(const char *message, int status) {
     mps2_exit(status);
 }
 
-/* Splits the command line in place; the first word is the kernel path. */
+/* Splits the command line in place. It starts with the kernel path, which may hold spaces (a checkout under
+   "My Projects"): the options start at the first word that begins with "--". */
 static void parse_options(char *line, options_t *o) {
     char *words[16];
     size_t count = 0;
-    char *p = line;
+    char *p = strstr(line, " --");
+    p = p != NULL ? p : line + strlen(line);
     while (*p != '\0' && count < 16u) { /* bounded by the line and the word table */
         while (*p == ' ') {
             *p++ = '\0';
@@ -96,7 +98,7 @@ static void parse_options(char *line, options_t *o) {
             p++;
         }
     }
-    for (size_t i = 1; i < count; i++) {
+    for (size_t i = 0; i < count; i++) {
         if (strcmp(words[i], "--insecure-unsigned") == 0) {
             o->insecure = 1;
         } else if (strcmp(words[i], "--id") == 0 && i + 1u < count) {
