@@ -15,7 +15,7 @@ import resource
 import tempfile
 from pathlib import Path
 
-from hil.firmware import DEFAULT_SPIN_US, MAX_SPIN_US, QEMU_LINKS
+from hil.firmware import DEFAULT_SPIN_US, QEMU_LINKS
 from hil.scenario import load_scenario
 from hil.sim import RunOptions, Simulation
 
@@ -34,13 +34,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.seconds is not None and not args.seconds > 0:
         parser.error("--seconds must be > 0")
-    if not 0 <= args.spin_us <= MAX_SPIN_US:
-        parser.error(f"--spin-us must be 0..{MAX_SPIN_US}")
     scenario = load_scenario(args.scenario)
     with tempfile.TemporaryDirectory(prefix="hil-bench-") as out:
-        sim = Simulation(scenario, RunOptions(seed=scenario.seed, link=args.link, firmware=args.firmware,
-                                              out_dir=Path(out), duration_s=args.seconds, step_timeout_s=60.0,
-                                              qemu_links=args.qemu_links, firmware_spin_us=args.spin_us))
+        try:
+            options = RunOptions(seed=scenario.seed, link=args.link, firmware=args.firmware, out_dir=Path(out),
+                                 duration_s=args.seconds, step_timeout_s=60.0, qemu_links=args.qemu_links,
+                                 firmware_spin_us=args.spin_us)
+        except ValueError as exc:
+            parser.error(str(exc))
+        sim = Simulation(scenario, options)
         report = sim.run()
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     wall = report["wall_time_s"]

@@ -68,8 +68,7 @@ class FirmwareOptions:
     spin_us: int = 0  # host firmware: poll for the next lockstep step this long before sleeping (--spin-us)
 
     def __post_init__(self) -> None:
-        if isinstance(self.spin_us, bool) or not isinstance(self.spin_us, int) or not 0 <= self.spin_us <= MAX_SPIN_US:
-            raise ValueError(f"spin_us must be a whole number 0..{MAX_SPIN_US}, got {self.spin_us!r}")
+        check_spin_us(self.spin_us, "spin_us")
         if self.qemu_links not in QEMU_LINKS:
             raise ValueError(f"qemu_links must be 'fifo' or 'uart', got {self.qemu_links!r}")
         if self.sign_base_10us is not None and not 0 <= self.sign_base_10us < 1 << 48:
@@ -80,6 +79,12 @@ class FirmwareOptions:
             raise ValueError(f"link must be 'serial' or 'can', got {self.link!r}")
         if self.kind == "qemu" and self.link == "can":
             raise ValueError("--link can needs --firmware host: the mps2 board has no CAN controller")
+
+
+def check_spin_us(value: object, name: str) -> None:
+    """Raise ValueError naming ``name`` unless value is a whole number 0..MAX_SPIN_US (the firmware's --spin-us)."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_SPIN_US:
+        raise ValueError(f"{name} must be a whole number 0..{MAX_SPIN_US}, got {value!r}")
 
 
 def stop_process(proc: subprocess.Popen[bytes]) -> None:
@@ -501,5 +506,5 @@ def write_all(fd: int, data: bytes, timeout_s: float) -> None:
 
 
 __all__ = ["ARM_IMAGE", "DEFAULT_SPIN_US", "HOST_BINARY", "MAX_SPIN_US", "QEMU_LINKS", "Firmware", "FirmwareError",
-           "FirmwareOptions", "HostFirmware", "QemuFirmware", "free_loopback_ports", "read_available", "start_firmware",
-           "stop_process", "write_all"]
+           "FirmwareOptions", "HostFirmware", "QemuFirmware", "check_spin_us", "free_loopback_ports", "read_available",
+           "start_firmware", "stop_process", "write_all"]

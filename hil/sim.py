@@ -37,11 +37,11 @@ from hil.firmware import (
     ARM_IMAGE,
     DEFAULT_SPIN_US,
     HOST_BINARY,
-    MAX_SPIN_US,
     QEMU_LINKS,
     Firmware,
     FirmwareError,
     FirmwareOptions,
+    check_spin_us,
     read_available,
     start_firmware,
     write_all,
@@ -100,9 +100,7 @@ class RunOptions:
             raise ValueError("--link can needs --firmware host: the mps2 board has no CAN controller")
         if self.qemu_links not in QEMU_LINKS:
             raise ValueError(f"qemu_links must be 'fifo' or 'uart', got {self.qemu_links!r}")
-        spin = self.firmware_spin_us
-        if isinstance(spin, bool) or not isinstance(spin, int) or not 0 <= spin <= MAX_SPIN_US:
-            raise ValueError(f"firmware_spin_us must be a whole number 0..{MAX_SPIN_US}, got {spin!r}")
+        check_spin_us(self.firmware_spin_us, "firmware_spin_us")
 
 
 @dataclass
