@@ -142,14 +142,15 @@ class BusServer:
 
     def stop(self) -> None:
         """Stop the background thread (if any) and close every socket, the log and the path. Safe to call twice."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-            self._thread = None
         self.close()
 
     def close(self) -> None:
-        """Close the sockets, the log and remove the path (frames still pending are discarded)."""
+        """Stop the background thread (if any), close the sockets, the log and remove the path (frames still pending
+        are discarded). Safe to call twice; ``stop()`` is the same."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=5.0)
+            self._thread = None
         with self._lock:
             for sock in self._clients.values():
                 sock.close()
