@@ -22,6 +22,7 @@ from types import FrameType
 from typing import NoReturn, TextIO
 
 from station.clock import WallClock
+from station.command_pack import MAX_COMMANDED_ROBOT_ID
 from station.link import Link, LinkError, open_link
 from station.link.keys import KeyFileError, load_key_file
 from station.missions import MissionError, load_mission
@@ -54,20 +55,32 @@ def _positive(text: str) -> float:
     return value
 
 
+_COUNT_WORDS = ("no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten", "eleven", "twelve")
+
+
 def _robot_ids(text: str) -> tuple[int, ...]:
     try:
         ids = tuple(int(part) for part in text.split(","))
     except ValueError:
         ids = ()
-    if len(ids) != 3 or len(set(ids)) != 3 or not all(1 <= i <= 4 for i in ids):
-        raise argparse.ArgumentTypeError(f"must be three distinct system ids in 1..4 like 1,2,3, got {text!r}")
+    if not ids or len(set(ids)) != len(ids) or not all(1 <= i <= MAX_COMMANDED_ROBOT_ID for i in ids):
+        raise argparse.ArgumentTypeError(
+            f"must be distinct system ids in 1..{MAX_COMMANDED_ROBOT_ID}, one per robot, like 1,2,3, got {text!r}")
     return ids
+
+
+def _check_robot_count(ids: tuple[int, ...], robots: int) -> None:
+    if len(ids) != robots:
+        count = _COUNT_WORDS[robots] if robots < len(_COUNT_WORDS) else str(robots)
+        raise UsageError(f"--robot-ids: need {count} distinct system ids (the mission has {robots} robots), "
+                         f"got {','.join(map(str, ids))}")
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m station", description=(
         "Cluster space control station: runs a mission (TOML, station/missions/) at a fixed rate over a signed "
-        "MAVLink 2 link, commanding 3 robots around the target fixes it receives (CS_TARGET_FIX, system id 250)."))
+        "MAVLink 2 link, commanding the mission's robots (3 unless it says robots = N) around the target fixes it "
+        "receives (CS_TARGET_FIX, system id 250)."))
     p.add_argument("--link", required=True, metavar="URL", help=(
         "a pymavlink connection string (tcp:HOST:PORT, tcpin:HOST:PORT, udpin:HOST:PORT, udpout:HOST:PORT, a serial "
         "device or pty path with optional ,BAUD) or can:INTERFACE:CHANNEL for python-can (e.g. can:clusterspace:PATH)"))
@@ -77,8 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log", metavar="DIR", help="write the .tlog of every message sent and received into DIR")
     p.add_argument("--rate-hz", type=_positive, default=20.0, metavar="N", help="control rate (default 20)")
     p.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
-    p.add_argument("--robot-ids", type=_robot_ids, default=(1, 2, 3), metavar="A,B,C",
-                   help="MAVLink system ids of robots 1, 2, 3 (default 1,2,3)")
+    p.add_argument("--robot-ids", type=_robot_ids, default=None, metavar="A,B,C",
+                   help="MAVLink system ids of the mission's robots 1..N, in order (default 1,2,..,N)")
     p.add_argument("--no-arm", action="store_true", help="do not send arm commands at start")
     p.add_argument("--quiet", action="store_true", help="no status line (operator messages only)")
     return p
@@ -155,6 +168,8 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     mission = load_mission(args.mission)
+    if args.robot_ids is not None:
+        _check_robot_count(args.robot_ids, mission.robot_count)
     tlog = _tlog_path(args.log) if args.log else None
     display = _Display(out, args.quiet)
     link = _open(args, tlog)

@@ -1,4 +1,5 @@
-"""Exact cluster space kinematics of the 3-robot planar cluster (paper eq. 1-26, conventions of DESIGN.md).
+"""Exact cluster space kinematics of the 3-robot planar cluster (paper eq. 1-26, conventions of DESIGN.md), and
+the entry points for clusters of any size N = 2..64 (station.cluster_n has their N-robot kinematics).
 
 R = (x1, y1, th1, x2, y2, th2, x3, y3, th3) and C = (xc, yc, thc, phi1, phi2, phi3, p, q, beta).
 
@@ -11,7 +12,11 @@ R = (x1, y1, th1, x2, y2, th2, x3, y3, th3) and C = (xc, yc, thc, phi1, phi2, ph
   negative for the mirror formation. The inverse kinematics are the same formula for both; the signed angle removes
   the beta = 0 and beta = pi singularities (only p, q -> 0 and kappa -> 0 remain).
 
-The functions ``forward``, ``inverse``, ``jacobian`` and ``inverse_jacobian`` take and return numpy float arrays.
+The functions ``forward``, ``inverse``, ``jacobian`` and ``inverse_jacobian`` take and return numpy float arrays of
+3N numbers; the size of R or C says N. For N = 3 they are the functions above, unsigned beta by default. For any other
+N they use station.cluster_n: C = (xc, yc, thc, phi1..phiN, p2..pN, beta3..betaN) with signed skew angles, the
+convention for every N (``signed_beta=True``, the default there; ``signed_beta=False`` is a ValueError for N >= 4,
+and N = 2 has no skew angle), numbered by the signs of the beta_k (``handedness`` must be +1).
 The ``*_scalar`` helpers take and return plain floats: they are the hot path of the control cycle and the tests
 show they equal the numpy versions.
 """
@@ -19,9 +24,17 @@ show they equal the numpy versions.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
+
+from station import cluster_n
+from station.cluster_common import (
+    DEFAULT_LIMITS,
+    SingularConfigurationError,
+    SingularityLimits,
+    finite_vector,
+    wrap_pi,
+)
 
 __all__ = [
     "DEFAULT_LIMITS",
@@ -45,73 +58,20 @@ XC, YC, THC, PHI1, PHI2, PHI3, P, Q, BETA = range(9)
 # The six regulated cluster variables (phi_i are not regulated: paper Section II-C).
 REGULATED = (XC, YC, THC, P, Q, BETA)
 REGULATED_NAMES = ("xc", "yc", "thc", "p", "q", "beta")
-_TWO_PI = 2.0 * math.pi
 
 
-class SingularConfigurationError(ValueError):
-    """The configuration is at or near a singularity of the cluster kinematics; the message says which one."""
-
-
-@dataclass(frozen=True)
-class SingularityLimits:
-    """How close to a singularity the kinematics still answer.
-
-    min_side_m: p and q (robot 1 to robots 2 and 3) must be at least this long (|det dR/dC| = p q).
-    min_median_m: sqrt(kappa) = 3 |robot 1 - centroid| must be at least this long (thc is undefined at 0).
-    min_sin_beta: with unsigned beta, sin(beta) must be at least this (1/sin(beta) in the forward Jacobian);
-    ignored with signed beta.
-    """
-
-    min_side_m: float = 0.05
-    min_median_m: float = 0.05
-    min_sin_beta: float = 0.05
-
-    def __post_init__(self) -> None:
-        for name in ("min_side_m", "min_median_m", "min_sin_beta"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
-                raise ValueError(f"SingularityLimits.{name}: must be a finite number > 0, got {value!r}")
-        if self.min_sin_beta >= 1.0:
-            raise ValueError(f"SingularityLimits.min_sin_beta: must be < 1, got {self.min_sin_beta!r}")
-
-
-DEFAULT_LIMITS = SingularityLimits()
-
-
-def wrap_pi(angle_rad: float) -> float:
-    """Wrap an angle to (-pi, pi]."""
-    wrapped = math.fmod(angle_rad + math.pi, _TWO_PI)
-    if wrapped <= 0.0:
-        wrapped += _TWO_PI
-    return wrapped - math.pi
-
-
-_PLAIN_NUMBERS = frozenset((float, int))  # exact types: bool and numpy scalars take the general path
-
-
-def finite_vector(values: object, size: int, name: str) -> list[float]:
-    """Flatten values (any shape holding `size` numbers, e.g. R as 9 or 3x3) to a list of finite floats.
-
-    Raises ValueError naming the argument when the values are not numbers, not `size` of them, or not finite.
-    """
-    kind = type(values)
-    if kind is np.ndarray and values.dtype == np.float64 and values.size == size:  # type: ignore[attr-defined]
-        out = values.ravel().tolist()  # type: ignore[attr-defined]
-    elif (kind is list or kind is tuple) and len(values) == size and _PLAIN_NUMBERS.issuperset(  # type: ignore[arg-type]
-            map(type, values)):  # type: ignore[arg-type]
-        out = [float(x) for x in values]  # type: ignore[attr-defined]  # what numpy would make of them
-    else:
-        try:
-            arr = np.asarray(values, dtype=float).reshape(-1)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{name}: must be {size} numbers ({exc})") from None
-        if arr.size != size:
-            raise ValueError(f"{name}: must hold {size} numbers, got shape {np.shape(values)}")
-        out = arr.tolist()
-    # A finite sum has no NaN or infinity among its terms; only a non-finite sum (or an overflow) needs the look.
-    if not math.isfinite(sum(out)) and not all(math.isfinite(x) for x in out):
-        raise ValueError(f"{name}: must be finite, got {out}")
-    return out
+def _other_size(values: object, name: str, signed_beta: bool | None, hand: int = 1) -> tuple[list[float], int] | None:
+    """None for a 3-robot vector (the code below); else its floats and N, after checking the N-robot conventions."""
+    n = cluster_n.robot_count_of(values, name)
+    if n == 3:
+        return None
+    if signed_beta is False and n >= 4:
+        raise ValueError(f"signed_beta: a cluster of {n} robots has signed skew angles (signed_beta=True); only the "
+                         "3-robot cluster has the paper's unsigned beta")
+    if hand != 1:
+        raise ValueError(f"handedness: a cluster of {n} robots is numbered by the signs of its beta_k; pass "
+                         "handedness=+1")
+    return finite_vector(values, 3 * n, name), n
 
 
 def check_shape(
@@ -181,15 +141,22 @@ def forward_scalar(
     )
 
 
-def forward(r: np.ndarray, *, signed_beta: bool = False, limits: SingularityLimits = DEFAULT_LIMITS) -> np.ndarray:
+def forward(
+    r: np.ndarray, *, signed_beta: bool | None = None, limits: SingularityLimits = DEFAULT_LIMITS
+) -> np.ndarray:
     """Forward position kinematics C = f(R) (eq. 3-11, beta from atan2 of cross and dot products).
 
-    R: 9 finite numbers (m, rad). Returns C (9 floats; angles wrapped to (-pi, pi]).
-    Raises ValueError for a malformed R and SingularConfigurationError when p, q or sqrt(kappa) are below the
-    limits (there thc or beta are undefined); a nearly collinear formation is answered (beta near 0 or pi).
+    R: 9 finite numbers (m, rad), or 3N for N robots. Returns C (as many floats; angles wrapped to (-pi, pi]).
+    signed_beta: None means unsigned for 3 robots, signed for any other N.
+    Raises ValueError for a malformed R and SingularConfigurationError when p, q or sqrt(kappa) (for N robots any
+    p_k or N |r1 - c|) are below the limits (there thc or beta are undefined); a nearly collinear formation is
+    answered (beta near 0 or pi).
     """
+    other = _other_size(r, "R", signed_beta)
+    if other is not None:
+        return cluster_n.forward(*other, limits)
     rv = finite_vector(r, 9, "R")
-    c = forward_scalar(*rv, signed_beta=signed_beta)
+    c = forward_scalar(*rv, signed_beta=bool(signed_beta))
     check_shape(c[P], c[Q], c[BETA], signed_beta=True, limits=limits)
     return np.array(c)
 
@@ -217,7 +184,7 @@ def _checked_cluster(
 
 
 def inverse(
-    c: np.ndarray, *, signed_beta: bool = False, handedness: int = 1, limits: SingularityLimits = DEFAULT_LIMITS
+    c: np.ndarray, *, signed_beta: bool | None = None, handedness: int = 1, limits: SingularityLimits = DEFAULT_LIMITS
 ) -> np.ndarray:
     """Exact inverse position kinematics R = f^-1(C) (DESIGN.md; the paper's eq. 15 and 22 are misprinted).
 
@@ -225,8 +192,12 @@ def inverse(
     clockwise (the mirror image) with handedness=-1. Signed beta in (-pi, pi]: its sign gives the numbering.
     Returns R (9 floats; headings wrapped to (-pi, pi]). Raises ValueError for a malformed C and
     SingularConfigurationError for a shape at or near a singularity (check_shape).
+    C of 3N numbers: the N-robot closed form (station.cluster_n, derived there), signed beta_k.
     """
-    c, beta = _checked_cluster(c, signed_beta, handedness, limits)
+    other = _other_size(c, "C", signed_beta, handedness)
+    if other is not None:
+        return cluster_n.inverse(*other, limits)
+    c, beta = _checked_cluster(c, bool(signed_beta), handedness, limits)
     xc, yc, thc = c[XC], c[YC], c[THC]
     m, _, g2, g3 = _inverse_terms(thc, c[P], c[Q], beta)
     x1 = xc + m / 3.0 * math.sin(thc)
@@ -240,13 +211,19 @@ def inverse(
     )
 
 
-def jacobian(r: np.ndarray, *, signed_beta: bool = False, limits: SingularityLimits = DEFAULT_LIMITS) -> np.ndarray:
-    """Forward velocity Jacobian J(R) = dC/dR (9x9, eq. 23-24), analytic.
+def jacobian(
+    r: np.ndarray, *, signed_beta: bool | None = None, limits: SingularityLimits = DEFAULT_LIMITS
+) -> np.ndarray:
+    """Forward velocity Jacobian J(R) = dC/dR (9x9, eq. 23-24; 3N x 3N for N robots), analytic.
 
     Raises ValueError for a malformed R and SingularConfigurationError near a singularity: p, q or sqrt(kappa)
     below the limits, and with unsigned beta also sin(beta) below limits.min_sin_beta (there the unsigned angle
     is not differentiable). Row i is C[i], column j is R[j].
     """
+    other = _other_size(r, "R", signed_beta)
+    if other is not None:
+        return cluster_n.jacobian(*other, limits)
+    signed_beta = bool(signed_beta)
     rv = finite_vector(r, 9, "R")
     x1, y1, _, x2, y2, _, x3, y3, _ = rv
     c = forward_scalar(*rv, signed_beta=signed_beta)
@@ -300,14 +277,18 @@ def _position_partials(
 
 
 def inverse_jacobian(
-    c: np.ndarray, *, signed_beta: bool = False, handedness: int = 1, limits: SingularityLimits = DEFAULT_LIMITS
+    c: np.ndarray, *, signed_beta: bool | None = None, handedness: int = 1, limits: SingularityLimits = DEFAULT_LIMITS
 ) -> np.ndarray:
-    """Inverse velocity Jacobian J^-1(C) = dR/dC (9x9, eq. 25-26), analytic; Rdot = J^-1(C) Cdot.
+    """Inverse velocity Jacobian J^-1(C) = dR/dC (9x9, eq. 25-26; 3N x 3N for N robots), analytic;
+    Rdot = J^-1(C) Cdot.
 
     Same arguments, numbering and errors as inverse(). With handedness=-1 (unsigned beta, mirror formation) the
     result is dR/dC of the clockwise-numbered formation. J(R) @ inverse_jacobian(forward(R)) = I.
     """
-    c, beta = _checked_cluster(c, signed_beta, handedness, limits)
+    other = _other_size(c, "C", signed_beta, handedness)
+    if other is not None:
+        return cluster_n.inverse_jacobian(*other, limits)
+    c, beta = _checked_cluster(c, bool(signed_beta), handedness, limits)
     parts = _position_partials(c[THC], c[P], c[Q], beta)
     jinv = np.zeros((9, 9))
     for i in range(3):
@@ -356,15 +337,21 @@ def position_rates_scalar(
             x1 - w3 * c3 - s3 * q_dot, y1 + w3 * s3 - c3 * q_dot)
 
 
-def condition_number(c_in: np.ndarray, *, signed_beta: bool = False, handedness: int = 1) -> float:
+def condition_number(c_in: np.ndarray, *, signed_beta: bool | None = None, handedness: int = 1) -> float:
     """2-norm condition number of J^-1(C), for diagnostics: it grows without bound as p, q or kappa -> 0.
 
     It stays moderate at unsigned beta -> 0 or pi, where the unsigned angle folds (the mirror formation) rather
     than blows up, so the guards of check_shape, not this number, decide what is refused.
     Returns inf where the shape is degenerate (p, q or kappa zero, unsigned beta outside (0, pi)).
     """
-    c = finite_vector(c_in, 9, "C")
     tiny = SingularityLimits(min_side_m=1e-300, min_median_m=1e-300, min_sin_beta=1e-300)
+    other = _other_size(c_in, "C", signed_beta, handedness)
+    if other is not None:
+        try:
+            return float(np.linalg.cond(cluster_n.inverse_jacobian(*other, tiny)))
+        except SingularConfigurationError:
+            return math.inf
+    c = finite_vector(c_in, 9, "C")
     try:
         jinv = inverse_jacobian(c, signed_beta=True, handedness=1, limits=tiny) if signed_beta else inverse_jacobian(
             c, signed_beta=False, handedness=handedness, limits=tiny

@@ -1,7 +1,9 @@
-"""Missions of the paper's Table I as TOML files: escort, patrol, oriented_escort, entrapment.
+"""Missions of the paper's Table I as TOML files: escort, patrol, oriented_escort, entrapment, for 3 robots (the
+paper's cluster) or any N = 2..64 (``robots = N``).
 
 load_mission(path) -> Mission (typed, validated; MissionError with "FILE: field: reason" for a bad file).
-MissionProfile(mission) turns the target estimate into the reference (xc, yc, thc, p, q, beta) and its rate:
+MissionProfile(mission) turns the target estimate into the reference (xc, yc, thc, p, q, beta) and its rate (for N
+robots the 2N regulated variables (xc, yc, thc, p2..pN, beta3..betaN)):
 centroid at the target in all kinds; shape constant, or (entrapment) moving from the safe shape to the final
 shape at rate_mps once the cluster has formed; thc constant (escort, entrapment), thc0 + omega t (patrol), or
 atan2(Vx, Vy) so robot 1 leads along the target's velocity (oriented_escort; held while the estimated target
@@ -12,19 +14,31 @@ File layout (angles in degrees in the file, radians in the dataclasses):
 
     name = "escort"                      # optional, default: the file's stem
     kind = "escort"                      # escort | patrol | oriented_escort | entrapment
-    signed_beta = false                  # optional: signed skew angle (tells mirror formations apart)
-    [shape]        p_m, q_m, beta_deg    # the (final) formation shape
+    robots = 3                           # optional: the cluster's size N, 2..64 (default 3)
+    signed_beta = false                  # optional: signed skew angle (tells mirror formations apart); N robots
+                                         # other than 3 always have signed skew angles (false is refused for N >= 4)
+    [shape]        p_m, q_m, beta_deg    # the (final) formation shape (3 robots); for any N either
+                   p_m = [p2..pN], beta_deg = [beta3..betaN]   (explicit; beta_deg left out for N = 2), or
+                   form = "regular", radius_m                  (the robots evenly on a circle around the target,
+                                                                numbered counter-clockwise from robot 1)
     [orientation]  thc_deg               # constant, initial (patrol) or held-at-start (oriented_escort) thc
                    omega_degps           # patrol only
                    min_target_speed_mps  # oriented_escort only (default 0.05)
-    [entrapment]   safe = {p_m, q_m, beta_deg}, rate_mps      # entrapment only
-    [gains]        xc, yc, thc, p, q, beta = {kp, ki, kd, i_limit}
+    [entrapment]   safe = {p_m, q_m, beta_deg} (or any [shape] form), rate_mps      # entrapment only; the target
+                   (the centroid) must lie inside the polygon of robots 1..N in order (no escape window) for the
+                   safe shape, the final shape and every shape in between
+    [gains]        xc, yc, thc, p, q, beta = {kp, ki, kd, i_limit}   (N robots: xc, yc, thc, p (every p_k),
+                   beta (every beta_k; none for N = 2))
     [limits]       robot_speed_mps, centroid_speed_mps, centroid_accel_mps2, turn_rate_degps, turn_accel_degps2,
                    shape_rate_mps, shape_accel_mps2, beta_rate_degps, beta_accel_degps2 (all but the first optional)
     [tracker]      fix_sigma_m, accel_sigma_mps2, gate_chi2, reacquire_after_s (all optional)
     [avoidance]    target_influence_radius_m (R, default 1.0), target_collision_radius_m (r, default 0.6),
                    target_nu, target_xi (default 1): the target as an obstacle for every robot (optional table);
-                   R must stay below the formation's smallest robot-to-centroid distance
+                   R must stay below the formation's smallest robot-to-centroid distance;
+                   robot_influence_radius_m (R, default the smaller of 1.0 and the tightest robot spacing of the
+                   mission's shapes less 0.1), robot_collision_radius_m (r, default the smaller of 0.6 and R - 0.1),
+                   robot_gain_m2ps (k, default 0.05; 0 switches it off), robot_max_speed_mps (default 10.0): the
+                   station's robot-robot avoidance (station.avoidance); R must stay below the tightest spacing
     [[obstacles]]  x_m, y_m, influence_radius_m, collision_radius_m, nu (default 1), xi (default 1): static
                    obstacles, at most MAX_STATIC_OBSTACLES (the robots' list holds 8 with the target)
 """
@@ -39,12 +53,16 @@ from typing import Any
 
 import numpy as np
 
+from station.avoidance import RobotAvoidanceConfig
 from station.cluster import REGULATED_NAMES, SingularConfigurationError, check_shape, inverse
+from station.cluster_n import MAX_CLUSTER_ROBOTS, MIN_CLUSTER_ROBOTS, regulated_names
 from station.control import PidGains
+from station.formation import Formation, closest_pair, inside_polygon, polygon_crossing, positions, regular_formation
 from station.tracker import TargetEstimate, TrackerConfig
 from station.trajectory import TrajectoryLimits
 
 __all__ = [
+    "Formation",
     "HEADING_MIN_FIXES",
     "KINDS",
     "MAX_STATIC_OBSTACLES",
@@ -79,6 +97,13 @@ MAX_KP_PER_S = 10.0
 MAX_KI_PER_S2 = 10.0
 MAX_KD_S = 1.0
 MAX_I_LIMIT = 2.0
+# Robot-robot avoidance defaults (station.avoidance): its field ends this far inside the tightest spacing.
+ROBOT_FIELD_MARGIN_M = 0.1
+DEFAULT_ROBOT_INFLUENCE_RADIUS_M = 1.0
+DEFAULT_ROBOT_COLLISION_RADIUS_M = 0.6
+DEFAULT_ROBOT_GAIN_M2PS = 0.05
+DEFAULT_ROBOT_MAX_SPEED_MPS = 10.0
+ENTRAPMENT_PATH_SAMPLES = 20  # shapes checked between the safe and the final entrapment shape
 
 
 class MissionError(ValueError):
@@ -107,17 +132,29 @@ class ObstacleSpec:
     xi: float = 1.0
 
 
+def as_formation(shape: Shape | Formation) -> Formation:
+    """The Formation of a shape: a 3-robot Shape (p, q, beta) is sides (p, q) and betas (beta,)."""
+    if isinstance(shape, Formation):
+        return shape
+    return Formation((shape.p_m, shape.q_m), (shape.beta_rad,))
+
+
 @dataclass(frozen=True)
 class Mission:
-    """A validated mission (see the module docstring for the file layout)."""
+    """A validated mission (see the module docstring for the file layout).
+
+    shape, safe_shape: a Shape for 3 robots (the paper's p, q, beta), a Formation for any other N (robot_count);
+    formation and safe_formation give either as a Formation. robot_avoidance: the station's robot-robot avoidance,
+    or None when switched off.
+    """
 
     name: str
     kind: str
-    shape: Shape
+    shape: Shape | Formation
     thc_rad: float
     omega_radps: float
     min_target_speed_mps: float
-    safe_shape: Shape | None
+    safe_shape: Shape | Formation | None
     tighten_rate_mps: float
     signed_beta: bool
     gains: dict[str, PidGains]
@@ -127,6 +164,20 @@ class Mission:
     target_avoidance: ObstacleSpec = ObstacleSpec(
         0.0, 0.0, DEFAULT_TARGET_INFLUENCE_RADIUS_M, DEFAULT_TARGET_COLLISION_RADIUS_M)  # x_m, y_m unused
     obstacles: tuple[ObstacleSpec, ...] = ()
+    robot_avoidance: RobotAvoidanceConfig | None = None
+
+    @property
+    def robot_count(self) -> int:
+        """N, the number of robots of the cluster."""
+        return 3 if isinstance(self.shape, Shape) else self.shape.robot_count
+
+    @property
+    def formation(self) -> Formation:
+        return as_formation(self.shape)
+
+    @property
+    def safe_formation(self) -> Formation | None:
+        return None if self.safe_shape is None else as_formation(self.safe_shape)
 
 
 class _Table:
@@ -224,6 +275,11 @@ def _shape(table: _Table, signed_beta: bool) -> Shape:
         beta_rad=math.radians(table.number("beta_deg", minimum=lo, maximum=180.0)),
     )
     table.finish()
+    return _checked_shape(table, shape, signed_beta)
+
+
+def _checked_shape(table: _Table, shape: Shape, signed_beta: bool) -> Shape:
+    """The 3-robot shape's singularity and spacing checks (table names the field in messages)."""
     try:
         check_shape(shape.p_m, shape.q_m, shape.beta_rad, signed_beta=signed_beta)
     except SingularConfigurationError as exc:
@@ -237,6 +293,151 @@ def _shape(table: _Table, signed_beta: bool) -> Shape:
     return shape
 
 
+def _integer(table: _Table, key: str, default: int, minimum: int, maximum: int) -> int:
+    value = table.number(key, default=default, minimum=minimum, maximum=maximum)
+    if not value.is_integer():
+        table.fail(key, f"must be an integer, got {table.data[key]!r}")
+    return int(value)
+
+
+def _number_list(table: _Table, key: str, count: int, minimum: float, maximum: float, positive: bool,
+                 what: str) -> tuple[float, ...]:
+    """The list `key` of `count` numbers (what: their meaning, for the message)."""
+    table.used.add(key)
+    value = table.data.get(key, [] if count == 0 else None)
+    if value is None:
+        table.fail(key, f"is missing ({count} numbers: {what})")
+    if not isinstance(value, list) or len(value) != count:
+        got = f"{len(value)} numbers" if isinstance(value, list) else repr(value)
+        table.fail(key, f"must be a list of {count} numbers ({what}), got {got}")
+    items = _Table(table.source, table.path, {f"{key}[{k}]": v for k, v in enumerate(value)})  # shape.p_m[1]
+    return tuple(items.number(f"{key}[{k}]", minimum=minimum, maximum=maximum, positive=positive)
+                 for k in range(count))
+
+
+def _formation(table: _Table, robots: int, signed_beta: bool) -> Shape | Formation:
+    """A [shape]-like table for `robots` robots: the 3-robot (p_m, q_m, beta_deg) form, explicit lists or
+    form = "regular" with radius_m. 3 robots give a Shape (and the paper's checks), other N a Formation."""
+    if table.has("form"):
+        table.text("form", choices=("regular",))
+        radius = table.number("radius_m", positive=True, maximum=MAX_SHAPE_SIDE_M / 2.0)
+        table.finish()
+        formation = regular_formation(robots, radius)
+    elif robots == 3 and (table.has("q_m") or not isinstance(table.data.get("p_m"), list)):
+        return _shape(table, signed_beta)
+    else:
+        if not isinstance(table.data.get("p_m", []), list):
+            table.fail("p_m", f"must be a list of the {robots - 1} sides p2..p{robots} for {robots} robots "
+                              "(or give form = \"regular\" and radius_m)")
+        lo = -180.0 if signed_beta else 0.0
+        sides = _number_list(table, "p_m", robots - 1, 0.0, MAX_SHAPE_SIDE_M, True, f"p2..p{robots}")
+        betas = _number_list(table, "beta_deg", robots - 2, lo, 180.0, False, f"beta3..beta{robots}, degrees")
+        table.finish()
+        formation = Formation(sides, tuple(math.radians(b) for b in betas))
+    if robots == 3:
+        (p, q), (beta,) = formation.sides_m, formation.betas_rad
+        return _checked_shape(table, Shape(p, q, beta), signed_beta)
+    return _checked_formation(table, formation)
+
+
+def _checked_formation(table: _Table, formation: Formation) -> Formation:
+    """An N-robot shape's singularity and spacing checks (table names the field in messages)."""
+    try:
+        xy = positions(formation)
+    except SingularConfigurationError as exc:
+        table.fail("", f"singular shape: {exc}")
+    distance_m, i, j = closest_pair(xy)
+    if distance_m < MIN_ROBOT_SPACING_M - 1e-9:
+        table.fail("", f"robots {i + 1} and {j + 1} would be {distance_m:.3g} m apart, closer than "
+                       f"{MIN_ROBOT_SPACING_M:g} m (their bodies touch)")
+    return formation
+
+
+def _shape_xy(shape: Shape | Formation, signed_beta: bool) -> np.ndarray:
+    """Robot positions (N x 2) of a shape about the origin (thc = 0)."""
+    if isinstance(shape, Shape):
+        r = inverse(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, shape.p_m, shape.q_m, shape.beta_rad]),
+                    signed_beta=signed_beta)
+        return r.reshape(3, 3)[:, 0:2]
+    return positions(shape)
+
+
+def _entrapment_path(table: _Table, final_table: _Table, safe: Shape | Formation, final: Shape | Formation,
+                     signed_beta: bool) -> None:
+    """The escape-window check: the target (the centroid) inside the polygon of robots 1..N, in order, for the safe
+    shape (messages name table.safe), the final shape (final_table) and the shapes MissionProfile passes through
+    between them (sampled; named as the safe shape, where the tightening starts)."""
+    a, b = as_formation(safe).values, as_formation(final).values
+    n_sides = len(as_formation(final).sides_m)
+    for step in range(ENTRAPMENT_PATH_SAMPLES + 1):
+        s = step / ENTRAPMENT_PATH_SAMPLES
+        blend = [x + s * (y - x) for x, y in zip(a, b, strict=True)]
+        shape: Shape | Formation = (Shape(*blend) if isinstance(final, Shape)
+                                    else Formation(tuple(blend[:n_sides]), tuple(blend[n_sides:])))
+        last = step == ENTRAPMENT_PATH_SAMPLES
+        where = "the safe shape" if step == 0 else "the final shape" if last else f"{s:.0%} of the way to the final"
+
+        def fail(reason: str, last: bool = last) -> None:
+            if last:
+                final_table.fail("", reason)
+            table.fail("safe", reason)
+
+        try:
+            xy = _shape_xy(shape, signed_beta)
+        except SingularConfigurationError as exc:
+            fail(f"tightening from the safe shape passes a singular shape at {where}: {exc}")
+        n = len(xy)
+        crossing = polygon_crossing(xy)
+        if crossing is not None:
+            e1, e2 = (f"{k % n + 1}-{(k + 1) % n + 1}" for k in crossing)
+            fail(f"at {where} the polygon of robots 1..{n} crosses itself (edges {e1} and {e2}): an entrapment "
+                 "needs the robots in order around the target")
+        if not inside_polygon(xy, np.zeros(2)):
+            fail(f"at {where} the target (the centroid) is outside the polygon of robots 1..{n} in order: an "
+                 "escape window")
+        closest_m, i, j = closest_pair(xy)
+        if closest_m < MIN_ROBOT_SPACING_M - 1e-9:
+            fail(f"at {where} robots {i + 1} and {j + 1} would be {closest_m:.3g} m apart, closer than "
+                 f"{MIN_ROBOT_SPACING_M:g} m (their bodies touch)")
+
+
+def _gains(top: _Table, robots: int) -> dict[str, PidGains]:
+    """The [gains] table: one entry per regulated variable (3 robots), or p and beta shared by every p_k, beta_k."""
+    gains_t = top.table("gains")
+    keys = REGULATED_NAMES if robots == 3 else ("xc", "yc", "thc", "p") + (("beta",) if robots > 2 else ())
+    read: dict[str, PidGains] = {}
+    for var in keys:
+        g = gains_t.table(var)
+        read[var] = PidGains(
+            kp=g.number("kp", minimum=0.0, maximum=MAX_KP_PER_S),
+            ki=g.number("ki", default=0.0, minimum=0.0, maximum=MAX_KI_PER_S2),
+            kd=g.number("kd", default=0.0, minimum=0.0, maximum=MAX_KD_S),
+            i_limit=g.number("i_limit", default=0.0, minimum=0.0, maximum=MAX_I_LIMIT),
+        )
+        g.finish()
+    gains_t.finish()
+    if robots == 3:
+        return read
+    return {name: read["p" if name[0] == "p" else "beta" if name.startswith("beta") else name]
+            for name in regulated_names(robots)}
+
+
+def _robot_avoidance(av: _Table, shapes: list[Shape | Formation], signed_beta: bool) -> RobotAvoidanceConfig | None:
+    """The robot-robot avoidance keys of [avoidance]; defaults fit inside the tightest spacing of the shapes."""
+    tightest = min(closest_pair(_shape_xy(s, signed_beta))[0] for s in shapes)
+    big_default = min(DEFAULT_ROBOT_INFLUENCE_RADIUS_M, tightest - ROBOT_FIELD_MARGIN_M)
+    big, small = _field_radii(av, "robot_", big_default, min(DEFAULT_ROBOT_COLLISION_RADIUS_M,
+                                                               big_default - ROBOT_FIELD_MARGIN_M))
+    if not big < tightest:
+        av.fail("robot_influence_radius_m", f"must be below the formation's tightest robot spacing "
+                f"({tightest:.3f} m), or the robots push each other apart in formation; got {big:g}")
+    gain = av.number("robot_gain_m2ps", default=DEFAULT_ROBOT_GAIN_M2PS, minimum=0.0, maximum=1.0)
+    top_speed = av.number("robot_max_speed_mps", default=DEFAULT_ROBOT_MAX_SPEED_MPS, positive=True, maximum=10.0)
+    if gain == 0.0:
+        return None
+    return RobotAvoidanceConfig(big, small, gain, top_speed)
+
+
 def _field_radii(table: _Table, prefix: str, influence: float | None, collision: float | None) -> tuple[float, float]:
     big = table.number(f"{prefix}influence_radius_m", default=influence, positive=True)
     small = table.number(f"{prefix}collision_radius_m", default=collision, positive=True)
@@ -245,13 +446,14 @@ def _field_radii(table: _Table, prefix: str, influence: float | None, collision:
     return big, small
 
 
-def _formation_clearance_m(shape: Shape, signed_beta: bool) -> float:
+def _formation_clearance_m(shape: Shape | Formation, signed_beta: bool) -> float:
     """The smallest robot-to-centroid distance of a formation of this shape."""
-    r = inverse(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, shape.p_m, shape.q_m, shape.beta_rad]), signed_beta=signed_beta)
-    return float(np.min(np.hypot(r[0::3], r[1::3])))
+    xy = _shape_xy(shape, signed_beta)
+    return float(np.min(np.hypot(xy[:, 0], xy[:, 1])))
 
 
-def _avoidance(top: _Table, shapes: list[Shape], signed_beta: bool) -> tuple[ObstacleSpec, tuple[ObstacleSpec, ...]]:
+def _avoidance(top: _Table, shapes: list[Shape | Formation], signed_beta: bool
+               ) -> tuple[ObstacleSpec, tuple[ObstacleSpec, ...], RobotAvoidanceConfig | None]:
     av = top.table("avoidance", required=False)
     big, small = _field_radii(av, "target_", DEFAULT_TARGET_INFLUENCE_RADIUS_M, DEFAULT_TARGET_COLLISION_RADIUS_M)
     target = ObstacleSpec(0.0, 0.0, big, small, av.number("target_nu", default=1.0, positive=True),
@@ -260,6 +462,7 @@ def _avoidance(top: _Table, shapes: list[Shape], signed_beta: bool) -> tuple[Obs
     if not big < clearance:
         av.fail("target_influence_radius_m", f"must be below the formation's smallest robot-to-centroid distance "
                 f"({clearance:.3f} m), or the robots push against the target's field in formation; got {big:g}")
+    robots = _robot_avoidance(av, shapes, signed_beta)
     av.finish()
     obstacles = []
     for ob in top.tables("obstacles"):
@@ -271,7 +474,7 @@ def _avoidance(top: _Table, shapes: list[Shape], signed_beta: bool) -> tuple[Obs
     if len(obstacles) > MAX_STATIC_OBSTACLES:
         top.fail("obstacles", f"at most {MAX_STATIC_OBSTACLES} (the robots' list holds {OBSTACLE_LIST_CAPACITY} "
                  f"with the target), got {len(obstacles)}")
-    return target, tuple(obstacles)
+    return target, tuple(obstacles), robots
 
 
 def parse_mission(data: dict[str, Any], source: str = "mission") -> Mission:
@@ -279,8 +482,13 @@ def parse_mission(data: dict[str, Any], source: str = "mission") -> Mission:
     top = _Table(source, "", data)
     kind = top.text("kind", choices=KINDS)
     name = top.text("name", default=Path(source).stem or kind)
-    signed = top.boolean("signed_beta", default=False)
-    shape = _shape(top.table("shape"), signed)
+    robots = _integer(top, "robots", 3, MIN_CLUSTER_ROBOTS, MAX_CLUSTER_ROBOTS)
+    signed = top.boolean("signed_beta", default=robots != 3)
+    if robots >= 4 and not signed:
+        top.fail("signed_beta", f"a cluster of {robots} robots has signed skew angles: leave it out or set true")
+    signed = signed or robots != 3
+    shape_table = top.table("shape")
+    shape = _formation(shape_table, robots, signed)
 
     orient = top.table("orientation", required=False)
     thc_rad = math.radians(orient.number("thc_deg", default=0.0, minimum=-180.0, maximum=180.0))
@@ -298,28 +506,18 @@ def parse_mission(data: dict[str, Any], source: str = "mission") -> Mission:
         orient.forbid("min_target_speed_mps", "only oriented_escort follows the target's heading")
     orient.finish()
 
-    safe: Shape | None = None
+    safe: Shape | Formation | None = None
     rate = 0.0
     if kind == "entrapment":
         ent = top.table("entrapment")
-        safe = _shape(ent.table("safe"), signed)
+        safe = _formation(ent.table("safe"), robots, signed)
         rate = ent.number("rate_mps", positive=True)
+        _entrapment_path(ent, shape_table, safe, shape, signed)
         ent.finish()
     else:
         top.forbid("entrapment", "only kind = \"entrapment\" tightens its shape")
 
-    gains_t = top.table("gains")
-    gains: dict[str, PidGains] = {}
-    for var in REGULATED_NAMES:
-        g = gains_t.table(var)
-        gains[var] = PidGains(
-            kp=g.number("kp", minimum=0.0, maximum=MAX_KP_PER_S),
-            ki=g.number("ki", default=0.0, minimum=0.0, maximum=MAX_KI_PER_S2),
-            kd=g.number("kd", default=0.0, minimum=0.0, maximum=MAX_KD_S),
-            i_limit=g.number("i_limit", default=0.0, minimum=0.0, maximum=MAX_I_LIMIT),
-        )
-        g.finish()
-    gains_t.finish()
+    gains = _gains(top, robots)
 
     lim = top.table("limits")
     dflt = TrajectoryLimits()
@@ -355,12 +553,13 @@ def parse_mission(data: dict[str, Any], source: str = "mission") -> Mission:
         reacquire_after_s=trk.number("reacquire_after_s", default=td.reacquire_after_s, positive=True),
     )
     trk.finish()
-    target_avoidance, obstacles = _avoidance(top, [shape] if safe is None else [shape, safe], signed)
+    target_avoidance, obstacles, robot_avoidance = _avoidance(top, [shape] if safe is None else [shape, safe], signed)
     top.finish()
     return Mission(
         name=name, kind=kind, shape=shape, thc_rad=thc_rad, omega_radps=omega, min_target_speed_mps=min_speed,
         safe_shape=safe, tighten_rate_mps=rate, signed_beta=signed, gains=gains, robot_speed_mps=robot_speed,
         trajectory=trajectory, tracker=tracker, target_avoidance=target_avoidance, obstacles=obstacles,
+        robot_avoidance=robot_avoidance,
     )
 
 
@@ -388,9 +587,15 @@ class MissionProfile:
         self._t0: float | None = None
         self._held_thc = mission.thc_rad
         self._tighten_t0: float | None = None
+        self._final = mission.formation.values
+        safe = mission.safe_formation
+        self._safe = None if safe is None else safe.values
+        self._still = (0.0,) * len(self._final)
+        self._n_sides = mission.robot_count - 1
 
     def reference(self, t_s: float, target: TargetEstimate, formed: bool) -> tuple[list[float], list[float]]:
-        """Reference (xc, yc, thc, p, q, beta) and its rate at t_s for the target estimate.
+        """Reference (xc, yc, thc, p, q, beta) (N robots: xc, yc, thc, p2..pN, beta3..betaN) and its rate at t_s
+        for the target estimate.
 
         formed: whether the cluster has formed around the target (starts an entrapment's tightening).
         """
@@ -407,29 +612,28 @@ class MissionProfile:
             if confident and speed >= m.min_target_speed_mps and target.fixes_since_start >= HEADING_MIN_FIXES:
                 self._held_thc = math.atan2(vx, vy)
             thc = self._held_thc
-        shape, shape_rate = m.shape, (0.0, 0.0, 0.0)
-        if m.kind == "entrapment" and m.safe_shape is not None:
+        shape, shape_rate = self._final, self._still
+        if m.kind == "entrapment" and self._safe is not None:
             shape, shape_rate = self._entrapment_shape(t_s, formed)
-        ref = [target.position[0], target.position[1], thc, shape.p_m, shape.q_m, shape.beta_rad]
+        ref = [target.position[0], target.position[1], thc, *shape]
         rate = [vx, vy, thc_rate, *shape_rate]
         return ref, rate
 
-    def _entrapment_shape(self, t_s: float, formed: bool) -> tuple[Shape, tuple[float, float, float]]:
-        m = self.mission
-        safe, final = m.safe_shape, m.shape
+    def _entrapment_shape(self, t_s: float, formed: bool) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """The shape values (p.., beta..) and their rates: the safe shape until formed, then a straight blend to
+        the final shape, its sides moving at most tighten_rate_mps."""
+        safe, final = self._safe, self._final
         if safe is None:
-            return final, (0.0, 0.0, 0.0)
+            return final, self._still
         if self._tighten_t0 is None and formed:
             self._tighten_t0 = t_s
-        span_m = max(abs(final.p_m - safe.p_m), abs(final.q_m - safe.q_m), 1e-9)
-        duration_s = span_m / m.tighten_rate_mps
+        span_m = max(*(abs(b - a) for a, b in zip(safe[:self._n_sides], final[:self._n_sides], strict=True)), 1e-9)
+        duration_s = span_m / self.mission.tighten_rate_mps
         if self._tighten_t0 is None:
-            return safe, (0.0, 0.0, 0.0)
+            return safe, self._still
         s = (t_s - self._tighten_t0) / duration_s
         if s >= 1.0:
-            return final, (0.0, 0.0, 0.0)
-        blend = Shape(*(a + s * (b - a) for a, b in zip(
-            (safe.p_m, safe.q_m, safe.beta_rad), (final.p_m, final.q_m, final.beta_rad), strict=True)))
-        rates = tuple((b - a) / duration_s for a, b in zip(
-            (safe.p_m, safe.q_m, safe.beta_rad), (final.p_m, final.q_m, final.beta_rad), strict=True))
-        return blend, rates  # type: ignore[return-value]
+            return final, self._still
+        blend = tuple(a + s * (b - a) for a, b in zip(safe, final, strict=True))
+        rates = tuple((b - a) / duration_s for a, b in zip(safe, final, strict=True))
+        return blend, rates

@@ -12,7 +12,7 @@ its boot pose), the mission resumes (the trajectory restarts from the measured f
 On wall time run() repeats cycle() at rate_hz; on simulated time (HIL lockstep) the owner advances a SimClock and
 calls cycle() itself.
 
-    runtime = StationRuntime(link, mission, SimClock(), robot_ids=(1, 2, 3), log=print)
+    runtime = StationRuntime(link, mission, SimClock(), robot_ids=(1, 2, 3), log=print)  # default: 1..N
     status = runtime.cycle()        # status.phase, status.tracking_error_m, status.link ...
 """
 
@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from station.clock import Clock
+from station.command_pack import check_robot_ids, pack_velocity_commands
 from station.cycle import ClusterStation, StepResult
 from station.fleet import CS_ROBOT_STATUS_ARMED, MAV_CMD_COMPONENT_ARM_DISARM, RobotStatus, RobotTrack
 from station.link import Link, LinkCounters, LinkError
@@ -40,7 +41,6 @@ __all__ = ["POSITIONING_SYSTEM_ID", "RUNTIME_PHASES", "RuntimeConfig", "RuntimeS
            "station_unsigned_msgids"]
 
 POSITIONING_SYSTEM_ID = 250  # sender of CS_TARGET_FIX
-MAX_VELOCITY_ELEMENTS = 4  # CS_VELOCITY_CMD carries robots 1..4
 MAX_EVENTS = 200  # operator messages kept for the status/report (oldest dropped)
 CS_ROBOT_STATUS_ESTIMATOR_DEGRADED = 8
 ARM_WAIT_STATES = ("unknown", "pending")  # arm states in which a returning robot is not yet ready to drive
@@ -96,8 +96,9 @@ class RuntimeStatus:
 
     phase: one of RUNTIME_PHASES. fault: why the robots are stopped (silent robot, singular formation) or None.
     tracking_error_m: distance from the measured centroid to the target estimate (NaN when either is unknown).
-    errors: desired - measured (xc, yc, thc, p, q, beta) of the last step (zeros when not stepping).
-    commands: the (xdot, ydot) m/s sent to robots 1..3 this cycle. scale: the speed-limit factor.
+    errors: desired - measured (xc, yc, thc, p, q, beta) of the last step (zeros when not stepping); for N robots
+    the 2N regulated variables (xc, yc, thc, p2..pN, beta3..betaN).
+    commands: the (xdot, ydot) m/s sent to robots 1..N this cycle. scale: the speed-limit factor.
     link: the link's counters; link_rejected: their rejects summed; sent / received: message counts by type;
     ignored: accepted messages the runtime had no use for (unknown sender or type). events: recent operator
     messages as (t_s, text). overruns: wall-time cycles that started more than one period late.
@@ -148,17 +149,16 @@ def _rejected(c: LinkCounters) -> int:
 class StationRuntime:
     """The station loop for one mission over one link (see the module docstring).
 
-    robot_ids: the MAVLink system ids of robots 1, 2, 3 of the cluster (distinct, 1..4: robot id k gets element
-    k-1 of CS_VELOCITY_CMD). log: called with each operator message (default: the "station.runtime" logger).
+    robot_ids: the MAVLink system ids of robots 1..N of the cluster, N the mission's robot count (default
+    1..N; distinct, and within what the command message carries: station.command_pack, 1..4 with CS_VELOCITY_CMD).
+    log: called with each operator message (default: the "station.runtime" logger).
     The link is used, not owned: the caller closes it. Raises ValueError for bad arguments.
     """
 
-    def __init__(self, link: Link, mission: Mission, clock: Clock, *, robot_ids: Sequence[int] = (1, 2, 3),
+    def __init__(self, link: Link, mission: Mission, clock: Clock, *, robot_ids: Sequence[int] | None = None,
                  config: RuntimeConfig | None = None, log: Callable[[str], None] | None = None) -> None:
-        ids = tuple(robot_ids)
-        if len(ids) != 3 or len(set(ids)) != 3 or not all(
-                isinstance(i, int) and not isinstance(i, bool) and 1 <= i <= MAX_VELOCITY_ELEMENTS for i in ids):
-            raise ValueError(f"robot_ids: need 3 distinct system ids in 1..{MAX_VELOCITY_ELEMENTS}, got {robot_ids!r}")
+        n = mission.robot_count
+        ids = check_robot_ids(tuple(range(1, n + 1)) if robot_ids is None else robot_ids, n)
         if not isinstance(clock, Clock):
             raise ValueError(f"clock: must provide now_s, sleep_until and signing_timestamp_10us, got {clock!r}")
         self.link = link
@@ -177,7 +177,7 @@ class StationRuntime:
         self._paused_by: tuple[int, ...] = ()
         self._result: StepResult | None = None
         self._target: TargetEstimate = self.station.tracker.estimate()  # the tracker's answer of the last cycle
-        self._commands = np.zeros((3, 2))
+        self._commands = np.zeros((n, 2))
         self._seq = 0
         self._next_obstacles_s = -math.inf
         self._next_heartbeat_s = -math.inf
@@ -272,7 +272,7 @@ class StationRuntime:
         if self._stopped:
             return
         t = self.clock.now_s()
-        self._commands = np.zeros((3, 2))
+        self._commands = np.zeros((len(self.robot_ids), 2))
         disarm = [i for i in self.robot_ids if self._robots[i].arm_state in DISARM_AT_STOP_STATES]
         self._send_stop(t, self.robot_ids, disarm, self.config.stop_repeats)
         self._stopped = True
@@ -327,7 +327,7 @@ class StationRuntime:
         res = self._result
         target = self._target
         err = math.nan
-        errors: tuple[float, ...] = (0.0,) * 6
+        errors: tuple[float, ...] = (0.0,) * (2 * len(self.robot_ids))
         scale = 1.0
         if res is not None and self._phase in ("forming", "tracking") and target.valid:
             err = math.hypot(res.measured_c[0] - target.position[0], res.measured_c[1] - target.position[1])
@@ -384,7 +384,7 @@ class StationRuntime:
     def _hold(self, t: float, phase: str, fault: str | None, fix: tuple[float, float] | None) -> None:
         """Robots commanded zero; the tracker still takes the fix."""
         self._target = self.station.tracker.update(t, fix)
-        self._commands = np.zeros((3, 2))
+        self._commands = np.zeros((len(self.robot_ids), 2))
         self._phase, self._fault = phase, fault
 
     def _pause(self, t: float, silent: tuple[int, ...], fix: tuple[float, float] | None) -> None:
@@ -423,12 +423,8 @@ class StationRuntime:
         self._phase, self._fault = res.phase, res.fault
 
     def _send_velocities(self, t: float) -> None:
-        xdot = [0.0] * MAX_VELOCITY_ELEMENTS
-        ydot = [0.0] * MAX_VELOCITY_ELEMENTS
-        for k, rid in enumerate(self.robot_ids):
-            xdot[rid - 1], ydot[rid - 1] = float(self._commands[k, 0]), float(self._commands[k, 1])
-        self._send(self._mav.MAVLink_cs_velocity_cmd_message(
-            _time_us(t), xdot, ydot, self._seq, max(self.robot_ids)))
+        for msg in pack_velocity_commands(self._mav, _time_us(t), self._seq, self.robot_ids, self._commands.tolist()):
+            self._send(msg)
         self._seq = (self._seq + 1) % 65536
 
     def _send_obstacles(self, t: float) -> None:

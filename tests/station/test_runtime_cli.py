@@ -86,6 +86,8 @@ def test_bad_options_are_one_line_with_exit_2(key_file: Path) -> None:
                                 "--rate-hz")
     assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", ESCORT, "--key-file", str(key_file),
                                         "--robot-ids", "1,2"), "--robot-ids", "three distinct")
+    assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", ESCORT, "--key-file", str(key_file),
+                                        "--robot-ids", "1,2,5"), "--robot-ids", "distinct system ids in 1..4")
 
 
 class BusRig:
