@@ -22,7 +22,7 @@ from types import FrameType
 from typing import NoReturn, TextIO
 
 from station.clock import WallClock
-from station.command_pack import MAX_COMMANDED_ROBOT_ID
+from station.command_pack import MAX_COMMANDED_ROBOT_ID, check_robot_ids
 from station.link import Link, LinkError, open_link
 from station.link.keys import KeyFileError, load_key_file
 from station.missions import MissionError, load_mission
@@ -69,11 +69,16 @@ def _robot_ids(text: str) -> tuple[int, ...]:
     return ids
 
 
-def _check_robot_count(ids: tuple[int, ...], robots: int) -> None:
-    if len(ids) != robots:
+def _mission_robot_ids(ids: tuple[int, ...] | None, robots: int) -> tuple[int, ...]:
+    """--robot-ids (or 1..N) checked against the mission's robot count and the command message."""
+    if ids is not None and len(ids) != robots:
         count = _COUNT_WORDS[robots] if robots < len(_COUNT_WORDS) else str(robots)
         raise UsageError(f"--robot-ids: need {count} distinct system ids (the mission has {robots} robots), "
                          f"got {','.join(map(str, ids))}")
+    try:
+        return check_robot_ids(tuple(range(1, robots + 1)) if ids is None else ids, robots)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -168,8 +173,7 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     mission = load_mission(args.mission)
-    if args.robot_ids is not None:
-        _check_robot_count(args.robot_ids, mission.robot_count)
+    robot_ids = _mission_robot_ids(args.robot_ids, mission.robot_count)
     tlog = _tlog_path(args.log) if args.log else None
     display = _Display(out, args.quiet)
     link = _open(args, tlog)
@@ -183,7 +187,7 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     display.message(f"mission {mission.name} ({mission.kind}) over {args.link}"
                     + (f", logging to {tlog}" if tlog else ""))
     try:
-        runtime = StationRuntime(link, mission, WallClock(), robot_ids=args.robot_ids, config=config,
+        runtime = StationRuntime(link, mission, WallClock(), robot_ids=robot_ids, config=config,
                                  log=display.message)
     except ValueError as exc:
         link.close()

@@ -348,7 +348,7 @@ def _checked_formation(table: _Table, formation: Formation) -> Formation:
         table.fail("", f"singular shape: {exc}")
     distance_m, i, j = closest_pair(xy)
     if distance_m < MIN_ROBOT_SPACING_M - 1e-9:
-        table.fail("", f"robots {i + 1} and {j + 1} would be {distance_m:.3g} m apart, closer than "
+        table.fail("", f"robots {i + 1} and {j + 1} would be {round(distance_m, 6):.3g} m apart, closer than "
                        f"{MIN_ROBOT_SPACING_M:g} m (their bodies touch)")
     return formation
 
@@ -369,7 +369,7 @@ def _entrapment_path(table: _Table, final_table: _Table, safe: Shape | Formation
     between them (sampled; named as the safe shape, where the tightening starts)."""
     a, b = as_formation(safe).values, as_formation(final).values
     n_sides = len(as_formation(final).sides_m)
-    for step in range(ENTRAPMENT_PATH_SAMPLES + 1):
+    for step in (0, ENTRAPMENT_PATH_SAMPLES, *range(1, ENTRAPMENT_PATH_SAMPLES)):  # the two ends first
         s = step / ENTRAPMENT_PATH_SAMPLES
         blend = [x + s * (y - x) for x, y in zip(a, b, strict=True)]
         shape: Shape | Formation = (Shape(*blend) if isinstance(final, Shape)
@@ -397,7 +397,7 @@ def _entrapment_path(table: _Table, final_table: _Table, safe: Shape | Formation
                  "escape window")
         closest_m, i, j = closest_pair(xy)
         if closest_m < MIN_ROBOT_SPACING_M - 1e-9:
-            fail(f"at {where} robots {i + 1} and {j + 1} would be {closest_m:.3g} m apart, closer than "
+            fail(f"at {where} robots {i + 1} and {j + 1} would be {round(closest_m, 6):.3g} m apart, closer than "
                  f"{MIN_ROBOT_SPACING_M:g} m (their bodies touch)")
 
 

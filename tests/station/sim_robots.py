@@ -6,11 +6,13 @@
 from __future__ import annotations
 
 import itertools
+import math
 import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from station.cluster import wrap_pi
 from station.link import Link, open_link
 from station.link.codec import dialect
 from station.runtime import POSITIONING_SYSTEM_ID, station_unsigned_msgids
@@ -18,6 +20,19 @@ from station.runtime import POSITIONING_SYSTEM_ID, station_unsigned_msgids
 KEY = bytes(range(7, 39))
 WATCHDOG_S = 0.5
 _channels = itertools.count()
+
+
+def unicycle_step(poses: np.ndarray, velocities: np.ndarray, dt_s: float) -> None:
+    """Move differential-drive robots (rows x, y, th) one step under velocity commands (rows xdot, ydot), in place:
+    each turns toward its command (heading loop, at most 3 rad/s) and drives along its heading."""
+    for i in range(len(poses)):
+        speed = math.hypot(*velocities[i])
+        if speed > 1e-9:
+            err = wrap_pi(math.atan2(velocities[i, 1], velocities[i, 0]) - poses[i, 2])
+            poses[i, 2] = wrap_pi(poses[i, 2] + max(-3.0, min(3.0, 8.0 * err)) * dt_s)
+            fwd = speed * max(0.0, math.cos(err))
+            poses[i, 0] += fwd * math.cos(poses[i, 2]) * dt_s
+            poses[i, 1] += fwd * math.sin(poses[i, 2]) * dt_s
 
 
 def new_channel() -> str:
@@ -77,13 +92,14 @@ class SimRobot:
 
 class Testbed:
     __test__ = False  # not a pytest class
-    """Three SimRobots and a positioning system on one virtual CAN FD bus with the station's link."""
+    """SimRobots (one per row of poses, ids 1..N) and a positioning system on one virtual CAN FD bus with the
+    station's link."""
 
     def __init__(self, poses: np.ndarray, *, station_tlog: str | None = None) -> None:
         self.url = url = new_channel()
         self.station_link = open_link(url, key=KEY, tlog=station_tlog, unsigned_msgids=station_unsigned_msgids())
         self.robots = [SimRobot(i + 1, open_link(url, key=KEY, system_id=i + 1, component_id=1),
-                                np.array(poses[i], dtype=float)) for i in range(3)]
+                                np.array(poses[i], dtype=float)) for i in range(len(poses))]
         # The positioning system is wired to the station and sends unsigned (protocol/README.md).
         self.positioning = open_link(url, signing=False, system_id=POSITIONING_SYSTEM_ID, component_id=1)
 

@@ -15,3 +15,6 @@ def test_benchmark_writes_positive_medians_for_every_route(tmp_path: Path) -> No
     for key in ("control_cycle_median_us", "station_step_median_us", "numpy_kinematics_median_us"):
         assert numbers[key] > 0.0
     assert numbers["cycles"] == 50
+    sizes = numbers["by_robot_count"]
+    assert sorted(int(n) for n in sizes) == [2, 3, 4, 6, 10, 12]
+    assert all(row["control_cycle_median_us"] > 0.0 and row["station_step_median_us"] > 0.0 for row in sizes.values())

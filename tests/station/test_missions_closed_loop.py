@@ -11,6 +11,7 @@ import pytest
 from station.cluster import forward, handedness, wrap_pi
 from station.cycle import ClusterStation
 from station.missions import EXAMPLES_DIR, load_mission
+from tests.station.sim_robots import unicycle_step
 
 DT_S = 0.05
 SCATTERED = np.array([[3.0, -2.0, 0.0], [0.5, 2.5, 2.0], [-1.5, -3.0, 1.0]])  # counter-clockwise numbering
@@ -32,14 +33,7 @@ def run(station: ClusterStation, duration_s: float, poses: np.ndarray, unicycle:
         res = station.step(t, poses, fix)
         v = res.robot_velocities
         if unicycle:
-            for i in range(3):  # heading loop on the robot: turn toward the command, drive along the heading
-                speed = math.hypot(*v[i])
-                if speed > 1e-9:
-                    err = wrap_pi(math.atan2(v[i, 1], v[i, 0]) - poses[i, 2])
-                    poses[i, 2] = wrap_pi(poses[i, 2] + max(-3.0, min(3.0, 8.0 * err)) * DT_S)
-                    fwd = speed * max(0.0, math.cos(err))
-                    poses[i, 0] += fwd * math.cos(poses[i, 2]) * DT_S
-                    poses[i, 1] += fwd * math.sin(poses[i, 2]) * DT_S
+            unicycle_step(poses, v, DT_S)  # heading loop on the robot: turn toward the command, drive along it
         else:
             poses[:, 0:2] += v * DT_S
         yield t, res, target, poses

@@ -88,6 +88,12 @@ def test_bad_options_are_one_line_with_exit_2(key_file: Path) -> None:
                                         "--robot-ids", "1,2"), "--robot-ids", "three distinct")
     assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", ESCORT, "--key-file", str(key_file),
                                         "--robot-ids", "1,2,5"), "--robot-ids", "distinct system ids in 1..4")
+    four = str(EXAMPLES_DIR / "escort_4.toml")
+    assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", four, "--key-file", str(key_file),
+                                        "--robot-ids", "1,2,3"), "--robot-ids", "four distinct", "has 4 robots")
+    ten = str(EXAMPLES_DIR / "escort_10.toml")
+    assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", ten, "--key-file", str(key_file)),
+                                "need 10 distinct system ids", "CS_VELOCITY_CMD carries robot ids 1..4")
 
 
 class BusRig:
