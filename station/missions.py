@@ -362,6 +362,23 @@ def _shape_xy(shape: Shape | Formation, signed_beta: bool) -> np.ndarray:
     return positions(shape)
 
 
+def _enclosure_problem(xy: np.ndarray) -> str | None:
+    """Why robots at xy (N x 2, centroid at the origin) do not entrap a target at their centroid, or None."""
+    n = len(xy)
+    crossing = polygon_crossing(xy)
+    if crossing is not None:
+        e1, e2 = (f"{k % n + 1}-{(k + 1) % n + 1}" for k in crossing)
+        return (f"the polygon of robots 1..{n} crosses itself (edges {e1} and {e2}): an entrapment needs the robots "
+                "in order around the target")
+    if not inside_polygon(xy, np.zeros(2)):
+        return f"the target (the centroid) is outside the polygon of robots 1..{n} in order: an escape window"
+    closest_m, i, j = closest_pair(xy)
+    if closest_m < MIN_ROBOT_SPACING_M - 1e-9:
+        return (f"robots {i + 1} and {j + 1} would be {round(closest_m, 6):.3g} m apart, closer than "
+                f"{MIN_ROBOT_SPACING_M:g} m (their bodies touch)")
+    return None
+
+
 def _entrapment_path(table: _Table, final_table: _Table, safe: Shape | Formation, final: Shape | Formation,
                      signed_beta: bool) -> None:
     """The escape-window check: the target (the centroid) inside the polygon of robots 1..N, in order, for the safe
@@ -374,31 +391,16 @@ def _entrapment_path(table: _Table, final_table: _Table, safe: Shape | Formation
         blend = [x + s * (y - x) for x, y in zip(a, b, strict=True)]
         shape: Shape | Formation = (Shape(*blend) if isinstance(final, Shape)
                                     else Formation(tuple(blend[:n_sides]), tuple(blend[n_sides:])))
-        last = step == ENTRAPMENT_PATH_SAMPLES
-        where = "the safe shape" if step == 0 else "the final shape" if last else f"{s:.0%} of the way to the final"
-
-        def fail(reason: str, last: bool = last) -> None:
-            if last:
-                final_table.fail("", reason)
-            table.fail("safe", reason)
-
         try:
-            xy = _shape_xy(shape, signed_beta)
+            problem = _enclosure_problem(_shape_xy(shape, signed_beta))
         except SingularConfigurationError as exc:
-            fail(f"tightening from the safe shape passes a singular shape at {where}: {exc}")
-        n = len(xy)
-        crossing = polygon_crossing(xy)
-        if crossing is not None:
-            e1, e2 = (f"{k % n + 1}-{(k + 1) % n + 1}" for k in crossing)
-            fail(f"at {where} the polygon of robots 1..{n} crosses itself (edges {e1} and {e2}): an entrapment "
-                 "needs the robots in order around the target")
-        if not inside_polygon(xy, np.zeros(2)):
-            fail(f"at {where} the target (the centroid) is outside the polygon of robots 1..{n} in order: an "
-                 "escape window")
-        closest_m, i, j = closest_pair(xy)
-        if closest_m < MIN_ROBOT_SPACING_M - 1e-9:
-            fail(f"at {where} robots {i + 1} and {j + 1} would be {round(closest_m, 6):.3g} m apart, closer than "
-                 f"{MIN_ROBOT_SPACING_M:g} m (their bodies touch)")
+            problem = f"the shape is singular: {exc}"
+        if problem is None:
+            continue
+        if step == ENTRAPMENT_PATH_SAMPLES:
+            final_table.fail("", f"at the final shape {problem}")
+        where = "the safe shape" if step == 0 else f"{s:.0%} of the way to the final shape"
+        table.fail("safe", f"at {where} {problem}")
 
 
 def _gains(top: _Table, robots: int) -> dict[str, PidGains]:
@@ -418,8 +420,8 @@ def _gains(top: _Table, robots: int) -> dict[str, PidGains]:
     gains_t.finish()
     if robots == 3:
         return read
-    return {name: read["p" if name[0] == "p" else "beta" if name.startswith("beta") else name]
-            for name in regulated_names(robots)}
+    shared = {name: name.rstrip("0123456789") for name in regulated_names(robots)}  # p2..pN -> p, beta3.. -> beta
+    return {name: read[key] for name, key in shared.items()}
 
 
 def _robot_avoidance(av: _Table, shapes: list[Shape | Formation], signed_beta: bool) -> RobotAvoidanceConfig | None:
