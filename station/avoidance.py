@@ -5,18 +5,21 @@ Every pair of robots (i, j) closer than the influence radius R carries the paper
 nu = xi = 1) on their distance d:
     V = (min{0, (d^2 - R^2)/(d^2 - r^2)})^2,
     for r < d < R:  dV/dr_i = 4 (R^2 - r^2)(d^2 - R^2)(r_i - r_j) / (d^2 - r^2)^3
-(DESIGN.md's gradient, which points toward robot j). As in the firmware's obstacle avoidance, each pair's gradient
-is saturated to gradient_limit = max_speed_mps / gain_m2ps, a pair at d <= r (an emergency) contributes the full
-limit along the line between them, and each robot's sum is saturated again; robot i's repulsive velocity is
-v_i = -gain grad_i. Those velocities enter the cluster space, not the robots: the station adds
+(the gradient of firmware/core/avoidance.h, pointing toward robot j). As in the firmware's obstacle avoidance,
+each pair's gradient is saturated to gradient_limit = max_speed_mps / gain_m2ps, a pair at d <= r (an emergency)
+contributes the full limit along the line between them, and each robot's sum is saturated again; robot i's
+repulsive velocity is v_i = -gain grad_i. The default limit (10 m/s, far above any robot's speed) keeps the barrier
+steep: near r the repulsion outweighs the PID's pull, whatever the formation's size, and the speed limit below
+then slows the whole cluster while a pair is that close.
+Those velocities enter the cluster space, not the robots: the station adds
     Cdot_shape = (shape rows of J(R)) v
 to the PID's commands of the shape variables (p_k, beta_k), and J^-1 maps the sum, so the one-factor speed limit
 keeps the direction of the whole cluster command, avoidance included. Only the centroid and orientation rows of
 J(R) v are left out: they are a rigid motion of the whole formation (a translation and a turn about the centroid),
 which changes no distance between robots. So every pairwise distance changes exactly as the robot-level potential
 field would make it, while the cluster's position and orientation stay the mission's (the centroid keeps on the
-target). This is the cluster-space collision avoidance of Kitts, Stanhouse and Chindaphorn (2009), written for
-any number of robots.
+target). This is the cluster-space collision avoidance of Kitts, Stanhouse and Chindaphorn (IROS 2009, the paper's
+reference [15]), written for any number of robots.
 
 Stateless: RobotAvoidance holds its validated configuration only.
 """

@@ -23,7 +23,7 @@ The closed form:
     s_x = sum_k p_k cos beta_k,  s_y = sum_k p_k sin beta_k,  m = |s|,  sigma = atan2(s_y, s_x)
     x1 = xc + (m / N) sin thc,            y1 = yc + (m / N) cos thc,            th1 = phi1 - thc
     xk = x1 - p_k sin(thc + sigma - beta_k),  yk = y1 - p_k cos(thc + sigma - beta_k),  thk = phik - thc
-For N = 3, m^2 = p^2 + q^2 + 2 p q cos(beta) = kappa and sigma is DESIGN.md's a: the 3-robot formula.
+For N = 3, m^2 = p^2 + q^2 + 2 p q cos(beta) = kappa and sigma is station.cluster's a: the 3-robot formula.
 Velocities (the inverse Jacobian applied to Cdot, O(N)): with sdot = sum_k (pdot_k e_k + p_k betadot_k e_k'),
 e_k = (cos beta_k, sin beta_k), e_k' = (-sin beta_k, cos beta_k):
     mdot = (s . sdot) / m,   sigmadot = (s x sdot) / m^2
