@@ -50,6 +50,7 @@ from station.cluster_common import DEFAULT_LIMITS, SingularConfigurationError, S
 
 __all__ = [
     "MAX_CLUSTER_ROBOTS",
+    "MIN_CLUSTER_ROBOTS",
     "ShapeTerms",
     "check_formation",
     "forward",
@@ -64,6 +65,7 @@ __all__ = [
     "robot_count_of",
     "shape_rates_values",
     "shape_terms",
+    "split",
 ]
 
 # The kinematics hold any N in this range; how many robots fly is the link's business.
@@ -160,7 +162,7 @@ def split(c: list[float], n: int) -> tuple[list[float], list[float]]:
 
 def inverse_values(c: list[float], n: int, terms: ShapeTerms) -> list[float]:
     """Inverse position kinematics on plain floats: R (3n) of C (3n) with the shape's terms. No checks."""
-    cosines, sines, _, _, m, sigma = terms
+    m, sigma = terms[4], terms[5]
     xc, yc, thc = c[0], c[1], c[2]
     x1 = xc + m / n * math.sin(thc)
     y1 = yc + m / n * math.cos(thc)
