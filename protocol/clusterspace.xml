@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!-- clusterspace MAVLink 2 dialect: robot telemetry, broadcast velocity commands, obstacles, HIL lockstep.
-     Message ids 42100-42105 (free in every dialect shipped with pymavlink 2.4.50; ICAROUS uses 42000-42001).
+     Message ids 42100-42107 (free in every dialect shipped with pymavlink 2.4.50; ICAROUS uses 42000-42001).
      Frames as in DESIGN.md: global frame x east, y north, metres; headings counter-clockwise from +x, radians,
      wrapped to (-pi, pi]. Every float is IEEE 754 single precision, little-endian on the wire. -->
 <mavlink>
@@ -96,12 +96,37 @@
       <field type="uint32_t" name="can_tx_frames_total">CAN frames the firmware has written to its CAN connection so far, this step's included (lockstep, as radio_tx_bytes_total), count, wraps at 2^32.</field>
     </message>
     <message id="42105" name="CS_TARGET_FIX">
-      <description>A position fix of the target from the positioning system (system id 250), injected at the station's end of its link (a wired positioning system: no radio airtime).</description>
-      <field type="uint64_t" name="time_us" units="us">Time of the fix, microseconds (station clock; in HIL lockstep: simulated time).</field>
+      <description>A position fix of the target from the positioning system (system id 250), signed with the positioning system's own key (not the link key); the station accepts it only with a good signature and a signing time inside its window.</description>
+      <field type="uint64_t" name="time_us" units="us">Time of the fix on the positioning system's clock, microseconds (in HIL: simulated time); informative: the station orders and ages fixes by their signing time.</field>
       <field type="float" name="x_m" units="m">Target position x (east), global frame, metres; meaningful only when valid = 1.</field>
       <field type="float" name="y_m" units="m">Target position y (north), global frame, metres; meaningful only when valid = 1.</field>
       <field type="uint8_t" name="valid">1 when the fix holds a position, 0 when the positioning system lost the target (x_m and y_m are ignored).</field>
       <field type="uint8_t" name="quality" units="%">Fix quality, percent (0..100, 100 best); 0 with valid = 0.</field>
+    </message>
+    <message id="42106" name="CS_LINK_STATUS">
+      <description>Link and session diagnostics of one node, at 1 Hz: a robot sends it (signed) with its heartbeat and on its first control tick; the station writes its own into its .tlog. Every counter counts since boot (the station: since start), wraps at 2^32.</description>
+      <field type="uint64_t" name="time_us" units="us">Sender's time (robot: since boot, in HIL lockstep simulated time; station: its clock), microseconds.</field>
+      <field type="uint64_t" name="session_time_us" units="us">station_time_us of the CS_SESSION_OPEN that opened the robot's session, microseconds; 0 while no session is open (the station: 0).</field>
+      <field type="uint32_t" name="boot_nonce">Random number the robot drew at boot (never 0); the station must quote it in CS_SESSION_OPEN. The station: 0.</field>
+      <field type="uint32_t" name="rx_crc_errors">Received frames dropped for a bad CRC, count.</field>
+      <field type="uint32_t" name="rx_unsigned">Received unsigned packets rejected by the signing policy, count.</field>
+      <field type="uint32_t" name="rx_bad_signature">Received packets rejected for a wrong signature, count.</field>
+      <field type="uint32_t" name="rx_replayed">Received signed packets rejected as replays (timestamp not increasing for their stream), count.</field>
+      <field type="uint32_t" name="rx_stale">Robot: velocity commands older than CMD_MAX_AGE; station: target fixes whose signing time is outside its window, count.</field>
+      <field type="uint32_t" name="rx_old_session">Robot: packets of no session opened since boot (before the opening, older than it, or a CS_SESSION_OPEN quoting another boot's nonce); station: new streams older than its window, count.</field>
+      <field type="uint32_t" name="rx_unknown_msgid">Frame headers with a message id outside the dialect, dropped at the header, count.</field>
+      <field type="uint32_t" name="rx_bad_flags">Frame headers with unknown incompatibility flags, dropped at the header, count.</field>
+      <field type="uint32_t" name="rx_bad_length">Frame headers whose payload length is impossible for their message id (0 or above its longest), dropped at the header, count.</field>
+      <field type="uint32_t" name="rx_can_gaps">CAN FD frames lost to sequence gaps of their source, count.</field>
+      <field type="uint32_t" name="rx_streams_full">Signed packets of a new stream refused because the stream table was full, count.</field>
+      <field type="uint32_t" name="fixes_rejected">Robot: UWB fixes its estimator rejected (innovation gate); station: target fixes rejected for any reason (unsigned, bad signature, replayed, stale, implausible, wrong sender), count.</field>
+    </message>
+    <message id="42107" name="CS_SESSION_OPEN">
+      <description>Station to one robot: opens a session of the robot's present boot (it quotes the boot nonce of the robot's CS_LINK_STATUS) and gives the robot the station's clock. Signed; the robot arms only on this message with arm = 1. Packets signed before it are refused afterwards.</description>
+      <field type="uint64_t" name="station_time_us" units="us">Station time when sent, microseconds: the clock of CS_VELOCITY_CMD.station_time_us, from which the robot judges a command's age.</field>
+      <field type="uint32_t" name="boot_nonce">The boot nonce of the robot's CS_LINK_STATUS; a robot refuses any other value.</field>
+      <field type="uint8_t" name="target_system">System id of the robot.</field>
+      <field type="uint8_t" name="arm">1: open the session and arm; 0: open it disarmed (parameters and commands accepted, motors off).</field>
     </message>
   </messages>
 </mavlink>

@@ -73,17 +73,20 @@ int cs_app_hil_input(cs_app_t *app, const uint8_t *bytes, size_t length, size_t 
     size_t offset = 0u;
     int result = 0;
     mavlink_message_t msg;
-    while (offset < length && result == 0) { /* each pass consumes at least one byte */
+    /* Each pass consumes input or takes a message the parser held after a resynchronisation (see link.c). */
+    for (size_t pass = 0; pass <= length + CS_MAV_MAX_PACKET_LEN / 12u + 1u && result == 0; pass++) {
         size_t used = 0u;
-        if (cs_mav_rx_bytes(&app->hil_rx, &app->hil_parser, bytes + offset, length - offset, &used, &msg) == 1) {
-            if (msg.msgid == MAVLINK_MSG_ID_CS_HIL_SENSORS) {
-                take_sensors(app, &msg);
-                result = 1;
-            } else {
-                app->counters.hil_other++;
-            }
-        }
+        const int r = cs_mav_rx_bytes(&app->hil_rx, &app->hil_parser, bytes + offset, length - offset, &used, &msg);
         offset += used;
+        if (r != 1) {
+            break;
+        }
+        if (msg.msgid == MAVLINK_MSG_ID_CS_HIL_SENSORS) {
+            take_sensors(app, &msg);
+            result = 1;
+        } else {
+            app->counters.hil_other++;
+        }
     }
     *consumed = offset;
     return result;

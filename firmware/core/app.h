@@ -54,7 +54,8 @@ typedef struct {
     cs_app_counters_t counters;
 } cs_app_t;
 
-/// Fills cfg with cs_robot_config_default, system id 1, no key, radio on, CAN off, timestamp base 0.
+/// Fills cfg with cs_robot_config_default, system id 1, no key, radio on, CAN off, timestamp base 0 and boot nonce 0:
+/// the port must set link.boot_nonce (its best entropy, never 0) before cs_app_init.
 void cs_app_config_default(cs_app_config_t *cfg);
 
 /// Initialises app from cfg; io is the port's HAL whose radio_write / can_write the link uses (it must outlive app).

@@ -9,7 +9,7 @@ static const uint32_t g_unsigned_ids[] = {MAVLINK_MSG_ID_HEARTBEAT};
 
 int cs_link_init(cs_link_t *link, const cs_link_config_t *cfg, const cs_hal_t *io) {
     if (link == NULL || cfg == NULL || io == NULL || cfg->system_id < 1u || cfg->system_id > CS_LINK_MAX_ROBOT_ID ||
-        (!cfg->use_radio && !cfg->use_can) || (cfg->use_radio && io->radio_write == NULL) ||
+        cfg->boot_nonce == 0u || (!cfg->use_radio && !cfg->use_can) || (cfg->use_radio && io->radio_write == NULL) ||
         (cfg->use_can && io->can_write == NULL)) {
         return CS_ERR_ARGUMENT;
     }
@@ -39,6 +39,8 @@ int cs_link_init(cs_link_t *link, const cs_link_config_t *cfg, const cs_hal_t *i
     (void)cs_canfd_rx_init(&link->can_rx);
     (void)cs_canfd_rx_limit(&link->can_rx, CS_LINK_CAN_PARSERS); /* one MAVLink parser per source entry */
     (void)cs_canfd_tx_init(&link->can_tx, cfg->system_id);
+    (void)cs_session_init(&link->session, cfg->boot_nonce);
+    link->status_due = true; /* the station learns the boot nonce from the first tick on */
     return CS_OK;
 }
 
@@ -57,7 +59,7 @@ static uint64_t sign_time_10us(const cs_link_t *link, uint64_t now_us) {
 }
 
 static uint8_t can_priority(uint32_t msgid) {
-    if (msgid == MAVLINK_MSG_ID_CS_ROBOT_STATE) {
+    if (msgid == MAVLINK_MSG_ID_CS_ROBOT_STATE || msgid == MAVLINK_MSG_ID_CS_LINK_STATUS) {
         return CS_CANFD_PRIO_TELEMETRY;
     }
     if (msgid == MAVLINK_MSG_ID_COMMAND_ACK) {
@@ -179,6 +181,39 @@ static int send_state(cs_link_t *link, const cs_robot_t *robot, uint64_t now_us)
     return send_msg(link, MAVLINK_MSG_ID_CS_ROBOT_STATE, &m, sizeof m, now_us);
 }
 
+void cs_link_status_message(const cs_link_t *link, const cs_robot_t *robot, uint64_t now_us,
+                            mavlink_cs_link_status_t *st) {
+    if (link == NULL || robot == NULL || st == NULL) {
+        return;
+    }
+    const cs_mav_rx_counters_t *rx = &link->rx.counters;
+    memset(st, 0, sizeof(*st));
+    st->time_us = now_us;
+    st->session_time_us = link->session.open ? link->session.opened_station_us : 0u;
+    st->boot_nonce = link->session.boot_nonce;
+    st->rx_crc_errors = rx->crc_errors;
+    st->rx_unsigned = rx->unsigned_rejected;
+    st->rx_bad_signature = rx->bad_signature;
+    st->rx_replayed = rx->replayed;
+    st->rx_stale = link->counters.stale_commands;
+    st->rx_old_session = rx->too_old + link->counters.no_session;
+    st->rx_unknown_msgid = rx->unknown_msgid;
+    st->rx_bad_flags = rx->bad_flags;
+    st->rx_bad_length = rx->bad_length;
+    st->rx_can_gaps = link->can_rx.counters.lost;
+    st->rx_streams_full = rx->streams_full;
+    cs_robot_status_t rs;
+    cs_robot_status(robot, &rs);
+    st->fixes_rejected = rs.uwb_rejected;
+}
+
+static int send_link_status(cs_link_t *link, const cs_robot_t *robot, uint64_t now_us) {
+    mavlink_cs_link_status_t st;
+    cs_link_status_message(link, robot, now_us, &st);
+    link->status_due = false;
+    return send_msg(link, MAVLINK_MSG_ID_CS_LINK_STATUS, &st, sizeof st, now_us);
+}
+
 static int send_heartbeat(cs_link_t *link, const cs_robot_t *robot, uint64_t now_us) {
     cs_robot_status_t st;
     cs_robot_status(robot, &st);
@@ -220,6 +255,9 @@ int cs_link_service(cs_link_t *link, const cs_robot_t *robot, uint64_t now_us, u
     if ((due_mask & CS_LINK_DUE_HEARTBEAT) != 0u) {
         sent += send_heartbeat(link, robot, now_us);
     }
+    if ((due_mask & CS_LINK_DUE_HEARTBEAT) != 0u || link->status_due) {
+        sent += send_link_status(link, robot, now_us);
+    }
     return sent;
 }
 
@@ -235,11 +273,21 @@ static void on_velocity(cs_link_t *link, cs_robot_t *robot, const mavlink_messag
         link->counters.not_for_us++;
     } else if (!link->armed) {
         link->counters.commands_disarmed++;
-    } else if (cs_robot_set_command(robot, cmd.xdot_mps[element], cmd.ydot_mps[element], now_us) == CS_OK) {
-        link->cmd_seq = cmd.seq;
-        link->counters.commands_accepted++;
+    } else if (!cs_is_finite_f(cmd.xdot_mps[element]) || !cs_is_finite_f(cmd.ydot_mps[element])) {
+        link->counters.commands_invalid++; /* before the age check: a refused command must not move the clock */
     } else {
-        link->counters.commands_invalid++;
+        const float max_age_s = cs_param(cs_robot_params(robot), CS_PARAM_CMD_MAX_AGE);
+        const int fresh = cs_session_take_command(&link->session, cmd.station_time_us, now_us,
+                                                  (uint64_t)(max_age_s * 1e6f));
+        if (fresh == CS_ERR_REJECTED) {
+            link->counters.stale_commands++;
+        } else if (fresh != CS_OK ||
+                   cs_robot_set_command(robot, cmd.xdot_mps[element], cmd.ydot_mps[element], now_us) != CS_OK) {
+            link->counters.commands_invalid++;
+        } else {
+            link->cmd_seq = cmd.seq;
+            link->counters.commands_accepted++;
+        }
     }
 }
 
@@ -340,12 +388,14 @@ static void on_command(cs_link_t *link, cs_robot_t *robot, const mavlink_message
         return;
     }
     uint8_t result = MAV_RESULT_ACCEPTED;
-    if (cmd.command == MAV_CMD_COMPONENT_ARM_DISARM && (cmd.param1 == 1.0f || cmd.param1 == 0.0f) &&
-        (cmd.param2 == 0.0f || cmd.param2 == LINK_FORCE_MAGIC)) {
-        link->armed = cmd.param1 == 1.0f;
-        if (!link->armed) {
-            cs_robot_clear_command(robot);
-        }
+    const bool arm_or_disarm = cmd.command == MAV_CMD_COMPONENT_ARM_DISARM &&
+                               (cmd.param2 == 0.0f || cmd.param2 == LINK_FORCE_MAGIC);
+    if (arm_or_disarm && cmd.param1 == 0.0f) {
+        link->armed = false;
+        cs_robot_clear_command(robot);
+    } else if (arm_or_disarm && cmd.param1 == 1.0f) {
+        link->counters.arm_refused++; /* it carries no boot nonce: a recording could replay it */
+        result = MAV_RESULT_DENIED;
     } else if (cmd.command == MAV_CMD_DO_PAUSE_CONTINUE && (cmd.param1 == 0.0f || cmd.param1 == 1.0f)) {
         if (cmd.param1 == 0.0f) {
             cs_robot_clear_command(robot);
@@ -359,7 +409,54 @@ static void on_command(cs_link_t *link, cs_robot_t *robot, const mavlink_message
     queue_ack(link, cmd.command, result, msg);
 }
 
+static void on_session_open(cs_link_t *link, cs_robot_t *robot, const mavlink_message_t *msg, uint64_t now_us) {
+    mavlink_cs_session_open_t so;
+    mavlink_msg_cs_session_open_decode(msg, &so);
+    if (so.target_system != link->cfg.system_id) {
+        link->counters.not_for_us++;
+        return;
+    }
+    if (so.arm > 1u) {
+        link->counters.commands_invalid++;
+        return;
+    }
+    const int opened = cs_session_open(&link->session, so.boot_nonce, so.station_time_us, now_us);
+    if (opened == CS_ERR_REJECTED) {
+        link->counters.no_session++; /* another boot's session: a recording, or a station that missed the reboot */
+        return;
+    }
+    if (opened != CS_OK) {
+        link->counters.commands_invalid++;
+        return;
+    }
+    const uint64_t sign_ts = cs_mav_signature_timestamp(msg);
+    if (sign_ts > 0u) {
+        (void)cs_mav_rx_set_floor(&link->rx, sign_ts, msg);
+        /* From now on sign on the station's time base (MAVLink's epoch when the station signs on it). */
+        const uint64_t elapsed_10us = now_us / 10u;
+        link->cfg.timestamp_base_10us = sign_ts > elapsed_10us ? sign_ts - elapsed_10us : 0u;
+    }
+    link->armed = so.arm == 1u;
+    if (!link->armed) {
+        cs_robot_clear_command(robot);
+    }
+    link->status_due = true;
+    queue_ack(link, MAV_CMD_COMPONENT_ARM_DISARM, MAV_RESULT_ACCEPTED, msg);
+}
+
 static void dispatch(cs_link_t *link, cs_robot_t *robot, const mavlink_message_t *msg, uint64_t now_us) {
+    if (msg->msgid == MAVLINK_MSG_ID_CS_SESSION_OPEN) {
+        on_session_open(link, robot, msg, now_us);
+        return;
+    }
+    if (msg->msgid == MAVLINK_MSG_ID_HEARTBEAT) {
+        link->counters.ignored++; /* discovery only: it changes nothing */
+        return;
+    }
+    if (!link->session.open) {
+        link->counters.no_session++;
+        return;
+    }
     switch (msg->msgid) {
     case MAVLINK_MSG_ID_CS_VELOCITY_CMD:
         on_velocity(link, robot, msg, now_us);
@@ -380,7 +477,7 @@ static void dispatch(cs_link_t *link, cs_robot_t *robot, const mavlink_message_t
         on_command(link, robot, msg);
         break;
     default:
-        link->counters.ignored++; /* HEARTBEAT and messages for other systems */
+        link->counters.ignored++; /* messages for other systems or of no use to a robot */
         break;
     }
 }
@@ -391,14 +488,18 @@ static int feed(cs_link_t *link, cs_robot_t *robot, cs_mav_parser_t *parser, con
     int accepted = 0;
     size_t offset = 0;
     mavlink_message_t msg;
-    while (offset < length) { /* each pass consumes at least one byte */
+    /* Each pass consumes input or takes a packet the parser held (a frame found again after a resynchronisation):
+       at most length passes plus one per packet it holds (a packet is at least 12 bytes) plus the last. */
+    for (size_t pass = 0; pass <= length + CS_MAV_MAX_PACKET_LEN / 12u + 1u; pass++) {
         size_t used = 0;
-        if (cs_mav_rx_bytes(&link->rx, parser, bytes + offset, length - offset, &used, &msg) == 1) {
-            *signed_accepted = *signed_accepted || (msg.incompat_flags & MAVLINK_IFLAG_SIGNED) != 0u;
-            dispatch(link, robot, &msg, now_us);
-            accepted++;
-        }
+        const int r = cs_mav_rx_bytes(&link->rx, parser, bytes + offset, length - offset, &used, &msg);
         offset += used;
+        if (r != 1) {
+            break;
+        }
+        *signed_accepted = *signed_accepted || (msg.incompat_flags & MAVLINK_IFLAG_SIGNED) != 0u;
+        dispatch(link, robot, &msg, now_us);
+        accepted++;
     }
     return accepted;
 }

@@ -1,28 +1,38 @@
 /// clusterspace firmware: the robot's MAVLink link to the station, over the radio byte stream and/or CAN FD.
 ///
 /// Receive: bytes (cs_link_radio_input) or CAN frames (cs_link_can_input, reassembled per source by canfd_stream)
-/// go through one cs_mav_rx_t. Signing policy with a key: every packet must be signed (good signature, timestamp
-/// increasing per stream) except HEARTBEAT, which may come unsigned and changes nothing. Without a key (insecure
-/// mode) everything with a good CRC is taken. Rejections are counted by reason and reported in CS_ROBOT_STATE.
-/// Accepted messages are dispatched at once:
-/// - CS_VELOCITY_CMD: element (system_id - 1) goes to cs_robot_set_command when the robot is armed and the element
-///   exists (robot_count > system_id - 1); the accepted seq is reported as cmd_seq. The robot's own watchdog
-///   (WD_TIMEOUT, 0.5 s) does the rest: no valid command for that long, motors to zero and failsafe.
+/// go through one cs_mav_rx_t (framing that resynchronises, the signing policy; mav_codec.h). Signing policy with a
+/// key: every packet must be signed (good signature, timestamp increasing per stream) except HEARTBEAT, which may
+/// come unsigned and changes nothing. Without a key (insecure mode) everything with a good CRC is taken.
+/// Sessions (session.h): the robot acts only on commands of a session opened since its boot. Until a CS_SESSION_OPEN
+/// quoting this boot's nonce (cfg.boot_nonce) arrives, every message but that one and HEARTBEAT is dropped and
+/// counted (no_session); one quoting another nonce too. The opening gives the robot the station's clock, arms it
+/// (arm = 1) or opens it disarmed (arm = 0), and sets the receive floor to its signing timestamp: packets signed
+/// before it are refused from then on (too_old), so no recording made before it moves the robot; afterwards the
+/// robot signs on the station's time base (its signing timestamp plus the elapsed time: MAVLink's epoch when the
+/// station signs on it). Accepted messages of the session are dispatched at once:
+/// - CS_VELOCITY_CMD: element (system_id - 1) goes to cs_robot_set_command when the robot is armed, the element
+///   exists (robot_count > system_id - 1) and the command is fresh: made (station_time_us) at most CMD_MAX_AGE
+///   before the robot's estimate of the station's clock, else it is counted stale. The accepted seq is reported as
+///   cmd_seq. The robot's own watchdog (WD_TIMEOUT, 0.5 s) does the rest: no valid command for that long, motors
+///   to zero and failsafe.
 /// - CS_OBSTACLE: entries with the same station_time_us are gathered; when entries 0..count-1 are all there the list
 ///   replaces the robot's (count 0: empty list). A newer station_time_us restarts the gathering; entries of a list
 ///   already applied (or older) are ignored.
 /// - PARAM_REQUEST_LIST, PARAM_REQUEST_READ, PARAM_SET (target_system = this robot or 0) over the robot's parameter
 ///   table; each queues PARAM_VALUE answers (a refused set answers the unchanged value and is counted).
-/// - COMMAND_LONG (target_system = this robot or 0): MAV_CMD_COMPONENT_ARM_DISARM (param1 1 arm, 0 disarm: the
-///   command is dropped so the motors stop at once), MAV_CMD_DO_PAUSE_CONTINUE param1 = 0 (stop: the command is
-///   dropped, the robot stays armed); anything else is answered MAV_RESULT_UNSUPPORTED. Each gets a COMMAND_ACK.
+/// - COMMAND_LONG (target_system = this robot or 0): MAV_CMD_COMPONENT_ARM_DISARM param1 0 (disarm: the command is
+///   dropped so the motors stop at once; param1 1 is refused: arming needs CS_SESSION_OPEN), MAV_CMD_DO_PAUSE_CONTINUE
+///   param1 = 0 (stop: the command is dropped, the robot stays armed); anything else is answered
+///   MAV_RESULT_UNSUPPORTED. Each gets a COMMAND_ACK, as does a CS_SESSION_OPEN (command MAV_CMD_COMPONENT_ARM_DISARM).
 /// Robots boot disarmed: velocity commands are ignored (counted) until armed.
 /// Send (cs_link_service, once per control tick): queued COMMAND_ACKs, then at most CS_LINK_PARAMS_PER_SERVICE
 /// PARAM_VALUEs, then CS_ROBOT_STATE and HEARTBEAT when the caller says they are due (20 Hz and 1 Hz from the
-/// scheduler). Everything sent is signed when a key is set, with the timestamp max(timestamp_base + now / 10 us,
-/// newest timestamp accepted + 1) (MAVLink's rule for a system without a clock), and goes to the radio and/or CAN
-/// through the port's cs_hal_t (radio_write, can_write). The link counts what the port accepted (the HIL lockstep
-/// totals) and what it refused. Nothing here blocks or allocates.
+/// scheduler), CS_LINK_STATUS with the heartbeat, on the first service and after each opening. Everything sent is
+/// signed when a key is set, with the timestamp max(timestamp_base + now / 10 us, newest timestamp accepted + 1)
+/// (MAVLink's rule for a system without a clock), and goes to the radio and/or CAN through the port's cs_hal_t
+/// (radio_write, can_write). The link counts what the port accepted (the HIL lockstep totals) and what it refused.
+/// Nothing here blocks or allocates.
 #ifndef CS_LINK_H
 #define CS_LINK_H
 
@@ -31,6 +41,7 @@
 #include "hal.h"
 #include "mav_codec.h"
 #include "robot.h"
+#include "session.h"
 
 #define CS_LINK_COMPONENT_ID 1u          ///< MAV_COMP_ID_AUTOPILOT1.
 #define CS_LINK_MAX_ROBOT_ID 4u          ///< CS_VELOCITY_CMD has elements for robots 1..4.
@@ -46,7 +57,8 @@ typedef struct {
     uint8_t system_id;        ///< This robot's MAVLink system id and CAN node id, 1..CS_LINK_MAX_ROBOT_ID.
     const uint8_t *key;       ///< 32-byte signing key (copied); NULL = insecure: nothing checked, nothing signed.
     uint8_t link_id;          ///< Link id written into outgoing signatures.
-    uint64_t timestamp_base_10us;  ///< Signing time at HAL time 0 (0 when the port has no clock).
+    uint64_t timestamp_base_10us;  ///< Signing time at HAL time 0 until a session opens (0: the port has no clock).
+    uint32_t boot_nonce;      ///< This boot's random nonce (not 0), from the port's best entropy.
     bool use_radio;           ///< Send on the radio (hal->radio_write).
     bool use_can;             ///< Send on CAN FD (hal->can_write).
 } cs_link_config_t;
@@ -59,6 +71,9 @@ typedef struct {
     uint32_t params_rejected;     ///< PARAM_SETs refused (unknown name, out of range, rule broken).
     uint32_t obstacle_lists;      ///< Complete obstacle lists given to the robot.
     uint32_t ignored;             ///< Accepted messages the robot has no use for.
+    uint32_t no_session;          ///< Messages dropped because no session of this boot was open (or a wrong nonce).
+    uint32_t stale_commands;      ///< CS_VELOCITY_CMDs older than CMD_MAX_AGE.
+    uint32_t arm_refused;         ///< COMMAND_LONG arm requests refused (arming needs CS_SESSION_OPEN).
     uint32_t can_sources_full;    ///< CAN frames dropped: more sources than CS_LINK_CAN_PARSERS.
     uint32_t tx_packets;          ///< Packets handed to the port.
     uint32_t tx_dropped;          ///< Packets the port refused (queue full or error), not sent.
@@ -75,7 +90,9 @@ typedef struct {
     cs_mav_parser_t can_parsers[CS_LINK_CAN_PARSERS];
     cs_mav_tx_t tx;
     cs_canfd_tx_t can_tx;
+    cs_session_t session;
     bool armed;
+    bool status_due;              ///< CS_LINK_STATUS goes out at the next service.
     uint16_t cmd_seq;
     uint16_t cpu_load_dpct;
     uint32_t params_pending;      ///< Bit i: PARAM_VALUE of parameter i is due.
@@ -92,8 +109,8 @@ typedef struct {
 
 /// Initialises link from cfg; io is the port's HAL whose radio_write / can_write the link sends with (it must
 /// outlive the link; the functions for the enabled transports must be set). The robot starts disarmed.
-/// Returns CS_OK or CS_ERR_ARGUMENT (link untouched) for NULL, a system id outside 1..CS_LINK_MAX_ROBOT_ID, a
-/// missing write function or no transport enabled.
+/// Returns CS_OK or CS_ERR_ARGUMENT (link untouched) for NULL, a system id outside 1..CS_LINK_MAX_ROBOT_ID, a boot
+/// nonce of 0, a missing write function or no transport enabled.
 int cs_link_init(cs_link_t *link, const cs_link_config_t *cfg, const cs_hal_t *io);
 
 /// Feeds received radio bytes[0..length) and dispatches every accepted message to robot at HAL time now_us.
@@ -105,12 +122,18 @@ int cs_link_radio_input(cs_link_t *link, cs_robot_t *robot, const uint8_t *bytes
 int cs_link_can_input(cs_link_t *link, cs_robot_t *robot, const cs_canfd_frame_t *frame, uint64_t now_us);
 
 /// Sends what is due at HAL time now_us: queued acks, up to CS_LINK_PARAMS_PER_SERVICE parameter values, then
-/// CS_ROBOT_STATE and HEARTBEAT when due_mask has CS_LINK_DUE_TELEMETRY / CS_LINK_DUE_HEARTBEAT.
+/// CS_ROBOT_STATE and HEARTBEAT (with CS_LINK_STATUS) when due_mask has CS_LINK_DUE_TELEMETRY /
+/// CS_LINK_DUE_HEARTBEAT, and CS_LINK_STATUS when it is due on its own (first service, a session opened).
 /// Returns the number of packets sent (>= 0) or CS_ERR_ARGUMENT for NULL.
 int cs_link_service(cs_link_t *link, const cs_robot_t *robot, uint64_t now_us, uint32_t due_mask);
 
 /// Sets the CPU load reported in CS_ROBOT_STATE, decipercent (clamped to 0..1000).
 void cs_link_set_cpu_load(cs_link_t *link, uint32_t load_dpct);
+
+/// Fills st with the link's CS_LINK_STATUS at HAL time now_us (counters since boot, the session, the boot nonce;
+/// fixes_rejected is the robot's own count of gated UWB fixes). Does nothing for NULL.
+void cs_link_status_message(const cs_link_t *link, const cs_robot_t *robot, uint64_t now_us,
+                            mavlink_cs_link_status_t *st);
 
 /// True when the robot is armed. False for NULL.
 bool cs_link_armed(const cs_link_t *link);

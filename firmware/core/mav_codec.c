@@ -8,7 +8,6 @@
 void cs_mav_parser_reset(cs_mav_parser_t *parser) {
     if (parser != NULL) {
         memset(parser, 0, sizeof(*parser));
-        parser->status.parse_state = MAVLINK_PARSE_STATE_IDLE;
     }
 }
 
@@ -80,7 +79,7 @@ static uint64_t signature_timestamp(const mavlink_message_t *frame) {
     return ts;
 }
 
-/// Applies signature and replay rules to a signed frame; updates the stream table only on acceptance.
+/// Applies the floor, signature and replay rules to a signed frame; updates the stream table only on acceptance.
 static bool accept_signed(cs_mav_rx_t *rx, const mavlink_message_t *frame) {
     if (!signature_matches(rx, frame)) {
         rx->counters.bad_signature++;
@@ -88,6 +87,10 @@ static bool accept_signed(cs_mav_rx_t *rx, const mavlink_message_t *frame) {
     }
     const uint8_t link_id = frame->signature[0];
     const uint64_t ts = signature_timestamp(frame);
+    if (ts < rx->floor_10us) {
+        rx->counters.too_old++;
+        return false;
+    }
     size_t found = rx->stream_count;
     for (size_t i = 0; i < rx->stream_count; i++) {
         if (rx->streams[i].sysid == frame->sysid && rx->streams[i].compid == frame->compid &&
@@ -121,36 +124,167 @@ static bool accept_signed(cs_mav_rx_t *rx, const mavlink_message_t *frame) {
     return true;
 }
 
+int cs_mav_rx_set_floor(cs_mav_rx_t *rx, uint64_t floor_10us, const mavlink_message_t *keep) {
+    if (rx == NULL || floor_10us > CS_MAV_TIMESTAMP_MAX) {
+        return CS_ERR_ARGUMENT;
+    }
+    rx->floor_10us = floor_10us;
+    memset(rx->streams, 0, sizeof rx->streams);
+    rx->stream_count = 0u;
+    if (keep != NULL && (keep->incompat_flags & MAVLINK_IFLAG_SIGNED) != 0u) {
+        rx->streams[0].sysid = keep->sysid;
+        rx->streams[0].compid = keep->compid;
+        rx->streams[0].link_id = keep->signature[0];
+        rx->streams[0].last_timestamp_10us = signature_timestamp(keep);
+        rx->stream_count = 1u;
+    }
+    return CS_OK;
+}
+
+uint64_t cs_mav_signature_timestamp(const mavlink_message_t *msg) {
+    return (msg != NULL && (msg->incompat_flags & MAVLINK_IFLAG_SIGNED) != 0u) ? signature_timestamp(msg) : 0u;
+}
+
+/* ---------- framing ---------- */
+
+#define MAV_STX 0xFDu
+#define MAV_HEADER_LEN ((size_t)MAVLINK_NUM_HEADER_BYTES)
+#define MAV_CRC_LEN 2u
+
+/// Drops the first `from` bytes the parser holds, then every byte up to the next start byte (counted as junk).
+static void resync(cs_mav_rx_t *rx, cs_mav_parser_t *p, size_t from) {
+    size_t k = from < p->have ? from : p->have;
+    const size_t first = k;
+    while (k < p->have && p->raw[k] != MAV_STX) {
+        k++;
+    }
+    rx->counters.junk_bytes += (uint32_t)(k - first);
+    memmove(p->raw, p->raw + k, p->have - k);
+    p->have -= k;
+    p->need = 0u;
+}
+
+/// Checks the header in raw[0..10): known incompatibility flags, a message id of the dialect, a payload length that
+/// message can have. Sets need (the frame's full length) and returns true, or counts the reason and returns false.
+static bool header_ok(cs_mav_rx_t *rx, cs_mav_parser_t *p) {
+    const uint8_t len = p->raw[1];
+    const uint8_t flags = p->raw[2];
+    const uint32_t msgid = (uint32_t)p->raw[7] | ((uint32_t)p->raw[8] << 8) | ((uint32_t)p->raw[9] << 16);
+    bool ok = false;
+    if ((flags & (uint8_t)~MAVLINK_IFLAG_MASK) != 0u) {
+        rx->counters.bad_flags++;
+    } else {
+        const mavlink_msg_entry_t *entry = mavlink_get_msg_entry(msgid);
+        if (entry == NULL) {
+            rx->counters.unknown_msgid++;
+        } else if (len == 0u || len > entry->max_msg_len) {
+            rx->counters.bad_length++;
+        } else {
+            p->need = MAV_HEADER_LEN + len + MAV_CRC_LEN +
+                      ((flags & MAVLINK_IFLAG_SIGNED) != 0u ? (size_t)MAVLINK_SIGNATURE_BLOCK_LEN : 0u);
+            ok = true;
+        }
+    }
+    return ok;
+}
+
+/// The complete frame in raw[0..need) as a mavlink_message_t (payload zero-filled beyond its length).
+static void build_frame(const cs_mav_parser_t *p, uint16_t crc, mavlink_message_t *frame) {
+    const uint8_t len = p->raw[1];
+    memset(frame, 0, sizeof(*frame));
+    frame->checksum = crc;
+    frame->magic = p->raw[0];
+    frame->len = len;
+    frame->incompat_flags = p->raw[2];
+    frame->compat_flags = p->raw[3];
+    frame->seq = p->raw[4];
+    frame->sysid = p->raw[5];
+    frame->compid = p->raw[6];
+    frame->msgid = ((uint32_t)p->raw[7] | ((uint32_t)p->raw[8] << 8) | ((uint32_t)p->raw[9] << 16)) & 0xFFFFFFu;
+    memcpy(_MAV_PAYLOAD_NON_CONST(frame), &p->raw[MAV_HEADER_LEN], len);
+    frame->ck[0] = p->raw[MAV_HEADER_LEN + len];
+    frame->ck[1] = p->raw[MAV_HEADER_LEN + len + 1u];
+    if ((frame->incompat_flags & MAVLINK_IFLAG_SIGNED) != 0u) {
+        memcpy(frame->signature, &p->raw[MAV_HEADER_LEN + len + MAV_CRC_LEN], MAVLINK_SIGNATURE_BLOCK_LEN);
+    }
+}
+
+/// Judges the complete frame in raw[0..need): CRC, then the signing policy. Drops its bytes: all of them, or only
+/// the start byte after a bad CRC, or all but the signature block after a bad signature (both searched again).
+static int complete(cs_mav_rx_t *rx, cs_mav_parser_t *p, mavlink_message_t *msg) {
+    const uint8_t len = p->raw[1];
+    const uint32_t msgid = (uint32_t)p->raw[7] | ((uint32_t)p->raw[8] << 8) | ((uint32_t)p->raw[9] << 16);
+    const mavlink_msg_entry_t *entry = mavlink_get_msg_entry(msgid); /* not NULL: header_ok found it */
+    uint16_t crc = 0u;
+    crc_init(&crc);
+    crc_accumulate_buffer(&crc, (const char *)&p->raw[1], (uint16_t)(MAV_HEADER_LEN - 1u + len));
+    crc_accumulate(entry != NULL ? entry->crc_extra : 0u, &crc);
+    if (entry == NULL || p->raw[MAV_HEADER_LEN + len] != (uint8_t)(crc & 0xFFu) ||
+        p->raw[MAV_HEADER_LEN + len + 1u] != (uint8_t)(crc >> 8)) {
+        rx->counters.crc_errors++;
+        resync(rx, p, 1u);
+        return 0;
+    }
+    build_frame(p, crc, msg);
+    const size_t need = p->need;
+    const bool is_signed = (msg->incompat_flags & MAVLINK_IFLAG_SIGNED) != 0u;
+    bool ok = true;
+    if (rx->signing) {
+        if (is_signed) {
+            const uint32_t bad = rx->counters.bad_signature;
+            ok = accept_signed(rx, msg);
+            if (rx->counters.bad_signature != bad) {
+                /* A truncated packet's "signature" may hold the start of the next genuine packet. */
+                resync(rx, p, need - MAVLINK_SIGNATURE_BLOCK_LEN);
+                return 0;
+            }
+        } else if (!unsigned_allowed(rx, msg->msgid)) {
+            rx->counters.unsigned_rejected++;
+            ok = false;
+        }
+    }
+    memmove(p->raw, p->raw + need, p->have - need);
+    p->have -= need;
+    p->need = 0u;
+    if (ok) {
+        rx->counters.accepted++;
+    }
+    return ok ? 1 : 0;
+}
+
+/// Examines the bytes the parser holds until they are the start of a valid frame still arriving, or a packet was
+/// accepted (returns 1). Every pass drops at least one byte or ends, so at most CS_MAV_MAX_PACKET_LEN + 1 passes.
+static int settle(cs_mav_rx_t *rx, cs_mav_parser_t *p, mavlink_message_t *msg) {
+    int result = 0;
+    for (size_t pass = 0; pass <= CS_MAV_MAX_PACKET_LEN && result == 0 && p->have > 0u; pass++) {
+        if (p->raw[0] != MAV_STX) {
+            resync(rx, p, 0u);
+        } else if (p->have < MAV_HEADER_LEN) {
+            break;
+        } else if (p->need == 0u && !header_ok(rx, p)) {
+            resync(rx, p, 1u); /* dropped at once: the next start byte may be inside this header */
+        } else if (p->have < p->need) {
+            break;
+        } else {
+            result = complete(rx, p, msg);
+        }
+    }
+    return result;
+}
+
 int cs_mav_rx_byte(cs_mav_rx_t *rx, cs_mav_parser_t *parser, uint8_t byte, mavlink_message_t *msg) {
     if (rx == NULL || parser == NULL || msg == NULL) {
         return CS_ERR_ARGUMENT;
     }
-    parser->status.signing = NULL;  // signatures are checked below, with counters per reason
-    parser->status.signing_streams = NULL;
-    const uint8_t framing = mavlink_frame_char_buffer(&parser->frame, &parser->status, byte, NULL, NULL);
-    int result = 0;
-    if (framing == MAVLINK_FRAMING_BAD_CRC && parser->status.parse_state == MAVLINK_PARSE_STATE_IDLE) {
-        /* A signed packet reports BAD_CRC twice: after the CRC and after the signature; count it once, at the end. */
-        rx->counters.crc_errors++;
-    } else if (framing == MAVLINK_FRAMING_OK) {
-        const mavlink_message_t *frame = &parser->frame;
-        const bool is_signed = (frame->incompat_flags & MAVLINK_IFLAG_SIGNED) != 0u;
-        bool ok = true;
-        if (rx->signing) {
-            if (is_signed) {
-                ok = accept_signed(rx, frame);
-            } else if (!unsigned_allowed(rx, frame->msgid)) {
-                rx->counters.unsigned_rejected++;
-                ok = false;
-            }
-        }
-        if (ok) {
-            memcpy(msg, frame, sizeof(*msg));
-            rx->counters.accepted++;
-            result = 1;
-        }
+    if (parser->have == 0u && byte != MAV_STX) {
+        rx->counters.junk_bytes++;
+        return 0;
     }
-    return result;
+    if (parser->have >= CS_MAV_MAX_PACKET_LEN) { /* unreachable (a frame is judged at need <= 280): stay safe */
+        resync(rx, parser, 1u);
+    }
+    parser->raw[parser->have++] = byte;
+    return settle(rx, parser, msg);
 }
 
 int cs_mav_rx_bytes(cs_mav_rx_t *rx, cs_mav_parser_t *parser, const uint8_t *bytes, size_t length,
@@ -158,7 +292,7 @@ int cs_mav_rx_bytes(cs_mav_rx_t *rx, cs_mav_parser_t *parser, const uint8_t *byt
     if (rx == NULL || parser == NULL || (bytes == NULL && length > 0u) || consumed == NULL || msg == NULL) {
         return CS_ERR_ARGUMENT;
     }
-    int result = 0;
+    int result = settle(rx, parser, msg); /* what an earlier resynchronisation left comes first */
     size_t used = 0u;
     while (used < length && result == 0) {
         result = cs_mav_rx_byte(rx, parser, bytes[used], msg);

@@ -32,6 +32,7 @@ void setUp(void) {
     cs_app_config_default(&cfg);
     cfg.link.system_id = 1u;
     cfg.link.key = tls_key;
+    cfg.link.boot_nonce = TLS_NONCE;
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_app_init(&app, &cfg, &t.io));
     cs_mav_tx_cfg_t hc = {HIL_SYSID, 1u, 0u, 0u, NULL};
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_tx_init(&hil_tx, &hc));
@@ -93,18 +94,18 @@ static void station_send(uint32_t msgid, const void *payload, size_t len) {
     (void)cs_app_radio_input(&app, t.packet, t.packet_len);
 }
 
+/* The station opens the robot's session, armed; its clock reads the simulated time. */
 static void station_arm(void) {
-    mavlink_command_long_t c;
-    memset(&c, 0, sizeof c);
-    c.target_system = 1u;
-    c.command = MAV_CMD_COMPONENT_ARM_DISARM;
-    c.param1 = 1.0f;
-    station_send(MAVLINK_MSG_ID_COMMAND_LONG, &c, sizeof c);
+    t.station_time_us = plant.time_us;
+    tls_session_open(&t, &t.signer, 1u, TLS_NONCE, 1u);
+    plant.radio_total += (uint32_t)t.packet_len;
+    (void)cs_app_radio_input(&app, t.packet, t.packet_len);
 }
 
 static void station_velocity(uint16_t seq, float vx) {
     mavlink_cs_velocity_cmd_t cmd;
     tls_velocity(&cmd, seq, 3u, vx);
+    cmd.station_time_us = plant.time_us;
     station_send(MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd);
 }
 

@@ -58,9 +58,15 @@ void setUp(void) {
     cs_robot_config_default(&rc);
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_robot_init(&robot, &rc));
     const cs_link_config_t cfg = {.system_id = ROBOT_ID, .key = tls_key, .link_id = 0u, .timestamp_base_10us = 0u,
-                                  .use_radio = true, .use_can = false};
+                                  .boot_nonce = TLS_NONCE, .use_radio = true, .use_can = false};
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_link_init(&link, &cfg, &t.io));
     now_us = 1000000u;
+    /* The station's clock reads the robot's (both 1 s); the session opens disarmed. */
+    t.station_time_us = now_us;
+    tls_session_open(&t, &t.signer, ROBOT_ID, TLS_NONCE, 0u);
+    TEST_ASSERT_EQUAL_INT(1, cs_link_radio_input(&link, &robot, t.packet, t.packet_len, now_us));
+    (void)cs_link_service(&link, &robot, now_us, 0u); /* its ack and CS_LINK_STATUS, forgotten */
+    t.radio_len = 0u;
 }
 void tearDown(void) {}
 
@@ -83,15 +89,16 @@ static void command_long(mavlink_command_long_t *c, uint16_t command, float p1, 
 }
 
 static void arm(void) {
-    mavlink_command_long_t c;
-    command_long(&c, MAV_CMD_COMPONENT_ARM_DISARM, 1.0f, 0.0f);
-    send_signed(MAVLINK_MSG_ID_COMMAND_LONG, &c, sizeof c);
+    t.station_time_us = now_us;
+    tls_session_open(&t, &t.signer, ROBOT_ID, TLS_NONCE, 1u);
+    TEST_ASSERT_EQUAL_INT(1, deliver());
     TEST_ASSERT_TRUE(cs_link_armed(&link));
 }
 
 static void velocity(float vx, float vy, uint8_t count) {
     mavlink_cs_velocity_cmd_t cmd;
     tls_velocity(&cmd, 7u, count, 0.0f);
+    cmd.station_time_us = now_us; /* fresh */
     cmd.xdot_mps[ROBOT_ID - 1u] = vx;
     cmd.ydot_mps[ROBOT_ID - 1u] = vy;
     send_signed(MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd);

@@ -12,14 +12,25 @@ static tls_t t;
 static cs_link_t link;
 static cs_robot_t robot;
 
+/* A link of robot 2 whose session the station has opened, disarmed, at station time 0 = local time 0 (the ack and
+   the CS_LINK_STATUS that follow are sent and forgotten). */
 static void init_link(bool use_radio, bool use_can, const uint8_t *key) {
     tls_init(&t);
     cs_robot_config_t rc;
     cs_robot_config_default(&rc);
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_robot_init(&robot, &rc));
     cs_link_config_t cfg = {.system_id = 2u, .key = key, .link_id = 0u, .timestamp_base_10us = 0u,
-                            .use_radio = use_radio, .use_can = use_can};
+                            .boot_nonce = TLS_NONCE, .use_radio = use_radio, .use_can = use_can};
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_link_init(&link, &cfg, &t.io));
+    tls_session_open(&t, key != NULL ? &t.signer : &t.plain, 2u, TLS_NONCE, 0u);
+    TEST_ASSERT_EQUAL_INT(1, cs_link_radio_input(&link, &robot, t.packet, t.packet_len, 0u));
+    TEST_ASSERT_TRUE(link.session.open);
+    TEST_ASSERT_EQUAL_INT(2, cs_link_service(&link, &robot, 0u, 0u)); /* the ack and CS_LINK_STATUS */
+    t.radio_len = 0u;
+    t.can_len = 0u;
+    link.counters.tx_packets = 0u;
+    link.counters.radio_tx_bytes = 0u;
+    link.counters.can_tx_frames = 0u;
 }
 
 void setUp(void) {
@@ -47,14 +58,21 @@ static void send_command_long(cs_mav_tx_t *tx, uint16_t command, float p1, float
     TEST_ASSERT_EQUAL_INT(1, send_command_long_raw(tx, command, p1, p2));
 }
 
-static void arm(void) {
-    send_command_long(&t.signer, MAV_CMD_COMPONENT_ARM_DISARM, 1.0f, 0.0f);
+static void arm_with(cs_mav_tx_t *tx) {
+    tls_session_open(&t, tx, 2u, TLS_NONCE, 1u);
+    TEST_ASSERT_EQUAL_INT(1, deliver(0u));
     TEST_ASSERT_TRUE(cs_link_armed(&link));
 }
 
+static void arm(void) {
+    arm_with(&t.signer);
+}
+
+/* A velocity command made at station time now_us (the station's clock reads the robot's since the opening). */
 static void send_velocity(cs_mav_tx_t *tx, uint16_t seq, uint8_t count, float vx, uint64_t now_us) {
     mavlink_cs_velocity_cmd_t cmd;
     tls_velocity(&cmd, seq, count, vx);
+    cmd.station_time_us = now_us;
     tls_pack(&t, tx, MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd);
     (void)deliver(now_us);
 }
@@ -166,7 +184,7 @@ static void test_unsigned_heartbeat_is_accepted_and_changes_nothing(void) {
 
 static void test_insecure_link_takes_unsigned_commands_and_sends_unsigned(void) {
     init_link(true, false, NULL);
-    send_command_long(&t.plain, MAV_CMD_COMPONENT_ARM_DISARM, 1.0f, 0.0f);
+    arm_with(&t.plain);
     send_velocity(&t.plain, 4u, 3u, 0.1f, 0u);
     TEST_ASSERT_TRUE(robot.have_cmd);
     TEST_ASSERT_TRUE(cs_link_service(&link, &robot, 0u, CS_LINK_DUE_HEARTBEAT) >= 1);
@@ -301,6 +319,10 @@ static void test_unknown_and_malformed_commands_are_answered_not_obeyed(void) {
     TEST_ASSERT_FALSE(cs_link_armed(&link));
     TEST_ASSERT_EQUAL_INT(0, send_command_long_raw(&t.plain, MAV_CMD_COMPONENT_ARM_DISARM, 1.0f, 0.0f));
     TEST_ASSERT_FALSE(cs_link_armed(&link)); /* unsigned: dropped */
+    send_command_long(&t.signer, MAV_CMD_COMPONENT_ARM_DISARM, 1.0f, 0.0f);
+    TEST_ASSERT_EQUAL_UINT8(MAV_RESULT_DENIED, last_ack_result(&command)); /* signed, but no boot nonce in it */
+    TEST_ASSERT_FALSE(cs_link_armed(&link));
+    TEST_ASSERT_EQUAL_UINT32(1u, link.counters.arm_refused);
 }
 
 static void send_obstacle(uint64_t station_us, uint8_t index, uint8_t count, float x_m) {
@@ -356,7 +378,7 @@ static void test_robot_state_reports_status_bits_and_cpu_load(void) {
 static void test_heartbeat_says_ground_rover_and_armed_state(void) {
     mavlink_message_t msg;
     mavlink_heartbeat_t hb;
-    TEST_ASSERT_EQUAL_INT(1, cs_link_service(&link, &robot, 0u, CS_LINK_DUE_HEARTBEAT));
+    TEST_ASSERT_EQUAL_INT(2, cs_link_service(&link, &robot, 0u, CS_LINK_DUE_HEARTBEAT)); /* and CS_LINK_STATUS */
     tls_last(&t, MAVLINK_MSG_ID_HEARTBEAT, &msg);
     mavlink_msg_heartbeat_decode(&msg, &hb);
     TEST_ASSERT_EQUAL_UINT8(MAV_TYPE_GROUND_ROVER, hb.type);
@@ -370,8 +392,8 @@ static void test_heartbeat_says_ground_rover_and_armed_state(void) {
 }
 
 static void test_outgoing_signatures_follow_the_newest_station_timestamp(void) {
-    arm(); /* station timestamp 1100 (10 us units) */
-    TEST_ASSERT_EQUAL_INT(2, cs_link_service(&link, &robot, 0u, CS_LINK_DUE_HEARTBEAT));
+    arm(); /* station timestamp 1200 (10 us units) */
+    TEST_ASSERT_EQUAL_INT(3, cs_link_service(&link, &robot, 0u, CS_LINK_DUE_HEARTBEAT)); /* ack, heartbeat, status */
     mavlink_message_t msg;
     tls_last(&t, MAVLINK_MSG_ID_HEARTBEAT, &msg);
     uint64_t ts = 0;
@@ -384,7 +406,7 @@ static void test_outgoing_signatures_follow_the_newest_station_timestamp(void) {
 static void test_a_full_radio_queue_drops_packets_and_counts_them(void) {
     t.radio_room = 10u;
     TEST_ASSERT_EQUAL_INT(0, cs_link_service(&link, &robot, 0u, CS_LINK_DUE_HEARTBEAT | CS_LINK_DUE_TELEMETRY));
-    TEST_ASSERT_EQUAL_UINT32(2u, link.counters.tx_dropped);
+    TEST_ASSERT_EQUAL_UINT32(3u, link.counters.tx_dropped); /* state, heartbeat, link status */
     TEST_ASSERT_EQUAL_UINT32(0u, link.counters.radio_tx_bytes);
 }
 
@@ -393,12 +415,7 @@ static void test_can_transport_carries_commands_in_and_telemetry_out(void) {
     cs_canfd_tx_t station_can;
     cs_canfd_frame_t frames[CS_CANFD_FRAMES_PER_PACKET];
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_canfd_tx_init(&station_can, TLS_STATION_SYSID));
-    mavlink_command_long_t c;
-    memset(&c, 0, sizeof c);
-    c.target_system = 2u;
-    c.command = MAV_CMD_COMPONENT_ARM_DISARM;
-    c.param1 = 1.0f;
-    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_COMMAND_LONG, &c, sizeof c);
+    tls_session_open(&t, &t.signer, 2u, TLS_NONCE, 1u);
     int n = cs_canfd_tx_segment(&station_can, CS_CANFD_PRIO_COMMAND, t.packet, t.packet_len, frames, 5u);
     TEST_ASSERT_TRUE(n >= 1);
     int accepted = 0;
@@ -423,16 +440,21 @@ static void test_can_transport_carries_commands_in_and_telemetry_out(void) {
     }
     TEST_ASSERT_EQUAL_size_t(1u, tls_count(&t, MAVLINK_MSG_ID_COMMAND_ACK));
     TEST_ASSERT_EQUAL_size_t(1u, tls_count(&t, MAVLINK_MSG_ID_CS_ROBOT_STATE));
+    TEST_ASSERT_EQUAL_size_t(1u, tls_count(&t, MAVLINK_MSG_ID_CS_LINK_STATUS)); /* after the opening */
 }
 
 static int station_can_command(cs_canfd_tx_t *station_can, float param1) {
     cs_canfd_frame_t frames[CS_CANFD_FRAMES_PER_PACKET];
-    mavlink_command_long_t c;
-    memset(&c, 0, sizeof c);
-    c.target_system = 2u;
-    c.command = MAV_CMD_COMPONENT_ARM_DISARM;
-    c.param1 = param1;
-    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_COMMAND_LONG, &c, sizeof c);
+    if (param1 == 1.0f) {
+        tls_session_open(&t, &t.signer, 2u, TLS_NONCE, 1u); /* arming: the session opening */
+    } else {
+        mavlink_command_long_t c;
+        memset(&c, 0, sizeof c);
+        c.target_system = 2u;
+        c.command = MAV_CMD_COMPONENT_ARM_DISARM;
+        c.param1 = param1;
+        tls_pack(&t, &t.signer, MAVLINK_MSG_ID_COMMAND_LONG, &c, sizeof c);
+    }
     int n = cs_canfd_tx_segment(station_can, CS_CANFD_PRIO_COMMAND, t.packet, t.packet_len, frames, 5u);
     int accepted = 0;
     for (int i = 0; i < n; i++) {

@@ -15,6 +15,7 @@
 #define TLS_CAN_CAP 16u
 #define TLS_STATION_SYSID 255u
 #define TLS_STATION_COMPID 190u
+#define TLS_NONCE 0xC0FFEE01u  /* the boot nonce the tests give their robots */
 
 static const uint8_t tls_key[CS_MAV_KEY_LEN] = {
     0x40, 0x41, 0x42, 0x43, 0x44, 0x45, 0x46, 0x47, 0x48, 0x49, 0x4a, 0x4b, 0x4c, 0x4d, 0x4e, 0x4f,
@@ -35,6 +36,7 @@ typedef struct {
     cs_mav_tx_t wrong_signer;
     cs_mav_tx_t plain;
     uint64_t station_ts_10us;
+    uint64_t station_time_us;  /* the station clock tls_velocity and tls_session_open put in their messages */
     uint8_t packet[CS_MAV_MAX_PACKET_LEN];
     size_t packet_len;
     /* decoding what the robot sent */
@@ -86,6 +88,17 @@ static size_t tls_pack(tls_t *t, cs_mav_tx_t *tx, uint32_t msgid, const void *pa
     TEST_ASSERT_TRUE(n > 0);
     t->packet_len = (size_t)n;
     return t->packet_len;
+}
+
+/* Packs a signed CS_SESSION_OPEN for robot target quoting nonce, at the station time t->station_time_us. */
+static size_t tls_session_open(tls_t *t, cs_mav_tx_t *tx, uint8_t target, uint32_t nonce, uint8_t arm) {
+    mavlink_cs_session_open_t so;
+    memset(&so, 0, sizeof so);
+    so.station_time_us = t->station_time_us;
+    so.boot_nonce = nonce;
+    so.target_system = target;
+    so.arm = arm;
+    return tls_pack(t, tx, MAVLINK_MSG_ID_CS_SESSION_OPEN, &so, sizeof so);
 }
 
 static void tls_velocity(mavlink_cs_velocity_cmd_t *cmd, uint16_t seq, uint8_t count, float vx_of_robot1) {

@@ -52,6 +52,13 @@ CASES: list[tuple[str, int, int, int, int, dict]] = [
         "radio_tx_bytes_total": 123456, "can_tx_frames_total": 4294967295}),
     ("CS_TARGET_FIX", 250, 1, 42, 4, {
         "time_us": 61000000, "x_m": f32(-3.125), "y_m": f32(8.5), "valid": 1, "quality": 87}),
+    ("CS_LINK_STATUS", 3, 1, 250, 4, {
+        "time_us": 4000000007, "session_time_us": 98765432101, "boot_nonce": 0xC0FFEE01, "rx_crc_errors": 1,
+        "rx_unsigned": 2, "rx_bad_signature": 3, "rx_replayed": 4, "rx_stale": 5, "rx_old_session": 6,
+        "rx_unknown_msgid": 7, "rx_bad_flags": 8, "rx_bad_length": 9, "rx_can_gaps": 10, "rx_streams_full": 11,
+        "fixes_rejected": 4294967295}),
+    ("CS_SESSION_OPEN", 255, 190, 12, 2, {
+        "station_time_us": 98765432101, "boot_nonce": 0xC0FFEE01, "target_system": 3, "arm": 1}),
     ("HEARTBEAT", 1, 1, 5, 6, {
         "type": 10, "autopilot": 8, "base_mode": 128, "custom_mode": 0, "system_status": 4, "mavlink_version": 3}),
     ("PARAM_SET", 255, 190, 9, 6, {

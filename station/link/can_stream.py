@@ -17,9 +17,9 @@ def priority_for(msgid: int | None) -> int:
     d = dialect()
     if msgid in (d.MAVLINK_MSG_ID_CS_HIL_SENSORS, d.MAVLINK_MSG_ID_CS_HIL_ACTUATORS):
         return canfd.PRIO_HIL
-    if msgid in (d.MAVLINK_MSG_ID_CS_VELOCITY_CMD, d.MAVLINK_MSG_ID_COMMAND_LONG):
+    if msgid in (d.MAVLINK_MSG_ID_CS_VELOCITY_CMD, d.MAVLINK_MSG_ID_COMMAND_LONG, d.MAVLINK_MSG_ID_CS_SESSION_OPEN):
         return canfd.PRIO_COMMAND
-    if msgid in (d.MAVLINK_MSG_ID_CS_ROBOT_STATE, d.MAVLINK_MSG_ID_CS_OBSTACLE):
+    if msgid in (d.MAVLINK_MSG_ID_CS_ROBOT_STATE, d.MAVLINK_MSG_ID_CS_OBSTACLE, d.MAVLINK_MSG_ID_CS_LINK_STATUS):
         return canfd.PRIO_TELEMETRY
     return canfd.PRIO_BULK
 

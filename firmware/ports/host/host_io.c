@@ -16,6 +16,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/ioctl.h>
+#include <sys/random.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/un.h>
@@ -512,4 +513,21 @@ uint64_t host_unix_timestamp_10us(void) {
     uint64_t s = (uint64_t)ts.tv_sec;
     s = s > MAVLINK_EPOCH_UNIX_S ? s - MAVLINK_EPOCH_UNIX_S : 0u;
     return s * 100000u + (uint64_t)ts.tv_nsec / 10000u;
+}
+
+bool host_boot_nonce(uint32_t *nonce, host_err_t *err) {
+    for (int attempt = 0; attempt < 8; attempt++) { /* EINTR, or (vanishingly rare) a draw of 0 */
+        uint32_t value = 0u;
+        const ssize_t n = getrandom(&value, sizeof value, 0);
+        if (n == (ssize_t)sizeof value && value != 0u) {
+            *nonce = value;
+            return true;
+        }
+        if (n < 0 && errno != EINTR) {
+            set_err(err, "boot nonce: getrandom failed: %s", strerror(errno));
+            return false;
+        }
+    }
+    set_err(err, "boot nonce: getrandom gave no usable value in 8 tries");
+    return false;
 }

@@ -94,4 +94,8 @@ uint64_t host_monotonic_us(void);
 /// Signing time now: 10 us units since the MAVLink epoch (2015-01-01 UTC).
 uint64_t host_unix_timestamp_10us(void);
 
+/// Draws this boot's random nonce from the kernel (getrandom(2), blocking only until the kernel's pool is
+/// initialised, at most a few tries), never 0. Returns true, or false with err saying why.
+bool host_boot_nonce(uint32_t *nonce, host_err_t *err);
+
 #endif

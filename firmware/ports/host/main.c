@@ -56,11 +56,12 @@ typedef struct {
     bool have_sign_base;
     uint64_t sign_base_10us;
     uint64_t spin_us;
+    uint64_t boot_nonce; /* 0: draw one */
 } options_t;
 
 static const char *const g_usage =
     "usage: robot --id N (--key-file FILE | --insecure-unsigned) [--radio EP] [--can EP] [--hil EP]\n"
-    "             [--timeout-s S] [--sign-base-10us T] [--spin-us N] [--help]\n"
+    "             [--timeout-s S] [--sign-base-10us T] [--spin-us N] [--boot-nonce N] [--help]\n"
     "One clusterspace robot's firmware on the host.\n"
     "  --id N                robot id 1..4 (MAVLink system id, CAN node id, velocity element N-1)\n"
     "  --radio EP            tcp:HOST:PORT (connect), tcpin:HOST:PORT (listen), pty (prints the slave path),\n"
@@ -71,9 +72,12 @@ static const char *const g_usage =
     "  --key-file FILE       32-byte MAVLink signing key (mode 0600); required unless --insecure-unsigned\n"
     "  --insecure-unsigned   accept unsigned commands and send unsigned (testing only)\n"
     "  --timeout-s S         bound of every lockstep wait, seconds (default 10)\n"
-    "  --sign-base-10us T    signing time at clock 0, 10 us units since 2015-01-01 UTC (default: 0 in lockstep,\n"
-    "                        the host's clock otherwise); the HIL passes its own so that all nodes share one\n"
-    "                        time base and a restarted robot signs above its earlier packets\n"
+    "  --sign-base-10us T    signing time at clock 0 until a session opens, 10 us units since 2015-01-01 UTC\n"
+    "                        (default: 0 in lockstep, the host's clock otherwise); the HIL passes its own so that\n"
+    "                        a restarted robot signs above its earlier packets; once the station opens a session\n"
+    "                        the robot signs on the station's time base\n"
+    "  --boot-nonce N        this boot's nonce, 1..4294967295, instead of a random one (getrandom): for\n"
+    "                        reproducible tests only, a fixed nonce lets recordings of earlier boots replay\n"
     "  --spin-us N           lockstep: poll for the next step for up to N us (yielding the CPU) before sleeping;\n"
     "                        waking from sleep costs tens of us on a virtual machine (default 0, max 100000);\n"
     "                        it sleeps for the next 200 steps or more instead when yields show the CPU is\n"
@@ -99,7 +103,7 @@ static int parse_options(int argc, char **argv, options_t *o) {
             continue;
         }
         static const char *const with_value[] = {"--id", "--radio", "--can", "--hil", "--key-file", "--timeout-s",
-                                                    "--sign-base-10us", "--spin-us"};
+                                                    "--sign-base-10us", "--spin-us", "--boot-nonce"};
         bool known = false;
         for (size_t k = 0; k < sizeof with_value / sizeof with_value[0]; k++) {
             known = known || strcmp(a, with_value[k]) == 0;
@@ -133,6 +137,10 @@ static int parse_options(int argc, char **argv, options_t *o) {
         } else if (strcmp(a, "--spin-us") == 0) {
             if (cs_parse_u64_dec(v, MAX_SPIN_US, &o->spin_us) != CS_OK) {
                 return usage_error("--spin-us must be a whole number 0..100000, got", v);
+            }
+        } else if (strcmp(a, "--boot-nonce") == 0) {
+            if (cs_parse_u64_dec(v, 0xFFFFFFFFu, &o->boot_nonce) != CS_OK || o->boot_nonce == 0u) {
+                return usage_error("--boot-nonce must be a whole number 1..4294967295, got", v);
             }
         } else if (strcmp(a, "--radio") == 0) {
             o->radio = v;
@@ -406,7 +414,11 @@ int main(int argc, char **argv) {
     if (o.have_sign_base) {
         cfg.link.timestamp_base_10us = o.sign_base_10us;
     }
-    if (cs_app_init(&g_app, &cfg, &h->io) != CS_OK) {
+    cfg.link.boot_nonce = (uint32_t)o.boot_nonce;
+    if (cfg.link.boot_nonce == 0u && !host_boot_nonce(&cfg.link.boot_nonce, &err)) {
+        fprintf(stderr, "robot: %s\n", err.text);
+        status = EXIT_FAIL;
+    } else if (cs_app_init(&g_app, &cfg, &h->io) != CS_OK) {
         fprintf(stderr, "robot: application setup failed\n");
         status = EXIT_FAIL;
     } else {

@@ -107,12 +107,14 @@ static uint64_t measure_app_ticks(bench_app_t *b, const cs_hal_t *io, uint32_t *
     cs_app_config_t cfg;
     cs_app_config_default(&cfg);
     cfg.link.key = g_bench_key;
+    cfg.link.boot_nonce = 0x5EED1234u; /* a benchmark: the session opening below quotes it */
     cs_mav_tx_cfg_t st = {255u, 190u, 0u, 0u, g_bench_key};
     if (cs_app_init(&b->app, &cfg, io) != CS_OK || cs_mav_tx_init(&b->station, &st) != CS_OK) {
         return 0u;
     }
-    mavlink_command_long_t arm = {.param1 = 1.0f, .command = MAV_CMD_COMPONENT_ARM_DISARM, .target_system = 1u};
-    int n = cs_mav_tx_pack(&b->station, MAVLINK_MSG_ID_COMMAND_LONG, &arm, sizeof arm, 1u, b->packet,
+    mavlink_cs_session_open_t open = {.station_time_us = 0u, .boot_nonce = cfg.link.boot_nonce,
+                                      .target_system = 1u, .arm = 1u};
+    int n = cs_mav_tx_pack(&b->station, MAVLINK_MSG_ID_CS_SESSION_OPEN, &open, sizeof open, 1u, b->packet,
                            sizeof b->packet);
     (void)cs_app_radio_input(&b->app, b->packet, n > 0 ? (size_t)n : 0u);
     mps2_cycle_meter_t meter;

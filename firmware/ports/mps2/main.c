@@ -272,6 +272,27 @@ static void hil_send(const fifo_pair_t *link, const uint8_t *bytes, size_t lengt
     fifo_write(link, bytes, length);
 }
 
+/* This boot's nonce (session.h). The emulated mps2-an386 has no random number generator and, under QEMU's -icount,
+ * no timing jitter either: its best entropy is the host kernel's, reached through semihosting (4 bytes of the host's
+ * /dev/urandom), mixed with the host's clock (SYS_TIME). Without it the nonce is the host's clock alone: unique per
+ * second of boot, which still keeps recordings of earlier boots out, and the console says so. A real board would
+ * draw it from its TRNG. */
+static uint32_t boot_nonce(void) {
+    uint32_t random = 0u;
+    const int handle = mps2_semihost_open("/dev/urandom", MPS2_SEMIHOST_MODE_RB);
+    int got = 0;
+    if (handle >= 0) {
+        got = mps2_semihost_read(handle, (uint8_t *)&random, sizeof random);
+        (void)mps2_semihost_close(handle);
+    }
+    const uint32_t clock = mps2_semihost_time_s() * 2654435761u; /* Knuth's multiplicative hash: spread the bits */
+    if (got != (int)sizeof random) {
+        mps2_console_puts("robot.elf: no host entropy through semihosting: boot nonce from the host clock only\n");
+    }
+    const uint32_t nonce = random ^ clock;
+    return nonce != 0u ? nonce : 1u;
+}
+
 int main(void) {
     options_t o = {0u, NULL, 0, 0u, NULL, NULL, NULL, NULL};
     if (mps2_semihost_cmdline(g_cmdline, sizeof g_cmdline) < 0) {
@@ -295,6 +316,7 @@ int main(void) {
     cfg.link.key = o.key_file != NULL ? key : NULL;
     cfg.link.use_radio = true;
     cfg.link.timestamp_base_10us = o.sign_base_10us;
+    cfg.link.boot_nonce = boot_nonce();
     if (cs_app_init(&g_app, &cfg, &io) != CS_OK) {
         fail("application setup failed", EXIT_FAIL);
     }

@@ -10,6 +10,7 @@
 #define SEMIHOST_SYS_READ 0x06
 #define SEMIHOST_OPEN_MODE_MAX 11u
 #define SEMIHOST_PATH_MAX 4096u
+#define SEMIHOST_SYS_TIME 0x11
 #define SEMIHOST_SYS_GET_CMDLINE 0x15
 #define SEMIHOST_SYS_EXIT_EXTENDED 0x20
 #define SEMIHOST_ADP_STOPPED_APPLICATION_EXIT 0x20026u
@@ -146,6 +147,11 @@ int mps2_semihost_write(int handle, const uint8_t *bytes, size_t length) {
         return CS_ERR_ARGUMENT;
     }
     return semihost_transfer(SEMIHOST_SYS_WRITE, handle, bytes, length);
+}
+
+uint32_t mps2_semihost_time_s(void) {
+    const int seconds = semihost_call(SEMIHOST_SYS_TIME, NULL); /* the specification wants R1 = 0 */
+    return seconds > 0 ? (uint32_t)seconds : 0u;
 }
 
 int mps2_semihost_read_file(const char *path, uint8_t *buffer, size_t capacity) {

@@ -60,6 +60,9 @@ int mps2_semihost_read(int handle, uint8_t *buffer, size_t capacity);
 /// CS_ERR_ARGUMENT for a negative handle, NULL bytes or a length of 0 or above INT32_MAX.
 int mps2_semihost_write(int handle, const uint8_t *bytes, size_t length);
 
+/// SYS_TIME: the host's clock, seconds since 1970-01-01 UTC (0 when the debugger refuses).
+uint32_t mps2_semihost_time_s(void);
+
 /// Reads the host file at path (SYS_OPEN "rb", SYS_READ, SYS_CLOSE) into buffer. Returns the byte count (>= 0),
 /// CS_ERR_ARGUMENT for NULL or capacity 0, CS_ERR_NOT_FOUND when the debugger cannot open it, CS_ERR_CAPACITY when
 /// the file holds more than capacity bytes or the read fails.
