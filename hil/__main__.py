@@ -2,7 +2,8 @@
 
     python -m hil run SCENARIO.toml --out DIR [--seed N] [--link serial|can] [--firmware host|qemu] [--duration S]
                       [--qemu-links fifo|uart]
-    python -m hil serve SCENARIO.toml --link serial|can [--radio pty|tcp] [--duration S]
+    python -m hil serve SCENARIO.toml --link serial|can [--radio pty|tcp] [--duration S] [--key-file F]
+                        [--fix-key-file F] [--monitor]
 
 ``run`` is a lockstep run on simulated time (as fast as it goes): DIR/report.json, DIR/trajectory.png,
 DIR/station.tlog (and DIR/can.log with --link can). ``serve`` runs the world and the robots' firmware in real time
@@ -92,6 +93,12 @@ def _parser() -> argparse.ArgumentParser:
     serve.add_argument("--workdir", type=Path, help="directory for the key file, mission file and sockets "
                                                     "(default: a new temporary one)")
     serve.add_argument("--out", type=Path, help="write report.json and trajectory.png here at the end")
+    serve.add_argument("--key-file", type=Path, help="the link's signing key (mode 0600; default: a new one in the "
+                                                     "work directory)")
+    serve.add_argument("--fix-key-file", type=Path, help="the positioning system's signing key (mode 0600; "
+                                                         "default: a new one in the work directory)")
+    serve.add_argument("--monitor", action="store_true", help="a second, listening radio on the channel as a "
+                                                              "loopback TCP server (for MAVProxy)")
     return parser
 
 

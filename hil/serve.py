@@ -7,10 +7,16 @@ a user-space CAN FD bus (hil.canbus.BusServer) that python-can's ``clusterspace`
 station's bytes (frames) through the same radio channel (CAN bus) model at the tick's time. Target fixes go to the
 station as CS_TARGET_FIX at its end of the link, between whole MAVLink packets (no airtime).
 
-It prints what to start: the endpoint, the key file and the mission file (the scenario's mission with its changes
-and obstacles, written out), e.g.
+It prints what to start: the endpoint, the key files (the user's, with --key-file and --fix-key-file, or new ones in
+the work directory) and the mission file (the scenario's mission with its changes and obstacles, written out), e.g.
 
-    python -m station --link tcp:127.0.0.1:40123 --mission /tmp/hil-serve-x/mission.toml --key-file /tmp/.../key
+    python -m station --link tcp:127.0.0.1:40123 --mission /tmp/hil-serve-x/mission.toml --key-file /tmp/.../key \
+        --fix-key-file /tmp/.../positioning.key
+
+Signing times follow the wall clock (MAVLink's epoch): the positioning system's fixes and, until the station opens
+their sessions, the robots sign with the wall-clock time of the run's start plus the simulated time, so a station
+or a passive reader (pymavlink, MAVProxy) with the key accepts them. With --monitor a second radio on the channel,
+listening to everything on air, is a loopback TCP server too: a monitoring ground station (MAVProxy) connects there.
 """
 
 from __future__ import annotations
@@ -32,11 +38,13 @@ from hil.scenario import Scenario, load_scenario
 from hil.sim import RunOptions, Simulation
 from hil.summary import summary_lines, write_outputs
 from hil.tomlwrite import dumps as toml_dumps
+from station.clock import WallClock
 from station.link import canfd
 from station.link.can_stream import priority_for
 
 MAX_SLEEP_S = 0.05
 MAX_FRAMES_PER_TICK = 4096
+MONITOR_ENDPOINT = "monitor"
 
 
 class MavlinkFramer:
@@ -75,9 +83,12 @@ class MavlinkFramer:
 class ServeSimulation(Simulation):
     """A Simulation paced to the wall clock whose station is outside the process (see the module docstring)."""
 
-    def __init__(self, scenario: Scenario, options: RunOptions, radio_kind: str) -> None:
+    def __init__(self, scenario: Scenario, options: RunOptions, radio_kind: str, monitor: bool = False) -> None:
         super().__init__(scenario, options)
         self.radio_kind = radio_kind
+        self.monitor = monitor
+        self.monitor_endpoint: TcpEndpoint | None = None
+        self._sign_base_10us = WallClock().signing_timestamp_10us()
         self.endpoint: StationEndpoint | None = None
         self.bus_server: BusServer | None = None
         self._bus_client: socket.socket | None = None
@@ -87,11 +98,20 @@ class ServeSimulation(Simulation):
         self._wall_start = math.nan
         self.announcement: list[str] = []
 
+    def _extra_endpoints(self) -> list[str]:
+        return [MONITOR_ENDPOINT] if self.monitor and self.options.link == "serial" else []
+
+    def signing_time_10us(self, t_s: float) -> int:
+        """Wall-clock signing time (MAVLink's epoch): the loop's start plus the simulated time."""
+        return self._sign_base_10us + int(round(t_s * 100_000))
+
     # -- station side ---------------------------------------------------------------------------------------------
-    def _setup_station(self, key: bytes) -> None:
+    def _setup_station(self, key: bytes, fix_key: bytes) -> None:
         mission_path = self.workdir / "mission.toml"
         mission_path.write_text(toml_dumps(self.scenario.mission_data), encoding="utf-8")
         key_path = self.key_path
+        if self.monitor and self.options.link != "serial":
+            raise ValueError("--monitor needs --link serial (a second radio on the channel)")
         if self.options.link == "serial":
             self.endpoint = TcpEndpoint() if self.radio_kind == "tcp" else PtyEndpoint()
             url = self.endpoint.address
@@ -107,19 +127,28 @@ class ServeSimulation(Simulation):
             where = f"CAN bus {bus_path} (python-can: interface 'clusterspace', channel '{bus_path}')"
         self.announcement = [
             f"hil serve: {self.scenario.name}: {where}",
-            f"hil serve: key file {key_path}, mission {mission_path}",
+            f"hil serve: key file {key_path}, positioning key file {self.fix_key_path}, mission {mission_path}",
             f"hil serve: start the station with: python -m station --link {url} --mission {mission_path} "
-            f"--key-file {key_path}",
+            f"--key-file {key_path} --fix-key-file {self.fix_key_path}",
         ]
+        if self.monitor:
+            self.monitor_endpoint = TcpEndpoint()
+            self.announcement.append(f"hil serve: monitoring radio: {self.monitor_endpoint.address} (listens to "
+                                     "everything on air; e.g. mavproxy.py --master=tcp:...)")
 
     def _on_ready(self) -> None:
+        self._sign_base_10us = WallClock().signing_timestamp_10us()  # the loop starts now: t = 0
         for line in self.announcement:
             print(line, flush=True)
 
-    def _set_params(self) -> None:
-        """Firmware parameters are the station's business when it runs outside (nothing sent from here)."""
-
     def _station_tick(self, k: int, t: float) -> None:
+        if self.monitor_endpoint is not None and self.radio is not None:
+            heard = self.monitor_endpoint.read()
+            if heard:
+                self.radio.push(MONITOR_ENDPOINT, heard, t)
+            on_air = self.radio.receive(MONITOR_ENDPOINT, t)
+            if on_air:
+                self.monitor_endpoint.write(on_air)
         if self.endpoint is not None and self.radio is not None:
             data = self.endpoint.read()
             if data:
@@ -175,6 +204,8 @@ class ServeSimulation(Simulation):
         finally:
             if self.endpoint is not None:
                 self.endpoint.close()
+            if self.monitor_endpoint is not None:
+                self.monitor_endpoint.close()
             if self._bus_client is not None:
                 self._bus_client.close()
             if self.bus_server is not None:
@@ -188,8 +219,9 @@ def serve(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else Path(tmp) / "out"
         options = RunOptions(seed=scenario.seed if args.seed is None else args.seed, link=args.link, out_dir=out,
                              duration_s=args.duration, workdir=Path(args.workdir) if args.workdir else None,
-                             firmware_spin_us=0)  # a step every 10 ms of wall time: spinning would only burn CPU
-        sim = ServeSimulation(scenario, options, args.radio)
+                             firmware_spin_us=0,  # a step every 10 ms of wall time: spinning would only burn CPU
+                             key_file=args.key_file, fix_key_file=args.fix_key_file)
+        sim = ServeSimulation(scenario, options, args.radio, monitor=args.monitor)
         report: dict[str, Any] = sim.run()
         write_outputs(sim, report)
         print("\n".join(summary_lines(report, out)), flush=True)

@@ -2,8 +2,8 @@
 
 The run owns simulated time. Every firmware tick (10 ms) at time t:
 
-1. the sensors are sampled at t; the target's UWB fixes that became available go to the station as CS_TARGET_FIX
-   (injected at its end of the link: a wired positioning system);
+1. the sensors are sampled at t; the target's UWB fixes that became available go to the station as CS_TARGET_FIX,
+   signed with the positioning system's own key (injected at its end of the link: a wired positioning system);
 2. on the station's schedule (20 Hz) the SimClock is set to t and ``StationRuntime.cycle()`` runs: it drains its link
    and sends its messages into the radio channel (or CAN bus) model at t;
 3. each robot gets the radio bytes (CAN frames) the model delivered to it by t, then its CS_HIL_SENSORS carrying
@@ -56,7 +56,13 @@ from hil.world import TARGET_ID, SafetyMonitor, World
 from station.clock import SimClock
 from station.link.codec import Encoder, Verifier, dialect
 from station.link.keys import create_key_file, load_key_file
-from station.runtime import RuntimeConfig, RuntimeStatus, StationRuntime, station_unsigned_msgids
+from station.runtime import (
+    POSITIONING_SYSTEM_ID,
+    RuntimeConfig,
+    RuntimeStatus,
+    StationRuntime,
+    station_unsigned_msgids,
+)
 
 TICK_US = 10_000
 TICK_S = TICK_US / 1e6
@@ -65,6 +71,7 @@ STATION_COMPONENT_ID = 190
 CS_ROBOT_STATUS_FAILSAFE = 1
 CS_ROBOT_STATUS_INSIDE_COLLISION_RADIUS = 4
 MAX_READS_PER_WAIT = 10_000
+NEW_STREAM_MAX_AGE_10US = 500_000  # the station refuses a signed stream first heard 5 s behind its clock
 
 
 @dataclass(frozen=True)
@@ -75,7 +82,9 @@ class RunOptions:
     virtual machine, waking a process whose CPU went idle costs tens of microseconds, several times a step's
     firmware work, so a lockstep run that hands out a step every ~150 us is faster when the robots never sleep
     (``make bench``); while the CPUs are found contended they sleep anyway (firmware/core/spin_backoff.h); 0 for a
-    run paced to the wall clock."""
+    run paced to the wall clock. ``key_file`` / ``fix_key_file``: the link's and the positioning system's signing
+    keys (None: new ones in the work directory); ``allow_unsigned_fixes``: the station also takes unsigned target
+    fixes (as ``python -m station --allow-unsigned-fixes``)."""
 
     seed: int
     link: str = "serial"
@@ -88,6 +97,9 @@ class RunOptions:
     workdir: Path | None = None  # key file and sockets; None: a temporary directory removed at the end
     qemu_links: str = "fifo"
     firmware_spin_us: int = DEFAULT_SPIN_US
+    key_file: Path | None = None
+    fix_key_file: Path | None = None
+    allow_unsigned_fixes: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -200,11 +212,11 @@ class Simulation:
         self.monitor.update(self.world)
         names = ["station"] + [f"robot{i + 1}" for i in range(len(sc.robots))]
         names += self.faults.extra_endpoints if self.faults is not None else []
+        names += self._extra_endpoints()
         self.workdir = workdir
-        key_path = self.key_path = workdir / "signing.key"
-        key_path.unlink(missing_ok=True)
-        create_key_file(key_path)
-        key = load_key_file(key_path)
+        self.key_path = self._key_file(opt.key_file, workdir / "signing.key")
+        self.fix_key_path = self._key_file(opt.fix_key_file, workdir / "positioning.key")
+        key, fix_key = load_key_file(self.key_path), load_key_file(self.fix_key_path)
         self.clock = SimClock()
         self.radio: RadioChannel | None = None
         self.canbus: CanBusModel | None = None
@@ -213,22 +225,40 @@ class Simulation:
         else:
             self._can_log = (self.options.out_dir / "can.log").open("w", encoding="ascii")
             self.canbus = CanBusModel(names, sc.can.bitrate, sc.can.data_bitrate, log=self._can_log)
-        self._fix_encoder = Encoder(HIL_SYSTEM_ID, 1, key=None)
-        self._setup_station(key)
-        # The robots sign on the station's time base (lockstep.md: one time base in HIL), so the timestamps of a
-        # robot restarted mid-run continue above those of its earlier life and the others accept it at once.
-        fw_opts = self._fw_opts = FirmwareOptions(kind=opt.firmware, link=opt.link, key_file=key_path,
+        self._fix_encoder = Encoder(HIL_SYSTEM_ID, 1, key=fix_key)
+        self._setup_station(key, fix_key)
+        # Until the station opens their sessions the robots sign on the station's time base (one time base in HIL),
+        # so the timestamps of a robot restarted mid-run continue above those of its earlier life and the station
+        # accepts it at once; after the opening they sign on the station's clock anyway.
+        fw_opts = self._fw_opts = FirmwareOptions(kind=opt.firmware, link=opt.link, key_file=self.key_path,
                                                   workdir=workdir, binary=opt.host_binary, image=opt.arm_image,
-                                                  sign_base_10us=SimClock().signing_timestamp_10us(),
+                                                  sign_base_10us=self.signing_time_10us(0.0),
                                                   qemu_links=opt.qemu_links, spin_us=opt.firmware_spin_us)
         firmware = start_firmware(fw_opts, list(range(1, len(sc.robots) + 1)))
         self._robots = [_Robot(i, fw, names[i + 1]) for i, fw in enumerate(firmware)]
         for robot in self._robots:
             self._lockstep.attach(robot.index, robot.fw.hil_read_fd, robot.fw.hil_write_fd)
-        self._set_params()
         if self.faults is not None:
             other_key = np.random.default_rng(seeds[2]).bytes(32)  # the rogue's own key, never the installation's
             self.faults.attach(self, key, other_key if other_key != key else bytes(32))
+
+    def _extra_endpoints(self) -> list[str]:
+        """Radio endpoints (CAN nodes) a subclass adds to the channel."""
+        return []
+
+    @staticmethod
+    def _key_file(given: Path | None, default: Path) -> Path:
+        """The user's key file, or a new key at default (replacing an old one there)."""
+        if given is not None:
+            return given
+        default.unlink(missing_ok=True)
+        create_key_file(default)
+        return default
+
+    def signing_time_10us(self, t_s: float) -> int:
+        """The signing time base of the run at simulated time t_s (the station's SimClock, 10 us units): the
+        robots' until their sessions open, the positioning system's and the rogue's."""
+        return SimClock(t_s).signing_timestamp_10us()
 
     def kill_robot(self, index: int) -> int | None:
         """Fault schedule: end robot ``index``'s firmware by its PID now (returned); its motors get no power until
@@ -254,12 +284,14 @@ class Simulation:
     def _on_ready(self) -> None:
         """Called once everything is started, before the first tick."""
 
-    def _setup_station(self, key: bytes) -> None:
+    def _setup_station(self, key: bytes, fix_key: bytes) -> None:
         """The station in the loop: StationRuntime on the SimClock over an in-process link into the model."""
         sc = self.scenario
         encoder = Encoder(STATION_SYSTEM_ID, STATION_COMPONENT_ID, key=key,
                           clock_10us=self.clock.signing_timestamp_10us)
-        verifier = Verifier(key, station_unsigned_msgids(), own_system_id=STATION_SYSTEM_ID)
+        verifier = Verifier(key, station_unsigned_msgids(self.options.allow_unsigned_fixes),
+                            own_system_id=STATION_SYSTEM_ID, source_keys={POSITIONING_SYSTEM_ID: fix_key},
+                            clock_10us=self.clock.signing_timestamp_10us, max_age_10us=NEW_STREAM_MAX_AGE_10US)
         tlog = self.options.out_dir / "station.tlog"
         tlog.unlink(missing_ok=True)
         if self.radio is not None:
@@ -271,7 +303,8 @@ class Simulation:
         self.runtime = StationRuntime(
             self.link, sc.mission, self.clock, robot_ids=tuple(range(1, len(sc.robots) + 1)),
             config=RuntimeConfig(rate_hz=sc.station.rate_hz, obstacle_rate_hz=sc.station.obstacle_rate_hz),
-            log=lambda text: self.recording.events.append((self.clock.now_s(), text)))
+            log=lambda text: self.recording.events.append((self.clock.now_s(), text)),
+            robot_params=sc.firmware_params)
 
     def _station_tick(self, k: int, t: float) -> None:
         """Run the station's cycle when it is due at tick k (time t)."""
@@ -302,14 +335,6 @@ class Simulation:
         if self._can_log is not None:
             self._can_log.close()
             self._can_log = None
-
-    def _set_params(self) -> None:
-        """The scenario's firmware parameters, sent (signed) to every robot before the first tick."""
-        d = dialect()
-        for robot in self._robots:
-            for name, value in self.scenario.firmware_params.items():
-                self.link.send(d.MAVLink_param_set_message(robot.index + 1, 1, name.encode("ascii"), float(value),
-                                                           d.MAV_PARAM_TYPE_REAL32))
 
     # -- the loop ---------------------------------------------------------------------------------------------
     def _loop(self) -> None:
@@ -368,7 +393,7 @@ class Simulation:
             self.recording.uwb.append(fix)
             if fix.tag == TARGET_ID:
                 msg = d.MAVLink_cs_target_fix_message(int(round(fix.t_s * 1e6)), fix.x_m, fix.y_m, 1, 100)
-                self._inject_fix(self._fix_encoder.encode(msg))
+                self._inject_fix(self._fix_encoder.encode(msg, self.signing_time_10us(fix.t_s)))
 
     def _send_steps(self, t_us: int, t: float, frame: Any) -> None:
         """Every robot's radio bytes or CAN frames due by t, then every robot's CS_HIL_SENSORS (no waiting for

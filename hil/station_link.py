@@ -34,7 +34,7 @@ class _SimLink(Link):
 
     def __init__(self, clock: SimClock, encoder: Encoder, verifier: Verifier, tlog: str | Path | None) -> None:
         self._clock = clock
-        self._inject_parser = Parser()
+        self._inject_parser = Parser(verifier.key_for)
         self._injected: deque[bytes] = deque()
         self.observers: list[Callable[[Any], None]] = []  # called with each message the station accepts
         super().__init__(encoder, verifier, tlog, tlog_time_us=clock.unix_time_us)
@@ -68,7 +68,7 @@ class RadioStationLink(_SimLink):
         if STATION_ENDPOINT not in channel.endpoints:
             raise ValueError(f"the radio channel has no {STATION_ENDPOINT!r} endpoint")
         self._channel = channel
-        self._parser = Parser()
+        self._parser = Parser(verifier.key_for)
         self.bytes_received = 0
         super().__init__(clock, encoder, verifier, tlog)
 
@@ -91,7 +91,7 @@ class CanStationLink(_SimLink):
             raise ValueError(f"the CAN bus model has no {STATION_ENDPOINT!r} node")
         self._bus = bus
         self._segmenter = canfd.Segmenter(encoder.system_id)
-        self._frames = CanReceiver()
+        self._frames = CanReceiver(verifier.key_for)
         super().__init__(clock, encoder, verifier, tlog)
 
     def _send_packet(self, packet: bytes, msgid: int | None) -> None:
@@ -112,11 +112,12 @@ class CanStationLink(_SimLink):
 
 class CanReceiver:
     """MAVLink messages out of the CAN frames one node receives: reassembled per source (station.link.canfd), one
-    parser per source node (restarted with its stream)."""
+    parser per source node (restarted with its stream); key_for as station.link.codec.Parser's."""
 
-    def __init__(self) -> None:
+    def __init__(self, key_for: Callable[[int], bytes | None] | None = None) -> None:
         self.reassembler = canfd.Reassembler()
         self._parsers: dict[int, Parser] = {}
+        self._key_for = key_for
 
     def feed(self, raw: bytes) -> list[Any]:
         """The messages completed by one frame (Linux canfd_frame bytes that decoded on the bus model)."""
@@ -127,5 +128,5 @@ class CanReceiver:
         if chunk is None:
             return []
         if chunk.restart or chunk.node_id not in self._parsers:
-            self._parsers[chunk.node_id] = Parser()
+            self._parsers[chunk.node_id] = Parser(self._key_for)
         return self._parsers[chunk.node_id].feed(chunk.data)

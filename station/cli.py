@@ -1,7 +1,7 @@
 """`python -m station`: run a mission on the wall clock over a link, with a live status line.
 
     python -m station --link tcp:127.0.0.1:5760 --mission station/missions/escort.toml --key-file station.key \
-        --log out/logs
+        --fix-key-file positioning.key --log out/logs
 
 Exit status: 0 after the run (or Ctrl-C / SIGTERM: the robots are stopped first), 1 when the link fails during the
 run, 2 for a user mistake (bad URL, bad mission file, missing or unsafe key file, bad option), printed as one line.
@@ -25,7 +25,13 @@ from station.clock import WallClock
 from station.link import Link, LinkError, open_link
 from station.link.keys import KeyFileError, load_key_file
 from station.missions import MissionError, load_mission
-from station.runtime import RuntimeConfig, RuntimeStatus, StationRuntime, station_unsigned_msgids
+from station.runtime import (
+    POSITIONING_SYSTEM_ID,
+    RuntimeConfig,
+    RuntimeStatus,
+    StationRuntime,
+    station_unsigned_msgids,
+)
 
 __all__ = ["main"]
 
@@ -33,6 +39,7 @@ EXIT_OK, EXIT_LINK_FAILED, EXIT_USAGE = 0, 1, 2
 STATUS_PERIOD_TTY_S = 0.2  # status line refresh on a terminal
 STATUS_PERIOD_LOG_S = 1.0  # one status line per second when stderr is not a terminal
 STOP_CONFIRM_S = 2.0  # at the end, how long to wait for the robots to report disarmed (repeating the stop)
+NEW_STREAM_MAX_AGE_S = 5.0  # a signed stream first heard this far behind the station's clock is a recording
 
 
 class UsageError(Exception):
@@ -73,6 +80,11 @@ def build_parser() -> argparse.ArgumentParser:
         "device or pty path with optional ,BAUD) or can:INTERFACE:CHANNEL for python-can (e.g. can:clusterspace:PATH)"))
     p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
     p.add_argument("--key-file", metavar="F", help="32-byte signing key, mode 0600 (python -m station.link.keygen F)")
+    p.add_argument("--fix-key-file", metavar="F", help=(
+        "the positioning system's own 32-byte signing key, mode 0600: target fixes must be signed with it"))
+    p.add_argument("--allow-unsigned-fixes", action="store_true", help=(
+        "also accept unsigned target fixes (a wired positioning feed): anyone who can inject packets on the link "
+        "can then steer the cluster within the tracker's speed bound"))
     p.add_argument("--insecure-unsigned", action="store_true", help="no signing at all (testing only)")
     p.add_argument("--log", metavar="DIR", help="write the .tlog of every message sent and received into DIR")
     p.add_argument("--rate-hz", type=_positive, default=20.0, metavar="N", help="control rate (default 20)")
@@ -138,11 +150,21 @@ def _open(args: argparse.Namespace, tlog: Path | None) -> Link:
             raise UsageError("no signing key: give --key-file F (create one with python -m station.link.keygen F) "
                              "or --insecure-unsigned for a test link")
         key = load_key_file(args.key_file)
+    source_keys = {}
+    if key is not None:
+        if args.fix_key_file:
+            source_keys[POSITIONING_SYSTEM_ID] = load_key_file(args.fix_key_file)
+        elif not args.allow_unsigned_fixes:
+            raise UsageError("no key for the target fixes: give --fix-key-file F (the positioning system's key; "
+                             "create one with python -m station.link.keygen F) or --allow-unsigned-fixes")
+    clock = WallClock()
     noise = io.StringIO()  # mavutil prints its connection retries to stdout
     try:
         with contextlib.redirect_stdout(noise):
             return open_link(args.link, key=key, signing=key is not None, tlog=tlog,
-                             unsigned_msgids=station_unsigned_msgids())
+                             unsigned_msgids=station_unsigned_msgids(args.allow_unsigned_fixes),
+                             source_keys=source_keys, clock_10us=clock.signing_timestamp_10us,
+                             new_stream_max_age_10us=int(NEW_STREAM_MAX_AGE_S * 100_000))
     except (ValueError, LinkError) as exc:
         raise UsageError(f"--link {args.link}: {exc}") from None
 
@@ -167,6 +189,9 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
 
     display.message(f"mission {mission.name} ({mission.kind}) over {args.link}"
                     + (f", logging to {tlog}" if tlog else ""))
+    if args.allow_unsigned_fixes and not args.insecure_unsigned:
+        display.message("WARNING: --allow-unsigned-fixes: unsigned target fixes are accepted; anyone who can inject "
+                        "packets on this link can steer the cluster (within the tracker's speed bound)")
     try:
         runtime = StationRuntime(link, mission, WallClock(), robot_ids=args.robot_ids, config=config,
                                  log=display.message)
@@ -187,7 +212,9 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
         link.close()
     display.message(f"{'interrupted' if stop_requested else 'done'} after {status.cycles} cycles; "
                     f"sent {status.link.sent_packets}, received {status.link.rx_accepted}, "
-                    f"rejected {status.link_rejected}, overruns {status.overruns}")
+                    f"rejected {status.link_rejected}, fixes {status.fixes_used} used, "
+                    f"{status.fixes_rejected_total} rejected {status.fixes_rejected or ''}, "
+                    f"overruns {status.overruns}")
     return EXIT_OK
 
 

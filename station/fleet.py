@@ -1,5 +1,7 @@
-"""What the station knows about each robot: its last telemetry (CS_ROBOT_STATE), when it was last heard, and its
-arming handshake (COMMAND_LONG MAV_CMD_COMPONENT_ARM_DISARM, answered by COMMAND_ACK or the ARMED status bit).
+"""What the station knows about each robot: its last telemetry (CS_ROBOT_STATE), its link diagnostics and boot nonce
+(CS_LINK_STATUS), when it was last heard, and its arming handshake (CS_SESSION_OPEN quoting the boot nonce, answered
+by a COMMAND_ACK of MAV_CMD_COMPONENT_ARM_DISARM or the ARMED status bit). A new boot nonce means the robot
+rebooted: its session must be opened again.
 
 Pure bookkeeping: no I/O. The runtime feeds messages in and asks which arm commands are due.
 """
@@ -10,7 +12,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["ARM_STATES", "CS_ROBOT_STATUS_ARMED", "CS_ROBOT_STATUS_FAILSAFE", "RobotStatus", "RobotTrack"]
+__all__ = ["ARM_STATES", "CS_ROBOT_STATUS_ARMED", "CS_ROBOT_STATUS_FAILSAFE", "LINK_STATUS_COUNTERS", "RobotStatus",
+           "RobotTrack"]
 
 CS_ROBOT_STATUS_FAILSAFE = 1
 CS_ROBOT_STATUS_ARMED = 16
@@ -46,6 +49,14 @@ class RobotStatus:
     states_received: int
     invalid_states: int
     rx_rejected: dict[str, int]
+    link_status: dict[str, int] = field(default_factory=dict)
+    reboots: int = 0
+
+
+# CS_LINK_STATUS counters reported per robot (RobotStatus.link_status keys are these names).
+LINK_STATUS_COUNTERS = ("rx_crc_errors", "rx_unsigned", "rx_bad_signature", "rx_replayed", "rx_stale",
+                        "rx_old_session", "rx_unknown_msgid", "rx_bad_flags", "rx_bad_length", "rx_can_gaps",
+                        "rx_streams_full", "fixes_rejected")
 
 
 @dataclass
@@ -65,6 +76,23 @@ class RobotTrack:
     arm_attempts: int = 0
     arm_sent_s: float = -math.inf
     seen_armed_bit: bool = False
+    boot_nonce: int = 0  # from CS_LINK_STATUS; 0 until heard (no session can be opened before)
+    session_nonce: int = 0  # the boot nonce the last CS_SESSION_OPEN quoted
+    link_status: dict[str, int] = field(default_factory=dict)
+    reboots: int = 0
+
+    def update_link_status(self, msg: Any) -> bool:
+        """Take a CS_LINK_STATUS; True when its boot nonce differs from the one known (the robot rebooted: it is
+        disarmed and its session must be opened again, so the arming handshake starts over)."""
+        nonce = int(msg.boot_nonce)
+        rebooted = self.boot_nonce != 0 and nonce != self.boot_nonce
+        self.boot_nonce = nonce
+        self.link_status = {name: int(getattr(msg, name)) for name in LINK_STATUS_COUNTERS}
+        if rebooted:
+            self.reboots += 1
+            self.arm_state, self.arm_attempts, self.arm_sent_s = "unknown", 0, -math.inf
+            self.seen_armed_bit = False
+        return rebooted
 
     def update_state(self, t_s: float, msg: Any) -> bool:
         """Take a CS_ROBOT_STATE received at station time t_s; False (and counted) when its pose is not finite."""
@@ -93,12 +121,14 @@ class RobotTrack:
         return math.inf if self.last_rx_s is None else t_s - self.last_rx_s
 
     def arm_due(self, t_s: float, retry_s: float, attempts: int) -> bool:
-        """True when an arm command should go out now (robot heard, not armed, retry interval passed)."""
-        if self.last_rx_s is None or self.arm_state not in ("unknown", "pending"):
+        """True when an arm command (CS_SESSION_OPEN) should go out now (boot nonce heard, not armed, retry interval
+        passed)."""
+        if self.last_rx_s is None or self.boot_nonce == 0 or self.arm_state not in ("unknown", "pending"):
             return False
         return self.arm_attempts < attempts and t_s - self.arm_sent_s >= retry_s
 
     def arm_sent(self, t_s: float) -> None:
+        self.session_nonce = self.boot_nonce
         self.arm_state = "pending"
         self.arm_attempts += 1
         self.arm_sent_s = t_s
@@ -131,5 +161,5 @@ class RobotTrack:
             robot_id=self.robot_id, alive=age <= silent_after_s, age_s=age, pose=self.pose,
             robot_time_us=self.robot_time_us, status_flags=self.status_flags, cmd_seq=self.cmd_seq,
             arm_state=self.arm_state, states_received=self.states_received, invalid_states=self.invalid_states,
-            rx_rejected=dict(self.rx_rejected),
+            rx_rejected=dict(self.rx_rejected), link_status=dict(self.link_status), reboots=self.reboots,
         )

@@ -21,7 +21,8 @@ File layout (angles in degrees in the file, radians in the dataclasses):
     [gains]        xc, yc, thc, p, q, beta = {kp, ki, kd, i_limit}
     [limits]       robot_speed_mps, centroid_speed_mps, centroid_accel_mps2, turn_rate_degps, turn_accel_degps2,
                    shape_rate_mps, shape_accel_mps2, beta_rate_degps, beta_accel_degps2 (all but the first optional)
-    [tracker]      fix_sigma_m, accel_sigma_mps2, gate_chi2, reacquire_after_s (all optional)
+    [tracker]      fix_sigma_m, accel_sigma_mps2, gate_chi2, reacquire_after_s, max_target_speed_mps (all
+                   optional; fixes implying a faster target are refused, default 1.0 m/s, at most 10)
     [avoidance]    target_influence_radius_m (R, default 1.0), target_collision_radius_m (r, default 0.6),
                    target_nu, target_xi (default 1): the target as an obstacle for every robot (optional table);
                    R must stay below the formation's smallest robot-to-centroid distance
@@ -79,6 +80,7 @@ MAX_KP_PER_S = 10.0
 MAX_KI_PER_S2 = 10.0
 MAX_KD_S = 1.0
 MAX_I_LIMIT = 2.0
+MAX_TARGET_SPEED_MPS = 10.0  # a plausibility bound above this (36 km/h) refuses nothing a ground target does
 
 
 class MissionError(ValueError):
@@ -353,6 +355,8 @@ def parse_mission(data: dict[str, Any], source: str = "mission") -> Mission:
         accel_sigma_mps2=trk.number("accel_sigma_mps2", default=td.accel_sigma_mps2, positive=True),
         gate_chi2=trk.number("gate_chi2", default=td.gate_chi2, positive=True),
         reacquire_after_s=trk.number("reacquire_after_s", default=td.reacquire_after_s, positive=True),
+        max_target_speed_mps=trk.number("max_target_speed_mps", default=td.max_target_speed_mps, positive=True,
+                                        maximum=MAX_TARGET_SPEED_MPS),
     )
     trk.finish()
     target_avoidance, obstacles = _avoidance(top, [shape] if safe is None else [shape, safe], signed)

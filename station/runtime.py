@@ -1,9 +1,14 @@
 """The station's fixed-rate loop around the pure ClusterStation.step (station.cycle), on any Clock and any Link.
 
-One cycle(): drain the link (bounded) -> robot states (CS_ROBOT_STATE) and the target fix (CS_TARGET_FIX from the
-positioning system, system id 250) -> ClusterStation.step -> one signed CS_VELOCITY_CMD broadcast; the obstacle
-list (CS_OBSTACLE: the target with the mission's R, r, then the mission's static obstacles) at obstacle_rate_hz;
-HEARTBEAT at heartbeat_rate_hz; arming (COMMAND_LONG) of each robot once it is heard.
+One cycle(): drain the link (bounded) -> robot states (CS_ROBOT_STATE), robot link diagnostics and boot nonces
+(CS_LINK_STATUS) and the target fix (CS_TARGET_FIX from the positioning system, system id 250, signed with its own
+key; a fix whose signing time is more than fix_max_age_s behind the station's signing clock or fix_max_ahead_s
+ahead of it is stale, one from another sender is refused, the tracker refuses implausible ones: all counted) ->
+ClusterStation.step -> one signed CS_VELOCITY_CMD broadcast; the obstacle list (CS_OBSTACLE: the target with the
+mission's R, r, then the mission's static obstacles) at obstacle_rate_hz; HEARTBEAT at heartbeat_rate_hz, and the
+station's own CS_LINK_STATUS into its .tlog; arming of each robot once its boot nonce is heard: a CS_SESSION_OPEN
+quoting it (the robot arms only on that), followed by robot_params as PARAM_SETs. A robot that reports a new boot
+nonce rebooted: its session is opened again.
 
 A robot silent for more than silent_after_s pauses the mission: every robot is commanded zero from that cycle on
 and one message says which robot and why. When it reports again, is armed again (a rebooted robot boots disarmed:
@@ -22,8 +27,8 @@ import logging
 import math
 import time
 from collections import Counter, deque
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -32,7 +37,7 @@ from station.clock import Clock
 from station.cycle import ClusterStation, StepResult
 from station.fleet import CS_ROBOT_STATUS_ARMED, MAV_CMD_COMPONENT_ARM_DISARM, RobotStatus, RobotTrack
 from station.link import Link, LinkCounters, LinkError
-from station.link.codec import dialect
+from station.link.codec import dialect, signature_timestamp
 from station.missions import Mission
 from station.tracker import TargetEstimate
 
@@ -72,10 +77,14 @@ class RuntimeConfig:
     # the ARMED bit, and repeats the stop to the others every stop_retry_s (a lost frame must not leave one armed).
     stop_confirm_s: float = 0.0
     stop_retry_s: float = 0.2
+    # A signed target fix is used only when its signing time is within [now - fix_max_age_s, now + fix_max_ahead_s]
+    # of the station's signing clock: older ones come too late for the tracker (it takes a fix as of now).
+    fix_max_age_s: float = 0.5
+    fix_max_ahead_s: float = 0.2
 
     def __post_init__(self) -> None:
         for name in ("rate_hz", "obstacle_rate_hz", "heartbeat_rate_hz", "silent_after_s", "arm_retry_s",
-                     "stop_retry_s"):
+                     "stop_retry_s", "fix_max_age_s", "fix_max_ahead_s"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
                 raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
@@ -101,6 +110,9 @@ class RuntimeStatus:
     link: the link's counters; link_rejected: their rejects summed; sent / received: message counts by type;
     ignored: accepted messages the runtime had no use for (unknown sender or type). events: recent operator
     messages as (t_s, text). overruns: wall-time cycles that started more than one period late.
+    fixes_used: target fixes that passed every check (the last of a cycle goes to the tracker); fixes_rejected:
+    target fixes refused, by reason (unsigned, bad_signature, replayed, too_old, streams_full: by the link; stale,
+    wrong_sender, invalid, implausible: by the runtime and the tracker's speed bound).
     """
 
     t_s: float
@@ -122,6 +134,12 @@ class RuntimeStatus:
     command_seq: int
     events: tuple[tuple[float, str], ...]
     overruns: int
+    fixes_used: int = 0
+    fixes_rejected: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def fixes_rejected_total(self) -> int:
+        return sum(self.fixes_rejected.values())
 
     def line(self) -> str:
         """One status line: phase, tracking error, robots (ok, SILENT, - never heard), link health."""
@@ -129,20 +147,27 @@ class RuntimeStatus:
         robots = " ".join(f"{r.robot_id}:{'ok' if r.alive else '-' if math.isinf(r.age_s) else 'SILENT'}"
                           for r in self.robots)
         health = "ok" if self.link_rejected == 0 else f"{self.link_rejected} rejected"
+        fixes = self.fixes_rejected_total
         return (f"t {self.t_s:8.2f} s  {self.phase:<18}  err {err} m  robots {robots}  "
-                f"link {health} (rx {self.link.rx_accepted}, tx {self.link.sent_packets})")
+                f"link {health} (rx {self.link.rx_accepted}, tx {self.link.sent_packets})  "
+                f"fixes {self.fixes_used}" + (f", {fixes} REJECTED" if fixes else ""))
 
 
-def station_unsigned_msgids() -> frozenset[int]:
-    """Message ids the station's link accepts unsigned: HEARTBEAT (discovery) and CS_TARGET_FIX (the positioning
-    system is wired to the station: protocol/README.md). Pass as open_link(..., unsigned_msgids=...)."""
+def station_unsigned_msgids(allow_unsigned_fixes: bool = False) -> frozenset[int]:
+    """Message ids the station's link accepts unsigned: HEARTBEAT (discovery), and CS_TARGET_FIX only when the user
+    allows an unsigned positioning feed (a wired one: anyone who can inject packets could send fixes). Pass as
+    open_link(..., unsigned_msgids=...)."""
     d = dialect()
-    return frozenset({d.MAVLINK_MSG_ID_HEARTBEAT, d.MAVLINK_MSG_ID_CS_TARGET_FIX})
+    ids = {d.MAVLINK_MSG_ID_HEARTBEAT}
+    if allow_unsigned_fixes:
+        ids.add(d.MAVLINK_MSG_ID_CS_TARGET_FIX)
+    return frozenset(ids)
 
 
 def _rejected(c: LinkCounters) -> int:
     return (c.rx_crc_errors + c.rx_unsigned_rejected + c.rx_bad_signature + c.rx_replayed + c.rx_streams_full
-            + c.rx_garbage + c.can_lost_frames + c.can_dropped_frames)
+            + c.rx_garbage + c.can_lost_frames + c.can_dropped_frames + c.rx_unknown_msgid + c.rx_bad_flags
+            + c.rx_bad_length + c.rx_too_old)
 
 
 class StationRuntime:
@@ -150,11 +175,14 @@ class StationRuntime:
 
     robot_ids: the MAVLink system ids of robots 1, 2, 3 of the cluster (distinct, 1..4: robot id k gets element
     k-1 of CS_VELOCITY_CMD). log: called with each operator message (default: the "station.runtime" logger).
-    The link is used, not owned: the caller closes it. Raises ValueError for bad arguments.
+    robot_params: firmware parameters (name -> value) sent to every robot after each opening of its session (so a
+    rebooted robot gets them again). The link is used, not owned: the caller closes it. Raises ValueError for bad
+    arguments.
     """
 
     def __init__(self, link: Link, mission: Mission, clock: Clock, *, robot_ids: Sequence[int] = (1, 2, 3),
-                 config: RuntimeConfig | None = None, log: Callable[[str], None] | None = None) -> None:
+                 config: RuntimeConfig | None = None, log: Callable[[str], None] | None = None,
+                 robot_params: Mapping[str, float] | None = None) -> None:
         ids = tuple(robot_ids)
         if len(ids) != 3 or len(set(ids)) != 3 or not all(
                 isinstance(i, int) and not isinstance(i, bool) and 1 <= i <= MAX_VELOCITY_ELEMENTS for i in ids):
@@ -188,6 +216,14 @@ class StationRuntime:
         self._events: deque[tuple[float, str]] = deque(maxlen=MAX_EVENTS)
         self._overruns = 0
         self._stopped = False
+        self._robot_params = dict(robot_params or {})
+        for name, value in self._robot_params.items():
+            if not (isinstance(name, str) and 0 < len(name) <= 16 and name.isascii()) or isinstance(value, bool) \
+                    or not isinstance(value, int | float) or not math.isfinite(value):
+                raise ValueError(f"robot_params: {name!r} = {value!r}: need a name of 1..16 ASCII characters and a "
+                                 "finite number")
+        self._fixes_used = 0
+        self._fix_rejects: Counter[str] = Counter()
         self._announce("waiting for robots " + ", ".join(map(str, ids)), 0.0)
 
     # -- public API -------------------------------------------------------------------------------------------
@@ -223,6 +259,7 @@ class StationRuntime:
         if t >= self._next_heartbeat_s:
             self._send(self._mav.MAVLink_heartbeat_message(
                 self._mav.MAV_TYPE_GCS, self._mav.MAV_AUTOPILOT_INVALID, 0, 0, self._mav.MAV_STATE_ACTIVE, 3))
+            self._log_link_status(t)
             self._next_heartbeat_s = t + 1.0 / self.config.heartbeat_rate_hz
         return self.status()
 
@@ -333,6 +370,11 @@ class StationRuntime:
             err = math.hypot(res.measured_c[0] - target.position[0], res.measured_c[1] - target.position[1])
             errors, scale = tuple(float(e) for e in res.errors), float(res.scale)
         counters = self.link.counters
+        fix_link = self.link.source_counters(POSITIONING_SYSTEM_ID)
+        rejects = Counter({"unsigned": fix_link.unsigned_rejected, "bad_signature": fix_link.bad_signature,
+                           "replayed": fix_link.replayed, "too_old": fix_link.too_old,
+                           "streams_full": fix_link.streams_full, "implausible": self.station.tracker.implausible})
+        rejects.update(self._fix_rejects)
         return RuntimeStatus(
             t_s=t, cycles=self._cycles, phase=self._phase, fault=self._fault, tracking_error_m=err, errors=errors,
             commands=tuple((float(v[0]), float(v[1])) for v in self._commands), scale=scale,
@@ -340,13 +382,14 @@ class StationRuntime:
             robots=tuple(self._robots[i].snapshot(t, self.config.silent_after_s) for i in self.robot_ids),
             link=counters, link_rejected=_rejected(counters), sent=dict(self._sent), received=dict(self._received),
             ignored=self._ignored, command_seq=self._seq, events=tuple(self._events), overruns=self._overruns,
+            fixes_used=self._fixes_used,
+            fixes_rejected={k: v for k, v in sorted(rejects.items()) if v},
         )
 
     # -- cycle parts --------------------------------------------------------------------------------------------
     def _drain(self, t: float) -> tuple[float, float] | None:
-        """Read what the link holds (at most max_drain messages); return the newest valid target fix."""
+        """Read what the link holds (at most max_drain messages); return the last usable target fix."""
         fix: tuple[float, float] | None = None
-        fix_time = -1
         for _ in range(self.config.max_drain):
             msg = self.link.recv(0.0)
             if msg is None:
@@ -356,10 +399,11 @@ class StationRuntime:
             src = msg.get_srcSystem()
             if kind == "CS_ROBOT_STATE" and src in self._robots:
                 self._robots[src].update_state(t, msg)
-            elif kind == "CS_TARGET_FIX" and src == POSITIONING_SYSTEM_ID:
-                xy = (float(msg.x_m), float(msg.y_m))
-                if msg.valid == 1 and all(math.isfinite(v) for v in xy) and int(msg.time_us) >= fix_time:
-                    fix, fix_time = xy, int(msg.time_us)
+            elif kind == "CS_LINK_STATUS" and src in self._robots:
+                if self._robots[src].update_link_status(msg):
+                    self._announce(f"robot {src} rebooted (new boot nonce): opening its session again", t)
+            elif kind == "CS_TARGET_FIX":
+                fix = self._take_fix(msg, src) or fix
             elif kind == "COMMAND_ACK" and src in self._robots and msg.command == MAV_CMD_COMPONENT_ARM_DISARM:
                 note = self._robots[src].arm_ack(int(msg.result))
                 if note:
@@ -368,18 +412,60 @@ class StationRuntime:
                 self._ignored += 1
         return fix
 
+    def _take_fix(self, msg: Any, src: int) -> tuple[float, float] | None:
+        """The fix of an accepted CS_TARGET_FIX when it is usable (see the module docstring), else None (counted).
+        Fixes are taken in the order they arrive: the sender's own time_us field is not trusted."""
+        if src != POSITIONING_SYSTEM_ID:
+            self._fix_rejects["wrong_sender"] += 1
+            return None
+        stamp = signature_timestamp(msg)
+        if stamp is not None:
+            now = self.clock.signing_timestamp_10us()
+            if not now - self.config.fix_max_age_s * 1e5 <= stamp <= now + self.config.fix_max_ahead_s * 1e5:
+                self._fix_rejects["stale"] += 1
+                return None
+        xy = (float(msg.x_m), float(msg.y_m))
+        if msg.valid != 1 or not all(math.isfinite(v) for v in xy):
+            self._fix_rejects["invalid"] += int(msg.valid == 1)  # valid = 0 is the positioning system's "lost"
+            return None
+        # Judged here, fix by fix, so that an implausible one cannot displace a good one of the same cycle.
+        if not self.station.tracker.plausible(self.clock.now_s(), *xy):
+            self._fix_rejects["implausible"] += 1
+            return None
+        self._fixes_used += 1
+        return xy
+
     def _arm(self, t: float) -> None:
-        if not self.config.arm:
-            return
+        """Opens the session of every robot whose boot nonce is known and that is not armed yet (arming it unless
+        config.arm is off), then sends it robot_params."""
         cfg = self.config
         for track in self._robots.values():
+            if not cfg.arm:
+                if track.boot_nonce and track.session_nonce != track.boot_nonce:
+                    self._open_session(t, track, arm=False)
+                continue
             if track.arm_due(t, cfg.arm_retry_s, cfg.arm_attempts):
-                self._send(self._mav.MAVLink_command_long_message(
-                    track.robot_id, 0, MAV_CMD_COMPONENT_ARM_DISARM, track.arm_attempts, 1.0, 0, 0, 0, 0, 0, 0))
+                self._open_session(t, track, arm=True)
                 track.arm_sent(t)
             elif track.arm_gave_up(t, cfg.arm_retry_s, cfg.arm_attempts):
                 self._announce(f"robot {track.robot_id} did not answer {cfg.arm_attempts} arm commands "
                                "(driving it anyway: its firmware may need no arming)", t)
+
+    def _open_session(self, t: float, track: RobotTrack, *, arm: bool) -> None:
+        self._send(self._mav.MAVLink_cs_session_open_message(_time_us(t), track.boot_nonce, track.robot_id, int(arm)))
+        track.session_nonce = track.boot_nonce
+        for name, value in self._robot_params.items():
+            self._send(self._mav.MAVLink_param_set_message(track.robot_id, 1, name.encode("ascii"), float(value),
+                                                           self._mav.MAV_PARAM_TYPE_REAL32))
+
+    def _log_link_status(self, t: float) -> None:
+        """The station's own CS_LINK_STATUS (drops by reason, rejected fixes) into its .tlog, not sent."""
+        c = self.link.counters
+        st = self.status()
+        self.link.log_only(self._mav.MAVLink_cs_link_status_message(
+            _time_us(t), 0, 0, c.rx_crc_errors, c.rx_unsigned_rejected, c.rx_bad_signature, c.rx_replayed,
+            st.fixes_rejected.get("stale", 0), c.rx_too_old, c.rx_unknown_msgid, c.rx_bad_flags, c.rx_bad_length,
+            c.can_lost_frames, c.rx_streams_full, st.fixes_rejected_total))
 
     def _hold(self, t: float, phase: str, fault: str | None, fix: tuple[float, float] | None) -> None:
         """Robots commanded zero; the tracker still takes the fix."""

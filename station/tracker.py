@@ -7,16 +7,24 @@ filter restarts from the next fix (re-acquisition). While acquiring (fewer than 
 start) a fix that fails the gate replaces the start, so a single outlier cannot capture the filter.
 The x and y axes never couple, so the filter runs as two 2-state filters in plain floats (no matrices, no
 eigen-decomposition: this is on the station's per-cycle path).
+Plausibility: once a track has been confirmed, a fix is refused (counted implausible, the filter untouched) when it
+lies farther from any fix accepted in the last PLAUSIBILITY_WINDOW_S (and from the last one accepted) than the
+target can have moved at max_target_speed_mps, plus the noise of two fixes (fix_sigma_m * sqrt(2 gate_chi2)): a fake
+fix that jumps, or a train of them faster than the bound, never reaches the filter, whatever a forged feed sends.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, fields
 
 from station.cluster import finite_vector
 
-__all__ = ["TargetEstimate", "TargetTracker", "TrackerConfig"]
+__all__ = ["PLAUSIBILITY_WINDOW_S", "TargetEstimate", "TargetTracker", "TrackerConfig"]
+
+PLAUSIBILITY_WINDOW_S = 2.0  # accepted fixes kept to judge a new one against (the speed bound at every scale)
+MAX_ANCHORS = 64  # at most this many of them (fixes come at ~10 Hz)
 
 
 @dataclass(frozen=True)
@@ -27,6 +35,7 @@ class TrackerConfig:
     gate_chi2: Mahalanobis gate (chi-square, 2 degrees of freedom; 13.8 keeps 99.9 % of good fixes).
     reacquire_after_s: restart from the next fix after this long without an accepted fix.
     initial_speed_sigma_mps: velocity uncertainty at a (re)start.
+    max_target_speed_mps: the fastest the target can move; fixes implying more are refused (see the module doc).
     """
 
     fix_sigma_m: float = 0.05
@@ -35,6 +44,7 @@ class TrackerConfig:
     reacquire_after_s: float = 3.0
     initial_speed_sigma_mps: float = 1.0
     confirm_fixes: int = 3
+    max_target_speed_mps: float = 1.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -53,7 +63,7 @@ class TargetEstimate:
     standard deviation of the position estimate, velocity_sigma_mps the same for the velocity.
     age_s: time since the last accepted fix. fixes_since_start: fixes used since the last (re)start.
     accepted (fixes fused into a running filter; a start fix is not counted), rejected (gated out), restarts
-    (acquisitions): counts since the tracker was made.
+    (acquisitions), implausible (refused for the speed bound): counts since the tracker was made.
     """
 
     t_s: float
@@ -67,6 +77,7 @@ class TargetEstimate:
     accepted: int
     rejected: int
     restarts: int
+    implausible: int = 0
 
 
 @dataclass
@@ -116,6 +127,11 @@ class TargetTracker:
         self.accepted = 0
         self.rejected = 0
         self.restarts = 0
+        self.implausible = 0
+        self._confirmed = False  # some track reached confirm_fixes: from then on fixes are judged for plausibility
+        self._anchors: deque[tuple[float, float, float]] = deque(maxlen=MAX_ANCHORS)  # accepted (t, x, y)
+        cfg = self.config
+        self._noise_m = cfg.fix_sigma_m * math.sqrt(2.0 * cfg.gate_chi2)
         self._estimate: TargetEstimate | None = None  # the estimate at self._t, kept until the state changes
 
     def _start(self, t_s: float, x: float, y: float, *, new_acquisition: bool = True) -> None:
@@ -126,8 +142,25 @@ class TargetTracker:
         self._t = t_s
         self._t_accept = t_s
         self._since_start = 1
+        self._anchors.clear()  # a start is judged against the old track before this (update), never after
+        self._anchor(t_s, x, y)
         if new_acquisition:
             self.restarts += 1
+
+    def _anchor(self, t_s: float, x: float, y: float) -> None:
+        anchors = self._anchors
+        while anchors and anchors[0][0] < t_s - PLAUSIBILITY_WINDOW_S:
+            anchors.popleft()
+        anchors.append((t_s, x, y))
+
+    def plausible(self, t_s: float, x_m: float, y_m: float) -> bool:
+        """Whether a fix (x_m, y_m) at t_s passes the speed bound (always before a track is confirmed); no change."""
+        return not self._confirmed or self._plausible(t_s, x_m, y_m)
+
+    def _plausible(self, t_s: float, x: float, y: float) -> bool:
+        """Whether (x, y) at t_s is reachable at max_target_speed_mps from every recent accepted fix."""
+        v_max, noise = self.config.max_target_speed_mps, self._noise_m
+        return all(math.hypot(x - ax, y - ay) <= v_max * (t_s - at) + noise for at, ax, ay in self._anchors)
 
     def _propagated(self, dt_s: float) -> tuple[_Axis, _Axis]:
         """Both axes dt_s (>= 0) ahead of the filter's time, without changing the filter."""
@@ -154,6 +187,9 @@ class TargetTracker:
         self._t = t_s
         if z is None:
             return self.estimate(t_s)
+        if self._confirmed and not self._plausible(t_s, z[0], z[1]):
+            self.implausible += 1
+            return self.estimate(t_s)
         if t_s - self._t_accept > self.config.reacquire_after_s:
             self._start(t_s, z[0], z[1])
             return self.estimate(t_s)
@@ -169,6 +205,8 @@ class TargetTracker:
         self._ax, self._ay = self._ax.fused(z[0], r), self._ay.fused(z[1], r)
         self._t_accept = t_s
         self._since_start += 1
+        self._confirmed = self._confirmed or self._since_start >= self.config.confirm_fixes
+        self._anchor(t_s, z[0], z[1])
         self.accepted += 1
         return self.estimate(t_s)
 
@@ -193,6 +231,7 @@ class TargetTracker:
             accepted=self.accepted,
             rejected=self.rejected,
             restarts=self.restarts,
+            implausible=self.implausible,
         )
         if t == self._t:
             self._estimate = est

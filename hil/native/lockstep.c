@@ -186,7 +186,7 @@ int hil_lockstep_counters(const void *ls, int index, uint32_t *out) {
     }
     out[0] = link->rx.counters.crc_errors;
     out[1] = link->other_messages;
-    out[2] = link->parser.status.parse_error;
+    out[2] = link->rx.counters.unknown_msgid + link->rx.counters.bad_flags + link->rx.counters.bad_length;
     return HIL_OK;
 }
 

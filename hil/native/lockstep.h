@@ -16,7 +16,7 @@
 #define HIL_MAX_ROBOTS 8
 #define HIL_SAMPLE_FIELDS 10
 #define HIL_ACTUATOR_FIELDS 6
-#define HIL_COUNTER_FIELDS 3  ///< crc_errors, other_messages, parse_errors
+#define HIL_COUNTER_FIELDS 3  ///< crc_errors, other_messages, parse_errors (headers dropped: id, flags or length)
 
 /// Returns sizeof(hil_lockstep_t): the caller allocates that many bytes (any alignment of malloc or numpy).
 HIL_API size_t hil_lockstep_sizeof(void);

@@ -10,7 +10,7 @@ pick CAN, anything else is a mavutil connection string.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -36,14 +36,18 @@ def open_link(
     unsigned_msgids: Iterable[int] | None = None,
     new_stream_window_10us: int = 0,
     clock_10us: Callable[[], int] = unix_timestamp_10us,
+    source_keys: Mapping[int, bytes] | None = None,
+    new_stream_max_age_10us: int = 0,
     tlog: str | Path | None = None,
     baud: int = 57600,
     **backend_kwargs: Any,
 ) -> Link:
     """Open a link. Signing is on by default and then needs key (32 bytes) or key_file (mode 0600).
 
-    unsigned_msgids: ids accepted unsigned (default: HEARTBEAT only). tlog: append every sent and accepted
-    packet to this .tlog file. Raises ValueError for bad arguments, LinkError when the transport cannot open.
+    unsigned_msgids: ids accepted unsigned (default: HEARTBEAT only). source_keys: system id -> the key that
+    sender signs with instead of the link key (the positioning system's). new_stream_max_age_10us: refuse a new
+    signed stream more than this far behind clock_10us() (0: off). tlog: append every sent and accepted packet to
+    this .tlog file. Raises ValueError for bad arguments, LinkError when the transport cannot open.
     """
     if not isinstance(url, str) or not url:
         raise ValueError("url must be a non-empty string, e.g. 'tcp:127.0.0.1:5760' or 'can:virtual:chan0'")
@@ -56,7 +60,9 @@ def open_link(
     if not signing:
         key = None
     encoder = Encoder(system_id, component_id, key=key, link_id=link_id, clock_10us=clock_10us)
-    verifier = Verifier(key, unsigned_msgids, new_stream_window_10us, own_system_id=system_id)
+    verifier = Verifier(key, unsigned_msgids, new_stream_window_10us, own_system_id=system_id,
+                        source_keys=source_keys if key is not None else None, clock_10us=clock_10us,
+                        max_age_10us=new_stream_max_age_10us)
     if url.startswith("can:"):
         parts = url.split(":", 2)
         if len(parts) != 3 or not parts[1] or not parts[2]:

@@ -48,6 +48,10 @@ class LinkCounters:
     rx_garbage: int
     can_lost_frames: int = 0
     can_dropped_frames: int = 0
+    rx_unknown_msgid: int = 0
+    rx_bad_flags: int = 0
+    rx_bad_length: int = 0
+    rx_too_old: int = 0
 
     def as_dict(self) -> dict[str, int]:
         return asdict(self)
@@ -112,7 +116,8 @@ class Link(ABC):
     def recv(self, timeout_s: float = 0.0) -> Any | None:
         """Return the next accepted message, waiting at most timeout_s seconds (0: do not wait); None if none came.
 
-        Rejected packets (bad CRC, unsigned, bad signature, replayed) are counted and skipped.
+        Dropped and rejected packets (bad CRC, impossible headers, unsigned, bad signature, replayed, too old) are
+        counted and skipped.
         Raises LinkClosed when the link is closed, ValueError for a negative or non-finite timeout.
         """
         if not timeout_s >= 0.0 or timeout_s == float("inf"):
@@ -156,7 +161,21 @@ class Link(ABC):
             rx_crc_errors=rx.crc_errors, rx_unsigned_rejected=rx.unsigned_rejected,
             rx_bad_signature=rx.bad_signature, rx_replayed=rx.replayed, rx_streams_full=rx.streams_full,
             rx_garbage=rx.garbage, can_lost_frames=lost, can_dropped_frames=dropped,
+            rx_unknown_msgid=rx.unknown_msgid, rx_bad_flags=rx.bad_flags, rx_bad_length=rx.bad_length,
+            rx_too_old=rx.too_old,
         )
+
+    def source_counters(self, system_id: int) -> RxCounters:
+        """A copy of the drops counted for a source with a key of its own (Verifier source_keys); zeros otherwise."""
+        counters = self._verifier.source_counters.get(system_id)
+        return RxCounters(**asdict(counters)) if counters is not None else RxCounters()
+
+    def log_only(self, msg: Any) -> None:
+        """Encode msg (signed as if sent) into the .tlog only, without sending it (the station's own diagnostics);
+        nothing happens without a .tlog."""
+        self._check_open()
+        if self._tlog is not None:
+            self._tlog.write(self._encoder.encode(msg))
 
     @property
     def closed(self) -> bool:

@@ -37,6 +37,7 @@ class CanStreamLink(Link):
         self._segmenter = canfd.Segmenter(encoder.system_id if node_id is None else node_id)
         self._reassembler = canfd.Reassembler()
         self._parsers: dict[int, Parser] = {}
+        self._key_for = verifier.key_for
         super().__init__(encoder, verifier, tlog)
 
     def _send_packet(self, packet: bytes, msgid: int | None) -> None:
@@ -56,7 +57,7 @@ class CanStreamLink(Link):
                 chunk = self._reassembler.accept(message.arbitration_id, message.is_extended_id, bytes(message.data))
                 if chunk is not None:
                     if chunk.restart or chunk.node_id not in self._parsers:
-                        self._parsers[chunk.node_id] = Parser()
+                        self._parsers[chunk.node_id] = Parser(self._key_for)
                     out += self._parsers[chunk.node_id].feed(chunk.data)
             if len(out) >= 64:
                 break

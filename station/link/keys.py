@@ -25,8 +25,13 @@ def fingerprint(key: bytes) -> str:
     return hashlib.sha256(key).hexdigest()[:8]
 
 
-def create_key_file(path: str | os.PathLike[str], *, overwrite: bool = False) -> bytes:
-    """Create a new random 32-byte key at path with mode 0600 and return it.
+def key_from_passphrase(passphrase: str) -> bytes:
+    """The 32-byte key MAVProxy's `signing setup PASSPHRASE` uses: SHA-256 of the passphrase's UTF-8 bytes."""
+    return hashlib.sha256(passphrase.encode("utf-8")).digest()
+
+
+def create_key_file(path: str | os.PathLike[str], *, overwrite: bool = False, key: bytes | None = None) -> bytes:
+    """Create a key file at path with mode 0600 holding key (default: 32 new random bytes) and return the key.
 
     An existing file is never replaced unless overwrite=True (then it is replaced atomically).
     Raises KeyFileError when the file exists (and overwrite is False) or the directory does not exist.
@@ -34,7 +39,7 @@ def create_key_file(path: str | os.PathLike[str], *, overwrite: bool = False) ->
     target = Path(path)
     if not target.parent.is_dir():
         raise KeyFileError(f"{target}: directory {target.parent} does not exist")
-    key = secrets.token_bytes(KEY_LENGTH_BYTES)
+    key = secrets.token_bytes(KEY_LENGTH_BYTES) if key is None else check_key(key)
     if overwrite:
         tmp = target.with_name(target.name + f".tmp{os.getpid()}")
         _write_exclusive(tmp, key)

@@ -26,7 +26,7 @@ class MavlinkStreamLink(Link):
             )
         except Exception as exc:  # mavutil raises many kinds (OSError, SerialException, ValueError)
             raise LinkError(f"cannot open {url!r}: {exc}") from exc
-        self._parser = Parser()
+        self._parser = Parser(verifier.key_for)
         self.url = url
         super().__init__(encoder, verifier, tlog)
 

@@ -170,23 +170,21 @@ def test_parser_and_verifier_survive_mutated_packets_and_accept_only_genuine_new
     parser = Parser()
     verifier = Verifier(KEY)
     accepted: list[bytes] = []
-    completed = 0
-    for chunk in stream:
+    completed = junk_runs = 0
+    for chunk in [*stream, b"\x00" * 300]:  # the zeros close a frame left open
         for msg in parser.feed(chunk):
             completed += 1
+            junk_runs += getattr(msg, "reason", None) == "junk"
             if verifier.accept(msg):
                 accepted.append(bytes(msg.get_msgbuf()))
-    for msg in parser.feed(b"\x00" * 300):  # flush a frame left open
-        completed += 1
-        if verifier.accept(msg):
-            accepted.append(bytes(msg.get_msgbuf()))
     # Only untouched genuine packets get through, each at most once, in increasing timestamp order.
     assert all(p in genuine for p in accepted)
     assert len(set(accepted)) == len(accepted)
     timestamps = [int.from_bytes(p[-12:-6], "little") for p in accepted]
     assert timestamps == sorted(timestamps)
     c = verifier.counters
-    rejected = c.crc_errors + c.unsigned_rejected + c.bad_signature + c.replayed + c.streams_full + c.garbage
+    rejected = (c.crc_errors + c.unknown_msgid + c.bad_flags + c.bad_length + c.unsigned_rejected + c.bad_signature
+                + c.replayed + c.too_old + c.streams_full + junk_runs)
     assert c.accepted == len(accepted) and c.accepted + rejected == completed
     # And afterwards the link still works: a fresh genuine packet is accepted.
     fresh = signed_state(100, 10_000)

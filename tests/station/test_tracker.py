@@ -49,7 +49,7 @@ def test_outliers_are_rejected_and_do_not_pull_the_estimate() -> None:
             fix = fix + np.array([2.0, -1.5])  # multipath outlier
         est = tracker.update(float(t), fix)
         worst = max(worst, float(np.hypot(*(np.array(est.position) - truth(t)))))
-    assert tracker.rejected - before >= 20
+    assert tracker.rejected + tracker.implausible - before == 20  # a 2.5 m jump in 0.1 s: refused before the gate
     assert worst < 0.1
 
 
@@ -71,14 +71,34 @@ def test_dropout_is_ridden_through_by_prediction_with_growing_uncertainty() -> N
 
 def test_target_is_reacquired_after_a_long_gap_even_far_from_the_prediction() -> None:
     rng = np.random.default_rng(3)
-    tracker = TargetTracker(TrackerConfig(reacquire_after_s=3.0))
+    tracker = TargetTracker(TrackerConfig(reacquire_after_s=3.0, max_target_speed_mps=3.0))
     feed(tracker, 0.0, 5.0, rng)
-    jumped = np.array([20.0, -7.0])
+    jumped = np.array([20.0, -7.0])  # 21 m in 10 s: within the bound of 3 m/s
     est = tracker.update(15.0, jumped)
     assert est.restarts == 2 and np.allclose(est.position, jumped)
     for t in np.arange(15.1, 17.0, 0.1):
         est = tracker.update(float(t), jumped + rng.normal(0.0, SIGMA_M, 2))
     assert np.hypot(*(np.array(est.position) - jumped)) < 0.05 and np.hypot(*est.velocity) < 0.3
+
+
+def test_fixes_beyond_the_speed_bound_are_refused_at_every_scale_and_change_nothing() -> None:
+    rng = np.random.default_rng(8)
+    tracker = TargetTracker(TrackerConfig(max_target_speed_mps=0.5))
+    feed(tracker, 0.0, 5.0, rng)
+    before = tracker.estimate(5.0)
+    # A jump of 3 m, then a fake target walking away at 2 m/s in steps each within one fix's noise of the last.
+    fakes = [(5.1, truth(5.1) + np.array([3.0, 0.0]))]
+    fakes += [(5.0 + 0.1 * k, truth(5.0) + np.array([0.2 * k, 0.0])) for k in range(2, 12)]
+    for t, fix in fakes:
+        tracker.update(t, fix)
+    assert tracker.implausible >= len(fakes) - 2  # the first steps are within two fixes' noise
+    est = tracker.update(6.2, truth(6.2))
+    assert np.hypot(*(np.array(est.position) - truth(6.2))) < 0.1, (est.position, before.position)
+    # After a gap the bound widens with the time the target had: 10 s at 0.5 m/s reach 5 m, not 8.
+    far = tracker.update(16.2, truth(16.2) + np.array([8.0, 0.0]))
+    assert far.implausible == tracker.implausible and tracker.implausible >= len(fakes) - 1
+    near = tracker.update(16.3, truth(16.3) + np.array([3.0, 0.0]))
+    assert near.restarts == est.restarts + 1  # a re-acquisition where the target can be
 
 
 def test_an_outlier_as_the_first_fix_does_not_capture_the_filter() -> None:
@@ -174,7 +194,7 @@ class _MatrixKalman:
 
 def test_per_axis_filter_reproduces_the_full_matrix_kalman_filter_through_outliers_gaps_and_restarts() -> None:
     rng = np.random.default_rng(7)
-    cfg = TrackerConfig()
+    cfg = TrackerConfig(max_target_speed_mps=1e9)  # the reference filter has no speed bound
     tracker, reference = TargetTracker(cfg), _MatrixKalman(cfg)
     t = 0.0
     for k in range(3000):

@@ -524,10 +524,10 @@ bool host_boot_nonce(uint32_t *nonce, host_err_t *err) {
             return true;
         }
         if (n < 0 && errno != EINTR) {
-            set_err(err, "boot nonce: getrandom failed: %s", strerror(errno));
+            set_err(err, "boot nonce: %s: %s", "getrandom failed", strerror(errno));
             return false;
         }
     }
-    set_err(err, "boot nonce: getrandom gave no usable value in 8 tries");
+    set_err(err, "boot nonce: %s%s", "getrandom gave no usable value in 8 tries", "");
     return false;
 }
