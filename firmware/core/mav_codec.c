@@ -151,17 +151,27 @@ uint64_t cs_mav_signature_timestamp(const mavlink_message_t *msg) {
 #define MAV_HEADER_LEN ((size_t)MAVLINK_NUM_HEADER_BYTES)
 #define MAV_CRC_LEN 2u
 
-/// Drops the first `from` bytes the parser holds, then every byte up to the next start byte (counted as junk).
+/// Drops the first `from` bytes the parser holds, then every byte up to the next start byte. These bytes belonged
+/// to a dropped frame (already counted), so they are not junk: junk is counted where a byte arrives outside a frame.
 static void resync(cs_mav_rx_t *rx, cs_mav_parser_t *p, size_t from) {
+    (void)rx;
     size_t k = from < p->have ? from : p->have;
-    const size_t first = k;
     while (k < p->have && p->raw[k] != MAV_STX) {
         k++;
     }
-    rx->counters.junk_bytes += (uint32_t)(k - first);
     memmove(p->raw, p->raw + k, p->have - k);
     p->have -= k;
     p->need = 0u;
+    p->seen = p->seen > k ? p->seen - k : 0u;
+}
+
+/// Counts one dropped frame starting at raw[0] unless it lies inside an earlier dropped frame, and marks its
+/// `length` bytes as part of a dropped frame.
+static void count_drop(cs_mav_parser_t *p, uint32_t *counter, size_t length) {
+    if (p->seen == 0u) {
+        (*counter)++;
+    }
+    p->seen = p->seen > length ? p->seen : length;
 }
 
 /// Checks the header in raw[0..10): known incompatibility flags, a message id of the dialect, a payload length that
@@ -172,13 +182,13 @@ static bool header_ok(cs_mav_rx_t *rx, cs_mav_parser_t *p) {
     const uint32_t msgid = (uint32_t)p->raw[7] | ((uint32_t)p->raw[8] << 8) | ((uint32_t)p->raw[9] << 16);
     bool ok = false;
     if ((flags & (uint8_t)~MAVLINK_IFLAG_MASK) != 0u) {
-        rx->counters.bad_flags++;
+        count_drop(p, &rx->counters.bad_flags, MAV_HEADER_LEN);
     } else {
         const mavlink_msg_entry_t *entry = mavlink_get_msg_entry(msgid);
         if (entry == NULL) {
-            rx->counters.unknown_msgid++;
+            count_drop(p, &rx->counters.unknown_msgid, MAV_HEADER_LEN);
         } else if (len == 0u || len > entry->max_msg_len) {
-            rx->counters.bad_length++;
+            count_drop(p, &rx->counters.bad_length, MAV_HEADER_LEN);
         } else {
             p->need = MAV_HEADER_LEN + len + MAV_CRC_LEN +
                       ((flags & MAVLINK_IFLAG_SIGNED) != 0u ? (size_t)MAVLINK_SIGNATURE_BLOCK_LEN : 0u);
@@ -221,7 +231,7 @@ static int complete(cs_mav_rx_t *rx, cs_mav_parser_t *p, mavlink_message_t *msg)
     crc_accumulate(entry != NULL ? entry->crc_extra : 0u, &crc);
     if (entry == NULL || p->raw[MAV_HEADER_LEN + len] != (uint8_t)(crc & 0xFFu) ||
         p->raw[MAV_HEADER_LEN + len + 1u] != (uint8_t)(crc >> 8)) {
-        rx->counters.crc_errors++;
+        count_drop(p, &rx->counters.crc_errors, p->need);
         resync(rx, p, 1u);
         return 0;
     }
@@ -235,6 +245,7 @@ static int complete(cs_mav_rx_t *rx, cs_mav_parser_t *p, mavlink_message_t *msg)
             ok = accept_signed(rx, msg);
             if (rx->counters.bad_signature != bad) {
                 /* A truncated packet's "signature" may hold the start of the next genuine packet. */
+                p->seen = p->seen > need ? p->seen : need;
                 resync(rx, p, need - MAVLINK_SIGNATURE_BLOCK_LEN);
                 return 0;
             }
@@ -246,6 +257,7 @@ static int complete(cs_mav_rx_t *rx, cs_mav_parser_t *p, mavlink_message_t *msg)
     memmove(p->raw, p->raw + need, p->have - need);
     p->have -= need;
     p->need = 0u;
+    p->seen = p->seen > need ? p->seen - need : 0u;
     if (ok) {
         rx->counters.accepted++;
     }

@@ -108,6 +108,8 @@ def signature_timestamp(msg: Any) -> int | None:
 
 class Parser:
     """Frames one byte stream into messages and Dropped records (see the module docstring); no replay policy here.
+    Each dropped frame gives one record: the headers and CRCs failed again inside its bytes (searched for the next
+    start byte) give none; whole frames found there are given as any.
 
     key_for(sysid) gives the key a signed frame from sysid must carry (None: signatures are not checked here), so
     that the signature block of a frame that fails it is searched again for the next start byte.
@@ -119,19 +121,20 @@ class Parser:
         self._max_len = {msgid: cls.unpacker.size for msgid, cls in d.mavlink_map.items()}
         self._key_for = key_for
         self._buf = bytearray()
+        self._seen = 0  # bytes of buf already part of a dropped frame: skipped again without counting as junk
 
     def feed(self, data: bytes) -> list[Any]:
         buf = self._buf
         buf += data
         out: list[Any] = []
-        pos, end = 0, len(buf)
+        pos, end, seen = 0, len(buf), self._seen
         while pos < end:  # every pass moves pos forward or breaks
             start = buf.find(STX_V2, pos)
             if start < 0:
                 start = end
-            if start > pos:
-                out.append(Dropped("junk", bytes(buf[pos:start])))
-                pos = start
+            if start > max(pos, seen):
+                out.append(Dropped("junk", bytes(buf[max(pos, seen):start])))
+            pos = start
             if end - pos < HEADER_LEN:
                 break
             length, flags = buf[pos + 1], buf[pos + 2]
@@ -140,7 +143,9 @@ class Parser:
             reason = ("bad_flags" if flags & ~IFLAG_SIGNED else "unknown_msgid" if longest is None
                       else "bad_length" if length == 0 or length > longest else None)
             if reason is not None:  # dropped at once: the next start byte may be inside this header
-                out.append(Dropped(reason, bytes(buf[pos:pos + HEADER_LEN])))
+                if pos >= seen:  # each dropped frame counts once: not what is dropped again inside it
+                    out.append(Dropped(reason, bytes(buf[pos:pos + HEADER_LEN])))
+                seen = max(seen, pos + HEADER_LEN)
                 pos += 1
                 continue
             need = HEADER_LEN + length + CRC_LEN + (SIGNATURE_LEN if flags & IFLAG_SIGNED else 0)
@@ -150,19 +155,23 @@ class Parser:
             try:
                 msg = self._mav.decode(frame)
             except Exception:  # pymavlink raises MAVError for a bad CRC, struct.error-based MAVErrors for the rest
-                out.append(Dropped("crc", bytes(frame)))
+                if pos >= seen:
+                    out.append(Dropped("crc", bytes(frame)))
+                seen = max(seen, pos + need)
                 pos += 1
                 continue
             if flags & IFLAG_SIGNED and self._key_for is not None:
                 key = self._key_for(buf[pos + 5])
                 if key is not None and not signature_matches(key, bytes(frame)):
                     # A truncated packet's "signature" may hold the start of the next genuine packet.
-                    out.append(Dropped("bad_signature", bytes(frame)))
+                    out.append(Dropped("bad_signature", bytes(frame)))  # a whole frame: always counted
+                    seen = max(seen, pos + need)
                     pos += need - SIGNATURE_LEN
                     continue
             out.append(msg)
             pos += need
         del buf[:pos]
+        self._seen = max(0, seen - pos)
         return out
 
 

@@ -1,6 +1,7 @@
 """In-process test robots for the station runtime: each speaks real signed MAVLink on its own station.link Link
 (python-can `virtual` CAN FD bus, shared with the station) and integrates ideal kinematic motion. Not the firmware
-(that runs in the HIL tests): just enough of its link behaviour (arming, watchdog, telemetry) to close the loop.
+(that runs in the HIL tests): just enough of its link behaviour (boot nonce, arming through CS_SESSION_OPEN,
+watchdog, telemetry) to close the loop. The positioning system signs its fixes with a key of its own.
 """
 
 from __future__ import annotations
@@ -11,11 +12,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from station.clock import SimClock
 from station.link import Link, open_link
 from station.link.codec import dialect
 from station.runtime import POSITIONING_SYSTEM_ID, station_unsigned_msgids
 
 KEY = bytes(range(7, 39))
+FIX_KEY = bytes(range(100, 132))
 WATCHDOG_S = 0.5
 _channels = itertools.count()
 
@@ -40,6 +43,13 @@ class SimRobot:
     obstacle_count: int = -1
     arm_commands: int = 0
     disarms_to_drop: int = 0  # the next that many disarm commands are ignored, as if lost on the link
+    boot_nonce: int = 0  # 0: draw one from the robot id on the first step
+    sessions: int = 0
+    _status_sent: bool = False
+
+    def reboot(self, nonce: int) -> None:
+        """A new boot: disarmed, a new nonce, reported at the next step."""
+        self.boot_nonce, self.armed, self._status_sent = nonce, False, False
 
     def step(self, t: float, dt: float) -> None:
         mav = dialect()
@@ -53,13 +63,21 @@ class SimRobot:
                 self.command = (msg.xdot_mps[k], msg.ydot_mps[k])
                 self.command_t = t
                 self.commands_seen.append((t, *self.command))
+            elif kind == "CS_SESSION_OPEN" and msg.target_system == self.robot_id:
+                if msg.boot_nonce == self.boot_nonce:
+                    self.sessions += 1
+                    self.arm_commands += 1
+                    self.armed = msg.arm == 1
+                    if not self.silent:
+                        self.link.send(mav.MAVLink_command_ack_message(mav.MAV_CMD_COMPONENT_ARM_DISARM,
+                                                                       mav.MAV_RESULT_ACCEPTED))
             elif kind == "COMMAND_LONG" and msg.target_system == self.robot_id:
-                if msg.command == mav.MAV_CMD_COMPONENT_ARM_DISARM:
-                    if msg.param1 != 1.0 and self.disarms_to_drop > 0:
+                if msg.command == mav.MAV_CMD_COMPONENT_ARM_DISARM and msg.param1 == 0.0:
+                    if self.disarms_to_drop > 0:
                         self.disarms_to_drop -= 1
                         continue
                     self.arm_commands += 1
-                    self.armed = msg.param1 == 1.0
+                    self.armed = False
                     if not self.silent:
                         self.link.send(mav.MAVLink_command_ack_message(msg.command, mav.MAV_RESULT_ACCEPTED))
             elif kind == "CS_OBSTACLE":
@@ -68,6 +86,11 @@ class SimRobot:
                     self.obstacles[msg.index] = (msg.x_m, msg.y_m, msg.influence_radius_m, msg.collision_radius_m)
         if self.armed and t - self.command_t <= WATCHDOG_S:
             self.pose[0:2] += np.array(self.command) * dt
+        if not self.boot_nonce:
+            self.boot_nonce = 0x1000 + self.robot_id
+        if not self.silent and (not self._status_sent or int(t * 20) % 20 == 0):  # at boot, then about 1 Hz
+            self._status_sent = True
+            self.link.send(mav.MAVLink_cs_link_status_message(int(t * 1e6), 0, self.boot_nonce, *([0] * 12)))
         if not self.silent:
             status = mav.CS_ROBOT_STATUS_ARMED if self.armed else 0
             x, y, th = (float(v) for v in self.pose)
@@ -79,13 +102,15 @@ class Testbed:
     __test__ = False  # not a pytest class
     """Three SimRobots and a positioning system on one virtual CAN FD bus with the station's link."""
 
-    def __init__(self, poses: np.ndarray, *, station_tlog: str | None = None) -> None:
+    def __init__(self, poses: np.ndarray, clock: SimClock, *, station_tlog: str | None = None) -> None:
         self.url = url = new_channel()
-        self.station_link = open_link(url, key=KEY, tlog=station_tlog, unsigned_msgids=station_unsigned_msgids())
+        self.station_link = open_link(url, key=KEY, tlog=station_tlog, unsigned_msgids=station_unsigned_msgids(),
+                                      source_keys={POSITIONING_SYSTEM_ID: FIX_KEY})
         self.robots = [SimRobot(i + 1, open_link(url, key=KEY, system_id=i + 1, component_id=1),
                                 np.array(poses[i], dtype=float)) for i in range(3)]
-        # The positioning system is wired to the station and sends unsigned (protocol/README.md).
-        self.positioning = open_link(url, signing=False, system_id=POSITIONING_SYSTEM_ID, component_id=1)
+        # The positioning system signs with its own key, on the station's clock (its fixes' age is checked).
+        self.positioning = open_link(url, key=FIX_KEY, system_id=POSITIONING_SYSTEM_ID, component_id=1,
+                                     clock_10us=clock.signing_timestamp_10us)
 
     def step(self, t: float, dt: float, target_xy: np.ndarray | None) -> None:
         for robot in self.robots:

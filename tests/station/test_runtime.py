@@ -30,8 +30,8 @@ class Run:
     def __init__(self, mission_name: str = "escort", *, tlog: str | None = None, mission=None, fixes_from_s=0.0,
                  **config) -> None:
         self.mission = mission or load_mission(EXAMPLES_DIR / f"{mission_name}.toml")
-        self.bed = Testbed(SCATTERED, station_tlog=tlog)
         self.clock = SimClock()
+        self.bed = Testbed(SCATTERED, self.clock, station_tlog=tlog)
         self.messages: list[tuple[float, str]] = []
         self.runtime = StationRuntime(self.bed.station_link, self.mission, self.clock,
                                       config=RuntimeConfig(**config),
@@ -141,10 +141,13 @@ def test_station_tlog_holds_every_message_and_mavlogdump_reads_it(run, tmp_path:
             break
         counts[msg.get_type()] = counts.get(msg.get_type(), 0) + 1
     log.close()
+    # The station's own CS_LINK_STATUS (its drop counters, once a second) is logged, not sent.
+    own_status = counts.get("CS_LINK_STATUS", 0) - status.received.get("CS_LINK_STATUS", 0)
+    assert own_status == status.sent["HEARTBEAT"]
     for kind, n in status.sent.items():
         assert counts[kind] == n, kind
     for kind, n in status.received.items():
-        assert counts[kind] == n, kind
+        assert counts[kind] == n + (own_status if kind == "CS_LINK_STATUS" else 0), kind
     dump = subprocess.run([sys.executable, str(Path(sys.executable).with_name("mavlogdump.py")), "--dialect",
                            "clusterspace", "--types", "CS_VELOCITY_CMD", str(tlog)],
                           capture_output=True, text=True, timeout=60, check=True)
@@ -176,12 +179,15 @@ def test_packets_with_a_wrong_key_are_rejected_and_do_not_count_as_a_robot_repor
         for _ in range(30):
             rogue.send(dialect().MAVLink_cs_robot_state_message(0, 0.5, 2.5, 2.0, 0, 0, 0, 0, 16, 0, 0, 0, 0, 0, 0))
             status = r.step()
+        # A start byte inside a bad signature may open a frame that the next bytes close: idle bytes close it.
+        rogue.send_packet(b"\x00" * 300)
+        status = r.step()
     finally:
         rogue.close()
     assert status.phase == "waiting_for_robots" and status.commands == ((0.0, 0.0),) * 3
-    assert status.link.rx_bad_signature == 30 and status.link_rejected == 30
+    assert status.link.rx_bad_signature == 30 and status.link_rejected == 30 + status.link.rx_garbage  # + the zeros
     assert status.robots[1].states_received == 0
-    assert "30 rejected" in status.line()
+    assert f"{status.link_rejected} rejected" in status.line()
 
 
 def test_stop_commands_zero_and_disarms_and_no_cycle_runs_after_it(run) -> None:
@@ -238,7 +244,7 @@ def test_a_robot_that_never_answers_arming_is_retried_then_given_up_with_one_mes
     robot.step = _report_only(robot)  # type: ignore[method-assign]
     status = r.until(3.0)[-1]
     assert status.robots[2].arm_state == "no_answer" and status.robots[0].arm_state == "armed"
-    assert status.sent["COMMAND_LONG"] == 2 + 3
+    assert status.sent["CS_SESSION_OPEN"] == 2 + 3
     assert sum("did not answer 3 arm commands" in text for _, text in r.messages) == 1
 
 
@@ -248,6 +254,7 @@ def _report_only(robot):
             if robot.link.recv(0.0) is None:
                 break
         x, y, th = (float(v) for v in robot.pose)
+        robot.link.send(dialect().MAVLink_cs_link_status_message(int(t * 1e6), 0, 77, *([0] * 12)))
         robot.link.send(dialect().MAVLink_cs_robot_state_message(int(t * 1e6), x, y, th, 0, 0, 0, 0, 0, 0, 0, 0, 0,
                                                                  0, 0))
     return step

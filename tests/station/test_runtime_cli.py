@@ -44,7 +44,12 @@ def assert_one_line_usage_error(result: subprocess.CompletedProcess[str], *needl
 def key_file(tmp_path: Path) -> Path:
     path = tmp_path / "station.key"
     create_key_file(path)
+    create_key_file(tmp_path / "positioning.key")
     return path
+
+
+def fix_key_of(key_file: Path) -> str:
+    return str(key_file.with_name("positioning.key"))
 
 
 def test_help_describes_every_option_and_exits_0() -> None:
@@ -55,29 +60,43 @@ def test_help_describes_every_option_and_exits_0() -> None:
 
 
 def test_bad_link_url_is_one_line_with_exit_2(key_file: Path) -> None:
-    assert_one_line_usage_error(station("--link", "/nonexistent/ttyRADIO", "--mission", ESCORT, "--key-file",
-                                        str(key_file)), "--link /nonexistent/ttyRADIO", "could not open port")
-    assert_one_line_usage_error(station("--link", "can:virtual", "--mission", ESCORT, "--key-file", str(key_file)),
+    keys = ("--key-file", str(key_file), "--fix-key-file", fix_key_of(key_file))
+    assert_one_line_usage_error(station("--link", "/nonexistent/ttyRADIO", "--mission", ESCORT, *keys),
+                                "--link /nonexistent/ttyRADIO", "could not open port")
+    assert_one_line_usage_error(station("--link", "can:virtual", "--mission", ESCORT, *keys),
                                 "can:<interface>:<channel>")
 
 
 def test_bad_mission_field_names_the_file_and_field_with_exit_2(key_file: Path, tmp_path: Path) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text(Path(ESCORT).read_text().replace("p_m = 2.0", "p_m = -2.0"))
-    assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", str(bad), "--key-file",
-                                        str(key_file)), str(bad), "shape.p_m", "must be > 0")
+    keys = ("--key-file", str(key_file), "--fix-key-file", fix_key_of(key_file))
+    assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", str(bad), *keys), str(bad),
+                                "shape.p_m", "must be > 0")
     bad.write_text(Path(ESCORT).read_text().replace("target_influence_radius_m = 1.0", "target_influence_radius_m = 2"))
-    assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", str(bad), "--key-file",
-                                        str(key_file)), "avoidance.target_influence_radius_m", "robot-to-centroid")
+    assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", str(bad), *keys),
+                                "avoidance.target_influence_radius_m", "robot-to-centroid")
+    bad.write_text(Path(ESCORT).read_text().replace("reacquire_after_s = 3.0",
+                                                    "reacquire_after_s = 3.0\nmax_target_speed_mps = 0"))
+    assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", str(bad), *keys),
+                                "tracker.max_target_speed_mps", "must be > 0")
 
 
 def test_missing_or_unsafe_key_file_is_one_line_with_exit_2(key_file: Path, tmp_path: Path) -> None:
     assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", ESCORT, "--key-file",
                                         str(tmp_path / "none.key")), "none.key", "no such key file")
     assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", ESCORT), "no signing key")
+    assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", ESCORT, "--key-file",
+                                        str(key_file)), "no key for the target fixes", "--fix-key-file",
+                                "--allow-unsigned-fixes")
+    os.chmod(fix_key_of(key_file), 0o644)
+    assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", ESCORT, "--key-file",
+                                        str(key_file), "--fix-key-file", fix_key_of(key_file)), "positioning.key",
+                                "mode 0644")
     os.chmod(key_file, 0o644)
     assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", ESCORT, "--key-file",
-                                        str(key_file)), "mode 0644", "chmod 600")
+                                        str(key_file), "--fix-key-file", fix_key_of(key_file)), "mode 0644",
+                                "chmod 600")
 
 
 def test_bad_options_are_one_line_with_exit_2(key_file: Path) -> None:
@@ -85,7 +104,8 @@ def test_bad_options_are_one_line_with_exit_2(key_file: Path) -> None:
     assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", ESCORT, "--rate-hz", "0"),
                                 "--rate-hz")
     assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", ESCORT, "--key-file", str(key_file),
-                                        "--robot-ids", "1,2"), "--robot-ids", "three distinct")
+                                        "--fix-key-file", fix_key_of(key_file), "--robot-ids", "1,2"),
+                                "--robot-ids", "three distinct")
 
 
 class BusRig:
@@ -94,13 +114,15 @@ class BusRig:
     def __init__(self) -> None:
         self.dir = Path(tempfile.mkdtemp(prefix="cs-cli-", dir="/tmp"))  # short: Unix socket paths are limited
         self.key_path = self.dir / "station.key"
+        self.fix_key_path = self.dir / "positioning.key"
         key = create_key_file(self.key_path)
+        fix_key = create_key_file(self.fix_key_path)
         self.bus = BusServer(str(self.dir / "bus.sock")).start()
         self.url = f"can:clusterspace:{self.bus.path}"
         self.robots = [SimRobot(i, open_link(self.url, key=key, system_id=i, component_id=1),
                                 np.array(p, dtype=float))
                        for i, p in ((1, (0.0, 1.2, 0.0)), (2, (-1.0, -0.6, 0.0)), (3, (1.0, -0.6, 0.0)))]
-        self.positioning = open_link(self.url, signing=False, system_id=POSITIONING_SYSTEM_ID, component_id=1)
+        self.positioning = open_link(self.url, key=fix_key, system_id=POSITIONING_SYSTEM_ID, component_id=1)
         assert load_key_file(self.key_path) == key
 
     def fly(self, proc: subprocess.Popen[str], *, interrupt_after_s: float | None = None) -> None:
@@ -162,7 +184,7 @@ def rig():
 
 def start_station(rig: BusRig, *args: str) -> subprocess.Popen[str]:
     return subprocess.Popen([sys.executable, "-m", "station", "--link", rig.url, "--mission", ESCORT,
-                             "--key-file", str(rig.key_path), *args],
+                             "--key-file", str(rig.key_path), "--fix-key-file", str(rig.fix_key_path), *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
