@@ -108,7 +108,8 @@ def robot(tmp_path: Path, robot_id: int, key_file: Path | None, hil: bool,
 
 
 class Station:
-    """The station's end of the radio: signed (or unsigned, or wrongly signed) packets out, verified packets in."""
+    """The station's end of the radio: signed (or unsigned, or wrongly signed) packets out, verified packets in.
+    It remembers each robot's boot nonce from its CS_LINK_STATUS (boot_nonces) to open its session."""
 
     def __init__(self, key: bytes, sock: socket.socket) -> None:
         self.dialect = dialect()
@@ -116,11 +117,12 @@ class Station:
         self.signed = Encoder(STATION_SYSID, STATION_COMPID, key=key, clock_10us=self._clock)
         self.unsigned = Encoder(STATION_SYSID, STATION_COMPID, key=None)
         self.wrong = Encoder(STATION_SYSID, STATION_COMPID, key=bytes(32), clock_10us=self._clock)
-        self.parser = Parser()
         self.verifier = Verifier(key)
+        self.parser = Parser(self.verifier.key_for)
         self.sock = sock
         self.sent_bytes = 0
         self.last_packet = b""
+        self.boot_nonces: dict[int, int] = {}
 
     def _clock(self) -> int:
         self._ts += 1000
@@ -138,7 +140,17 @@ class Station:
         self.sent_bytes += len(data)
 
     def decode(self, data: bytes) -> list[Any]:
-        return [m for m in self.parser.feed(data) if self.verifier.accept(m)]
+        msgs = [m for m in self.parser.feed(data) if self.verifier.accept(m)]
+        for m in msgs:
+            if m.get_type() == "CS_LINK_STATUS":
+                self.boot_nonces[m.get_srcSystem()] = int(m.boot_nonce)
+        return msgs
+
+    def open_session(self, robot_id: int, station_time_us: int = 0, arm: bool = True) -> bytes:
+        """Sends the CS_SESSION_OPEN that quotes the robot's boot nonce (heard from its CS_LINK_STATUS)."""
+        assert robot_id in self.boot_nonces, "the robot's CS_LINK_STATUS has not been heard"
+        return self.send(self.dialect.MAVLink_cs_session_open_message(station_time_us, self.boot_nonces[robot_id],
+                                                                      robot_id, int(arm)))
 
     def receive_until(self, predicate, timeout_s: float = IO_TIMEOUT_S) -> list[Any]:
         """Reads the radio (wall-clock mode) until predicate(messages so far) holds or the timeout passes."""

@@ -28,13 +28,15 @@ def robot_image() -> Path:
 
 
 def _arm_and_list_params(st: Any, hil: Any, robot_id: int, steps: int, qemu: Any) -> tuple[Any, list[Any]]:
-    """Ask robot_id for its parameters and arm it, run ``steps`` lockstep steps; the last answer and every message.
-    Checks that it sent heartbeats, acknowledged the arming and is armed."""
+    """Open robot_id's session (armed: it quotes the boot nonce of the first tick's CS_LINK_STATUS) and ask it for
+    its parameters, run ``steps`` lockstep steps in all; the last answer and every message. Checks that it sent
+    heartbeats, acknowledged the arming and is armed."""
     d = st.dialect
+    act, got = hil.step()
+    assert robot_id in st.boot_nonces, qemu.log()  # the image drew a nonce (host entropy through semihosting)
+    st.open_session(robot_id, hil.time_us)
     st.send(d.MAVLink_param_request_list_message(robot_id, 1))
-    st.send(d.MAVLink_command_long_message(robot_id, 1, d.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
-    got: list[Any] = []
-    for _ in range(steps):
+    for _ in range(steps - 1):
         act, msgs = hil.step()
         got += msgs
     kinds = [m.get_type() for m in got]
@@ -57,7 +59,8 @@ def test_robot_image_runs_lockstep_answers_params_and_drives_on_signed_commands(
         assert set(values) == set(expected)
         for i in range(40):
             if i % 5 == 0:
-                st.send(d.MAVLink_cs_velocity_cmd_message(0, [0.0, 0.3, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], i, 3))
+                st.send(d.MAVLink_cs_velocity_cmd_message(hil.time_us, [0.0, 0.3, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], i,
+                                                          3))
             act, msgs = hil.step()
             got += msgs
         assert act.left_duty > 0.05 and act.right_duty > 0.05
@@ -127,16 +130,8 @@ def test_robot_image_runs_lockstep_over_hil_fifos_and_exits_one_when_the_hil_clo
                            append=f"--id 2 --key-file {key_file} --hil-fifos {fifo_in} {fifo_out}") as qemu:
             write_fd = _open_fifo_writer(fifo_in, qemu)
             st = rb.Station(key, qemu.uarts[0])
-            d = st.dialect
             hil = rb.Hil(FifoLink(read_fd, write_fd), st)  # type: ignore[arg-type]
-            st.send(d.MAVLink_command_long_message(2, 1, d.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
-            got = []
-            for _ in range(20):
-                act, msgs = hil.step()
-                got += msgs
-            kinds = [m.get_type() for m in got]
-            assert "HEARTBEAT" in kinds and "COMMAND_ACK" in kinds, qemu.log()
-            assert act.status & d.CS_ROBOT_STATUS_ARMED
+            act, _ = _arm_and_list_params(st, hil, 2, 20, qemu)
             assert "HIL lockstep on semihosting FIFOs" in qemu.log()
             os.close(write_fd)  # the HIL goes away: the image's blocking read of IN ends with end of file
             write_fd = -1

@@ -1,6 +1,6 @@
-"""The real host firmware (build/host/robot, sanitized build) over loopback TCP: HEARTBEAT and the PARAM protocol
-on the wall clock, and HIL lockstep driven by the test (signed commands drive the motors, the 500 ms watchdog,
-unsigned / wrongly signed / replayed commands ignored and counted, determinism, HIL disconnect)."""
+"""The real host firmware (build/host/robot, sanitized build) over loopback TCP: HEARTBEAT, the session opening and
+the PARAM protocol on the wall clock, and HIL lockstep driven by the test (signed commands drive the motors, the
+500 ms watchdog, unsigned / wrongly signed / replayed commands ignored and counted, determinism, HIL disconnect)."""
 
 from __future__ import annotations
 
@@ -22,12 +22,15 @@ def f32(value: float) -> float:
     return struct.unpack("<f", struct.pack("<f", value))[0]
 
 
-def velocity(d, seq: int, vx: float, vy: float = 0.0):
-    return d.MAVLink_cs_velocity_cmd_message(0, [vx, vx, vx, 0.0], [vy, vy, vy, 0.0], seq, 3)
+def velocity(d, seq: int, vx: float, t_us: int, vy: float = 0.0):
+    """A command made at station time t_us (the tests' station clock reads the simulated time)."""
+    return d.MAVLink_cs_velocity_cmd_message(t_us, [vx, vx, vx, 0.0], [vy, vy, vy, 0.0], seq, 3)
 
 
-def arm(d, target: int):
-    return d.MAVLink_command_long_message(target, 1, d.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+def open_session_in_lockstep(st: rb.Station, hil: rb.Hil, robot_id: int) -> None:
+    """One step (the robot reports its boot nonce on its first tick), then the session opening, armed."""
+    hil.step()
+    st.open_session(robot_id, hil.time_us)
 
 
 def param_values(msgs) -> dict[str, tuple[float, int, int]]:
@@ -47,6 +50,10 @@ def test_robot_answers_heartbeat_and_lists_every_parameter_over_tcp(tmp_path: Pa
         assert beats, r.log()
         assert beats[0].type == d.MAV_TYPE_GROUND_ROVER and beats[0].get_srcSystem() == 2
         assert beats[0].base_mode & d.MAV_MODE_FLAG_SAFETY_ARMED == 0  # boots disarmed
+        st.receive_until(lambda ms: 2 in st.boot_nonces)
+        st.send(d.MAVLink_param_request_list_message(2, 1))  # before the session opens: ignored
+        assert not param_values(st.receive_until(lambda ms: False, timeout_s=0.5))
+        st.open_session(2, arm=False)
         st.send(d.MAVLink_param_request_list_message(2, 1))
         got = st.receive_until(lambda ms: len(param_values(ms)) >= len(expected))
         values = param_values(got)
@@ -67,8 +74,11 @@ def test_param_set_in_range_is_accepted_out_of_range_and_unsigned_are_refused(tm
             st.send(d.MAVLink_param_set_message(1, 1, b"WD_TIMEOUT", value, d.MAV_PARAM_TYPE_REAL32), encoder)
             return st.receive_until(lambda ms: "WD_TIMEOUT" in param_values(ms), timeout_s=1.0)
 
+        st.receive_until(lambda ms: 1 in st.boot_nonces)
+        st.open_session(1, arm=False)
         assert param_values(set_and_answer(0.8))["WD_TIMEOUT"][0] == f32(0.8), r.log()
         assert param_values(set_and_answer(1.0e6))["WD_TIMEOUT"][0] == f32(0.8)  # refused: the old value
+        assert param_values(set_and_answer(10.0))["WD_TIMEOUT"][0] == f32(0.8)  # the watchdog's bound is 1 s
         assert "WD_TIMEOUT" not in param_values(set_and_answer(0.3, st.unsigned))  # unsigned: no answer
         st.send(d.MAVLink_param_request_read_message(1, 1, b"WD_TIMEOUT", -1))
         got = st.receive_until(lambda ms: "WD_TIMEOUT" in param_values(ms))
@@ -83,21 +93,21 @@ def run_watchdog_session(tmp_path: Path, key_file: Path, key: bytes,
                          extra_args: tuple[str, ...] = ()) -> tuple[bytes, bytes, list]:
     """Arms, commands at 20 Hz for 1 s, then stops commanding; returns the HIL and radio bytes and per-step data."""
     steps = []
-    with rb.robot(tmp_path, 1, key_file, hil=True, extra_args=extra_args) as r:
+    with rb.robot(tmp_path, 1, key_file, hil=True, extra_args=("--boot-nonce", "12345", *extra_args)) as r:
         st = rb.Station(key, r.radio)
         d = st.dialect
         hil = rb.Hil(r.hil, st)
-        st.send(arm(d, 1))
+        open_session_in_lockstep(st, hil, 1)
         for i in range(100):
             if i % 5 == 0:
-                st.send(velocity(d, i, 0.3))
+                st.send(velocity(d, i, 0.3, hil.time_us))
             act, msgs = hil.step()
             steps.append((act.sim_time_us, act.left_duty, act.right_duty, act.status, msgs))
-        last_cmd_us = 95 * rb.STEP_US
+        last_cmd_us = 96 * rb.STEP_US
         while hil.time_us <= last_cmd_us + 600_000:
             act, msgs = hil.step()
             steps.append((act.sim_time_us, act.left_duty, act.right_duty, act.status, msgs))
-        st.send(velocity(d, 200, 0.3))
+        st.send(velocity(d, 200, 0.3, hil.time_us))
         act, msgs = hil.step()
         steps.append((act.sim_time_us, act.left_duty, act.right_duty, act.status, msgs))
         return bytes(hil.actuator_log), bytes(hil.radio_log), steps
@@ -109,17 +119,17 @@ def test_lockstep_signed_commands_drive_and_motors_stop_500_ms_after_the_last(tm
     d = rb.dialect()
     failsafe = d.CS_ROBOT_STATUS_FAILSAFE
     by_time = {t: (left, right, status) for t, left, right, status, _ in steps}
-    left, right, status = by_time[900_000]
+    left, right, status = by_time[910_000]
     assert left > 0.05 and right > 0.05 and not status & failsafe
     assert status & d.CS_ROBOT_STATUS_ARMED
-    last_cmd_us = 950_000
+    last_cmd_us = 960_000
     assert not by_time[last_cmd_us + 490_000][2] & failsafe
     left, right, status = by_time[last_cmd_us + 500_000]
     assert status & failsafe and left == 0.0 and right == 0.0
     left, right, status = by_time[max(by_time)]  # commands return
     assert not status & failsafe and left > 0.0
     states = [m for *_, msgs in steps for m in msgs if m.get_type() == "CS_ROBOT_STATE"]
-    assert len(states) == (len(steps) + 9) // 10  # TELEM_HZ 10 (default) on sim time, the first on step 0
+    assert len(states) == len(steps) // 10  # TELEM_HZ 10 (default) on sim time from step 0 (before these steps)
     assert states[-1].cmd_seq == 95  # the last command before the gap (seq 200 came after the last state)
 
 
@@ -138,14 +148,14 @@ def test_lockstep_ignores_and_counts_unsigned_wrongly_signed_and_replayed_comman
         st = rb.Station(key, r.radio)
         d = st.dialect
         hil = rb.Hil(r.hil, st)
-        st.send(arm(d, 3))
+        open_session_in_lockstep(st, hil, 3)
         hil.step()
-        st.send(velocity(d, 1, 0.3), st.unsigned)
-        st.send(velocity(d, 2, 0.3), st.wrong)
+        st.send(velocity(d, 1, 0.3, hil.time_us), st.unsigned)
+        st.send(velocity(d, 2, 0.3, hil.time_us), st.wrong)
         for _ in range(20):
             act, _ = hil.step()
         assert act.status & d.CS_ROBOT_STATUS_FAILSAFE and act.left_duty == 0.0
-        good = st.send(velocity(d, 3, 0.3))
+        good = st.send(velocity(d, 3, 0.3, hil.time_us))
         for _ in range(60):  # past the watchdog
             hil.step()
         st.resend(good)  # a replay must not feed the watchdog
