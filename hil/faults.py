@@ -17,6 +17,10 @@ Each fault has a ``kind``, a ``start_s`` (simulated seconds) and, for the kinds 
     period_s = 1.0             # signed and replayed commands, one round every period_s, replaying genuine station
     replay_delay_s = 2.0       # packets it recorded at least replay_delay_s earlier; on CAN it sends from
     can_node_id = 66           # this node id (255: the station's, so its frames interleave with the station's)
+    kind = "fake_fixes"        # fake target fixes (hil.spoofer.FixSpoofer) every period_s (default 0.1), on the
+    route = "link"             # run's radio or CAN ("link") or at the station's end of the wire ("wired"), in the
+    ways = ["unsigned"]        # ways unsigned, wrong_key, replayed (genuine fixes replay_delay_s old), implausible
+    kind = "fake_headers"      # a fake 255-byte MAVLink 2 header on the radio every period_s (default 0.1)
 
     [checks]
     read_params_s = 36.0       # the station asks every robot for all its parameters (PARAM_REQUEST_LIST, one robot
@@ -32,16 +36,23 @@ from dataclasses import dataclass
 
 from station.missions import _Table
 
-__all__ = ["FAULT_KINDS", "RADIO_FAULTS", "ROBOT_FAULTS", "Fault", "parse_checks", "parse_faults"]
+__all__ = ["FAULT_KINDS", "FIX_ROUTES", "FIX_WAYS", "RADIO_FAULTS", "ROBOT_FAULTS", "Fault", "parse_checks",
+           "parse_faults"]
 
-FAULT_KINDS = ("radio_loss", "radio_outage", "station_kill", "firmware_restart", "uwb_outage", "target_lost", "rogue")
+FAULT_KINDS = ("radio_loss", "radio_outage", "station_kill", "firmware_restart", "uwb_outage", "target_lost", "rogue",
+               "fake_fixes", "fake_headers")
 RADIO_FAULTS = ("radio_loss", "radio_outage")
+FIX_WAYS = ("unsigned", "wrong_key", "replayed", "implausible")
+FIX_ROUTES = ("link", "wired")
 ROBOT_FAULTS = ("firmware_restart", "uwb_outage")
 _ENDLESS = ("station_kill",)
+_ONE_OF_A_KIND = ("station_kill", "rogue", "fake_fixes", "fake_headers")
 ROGUE_CAN_NODE_ID = 66  # a node id of its own (hil.rogue.ROGUE_SYSTEM_ID)
 _FIELDS = {
     "radio_loss": {"loss_prob"},
     "rogue": {"period_s", "replay_delay_s", "can_node_id"},
+    "fake_fixes": {"period_s", "replay_delay_s", "route", "ways"},
+    "fake_headers": {"period_s"},
     "firmware_restart": {"robot"},
     "uwb_outage": {"robot"},
 }
@@ -59,6 +70,8 @@ class Fault:
     period_s: float = 1.0
     replay_delay_s: float = 2.0
     can_node_id: int = ROGUE_CAN_NODE_ID
+    route: str = "link"
+    ways: tuple[str, ...] = FIX_WAYS
 
     @property
     def end_s(self) -> float:
@@ -82,11 +95,31 @@ def _one(t: _Table, duration_s: float, robots: int) -> Fault:
     length = t.number("duration_s", positive=True)
     robot = _whole(t, "robot", 1, robots, "robot number") if kind in ROBOT_FAULTS else 0
     loss = t.number("loss_prob", positive=True, maximum=1.0) if kind == "radio_loss" else 1.0
-    period = t.number("period_s", default=1.0, minimum=0.05, maximum=60.0) if kind == "rogue" else 1.0
-    delay = t.number("replay_delay_s", default=2.0, minimum=0.1, maximum=600.0) if kind == "rogue" else 2.0
+    period = 1.0
+    if kind == "rogue":
+        period = t.number("period_s", default=1.0, minimum=0.05, maximum=60.0)
+    elif kind in ("fake_fixes", "fake_headers"):
+        period = t.number("period_s", default=0.1, minimum=0.01, maximum=60.0)
+    delay = 2.0
+    if kind in ("rogue", "fake_fixes"):
+        delay = t.number("replay_delay_s", default=2.0 if kind == "rogue" else 1.0, minimum=0.1, maximum=600.0)
     rogue_node = kind == "rogue" and t.has("can_node_id")
     node = _whole(t, "can_node_id", 0, 255, "CAN node id") if rogue_node else ROGUE_CAN_NODE_ID
-    return Fault(kind, start, length, robot, loss, period, delay, node)
+    route, ways = "link", FIX_WAYS
+    if kind == "fake_fixes":
+        route = t.text("route", default="link", choices=FIX_ROUTES)
+        ways = _ways(t)
+    return Fault(kind, start, length, robot, loss, period, delay, node, route, ways)
+
+
+def _ways(t: _Table) -> tuple[str, ...]:
+    """The fake_fixes fault's ``ways``: a non-empty list of distinct names of FIX_WAYS (default: all)."""
+    t.used.add("ways")
+    value = t.data.get("ways", list(FIX_WAYS))
+    if not isinstance(value, list) or not value or any(w not in FIX_WAYS for w in value) or \
+            len(set(value)) != len(value):
+        t.fail("ways", f"must be a list of distinct names among {', '.join(FIX_WAYS)}, got {value!r}")
+    return tuple(value)
 
 
 def _whole(t: _Table, key: str, lowest: int, highest: int, what: str) -> int:
@@ -110,7 +143,7 @@ def parse_faults(top: _Table, duration_s: float, robots: int) -> tuple[Fault, ..
         t.finish()
         for j, other in enumerate(out):
             same_robot = fault.kind in ROBOT_FAULTS and other.kind == fault.kind and other.robot == fault.robot
-            exclusive = fault.kind in ("station_kill", "rogue") and other.kind == fault.kind
+            exclusive = fault.kind in _ONE_OF_A_KIND and other.kind == fault.kind
             radio = fault.kind in RADIO_FAULTS and other.kind in RADIO_FAULTS
             overlap = fault.start_s < other.end_s and other.start_s < fault.end_s
             if exclusive or ((same_robot or radio) and overlap):

@@ -22,9 +22,11 @@ import numpy as np
 
 from hil.faults import RADIO_FAULTS, Fault
 from hil.rogue import ROGUE_ENDPOINT, RogueNode
+from hil.spoofer import SPOOFER_ENDPOINT, FixSpoofer, HeaderFlooder
 from hil.station_link import CanReceiver
 from hil.world import TARGET_ID
-from station.clock import SimClock
+from station.link import canfd
+from station.link.can_stream import priority_for
 from station.link.codec import Parser, Verifier, dialect
 
 if TYPE_CHECKING:
@@ -38,6 +40,7 @@ STATUS_FAILSAFE = 1
 STATUS_DEGRADED = 8
 STATUS_ARMED = 16
 STATION_SYSTEM_ID = 255
+POSITIONING_SYSTEM_ID = 250
 READ_PARAMS_EVERY_S = 1.0
 
 
@@ -94,13 +97,15 @@ class FaultInjector:
 
     def __init__(self, faults: tuple[Fault, ...], read_params_s: float | None, link: str) -> None:
         for i, f in enumerate(faults):
-            if f.kind in RADIO_FAULTS and link != "serial":
+            if (f.kind in RADIO_FAULTS or f.kind == "fake_headers") and link != "serial":
                 raise ValueError(f"faults[{i}]: {f.kind} needs --link serial (the radio); this run uses {link}")
         self.faults = faults
         self.read_params_s = read_params_s
         self.link = link
         self._loss: float | None = None
         self._rogue: RogueNode | None = None
+        self._spoofers: list[FixSpoofer | HeaderFlooder] = []
+        self._spoofer_segmenter = canfd.Segmenter(POSITIONING_SYSTEM_ID)  # on CAN it claims the positioning node
         self._done: set[tuple[int, str]] = set()
         self._reads_sent = 0
         self._sim: Simulation | None = None
@@ -117,7 +122,10 @@ class FaultInjector:
     @property
     def extra_endpoints(self) -> list[str]:
         """Endpoints the radio channel / CAN bus needs besides the station and the robots."""
-        return [ROGUE_ENDPOINT] if any(f.kind == "rogue" for f in self.faults) else []
+        names = [ROGUE_ENDPOINT] if any(f.kind == "rogue" for f in self.faults) else []
+        if any(f.kind == "fake_headers" or (f.kind == "fake_fixes" and f.route == "link") for f in self.faults):
+            names.append(SPOOFER_ENDPOINT)
+        return names
 
     def attach(self, sim: Simulation, key: bytes, rogue_key: bytes) -> None:
         """Bind to a set-up simulation (its radio or bus, station link, robots) before the first tick."""
@@ -132,9 +140,38 @@ class FaultInjector:
                 # The rogue signs on the network's time base, with the tick's time (plausible, fresh timestamps).
                 self._rogue = RogueNode(f, radio=sim.radio, canbus=sim.canbus, own_key=rogue_key,
                                         clock_10us=self._signing_time_10us)
+            elif f.kind == "fake_fixes":
+                send = sim.inject_at_station if f.route == "wired" else self._spoofer_send
+                self._spoofers.append(FixSpoofer(f, send=send, target_xy=self._target_xy, own_key=rogue_key,
+                                                 clock_10us=sim.signing_time_10us))
+            elif f.kind == "fake_headers":
+                self._spoofers.append(HeaderFlooder(f, send=self._spoofer_send))
 
     def _signing_time_10us(self) -> int:
-        return SimClock(self._now_s).signing_timestamp_10us()
+        assert self._sim is not None
+        return self._sim.signing_time_10us(self._now_s)
+
+    def _target_xy(self, t_s: float) -> tuple[float, float]:
+        assert self._sim is not None
+        state = self._sim.world.target_state()
+        return (state.x_m, state.y_m) if state is not None else (0.0, 0.0)
+
+    def _spoofer_send(self, packet: bytes, msgid: int, t_s: float) -> None:
+        """A spoofer's packet on the run's radio or CAN bus, from its own endpoint."""
+        sim = self._sim
+        assert sim is not None
+        if sim.radio is not None:
+            sim.radio.push(SPOOFER_ENDPOINT, packet, t_s)
+            return
+        assert sim.canbus is not None
+        for frame in self._spoofer_segmenter.segment(packet, priority_for(msgid)):
+            sim.canbus.push(SPOOFER_ENDPOINT, frame.to_canfd_bytes(), t_s)
+
+    def fix_sent(self, packet: bytes, t_s: float) -> None:
+        """A genuine target fix went to the station at t_s (the spoofers tap the wire)."""
+        for spoofer in self._spoofers:
+            if isinstance(spoofer, FixSpoofer):
+                spoofer.tapped(packet, t_s)
 
     def _new_tap(self, key: bytes) -> _Tap:
         d = dialect()
@@ -175,6 +212,10 @@ class FaultInjector:
         self._read_params(sim, t)
         if self._rogue is not None:
             self._rogue.tick(t)
+        for spoofer in self._spoofers:
+            spoofer.tick(t)
+        if self._spoofers and sim.radio is not None:
+            sim.radio.receive(SPOOFER_ENDPOINT, t)  # it only sends: what reaches it is dropped
 
     def _read_params(self, sim: Simulation, t: float) -> None:
         if self.read_params_s is None or self._reads_sent >= len(self._logs):
@@ -262,6 +303,8 @@ class FaultInjector:
         }
         if self._rogue is not None:
             out["rogue"] = self._rogue.counters.as_dict()
+        if self._spoofers:
+            out["spoofers"] = [{"kind": sp.fault.kind, **sp.counters.as_dict()} for sp in self._spoofers]
         if self.read_params_s is not None:
             out["params_read"] = {str(i + 1): dict(sorted(self._station_params.get(i + 1, {}).items()))
                                   for i in range(len(self._logs))}

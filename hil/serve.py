@@ -86,7 +86,7 @@ class ServeSimulation(Simulation):
     def __init__(self, scenario: Scenario, options: RunOptions, radio_kind: str, monitor: bool = False) -> None:
         super().__init__(scenario, options)
         self.radio_kind = radio_kind
-        self.monitor = monitor
+        self.monitor_radio = monitor
         self.monitor_endpoint: TcpEndpoint | None = None
         self._sign_base_10us = WallClock().signing_timestamp_10us()
         self.endpoint: StationEndpoint | None = None
@@ -99,7 +99,7 @@ class ServeSimulation(Simulation):
         self.announcement: list[str] = []
 
     def _extra_endpoints(self) -> list[str]:
-        return [MONITOR_ENDPOINT] if self.monitor and self.options.link == "serial" else []
+        return [MONITOR_ENDPOINT] if self.monitor_radio and self.options.link == "serial" else []
 
     def signing_time_10us(self, t_s: float) -> int:
         """Wall-clock signing time (MAVLink's epoch): the loop's start plus the simulated time."""
@@ -110,7 +110,7 @@ class ServeSimulation(Simulation):
         mission_path = self.workdir / "mission.toml"
         mission_path.write_text(toml_dumps(self.scenario.mission_data), encoding="utf-8")
         key_path = self.key_path
-        if self.monitor and self.options.link != "serial":
+        if self.monitor_radio and self.options.link != "serial":
             raise ValueError("--monitor needs --link serial (a second radio on the channel)")
         if self.options.link == "serial":
             self.endpoint = TcpEndpoint() if self.radio_kind == "tcp" else PtyEndpoint()
@@ -131,7 +131,7 @@ class ServeSimulation(Simulation):
             f"hil serve: start the station with: python -m station --link {url} --mission {mission_path} "
             f"--key-file {key_path} --fix-key-file {self.fix_key_path}",
         ]
-        if self.monitor:
+        if self.monitor_radio:
             self.monitor_endpoint = TcpEndpoint()
             self.announcement.append(f"hil serve: monitoring radio: {self.monitor_endpoint.address} (listens to "
                                      "everything on air; e.g. mavproxy.py --master=tcp:...)")

@@ -322,6 +322,10 @@ class Simulation:
         """A CS_TARGET_FIX packet to the station's end of its link (no airtime)."""
         self.link.inject(packet)
 
+    def inject_at_station(self, packet: bytes, msgid: int, t_s: float) -> None:
+        """Whole MAVLink bytes on the wire at the station's end (as the positioning feed), at tick time t_s."""
+        self._inject_fix(packet)
+
     def _after_tick(self, t_next: float) -> None:
         """Called after each tick with the simulated time reached (a real-time subclass waits here)."""
 
@@ -393,7 +397,10 @@ class Simulation:
             self.recording.uwb.append(fix)
             if fix.tag == TARGET_ID:
                 msg = d.MAVLink_cs_target_fix_message(int(round(fix.t_s * 1e6)), fix.x_m, fix.y_m, 1, 100)
-                self._inject_fix(self._fix_encoder.encode(msg, self.signing_time_10us(fix.t_s)))
+                packet = self._fix_encoder.encode(msg, self.signing_time_10us(fix.t_s))
+                self._inject_fix(packet)
+                if self.faults is not None:
+                    self.faults.fix_sent(packet, fix.t_s)
 
     def _send_steps(self, t_us: int, t: float, frame: Any) -> None:
         """Every robot's radio bytes or CAN frames due by t, then every robot's CS_HIL_SENSORS (no waiting for

@@ -39,6 +39,11 @@ def _link_block(sim: Simulation) -> dict[str, Any]:
     if status is not None:
         block["station_sent"] = status.sent
         block["station_received"] = status.received
+        # Every drop by reason: the station's link, the target fixes, and each robot's last CS_LINK_STATUS.
+        block["station_counters"] = status.link.as_dict()
+        block["fixes_used"] = status.fixes_used
+        block["fixes_rejected"] = status.fixes_rejected
+        block["robot_link_status"] = {str(r.robot_id): r.link_status for r in status.robots}
     return block
 
 
@@ -144,6 +149,8 @@ def summary_lines(report: dict[str, Any], out_dir: Path) -> list[str]:
         f"  link: utilization {f(link.get('utilization'), '.1%')}, packets {link.get('packets_sent')}, "
         f"lost {link.get('packets_lost')}, rejected {link['rejected']}",
     ]
+    if link.get("fixes_rejected"):
+        lines.append(f"  target fixes: {link.get('fixes_used')} used, rejected {link['fixes_rejected']}")
     paper = report["paper"]
     if paper.get("reported"):
         lines.append(f"  paper ({paper['mission_kind']}): x {paper['reported']['x_m']} / y {paper['reported']['y_m']}"

@@ -231,7 +231,8 @@ static int complete(cs_mav_rx_t *rx, cs_mav_parser_t *p, mavlink_message_t *msg)
     crc_accumulate(entry != NULL ? entry->crc_extra : 0u, &crc);
     if (entry == NULL || p->raw[MAV_HEADER_LEN + len] != (uint8_t)(crc & 0xFFu) ||
         p->raw[MAV_HEADER_LEN + len + 1u] != (uint8_t)(crc >> 8)) {
-        count_drop(p, &rx->counters.crc_errors, p->need);
+        rx->counters.crc_errors++; /* always counted: a header that passed is rarely a chance one */
+        p->seen = p->seen > p->need ? p->seen : p->need;
         resync(rx, p, 1u);
         return 0;
     }

@@ -5,9 +5,9 @@
 /// flags are unknown, whose message id is outside the dialect or whose payload length is impossible for its id (0,
 /// or above the message's longest) is dropped at once; a complete frame with a bad CRC, and the signature block of a
 /// frame whose signature does not match, are searched again for the next start byte. So a fake or truncated header
-/// never takes the genuine packets after it along: their bytes are parsed again. Each dropped frame is counted once:
-/// the headers and CRCs the search inside its bytes fails again are not counted; the frames it finds whole (good
-/// CRC) are judged and counted as any. Policy with a key: a signed packet
+/// never takes the genuine packets after it along: their bytes are parsed again. The headers that the search inside
+/// a dropped frame's bytes drops again are not counted (random bytes of its payload); frames with a valid header are
+/// counted as any (a CRC error, or their fate under the policy). Policy with a key: a signed packet
 /// is accepted only when its SHA-256 signature matches, its 48-bit timestamp is not below the floor
 /// (cs_mav_rx_set_floor) and it is larger than the last one accepted from the same (system id, component id,
 /// link id) stream (fixed table of CS_MAV_MAX_STREAMS streams); an unsigned packet only when its message id is on
@@ -32,7 +32,7 @@ typedef struct {
     uint8_t raw[CS_MAV_MAX_PACKET_LEN];
     size_t have;  ///< Bytes in raw.
     size_t need;  ///< Length of the frame in raw once its header passed (0 before).
-    size_t seen;  ///< Bytes at the front of raw that belonged to a dropped frame: drops found in them are not counted.
+    size_t seen;  ///< Bytes at the front of raw that belonged to a dropped frame: headers dropped in them are not counted.
 } cs_mav_parser_t;
 
 typedef struct {

@@ -108,8 +108,8 @@ def signature_timestamp(msg: Any) -> int | None:
 
 class Parser:
     """Frames one byte stream into messages and Dropped records (see the module docstring); no replay policy here.
-    Each dropped frame gives one record: the headers and CRCs failed again inside its bytes (searched for the next
-    start byte) give none; whole frames found there are given as any.
+    The headers dropped again inside a dropped frame's bytes (searched for the next start byte: random payload bytes)
+    give no record; frames with a valid header found there are given as any (a CRC error, or the message).
 
     key_for(sysid) gives the key a signed frame from sysid must carry (None: signatures are not checked here), so
     that the signature block of a frame that fails it is searched again for the next start byte.
@@ -143,7 +143,7 @@ class Parser:
             reason = ("bad_flags" if flags & ~IFLAG_SIGNED else "unknown_msgid" if longest is None
                       else "bad_length" if length == 0 or length > longest else None)
             if reason is not None:  # dropped at once: the next start byte may be inside this header
-                if pos >= seen:  # each dropped frame counts once: not what is dropped again inside it
+                if pos >= seen:  # not the random bytes of a dropped frame found again
                     out.append(Dropped(reason, bytes(buf[pos:pos + HEADER_LEN])))
                 seen = max(seen, pos + HEADER_LEN)
                 pos += 1
@@ -155,8 +155,7 @@ class Parser:
             try:
                 msg = self._mav.decode(frame)
             except Exception:  # pymavlink raises MAVError for a bad CRC, struct.error-based MAVErrors for the rest
-                if pos >= seen:
-                    out.append(Dropped("crc", bytes(frame)))
+                out.append(Dropped("crc", bytes(frame)))  # a header that passed is rarely a chance one: counted
                 seen = max(seen, pos + need)
                 pos += 1
                 continue

@@ -27,7 +27,7 @@ from hil.summary import summary_lines, write_outputs
 
 ROGUE = SCENARIOS_DIR / "faults" / "rogue.toml"
 REPO = Path(__file__).resolve().parents[2]
-PARAM_COUNT = 23
+PARAM_COUNT = 24
 SEED = 6
 
 
