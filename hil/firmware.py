@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import ctypes
 import errno
+import hashlib
 import os
 import select
 import signal
@@ -66,6 +67,9 @@ class FirmwareOptions:
     sign_base_10us: int | None = None  # signing time at simulated time 0 (the station's time base), 10 us units
     qemu_links: str = "fifo"
     spin_us: int = 0  # host firmware: poll for the next lockstep step this long before sleeping (--spin-us)
+    # Lockstep runs are reproducible: each boot gets the --boot-nonce boot_nonce(nonce_seed, robot, boot) instead of
+    # the firmware's random one (None: random, as on a robot).
+    nonce_seed: int | None = None
 
     def __post_init__(self) -> None:
         check_spin_us(self.spin_us, "spin_us")
@@ -79,6 +83,12 @@ class FirmwareOptions:
             raise ValueError(f"link must be 'serial' or 'can', got {self.link!r}")
         if self.kind == "qemu" and self.link == "can":
             raise ValueError("--link can needs --firmware host: the mps2 board has no CAN controller")
+
+
+def boot_nonce(seed: int, robot_id: int, boot: int) -> int:
+    """The reproducible boot nonce of a robot's boot-th start in a run of seed (never 0)."""
+    digest = hashlib.sha256(f"clusterspace boot nonce {seed} {robot_id} {boot}".encode()).digest()
+    return int.from_bytes(digest[:4], "little") or 1
 
 
 def check_spin_us(value: object, name: str) -> None:
@@ -110,8 +120,9 @@ def _tune(sock: socket.socket) -> socket.socket:
 class Firmware(ABC):
     """One robot's firmware process and its connections (non-blocking sockets, owned here)."""
 
-    def __init__(self, robot_id: int, log_path: Path) -> None:
+    def __init__(self, robot_id: int, log_path: Path, boot: int = 0) -> None:
         self.robot_id = robot_id
+        self.boot = boot  # how many times this robot was started before in the run
         self.log_path = log_path
         self.proc: subprocess.Popen[bytes] | None = None
         self.hil: socket.socket | None = None
@@ -207,8 +218,8 @@ def _accept(listener: socket.socket, fw: Firmware, what: str, deadline: float) -
 class HostFirmware(Firmware):
     """``build/host/robot --id N --hil unix:PATH --radio tcp:127.0.0.1:PORT | --can unix:PATH --key-file F``."""
 
-    def __init__(self, robot_id: int, options: FirmwareOptions) -> None:
-        super().__init__(robot_id, options.workdir / f"robot{robot_id}.log")
+    def __init__(self, robot_id: int, options: FirmwareOptions, boot: int = 0) -> None:
+        super().__init__(robot_id, options.workdir / f"robot{robot_id}.log", boot)
         self.options = options
 
     def command(self, hil_path: Path, radio_port: int | None, can_path: Path | None) -> list[str]:
@@ -221,6 +232,8 @@ class HostFirmware(Firmware):
             cmd += ["--sign-base-10us", str(o.sign_base_10us)]
         if o.spin_us > 0:
             cmd += ["--spin-us", str(o.spin_us)]
+        if o.nonce_seed is not None:
+            cmd += ["--boot-nonce", str(boot_nonce(o.nonce_seed, self.robot_id, self.boot))]
         return cmd
 
     def start(self) -> None:
@@ -300,8 +313,8 @@ class QemuFirmware(Firmware):
     waits in that open, and so has opened everything before it.
     """
 
-    def __init__(self, robot_id: int, options: FirmwareOptions) -> None:
-        super().__init__(robot_id, options.workdir / f"robot{robot_id}-qemu.log")
+    def __init__(self, robot_id: int, options: FirmwareOptions, boot: int = 0) -> None:
+        super().__init__(robot_id, options.workdir / f"robot{robot_id}-qemu.log", boot)
         self.options = options
 
     def fifo_paths(self) -> tuple[Path, Path]:
@@ -321,6 +334,8 @@ class QemuFirmware(Firmware):
         append = f"--id {self.robot_id} --key-file {o.key_file}"
         if o.sign_base_10us is not None:
             append += f" --sign-base-10us {o.sign_base_10us}"
+        if o.nonce_seed is not None:
+            append += f" --boot-nonce {boot_nonce(o.nonce_seed, self.robot_id, self.boot)}"
         if o.qemu_links == "fifo":
             (hil_in, hil_out), (radio_in, radio_out) = self.fifo_paths(), self.radio_fifo_paths()
             append += f" --hil-fifos {hil_in} {hil_out} --radio-fifos {radio_in} {radio_out}"
@@ -443,13 +458,14 @@ class QemuFirmware(Firmware):
                             f"{CONNECT_TIMEOUT_S:g} s: {self.log_tail() or 'no output'}")
 
 
-def start_firmware(options: FirmwareOptions, robot_ids: list[int]) -> list[Firmware]:
-    """Start one firmware per robot id (all connected on return); on any failure every started one is ended."""
+def start_firmware(options: FirmwareOptions, robot_ids: list[int], boot: int = 0) -> list[Firmware]:
+    """Start one firmware per robot id (all connected on return), the robots' boot-th start in the run; on any
+    failure every started one is ended."""
     cls = HostFirmware if options.kind == "host" else QemuFirmware
     started: list[Firmware] = []
     try:
         for rid in robot_ids:
-            fw = cls(rid, options)
+            fw = cls(rid, options, boot)
             started.append(fw)
             fw.start()
     except BaseException:
@@ -506,5 +522,5 @@ def write_all(fd: int, data: bytes, timeout_s: float) -> None:
 
 
 __all__ = ["ARM_IMAGE", "DEFAULT_SPIN_US", "HOST_BINARY", "MAX_SPIN_US", "QEMU_LINKS", "Firmware", "FirmwareError",
-           "FirmwareOptions", "HostFirmware", "QemuFirmware", "check_spin_us", "free_loopback_ports", "read_available",
-           "start_firmware", "stop_process", "write_all"]
+           "FirmwareOptions", "HostFirmware", "QemuFirmware", "boot_nonce", "check_spin_us", "free_loopback_ports",
+           "read_available", "start_firmware", "stop_process", "write_all"]

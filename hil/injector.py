@@ -214,7 +214,7 @@ class FaultInjector:
             self._rogue.tick(t)
         for spoofer in self._spoofers:
             spoofer.tick(t)
-        if self._spoofers and sim.radio is not None:
+        if self._spoofers and sim.radio is not None and SPOOFER_ENDPOINT in sim.radio.endpoints:
             sim.radio.receive(SPOOFER_ENDPOINT, t)  # it only sends: what reaches it is dropped
 
     def _read_params(self, sim: Simulation, t: float) -> None:

@@ -98,6 +98,9 @@ class ServeSimulation(Simulation):
         self._wall_start = math.nan
         self.announcement: list[str] = []
 
+    def _nonce_seed(self) -> int | None:
+        return None  # real time, real robots' behaviour: every boot draws a random nonce
+
     def _extra_endpoints(self) -> list[str]:
         return [MONITOR_ENDPOINT] if self.monitor_radio and self.options.link == "serial" else []
 

@@ -233,7 +233,9 @@ class Simulation:
         fw_opts = self._fw_opts = FirmwareOptions(kind=opt.firmware, link=opt.link, key_file=self.key_path,
                                                   workdir=workdir, binary=opt.host_binary, image=opt.arm_image,
                                                   sign_base_10us=self.signing_time_10us(0.0),
-                                                  qemu_links=opt.qemu_links, spin_us=opt.firmware_spin_us)
+                                                  qemu_links=opt.qemu_links, spin_us=opt.firmware_spin_us,
+                                                  nonce_seed=self._nonce_seed())
+        self._boots = [0] * len(sc.robots)  # restarts per robot (each boot draws its own nonce)
         firmware = start_firmware(fw_opts, list(range(1, len(sc.robots) + 1)))
         self._robots = [_Robot(i, fw, names[i + 1]) for i, fw in enumerate(firmware)]
         for robot in self._robots:
@@ -241,6 +243,10 @@ class Simulation:
         if self.faults is not None:
             other_key = np.random.default_rng(seeds[2]).bytes(32)  # the rogue's own key, never the installation's
             self.faults.attach(self, key, other_key if other_key != key else bytes(32))
+
+    def _nonce_seed(self) -> int | None:
+        """Lockstep runs are reproducible: boot nonces from the seed (a real-time subclass leaves them random)."""
+        return self.options.seed
 
     def _extra_endpoints(self) -> list[str]:
         """Radio endpoints (CAN nodes) a subclass adds to the channel."""
@@ -275,7 +281,8 @@ class Simulation:
         """Fault schedule: start a new firmware process for robot ``index`` and wire it in (fresh lockstep totals);
         returns its PID."""
         old = self._robots[index]
-        fw = start_firmware(self._fw_opts, [index + 1])[0]
+        self._boots[index] += 1
+        fw = start_firmware(self._fw_opts, [index + 1], boot=self._boots[index])[0]
         self._robots[index] = _Robot(index, fw, old.name, failsafe_events=old.failsafe_events,
                                      emergency_ticks=old.emergency_ticks)
         self._lockstep.attach(index, fw.hil_read_fd, fw.hil_write_fd)

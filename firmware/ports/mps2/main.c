@@ -3,6 +3,7 @@
  * UART0 carries the radio (signed MAVLink), UART1 the HIL lockstep link. Options come from the semihosting
  * command line (QEMU -append): --id N (1..4), and --key-file PATH (read through semihosting, 32 bytes) or
  * --insecure-unsigned, optionally --sign-base-10us T (signing time at guest time 0, as the host port's option),
+ * optionally --boot-nonce N (a fixed boot nonce for reproducible tests, as the host port's; else boot_nonce()),
  * optionally --hil-fifos IN OUT: the HIL lockstep link over two host FIFOs through semihosting instead of UART1
  * (IN: HIL -> robot, CS_HIL_SENSORS; OUT: robot -> HIL, CS_HIL_ACTUATORS), one SYS_READ or SYS_WRITE per message
  * instead of an interrupt per byte, and optionally --radio-fifos IN OUT: the radio's byte stream the same way
@@ -66,6 +67,7 @@ typedef struct {
     const char *key_file;
     int insecure;
     uint64_t sign_base_10us;
+    uint64_t boot_nonce; /* --boot-nonce N (reproducible tests); 0: drawn (boot_nonce()) */
     const char *hil_in; /* --hil-fifos IN OUT; NULL: the HIL link is UART1 */
     const char *hil_out;
     const char *radio_in; /* --radio-fifos IN OUT; NULL: the radio is UART0 */
@@ -115,6 +117,10 @@ static void parse_options(char *line, options_t *o) {
             o->radio_out = words[++i];
         } else if (strcmp(words[i], "--key-file") == 0 && i + 1u < count) {
             o->key_file = words[++i];
+        } else if (strcmp(words[i], "--boot-nonce") == 0 && i + 1u < count) {
+            if (cs_parse_u64_dec(words[++i], 0xFFFFFFFFu, &o->boot_nonce) != CS_OK || o->boot_nonce == 0u) {
+                fail("--boot-nonce must be a whole number 1..4294967295", EXIT_USAGE);
+            }
         } else if (strcmp(words[i], "--sign-base-10us") == 0 && i + 1u < count) {
             if (cs_parse_u64_dec(words[++i], CS_MAV_TIMESTAMP_MAX, &o->sign_base_10us) != CS_OK) {
                 fail("--sign-base-10us must be a whole number 0..2^48-1", EXIT_USAGE);
@@ -122,8 +128,8 @@ static void parse_options(char *line, options_t *o) {
         } else {
             mps2_console_puts("robot.elf: unknown option ");
             mps2_console_puts(words[i]);
-            fail("(options: --id N, --key-file PATH or --insecure-unsigned, --sign-base-10us T, --hil-fifos IN OUT, "
-                 "--radio-fifos IN OUT)",
+            fail("(options: --id N, --key-file PATH or --insecure-unsigned, --sign-base-10us T, --boot-nonce N, "
+                 "--hil-fifos IN OUT, --radio-fifos IN OUT)",
                  EXIT_USAGE);
         }
     }
@@ -294,7 +300,7 @@ static uint32_t boot_nonce(void) {
 }
 
 int main(void) {
-    options_t o = {0u, NULL, 0, 0u, NULL, NULL, NULL, NULL};
+    options_t o = {0u, NULL, 0, 0u, 0u, NULL, NULL, NULL, NULL};
     if (mps2_semihost_cmdline(g_cmdline, sizeof g_cmdline) < 0) {
         fail("cannot read the semihosting command line", EXIT_USAGE);
     }
@@ -316,7 +322,7 @@ int main(void) {
     cfg.link.key = o.key_file != NULL ? key : NULL;
     cfg.link.use_radio = true;
     cfg.link.timestamp_base_10us = o.sign_base_10us;
-    cfg.link.boot_nonce = boot_nonce();
+    cfg.link.boot_nonce = o.boot_nonce != 0u ? (uint32_t)o.boot_nonce : boot_nonce();
     if (cs_app_init(&g_app, &cfg, &io) != CS_OK) {
         fail("application setup failed", EXIT_FAIL);
     }
