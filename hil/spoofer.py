@@ -12,7 +12,8 @@ round sends, by the fault's ways:
 - "wrong_key": the same fake, signed with the spoofer's own key on the network's time base;
 - "replayed": the newest genuine fix (tapped from the wire) at least replay_delay_s old, byte for byte;
 - "implausible": unsigned fixes no real target can produce: alternately the real target's position moved by
-  JUMP_M and a fake running away at FAST_MPS (what a station that allows unsigned fixes must still refuse).
+  JUMP_M and a fake starting JUMP_M away and running away at FAST_MPS (what a station that allows unsigned fixes
+  must still refuse).
 
 HeaderFlooder sends, every period_s, one 10-byte MAVLink 2 header claiming 255 payload bytes of a message that may be
 that long (ENCAPSULATED_DATA): a receiver that trusts the length swallows the next 267 bytes of genuine packets.
@@ -104,7 +105,7 @@ class FixSpoofer:
                 packet = old[-1] if old else None
             elif way == "implausible":
                 tx, ty = self._target_xy(t_s)
-                far = (tx + JUMP_M, ty) if self.counters.rounds % 2 == 0 else (ox + FAST_MPS * elapsed, oy)
+                far = (tx + JUMP_M, ty) if self.counters.rounds % 2 == 0 else (ox + JUMP_M + FAST_MPS * elapsed, oy)
                 packet = self._unsigned.encode(self._fix(t_s, far))
             if packet is not None:
                 self._send(packet, msgid, t_s)
