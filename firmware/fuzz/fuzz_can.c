@@ -47,18 +47,22 @@ static void feed_frame(can_state_t *s, const cs_canfd_frame_t *frame) {
             cs_mav_parser_reset(parser);
         }
         size_t offset = 0u;
-        for (size_t guard = 0; guard < CS_CANFD_MAX_DATA && offset < chunk.length; guard++) {
+        /* Each call consumes input or takes a packet the parser held after a resynchronisation (a packet is at
+           least 12 bytes, so the parser holds at most CS_MAV_MAX_PACKET_LEN / 12 of them). */
+        int got = 1;
+        for (size_t guard = 0; guard <= CS_CANFD_MAX_DATA + CS_MAV_MAX_PACKET_LEN / 12u + 1u && got == 1; guard++) {
             size_t consumed = 0u;
-            const int got = cs_mav_rx_bytes(&s->rx, parser, chunk.data + offset, chunk.length - offset, &consumed,
-                                            &s->msg);
+            got = cs_mav_rx_bytes(&s->rx, parser, chunk.data + offset, chunk.length - offset, &consumed, &s->msg);
             FUZZ_CHECK(got == 0 || got == 1);
-            FUZZ_CHECK(consumed >= 1u && consumed <= chunk.length - offset);
+            FUZZ_CHECK(consumed <= chunk.length - offset);
+            FUZZ_CHECK(got == 1 || consumed == chunk.length - offset); /* a 0 means everything was used */
             if (got == 1) {
                 fuzz_check_accepted(&s->model, &s->msg);
             }
             offset += consumed;
+            FUZZ_CHECK(parser->have <= CS_MAV_MAX_PACKET_LEN);
         }
-        FUZZ_CHECK(offset == chunk.length);
+        FUZZ_CHECK(got == 0 && offset == chunk.length);
     }
     const cs_canfd_rx_counters_t *c = &s->can.counters;
     FUZZ_CHECK(c->foreign + c->frames == s->frames_fed);

@@ -6,15 +6,20 @@
 /// from the trusted operation, which signs with the link's key. The input is a list of operations (low 3 bits):
 ///   0 radio:   n (1 byte), then n bytes of radio input;
 ///   1 can:     one CAN frame as in fuzz_can.c (id 4 bytes, length code, flags, data);
-///   2 trusted: kind (1 byte: velocity, obstacle, PARAM_SET, COMMAND_LONG, PARAM_REQUEST_READ, arm), fix-up byte,
-///              payload bytes (the message's fields in wire order, NaN and Inf included), signed by the station;
+///   2 trusted: kind (1 byte: velocity, obstacle, PARAM_SET, COMMAND_LONG, PARAM_REQUEST_READ, arm by COMMAND_LONG
+///              (refused), session opening), fix-up byte, payload bytes (the message's fields in wire order, NaN and
+///              Inf included), signed by the station; the fix-ups make a session opening quote the boot nonce (or
+///              not) at the station time = the robot's time, and give a velocity command an age of 0..150 ms or 1 s;
 ///   3 replay:  the last trusted packet again;
 ///   4 tick:    sensor readings (encoders 2 x 4 bytes, gyro, compass, UWB x and y as raw float bits, flags), then
 ///              one cs_robot_tick and one cs_link_service with telemetry and heartbeat due; time advances 10 ms;
 ///   5..7 gap:  time advances by the next byte in milliseconds (the watchdog must act).
 /// Invariants:
 ///   - a radio, CAN or replay operation changes nothing the station controls: the robot's command (and watchdog
-///     stamp), parameters, obstacle list and the armed state stay byte for byte the same;
+///     stamp), parameters, obstacle list, the armed state and the session (its opening and clock estimate) stay
+///     byte for byte the same;
+///   - the robot is armed only within a session; a velocity command is taken only when it is at most CMD_MAX_AGE
+///     older than the robot's estimate of the station's clock (the stale check);
 ///   - after every operation the robot's command is finite and within CMD_MAX_MPS, every parameter is within its
 ///     range, every stored obstacle passes cs_obstacle_check;
 ///   - after every tick the motor duties given to the HAL are finite and within [-1, 1] and are zero when the robot
@@ -25,6 +30,7 @@
 #include "link.h"
 
 #define TICK_US 10000u
+#define FUZZ_NONCE 0x0BADC0DEu
 
 typedef struct {
     uint64_t time_us;
@@ -115,6 +121,7 @@ typedef struct {
     cs_obstacle_t obstacles[CS_AVOIDANCE_MAX_OBSTACLES];
     size_t obstacle_count;
     bool armed;
+    cs_session_t session;
 } controlled_t;
 
 static void snapshot(const dispatch_t *d, controlled_t *c) {
@@ -127,6 +134,7 @@ static void snapshot(const dispatch_t *d, controlled_t *c) {
     memcpy(c->obstacles, d->robot.obstacles, sizeof(c->obstacles));
     c->obstacle_count = d->robot.obstacle_count;
     c->armed = cs_link_armed(&d->link);
+    c->session = d->link.session;
 }
 
 static void check_unchanged(const dispatch_t *d, const controlled_t *before) {
@@ -164,7 +172,8 @@ static void radio_op(dispatch_t *d, const uint8_t *bytes, size_t n) {
 static void trusted_op(dispatch_t *d, fuzz_in_t *in) {
     static const uint32_t kinds[] = {MAVLINK_MSG_ID_CS_VELOCITY_CMD, MAVLINK_MSG_ID_CS_OBSTACLE,
                                      MAVLINK_MSG_ID_PARAM_SET, MAVLINK_MSG_ID_COMMAND_LONG,
-                                     MAVLINK_MSG_ID_PARAM_REQUEST_READ, MAVLINK_MSG_ID_COMMAND_LONG};
+                                     MAVLINK_MSG_ID_PARAM_REQUEST_READ, MAVLINK_MSG_ID_COMMAND_LONG,
+                                     MAVLINK_MSG_ID_CS_SESSION_OPEN};
     const size_t kind = fuzz_u8(in) % (sizeof kinds / sizeof kinds[0]);
     const uint8_t fix = fuzz_u8(in);
     union {
@@ -173,6 +182,7 @@ static void trusted_op(dispatch_t *d, fuzz_in_t *in) {
         mavlink_param_set_t param_set;
         mavlink_command_long_t command;
         mavlink_param_request_read_t read;
+        mavlink_cs_session_open_t session;
         uint8_t bytes[MAVLINK_MAX_PAYLOAD_LEN];
     } p;
     memset(&p, 0, sizeof(p));
@@ -180,9 +190,13 @@ static void trusted_op(dispatch_t *d, fuzz_in_t *in) {
     /* Fix-ups steer the fuzzer to the branches that take effect (bit 0 set: leave the fields as they came). */
     if ((fix & 0x01u) == 0u) {
         switch (kind) {
-        case 0u:
+        case 0u: {
             p.velocity.robot_count = (uint8_t)(1u + (fix >> 1) % CS_LINK_MAX_ROBOT_ID);
+            const uint64_t age_us = (fix & 0x80u) != 0u ? 1000000u : 10000u * ((fix >> 3) & 0xFu);
+            const uint64_t now = cs_session_station_now_us(&d->link.session, d->sim.time_us);
+            p.velocity.station_time_us = now > age_us ? now - age_us : 0u;
             break;
+        }
         case 1u:
             p.obstacle.count = (uint8_t)((fix >> 1) % (CS_AVOIDANCE_MAX_OBSTACLES + 1u));
             p.obstacle.index = (uint8_t)((fix >> 5) % (p.obstacle.count > 0u ? p.obstacle.count : 1u));
@@ -202,14 +216,24 @@ static void trusted_op(dispatch_t *d, fuzz_in_t *in) {
         case 4u:
             p.read.target_system = 0u;
             break;
-        default: /* arm */
+        case 5u: /* arm by COMMAND_LONG: refused, it quotes no boot nonce */
             p.command.target_system = 1u;
             p.command.command = MAV_CMD_COMPONENT_ARM_DISARM;
             p.command.param1 = 1.0f;
             p.command.param2 = 0.0f;
             break;
+        default: /* the session opening */
+            p.session.target_system = 1u;
+            p.session.boot_nonce = (fix & 0x02u) != 0u ? p.session.boot_nonce : FUZZ_NONCE;
+            p.session.arm = (uint8_t)((fix >> 2) & 0x1u);
+            p.session.station_time_us = d->sim.time_us;
+            break;
         }
     }
+    mavlink_cs_velocity_cmd_t sent_velocity;
+    memcpy(&sent_velocity, p.bytes, sizeof sent_velocity);
+    const uint64_t station_now_us = cs_session_station_now_us(&d->link.session, d->sim.time_us);
+    const uint32_t commands = d->link.counters.commands_accepted;
     d->station_ts_10us += 1000u;
     const mavlink_msg_entry_t *entry = mavlink_get_msg_entry(kinds[kind]);
     FUZZ_CHECK(entry != NULL);
@@ -221,6 +245,11 @@ static void trusted_op(dispatch_t *d, fuzz_in_t *in) {
     const uint32_t accepted = d->link.rx.counters.accepted;
     radio_op(d, d->last, d->last_len);
     FUZZ_CHECK(d->link.rx.counters.accepted == accepted + 1u);
+    if (d->link.counters.commands_accepted != commands) { /* the stale check held */
+        const uint64_t max_age_us = (uint64_t)(cs_param(&d->robot.params, CS_PARAM_CMD_MAX_AGE) * 1e6f);
+        FUZZ_CHECK(kinds[kind] == MAVLINK_MSG_ID_CS_VELOCITY_CMD && d->link.session.open);
+        FUZZ_CHECK(sent_velocity.station_time_us + max_age_us >= station_now_us);
+    }
 }
 
 static float raw_float(fuzz_in_t *in) {
@@ -278,7 +307,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     uint8_t key[CS_MAV_KEY_LEN];
     link_key(key);
     const cs_link_config_t lcfg = {.system_id = 1u, .key = key, .link_id = 0u, .timestamp_base_10us = 0u,
-                                   .use_radio = true, .use_can = true};
+                                   .boot_nonce = FUZZ_NONCE, .use_radio = true, .use_can = true};
     FUZZ_CHECK(cs_link_init(&d.link, &lcfg, &d.hal) == CS_OK);
     const cs_mav_tx_cfg_t scfg = {255u, 190u, 0u, 0u, key};
     FUZZ_CHECK(cs_mav_tx_init(&d.station, &scfg) == CS_OK);
@@ -323,6 +352,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
             break;
         }
         check_robot(&d);
+        FUZZ_CHECK(!cs_link_armed(&d.link) || d.link.session.open); /* armed only within a session */
     }
     return 0;
 }

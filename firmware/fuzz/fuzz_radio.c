@@ -7,15 +7,20 @@
 ///             when bit 2 of the operation byte is clear, unsigned when it is set; both parsers are reset first
 ///             (a gap in the stream) so that the outcome is predictable;
 ///   2 replay: feeds the last packed packet again (a replay when it was signed);
-///   3 gap:    resets both parsers (a pause in the byte stream).
+///   3 gap:    resets both parsers (a pause in the byte stream), or (bit 2 set) the resynchronisation test: n
+///             bytes of garbage, then a packet as in 1, then CS_MAV_MAX_PACKET_LEN zero bytes, without a reset.
 /// Every byte goes to two receivers with their own parsers: one with signing (the vectors' key, HEARTBEAT the only
 /// unsigned id), one with signing off. Invariants checked after every byte and packet:
 ///   - every accepted packet of the signing receiver is correctly signed (mavgen's own check) and new for its
 ///     stream (an independent model of the replay rule), or an unsigned HEARTBEAT;
 ///   - a well-formed signed packet is accepted exactly when the replay model says so, an unsigned one exactly when
 ///     it is a HEARTBEAT; the open receiver accepts every well-formed packet;
-///   - both receivers complete the same packets and count each exactly once (accepted or one rejection reason),
-///     and they see the same CRC errors.
+///   - after garbage, a well-formed packet followed by a frame's length of zeros gives the open receiver a packet
+///     (the framing resynchronises: no fake or truncated header takes it; only a frame of the garbage with a good
+///     CRC overlapping it, a 16-bit collision the fuzzer might craft, could come out instead);
+///   - a parser never holds more than CS_MAV_MAX_PACKET_LEN bytes.
+/// (The two receivers may frame differently after a bad signature: the signing one searches the signature block
+/// again, the open one takes the packet.)
 #include "fuzz_common.h"
 
 typedef struct {
@@ -41,15 +46,37 @@ static void feed_byte(radio_state_t *s, uint8_t byte) {
     if (r == 1) {
         FUZZ_CHECK(s->msg.len <= MAVLINK_MAX_PAYLOAD_LEN);
     }
-    FUZZ_CHECK(fuzz_rx_completed(&s->rx_signed) == s->rx_open.counters.accepted + s->rx_open.counters.crc_errors);
-    FUZZ_CHECK(s->rx_signed.counters.crc_errors == s->rx_open.counters.crc_errors);
-    FUZZ_CHECK(s->rx_signed.counters.accepted <= s->rx_open.counters.accepted);
+    FUZZ_CHECK(s->parser_signed.have <= CS_MAV_MAX_PACKET_LEN && s->parser_open.have <= CS_MAV_MAX_PACKET_LEN);
 }
 
 static void feed(radio_state_t *s, const uint8_t *bytes, size_t length) {
     for (size_t i = 0; i < length; i++) {
         feed_byte(s, bytes[i]);
     }
+}
+
+/// Garbage, then a well-formed packet, then zeros: the open receiver must find the packet (see the invariants).
+static void resync_op(radio_state_t *s, fuzz_in_t *in) {
+    uint8_t garbage[255];
+    const size_t n = fuzz_bytes(in, garbage, fuzz_u8(in));
+    feed(s, garbage, n);
+    fuzz_packet_t p;
+    fuzz_read_packet(in, true, &p);
+    s->last_len = fuzz_pack(&p, s->last_packet);
+    const uint32_t accepted = s->rx_open.counters.accepted;
+    feed(s, s->last_packet, s->last_len);
+    static const uint8_t zeros[CS_MAV_MAX_PACKET_LEN] = {0};
+    feed(s, zeros, sizeof zeros);
+    /* Drain what the parser holds: the packet may come from a search after the zeros closed a fake frame. */
+    size_t used = 0u;
+    for (size_t guard = 0; guard <= CS_MAV_MAX_PACKET_LEN / 12u + 1u; guard++) {
+        if (cs_mav_rx_bytes(&s->rx_open, &s->parser_open, NULL, 0u, &used, &s->msg) != 1) {
+            break;
+        }
+    }
+    /* The open receiver takes every frame with a good CRC: the packet, or a frame of the garbage that overlapped
+       it (which a 16-bit CRC collision could make). Either way at least one packet came out. */
+    FUZZ_CHECK(s->rx_open.counters.accepted - accepted >= 1u);
 }
 
 static void gap(radio_state_t *s) {
@@ -101,7 +128,11 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
             feed(&s, s.last_packet, s.last_len);
             break;
         default:
-            gap(&s);
+            if ((op & 0x4u) != 0u) {
+                resync_op(&s, &in);
+            } else {
+                gap(&s);
+            }
             break;
         }
     }

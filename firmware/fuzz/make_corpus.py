@@ -23,8 +23,11 @@ CAN_RAW, CAN_ID_FRAME, CAN_PACKET, CAN_REPLAY = 0, 1, 2, 3
 D_RADIO, D_CAN, D_TRUSTED, D_REPLAY, D_TICK, D_GAP = 0, 1, 2, 3, 4, 5
 # fuzz_dispatch.c trusted kinds, and the fix-up byte that keeps the fields as given.
 D_KINDS = {"CS_VELOCITY_CMD": 0, "CS_OBSTACLE": 1, "PARAM_SET": 2, "COMMAND_LONG": 3}
-D_KIND_ARM, D_KEEP_FIELDS = 5, 1
+D_KIND_SESSION, D_KEEP_FIELDS = 6, 1
+D_SESSION_ARMED = 0x04  # fix-up byte of a session opening: quote the boot nonce, arm
 UNSIGNED_BIT = 4
+RESYNC_BIT = 4  # with RADIO_GAP: garbage, a packet, zeros (fuzz_radio.c)
+FAKE_HEADER = bytes([0xFD, 0xFF, 0x00, 0x00, 0x00, 66, 1, 131, 0, 0])  # 255 bytes of ENCAPSULATED_DATA
 FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
 HEADER_LEN = 10
 
@@ -95,6 +98,9 @@ def radio_seeds(vectors: list[Vector]) -> list[bytes]:
         damaged = bytearray(v.signed)
         damaged[HEADER_LEN] ^= 0x80  # bad CRC
         seeds.append(radio_raw(bytes(damaged)) + radio_raw(v.signed[: len(v.signed) // 2]))  # then truncated
+        # Resynchronisation: a fake 255-byte header, a truncated packet, a truncated signature before a packet.
+        for garbage in (FAKE_HEADER, v.signed[: len(v.signed) // 2], v.signed[:-5]):
+            seeds.append(bytes([RADIO_GAP | RESYNC_BIT, len(garbage)]) + garbage + packet_desc(index, v, v.timestamp))
     # A signed session: every message in time order, a replay, a gap, an old timestamp, a second stream.
     session = bytearray()
     for index, v in enumerate(vectors):
@@ -130,7 +136,7 @@ def dispatch_tick(flags: int = 0x10) -> bytes:
 
 def dispatch_seeds(vectors: list[Vector]) -> list[bytes]:
     seeds = []
-    arm = bytes([D_TRUSTED, D_KIND_ARM, 0, 0])
+    arm = bytes([D_TRUSTED, D_KIND_SESSION, D_SESSION_ARMED, 0])  # the session opening, armed
     for v in vectors:
         # Validly signed for the vectors' key, wrongly signed for the robot: must change nothing.
         seeds.append(arm + radio_raw(v.signed) + dispatch_tick())
@@ -142,6 +148,9 @@ def dispatch_seeds(vectors: list[Vector]) -> list[bytes]:
     seeds.append(arm + can + dispatch_tick())
     seeds.append(arm + bytes([D_TRUSTED, 0, 0, 0]) + dispatch_tick() * 2 + bytes([D_GAP, 250]) + dispatch_tick())
     seeds.append(dispatch_tick(0x0F) * 3)  # every sensor failing
+    stale = bytes([D_TRUSTED, 0, 0x80, 0])  # a velocity command 1 s old: stale
+    seeds.append(arm + stale + dispatch_tick() + bytes([D_RADIO, len(FAKE_HEADER)]) + FAKE_HEADER + dispatch_tick())
+    seeds.append(bytes([D_TRUSTED, D_KIND_SESSION, 0x02, 4, 1, 2, 3, 4]) + dispatch_tick())  # another boot's nonce
     return seeds
 
 
