@@ -2,7 +2,7 @@
 
 Writes 32 random bytes with mode 0600 and prints the path and the key's fingerprint (never the key). With
 --passphrase the key is derived from a passphrase instead, the way MAVProxy's `signing setup PASSPHRASE` derives its
-key (SHA-256 of the passphrase's UTF-8 bytes), so that MAVProxy and this installation share the key. The passphrase
+key (SHA-256 of the passphrase, ASCII), so that MAVProxy and this installation share the key. The passphrase
 is read from the terminal (asked twice) or, without one, from the first line of standard input; never from the
 command line, where other users could see it.
 """

@@ -26,8 +26,11 @@ def fingerprint(key: bytes) -> str:
 
 
 def key_from_passphrase(passphrase: str) -> bytes:
-    """The 32-byte key MAVProxy's `signing setup PASSPHRASE` uses: SHA-256 of the passphrase's UTF-8 bytes."""
-    return hashlib.sha256(passphrase.encode("utf-8")).digest()
+    """The 32-byte key MAVProxy's `signing setup PASSPHRASE` uses: SHA-256 of the passphrase's ASCII bytes (MAVProxy
+    encodes it as ASCII). Raises KeyFileError for a passphrase that is not ASCII."""
+    if not passphrase.isascii():
+        raise KeyFileError("the passphrase must be ASCII (MAVProxy's signing setup takes only ASCII)")
+    return hashlib.sha256(passphrase.encode("ascii")).digest()
 
 
 def create_key_file(path: str | os.PathLike[str], *, overwrite: bool = False, key: bytes | None = None) -> bytes:
