@@ -27,9 +27,11 @@ def fingerprint(key: bytes) -> str:
 
 def key_from_passphrase(passphrase: str) -> bytes:
     """The 32-byte key MAVProxy's `signing setup PASSPHRASE` uses: SHA-256 of the passphrase's ASCII bytes (MAVProxy
-    encodes it as ASCII). Raises KeyFileError for a passphrase that is not ASCII."""
-    if not passphrase.isascii():
-        raise KeyFileError("the passphrase must be ASCII (MAVProxy's signing setup takes only ASCII)")
+    encodes it as ASCII, and its command line takes one word). Raises KeyFileError for a passphrase that is not
+    ASCII or holds spaces."""
+    if not passphrase.isascii() or any(c.isspace() for c in passphrase):
+        raise KeyFileError("the passphrase must be one word of ASCII, no spaces (MAVProxy's `signing setup "
+                           "PASSPHRASE` takes one ASCII word)")
     return hashlib.sha256(passphrase.encode("ascii")).digest()
 
 

@@ -94,11 +94,11 @@ def test_a_new_stream_older_than_the_window_of_the_receivers_clock_is_refused() 
 def test_keygen_passphrase_derives_mavproxys_key(tmp_path: Path) -> None:
     path = tmp_path / "link.key"
     run = subprocess.run([sys.executable, "-m", "station.link.keygen", "--passphrase", str(path)],
-                         input="correct horse battery\n", capture_output=True, text=True, timeout=60, check=False)
+                         input="correct-horse-battery\n", capture_output=True, text=True, timeout=60, check=False)
     assert run.returncode == 0, run.stderr
-    assert "correct horse" not in run.stdout + run.stderr and "MAVProxy" in run.stdout
+    assert "correct-horse" not in run.stdout + run.stderr and "MAVProxy" in run.stdout
     # MAVProxy's signing module: hashlib.sha256 of the passphrase (MAVProxy/modules/mavproxy_signing.py).
-    assert load_key_file(path) == hashlib.sha256(b"correct horse battery").digest()
+    assert load_key_file(path) == hashlib.sha256(b"correct-horse-battery").digest()
     assert path.stat().st_mode & 0o777 == 0o600
     short = subprocess.run([sys.executable, "-m", "station.link.keygen", "--passphrase", str(tmp_path / "s.key")],
                            input="short\n", capture_output=True, text=True, timeout=60, check=False)
@@ -107,3 +107,6 @@ def test_keygen_passphrase_derives_mavproxys_key(tmp_path: Path) -> None:
     accented = subprocess.run([sys.executable, "-m", "station.link.keygen", "--passphrase", str(tmp_path / "a.key")],
                               input="caf\u00e9 au lait\n", capture_output=True, text=True, timeout=60, check=False)
     assert accented.returncode == 1 and "ASCII" in accented.stderr
+    spaced = subprocess.run([sys.executable, "-m", "station.link.keygen", "--passphrase", str(tmp_path / "b.key")],
+                            input="two words here\n", capture_output=True, text=True, timeout=60, check=False)
+    assert spaced.returncode == 1 and "one word" in spaced.stderr
