@@ -7,7 +7,10 @@
   another boot's session, unknown message id, unknown incompatibility flags, impossible length): each shows in
   its own CS_LINK_STATUS counter, exactly once;
 - a passive pymavlink reader (mavutil with the key, as MAVProxy's signing) verifies every packet the robot sends,
-  before and after the session opens: the robot signs on MAVLink's epoch (the host clock, then the station's).
+  before and after the session opens: the robot signs on MAVLink's epoch (the host clock, then the station's);
+- CAN hold-and-release: a node wedges a frame with a wrong sequence number into each of 10 station commands (the
+  robot drops the rest of the packet), keeps the frames and releases them 1 s later: all 10 complete with good
+  signatures and all 10 are refused as stale; nothing moves.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from pymavlink import mavutil
 
 from station.link.codec import Encoder
 from tests.firmware import robot_binary_support as rb
+from tests.firmware.qemu_support import stop_process
 
 STATION_SYSID, STATION_COMPID = 255, 190
 
@@ -175,3 +179,112 @@ def _read_all(reader) -> list:
             break
         out.append(msg)
     return out
+
+
+class _CanHil:
+    """The HIL's end of a robot on CAN FD only (--can unix:PATH, no radio): the test is the bus. Each step sends
+    the frames queued for the robot, then CS_HIL_SENSORS with their running total, reads CS_HIL_ACTUATORS and exactly
+    the frames the robot says it wrote, and decodes the robot's messages (reassembled per source, verified)."""
+
+    def __init__(self, hil: socket.socket, can: socket.socket, key: bytes) -> None:
+        from hil.station_link import CanReceiver
+        from station.link.codec import Parser, Verifier
+
+        self.hil, self.can = hil, can
+        self.verifier = Verifier(key)
+        self.receiver = CanReceiver(self.verifier.key_for)
+        self.hil_parser = Parser()
+        self.d = rb.dialect()
+        self.mav = self.d.MAVLink(None, srcSystem=rb.HIL_SYSID, srcComponent=1)
+        self.time_us = 0
+        self.frames_in = 0
+        self.frames_out = 0
+        self.queue: list[bytes] = []
+
+    def step(self) -> tuple[object, list]:
+        for raw in self.queue:
+            self.can.send(raw)
+            self.frames_in += 1
+        self.queue.clear()
+        sensors = self.d.MAVLink_cs_hil_sensors_message(self.time_us, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0, self.frames_in)
+        self.hil.sendall(sensors.pack(self.mav))
+        act = None
+        deadline = time.monotonic() + rb.IO_TIMEOUT_S
+        while act is None and time.monotonic() < deadline:
+            self.hil.settimeout(max(0.01, deadline - time.monotonic()))
+            for m in self.hil_parser.feed(self.hil.recv(512)):
+                if m.get_type() == "CS_HIL_ACTUATORS":
+                    act = m
+        assert act is not None and act.sim_time_us == self.time_us
+        msgs: list = []
+        self.can.settimeout(rb.IO_TIMEOUT_S)
+        for _ in range(act.can_tx_frames_total - self.frames_out):
+            msgs += [m for m in self.receiver.feed(self.can.recv(128)) if self.verifier.accept(m)]
+        self.frames_out = act.can_tx_frames_total
+        self.time_us += rb.STEP_US
+        return act, msgs
+
+
+def test_can_hold_and_release_of_the_stations_commands_is_refused_as_stale(tmp_path: Path) -> None:
+    """A node interleaves a frame with a wrong sequence number between the two frames of each station command (the
+    receiver drops the rest of the packet), keeps the frames and releases them 1 s later, the station silent."""
+    import subprocess
+
+    from station.link import canfd
+
+    key_file, key = rb.make_key(tmp_path)
+    hil_l = rb.listener()
+    can_path = tmp_path / "can.sock"
+    can_l = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    can_l.bind(str(can_path))
+    can_l.listen(1)
+    can_l.settimeout(rb.IO_TIMEOUT_S)
+    args = [str(rb.ROBOT), "--id", "1", "--key-file", str(key_file), "--can", f"unix:{can_path}",
+            "--hil", f"tcp:127.0.0.1:{hil_l.getsockname()[1]}", "--timeout-s", "5"]
+    with (tmp_path / "robot.log").open("wb") as log:
+        proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        hil_sock, _ = hil_l.accept()
+        can_sock, _ = can_l.accept()
+        hil = _CanHil(hil_sock, can_sock, key)
+        d = hil.d
+        station = Encoder(STATION_SYSID, STATION_COMPID, key=key, clock_10us=lambda: 1_000_000 + hil.time_us // 10)
+        segmenter = canfd.Segmenter(STATION_SYSID)
+
+        def frames(msg) -> list[bytes]:
+            packet = station.encode(msg)
+            return [f.to_canfd_bytes() for f in segmenter.segment(packet, canfd.PRIO_COMMAND)]
+
+        _, msgs = hil.step()
+        nonce = next(m.boot_nonce for m in msgs if m.get_type() == "CS_LINK_STATUS")
+        hil.queue += frames(d.MAVLink_cs_session_open_message(hil.time_us, nonce, 1, 1))
+        for step in range(100):  # the station drives for 1 s: accepted
+            if step % 5 == 0:
+                hil.queue += frames(_velocity(d, step, hil.time_us))
+            act, _ = hil.step()
+        assert act.left_duty > 0.05 and act.status & d.CS_ROBOT_STATUS_ARMED
+        held: list[bytes] = []
+        for k in range(10):  # the next 10 commands: held
+            first, second = frames(_velocity(d, 1000 + k, hil.time_us))
+            seq = int.from_bytes(second[:4], "little") & 0xFF
+            wedge = canfd.StreamFrame(canfd.make_id(canfd.PRIO_COMMAND, False, 1, STATION_SYSID, seq + 7), b"\0")
+            hil.queue += [first, wedge.to_canfd_bytes(), second]
+            held += [first, second]
+            for _ in range(5):
+                hil.step()
+        for _ in range(100):  # 1 s, the station silent: the watchdog stopped the robot
+            act, _ = hil.step()
+        assert act.left_duty == 0.0 and act.status & d.CS_ROBOT_STATUS_FAILSAFE
+        hil.queue += held  # released, in order: each packet completes with a good signature
+        states, statuses = [], []
+        for _ in range(110):
+            act, msgs = hil.step()
+            assert act.left_duty == 0.0 and act.right_duty == 0.0  # nothing moves
+            states += [m for m in msgs if m.get_type() == "CS_ROBOT_STATE"]
+            statuses += [m for m in msgs if m.get_type() == "CS_LINK_STATUS"]
+        assert all(s.cmd_seq == 95 for s in states)  # the last command before the hold
+        assert statuses[-1].rx_stale == 10 and statuses[-1].rx_can_gaps >= 10
+    finally:
+        stop_process(proc)  # by its PID
+        hil_l.close()
+        can_l.close()
