@@ -1,7 +1,7 @@
 """Link budget of the shared radio channel: bytes per second per robot and channel utilization.
 
 Counts every message station and robots send each second: each robot's CS_ROBOT_STATE at the control rate and
-its HEARTBEAT; the station's broadcast CS_VELOCITY_CMD at the control rate, its CS_OBSTACLE entries and its
+its HEARTBEAT with its CS_LINK_STATUS (diagnostics, at the heartbeat rate); the station's broadcast CS_VELOCITY_CMD at the control rate, its CS_OBSTACLE entries and its
 HEARTBEAT. Packet sizes are the full MAVLink 2 wire sizes from the generated dialect (header 10, CRC 2,
 signature 13 when signed; MAVLink 2 may trim trailing zero bytes, so real traffic is at most this). A serial byte
 costs 10 bits (start, 8 data, stop). All traffic shares one half-duplex channel (a radio modem).
@@ -74,8 +74,9 @@ def link_budget(*, baud: int, robots: int, rate_hz: float, signed: bool = True, 
     command = packet_bytes("CS_VELOCITY_CMD", signed)
     obstacle = packet_bytes("CS_OBSTACLE", signed)
     heartbeat = packet_bytes("HEARTBEAT", signed)
+    status = packet_bytes("CS_LINK_STATUS", signed)  # each robot's diagnostics, with its heartbeat
 
-    robot = state * telemetry_hz + heartbeat * heartbeat_hz
+    robot = state * telemetry_hz + (heartbeat + status) * heartbeat_hz
     station = command * rate_hz + obstacle * obstacles * obstacle_hz + heartbeat * heartbeat_hz
     total = robots * robot + station
     bytes_per_s_capacity = baud / SERIAL_BITS_PER_BYTE
@@ -84,7 +85,7 @@ def link_budget(*, baud: int, robots: int, rate_hz: float, signed: bool = True, 
               + (obstacle * obstacles if obstacle_follows_rate else 0))
     fixed_obstacles = 0 if obstacle_follows_rate else obstacle * obstacles * obstacle_hz
     fixed_telemetry = 0 if telemetry_follows_rate else robots * state * telemetry_hz
-    fixed = (robots + 1) * heartbeat * heartbeat_hz + fixed_obstacles + fixed_telemetry
+    fixed = ((robots + 1) * heartbeat + robots * status) * heartbeat_hz + fixed_obstacles + fixed_telemetry
     max_rate = max(0.0, (bytes_per_s_capacity - fixed) / per_hz)
     return Budget(robot, station, total, total / robots, total / bytes_per_s_capacity, max_rate)
 

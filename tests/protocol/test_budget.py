@@ -17,22 +17,24 @@ def test_packet_sizes_match_real_encoded_packets_without_trailing_zeros():
     assert packet_bytes("CS_ROBOT_STATE", True) == len(Encoder(1, 1, key=bytes(32)).encode(state, 5)) == 75
     assert packet_bytes("CS_ROBOT_STATE", False) == len(Encoder(1, 1).encode(state)) == 62
     assert packet_bytes("HEARTBEAT", True) == 34
+    assert packet_bytes("CS_LINK_STATUS", True) == 68 + 12 + 13
 
 
 def test_three_robots_at_20_hz_signed_on_57600_baud_matches_the_hand_count():
     b = link_budget(baud=57600, robots=3, rate_hz=20.0)
-    # robots: 3 x (20 x 75 telemetry + 34 heartbeat); station: 20 x 68 command + 20 x 62 obstacle + 34 heartbeat
-    assert b.robot_bytes_per_s == 20 * 75 + 34
+    # robots: 3 x (20 x 75 telemetry + 34 heartbeat + 93 link status); station: 20 x 68 command + 20 x 62 obstacle
+    # + 34 heartbeat
+    assert b.robot_bytes_per_s == 20 * 75 + 34 + 93
     assert b.station_bytes_per_s == 20 * 68 + 20 * 62 + 34
-    assert b.total_bytes_per_s == 7236
-    assert b.utilization == pytest.approx(7236 * 10 / 57600)
-    assert b.per_robot_bytes_per_s == pytest.approx(7236 / 3)
+    assert b.total_bytes_per_s == 7515
+    assert b.utilization == pytest.approx(7515 * 10 / 57600)
+    assert b.per_robot_bytes_per_s == pytest.approx(7515 / 3)
 
 
 def test_signatures_cost_13_bytes_per_packet():
     signed = link_budget(baud=57600, robots=3, rate_hz=20.0)
     plain = link_budget(baud=57600, robots=3, rate_hz=20.0, signed=False)
-    packets_per_s = 3 * (20 + 1) + 20 + 20 + 1
+    packets_per_s = 3 * (20 + 1 + 1) + 20 + 20 + 1
     assert signed.total_bytes_per_s - plain.total_bytes_per_s == 13 * packets_per_s
 
 
@@ -59,7 +61,7 @@ def test_bad_budget_arguments_raise_value_error_naming_the_field(kwargs, match):
 def test_budget_cli_prints_the_figures_and_rejects_bad_input_without_traceback():
     cmd = [sys.executable, "-m", "station.link.budget", "--baud", "57600", "--robots", "3", "--rate-hz", "20"]
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
-    assert run.returncode == 0 and "7236 B/s" in run.stdout and "125.6 %" in run.stdout
+    assert run.returncode == 0 and "7515 B/s" in run.stdout and "130.5 %" in run.stdout
     bad = subprocess.run(cmd[:-1] + ["0"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "rate_hz" in bad.stderr and "Traceback" not in bad.stderr
 
