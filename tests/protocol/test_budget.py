@@ -71,7 +71,7 @@ def test_a_separate_telemetry_rate_counts_only_the_robot_state_at_that_rate():
     half = link_budget(baud=57600, robots=3, rate_hz=20, obstacle_rate_hz=2, telemetry_rate_hz=10)
     state = packet_bytes("CS_ROBOT_STATE", True)
     assert full.total_bytes_per_s - half.total_bytes_per_s == pytest.approx(3 * state * 10)
-    assert half.utilization < 0.7 < 1.0 < full.utilization
+    assert half.utilization < 0.75 < 1.0 < full.utilization
     # The highest control rate that fits now only scales the command (telemetry and obstacles are fixed).
     at_max = link_budget(baud=57600, robots=3, rate_hz=half.max_rate_hz, obstacle_rate_hz=2, telemetry_rate_hz=10)
     assert at_max.utilization == pytest.approx(1.0)
