@@ -31,7 +31,8 @@ optional):
     [radio]     hil.radio.RadioConfig fields
     [can]       bitrate, data_bitrate (bit/s; the bus model's arbitration and frame times)
     [station]   rate_hz (20), obstacle_rate_hz (2)
-    [firmware]  params = {NAME = value, ...}: set in every robot through the PARAM protocol before the mission
+    [firmware]  params = {NAME = value, ...}: set in every robot through the PARAM protocol after each opening of
+                its session (the station runtime's robot_params: a restarted robot gets them again)
     [[faults]]  kind, start_s, duration_s, ...: a fault schedule (hil.faults); [checks] read_params_s
 """
 
