@@ -1,10 +1,11 @@
 """Link budget of the shared radio channel: bytes per second per robot and channel utilization.
 
 Counts every message station and robots send each second: each robot's CS_ROBOT_STATE at the control rate and
-its HEARTBEAT with its CS_LINK_STATUS (diagnostics, at the heartbeat rate); the station's broadcast CS_VELOCITY_CMD at the control rate, its CS_OBSTACLE entries and its
-HEARTBEAT. Packet sizes are the full MAVLink 2 wire sizes from the generated dialect (header 10, CRC 2,
-signature 13 when signed; MAVLink 2 may trim trailing zero bytes, so real traffic is at most this). A serial byte
-costs 10 bits (start, 8 data, stop). All traffic shares one half-duplex channel (a radio modem).
+its HEARTBEAT with its CS_LINK_STATUS (diagnostics, at the heartbeat rate); the station's broadcast
+CS_VELOCITY_CMD at the control rate, its CS_OBSTACLE entries and its HEARTBEAT. Packet sizes are the full
+MAVLink 2 wire sizes from the generated dialect (header 10, CRC 2, signature 13 when signed; MAVLink 2 may trim
+trailing zero bytes, so real traffic is at most this). A serial byte costs 10 bits (start, 8 data, stop). All
+traffic shares one half-duplex channel (a radio modem).
 
     python -m station.link.budget --baud 57600 --robots 3 --rate-hz 20 [--unsigned]
 """
