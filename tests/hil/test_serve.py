@@ -46,13 +46,22 @@ def test_station_started_by_hand_connects_to_serve_and_flies_the_escort(tmp_path
     if not HOST_BINARY.is_file():
         pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware`")
     out = tmp_path / "out"
+    keys: list[str] = []
+    if radio == "pty":  # the user's own keys (the other cases: new ones in the work directory)
+        from station.link.keys import create_key_file
+
+        create_key_file(tmp_path / "mine.key")
+        create_key_file(tmp_path / "fixes.key")
+        keys = ["--key-file", str(tmp_path / "mine.key"), "--fix-key-file", str(tmp_path / "fixes.key")]
     serve = subprocess.Popen(
         [sys.executable, "-m", "hil", "serve", "fig6_escort", "--link", link, "--radio", radio, "--duration", "9",
-         "--workdir", str(tmp_path / "work"), "--out", str(out)],
+         "--workdir", str(tmp_path / "work"), "--out", str(out), *keys],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, bufsize=0)
     station = None
     try:
         args = _read_command(serve)
+        for option, value in zip(keys[::2], keys[1::2], strict=True):
+            assert args[args.index(option) + 1] == value  # the station is told to use the same keys
         if link == "serial":
             assert args[1].startswith("tcp:127.0.0.1:" if radio == "tcp" else "/dev/pts/")
         else:
@@ -73,3 +82,14 @@ def test_station_started_by_hand_connects_to_serve_and_flies_the_escort(tmp_path
     assert report["link"]["rejected"] == 0
     # The station's commands reached the robots: they drove toward their places around the target.
     assert max(report["robot_travel_m"]) > 0.5, report["robot_travel_m"]
+
+
+def test_serve_refuses_an_unsafe_key_file_in_one_line(tmp_path: Path) -> None:
+    key = tmp_path / "link.key"
+    key.write_bytes(bytes(32))
+    key.chmod(0o644)
+    run = subprocess.run([sys.executable, "-m", "hil", "serve", "fig6_escort", "--key-file", str(key), "--duration",
+                          "1", "--workdir", str(tmp_path / "work")], cwd=REPO, capture_output=True, text=True,
+                         timeout=60, check=False)
+    assert run.returncode == 2 and "Traceback" not in run.stderr
+    assert run.stderr.startswith("hil: ") and "mode 0644" in run.stderr and str(key) in run.stderr
