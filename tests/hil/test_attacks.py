@@ -82,6 +82,20 @@ def test_fake_fixes_on_the_wire_move_the_cluster_zero_metres_and_are_all_counted
     assert _deviation_m(sim_a, sim_c) == 0.0
     assert attacked["tracking"] == clean["tracking"]
     assert attacked["link"]["fixes_used"] == clean["link"]["fixes_used"] > 300
+    # The station's .tlog holds its own CS_LINK_STATUS once a second, with the rejected fixes counted.
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(sim_a.options.out_dir / "station.tlog"), dialect="clusterspace")
+    own = []
+    for _ in range(100_000):
+        msg = log.recv_match(type="CS_LINK_STATUS")
+        if msg is None:
+            break
+        if msg.get_srcSystem() == 255:
+            own.append(msg)
+    log.close()
+    assert own and own[-1].fixes_rejected == sum(attacked["link"]["fixes_rejected"].values())  # logged after the attack
+    assert own[-1].rx_bad_signature == own[-1].rx_unsigned == own[-1].rx_replayed == own[-1].fixes_rejected // 3
 
 
 @pytest.mark.parametrize("link", ["serial", "can"])
