@@ -27,10 +27,10 @@ static const cs_param_def_t k_defs[CS_PARAM_COUNT] = {
     [CS_PARAM_EST_FIX_TMO] = {"EST_FIX_TMO", 0.1f, 60.0f, 2.0f},
     /* The watchdog is a safety promise ("stopped within WD_TIMEOUT of the last command"): at most 1 s. */
     [CS_PARAM_WD_TIMEOUT] = {"WD_TIMEOUT", 0.05f, 1.0f, 0.5f},
-    /* Above the radio's queueing delay (tens of ms at 57600 baud), below the watchdog's longest. */
-    [CS_PARAM_CMD_MAX_AGE] = {"CMD_MAX_AGE", 0.05f, 1.0f, 0.2f},
     /* 10 Hz by default: three robots at 20 Hz overfill a 57600-baud radio (README, link budget). */
     [CS_PARAM_TELEM_HZ] = {"TELEM_HZ", 1.0f, 50.0f, 10.0f},
+    /* Above the radio's queueing delay (tens of ms at 57600 baud), below the watchdog's longest. */
+    [CS_PARAM_CMD_MAX_AGE] = {"CMD_MAX_AGE", 0.05f, 1.0f, 0.2f},
 };
 
 void cs_params_init(cs_params_t *params) {
