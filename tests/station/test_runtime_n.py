@@ -26,8 +26,8 @@ STARTS = {2: [[2.0, -2.5, 0.0], [-1.5, 2.0, 1.0]],
 @pytest.mark.parametrize(("n", "name"), [(2, "escort_2"), (4, "escort_4")])
 def test_runtime_flies_a_cluster_of_the_missions_size_over_the_signed_link(n: int, name: str) -> None:
     mission = load_mission(EXAMPLES_DIR / f"{name}.toml")
-    bed = Testbed(np.array(STARTS[n]))
     clock = SimClock()
+    bed = Testbed(np.array(STARTS[n]), clock)
     runtime = StationRuntime(bed.station_link, mission, clock, log=lambda text: None)
     rng = np.random.default_rng(1)
     try:
