@@ -2,7 +2,7 @@
 .PHONY: bench-hil-world
 BENCH_TARGETS += bench-hil-world
 bench-hil-world: venv
-	@$(PY) -m hil.bench_world --seconds 300
+	@$(PY) -m hil.run.bench_world --seconds 300
 
 # The main job: the paper's escorting mission (Fig. 6) in lockstep HIL with the host firmware.
 DEMO_OUT := out/demo
@@ -14,6 +14,6 @@ demo: setup firmware
 .PHONY: bench-hil-rtf
 BENCH_TARGETS += bench-hil-rtf
 bench-hil-rtf: setup firmware firmware-arm
-	@$(PY) -m hil.bench --firmware host --seconds 300
-	@$(PY) -m hil.bench --firmware qemu --seconds 20
+	@$(PY) -m hil.run.bench --firmware host --seconds 300
+	@$(PY) -m hil.run.bench --firmware qemu --seconds 20
 test-py: firmware-arm

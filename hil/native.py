@@ -1,8 +1,8 @@
 """The HIL's native core (build/hil/libhilnative.so, sources in hil/native/), loaded with ctypes.
 
-The library holds the lockstep loop's per-tick hot paths; the Python classes that use it (``hil.lockstep``,
-``hil.world``) keep their interfaces. ``load()`` opens it and declares the signatures of its functions; a missing or
-stale library is a ``NativeLibraryError`` that says how to build it, never a ctypes traceback.
+The library holds the lockstep loop's per-tick hot paths; the Python classes that use it (``hil.links.lockstep``,
+``hil.model.world``) keep their interfaces. ``load()`` opens it and declares the signatures of its functions; a missing
+or stale library is a ``NativeLibraryError`` that says how to build it, never a ctypes traceback.
 """
 
 from __future__ import annotations

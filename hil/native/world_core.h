@@ -1,5 +1,5 @@
 /// clusterspace HIL native core: the simulated world's physics sub-steps and contact checks, the two numeric inner
-/// loops of hil/world.py (which keeps the model's documentation, the validation and every object).
+/// loops of hil/model/world.py (which keeps the model's documentation, the validation and every object).
 ///
 /// Arrays are C-contiguous doubles, row-major, supplied by the caller. Robot rows: duty, wheel_radps and
 /// wheel_angle_rad (n, 2) as (left, right), pose (n, 3) as (x_m, y_m, theta_rad). Body b after sub-step k is at

@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from hil.firmware import free_loopback_ports
+from hil.run.firmware import free_loopback_ports
 
 REPO = Path(__file__).resolve().parents[2]
 ARM_BUILD = REPO / "build" / "arm"

@@ -1,4 +1,4 @@
-"""Tests of hil.canbus: relay through a running server, python-can clients, byte layout, malformed input, log."""
+"""Tests of hil.links.canbus: relay through a running server, python-can clients, byte layout, malformed input, log."""
 
 import shutil
 import signal
@@ -13,7 +13,7 @@ from pathlib import Path
 import can
 import pytest
 
-from hil.canbus import BusServer, candump_line, decode, encode, frame_time_s
+from hil.links.canbus import BusServer, candump_line, decode, encode, frame_time_s
 
 
 @pytest.fixture
@@ -39,7 +39,7 @@ def _wait_clients(server: BusServer, n: int) -> None:
 
 
 def _canfd_frame_bytes(can_id: int, flags: int, data: bytes) -> bytes:
-    """struct canfd_frame written out field by field, independent of hil.canbus.encode."""
+    """struct canfd_frame written out field by field, independent of hil.links.canbus.encode."""
     return can_id.to_bytes(4, "little") + bytes([len(data), flags, 0, 0]) + data + bytes(64 - len(data))
 
 
@@ -190,7 +190,7 @@ def test_python_can_bus_without_server_raises_initialization_error(short_dir):
 
 def test_command_line_server_relays_and_logs_until_sigterm(short_dir):
     path, log = short_dir / "bus.sock", short_dir / "can.log"
-    proc = subprocess.Popen([sys.executable, "-m", "hil.canbus", "serve", str(path), "--log", str(log),
+    proc = subprocess.Popen([sys.executable, "-m", "hil.links.canbus", "serve", str(path), "--log", str(log),
                              "--duration", "30"], stdout=subprocess.PIPE, text=True)
     try:
         assert "serving" in proc.stdout.readline()
@@ -212,8 +212,8 @@ def test_command_line_server_relays_and_logs_until_sigterm(short_dir):
 
 
 def test_command_line_rejects_bad_arguments_without_traceback(short_dir):
-    proc = subprocess.run([sys.executable, "-m", "hil.canbus", "serve", str(short_dir / "b.sock"), "--bitrate", "-5"],
-                          capture_output=True, text=True, timeout=30)
+    proc = subprocess.run([sys.executable, "-m", "hil.links.canbus", "serve", str(short_dir / "b.sock"), "--bitrate",
+                           "-5"], capture_output=True, text=True, timeout=30)
     assert proc.returncode == 2 and "must be > 0" in proc.stderr and "Traceback" not in proc.stderr
 
 

@@ -6,8 +6,8 @@ import io
 
 import pytest
 
-from hil.canbus.frames import decode, encode, frame_time_s
-from hil.canmodel import CanBusModel
+from hil.links.canbus.frames import decode, encode, frame_time_s
+from hil.links.canbus.model import CanBusModel
 
 
 def test_a_nodes_frames_keep_their_order_although_later_ids_win_arbitration() -> None:

@@ -24,9 +24,9 @@ from typing import Any
 
 import pytest
 
-from hil.firmware import HOST_BINARY
-from hil.scenario import SCENARIOS_DIR, ScenarioError, load_scenario, parse_scenario
-from hil.sim import RunOptions, Simulation
+from hil.run.firmware import HOST_BINARY
+from hil.run.scenario import SCENARIOS_DIR, ScenarioError, load_scenario, parse_scenario
+from hil.run.sim import RunOptions, Simulation
 
 FAULTS_DIR = SCENARIOS_DIR / "faults"
 SEED = 4

@@ -1,6 +1,6 @@
 """A rogue node on the radio and on CAN (issue 6, item 2), in lockstep HIL with the real firmware binaries.
 
-hil/scenarios/faults/rogue.toml: from 5 s to 30 s the rogue (hil.rogue) sends, once a second, forged velocity
+hil/scenarios/faults/rogue.toml: from 5 s to 30 s the rogue (hil.faults.rogue) sends, once a second, forged velocity
 commands, PARAM_SETs (VT_V_MAX 0.01, WD_TIMEOUT 10) and disarm commands, unsigned and signed with its own key, as
 the station and as itself, and replays genuine station packets it recorded 2 s or more earlier. Then the station
 reads every robot's parameters back (PARAM_REQUEST_LIST). Each run is compared with the same scenario without the
@@ -19,11 +19,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hil.firmware import HOST_BINARY
-from hil.rogue import ROGUE_SEQ_BASE
-from hil.scenario import SCENARIOS_DIR, Scenario, load_scenario, parse_scenario
-from hil.sim import RunOptions, Simulation
-from hil.summary import summary_lines, write_outputs
+from hil.faults.rogue import ROGUE_SEQ_BASE
+from hil.report.summary import summary_lines, write_outputs
+from hil.run.firmware import HOST_BINARY
+from hil.run.scenario import SCENARIOS_DIR, Scenario, load_scenario, parse_scenario
+from hil.run.sim import RunOptions, Simulation
 
 ROGUE = SCENARIOS_DIR / "faults" / "rogue.toml"
 REPO = Path(__file__).resolve().parents[2]

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from hil.lockstep import (
+from hil.links.lockstep import (
     HIL_ERR_CLOSED,
     HIL_ERR_PROTOCOL,
     HIL_ERR_TIMEOUT,

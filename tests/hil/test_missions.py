@@ -17,9 +17,9 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
-from hil.firmware import ARM_IMAGE, HOST_BINARY, FirmwareError
-from hil.scenario import SCENARIOS_DIR, load_scenario, parse_scenario
-from hil.sim import RunOptions, Simulation
+from hil.run.firmware import ARM_IMAGE, HOST_BINARY, FirmwareError
+from hil.run.scenario import SCENARIOS_DIR, load_scenario, parse_scenario
+from hil.run.sim import RunOptions, Simulation
 from station.clock import SIM_SIGNING_EPOCH_UNIX_S
 
 TRACKING_LIMIT_M = 0.05

@@ -1,12 +1,12 @@
-"""Tests of hil.plot: a trajectory figure from a recorded run of the world."""
+"""Tests of hil.report.plot: a trajectory figure from a recorded run of the world."""
 
 import math
 
 import numpy as np
 import pytest
 
-from hil.plot import plot_trajectory
-from hil.world import Obstacle, ScriptedTarget, World, line_trajectory
+from hil.model.world import Obstacle, ScriptedTarget, World, line_trajectory
+from hil.report.plot import plot_trajectory
 
 OFFSETS = np.array([[0.0, 1.155], [-1.0, -0.577], [1.0, -0.577]])  # 2 m equilateral triangle about the centroid
 

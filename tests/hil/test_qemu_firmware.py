@@ -1,4 +1,4 @@
-"""hil.firmware.QemuFirmware on its default links, the two FIFO pairs (HIL link and radio): the HIL's ends; a start
+"""hil.run.firmware.QemuFirmware on its default links, the two FIFO pairs (HIL link and radio): the HIL's ends; a start
 that fails while the guest waits in its open of either IN (QEMU then ignores SIGTERM) still ends QEMU at once; a
 radio FIFO the image cannot open ends the start with the image's message; a QEMU that dies mid-run ends the run with
 a FirmwareError naming its robot. The UART links give each socket twice. Starts real QEMU; every process is ended
@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from hil.firmware import ARM_IMAGE, STOP_TIMEOUT_S, FirmwareError, FirmwareOptions, QemuFirmware
-from hil.scenario import load_scenario
-from hil.sim import RunOptions, Simulation
+from hil.run.firmware import ARM_IMAGE, STOP_TIMEOUT_S, FirmwareError, FirmwareOptions, QemuFirmware
+from hil.run.scenario import load_scenario
+from hil.run.sim import RunOptions, Simulation
 from station.link.keys import create_key_file
 
 WAIT_S = 10.0

@@ -1,4 +1,4 @@
-"""Tests of hil.radio: half-duplex timing, loss, corruption, counters, and real bytes through a pty and TCP."""
+"""Tests of hil.links.radio: half-duplex timing, loss, corruption, counters, and real bytes through a pty and TCP."""
 
 import os
 
@@ -8,7 +8,7 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from hil.radio import PtyEndpoint, RadioChannel, RadioConfig, TcpEndpoint  # noqa: E402
+from hil.links.radio import PtyEndpoint, RadioChannel, RadioConfig, TcpEndpoint  # noqa: E402
 
 BYTE_S = 10 / 57600
 

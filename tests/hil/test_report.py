@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from hil import report as rep
-from hil.sensors import UwbFix
+from hil.model.sensors import UwbFix
+from hil.report import metrics as rep
 
 FORMATION = np.array([[0.0, 1.1547], [-1.0, -0.57735], [1.0, -0.57735]])  # p = q = 2, beta = 60 deg about (0, 0)
 

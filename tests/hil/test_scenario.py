@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from hil.scenario import SCENARIOS_DIR, ScenarioError, load_scenario, parse_scenario
+from hil.run.scenario import SCENARIOS_DIR, ScenarioError, load_scenario, parse_scenario
 
 SHIPPED = sorted(p.stem for p in SCENARIOS_DIR.glob("*.toml"))
 REPO = Path(__file__).resolve().parents[2]

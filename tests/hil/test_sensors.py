@@ -1,12 +1,12 @@
-"""Tests of hil.sensors: rates, noise statistics, latency, dropouts, outliers, seeding and config validation."""
+"""Tests of hil.model.sensors: rates, noise statistics, latency, dropouts, outliers, seeding and config validation."""
 
 import math
 
 import numpy as np
 import pytest
 
-from hil.sensors import CompassConfig, GyroConfig, SensorConfig, Sensors, UwbConfig, _wrap_int32
-from hil.world import MAX_WHEEL_SPEED_RADPS, TRACK_WIDTH_M, WHEEL_RADIUS_M, ScriptedTarget, World, line_trajectory
+from hil.model.sensors import CompassConfig, GyroConfig, SensorConfig, Sensors, UwbConfig, _wrap_int32
+from hil.model.world import MAX_WHEEL_SPEED_RADPS, TRACK_WIDTH_M, WHEEL_RADIUS_M, ScriptedTarget, World, line_trajectory
 
 
 def _run(sensors: Sensors, world: World, seconds: float, dt_s: float = 0.01):

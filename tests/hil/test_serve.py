@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from hil.firmware import HOST_BINARY, stop_process
+from hil.run.firmware import HOST_BINARY, stop_process
 
 REPO = Path(__file__).resolve().parents[2]
 ANNOUNCE_TIMEOUT_S = 30.0

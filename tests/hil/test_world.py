@@ -1,4 +1,4 @@
-"""Tests of hil.world: robot kinematics, motor lag, encoders, targets, contacts and the safety monitor."""
+"""Tests of hil.model.world: robot kinematics, motor lag, encoders, targets, contacts and the safety monitor."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hil import native
-from hil.world import (
+from hil.model.world import (
     ENCODER_COUNTS_PER_WHEEL_REV,
     MAX_WHEEL_SPEED_RADPS,
     MOTOR_TIME_CONSTANT_S,

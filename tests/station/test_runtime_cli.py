@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil.canbus import BusServer
+from hil.links.canbus import BusServer
 from station.link import open_link
 from station.link.codec import dialect
 from station.link.keys import create_key_file, load_key_file

@@ -25,7 +25,7 @@
  * CS_HIL_ACTUATORS. Every UART wait sleeps (WFI) until a UART interrupt instead of polling, so QEMU sleeps too. Guest
  * time stands still while the core sleeps (mps2_sleep_masked()), so a wait is bounded by a count of wake-ups
  * (LOCKSTEP_WAKEUPS_MAX, then a console message and exit status 1), and a HIL that stops sending is left to end
- * QEMU (hil/firmware.py does, by its PID after its own step timeout; QEMU also dies with the HIL). The CPU load in
+ * QEMU (hil/run/firmware.py does, by its PID after its own step timeout; QEMU also dies with the HIL). The CPU load in
  * telemetry is the SysTick cycle meter's count over the previous tick (robot +
  * link), per 10 ms period. Needs QEMU's semihosting (-semihosting-config enable=on,target=native). */
 #include <stdint.h>

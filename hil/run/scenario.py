@@ -27,12 +27,12 @@ optional):
     [[obstacles]] name, x_m, y_m, radius_m, avoid_radius_m (r), detect_radius_m (R): in the world, and added to
                 the mission's [[obstacles]] (the station's map, sent to the robots)
     [world]     physics_dt_s
-    [sensors]   encoder/gyro/compass/uwb tables (hil.sensors.SensorConfig.from_dict)
-    [radio]     hil.radio.RadioConfig fields
+    [sensors]   encoder/gyro/compass/uwb tables (hil.model.sensors.SensorConfig.from_dict)
+    [radio]     hil.links.radio.RadioConfig fields
     [can]       bitrate, data_bitrate (bit/s; the bus model's arbitration and frame times)
     [station]   rate_hz (20), obstacle_rate_hz (2)
     [firmware]  params = {NAME = value, ...}: set in every robot through the PARAM protocol before the mission
-    [[faults]]  kind, start_s, duration_s, ...: a fault schedule (hil.faults); [checks] read_params_s
+    [[faults]]  kind, start_s, duration_s, ...: a fault schedule (hil.faults.schedule); [checks] read_params_s
 """
 
 from __future__ import annotations
@@ -45,10 +45,10 @@ from typing import Any
 
 import numpy as np
 
-from hil.faults import Fault, parse_checks, parse_faults
-from hil.radio import RadioConfig
-from hil.sensors import SensorConfig
-from hil.world import (
+from hil.faults.schedule import Fault, parse_checks, parse_faults
+from hil.links.radio import RadioConfig
+from hil.model.sensors import SensorConfig
+from hil.model.world import (
     ROBOT_BODY_RADIUS_M,
     ArcTrajectory,
     EvasiveTarget,
@@ -65,7 +65,7 @@ from station.missions import EXAMPLES_DIR, Mission, MissionError, _Table, parse_
 
 __all__ = ["SCENARIOS_DIR", "CanConfig", "Scenario", "ScenarioError", "StationConfig", "TargetSpec", "load_scenario"]
 
-SCENARIOS_DIR = Path(__file__).with_name("scenarios")
+SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 TARGET_KINDS = ("stationary", "line", "waypoints", "arc", "evasive")
 ROBOT_COUNT = 3
 

@@ -17,9 +17,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from hil.canbus.frames import decode
-from hil.canmodel import CanBusModel
-from hil.radio import RadioChannel
+from hil.links.canbus.frames import decode
+from hil.links.canbus.model import CanBusModel
+from hil.links.radio import RadioChannel
 from station.clock import SimClock
 from station.link import canfd
 from station.link.base import Link

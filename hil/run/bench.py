@@ -1,6 +1,6 @@
 """Benchmark: the real-time factor of a lockstep HIL run and where its wall time goes.
 
-``python -m hil.bench [--scenario fig6_escort] [--firmware host|qemu] [--seconds S] [--link serial|can]
+``python -m hil.run.bench [--scenario fig6_escort] [--firmware host|qemu] [--seconds S] [--link serial|can]
 [--qemu-links fifo|uart]`` runs the scenario (3 robots, the real firmware, the station in the loop) and prints
 simulated seconds per wall second, the wall time of each part of the loop (sensors, sending the steps, book-keeping,
 station, waiting for the firmware, world) and the firmware processes' CPU time (also per robot and step; host
@@ -15,13 +15,13 @@ import resource
 import tempfile
 from pathlib import Path
 
-from hil.firmware import DEFAULT_SPIN_US, QEMU_LINKS
-from hil.scenario import load_scenario
-from hil.sim import RunOptions, Simulation
+from hil.run.firmware import DEFAULT_SPIN_US, QEMU_LINKS
+from hil.run.scenario import load_scenario
+from hil.run.sim import RunOptions, Simulation
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m hil.bench")
+    parser = argparse.ArgumentParser(prog="python -m hil.run.bench")
     parser.add_argument("--scenario", default="fig6_escort")
     parser.add_argument("--firmware", choices=("host", "qemu"), default="host")
     parser.add_argument("--link", choices=("serial", "can"), default="serial")

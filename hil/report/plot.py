@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
-from hil.world import ROBOT_BODY_RADIUS_M, Obstacle  # noqa: E402
+from hil.model.world import ROBOT_BODY_RADIUS_M, Obstacle  # noqa: E402
 
 ROBOT_COLOURS = ("tab:red", "tab:green", "tab:blue", "tab:orange", "tab:purple", "tab:brown")
 

@@ -1,4 +1,5 @@
-"""Command line: ``python -m hil.canbus serve PATH [--bitrate N] [--data-bitrate N] [--log FILE] [--duration S]``."""
+"""Command line: ``python -m hil.links.canbus serve PATH [--bitrate N] [--data-bitrate N] [--log FILE]
+[--duration S]``."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import sys
 import threading
 import time
 
-from hil.canbus.server import POLL_SLICE_S, BusServer
+from hil.links.canbus.server import POLL_SLICE_S, BusServer
 
 
 def _positive_int(text: str) -> int:
@@ -32,7 +33,7 @@ def _positive_float(text: str) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m hil.canbus", description="user-space CAN FD bus")
+    parser = argparse.ArgumentParser(prog="python -m hil.links.canbus", description="user-space CAN FD bus")
     sub = parser.add_subparsers(dest="command", required=True)
     serve = sub.add_parser("serve", help="run a bus server on a Unix SOCK_SEQPACKET path until SIGINT/SIGTERM")
     serve.add_argument("path", help="socket path (at most 107 bytes)")
@@ -48,13 +49,13 @@ def main(argv: list[str] | None = None) -> int:
                            channel_name=args.channel_name)
         server.open()
     except (ValueError, OSError) as exc:
-        print(f"hil.canbus: {exc}", file=sys.stderr)
+        print(f"hil.links.canbus: {exc}", file=sys.stderr)
         return 2
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     rate = f"{args.bitrate} bit/s" if args.bitrate else "no bit-time delay"
-    print(f"hil.canbus: serving {args.path} ({rate})", flush=True)
+    print(f"hil.links.canbus: serving {args.path} ({rate})", flush=True)
     deadline = time.monotonic() + args.duration if args.duration else None
     try:
         while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
@@ -62,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         server.close()
     c = server.counters
-    print(f"hil.canbus: stopped: {c.frames_on_bus} frames on the bus, {c.deliveries} deliveries, "
+    print(f"hil.links.canbus: stopped: {c.frames_on_bus} frames on the bus, {c.deliveries} deliveries, "
           f"{c.malformed} malformed dropped, {c.overruns} overruns, {c.clients_total} clients", flush=True)
     return 0
 

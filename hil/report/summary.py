@@ -9,11 +9,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hil import report as rep
-from hil.plot import plot_trajectory
+from hil.report import metrics as rep
+from hil.report.plot import plot_trajectory
 
 if TYPE_CHECKING:
-    from hil.sim import Simulation
+    from hil.run.sim import Simulation
 
 REPORT_VERSION = 1
 

@@ -23,10 +23,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from hil.canmodel import CanBusModel
-from hil.faults import ROGUE_CAN_NODE_ID, Fault
-from hil.radio import RadioChannel
-from hil.station_link import CanReceiver
+from hil.faults.schedule import ROGUE_CAN_NODE_ID, Fault
+from hil.links.canbus.model import CanBusModel
+from hil.links.radio import RadioChannel
+from hil.links.station_link import CanReceiver
 from station.link import canfd
 from station.link.can_stream import priority_for
 from station.link.codec import IFLAG_SIGNED, Encoder, Parser, dialect

@@ -12,7 +12,7 @@ real processes.
 A zero-length read means the client closed its end (SOCK_SEQPACKET cannot tell it from an empty datagram).
 A client whose socket buffer is full misses that frame (counted in ``overruns``), as a slow SocketCAN reader does.
 Use in-process (``with BusServer(path) as bus:`` runs a background thread; or ``open()`` then ``poll(timeout_s)``
-yourself) or as ``python -m hil.canbus serve PATH [--bitrate N] [--log FILE]``.
+yourself) or as ``python -m hil.links.canbus serve PATH [--bitrate N] [--log FILE]``.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TextIO
 
-from hil.canbus.frames import CANFD_MTU, Frame, MalformedFrameError, candump_line, decode, frame_time_s
+from hil.links.canbus.frames import CANFD_MTU, Frame, MalformedFrameError, candump_line, decode, frame_time_s
 
 MAX_UNIX_PATH_BYTES = 107
 POLL_SLICE_S = 0.05

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from hil.world import ENCODER_COUNTS_PER_WHEEL_REV, TARGET_ID, World, wrap_pi
+from hil.model.world import ENCODER_COUNTS_PER_WHEEL_REV, TARGET_ID, World, wrap_pi
 
 
 def _check(cls_name: str, name: str, value: float, *, positive: bool = False, prob: bool = False) -> None:
@@ -52,7 +52,7 @@ class _Validated:
 
 @dataclass(frozen=True)
 class EncoderConfig(_Validated):
-    """Wheel encoders: read at ``rate_hz``; counts per wheel revolution as in ``hil.world``.
+    """Wheel encoders: read at ``rate_hz``; counts per wheel revolution as in ``hil.model.world``.
 
     Readings are the world's quantized counts wrapped to signed 32 bits, as a hardware counter register reads.
     """

@@ -1,7 +1,7 @@
 """The CAN FD bus on simulated time, for lockstep runs: arbitration, frame times, delivery and a candump log.
 
-Every node ("station", "robot1", ...) queues whole Linux frames (``hil.canbus.frames``) at a simulated time in its own
-transmit FIFO (a controller sends its frames in order, so a MAVLink packet cut into several frames stays in order).
+Every node ("station", "robot1", ...) queues whole Linux frames (``hil.links.canbus.frames``) at a simulated time in its
+own transmit FIFO (a controller sends its frames in order, so a MAVLink packet cut into several frames stays in order).
 One frame is on the bus at a time: when the bus is free, of the nodes' oldest frames the one with the lowest
 arbitration key wins, occupies the bus for ``frame_time_s`` at the nominal / data bitrate, and at its end reaches every
 other node. ``candump -L`` lines are stamped with the simulated time of the frame's end (seconds since the start), so
@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TextIO
 
-from hil.canbus.frames import Frame, MalformedFrameError, candump_line, decode, frame_time_s
+from hil.links.canbus.frames import Frame, MalformedFrameError, candump_line, decode, frame_time_s
 
 TIME_EPS_S = 1e-9
 

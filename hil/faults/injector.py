@@ -1,4 +1,4 @@
-"""Runs a scenario's fault schedule (hil.faults) inside a lockstep Simulation and measures what each fault did.
+"""Runs a scenario's fault schedule (hil.faults.schedule) inside a lockstep Simulation and measures what each fault did.
 
 The Simulation calls the hooks (all on simulated time): ``before_tick`` (radio loss on/off, firmware kill and
 restart, the rogue node, the parameter read-back), ``filter_uwb`` (UWB and target-fix outages),
@@ -20,16 +20,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hil.faults import RADIO_FAULTS, Fault
-from hil.rogue import ROGUE_ENDPOINT, RogueNode
-from hil.station_link import CanReceiver
-from hil.world import TARGET_ID
+from hil.faults.rogue import ROGUE_ENDPOINT, RogueNode
+from hil.faults.schedule import RADIO_FAULTS, Fault
+from hil.links.station_link import CanReceiver
+from hil.model.world import TARGET_ID
 from station.clock import SimClock
 from station.link.codec import Parser, Verifier, dialect
 
 if TYPE_CHECKING:
-    from hil.sensors import UwbFix
-    from hil.sim import Simulation
+    from hil.model.sensors import UwbFix
+    from hil.run.sim import Simulation
     from station.runtime import RuntimeStatus
 
 __all__ = ["FaultInjector"]

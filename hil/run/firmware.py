@@ -31,7 +31,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 HOST_BINARY = REPO / "build" / "host" / "robot"
 ARM_IMAGE = REPO / "build" / "arm" / "robot.elf"
 QEMU_COMMAND = ("qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none",

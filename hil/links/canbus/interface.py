@@ -14,11 +14,11 @@ from typing import Any
 
 import can
 
-from hil.canbus.frames import CANFD_MTU, MalformedFrameError, decode, encode
+from hil.links.canbus.frames import CANFD_MTU, MalformedFrameError, decode, encode
 
 
 class ClusterspaceBus(can.BusABC):
-    """A client of a ``hil.canbus.BusServer`` at the Unix socket path ``channel``.
+    """A client of a ``hil.links.canbus.BusServer`` at the Unix socket path ``channel``.
 
     ``fd=True`` allows sending CAN FD messages (receiving them always works). ``receive_own_messages=True`` returns
     each sent message once from ``recv`` as well (``is_rx`` False). Filters are applied in software by python-can.

@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from hil.sensors import UwbFix
-from hil.world import TARGET_ID
+from hil.model.sensors import UwbFix
+from hil.model.world import TARGET_ID
 
 # Mas, Li, Acain, Kitts, section IV: "tracking mean square errors ... in x and y" of the escorting (Fig. 6) and
 # patrolling (Fig. 7) missions, "in meters".

@@ -32,8 +32,14 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from hil.canmodel import CanBusModel
-from hil.firmware import (
+from hil.faults.injector import FaultInjector
+from hil.links.canbus.model import CanBusModel
+from hil.links.lockstep import HIL_ERR_PROTOCOL, HIL_ERR_TIMEOUT, HIL_SYSTEM_ID, LockstepError, LockstepLinks
+from hil.links.radio import RadioChannel
+from hil.links.station_link import CanStationLink, RadioStationLink
+from hil.model.sensors import Sensors, UwbFix
+from hil.model.world import TARGET_ID, SafetyMonitor, World
+from hil.run.firmware import (
     ARM_IMAGE,
     DEFAULT_SPIN_US,
     HOST_BINARY,
@@ -46,13 +52,7 @@ from hil.firmware import (
     start_firmware,
     write_all,
 )
-from hil.injector import FaultInjector
-from hil.lockstep import HIL_ERR_PROTOCOL, HIL_ERR_TIMEOUT, HIL_SYSTEM_ID, LockstepError, LockstepLinks
-from hil.radio import RadioChannel
-from hil.scenario import Scenario
-from hil.sensors import Sensors, UwbFix
-from hil.station_link import CanStationLink, RadioStationLink
-from hil.world import TARGET_ID, SafetyMonitor, World
+from hil.run.scenario import Scenario
 from station.clock import SimClock
 from station.link.codec import Encoder, Verifier, dialect
 from station.link.keys import create_key_file, load_key_file
@@ -185,7 +185,7 @@ class Simulation:
                     gc.unfreeze()
             finally:
                 self._teardown()
-        from hil.summary import build_report
+        from hil.report.summary import build_report
 
         return build_report(self)
 

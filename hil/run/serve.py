@@ -3,8 +3,8 @@
 The robots run in lockstep with the HIL exactly as in ``hil run``; the loop is paced to the wall clock (a tick every
 10 ms) and the station is not in the process: its end of the radio is a loopback TCP server or a pseudo-terminal that
 ``python -m station --link ...`` (or any MAVLink ground station) opens like a radio modem, and with ``--link can``
-a user-space CAN FD bus (hil.canbus.BusServer) that python-can's ``clusterspace`` interface joins. The HIL moves the
-station's bytes (frames) through the same radio channel (CAN bus) model at the tick's time. Target fixes go to the
+a user-space CAN FD bus (hil.links.canbus.BusServer) that python-can's ``clusterspace`` interface joins. The HIL moves
+the station's bytes (frames) through the same radio channel (CAN bus) model at the tick's time. Target fixes go to the
 station as CS_TARGET_FIX at its end of the link, between whole MAVLink packets (no airtime).
 
 It prints what to start: the endpoint, the key file and the mission file (the scenario's mission with its changes
@@ -25,13 +25,13 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
-from hil.canbus.server import BusServer
-from hil.lockstep import HIL_SYSTEM_ID
-from hil.radio import PtyEndpoint, StationEndpoint, TcpEndpoint
-from hil.scenario import Scenario, load_scenario
-from hil.sim import RunOptions, Simulation
-from hil.summary import summary_lines, write_outputs
-from hil.tomlwrite import dumps as toml_dumps
+from hil.links.canbus.server import BusServer
+from hil.links.lockstep import HIL_SYSTEM_ID
+from hil.links.radio import PtyEndpoint, StationEndpoint, TcpEndpoint
+from hil.report.summary import summary_lines, write_outputs
+from hil.run.scenario import Scenario, load_scenario
+from hil.run.sim import RunOptions, Simulation
+from hil.run.tomlwrite import dumps as toml_dumps
 from station.link import canfd
 from station.link.can_stream import priority_for
 

@@ -13,16 +13,16 @@ Each fault has a ``kind``, a ``start_s`` (simulated seconds) and, for the kinds 
     robot = 2                  # a new one is started and wired in duration_s later (its state starts from scratch)
     kind = "uwb_outage"        # robot N gets no UWB fixes for duration_s
     kind = "target_lost"       # no target fixes reach the station for duration_s
-    kind = "rogue"             # a rogue node on the radio channel / the CAN bus (hil.rogue) sends forged, wrongly
-    period_s = 1.0             # signed and replayed commands, one round every period_s, replaying genuine station
-    replay_delay_s = 2.0       # packets it recorded at least replay_delay_s earlier; on CAN it sends from
+    kind = "rogue"             # a rogue node on the radio channel / the CAN bus (hil.faults.rogue) sends forged,
+    period_s = 1.0             # wrongly signed and replayed commands, one round every period_s, replaying genuine
+    replay_delay_s = 2.0       # station packets it recorded at least replay_delay_s earlier; on CAN it sends from
     can_node_id = 66           # this node id (255: the station's, so its frames interleave with the station's)
 
     [checks]
     read_params_s = 36.0       # the station asks every robot for all its parameters (PARAM_REQUEST_LIST, one robot
                                # per second from then) and the report lists what they answered
 
-``parse_faults`` validates (one line per mistake: "FILE: faults[i].field: reason"); hil.injector runs them.
+``parse_faults`` validates (one line per mistake: "FILE: faults[i].field: reason"); hil.faults.injector runs them.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ FAULT_KINDS = ("radio_loss", "radio_outage", "station_kill", "firmware_restart",
 RADIO_FAULTS = ("radio_loss", "radio_outage")
 ROBOT_FAULTS = ("firmware_restart", "uwb_outage")
 _ENDLESS = ("station_kill",)
-ROGUE_CAN_NODE_ID = 66  # a node id of its own (hil.rogue.ROGUE_SYSTEM_ID)
+ROGUE_CAN_NODE_ID = 66  # a node id of its own (hil.faults.rogue.ROGUE_SYSTEM_ID)
 _FIELDS = {
     "radio_loss": {"loss_prob"},
     "rogue": {"period_s", "replay_delay_s", "can_node_id"},

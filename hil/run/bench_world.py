@@ -1,6 +1,6 @@
 """Benchmark: real-time factor of the world, sensors, radio and safety monitor alone (no firmware, no station).
 
-``python -m hil.bench_world [--seconds S]`` steps three robots, a target on a line and an obstacle at 1 kHz physics
+``python -m hil.run.bench_world [--seconds S]`` steps three robots, a target on a line and an obstacle at 1 kHz physics
 with a 100 Hz tick (the firmware's control rate), polls the sensors and the safety monitor every tick and moves 40 bytes
 per robot per tick through the radio channel, then prints the simulated seconds per wall-clock second.
 """
@@ -13,9 +13,9 @@ import time
 
 import numpy as np
 
-from hil.radio import RadioChannel, RadioConfig
-from hil.sensors import SensorConfig, Sensors
-from hil.world import Obstacle, SafetyMonitor, ScriptedTarget, World, line_trajectory
+from hil.links.radio import RadioChannel, RadioConfig
+from hil.model.sensors import SensorConfig, Sensors
+from hil.model.world import Obstacle, SafetyMonitor, ScriptedTarget, World, line_trajectory
 
 TICK_S = 0.01
 
@@ -45,7 +45,7 @@ def run(seconds: float) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(prog="python -m hil.bench_world")
+    parser = argparse.ArgumentParser(prog="python -m hil.run.bench_world")
     parser.add_argument("--seconds", type=float, default=300.0, help="simulated seconds (default 300)")
     args = parser.parse_args()
     if not args.seconds > 0:

@@ -1,0 +1,131 @@
+"""Command line of the HIL harness.
+
+    python -m hil run SCENARIO.toml --out DIR [--seed N] [--link serial|can] [--firmware host|qemu] [--duration S]
+                      [--qemu-links fifo|uart]
+    python -m hil serve SCENARIO.toml --link serial|can [--radio pty|tcp] [--duration S]
+
+``run`` is a lockstep run on simulated time (as fast as it goes): DIR/report.json, DIR/trajectory.png,
+DIR/station.tlog (and DIR/can.log with --link can). ``serve`` runs the world and the robots' firmware in real time
+and prints the endpoint a separately started ``python -m station`` connects to. Errors: one line, exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import TextIO
+
+from hil.run.firmware import DEFAULT_SPIN_US, FirmwareError
+from hil.run.scenario import ScenarioError, load_scenario
+
+
+class Progress:
+    """A progress bar on stderr: redrawn in place on a terminal, a line per 10 % otherwise."""
+
+    def __init__(self, stream: TextIO | None = None, width: int = 30) -> None:
+        self.stream = sys.stderr if stream is None else stream
+        self.tty = bool(getattr(stream, "isatty", lambda: False)())
+        self.width = width
+        self._last_decile = -1
+
+    def __call__(self, t_s: float, total_s: float) -> None:
+        frac = min(max(t_s / total_s, 0.0), 1.0) if total_s > 0 else 1.0
+        if self.tty:
+            filled = int(round(frac * self.width))
+            self.stream.write(f"\r[{'#' * filled}{'.' * (self.width - filled)}] {t_s:7.1f} / {total_s:.0f} s")
+            if frac >= 1.0:
+                self.stream.write("\n")
+            self.stream.flush()
+        elif int(frac * 10) > self._last_decile:
+            self._last_decile = int(frac * 10)
+            self.stream.write(f"hil: {frac:4.0%} ({t_s:.0f} / {total_s:.0f} s simulated)\n")
+            self.stream.flush()
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0: {text!r}")
+    return value
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m hil", description="clusterspace hardware-in-the-loop harness")
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="lockstep run of a scenario on simulated time; writes DIR/report.json")
+    run.add_argument("scenario", help="scenario file (or a name in hil/scenarios/)")
+    run.add_argument("--out", required=True, type=Path, help="output directory")
+    run.add_argument("--seed", type=_nonneg_int, help="random seed (default: the scenario's)")
+    run.add_argument("--link", choices=("serial", "can"), default="serial", help="radio modem (serial) or CAN FD")
+    run.add_argument("--firmware", choices=("host", "qemu"), default="host",
+                     help="build/host/robot processes or QEMU running build/arm/robot.elf")
+    run.add_argument("--duration", type=_positive_float, help="simulated seconds (default: the scenario's)")
+    run.add_argument("--qemu-links", choices=("fifo", "uart"), default="fifo",
+                     help="with --firmware qemu: the HIL link and radio on semihosting FIFOs, or on UART1 and UART0")
+    run.add_argument("--spin-us", type=_nonneg_int, default=DEFAULT_SPIN_US,
+                     help="host firmware polls this long for each lockstep step before it sleeps (0: always sleeps; "
+                          f"default {DEFAULT_SPIN_US}, faster on virtual machines, see README)")
+    run.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    serve = sub.add_parser("serve", help="run the world and the firmware in real time for a separately started "
+                                         "station (python -m station)")
+    serve.add_argument("scenario", help="scenario file (or a name in hil/scenarios/)")
+    serve.add_argument("--link", choices=("serial", "can"), default="serial")
+    serve.add_argument("--radio", choices=("tcp", "pty"), default="tcp",
+                       help="the station's radio endpoint: a loopback TCP server or a pseudo-terminal")
+    serve.add_argument("--seed", type=_nonneg_int, help="random seed (default: the scenario's)")
+    serve.add_argument("--duration", type=_positive_float, help="stop after this many seconds (default: the "
+                                                                "scenario's)")
+    serve.add_argument("--workdir", type=Path, help="directory for the key file, mission file and sockets "
+                                                    "(default: a new temporary one)")
+    serve.add_argument("--out", type=Path, help="write report.json and trajectory.png here at the end")
+    return parser
+
+
+def _run(args: argparse.Namespace) -> int:
+    from hil.report.summary import summary_lines, write_outputs
+    from hil.run.sim import RunOptions, Simulation
+
+    scenario = load_scenario(args.scenario)
+    options = RunOptions(seed=scenario.seed if args.seed is None else args.seed, link=args.link,
+                         firmware=args.firmware, out_dir=args.out, duration_s=args.duration,
+                         qemu_links=args.qemu_links, firmware_spin_us=args.spin_us)
+    sim = Simulation(scenario, options, progress=None if args.quiet else Progress())
+    report = sim.run()
+    write_outputs(sim, report)
+    if not args.quiet:
+        print("\n".join(summary_lines(report, args.out)))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "run":
+            return _run(args)
+        from hil.run.serve import serve
+
+        return serve(args)
+    except (ScenarioError, FirmwareError, ValueError, OSError) as exc:
+        print(f"hil: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("hil: interrupted (every process ended)", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
