@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!-- clusterspace MAVLink 2 dialect: robot telemetry, broadcast velocity commands, obstacles, HIL lockstep.
      Message ids 42100-42105 (free in every dialect shipped with pymavlink 2.4.50; ICAROUS uses 42000-42001).
-     Frames as in DESIGN.md: global frame x east, y north, metres; headings counter-clockwise from +x, radians,
+     Frames as in docs/design.md: global frame x east, y north, metres; headings counter-clockwise from +x, radians,
      wrapped to (-pi, pi]. Every float is IEEE 754 single precision, little-endian on the wire. -->
 <mavlink>
   <include>common.xml</include>

@@ -48,8 +48,8 @@ protocol-generate: $(PROTO_PY_STAMP) $(PROTO_VEC_H)
 protocol-vectors: $(PROTO_PY_STAMP)
 	@$(PY) protocol/tools/make_vectors.py --out protocol/vectors
 
-# firmware.mk is included before this file, so its order-only `| $(FW_GENERATED)` was expanded while empty:
-# name the prerequisites here directly (normal ones: a changed XML rebuilds the objects that include it).
+# The Makefile includes this file first, so FW_GENERATED is set before firmware.mk's rules name it as an order-only
+# prerequisite; the normal prerequisites below also make a changed XML rebuild the objects that include it.
 FW_GENERATED := $(PROTO_STAMP) $(PROTO_VEC_H)
 $(patsubst firmware/core/%.c,$(BUILD)/host/obj/%.o,$(wildcard firmware/core/*.c)): $(PROTO_STAMP)
 $(BUILD)/host/tests/test_vectors $(BUILD)/host/tests/test_mav_codec $(BUILD)/host/tests/test_canfd_stream: $(PROTO_VEC_H)

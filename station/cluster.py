@@ -1,4 +1,4 @@
-"""Exact cluster space kinematics of the 3-robot planar cluster (paper eq. 1-26, conventions of DESIGN.md).
+"""Exact cluster space kinematics of the 3-robot planar cluster (paper eq. 1-26, conventions of docs/design.md).
 
 R = (x1, y1, th1, x2, y2, th2, x3, y3, th3) and C = (xc, yc, thc, phi1, phi2, phi3, p, q, beta).
 
@@ -219,7 +219,7 @@ def _checked_cluster(
 def inverse(
     c: np.ndarray, *, signed_beta: bool = False, handedness: int = 1, limits: SingularityLimits = DEFAULT_LIMITS
 ) -> np.ndarray:
-    """Exact inverse position kinematics R = f^-1(C) (DESIGN.md; the paper's eq. 15 and 22 are misprinted).
+    """Exact inverse position kinematics R = f^-1(C) (docs/design.md; the paper's eq. 15 and 22 are misprinted).
 
     C: 9 finite numbers. Unsigned beta must lie in (0, pi); the result is numbered counter-clockwise, or
     clockwise (the mirror image) with handedness=-1. Signed beta in (-pi, pi]: its sign gives the numbering.

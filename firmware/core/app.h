@@ -81,7 +81,7 @@ int cs_app_radio_input(cs_app_t *app, const uint8_t *bytes, size_t length);
 int cs_app_can_input(cs_app_t *app, const cs_canfd_frame_t *frame);
 
 /// Runs one base tick (100 Hz) at the present time: the control tick, then the link's due output (telemetry at
-/// 20 Hz, heartbeat at 1 Hz, acks and parameter values). Ends the pending step. Returns CS_OK or CS_ERR_ARGUMENT.
+/// TELEM_HZ, heartbeat at 1 Hz, acks and parameter values). Ends the pending step. Returns CS_OK or CS_ERR_ARGUMENT.
 int cs_app_tick(cs_app_t *app);
 
 /// Packs the CS_HIL_ACTUATORS answer of the last step (its sim_time_us, the duties of the last tick, the status

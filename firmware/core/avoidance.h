@@ -1,4 +1,4 @@
-/// clusterspace firmware: robot-level obstacle avoidance, the paper's eq. 27-30 as /work/shared/DESIGN.md gives them.
+/// clusterspace firmware: robot-level obstacle avoidance, the paper's eq. 27-30 as docs/design.md gives them.
 ///
 /// For each obstacle a with centre (xa, ya), shape (nu, xi) and radii R > r > 0:
 ///   d^2 = ((x - xa)/nu)^2 + ((y - ya)/xi)^2,   V = (min{0, (d^2 - R^2)/(d^2 - r^2)})^2,

@@ -18,7 +18,7 @@
 ///   dropped, the robot stays armed); anything else is answered MAV_RESULT_UNSUPPORTED. Each gets a COMMAND_ACK.
 /// Robots boot disarmed: velocity commands are ignored (counted) until armed.
 /// Send (cs_link_service, once per control tick): queued COMMAND_ACKs, then at most CS_LINK_PARAMS_PER_SERVICE
-/// PARAM_VALUEs, then CS_ROBOT_STATE and HEARTBEAT when the caller says they are due (20 Hz and 1 Hz from the
+/// PARAM_VALUEs, then CS_ROBOT_STATE and HEARTBEAT when the caller says they are due (TELEM_HZ and 1 Hz from the
 /// scheduler). Everything sent is signed when a key is set, with the timestamp max(timestamp_base + now / 10 us,
 /// newest timestamp accepted + 1) (MAVLink's rule for a system without a clock), and goes to the radio and/or CAN
 /// through the port's cs_hal_t (radio_write, can_write). The link counts what the port accepted (the HIL lockstep

@@ -15,7 +15,7 @@
 
 /// The rates in Hz the firmware runs (the link module and the ports share them).
 #define CS_RATE_CONTROL_HZ 100u
-#define CS_RATE_TELEMETRY_HZ 20u
+#define CS_RATE_TELEMETRY_HZ 20u  ///< Its rate when added; cs_app sets it from TELEM_HZ (10 Hz by default).
 #define CS_RATE_HEARTBEAT_HZ 1u
 
 typedef struct {

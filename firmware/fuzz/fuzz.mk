@@ -15,7 +15,7 @@ FUZZ_SECONDS   ?= 60
 FUZZ_SMOKE_SECONDS ?= 4
 FUZZ_REGRESSIONS := protocol/vectors/regressions
 
-# The dispatch harness needs the link module (branch fwlink); without it only radio and CAN are built.
+# The dispatch harness needs the link module (firmware/core/link.h); without it only radio and CAN are built.
 FUZZ_SRC       := $(filter-out $(if $(wildcard firmware/core/link.h),,firmware/fuzz/fuzz_dispatch.c), \
                     $(sort $(wildcard firmware/fuzz/fuzz_*.c)))
 FUZZ_BINS      := $(patsubst firmware/fuzz/%.c,$(FUZZ_DIR)/bin/%,$(FUZZ_SRC))

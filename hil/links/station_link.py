@@ -6,7 +6,7 @@ every station link), but sent into the radio channel model or the CAN bus model 
 from what the model delivered to the "station" endpoint by then. Nothing here waits: ``recv`` returns what is there.
 
 ``inject(packet)`` hands a packet to the station as if it came over a wire at its end of the link (the positioning
-system's CS_TARGET_FIX, lockstep.md): it takes no radio airtime and goes through the same signing policy.
+system's CS_TARGET_FIX, docs/lockstep.md): it takes no radio airtime and goes through the same signing policy.
 ``observers`` (callables) see every message the station accepts, in order (the HIL's fault measurements).
 """
 

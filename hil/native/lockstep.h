@@ -1,4 +1,4 @@
-/// clusterspace HIL native core: the HIL's end of every robot's lockstep link (lockstep.md): CS_HIL_SENSORS out,
+/// clusterspace HIL native core: the HIL's end of every robot's lockstep link (docs/lockstep.md): CS_HIL_SENSORS out,
 /// CS_HIL_ACTUATORS in, framed by the firmware's own mav_codec.c over the mavgen-generated dialect, so the bytes are
 /// the ones the firmware parses and produces.
 ///

@@ -1,6 +1,6 @@
 """The robots' firmware as processes: the host binary (``build/host/robot``) or QEMU running ``build/arm/robot.elf``.
 
-Each robot has a lockstep HIL link and either a radio byte stream or a CAN connection (lockstep.md):
+Each robot has a lockstep HIL link and either a radio byte stream or a CAN connection (docs/lockstep.md):
 
 - host: the HIL listens (Unix stream socket for the HIL link, loopback TCP for the radio, a Unix SOCK_SEQPACKET
   socket per robot for CAN) and passes the addresses on the command line; the firmware connects.

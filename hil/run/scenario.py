@@ -232,7 +232,7 @@ def _robots(top: _Table) -> tuple[tuple[float, float, float], ...]:
                                    f"{2 * ROBOT_BODY_RADIUS_M:g} m)")
     if handedness(np.array(out, dtype=float).reshape(-1)) != 1:
         top.fail("robots", "must be numbered counter-clockwise (seen from robot 1, robot 3 counter-clockwise of "
-                           "robot 2; DESIGN.md)")
+                           "robot 2; docs/design.md)")
     return tuple(out)
 
 

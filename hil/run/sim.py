@@ -215,7 +215,7 @@ class Simulation:
             self.canbus = CanBusModel(names, sc.can.bitrate, sc.can.data_bitrate, log=self._can_log)
         self._fix_encoder = Encoder(HIL_SYSTEM_ID, 1, key=None)
         self._setup_station(key)
-        # The robots sign on the station's time base (lockstep.md: one time base in HIL), so the timestamps of a
+        # The robots sign on the station's time base (docs/lockstep.md: one time base), so the timestamps of a
         # robot restarted mid-run continue above those of its earlier life and the others accept it at once.
         fw_opts = self._fw_opts = FirmwareOptions(kind=opt.firmware, link=opt.link, key_file=key_path,
                                                   workdir=workdir, binary=opt.host_binary, image=opt.arm_image,

@@ -25,11 +25,11 @@ class LinkError(Exception):
     """Base of every link failure."""
 
 
-class LinkTimeout(LinkError):  # noqa: N818 (name fixed by the team contract)
+class LinkTimeout(LinkError):  # noqa: N818 (named as python-can's and the link API's users expect)
     """An awaited message did not arrive in time."""
 
 
-class LinkClosed(LinkError):  # noqa: N818 (name fixed by the team contract)
+class LinkClosed(LinkError):  # noqa: N818 (named as python-can's and the link API's users expect)
     """The link was closed (by the caller or by the peer)."""
 
 

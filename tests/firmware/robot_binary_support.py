@@ -1,7 +1,7 @@
 """Play the station and the HIL against the real build/host/robot binary (its sanitized build).
 
 The station side is station.link.codec (signed MAVLink 2 with the test's key); the HIL side speaks the lockstep
-of lockstep.md: CS_HIL_SENSORS with the radio total, then CS_HIL_ACTUATORS back, then exactly the radio bytes the
+of docs/lockstep.md: CS_HIL_SENSORS with the radio total, then CS_HIL_ACTUATORS back, then exactly the radio bytes the
 robot says it wrote. Every wait is bounded; every robot started is ended by its PID.
 """
 

@@ -1,4 +1,4 @@
-"""Fault scenarios in lockstep HIL (issue 6, item 1): real firmware binaries, the station runtime in the loop.
+"""Fault scenarios in lockstep HIL: real firmware binaries, the station runtime in the loop.
 
 Every scenario is hil/scenarios/faults/*.toml (the escort mission from formation, faults from 10-15 s); each run
 happens once per module and its report.json "faults" block holds what the fault did, as measured. Pass criteria:

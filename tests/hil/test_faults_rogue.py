@@ -1,4 +1,4 @@
-"""A rogue node on the radio and on CAN (issue 6, item 2), in lockstep HIL with the real firmware binaries.
+"""A rogue node on the radio and on CAN, in lockstep HIL with the real firmware binaries.
 
 hil/scenarios/faults/rogue.toml: from 5 s to 30 s the rogue (hil.faults.rogue) sends, once a second, forged velocity
 commands, PARAM_SETs (VT_V_MAX 0.01, WD_TIMEOUT 10) and disarm commands, unsigned and signed with its own key, as

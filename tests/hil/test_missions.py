@@ -1,7 +1,7 @@
 """The paper's missions end to end in lockstep HIL: real firmware binaries, the station runtime in the loop.
 
-Durations are shortened where the criterion allows (the transient `from_s` stays as in the scenario). Criteria
-(issue 5): no collision and no robot inside any avoidance radius r in every scenario; escort, patrol and oriented
+Durations are shortened where the criterion allows (the transient `from_s` stays as in the scenario). Criteria:
+no collision and no robot inside any avoidance radius r in every scenario; escort, patrol and oriented
 escort track the target within 0.05 m RMS per axis (ground truth) after the transient; shape errors bounded; the
 entrapped target never leaves the robots' triangle. Each run's report is computed once per module.
 """

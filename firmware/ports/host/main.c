@@ -1,7 +1,7 @@
 /* clusterspace host port: main of build/host/robot, one robot's firmware as a host process.
  *
  * Without --hil it runs on the wall clock (100 Hz ticks, no sensors: sensor fault, motors at zero; link and
- * parameters work). With --hil it runs in lockstep (lockstep.md): for each CS_HIL_SENSORS it reads its radio and
+ * parameters work). With --hil it runs in lockstep (docs/lockstep.md): for each CS_HIL_SENSORS it reads its radio and
  * CAN until its received totals reach the message's, runs one tick, writes the tick's radio bytes and CAN frames,
  * then CS_HIL_ACTUATORS. Every wait is bounded (--timeout-s); it exits 0 when the HIL disconnects or on SIGTERM /
  * SIGINT, 1 on a lockstep timeout or I/O failure, 2 on bad options, each with one line on stderr. */

@@ -13,7 +13,7 @@ ARM_LDFLAGS  := $(ARM_ARCH) --specs=nano.specs -nostartfiles -T$(ARM_PORT)/mps2.
 ARM_LIBS     := -lm
 ARM_UNITY_CFLAGS := -std=c99 -Os -g $(ARM_ARCH) -ffunction-sections -fdata-sections \
                 -DUNITY_INCLUDE_CONFIG_H -I$(ARM_PORT) -I$(UNITY_DIR)/src
-# Budget of issue 4 (the linker script enforces it too).
+# The robot's flash and RAM budget (the linker script enforces it too).
 ARM_FLASH_BUDGET := 65536
 ARM_RAM_BUDGET   := 16384
 
