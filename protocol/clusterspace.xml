@@ -29,6 +29,39 @@
         <description>A sensor read failed on the last control tick (no encoders: motors at zero); also set while no HIL sensor data has arrived.</description>
       </entry>
     </enum>
+    <enum name="CS_SYSTEM_ID">
+      <description>MAVLink system ids with a fixed role. Robots are systems 1 to the CS_VELOCITY_CMD element count.</description>
+      <entry value="250" name="CS_SYSTEM_ID_POSITIONING">
+        <description>The positioning system that sends CS_TARGET_FIX (component CS_COMPONENT_ID_POSITIONING); in HIL also the harness's end of the lockstep links (CS_HIL_SENSORS).</description>
+      </entry>
+      <entry value="255" name="CS_SYSTEM_ID_STATION">
+        <description>The station (component CS_COMPONENT_ID_STATION): the only sender of CS_VELOCITY_CMD and CS_OBSTACLE that robots obey.</description>
+      </entry>
+    </enum>
+    <enum name="CS_COMPONENT_ID">
+      <description>MAVLink component ids of the nodes with a fixed role.</description>
+      <entry value="1" name="CS_COMPONENT_ID_POSITIONING">
+        <description>The positioning system and the HIL harness (with CS_SYSTEM_ID_POSITIONING).</description>
+      </entry>
+      <entry value="190" name="CS_COMPONENT_ID_STATION">
+        <description>The station (with CS_SYSTEM_ID_STATION); the value of MAV_COMP_ID_MISSIONPLANNER.</description>
+      </entry>
+    </enum>
+    <enum name="CS_CAN_PRIORITY">
+      <description>Priority classes of the CAN FD mapping: bits 28..26 of the 29-bit identifier, 0 highest (protocol/README.md). Which message takes which class: protocol/constants.toml [can_priority].</description>
+      <entry value="1" name="CS_CAN_PRIORITY_HIL">
+        <description>HIL lockstep messages.</description>
+      </entry>
+      <entry value="2" name="CS_CAN_PRIORITY_COMMAND">
+        <description>Commands that move or stop robots: CS_VELOCITY_CMD, COMMAND_LONG.</description>
+      </entry>
+      <entry value="4" name="CS_CAN_PRIORITY_TELEMETRY">
+        <description>Telemetry and the obstacle list: CS_ROBOT_STATE, CS_OBSTACLE.</description>
+      </entry>
+      <entry value="6" name="CS_CAN_PRIORITY_BULK">
+        <description>Everything else: heartbeats, parameters, acknowledgements, target fixes.</description>
+      </entry>
+    </enum>
   </enums>
   <messages>
     <message id="42100" name="CS_ROBOT_STATE">

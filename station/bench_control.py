@@ -23,6 +23,7 @@ from station.cluster import forward, inverse, inverse_jacobian, jacobian
 from station.control import create_cluster_controller
 from station.cycle import ClusterStation
 from station.missions import EXAMPLES_DIR, load_mission
+from station.validation import positive_int
 
 TARGET_US = 50.0
 
@@ -41,11 +42,9 @@ def median_us(fn: Callable[[int], object], cycles: int) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cycles", type=int, default=20000)
+    parser.add_argument("--cycles", type=positive_int, default=20000)
     parser.add_argument("--json", type=Path, default=None, help="also write the numbers to this file")
     args = parser.parse_args(argv)
-    if args.cycles < 1:
-        parser.error("--cycles must be >= 1")
 
     mission = load_mission(EXAMPLES_DIR / "escort.toml")
     ctl = create_cluster_controller(mission.gains, mission.robot_speed_mps)

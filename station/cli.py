@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import math
 import signal
 import sys
 import time
@@ -26,6 +25,7 @@ from station.link import Link, LinkError, open_link
 from station.link.keys import KeyFileError, load_key_file
 from station.missions import MissionError, load_mission
 from station.runtime import RuntimeConfig, RuntimeStatus, StationRuntime, station_unsigned_msgids
+from station.validation import positive_float
 
 __all__ = ["main"]
 
@@ -42,16 +42,6 @@ class UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         raise UsageError(f"{message} (see --help)")
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
 
 
 def _robot_ids(text: str) -> tuple[int, ...]:
@@ -75,8 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--key-file", metavar="F", help="32-byte signing key, mode 0600 (python -m station.link.keygen F)")
     p.add_argument("--insecure-unsigned", action="store_true", help="no signing at all (testing only)")
     p.add_argument("--log", metavar="DIR", help="write the .tlog of every message sent and received into DIR")
-    p.add_argument("--rate-hz", type=_positive, default=20.0, metavar="N", help="control rate (default 20)")
-    p.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
+    p.add_argument("--rate-hz", type=positive_float, default=20.0, metavar="N", help="control rate (default 20)")
+    p.add_argument("--duration", type=positive_float, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
     p.add_argument("--robot-ids", type=_robot_ids, default=(1, 2, 3), metavar="A,B,C",
                    help="MAVLink system ids of robots 1, 2, 3 (default 1,2,3)")
     p.add_argument("--no-arm", action="store_true", help="do not send arm commands at start")

@@ -43,6 +43,7 @@ from station.cluster import REGULATED_NAMES, SingularConfigurationError, check_s
 from station.control import PidGains
 from station.tracker import TargetEstimate, TrackerConfig
 from station.trajectory import TrajectoryLimits
+from station.validation import Table, ValidationError
 
 __all__ = [
     "HEADING_MIN_FIXES",
@@ -81,7 +82,7 @@ MAX_KD_S = 1.0
 MAX_I_LIMIT = 2.0
 
 
-class MissionError(ValueError):
+class MissionError(ValidationError):
     """A mission file is unreadable or invalid; str() is one line naming the file, the field and the reason."""
 
 
@@ -129,94 +130,7 @@ class Mission:
     obstacles: tuple[ObstacleSpec, ...] = ()
 
 
-class _Table:
-    """Reads one TOML table, tracking the dotted field name for messages and the keys it has used."""
-
-    def __init__(self, source: str, path: str, data: object) -> None:
-        self.source, self.path = source, path
-        if not isinstance(data, dict):
-            self.fail("", f"must be a table, got {type(data).__name__}")
-        self.data: dict[str, Any] = data  # type: ignore[assignment]
-        self.used: set[str] = set()
-
-    def field(self, key: str) -> str:
-        return f"{self.path}.{key}" if self.path else key
-
-    def fail(self, key: str, reason: str) -> None:
-        name = self.field(key) if key else (self.path or "mission")
-        raise MissionError(f"{self.source}: {name}: {reason}")
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def number(self, key: str, *, default: float | None = None, minimum: float = -math.inf,
-               maximum: float = math.inf, positive: bool = False) -> float:
-        self.used.add(key)
-        if key not in self.data:
-            if default is None:
-                self.fail(key, "is missing")
-            return float(default)
-        value = self.data[key]
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            self.fail(key, f"must be a number, got {value!r}")
-        try:
-            value = float(value)
-        except OverflowError:  # a TOML integer of hundreds of digits
-            self.fail(key, "must be finite, got an integer too large for a float")
-        if not math.isfinite(value):
-            self.fail(key, f"must be finite, got {value!r}")
-        if positive and value <= 0:
-            self.fail(key, f"must be > 0, got {value!r}")
-        if not minimum <= value <= maximum:
-            self.fail(key, f"must be in [{minimum:g}, {maximum:g}], got {value!r}")
-        return float(value)
-
-    def text(self, key: str, *, default: str | None = None, choices: tuple[str, ...] = ()) -> str:
-        self.used.add(key)
-        value = self.data.get(key, default)
-        if value is None:
-            self.fail(key, "is missing")
-        if not isinstance(value, str) or not value:
-            self.fail(key, f"must be a non-empty string, got {value!r}")
-        if choices and value not in choices:
-            self.fail(key, f"must be one of {', '.join(choices)}, got {value!r}")
-        return value  # type: ignore[return-value]
-
-    def boolean(self, key: str, *, default: bool) -> bool:
-        self.used.add(key)
-        value = self.data.get(key, default)
-        if not isinstance(value, bool):
-            self.fail(key, f"must be true or false, got {value!r}")
-        return value
-
-    def tables(self, key: str) -> list[_Table]:
-        """The array of tables `key` ([[key]] in TOML); a missing one is an empty list."""
-        self.used.add(key)
-        value = self.data.get(key, [])
-        if not isinstance(value, list):
-            self.fail(key, f"must be an array of tables ([[{key}]]), got {type(value).__name__}")
-        return [_Table(self.source, f"{self.field(key)}[{k}]", item) for k, item in enumerate(value)]
-
-    def table(self, key: str, *, required: bool = True) -> _Table:
-        """The sub-table `key`; a missing one is an error when required, else an empty table."""
-        self.used.add(key)
-        if key not in self.data:
-            if required:
-                self.fail(key, "is missing (a table)")
-            return _Table(self.source, self.field(key), {})
-        return _Table(self.source, self.field(key), self.data[key])
-
-    def forbid(self, key: str, reason: str) -> None:
-        if key in self.data:
-            self.fail(key, f"not allowed: {reason}")
-
-    def finish(self) -> None:
-        unknown = sorted(set(self.data) - self.used)
-        if unknown:
-            self.fail(unknown[0], f"unknown key (known here: {', '.join(sorted(self.used))})")
-
-
-def _shape(table: _Table, signed_beta: bool) -> Shape:
+def _shape(table: Table, signed_beta: bool) -> Shape:
     lo = -180.0 if signed_beta else 0.0
     shape = Shape(
         p_m=table.number("p_m", positive=True, maximum=MAX_SHAPE_SIDE_M),
@@ -237,7 +151,7 @@ def _shape(table: _Table, signed_beta: bool) -> Shape:
     return shape
 
 
-def _field_radii(table: _Table, prefix: str, influence: float | None, collision: float | None) -> tuple[float, float]:
+def _field_radii(table: Table, prefix: str, influence: float | None, collision: float | None) -> tuple[float, float]:
     big = table.number(f"{prefix}influence_radius_m", default=influence, positive=True)
     small = table.number(f"{prefix}collision_radius_m", default=collision, positive=True)
     if not small < big:
@@ -251,7 +165,7 @@ def _formation_clearance_m(shape: Shape, signed_beta: bool) -> float:
     return float(np.min(np.hypot(r[0::3], r[1::3])))
 
 
-def _avoidance(top: _Table, shapes: list[Shape], signed_beta: bool) -> tuple[ObstacleSpec, tuple[ObstacleSpec, ...]]:
+def _avoidance(top: Table, shapes: list[Shape], signed_beta: bool) -> tuple[ObstacleSpec, tuple[ObstacleSpec, ...]]:
     av = top.table("avoidance", required=False)
     big, small = _field_radii(av, "target_", DEFAULT_TARGET_INFLUENCE_RADIUS_M, DEFAULT_TARGET_COLLISION_RADIUS_M)
     target = ObstacleSpec(0.0, 0.0, big, small, av.number("target_nu", default=1.0, positive=True),
@@ -276,7 +190,7 @@ def _avoidance(top: _Table, shapes: list[Shape], signed_beta: bool) -> tuple[Obs
 
 def parse_mission(data: dict[str, Any], source: str = "mission") -> Mission:
     """Validate a parsed TOML document; source names it in messages. Raises MissionError."""
-    top = _Table(source, "", data)
+    top = Table(source, "", data, MissionError, "mission")
     kind = top.text("kind", choices=KINDS)
     name = top.text("name", default=Path(source).stem or kind)
     signed = top.boolean("signed_beta", default=False)

@@ -35,6 +35,7 @@ from station.link import Link, LinkCounters, LinkError
 from station.link.codec import dialect
 from station.missions import Mission
 from station.tracker import TargetEstimate
+from station.validation import check_settings, setting
 
 __all__ = ["POSITIONING_SYSTEM_ID", "RUNTIME_PHASES", "RuntimeConfig", "RuntimeStatus", "StationRuntime",
            "station_unsigned_msgids"]
@@ -59,33 +60,22 @@ _LOGGER = logging.getLogger("station.runtime")
 class RuntimeConfig:
     """Rates and limits of the loop (all > 0). See StationRuntime."""
 
-    rate_hz: float = 20.0
-    obstacle_rate_hz: float = 2.0
-    heartbeat_rate_hz: float = 1.0
-    silent_after_s: float = 1.0
-    max_drain: int = 500
+    rate_hz: float = setting(20.0, positive=True, unit="Hz")
+    obstacle_rate_hz: float = setting(2.0, positive=True, unit="Hz")
+    heartbeat_rate_hz: float = setting(1.0, positive=True, unit="Hz")
+    silent_after_s: float = setting(1.0, positive=True, unit="s")
+    max_drain: int = setting(500, minimum=1, integer=True, unit="messages")
     arm: bool = True
-    arm_retry_s: float = 1.0
-    arm_attempts: int = 5
-    stop_repeats: int = 3
+    arm_retry_s: float = setting(1.0, positive=True, unit="s")
+    arm_attempts: int = setting(5, minimum=1, integer=True)
+    stop_repeats: int = setting(3, minimum=1, integer=True)
     # > 0: stop() waits up to this long (wall time, on the link) for each robot it disarmed to report a state without
     # the ARMED bit, and repeats the stop to the others every stop_retry_s (a lost frame must not leave one armed).
-    stop_confirm_s: float = 0.0
-    stop_retry_s: float = 0.2
+    stop_confirm_s: float = setting(0.0, minimum=0.0, unit="s")
+    stop_retry_s: float = setting(0.2, positive=True, unit="s")
 
     def __post_init__(self) -> None:
-        for name in ("rate_hz", "obstacle_rate_hz", "heartbeat_rate_hz", "silent_after_s", "arm_retry_s",
-                     "stop_retry_s"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
-                raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
-        for name in ("max_drain", "arm_attempts", "stop_repeats"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name}: must be an integer >= 1, got {value!r}")
-        if isinstance(self.stop_confirm_s, bool) or not isinstance(self.stop_confirm_s, int | float) or not (
-                math.isfinite(self.stop_confirm_s) and self.stop_confirm_s >= 0):
-            raise ValueError(f"stop_confirm_s: must be a finite number >= 0, got {self.stop_confirm_s!r}")
+        check_settings(self)
         if self.obstacle_rate_hz > self.rate_hz or self.heartbeat_rate_hz > self.rate_hz:
             raise ValueError(f"obstacle_rate_hz and heartbeat_rate_hz must not exceed rate_hz ({self.rate_hz})")
 

@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from station.missions import _Table
+from station.validation import Table
 
 __all__ = ["FAULT_KINDS", "RADIO_FAULTS", "ROBOT_FAULTS", "Fault", "parse_checks", "parse_faults"]
 
@@ -69,7 +69,7 @@ class Fault:
         return self.start_s <= t_s < self.end_s
 
 
-def _one(t: _Table, duration_s: float, robots: int) -> Fault:
+def _one(t: Table, duration_s: float, robots: int) -> Fault:
     kind = t.text("kind", choices=FAULT_KINDS)
     for key in t.data:
         if key not in {"kind", "start_s", "duration_s"} | _FIELDS.get(kind, set()):
@@ -80,32 +80,24 @@ def _one(t: _Table, duration_s: float, robots: int) -> Fault:
     if kind in _ENDLESS:
         return Fault(kind, start)
     length = t.number("duration_s", positive=True)
-    robot = _whole(t, "robot", 1, robots, "robot number") if kind in ROBOT_FAULTS else 0
+    robot = t.whole("robot", 1, robots, "robot number") if kind in ROBOT_FAULTS else 0
     loss = t.number("loss_prob", positive=True, maximum=1.0) if kind == "radio_loss" else 1.0
     period = t.number("period_s", default=1.0, minimum=0.05, maximum=60.0) if kind == "rogue" else 1.0
     delay = t.number("replay_delay_s", default=2.0, minimum=0.1, maximum=600.0) if kind == "rogue" else 2.0
     rogue_node = kind == "rogue" and t.has("can_node_id")
-    node = _whole(t, "can_node_id", 0, 255, "CAN node id") if rogue_node else ROGUE_CAN_NODE_ID
+    node = t.whole("can_node_id", 0, 255, "CAN node id") if rogue_node else ROGUE_CAN_NODE_ID
     return Fault(kind, start, length, robot, loss, period, delay, node)
 
 
-def _whole(t: _Table, key: str, lowest: int, highest: int, what: str) -> int:
-    """An integer field in lowest..highest (a float such as 1.5 is refused, naming the field)."""
-    value = int(t.number(key, minimum=lowest, maximum=highest))
-    if t.data[key] != value:
-        t.fail(key, f"must be a whole {what} {lowest}..{highest}, got {t.data[key]!r}")
-    return value
-
-
-def parse_faults(top: _Table, duration_s: float, robots: int) -> tuple[Fault, ...]:
-    """The scenario's ``[[faults]]`` (none when absent), validated; raises MissionError naming the field."""
+def parse_faults(top: Table, duration_s: float, robots: int) -> tuple[Fault, ...]:
+    """The scenario's ``[[faults]]`` (none when absent), validated; raises the document's error naming the field."""
     top.used.add("faults")
     raw = top.data.get("faults", [])
     if not isinstance(raw, list):
         top.fail("faults", "must be an array of tables [[faults]] with kind, start_s, ...")
     out: list[Fault] = []
     for i, item in enumerate(raw):
-        t = _Table(top.source, f"faults[{i}]", item)
+        t = top.child(f"faults[{i}]", item)
         fault = _one(t, duration_s, robots)
         t.finish()
         for j, other in enumerate(out):
@@ -119,7 +111,7 @@ def parse_faults(top: _Table, duration_s: float, robots: int) -> tuple[Fault, ..
     return tuple(out)
 
 
-def parse_checks(top: _Table, duration_s: float) -> float | None:
+def parse_checks(top: Table, duration_s: float) -> float | None:
     """``[checks] read_params_s`` (None when absent); it must leave the robots time to answer."""
     t = top.table("checks", required=False)
     value = t.number("read_params_s", minimum=0.0, maximum=duration_s) if t.has("read_params_s") else None

@@ -30,9 +30,11 @@ import tty
 from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
+
+from station.validation import check_choice, check_number, check_settings, setting
 
 TIME_EPS_S = 1e-9
 
@@ -41,33 +43,20 @@ TIME_EPS_S = 1e-9
 class RadioConfig:
     """Radio channel settings (defaults: a 57600 baud serial radio modem such as a SiK/3DR radio)."""
 
-    baud: int = 57600
-    bits_per_byte: int = 10
-    latency_s: float = 0.005
-    turnaround_s: float = 0.0
-    packet_loss_prob: float = 0.0
-    byte_loss_prob: float = 0.0
-    byte_corrupt_prob: float = 0.0
-    tx_buffer_bytes: int = 4096
-    max_packet_bytes: int = 252
+    baud: int = setting(57600, positive=True, integer=True, unit="bit/s")
+    bits_per_byte: int = setting(10, positive=True, integer=True)
+    latency_s: float = setting(0.005, minimum=0.0, unit="s")
+    turnaround_s: float = setting(0.0, minimum=0.0, unit="s")
+    packet_loss_prob: float = setting(0.0, minimum=0.0, maximum=1.0)
+    byte_loss_prob: float = setting(0.0, minimum=0.0, maximum=1.0)
+    byte_corrupt_prob: float = setting(0.0, minimum=0.0, maximum=1.0)
+    tx_buffer_bytes: int = setting(4096, positive=True, integer=True, unit="bytes")
+    max_packet_bytes: int = setting(252, positive=True, integer=True, unit="bytes")
     topology: str = "broadcast"
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name == "topology":
-                if value not in ("broadcast", "star"):
-                    raise ValueError(f"RadioConfig.topology must be 'broadcast' or 'star', got {value!r}")
-                continue
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-                raise ValueError(f"RadioConfig.{f.name} must be a finite number, got {value!r}")
-            if f.name in ("baud", "bits_per_byte", "tx_buffer_bytes", "max_packet_bytes"):
-                if int(value) != value or value <= 0:
-                    raise ValueError(f"RadioConfig.{f.name} must be a positive integer, got {value!r}")
-            elif value < 0:
-                raise ValueError(f"RadioConfig.{f.name} must be >= 0, got {value!r}")
-            if f.name.endswith("_prob") and value > 1.0:
-                raise ValueError(f"RadioConfig.{f.name} is a probability and must be within [0, 1], got {value!r}")
+        check_settings(self)
+        check_choice("RadioConfig.topology", self.topology, ("broadcast", "star"))
 
     @property
     def byte_time_s(self) -> float:
@@ -188,9 +177,7 @@ class RadioChannel:
         loss or outage); None restores the configured ``packet_loss_prob``. Raises ValueError outside [0, 1]."""
         if prob is None:
             prob = self.config.packet_loss_prob
-        if not (isinstance(prob, int | float) and 0.0 <= prob <= 1.0):
-            raise ValueError(f"packet loss probability must be within [0, 1], got {prob!r}")
-        self._loss_prob = float(prob)
+        self._loss_prob = check_number("packet loss probability", prob, minimum=0.0, maximum=1.0)
 
     def utilization(self, t_s: float | None = None) -> float:
         """Fraction of the time from 0 to ``t_s`` (default: now) the channel was transmitting."""

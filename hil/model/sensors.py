@@ -22,71 +22,53 @@ from typing import Any
 import numpy as np
 
 from hil.model.world import ENCODER_COUNTS_PER_WHEEL_REV, TARGET_ID, World, wrap_pi
+from station.validation import check_settings, setting
 
 
-def _check(cls_name: str, name: str, value: float, *, positive: bool = False, prob: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ValueError(f"{cls_name}.{name} must be a finite number, got {value!r}")
-    if positive and value <= 0.0:
-        raise ValueError(f"{cls_name}.{name} must be > 0, got {value!r}")
-    if not positive and value < 0.0 and name not in _SIGNED_FIELDS:
-        raise ValueError(f"{cls_name}.{name} must be >= 0, got {value!r}")
-    if prob and value > 1.0:
-        raise ValueError(f"{cls_name}.{name} is a probability and must be within [0, 1], got {value!r}")
-
-
-_SIGNED_FIELDS = frozenset({"bias_radps", "offset_rad"})
-
-
-class _Validated:
-    """Mixin: checks every float field (rates > 0, ``*_prob`` in [0, 1], the rest >= 0 unless signed)."""
+class _Checked:
+    """Mixin: checks every ``setting`` field (station.validation) after init."""
 
     def __post_init__(self) -> None:
-        for f in fields(self):  # type: ignore[arg-type]
-            value = getattr(self, f.name)
-            if isinstance(value, _Validated):
-                continue
-            positive = f.name.endswith("rate_hz") or f.name == "counts_per_rev"
-            _check(type(self).__name__, f.name, value, positive=positive, prob=f.name.endswith("_prob"))
+        check_settings(self)
 
 
 @dataclass(frozen=True)
-class EncoderConfig(_Validated):
+class EncoderConfig(_Checked):
     """Wheel encoders: read at ``rate_hz``; counts per wheel revolution as in ``hil.model.world``.
 
     Readings are the world's quantized counts wrapped to signed 32 bits, as a hardware counter register reads.
     """
 
-    rate_hz: float = 100.0
-    counts_per_rev: int = ENCODER_COUNTS_PER_WHEEL_REV
+    rate_hz: float = setting(100.0, positive=True, unit="Hz")
+    counts_per_rev: int = setting(ENCODER_COUNTS_PER_WHEEL_REV, positive=True, integer=True)
 
 
 @dataclass(frozen=True)
-class GyroConfig(_Validated):
+class GyroConfig(_Checked):
     """Yaw-rate gyro: reading = true rate + bias + white noise.
 
     The bias is ``bias_radps`` plus a per-robot constant drawn from N(0, ``bias_std_radps``) at start, plus a random
     walk of ``bias_walk_radps_per_sqrt_s`` per square-root second.
     """
 
-    rate_hz: float = 100.0
-    bias_radps: float = 0.0
-    bias_std_radps: float = 0.005
-    bias_walk_radps_per_sqrt_s: float = 0.0002
-    noise_std_radps: float = 0.003
+    rate_hz: float = setting(100.0, positive=True, unit="Hz")
+    bias_radps: float = setting(0.0, unit="rad/s")
+    bias_std_radps: float = setting(0.005, minimum=0.0, unit="rad/s")
+    bias_walk_radps_per_sqrt_s: float = setting(0.0002, minimum=0.0, unit="rad/s/sqrt(s)")
+    noise_std_radps: float = setting(0.003, minimum=0.0, unit="rad/s")
 
 
 @dataclass(frozen=True)
-class CompassConfig(_Validated):
+class CompassConfig(_Checked):
     """Compass: reading = true heading + ``offset_rad`` + white noise, wrapped to (-pi, pi]."""
 
-    rate_hz: float = 10.0
-    offset_rad: float = 0.0
-    noise_std_rad: float = 0.03
+    rate_hz: float = setting(10.0, positive=True, unit="Hz")
+    offset_rad: float = setting(0.0, unit="rad")
+    noise_std_rad: float = setting(0.03, minimum=0.0, unit="rad")
 
 
 @dataclass(frozen=True)
-class UwbConfig(_Validated):
+class UwbConfig(_Checked):
     """UWB position fixes for every robot and the target.
 
     Each fix is dropped with ``dropout_prob``; otherwise it is the true position plus N(0, ``sigma_m``) per axis, or
@@ -94,12 +76,12 @@ class UwbConfig(_Validated):
     the instant it describes.
     """
 
-    rate_hz: float = 10.0
-    sigma_m: float = 0.05
-    latency_s: float = 0.05
-    dropout_prob: float = 0.02
-    outlier_prob: float = 0.005
-    outlier_sigma_m: float = 1.0
+    rate_hz: float = setting(10.0, positive=True, unit="Hz")
+    sigma_m: float = setting(0.05, minimum=0.0, unit="m")
+    latency_s: float = setting(0.05, minimum=0.0, unit="s")
+    dropout_prob: float = setting(0.02, minimum=0.0, maximum=1.0)
+    outlier_prob: float = setting(0.005, minimum=0.0, maximum=1.0)
+    outlier_sigma_m: float = setting(1.0, minimum=0.0, unit="m")
 
 
 _PARTS: dict[str, type] = {"encoder": EncoderConfig, "gyro": GyroConfig, "compass": CompassConfig, "uwb": UwbConfig}

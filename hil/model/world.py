@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hil import native
+from station.validation import check_number, check_settings, setting
 
 WHEEL_RADIUS_M = 0.0975
 TRACK_WIDTH_M = 0.33
@@ -52,20 +53,6 @@ _MAX_BODIES = 1024
 _MAX_SUBSTEPS = 100000
 
 
-def _require_finite(name: str, value: float) -> float:
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    return value
-
-
-def _require_positive(name: str, value: float) -> float:
-    value = _require_finite(name, value)
-    if value <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    return value
-
-
 def wrap_pi(angle_rad: float) -> float:
     """Wrap an angle to (-pi, pi]."""
     wrapped = math.remainder(angle_rad, 2.0 * math.pi)
@@ -76,21 +63,15 @@ def wrap_pi(angle_rad: float) -> float:
 class RobotParams:
     """Physical parameters of one differential-drive robot (defaults: the module constants)."""
 
-    wheel_radius_m: float = WHEEL_RADIUS_M
-    track_width_m: float = TRACK_WIDTH_M
-    encoder_counts_per_wheel_rev: int = ENCODER_COUNTS_PER_WHEEL_REV
-    max_wheel_speed_radps: float = MAX_WHEEL_SPEED_RADPS
-    motor_time_constant_s: float = MOTOR_TIME_CONSTANT_S
-    body_radius_m: float = ROBOT_BODY_RADIUS_M
+    wheel_radius_m: float = setting(WHEEL_RADIUS_M, positive=True, unit="m")
+    track_width_m: float = setting(TRACK_WIDTH_M, positive=True, unit="m")
+    encoder_counts_per_wheel_rev: int = setting(ENCODER_COUNTS_PER_WHEEL_REV, positive=True, integer=True)
+    max_wheel_speed_radps: float = setting(MAX_WHEEL_SPEED_RADPS, positive=True, unit="rad/s")
+    motor_time_constant_s: float = setting(MOTOR_TIME_CONSTANT_S, positive=True, unit="s")
+    body_radius_m: float = setting(ROBOT_BODY_RADIUS_M, positive=True, unit="m")
 
     def __post_init__(self) -> None:
-        for name in ("wheel_radius_m", "track_width_m", "max_wheel_speed_radps", "motor_time_constant_s",
-                     "body_radius_m"):
-            _require_positive(f"RobotParams.{name}", getattr(self, name))
-        if int(self.encoder_counts_per_wheel_rev) != self.encoder_counts_per_wheel_rev or \
-                self.encoder_counts_per_wheel_rev <= 0:
-            raise ValueError("RobotParams.encoder_counts_per_wheel_rev must be a positive integer, "
-                             f"got {self.encoder_counts_per_wheel_rev!r}")
+        check_settings(self)
 
     @property
     def max_speed_mps(self) -> float:
@@ -114,10 +95,10 @@ class Obstacle:
     name: str = "obstacle"
 
     def __post_init__(self) -> None:
-        _require_finite("Obstacle.x_m", self.x_m)
-        _require_finite("Obstacle.y_m", self.y_m)
-        _require_positive("Obstacle.radius_m", self.radius_m)
-        _require_positive("Obstacle.avoid_radius_m", self.avoid_radius_m)
+        check_number("Obstacle.x_m", self.x_m)
+        check_number("Obstacle.y_m", self.y_m)
+        check_number("Obstacle.radius_m", self.radius_m, positive=True)
+        check_number("Obstacle.avoid_radius_m", self.avoid_radius_m, positive=True)
         if not self.detect_radius_m > self.avoid_radius_m:
             raise ValueError(f"Obstacle.detect_radius_m ({self.detect_radius_m}) must be greater than "
                              f"avoid_radius_m ({self.avoid_radius_m})")
@@ -165,20 +146,20 @@ class WaypointTrajectory(Trajectory):
 
     def __init__(self, start: tuple[float, float], waypoints: Sequence[Waypoint], start_s: float = 0.0,
                  heading_rad: float | None = None) -> None:
-        x0 = _require_finite("start x_m", start[0])
-        y0 = _require_finite("start y_m", start[1])
-        t = _require_finite("start_s", start_s)
+        x0 = check_number("start x_m", start[0])
+        y0 = check_number("start y_m", start[1])
+        t = check_number("start_s", start_s)
         if t < 0.0:
             raise ValueError(f"start_s must be >= 0, got {start_s!r}")
         # Segments: (t0, t1, x0, y0, x1, y1, heading); stands are segments with equal endpoints.
         segments: list[tuple[float, float, float, float, float, float, float]] = []
-        heading = _require_finite("heading_rad", heading_rad) if heading_rad is not None else None
+        heading = check_number("heading_rad", heading_rad) if heading_rad is not None else None
         px, py = x0, y0
         for i, wp in enumerate(waypoints):
-            wx = _require_finite(f"waypoints[{i}].x_m", wp.x_m)
-            wy = _require_finite(f"waypoints[{i}].y_m", wp.y_m)
-            speed = _require_positive(f"waypoints[{i}].speed_mps", wp.speed_mps)
-            stop = _require_finite(f"waypoints[{i}].stop_s", wp.stop_s)
+            wx = check_number(f"waypoints[{i}].x_m", wp.x_m)
+            wy = check_number(f"waypoints[{i}].y_m", wp.y_m)
+            speed = check_number(f"waypoints[{i}].speed_mps", wp.speed_mps, positive=True)
+            stop = check_number(f"waypoints[{i}].stop_s", wp.stop_s)
             if stop < 0.0:
                 raise ValueError(f"waypoints[{i}].stop_s must be >= 0, got {wp.stop_s!r}")
             dist = math.hypot(wx - px, wy - py)
@@ -225,7 +206,7 @@ def line_trajectory(start: tuple[float, float], heading_rad: float, speed_mps: f
     """A straight line: stand at ``start`` until ``start_s``, drive along ``heading_rad`` until ``stop_s``, stand."""
     if not stop_s > start_s:
         raise ValueError(f"stop_s ({stop_s}) must be greater than start_s ({start_s})")
-    length = _require_positive("speed_mps", speed_mps) * (stop_s - start_s)
+    length = check_number("speed_mps", speed_mps, positive=True) * (stop_s - start_s)
     end = (start[0] + length * math.cos(heading_rad), start[1] + length * math.sin(heading_rad))
     return WaypointTrajectory(start, [Waypoint(end[0], end[1], speed_mps)], start_s=start_s, heading_rad=heading_rad)
 
@@ -239,16 +220,16 @@ class ArcTrajectory(Trajectory):
 
     def __init__(self, start: tuple[float, float], heading_rad: float, speed_mps: float, turn_radius_m: float,
                  start_s: float, duration_s: float) -> None:
-        self._x0 = _require_finite("start x_m", start[0])
-        self._y0 = _require_finite("start y_m", start[1])
-        self._h0 = _require_finite("heading_rad", heading_rad)
-        self._v = _require_positive("speed_mps", speed_mps)
-        radius = _require_finite("turn_radius_m", turn_radius_m)
+        self._x0 = check_number("start x_m", start[0])
+        self._y0 = check_number("start y_m", start[1])
+        self._h0 = check_number("heading_rad", heading_rad)
+        self._v = check_number("speed_mps", speed_mps, positive=True)
+        radius = check_number("turn_radius_m", turn_radius_m)
         if radius == 0.0:
             raise ValueError("turn_radius_m must be non-zero")
         self._k = 1.0 / radius
-        self._t0 = _require_finite("start_s", start_s)
-        self._dur = _require_positive("duration_s", duration_s)
+        self._t0 = check_number("start_s", start_s)
+        self._dur = check_number("duration_s", duration_s, positive=True)
 
     def positions(self, times_s: np.ndarray) -> np.ndarray:
         tau = np.clip(np.asarray(times_s, dtype=float) - self._t0, 0.0, self._dur)
@@ -276,8 +257,8 @@ class Target(ABC):
     sees_robots: bool = True  # False: advance_substeps ignores robots_before (the world need not build it)
 
     def _set_radii(self, body_radius_m: float, avoid_radius_m: float, detect_radius_m: float) -> None:
-        self.body_radius_m = _require_positive("target body_radius_m", body_radius_m)
-        self.avoid_radius_m = _require_positive("target avoid_radius_m", avoid_radius_m)
+        self.body_radius_m = check_number("target body_radius_m", body_radius_m, positive=True)
+        self.avoid_radius_m = check_number("target avoid_radius_m", avoid_radius_m, positive=True)
         if not detect_radius_m > avoid_radius_m:
             raise ValueError(f"target detect_radius_m ({detect_radius_m}) must be greater than "
                              f"avoid_radius_m ({avoid_radius_m})")
@@ -342,13 +323,13 @@ class EvasiveTarget(Target):
                  turn_rate_radps: float = 0.5, sense_radius_m: float = 5.0, start_s: float = 0.0,
                  body_radius_m: float = ROBOT_BODY_RADIUS_M, avoid_radius_m: float = 0.8,
                  detect_radius_m: float = 1.6) -> None:
-        self._x = _require_finite("start x_m", start[0])
-        self._y = _require_finite("start y_m", start[1])
-        self._h = wrap_pi(_require_finite("heading_rad", heading_rad))
-        self.speed_mps = _require_positive("speed_mps", speed_mps)
-        self.turn_rate_radps = _require_positive("turn_rate_radps", turn_rate_radps)
-        self.sense_radius_m = _require_positive("sense_radius_m", sense_radius_m)
-        self.start_s = _require_finite("start_s", start_s)
+        self._x = check_number("start x_m", start[0])
+        self._y = check_number("start y_m", start[1])
+        self._h = wrap_pi(check_number("heading_rad", heading_rad))
+        self.speed_mps = check_number("speed_mps", speed_mps, positive=True)
+        self.turn_rate_radps = check_number("turn_rate_radps", turn_rate_radps, positive=True)
+        self.sense_radius_m = check_number("sense_radius_m", sense_radius_m, positive=True)
+        self.start_s = check_number("start_s", start_s)
         self._set_radii(body_radius_m, avoid_radius_m, detect_radius_m)
         self._v = 0.0
 
@@ -402,12 +383,10 @@ class WorldConfig:
     """World settings: robot parameters and the physics sub-step (at most 2 ms, i.e. at least 500 Hz)."""
 
     robot: RobotParams = field(default_factory=RobotParams)
-    physics_dt_s: float = 0.001
+    physics_dt_s: float = setting(0.001, positive=True, maximum=0.002, unit="s")
 
     def __post_init__(self) -> None:
-        _require_positive("WorldConfig.physics_dt_s", self.physics_dt_s)
-        if self.physics_dt_s > 0.002:
-            raise ValueError(f"WorldConfig.physics_dt_s must be <= 0.002 s (>= 500 Hz), got {self.physics_dt_s}")
+        check_settings(self)
 
 
 class World:
@@ -525,7 +504,7 @@ class World:
         the closed form of the lag and the cumulative sums of the arcs; the target advances sub-step by sub-step,
         seeing the robots where they were at the start of each. Raises ValueError for more than 100000 sub-steps.
         """
-        dt_s = _require_positive("dt_s", dt_s)
+        dt_s = check_number("dt_s", dt_s, positive=True)
         n_sub, h, weights_p, decay_n = self._substep_constants(dt_s)
         buf = self._buffers(n_sub)
         t0 = self.t_s

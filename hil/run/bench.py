@@ -18,6 +18,7 @@ from pathlib import Path
 from hil.run.firmware import DEFAULT_SPIN_US, QEMU_LINKS
 from hil.run.scenario import load_scenario
 from hil.run.sim import RunOptions, Simulation
+from station.validation import nonnegative_int, positive_float
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -25,15 +26,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", default="fig6_escort")
     parser.add_argument("--firmware", choices=("host", "qemu"), default="host")
     parser.add_argument("--link", choices=("serial", "can"), default="serial")
-    parser.add_argument("--seconds", type=float, help="simulated seconds (default: the scenario's duration)")
+    parser.add_argument("--seconds", type=positive_float, help="simulated seconds (default: the scenario's duration)")
     parser.add_argument("--qemu-links", choices=QEMU_LINKS, default="fifo",
                         help="QEMU firmware's HIL link and radio: semihosting FIFOs or UART1 and UART0")
-    parser.add_argument("--spin-us", type=int, default=DEFAULT_SPIN_US,
+    parser.add_argument("--spin-us", type=nonnegative_int, default=DEFAULT_SPIN_US,
                         help="host firmware polls this long for each step before it sleeps "
                              f"(default {DEFAULT_SPIN_US})")
     args = parser.parse_args(argv)
-    if args.seconds is not None and not args.seconds > 0:
-        parser.error("--seconds must be > 0")
     scenario = load_scenario(args.scenario)
     with tempfile.TemporaryDirectory(prefix="hil-bench-") as out:
         try:

@@ -16,6 +16,7 @@ import numpy as np
 from hil.links.radio import RadioChannel, RadioConfig
 from hil.model.sensors import SensorConfig, Sensors
 from hil.model.world import Obstacle, SafetyMonitor, ScriptedTarget, World, line_trajectory
+from station.validation import positive_float
 
 TICK_S = 0.01
 
@@ -46,10 +47,8 @@ def run(seconds: float) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(prog="python -m hil.run.bench_world")
-    parser.add_argument("--seconds", type=float, default=300.0, help="simulated seconds (default 300)")
+    parser.add_argument("--seconds", type=positive_float, default=300.0, help="simulated seconds (default 300)")
     args = parser.parse_args()
-    if not args.seconds > 0:
-        parser.error("--seconds must be > 0")
     rtf = run(args.seconds)
     print(f"hil world+sensors+radio+monitor (3 robots, 1 kHz physics, 100 Hz tick, {args.seconds:.0f} s): "
           f"{rtf:.1f}x real time")

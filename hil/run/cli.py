@@ -18,6 +18,7 @@ from typing import TextIO
 
 from hil.run.firmware import DEFAULT_SPIN_US, FirmwareError
 from hil.run.scenario import ScenarioError, load_scenario
+from station.validation import nonnegative_int, positive_float
 
 
 class Progress:
@@ -43,40 +44,20 @@ class Progress:
             self.stream.flush()
 
 
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0: {text!r}")
-    return value
-
-
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m hil", description="clusterspace hardware-in-the-loop harness")
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="lockstep run of a scenario on simulated time; writes DIR/report.json")
     run.add_argument("scenario", help="scenario file (or a name in hil/scenarios/)")
     run.add_argument("--out", required=True, type=Path, help="output directory")
-    run.add_argument("--seed", type=_nonneg_int, help="random seed (default: the scenario's)")
+    run.add_argument("--seed", type=nonnegative_int, help="random seed (default: the scenario's)")
     run.add_argument("--link", choices=("serial", "can"), default="serial", help="radio modem (serial) or CAN FD")
     run.add_argument("--firmware", choices=("host", "qemu"), default="host",
                      help="build/host/robot processes or QEMU running build/arm/robot.elf")
-    run.add_argument("--duration", type=_positive_float, help="simulated seconds (default: the scenario's)")
+    run.add_argument("--duration", type=positive_float, help="simulated seconds (default: the scenario's)")
     run.add_argument("--qemu-links", choices=("fifo", "uart"), default="fifo",
                      help="with --firmware qemu: the HIL link and radio on semihosting FIFOs, or on UART1 and UART0")
-    run.add_argument("--spin-us", type=_nonneg_int, default=DEFAULT_SPIN_US,
+    run.add_argument("--spin-us", type=nonnegative_int, default=DEFAULT_SPIN_US,
                      help="host firmware polls this long for each lockstep step before it sleeps (0: always sleeps; "
                           f"default {DEFAULT_SPIN_US}, faster on virtual machines, see README)")
     run.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
@@ -86,8 +67,8 @@ def _parser() -> argparse.ArgumentParser:
     serve.add_argument("--link", choices=("serial", "can"), default="serial")
     serve.add_argument("--radio", choices=("tcp", "pty"), default="tcp",
                        help="the station's radio endpoint: a loopback TCP server or a pseudo-terminal")
-    serve.add_argument("--seed", type=_nonneg_int, help="random seed (default: the scenario's)")
-    serve.add_argument("--duration", type=_positive_float, help="stop after this many seconds (default: the "
+    serve.add_argument("--seed", type=nonnegative_int, help="random seed (default: the scenario's)")
+    serve.add_argument("--duration", type=positive_float, help="stop after this many seconds (default: the "
                                                                 "scenario's)")
     serve.add_argument("--workdir", type=Path, help="directory for the key file, mission file and sockets "
                                                     "(default: a new temporary one)")

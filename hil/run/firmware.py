@@ -31,12 +31,16 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
 
+from station.validation import check_choice, check_number
+
 REPO = Path(__file__).resolve().parents[2]
 HOST_BINARY = REPO / "build" / "host" / "robot"
 ARM_IMAGE = REPO / "build" / "arm" / "robot.elf"
 QEMU_COMMAND = ("qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none",
                 "-semihosting-config", "enable=on,target=native", "-icount", "shift=0,align=off,sleep=off")
 QEMU_LINKS = ("fifo", "uart")
+FIRMWARE_KINDS = ("host", "qemu")
+LINK_KINDS = ("serial", "can")
 QEMU_CMDLINE_MAX = 1023  # CMDLINE_BYTES - 1 in firmware/ports/mps2/main.c: the kernel path, a space, the -append text
 CONNECT_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 5.0
@@ -69,22 +73,18 @@ class FirmwareOptions:
 
     def __post_init__(self) -> None:
         check_spin_us(self.spin_us, "spin_us")
-        if self.qemu_links not in QEMU_LINKS:
-            raise ValueError(f"qemu_links must be 'fifo' or 'uart', got {self.qemu_links!r}")
-        if self.sign_base_10us is not None and not 0 <= self.sign_base_10us < 1 << 48:
-            raise ValueError(f"sign_base_10us must be 0..2^48-1, got {self.sign_base_10us!r}")
-        if self.kind not in ("host", "qemu"):
-            raise ValueError(f"firmware must be 'host' or 'qemu', got {self.kind!r}")
-        if self.link not in ("serial", "can"):
-            raise ValueError(f"link must be 'serial' or 'can', got {self.link!r}")
+        check_choice("qemu_links", self.qemu_links, QEMU_LINKS)
+        if self.sign_base_10us is not None:
+            check_number("sign_base_10us", self.sign_base_10us, minimum=0, maximum=(1 << 48) - 1, integer=True)
+        check_choice("firmware", self.kind, FIRMWARE_KINDS)
+        check_choice("link", self.link, LINK_KINDS)
         if self.kind == "qemu" and self.link == "can":
             raise ValueError("--link can needs --firmware host: the mps2 board has no CAN controller")
 
 
 def check_spin_us(value: object, name: str) -> None:
     """Raise ValueError naming ``name`` unless value is a whole number 0..MAX_SPIN_US (the firmware's --spin-us)."""
-    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_SPIN_US:
-        raise ValueError(f"{name} must be a whole number 0..{MAX_SPIN_US}, got {value!r}")
+    check_number(name, value, minimum=0, maximum=MAX_SPIN_US, integer=True)
 
 
 def stop_process(proc: subprocess.Popen[bytes]) -> None:
@@ -505,6 +505,6 @@ def write_all(fd: int, data: bytes, timeout_s: float) -> None:
     raise TimeoutError(f"could not write {len(view)} bytes within {timeout_s:g} s")
 
 
-__all__ = ["ARM_IMAGE", "DEFAULT_SPIN_US", "HOST_BINARY", "MAX_SPIN_US", "QEMU_LINKS", "Firmware", "FirmwareError",
-           "FirmwareOptions", "HostFirmware", "QemuFirmware", "check_spin_us", "free_loopback_ports", "read_available",
-           "start_firmware", "stop_process", "write_all"]
+__all__ = ["ARM_IMAGE", "DEFAULT_SPIN_US", "FIRMWARE_KINDS", "HOST_BINARY", "LINK_KINDS", "MAX_SPIN_US", "QEMU_LINKS",
+           "Firmware", "FirmwareError", "FirmwareOptions", "HostFirmware", "QemuFirmware", "check_spin_us",
+           "free_loopback_ports", "read_available", "start_firmware", "stop_process", "write_all"]

@@ -61,7 +61,8 @@ from hil.model.world import (
     line_trajectory,
 )
 from station.cluster import handedness
-from station.missions import EXAMPLES_DIR, Mission, MissionError, _Table, parse_mission
+from station.missions import EXAMPLES_DIR, Mission, MissionError, parse_mission
+from station.validation import Table, ValidationError
 
 __all__ = ["SCENARIOS_DIR", "CanConfig", "Scenario", "ScenarioError", "StationConfig", "TargetSpec", "load_scenario"]
 
@@ -70,7 +71,7 @@ TARGET_KINDS = ("stationary", "line", "waypoints", "arc", "evasive")
 ROBOT_COUNT = 3
 
 
-class ScenarioError(ValueError):
+class ScenarioError(ValidationError):
     """A scenario file is unreadable or invalid; str() is one line naming the file, the field and the reason."""
 
 
@@ -155,16 +156,7 @@ class Scenario:
         return replace(self, duration_s=float(duration_s), from_s=float(new_from))
 
 
-def _point(table: _Table, key: str) -> tuple[float, float]:
-    table.used.add(key)
-    value = table.data.get(key)
-    if not (isinstance(value, list) and len(value) == 2 and all(
-            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
-        table.fail(key, f"must be [x_m, y_m] (two finite numbers), got {value!r}")
-    return float(value[0]), float(value[1])  # type: ignore[index]
-
-
-def _target(top: _Table, mission: Mission) -> TargetSpec:
+def _target(top: Table, mission: Mission) -> TargetSpec:
     """The target; its avoidance radii are the mission's (what the station sends the robots)."""
     t = top.table("target")
     kind = t.text("kind", choices=TARGET_KINDS)
@@ -177,7 +169,7 @@ def _target(top: _Table, mission: Mission) -> TargetSpec:
         p["y_m"] = t.number("y_m")
         p["heading_rad"] = math.radians(t.number("heading_deg", default=0.0))
     else:
-        p["start"] = _point(t, "start")
+        p["start"] = t.point("start")
         p["start_s"] = t.number("start_s", default=0.0, minimum=0.0)
     if kind in ("line", "arc", "evasive"):
         p["heading_rad"] = math.radians(t.number("heading_deg", default=0.0))
@@ -201,7 +193,7 @@ def _target(top: _Table, mission: Mission) -> TargetSpec:
             t.fail("waypoints", "must be a non-empty array of tables {x_m, y_m, speed_mps, stop_s}")
         wps = []
         for i, item in enumerate(raw):  # type: ignore[arg-type]
-            w = _Table(t.source, f"{t.field('waypoints')}[{i}]", item)
+            w = t.child(f"{t.field('waypoints')}[{i}]", item)
             wps.append(Waypoint(w.number("x_m"), w.number("y_m"), w.number("speed_mps", default=0.1, positive=True),
                                 w.number("stop_s", default=0.0, minimum=0.0)))
             w.finish()
@@ -215,14 +207,14 @@ def _target(top: _Table, mission: Mission) -> TargetSpec:
     return spec
 
 
-def _robots(top: _Table) -> tuple[tuple[float, float, float], ...]:
+def _robots(top: Table) -> tuple[tuple[float, float, float], ...]:
     top.used.add("robots")
     raw = top.data.get("robots")
     if not isinstance(raw, list) or len(raw) != ROBOT_COUNT:
         top.fail("robots", f"must be an array of {ROBOT_COUNT} tables [[robots]] with x_m, y_m, heading_deg")
     out = []
     for i, item in enumerate(raw):  # type: ignore[arg-type]
-        r = _Table(top.source, f"robots[{i}]", item)
+        r = top.child(f"robots[{i}]", item)
         out.append((r.number("x_m"), r.number("y_m"), math.radians(r.number("heading_deg", default=0.0))))
         r.finish()
     for i in range(ROBOT_COUNT):
@@ -236,14 +228,14 @@ def _robots(top: _Table) -> tuple[tuple[float, float, float], ...]:
     return tuple(out)
 
 
-def _obstacles(top: _Table) -> tuple[Obstacle, ...]:
+def _obstacles(top: Table) -> tuple[Obstacle, ...]:
     top.used.add("obstacles")
     raw = top.data.get("obstacles", [])
     if not isinstance(raw, list):
         top.fail("obstacles", "must be an array of tables [[obstacles]]")
     out = []
     for i, item in enumerate(raw):  # type: ignore[union-attr]
-        o = _Table(top.source, f"obstacles[{i}]", item)
+        o = top.child(f"obstacles[{i}]", item)
         name = o.text("name", default=f"obstacle{i + 1}")
         x, y = o.number("x_m"), o.number("y_m")
         radius = o.number("radius_m", default=0.25, positive=True)
@@ -260,7 +252,7 @@ def _obstacles(top: _Table) -> tuple[Obstacle, ...]:
     return tuple(out)
 
 
-def _config(top: _Table, key: str, cls: type) -> Any:
+def _config(top: Table, key: str, cls: type) -> Any:
     t = top.table(key, required=False)
     known = {f for f in cls.__dataclass_fields__}
     for k in t.data:
@@ -292,7 +284,7 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
 
 
-def _mission(top: _Table, base: Path, obstacles: tuple[Obstacle, ...]) -> tuple[Mission, str, dict[str, Any]]:
+def _mission(top: Table, base: Path, obstacles: tuple[Obstacle, ...]) -> tuple[Mission, str, dict[str, Any]]:
     """The mission: a file (relative path or a name in station/missions/) or an embedded table, then the
     scenario's [mission_changes] merged into it (same layout, e.g. orientation = {thc_deg = 120.0})."""
     top.used.update(("mission", "mission_changes"))
@@ -353,7 +345,7 @@ def parse_scenario(data: dict[str, Any], source: str = "scenario", base: Path | 
     """
     data = _with_base(data, source, base or Path("."))
     try:
-        top = _Table(source, "", data)
+        top = Table(source, "", data, ScenarioError, "scenario")
         name = top.text("name", default=Path(source).stem or "scenario")
         description = top.data.get("description", "")
         top.used.add("description")

@@ -42,7 +42,9 @@ from hil.model.world import TARGET_ID, SafetyMonitor, World
 from hil.run.firmware import (
     ARM_IMAGE,
     DEFAULT_SPIN_US,
+    FIRMWARE_KINDS,
     HOST_BINARY,
+    LINK_KINDS,
     QEMU_LINKS,
     Firmware,
     FirmwareError,
@@ -57,6 +59,7 @@ from station.clock import SimClock
 from station.link.codec import Encoder, Verifier, dialect
 from station.link.keys import create_key_file, load_key_file
 from station.runtime import RuntimeConfig, RuntimeStatus, StationRuntime, station_unsigned_msgids
+from station.validation import check_choice, check_number
 
 TICK_US = 10_000
 TICK_S = TICK_US / 1e6
@@ -90,16 +93,15 @@ class RunOptions:
     firmware_spin_us: int = DEFAULT_SPIN_US
 
     def __post_init__(self) -> None:
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
-        if self.link not in ("serial", "can"):
-            raise ValueError(f"link must be 'serial' or 'can', got {self.link!r}")
-        if self.firmware not in ("host", "qemu"):
-            raise ValueError(f"firmware must be 'host' or 'qemu', got {self.firmware!r}")
+        check_number("seed", self.seed, minimum=0, integer=True)
+        check_choice("link", self.link, LINK_KINDS)
+        check_choice("firmware", self.firmware, FIRMWARE_KINDS)
         if self.firmware == "qemu" and self.link == "can":
             raise ValueError("--link can needs --firmware host: the mps2 board has no CAN controller")
-        if self.qemu_links not in QEMU_LINKS:
-            raise ValueError(f"qemu_links must be 'fifo' or 'uart', got {self.qemu_links!r}")
+        check_choice("qemu_links", self.qemu_links, QEMU_LINKS)
+        check_number("step_timeout_s", self.step_timeout_s, positive=True)
+        if self.duration_s is not None:
+            check_number("duration_s", self.duration_s, positive=True)
         check_spin_us(self.firmware_spin_us, "firmware_spin_us")
 
 

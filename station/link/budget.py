@@ -16,6 +16,8 @@ import math
 import sys
 from dataclasses import dataclass
 
+from station.validation import nonnegative_int, positive_float, positive_int
+
 MAVLINK2_OVERHEAD_BYTES = 12  # magic, len, incompat, compat, seq, sysid, compid, msgid (3), CRC (2)
 SIGNATURE_BYTES = 13
 SERIAL_BITS_PER_BYTE = 10
@@ -91,14 +93,15 @@ def link_budget(*, baud: int, robots: int, rate_hz: float, signed: bool = True, 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m station.link.budget", description=__doc__.splitlines()[0])
-    parser.add_argument("--baud", type=int, required=True)
-    parser.add_argument("--robots", type=int, required=True)
-    parser.add_argument("--rate-hz", type=float, required=True, help="control rate: telemetry and commands")
+    parser.add_argument("--baud", type=positive_int, required=True)
+    parser.add_argument("--robots", type=positive_int, required=True)
+    parser.add_argument("--rate-hz", type=positive_float, required=True, help="control rate: telemetry and commands")
     parser.add_argument("--unsigned", action="store_true", help="budget without the 13-byte signatures")
-    parser.add_argument("--heartbeat-hz", type=float, default=1.0)
-    parser.add_argument("--obstacles", type=int, default=1, help="obstacle entries sent (the target is one)")
-    parser.add_argument("--obstacle-rate-hz", type=float, default=None, help="default: the control rate")
-    parser.add_argument("--telemetry-hz", type=float, default=None,
+    parser.add_argument("--heartbeat-hz", type=positive_float, default=1.0)
+    parser.add_argument("--obstacles", type=nonnegative_int, default=1,
+                        help="obstacle entries sent (the target is one)")
+    parser.add_argument("--obstacle-rate-hz", type=positive_float, default=None, help="default: the control rate")
+    parser.add_argument("--telemetry-hz", type=positive_float, default=None,
                         help="each robot's CS_ROBOT_STATE rate; default: the control rate")
     args = parser.parse_args(argv)
     try:

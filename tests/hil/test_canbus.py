@@ -214,7 +214,7 @@ def test_command_line_server_relays_and_logs_until_sigterm(short_dir):
 def test_command_line_rejects_bad_arguments_without_traceback(short_dir):
     proc = subprocess.run([sys.executable, "-m", "hil.links.canbus", "serve", str(short_dir / "b.sock"), "--bitrate",
                            "-5"], capture_output=True, text=True, timeout=30)
-    assert proc.returncode == 2 and "must be > 0" in proc.stderr and "Traceback" not in proc.stderr
+    assert proc.returncode == 2 and "must be a whole number > 0" in proc.stderr and "Traceback" not in proc.stderr
 
 
 def test_a_client_that_left_while_a_frame_was_relayed_to_it_is_dropped_once(short_dir):

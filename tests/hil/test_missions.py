@@ -222,5 +222,5 @@ def test_scenario_firmware_parameters_are_set_through_the_param_protocol(tmp_pat
 
 @pytest.mark.parametrize("bad", [-1, 100_001, 2.5, True])
 def test_run_options_refuse_a_firmware_spin_outside_the_firmwares_range(bad: object) -> None:
-    with pytest.raises(ValueError, match="firmware_spin_us must be a whole number 0..100000"):
+    with pytest.raises(ValueError, match="firmware_spin_us must be"):
         RunOptions(seed=1, firmware_spin_us=bad)  # type: ignore[arg-type]

@@ -109,9 +109,9 @@ def test_bad_use_is_rejected_with_clear_errors():
         ch.push("station", b"x", 1.0)
     with pytest.raises(ValueError, match="unknown radio endpoint 'robot9'"):
         ch.push("robot9", b"x", 3.0)
-    with pytest.raises(ValueError, match="baud must be a positive integer"):
+    with pytest.raises(ValueError, match="baud must be > 0 bit/s"):
         RadioConfig(baud=0)
-    with pytest.raises(ValueError, match="packet_loss_prob is a probability"):
+    with pytest.raises(ValueError, match=r"packet_loss_prob must be in \[0, 1\]"):
         RadioConfig(packet_loss_prob=2.0)
     with pytest.raises(ValueError, match="topology"):
         RadioConfig(topology="mesh")

@@ -88,8 +88,9 @@ def test_cli_reports_a_bad_scenario_in_one_line_with_exit_status_2(tmp_path: Pat
     assert not (tmp_path / "out" / "report.json").exists()
 
 
-@pytest.mark.parametrize(("value", "text"), [("-5", "must be >= 0"), ("many", "not an integer"),
-                                             ("100001", "firmware_spin_us must be a whole number 0..100000")])
+@pytest.mark.parametrize(("value", "text"), [("-5", "must be a whole number >= 0"),
+                                             ("many", "must be a whole number >= 0"),
+                                             ("100001", "firmware_spin_us must be in [0, 100000]")])
 def test_cli_refuses_a_bad_spin_in_one_line_and_runs_nothing(tmp_path: Path, value: str, text: str) -> None:
     result = subprocess.run([sys.executable, "-m", "hil", "run", "fig6_escort", "--out", str(tmp_path / "out"),
                              "--spin-us", value], capture_output=True, text=True, timeout=60, cwd=REPO, check=False)

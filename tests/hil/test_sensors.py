@@ -123,9 +123,9 @@ def test_sensor_config_from_dict_sets_fields_and_rejects_bad_ones():
         SensorConfig.from_dict({"uwb": {"sigma": 0.1}})
     with pytest.raises(ValueError, match="sigma_m must be >= 0"):
         SensorConfig.from_dict({"uwb": {"sigma_m": -0.1}})
-    with pytest.raises(ValueError, match="dropout_prob is a probability"):
+    with pytest.raises(ValueError, match=r"dropout_prob must be in \[0, 1\]"):
         SensorConfig.from_dict({"uwb": {"dropout_prob": 1.5}})
     with pytest.raises(ValueError, match="rate_hz must be > 0"):
         SensorConfig.from_dict({"compass": {"rate_hz": 0}})
-    with pytest.raises(ValueError, match="must be a finite number"):
+    with pytest.raises(ValueError, match="latency_s must be a number"):
         SensorConfig.from_dict({"uwb": {"latency_s": "fast"}})

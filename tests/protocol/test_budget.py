@@ -61,7 +61,7 @@ def test_budget_cli_prints_the_figures_and_rejects_bad_input_without_traceback()
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert run.returncode == 0 and "7236 B/s" in run.stdout and "125.6 %" in run.stdout
     bad = subprocess.run(cmd[:-1] + ["0"], capture_output=True, text=True, timeout=60)
-    assert bad.returncode == 2 and "rate_hz" in bad.stderr and "Traceback" not in bad.stderr
+    assert bad.returncode == 2 and "--rate-hz" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_a_separate_telemetry_rate_counts_only_the_robot_state_at_that_rate():

@@ -89,7 +89,7 @@ def test_text_or_list_or_bool_instead_of_a_number_is_rejected_naming_the_field(k
         # Signed beta has no 1/sin(beta) singularity, but p = q with beta = 0 puts robots 2 and 3 on one spot.
         ({"p_m": 2.0, "q_m": 2.0, "beta_deg": 0.0}, True, "robots 2 and 3 would be 0 m apart"),
         ({"p_m": 2.0, "q_m": 2.0, "beta_deg": -180.0}, True, "robot 1 on the centroid"),
-        ({"p_m": 1e200, "q_m": 2.0, "beta_deg": 60.0}, False, f"shape.p_m: must be in [-inf, {MAX_SHAPE_SIDE_M:g}]"),
+        ({"p_m": 1e200, "q_m": 2.0, "beta_deg": 60.0}, False, f"shape.p_m: must be in (0, {MAX_SHAPE_SIDE_M:g}]"),
         ({"p_m": 2.0, "q_m": -2.0, "beta_deg": 60.0}, False, "shape.q_m: must be > 0"),
         ({"p_m": 2.0, "q_m": 2.0, "beta_deg": 200.0}, False, "shape.beta_deg: must be in"),
         ({"p_m": 2.0, "q_m": 2.0, "beta_deg": -30.0}, False, "shape.beta_deg: must be in [0, 180]"),

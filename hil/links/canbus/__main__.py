@@ -10,26 +10,7 @@ import threading
 import time
 
 from hil.links.canbus.server import POLL_SLICE_S, BusServer
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0: {text!r}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0: {text!r}")
-    return value
+from station.validation import positive_float, positive_int
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -37,11 +18,11 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     serve = sub.add_parser("serve", help="run a bus server on a Unix SOCK_SEQPACKET path until SIGINT/SIGTERM")
     serve.add_argument("path", help="socket path (at most 107 bytes)")
-    serve.add_argument("--bitrate", type=_positive_int, help="nominal bitrate in bit/s (default: no delay)")
-    serve.add_argument("--data-bitrate", type=_positive_int, help="data-phase bitrate of BRS frames in bit/s")
+    serve.add_argument("--bitrate", type=positive_int, help="nominal bitrate in bit/s (default: no delay)")
+    serve.add_argument("--data-bitrate", type=positive_int, help="data-phase bitrate of BRS frames in bit/s")
     serve.add_argument("--log", help="append a candump -L log to this file")
     serve.add_argument("--channel-name", default="vcan0", help="channel name in the log (default vcan0)")
-    serve.add_argument("--duration", type=_positive_float, help="stop after this many seconds")
+    serve.add_argument("--duration", type=positive_float, help="stop after this many seconds")
     args = parser.parse_args(argv)
 
     try:
