@@ -36,7 +36,7 @@ firmware-tests: $(FW_TEST_BINS)
 test-fw-host: setup $(FW_TEST_BINS)
 	@$(PY) tests/run_unity.py --label host $(FW_TEST_BINS)
 
-cppcheck: apt
+cppcheck: apt | $(FW_GENERATED)
 	@cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,portability,performance \
 	  --inline-suppr --suppress=missingIncludeSystem --suppress=toomanyconfigs $(FW_INC) -Ihil/native firmware/core firmware/ports hil/native \
 	  && echo "cppcheck: clean"

@@ -3,9 +3,13 @@
 #   build/generated/python/     clusterspace.py, linked into the .venv's pymavlink/dialects/v20 (and v10) so that
 #                               mavutil.mavlink_connection(url, dialect="clusterspace") and mavlogdump.py --dialect work
 #   build/generated/c/cs_vectors.h   the shared test vectors of protocol/vectors/ as C data (no file I/O in tests)
-# Generation reruns only when the XML (or this file) changes. Nothing generated is committed.
+#   build/generated/c/cs_constants.h the shared facts of protocol/constants.toml and the XML's CS_* enums as C macros
+#                               (protocol/tools/gen_constants.py; the station and the HIL read the same two files)
+# Generation reruns only when the XML, constants.toml (or this file) changes. Nothing generated is committed.
 
 PROTO_XML       := protocol/clusterspace.xml
+PROTO_CONSTANTS := protocol/constants.toml
+PROTO_CONST_H   := $(BUILD)/generated/c/cs_constants.h
 PROTO_GEN       := $(BUILD)/generated
 PROTO_STAMP     := $(STAMPS)/mavgen
 PROTO_PY_STAMP  := $(STAMPS)/mavgen-dialect-link
@@ -14,7 +18,8 @@ PROTO_VEC_H     := $(PROTO_GEN)/c/cs_vectors.h
 # Ask the installed pymavlink where it lives (python version independent).
 PROTO_PYMAVLINK  = $$($(PY) -c 'import os, pymavlink; print(os.path.dirname(pymavlink.__file__))')
 
-$(PROTO_STAMP): $(PROTO_XML) protocol/protocol.mk | $(VENV)/.stamp
+$(PROTO_STAMP): $(PROTO_XML) $(PROTO_CONSTANTS) protocol/tools/gen_constants.py station/constants.py protocol/protocol.mk \
+    | $(VENV)/.stamp
 	@echo "mavgen: generating the clusterspace dialect (C and Python) into $(PROTO_GEN)"
 	@rm -rf $(PROTO_GEN)/xml $(PROTO_GEN)/c $(PROTO_GEN)/python && mkdir -p $(PROTO_GEN)/xml $(PROTO_GEN)/python $(STAMPS)
 	@pm=$(PROTO_PYMAVLINK); cp $(PROTO_XML) $$pm/dialects/v20/common.xml $$pm/dialects/v20/standard.xml \
@@ -25,6 +30,7 @@ $(PROTO_STAMP): $(PROTO_XML) protocol/protocol.mk | $(VENV)/.stamp
 	@$(PY) -m pymavlink.tools.mavgen --lang=Python3 --wire-protocol=2.0 --strict-units \
 	  -o $(PROTO_GEN)/python/clusterspace.py $(PROTO_GEN)/xml/clusterspace.xml >$(PROTO_GEN)/mavgen-py.log 2>&1 \
 	  || { cat $(PROTO_GEN)/mavgen-py.log; exit 1; }
+	@$(PY) protocol/tools/gen_constants.py --out $(PROTO_CONST_H)
 	@touch $@
 
 # The .venv may be recreated without the XML changing: relink then, without regenerating.

@@ -21,6 +21,7 @@ from types import FrameType
 from typing import NoReturn, TextIO
 
 from station.clock import WallClock
+from station.constants import MAX_COMMANDED_ROBOTS, STATION_RATE_HZ
 from station.link import Link, LinkError, open_link
 from station.link.keys import KeyFileError, load_key_file
 from station.missions import MissionError, load_mission
@@ -49,8 +50,9 @@ def _robot_ids(text: str) -> tuple[int, ...]:
         ids = tuple(int(part) for part in text.split(","))
     except ValueError:
         ids = ()
-    if len(ids) != 3 or len(set(ids)) != 3 or not all(1 <= i <= 4 for i in ids):
-        raise argparse.ArgumentTypeError(f"must be three distinct system ids in 1..4 like 1,2,3, got {text!r}")
+    if len(ids) != 3 or len(set(ids)) != 3 or not all(1 <= i <= MAX_COMMANDED_ROBOTS for i in ids):
+        raise argparse.ArgumentTypeError(f"must be three distinct system ids in 1..{MAX_COMMANDED_ROBOTS} like 1,2,3, "
+                                         f"got {text!r}")
     return ids
 
 
@@ -65,7 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--key-file", metavar="F", help="32-byte signing key, mode 0600 (python -m station.link.keygen F)")
     p.add_argument("--insecure-unsigned", action="store_true", help="no signing at all (testing only)")
     p.add_argument("--log", metavar="DIR", help="write the .tlog of every message sent and received into DIR")
-    p.add_argument("--rate-hz", type=positive_float, default=20.0, metavar="N", help="control rate (default 20)")
+    p.add_argument("--rate-hz", type=positive_float, default=float(STATION_RATE_HZ), metavar="N",
+                   help=f"control rate (default {STATION_RATE_HZ})")
     p.add_argument("--duration", type=positive_float, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
     p.add_argument("--robot-ids", type=_robot_ids, default=(1, 2, 3), metavar="A,B,C",
                    help="MAVLink system ids of robots 1, 2, 3 (default 1,2,3)")

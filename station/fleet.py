@@ -10,10 +10,10 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["ARM_STATES", "CS_ROBOT_STATUS_ARMED", "CS_ROBOT_STATUS_FAILSAFE", "RobotStatus", "RobotTrack"]
+from station.constants import STATUS_ARMED
 
-CS_ROBOT_STATUS_FAILSAFE = 1
-CS_ROBOT_STATUS_ARMED = 16
+__all__ = ["ARM_STATES", "RobotStatus", "RobotTrack"]
+
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_TEMPORARILY_REJECTED = 1
@@ -80,7 +80,7 @@ class RobotTrack:
         self.states_received += 1
         self.rx_rejected = {"crc": int(msg.rx_crc_errors), "unsigned": int(msg.rx_unsigned),
                             "bad_signature": int(msg.rx_bad_signature), "replayed": int(msg.rx_replayed)}
-        armed_bit = bool(self.status_flags & CS_ROBOT_STATUS_ARMED)
+        armed_bit = bool(self.status_flags & STATUS_ARMED)
         if armed_bit:
             self.seen_armed_bit = True
             self.arm_state = "armed"

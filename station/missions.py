@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from station.cluster import REGULATED_NAMES, SingularConfigurationError, check_shape, inverse
+from station.constants import OBSTACLE_LIST_CAPACITY, ROBOT
 from station.control import PidGains
 from station.tracker import TargetEstimate, TrackerConfig
 from station.trajectory import TrajectoryLimits
@@ -65,13 +66,12 @@ EXAMPLES_DIR = Path(__file__).with_name("missions")
 SPEED_CONFIDENCE = 4.0
 # ... and only after this many fixes since the tracker (re)started (its first velocities are noise).
 HEADING_MIN_FIXES = 10
-OBSTACLE_LIST_CAPACITY = 8  # CS_OBSTACLE list capacity of the firmware (CS_AVOIDANCE_MAX_OBSTACLES)
 MAX_STATIC_OBSTACLES = OBSTACLE_LIST_CAPACITY - 1  # one entry is the target
 DEFAULT_TARGET_INFLUENCE_RADIUS_M = 1.0
 DEFAULT_TARGET_COLLISION_RADIUS_M = 0.6
-# Formation sides: robots closer than two body radii (0.25 m each, firmware CS_ROBOT_BODY_RADIUS_M) touch; sides
-# beyond a kilometre are no formation (and p^2 overflows for absurd values, turning the kinematics into NaN).
-MIN_ROBOT_SPACING_M = 0.5
+# Formation sides: robots closer than two body radii (protocol/constants.toml) touch; sides beyond a kilometre are
+# no formation (and p^2 overflows for absurd values, turning the kinematics into NaN).
+MIN_ROBOT_SPACING_M = 2.0 * ROBOT.body_radius_m
 MAX_SHAPE_SIDE_M = 1000.0
 # Gains: the loop integrates its command once per cycle, so the error shrinks by (1 - kp dt) per cycle: at 20 Hz it
 # rings above kp = 20 /s and diverges above 40 /s. 10 /s keeps a factor two for the link's delay and for faster

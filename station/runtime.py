@@ -29,8 +29,15 @@ from typing import Any
 import numpy as np
 
 from station.clock import Clock
+from station.constants import (
+    MAX_COMMANDED_ROBOTS,
+    POSITIONING_SYSTEM_ID,
+    STATION_RATE_HZ,
+    STATUS_ARMED,
+    STATUS_ESTIMATOR_DEGRADED,
+)
 from station.cycle import ClusterStation, StepResult
-from station.fleet import CS_ROBOT_STATUS_ARMED, MAV_CMD_COMPONENT_ARM_DISARM, RobotStatus, RobotTrack
+from station.fleet import MAV_CMD_COMPONENT_ARM_DISARM, RobotStatus, RobotTrack
 from station.link import Link, LinkCounters, LinkError
 from station.link.codec import dialect
 from station.missions import Mission
@@ -40,10 +47,7 @@ from station.validation import check_settings, setting
 __all__ = ["POSITIONING_SYSTEM_ID", "RUNTIME_PHASES", "RuntimeConfig", "RuntimeStatus", "StationRuntime",
            "station_unsigned_msgids"]
 
-POSITIONING_SYSTEM_ID = 250  # sender of CS_TARGET_FIX
-MAX_VELOCITY_ELEMENTS = 4  # CS_VELOCITY_CMD carries robots 1..4
 MAX_EVENTS = 200  # operator messages kept for the status/report (oldest dropped)
-CS_ROBOT_STATUS_ESTIMATOR_DEGRADED = 8
 ARM_WAIT_STATES = ("unknown", "pending")  # arm states in which a returning robot is not yet ready to drive
 # Arm states of the robots stop() disarms. Pending or unanswered: the robot may have armed and its answer be lost or on
 # the way (a slow link); disarming one that is not armed does nothing, leaving one armed leaves it to its watchdog.
@@ -60,7 +64,7 @@ _LOGGER = logging.getLogger("station.runtime")
 class RuntimeConfig:
     """Rates and limits of the loop (all > 0). See StationRuntime."""
 
-    rate_hz: float = setting(20.0, positive=True, unit="Hz")
+    rate_hz: float = setting(float(STATION_RATE_HZ), positive=True, unit="Hz")
     obstacle_rate_hz: float = setting(2.0, positive=True, unit="Hz")
     heartbeat_rate_hz: float = setting(1.0, positive=True, unit="Hz")
     silent_after_s: float = setting(1.0, positive=True, unit="s")
@@ -147,8 +151,8 @@ class StationRuntime:
                  config: RuntimeConfig | None = None, log: Callable[[str], None] | None = None) -> None:
         ids = tuple(robot_ids)
         if len(ids) != 3 or len(set(ids)) != 3 or not all(
-                isinstance(i, int) and not isinstance(i, bool) and 1 <= i <= MAX_VELOCITY_ELEMENTS for i in ids):
-            raise ValueError(f"robot_ids: need 3 distinct system ids in 1..{MAX_VELOCITY_ELEMENTS}, got {robot_ids!r}")
+                isinstance(i, int) and not isinstance(i, bool) and 1 <= i <= MAX_COMMANDED_ROBOTS for i in ids):
+            raise ValueError(f"robot_ids: need 3 distinct system ids in 1..{MAX_COMMANDED_ROBOTS}, got {robot_ids!r}")
         if not isinstance(clock, Clock):
             raise ValueError(f"clock: must provide now_s, sleep_until and signing_timestamp_10us, got {clock!r}")
         self.link = link
@@ -307,7 +311,7 @@ class StationRuntime:
                 continue
             kind, src = msg.get_type(), msg.get_srcSystem()
             self._received[kind] += 1
-            if kind == "CS_ROBOT_STATE" and src in pending and not int(msg.status) & CS_ROBOT_STATUS_ARMED:
+            if kind == "CS_ROBOT_STATE" and src in pending and not int(msg.status) & STATUS_ARMED:
                 pending.discard(src)
         return pending
 
@@ -387,7 +391,7 @@ class StationRuntime:
     def _unready(self) -> tuple[int, ...]:
         """Robots heard but not ready to drive: arming not settled (when the runtime arms) or position unknown."""
         return tuple(i for i in self.robot_ids if (self.config.arm and self._robots[i].arm_state in ARM_WAIT_STATES)
-                     or self._robots[i].status_flags & CS_ROBOT_STATUS_ESTIMATOR_DEGRADED)
+                     or self._robots[i].status_flags & STATUS_ESTIMATOR_DEGRADED)
 
     def _wait_ready(self, t: float, unready: tuple[int, ...], fix: tuple[float, float] | None) -> None:
         fault = "robot " + ", ".join(map(str, unready)) + " back: waiting for it to be armed and locate itself"
@@ -413,8 +417,8 @@ class StationRuntime:
         self._phase, self._fault = res.phase, res.fault
 
     def _send_velocities(self, t: float) -> None:
-        xdot = [0.0] * MAX_VELOCITY_ELEMENTS
-        ydot = [0.0] * MAX_VELOCITY_ELEMENTS
+        xdot = [0.0] * MAX_COMMANDED_ROBOTS
+        ydot = [0.0] * MAX_COMMANDED_ROBOTS
         for k, rid in enumerate(self.robot_ids):
             xdot[rid - 1], ydot[rid - 1] = float(self._commands[k, 0]), float(self._commands[k, 1])
         self._send(self._mav.MAVLink_cs_velocity_cmd_message(

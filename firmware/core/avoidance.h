@@ -14,8 +14,9 @@
 #define CS_AVOIDANCE_H
 
 #include "cs_common.h"
+#include "cs_constants.h"
 
-#define CS_AVOIDANCE_MAX_OBSTACLES 8u
+#define CS_AVOIDANCE_MAX_OBSTACLES CS_OBSTACLE_LIST_CAPACITY  ///< protocol/constants.toml [limits]
 /// Accepted ranges of an obstacle's fields (cs_obstacle_check): stretch factors nu, xi in [MIN, MAX]_STRETCH (their
 /// squares stay normal single-precision numbers, so d^2 is never 0/0), radii at most MAX_RADIUS_M, centre
 /// coordinates within +-MAX_COORD_M.

@@ -16,6 +16,7 @@
 #define CS_CANFD_STREAM_H
 
 #include "cs_common.h"
+#include "cs_constants.h"
 #include "hal.h"
 
 #define CS_CANFD_PROTOCOL_MAVLINK 1u
@@ -23,11 +24,8 @@
 #define CS_CANFD_MAX_PRIORITY 7u
 #define CS_CANFD_FRAMES_PER_PACKET 5u  ///< Frames one 280-byte MAVLink packet needs (ceil(280 / 64)).
 
-/// Suggested priorities (lower wins arbitration).
-#define CS_CANFD_PRIO_HIL 1u        ///< HIL lockstep sensors and actuators.
-#define CS_CANFD_PRIO_COMMAND 2u    ///< Velocity commands, COMMAND_LONG.
-#define CS_CANFD_PRIO_TELEMETRY 4u  ///< Robot state, obstacles.
-#define CS_CANFD_PRIO_BULK 6u       ///< Heartbeats, parameters.
+/// Priorities (lower wins arbitration): CS_CANFD_PRIO_HIL, _COMMAND, _TELEMETRY and _BULK of the generated
+/// cs_constants.h (enum CS_CAN_PRIORITY of clusterspace.xml; protocol/constants.toml says which message takes which).
 
 /// Builds the 29-bit identifier (with CS_CAN_EFF_FLAG). Fields are masked to their widths.
 uint32_t cs_canfd_make_id(uint8_t priority, bool start, uint8_t count, uint8_t node_id, uint8_t seq);

@@ -60,9 +60,6 @@ static uint8_t can_priority(uint32_t msgid) {
     if (msgid == MAVLINK_MSG_ID_CS_ROBOT_STATE) {
         return CS_CANFD_PRIO_TELEMETRY;
     }
-    if (msgid == MAVLINK_MSG_ID_COMMAND_ACK) {
-        return CS_CANFD_PRIO_COMMAND;
-    }
     return CS_CANFD_PRIO_BULK;
 }
 

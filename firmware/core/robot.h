@@ -25,13 +25,10 @@
 #include "velocity_track.h"
 #include "wheel_pid.h"
 
-/// Robot model constants (Pioneer P3-DX-like), shared with the HIL world.
-#define CS_WHEEL_RADIUS_M 0.0975f
-#define CS_TRACK_WIDTH_M 0.33f
-#define CS_ENCODER_COUNTS_PER_WHEEL_REV 19150.0f
-#define CS_MAX_WHEEL_SPEED_RADPS 12.0f
-#define CS_ROBOT_BODY_RADIUS_M 0.25f
-#define CS_CONTROL_RATE_HZ 100u
+/// The robot model constants (CS_WHEEL_RADIUS_M, CS_TRACK_WIDTH_M, CS_ENCODER_COUNTS_PER_WHEEL_REV,
+/// CS_MAX_WHEEL_SPEED_RADPS, CS_ROBOT_BODY_RADIUS_M) and CS_CONTROL_RATE_HZ come from protocol/constants.toml, the
+/// one source the HIL world uses too, through the generated cs_constants.h.
+#include "cs_constants.h"
 
 /// Status flag bits (cs_robot_status_t.flags).
 #define CS_ROBOT_FLAG_FAILSAFE 0x01u      ///< Watchdog: no valid command within WD_TIMEOUT; motors at zero.

@@ -9,12 +9,13 @@
 #define CS_SCHEDULER_H
 
 #include "cs_common.h"
+#include "cs_constants.h"
 
 #define CS_SCHEDULER_MAX_RATES 8u
-#define CS_SCHEDULER_BASE_HZ 100u  ///< The firmware's base tick (the control rate).
+#define CS_SCHEDULER_BASE_HZ CS_CONTROL_RATE_HZ  ///< The firmware's base tick (protocol/constants.toml).
 
 /// The rates in Hz the firmware runs (the link module and the ports share them).
-#define CS_RATE_CONTROL_HZ 100u
+#define CS_RATE_CONTROL_HZ CS_CONTROL_RATE_HZ
 #define CS_RATE_TELEMETRY_HZ 20u  ///< Its rate when added; cs_app sets it from TELEM_HZ (10 Hz by default).
 #define CS_RATE_HEARTBEAT_HZ 1u
 

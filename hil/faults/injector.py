@@ -25,6 +25,7 @@ from hil.faults.schedule import RADIO_FAULTS, Fault
 from hil.links.station_link import CanReceiver
 from hil.model.world import TARGET_ID
 from station.clock import SimClock
+from station.constants import STATION_SYSTEM_ID, STATUS_ARMED, STATUS_ESTIMATOR_DEGRADED, STATUS_FAILSAFE
 from station.link.codec import Parser, Verifier, dialect
 
 if TYPE_CHECKING:
@@ -34,10 +35,6 @@ if TYPE_CHECKING:
 
 __all__ = ["FaultInjector"]
 
-STATUS_FAILSAFE = 1
-STATUS_DEGRADED = 8
-STATUS_ARMED = 16
-STATION_SYSTEM_ID = 255
 READ_PARAMS_EVERY_S = 1.0
 
 
@@ -326,8 +323,8 @@ class FaultInjector:
         before = [err(x) for x in tel if f.start_s - 5.0 <= x.t_s < f.start_s]
         during = [err(x) for x in tel if f.start_s <= x.t_s < f.end_s]
         after = [err(x) for x in tel if f.end_s + 2.0 <= x.t_s < f.end_s + 5.0]
-        set_s = [x.t_s for x in tel if f.start_s <= x.t_s and x.status & STATUS_DEGRADED]
-        cleared = [x.t_s for x in tel if x.t_s >= f.end_s and not x.status & STATUS_DEGRADED]
+        set_s = [x.t_s for x in tel if f.start_s <= x.t_s and x.status & STATUS_ESTIMATOR_DEGRADED]
+        cleared = [x.t_s for x in tel if x.t_s >= f.end_s and not x.status & STATUS_ESTIMATOR_DEGRADED]
         return {"kind": f.kind, "robot": f.robot, "start_s": f.start_s, "end_s": f.end_s,
                 "degraded_from_s": set_s[0] if set_s else None, "degraded_cleared_s": cleared[0] if cleared else None,
                 "estimate_error_before_m": _mean(before), "estimate_error_max_during_m": max(during, default=None),

@@ -27,6 +27,7 @@ from hil.faults.schedule import ROGUE_CAN_NODE_ID, Fault
 from hil.links.canbus.model import CanBusModel
 from hil.links.radio import RadioChannel
 from hil.links.station_link import CanReceiver
+from station.constants import STATION_COMPONENT_ID, STATION_SYSTEM_ID
 from station.link import canfd
 from station.link.can_stream import priority_for
 from station.link.codec import IFLAG_SIGNED, Encoder, Parser, dialect
@@ -36,8 +37,6 @@ __all__ = ["ROGUE_ENDPOINT", "ROGUE_SEQ_BASE", "ROGUE_SYSTEM_ID", "RogueCounters
 ROGUE_ENDPOINT = "rogue"
 ROGUE_SYSTEM_ID = ROGUE_CAN_NODE_ID  # its MAVLink system id and, by default, its CAN node id
 ROGUE_SEQ_BASE = 40000  # far above the station's seq in a short run: a robot reporting it took a forged command
-STATION_SYSTEM_ID = 255
-STATION_COMPONENT_ID = 190
 REPLAYED_TYPES = ("CS_VELOCITY_CMD", "CS_OBSTACLE", "COMMAND_LONG", "PARAM_SET")
 RECORDED_PER_TYPE = 256
 MAV_CMD_COMPONENT_ARM_DISARM = 400

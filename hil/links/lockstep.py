@@ -16,9 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from hil import native
+from station.constants import POSITIONING_COMPONENT_ID, POSITIONING_SYSTEM_ID
 
-HIL_SYSTEM_ID = 250  # the HIL and the positioning system speak as system 250
-HIL_COMPONENT_ID = 1
+HIL_SYSTEM_ID = POSITIONING_SYSTEM_ID  # the HIL and the positioning system speak as one system
+HIL_COMPONENT_ID = POSITIONING_COMPONENT_ID
 MAX_ROBOTS = 8            # HIL_MAX_ROBOTS
 SAMPLE_FIELDS = 10        # HIL_SAMPLE_FIELDS
 ACTUATOR_FIELDS = 6       # HIL_ACTUATOR_FIELDS

@@ -1,16 +1,11 @@
 """Simulated world of the HIL harness: differential-drive robots, a target, static obstacles, collisions.
 
-The robot model is a Pioneer P3-DX-like differential-drive robot (the paper's testbed, Fig. 5). The constants are
-shared with the firmware defaults:
-
-- ``WHEEL_RADIUS_M = 0.0975``: wheel radius.
-- ``TRACK_WIDTH_M = 0.33``: distance between the two wheel contact points.
-- ``ENCODER_COUNTS_PER_WHEEL_REV = 19150``: a 500-line quadrature encoder on the motor behind a 38.3:1 gearbox
-  (500 * 38.3 = 19150 counts per wheel revolution).
-- ``MAX_WHEEL_SPEED_RADPS = 12.0``: wheel speed limit (12.0 * 0.0975 = 1.17 m/s at the rim).
-- ``MOTOR_TIME_CONSTANT_S = 0.08``: each wheel follows its command as a first-order lag; the steady-state wheel speed
-  is ``duty * MAX_WHEEL_SPEED_RADPS`` with ``duty`` in [-1, 1].
-- ``ROBOT_BODY_RADIUS_M = 0.25``: the robot body as a disc, for collision detection.
+The robot model is a Pioneer P3-DX-like differential-drive robot (the paper's testbed, Fig. 5). Its constants are
+the firmware's, from protocol/constants.toml [robot] (station.constants.ROBOT): ``WHEEL_RADIUS_M``, ``TRACK_WIDTH_M``
+(between the wheel contact points), ``ENCODER_COUNTS_PER_WHEEL_REV`` (a 500-line quadrature encoder behind a 38.3:1
+gearbox), ``MAX_WHEEL_SPEED_RADPS`` (at duty 1), ``MOTOR_TIME_CONSTANT_S`` (each wheel follows its command as a
+first-order lag; the steady-state wheel speed is ``duty * MAX_WHEEL_SPEED_RADPS`` with ``duty`` in [-1, 1]) and
+``ROBOT_BODY_RADIUS_M`` (the body as a disc, for collision detection).
 
 Integration: ``World.step(dt_s)`` splits ``dt_s`` into equal sub-steps of at most ``WorldConfig.physics_dt_s``
 (1 ms by default, 1 kHz). In each sub-step the lag is integrated exactly (the wheel speed relaxes exponentially to its
@@ -36,14 +31,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hil import native
+from station.constants import ROBOT
 from station.validation import check_number, check_settings, setting
 
-WHEEL_RADIUS_M = 0.0975
-TRACK_WIDTH_M = 0.33
-ENCODER_COUNTS_PER_WHEEL_REV = 19150
-MAX_WHEEL_SPEED_RADPS = 12.0
-MOTOR_TIME_CONSTANT_S = 0.08
-ROBOT_BODY_RADIUS_M = 0.25
+WHEEL_RADIUS_M = ROBOT.wheel_radius_m
+TRACK_WIDTH_M = ROBOT.track_width_m
+ENCODER_COUNTS_PER_WHEEL_REV = ROBOT.encoder_counts_per_wheel_rev
+MAX_WHEEL_SPEED_RADPS = ROBOT.max_wheel_speed_radps
+MOTOR_TIME_CONSTANT_S = ROBOT.motor_time_constant_s
+ROBOT_BODY_RADIUS_M = ROBOT.body_radius_m
 
 TARGET_ID = "target"
 

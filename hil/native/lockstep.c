@@ -12,8 +12,8 @@
 #include "mav_codec.h"
 #include "spin_backoff.h"
 
-#define HIL_SYSTEM_ID 250u
-#define HIL_COMPONENT_ID 1u
+#define HIL_SYSTEM_ID ((uint8_t)CS_SYSTEM_ID_POSITIONING)  /* the dialect's enum: clusterspace.xml */
+#define HIL_COMPONENT_ID ((uint8_t)CS_COMPONENT_ID_POSITIONING)
 #define RX_CHUNK 1024u
 /* Bounds of the wait loops, beside their deadlines: every pass either makes progress, yields the CPU (the first
    WAIT_SPIN_US of a collect) or sleeps in poll(). */

@@ -16,9 +16,10 @@ import numpy as np
 from hil.links.radio import RadioChannel, RadioConfig
 from hil.model.sensors import SensorConfig, Sensors
 from hil.model.world import Obstacle, SafetyMonitor, ScriptedTarget, World, line_trajectory
+from station.constants import CONTROL_PERIOD_S
 from station.validation import positive_float
 
-TICK_S = 0.01
+TICK_S = CONTROL_PERIOD_S
 
 
 def run(seconds: float) -> float:

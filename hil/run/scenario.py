@@ -61,6 +61,7 @@ from hil.model.world import (
     line_trajectory,
 )
 from station.cluster import handedness
+from station.constants import CONTROL_RATE_HZ, STATION_RATE_HZ
 from station.missions import EXAMPLES_DIR, Mission, MissionError, parse_mission
 from station.validation import Table, ValidationError
 
@@ -87,7 +88,7 @@ class CanConfig:
 class StationConfig:
     """The station in the loop: control rate and obstacle-list rate (Hz, on simulated time)."""
 
-    rate_hz: float = 20.0
+    rate_hz: float = float(STATION_RATE_HZ)
     obstacle_rate_hz: float = 2.0
 
 
@@ -379,12 +380,13 @@ def parse_scenario(data: dict[str, Any], source: str = "scenario", base: Path | 
                                           maximum=8_000_000)))
         can_t.finish()
         st = top.table("station", required=False)
-        station = StationConfig(rate_hz=st.number("rate_hz", default=20.0, minimum=1.0, maximum=100.0),
+        station = StationConfig(rate_hz=st.number("rate_hz", default=StationConfig.rate_hz, minimum=1.0,
+                                                 maximum=CONTROL_RATE_HZ),
                                 obstacle_rate_hz=st.number("obstacle_rate_hz", default=2.0, positive=True,
                                                            maximum=20.0))
         st.finish()
-        if abs(100.0 / station.rate_hz - round(100.0 / station.rate_hz)) > 1e-9:
-            st.fail("rate_hz", "must divide the firmware's 100 Hz tick (e.g. 10, 20, 50)")
+        if abs(CONTROL_RATE_HZ / station.rate_hz - round(CONTROL_RATE_HZ / station.rate_hz)) > 1e-9:
+            st.fail("rate_hz", f"must divide the firmware's {CONTROL_RATE_HZ} Hz tick (e.g. 10, 20, 50)")
         fw = top.table("firmware", required=False)
         params_t = fw.table("params", required=False)
         params = {k: params_t.number(k) for k in list(params_t.data)}

@@ -56,17 +56,22 @@ from hil.run.firmware import (
 )
 from hil.run.scenario import Scenario
 from station.clock import SimClock
+from station.constants import (
+    CONTROL_PERIOD_S,
+    CONTROL_PERIOD_US,
+    CONTROL_RATE_HZ,
+    STATION_COMPONENT_ID,
+    STATION_SYSTEM_ID,
+    STATUS_FAILSAFE,
+    STATUS_INSIDE_COLLISION_RADIUS,
+)
 from station.link.codec import Encoder, Verifier, dialect
 from station.link.keys import create_key_file, load_key_file
 from station.runtime import RuntimeConfig, RuntimeStatus, StationRuntime, station_unsigned_msgids
 from station.validation import check_choice, check_number
 
-TICK_US = 10_000
-TICK_S = TICK_US / 1e6
-STATION_SYSTEM_ID = 255
-STATION_COMPONENT_ID = 190
-CS_ROBOT_STATUS_FAILSAFE = 1
-CS_ROBOT_STATUS_INSIDE_COLLISION_RADIUS = 4
+TICK_US = CONTROL_PERIOD_US
+TICK_S = CONTROL_PERIOD_S
 MAX_READS_PER_WAIT = 10_000
 
 
@@ -154,7 +159,7 @@ class Simulation:
         self.sim_time_s = 0.0
         self._robots: list[_Robot] = []
         self._can_log: TextIO | None = None
-        self._station_every = int(round(100.0 / self.scenario.station.rate_hz))
+        self._station_every = int(round(CONTROL_RATE_HZ / self.scenario.station.rate_hz))
         self.final_status: RuntimeStatus | None = None
         self.wall_breakdown_s: dict[str, float] = {}
         sc = self.scenario
@@ -525,13 +530,13 @@ class Simulation:
         return out
 
     def _note_status(self, robot: _Robot, status: int, t: float) -> None:
-        failsafe = bool(status & CS_ROBOT_STATUS_FAILSAFE)
+        failsafe = bool(status & STATUS_FAILSAFE)
         if not failsafe:
             robot.failsafe_seen_clear = True
-        elif robot.failsafe_seen_clear and not robot.status & CS_ROBOT_STATUS_FAILSAFE:
+        elif robot.failsafe_seen_clear and not robot.status & STATUS_FAILSAFE:
             robot.failsafe_events += 1
             self.recording.events.append((t, f"robot {robot.index + 1} entered failsafe"))
-        if status & CS_ROBOT_STATUS_INSIDE_COLLISION_RADIUS:
+        if status & STATUS_INSIDE_COLLISION_RADIUS:
             robot.emergency_ticks += 1
         robot.status = status
 

@@ -14,14 +14,13 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
+from station.constants import STATION_COMPONENT_ID, STATION_SYSTEM_ID
 from station.link.base import Link, LinkClosed, LinkCounters, LinkError, LinkTimeout
 from station.link.codec import Encoder, Verifier, unix_timestamp_10us
 from station.link.keys import load_key_file
 
 __all__ = ["Link", "LinkClosed", "LinkCounters", "LinkError", "LinkTimeout", "open_link"]
 
-STATION_SYSTEM_ID = 255
-STATION_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER
 
 
 def open_link(

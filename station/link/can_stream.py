@@ -7,21 +7,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from station.constants import can_priority
 from station.link import canfd
 from station.link.base import Link, LinkError
 from station.link.codec import Encoder, Parser, Verifier, dialect
 
 
 def priority_for(msgid: int | None) -> int:
-    """CAN priority of a message id: HIL lockstep first, then commands, telemetry, everything else."""
-    d = dialect()
-    if msgid in (d.MAVLINK_MSG_ID_CS_HIL_SENSORS, d.MAVLINK_MSG_ID_CS_HIL_ACTUATORS):
-        return canfd.PRIO_HIL
-    if msgid in (d.MAVLINK_MSG_ID_CS_VELOCITY_CMD, d.MAVLINK_MSG_ID_COMMAND_LONG):
-        return canfd.PRIO_COMMAND
-    if msgid in (d.MAVLINK_MSG_ID_CS_ROBOT_STATE, d.MAVLINK_MSG_ID_CS_OBSTACLE):
-        return canfd.PRIO_TELEMETRY
-    return canfd.PRIO_BULK
+    """CAN priority of a message id (protocol/constants.toml [can_priority]; unknown and None: BULK)."""
+    message = dialect().mavlink_map.get(msgid) if msgid is not None else None
+    return can_priority(message.msgname if message is not None else None)
 
 
 class CanStreamLink(Link):

@@ -8,6 +8,7 @@ robot says it wrote. Every wait is bounded; every robot started is ended by its 
 from __future__ import annotations
 
 import contextlib
+import math
 import re
 import socket
 import subprocess
@@ -17,6 +18,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from station.constants import (
+    CONTROL_PERIOD_S,
+    CONTROL_PERIOD_US,
+    POSITIONING_SYSTEM_ID,
+    STATION_COMPONENT_ID,
+    STATION_SYSTEM_ID,
+)
+from station.constants import ROBOT as MODEL
 from station.link.codec import Encoder, Parser, Verifier, dialect
 from station.link.keys import create_key_file
 from tests.firmware.qemu_support import read_exactly, stop_process
@@ -27,12 +36,13 @@ PARAMS_C = REPO / "firmware" / "core" / "params.c"
 BUILD_TIMEOUT_S = 300.0
 IO_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 5.0  # for waits of the tests themselves
-STEP_US = 10_000
-HIL_SYSID = 250
-STATION_SYSID = 255
-STATION_COMPID = 190
-COUNTS_PER_RADPS_STEP = 19150.0 / (2 * 3.141592653589793) * 0.01  # encoder counts per (rad/s * 10 ms)
-MAX_WHEEL_RADPS = 12.0
+STEP_US = CONTROL_PERIOD_US
+HIL_SYSID = POSITIONING_SYSTEM_ID
+STATION_SYSID = STATION_SYSTEM_ID
+STATION_COMPID = STATION_COMPONENT_ID
+# encoder counts per (rad/s * one step)
+COUNTS_PER_RADPS_STEP = MODEL.encoder_counts_per_wheel_rev / (2 * math.pi) * CONTROL_PERIOD_S
+MAX_WHEEL_RADPS = MODEL.max_wheel_speed_radps
 
 
 def build_robot() -> None:

@@ -13,6 +13,7 @@ import time
 import can
 import pytest
 
+from station.constants import CAN_PRIORITY
 from station.link import open_link
 from station.link.codec import Encoder, Parser, Verifier, dialect
 from tests.protocol.test_link import free_port
@@ -128,7 +129,7 @@ def test_can_link_ignores_a_rogue_nodes_broken_and_foreign_frames_and_still_take
 
         segmenter = canfd.Segmenter(9)
         for packet in (unsigned_state(1), signed_state(1, 500, key=ROGUE_KEY), bad_crc(signed_state(1, 600))):
-            for f in segmenter.segment(packet, canfd.PRIO_TELEMETRY):
+            for f in segmenter.segment(packet, CAN_PRIORITY["TELEMETRY"]):
                 frame(f.arbitration_id, f.data)
         assert drain(station) == []
         c = station.counters

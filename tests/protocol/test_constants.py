@@ -1,0 +1,123 @@
+"""The shared facts have one source (protocol/constants.toml and the CS_* enums of protocol/clusterspace.xml): the
+firmware's compiled view, the generated pymavlink dialect, the HIL and the station all hold the values read from it,
+and on the bus the firmware and the station send every message at the CAN priority the table gives it."""
+
+from __future__ import annotations
+
+import subprocess
+import tomllib
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hil.links.lockstep import HIL_COMPONENT_ID, HIL_SYSTEM_ID
+from hil.model.world import RobotParams
+from hil.run.firmware import HOST_BINARY
+from hil.run.scenario import load_scenario
+from hil.run.sim import TICK_US, RunOptions, Simulation
+from station import constants as c
+from station.link.can_stream import priority_for
+from station.link.codec import dialect
+
+REPO = Path(__file__).resolve().parents[2]
+GENERATED_C = REPO / "build" / "generated" / "c"
+PROBE = r"""
+#include <stdio.h>
+#include "avoidance.h"
+#include "canfd_stream.h"
+#include "cs_mavlink.h"
+#include "robot.h"
+#include "scheduler.h"
+int main(void) {
+    printf("wheel_radius_m %.17g\n", (double)CS_WHEEL_RADIUS_M);
+    printf("track_width_m %.17g\n", (double)CS_TRACK_WIDTH_M);
+    printf("encoder_counts_per_wheel_rev %.17g\n", (double)CS_ENCODER_COUNTS_PER_WHEEL_REV);
+    printf("max_wheel_speed_radps %.17g\n", (double)CS_MAX_WHEEL_SPEED_RADPS);
+    printf("body_radius_m %.17g\n", (double)CS_ROBOT_BODY_RADIUS_M);
+    printf("control_rate_hz %u\n", (unsigned)CS_CONTROL_RATE_HZ);
+    printf("scheduler_base_hz %u\n", (unsigned)CS_SCHEDULER_BASE_HZ);
+    printf("control_period_us %u\n", (unsigned)CS_CONTROL_PERIOD_US);
+    printf("obstacles %u\n", (unsigned)CS_AVOIDANCE_MAX_OBSTACLES);
+    printf("prio_hil %u\nprio_command %u\nprio_telemetry %u\nprio_bulk %u\n", (unsigned)CS_CANFD_PRIO_HIL,
+           (unsigned)CS_CANFD_PRIO_COMMAND, (unsigned)CS_CANFD_PRIO_TELEMETRY, (unsigned)CS_CANFD_PRIO_BULK);
+    printf("station %u\npositioning %u\n", (unsigned)CS_SYSTEM_ID_STATION, (unsigned)CS_SYSTEM_ID_POSITIONING);
+    printf("failsafe %u\narmed %u\n", (unsigned)CS_ROBOT_STATUS_FAILSAFE, (unsigned)CS_ROBOT_STATUS_ARMED);
+    return 0;
+}
+"""
+
+
+def _firmware_view(tmp_path: Path) -> dict[str, float]:
+    if not (GENERATED_C / "cs_constants.h").is_file():
+        pytest.fail("build/generated/c/cs_constants.h is missing: run `make protocol-generate` (make test does)")
+    src = tmp_path / "probe.c"
+    src.write_text(PROBE)
+    exe = tmp_path / "probe"
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", "-Ifirmware/core", "-Ifirmware/hal", f"-I{GENERATED_C}",
+                    str(src), "-o", str(exe)], cwd=REPO, check=True, capture_output=True, timeout=120)
+    out = subprocess.run([str(exe)], check=True, capture_output=True, text=True, timeout=30).stdout
+    return {name: float(value) for name, value in (line.split() for line in out.splitlines())}
+
+
+def test_the_compiled_firmware_sees_the_values_of_the_protocol_files(tmp_path: Path) -> None:
+    fw = _firmware_view(tmp_path)
+    toml = tomllib.loads((REPO / "protocol" / "constants.toml").read_text())
+    for name, value in toml["robot"].items():
+        if name != "motor_time_constant_s":  # the firmware does not model its motors
+            assert fw[name] == float(np.float32(value)), name
+    assert fw["control_period_us"] == toml["timing"]["control_period_us"] == c.CONTROL_PERIOD_US == TICK_US
+    assert fw["control_rate_hz"] == fw["scheduler_base_hz"] == c.CONTROL_RATE_HZ == 100
+    assert fw["obstacles"] == c.OBSTACLE_LIST_CAPACITY == toml["limits"]["obstacle_list_capacity"]
+    assert [fw[f"prio_{k}"] for k in ("hil", "command", "telemetry", "bulk")] == [1, 2, 4, 6]
+    assert (fw["station"], fw["positioning"]) == (c.STATION_SYSTEM_ID, c.POSITIONING_SYSTEM_ID) == (255, 250)
+    assert (fw["failsafe"], fw["armed"]) == (c.STATUS_FAILSAFE, c.STATUS_ARMED)
+
+
+def test_python_sides_read_the_same_values() -> None:
+    d = dialect()
+    assert c.ROBOT_STATUS == {k.removeprefix("CS_ROBOT_STATUS_"): v for k, v in vars(d).items()
+                              if k.startswith("CS_ROBOT_STATUS_") and k != "CS_ROBOT_STATUS_ENUM_END"}
+    assert c.CAN_PRIORITY == {"HIL": d.CS_CAN_PRIORITY_HIL, "COMMAND": d.CS_CAN_PRIORITY_COMMAND,
+                              "TELEMETRY": d.CS_CAN_PRIORITY_TELEMETRY, "BULK": d.CS_CAN_PRIORITY_BULK}
+    assert (c.STATION_SYSTEM_ID, c.STATION_COMPONENT_ID) == (d.CS_SYSTEM_ID_STATION, d.MAV_COMP_ID_MISSIONPLANNER)
+    assert (HIL_SYSTEM_ID, HIL_COMPONENT_ID) == (d.CS_SYSTEM_ID_POSITIONING, d.CS_COMPONENT_ID_POSITIONING)
+    assert c.MAX_COMMANDED_ROBOTS == len(d.MAVLink_cs_velocity_cmd_message(0, [0.0] * 4, [0.0] * 4, 0, 1).xdot_mps)
+    model = RobotParams()
+    assert (model.wheel_radius_m, model.track_width_m, model.encoder_counts_per_wheel_rev,
+            model.max_wheel_speed_radps, model.motor_time_constant_s, model.body_radius_m) == (
+        c.ROBOT.wheel_radius_m, c.ROBOT.track_width_m, c.ROBOT.encoder_counts_per_wheel_rev,
+        c.ROBOT.max_wheel_speed_radps, c.ROBOT.motor_time_constant_s, c.ROBOT.body_radius_m)
+    table = {"CS_HIL_SENSORS": 1, "CS_HIL_ACTUATORS": 1, "CS_VELOCITY_CMD": 2, "COMMAND_LONG": 2, "CS_ROBOT_STATE": 4,
+             "CS_OBSTACLE": 4, "COMMAND_ACK": 6, "HEARTBEAT": 6, "PARAM_VALUE": 6, "PARAM_SET": 6, "CS_TARGET_FIX": 6}
+    for name, prio in table.items():
+        assert priority_for(getattr(d, f"MAVLINK_MSG_ID_{name}")) == prio == c.can_priority(name), name
+    assert priority_for(None) == priority_for(123456) == c.CAN_PRIORITY["BULK"]
+
+
+def _frames_by_message(can_log: Path) -> dict[tuple[int, str], set[int]]:
+    """(source node, message name) -> the priorities of the start frames that carried it, from a candump -L log."""
+    d = dialect()
+    out: dict[tuple[int, str], set[int]] = {}
+    for line in can_log.read_text().splitlines():
+        ident, body = line.split()[2].split("##")
+        can_id, data = int(ident, 16), bytes.fromhex(body[1:])
+        if not can_id & (1 << 23) or data[0] != 0xFD:
+            continue  # a continuation frame, or not a MAVLink 2 packet start
+        msgid = int.from_bytes(data[7:10], "little")
+        out.setdefault(((can_id >> 8) & 0xFF, d.mavlink_map[msgid].msgname), set()).add((can_id >> 26) & 0x7)
+    return out
+
+
+@pytest.mark.skipif(not HOST_BINARY.is_file(), reason="needs build/host/robot (make firmware)")
+def test_firmware_and_station_send_each_message_at_its_priority_on_the_bus(tmp_path: Path) -> None:
+    scenario = replace(load_scenario("fig6_escort"), firmware_params={"TELEM_HZ": 10.0})  # a PARAM_SET to answer
+    Simulation(scenario, RunOptions(seed=1, link="can", out_dir=tmp_path, duration_s=3.0)).run()
+    seen = _frames_by_message(tmp_path / "can.log")
+    robots = {name for node, name in seen if node in (1, 2, 3)}
+    station = {name for node, name in seen if node == c.STATION_SYSTEM_ID}
+    assert {"CS_ROBOT_STATE", "HEARTBEAT", "COMMAND_ACK", "PARAM_VALUE"} <= robots, robots
+    assert {"CS_VELOCITY_CMD", "CS_OBSTACLE", "COMMAND_LONG", "HEARTBEAT", "PARAM_SET"} <= station, station
+    for (node, name), priorities in seen.items():
+        assert priorities == {c.can_priority(name)}, (node, name, priorities)
