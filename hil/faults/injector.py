@@ -1,41 +1,78 @@
-"""Runs a scenario's fault schedule (hil.faults.schedule) inside a lockstep Simulation and measures what each fault did.
+"""Runs a scenario's fault schedule (hil.faults.schedule) inside a lockstep run and measures what each fault did.
 
-The Simulation calls the hooks (all on simulated time): ``before_tick`` (radio loss on/off, firmware kill and
-restart, the rogue node, the parameter read-back), ``filter_uwb`` (UWB and target-fix outages),
-``station_running`` (station kill), ``delivered`` / ``sent`` (taps on every robot's radio bytes or CAN frames, in
-and out) and ``actuated`` (each robot's CS_HIL_ACTUATORS). The taps decode what a robot receives with the robot's
-own signing policy (so they see the commands it accepts) and what it sends (its CS_ROBOT_STATE: status bits,
-cmd_seq, reject counters, pose estimate; its PARAM_VALUEs).
+The injector acts on the run only through the narrow ``RunControl`` interface: radio loss, killing and restarting a
+robot's firmware, a message from the station, ground truth, events, and the medium a rogue joins. The run calls the
+hooks (all on simulated time): ``before_tick`` (radio loss on/off, firmware kill and restart, the rogue node, the
+parameter read-back), ``filter_uwb`` (UWB and target-fix outages), ``station_running`` (station kill),
+``delivered`` / ``sent`` (taps on every robot's radio bytes or CAN frames, in and out) and ``actuated`` (each robot's
+CS_HIL_ACTUATORS). The taps decode what a robot receives with the robot's own signing policy (so they see the
+commands it accepts) and what it sends (its CS_ROBOT_STATE: status bits, cmd_seq, reject counters, pose estimate; its
+PARAM_VALUEs).
 
-``summary()`` is the report's "faults" block: the schedule, one measurement per fault (times in s, errors in m,
-speeds in m/s and rad/s, see ``_measure_*``), the rogue's counters, each robot's last reported reject counters and
+``summary(timeline)`` is the report's "faults" block: the schedule, one measurement per fault (times in s, errors in
+m, speeds in m/s and rad/s, see ``_measure_*``), the rogue's counters, each robot's last reported reject counters and
 the parameters read back.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from hil.faults.rogue import ROGUE_ENDPOINT, RogueNode
 from hil.faults.schedule import RADIO_FAULTS, Fault
+from hil.links.canbus.model import CanBusModel
+from hil.links.radio import RadioChannel
 from hil.links.station_link import CanReceiver
+from hil.model.sensors import UwbFix
 from hil.model.world import TARGET_ID
+from hil.report.record import EventKind, Timeline
 from station.clock import SimClock
 from station.constants import STATION_SYSTEM_ID, STATUS_ARMED, STATUS_ESTIMATOR_DEGRADED, STATUS_FAILSAFE
 from station.link.codec import Parser, Verifier, dialect
+from station.runtime import RuntimeStatus
 
-if TYPE_CHECKING:
-    from hil.model.sensors import UwbFix
-    from hil.run.sim import Simulation
-    from station.runtime import RuntimeStatus
-
-__all__ = ["FaultInjector"]
+__all__ = ["FaultInjector", "RunControl"]
 
 READ_PARAMS_EVERY_S = 1.0
+
+
+class RunControl(Protocol):
+    """What the injector may do to a run and read from it (the run implements it; robots are 0-based indices)."""
+
+    def set_radio_loss(self, prob: float | None) -> None:
+        """Packet loss of the radio from now on (None: the scenario's own)."""
+
+    def radio_packets(self) -> tuple[int, int, int] | None:
+        """The radio's (packets sent, packets lost, receivers per packet) so far; None without a radio."""
+
+    def kill_robot(self, index: int) -> int | None:
+        """End the robot's firmware now; its PID."""
+
+    def restart_robot(self, index: int) -> int | None:
+        """Start the robot's firmware anew; its PID."""
+
+    def send_from_station(self, msg: Any, t_s: float) -> None:
+        """Send one message from the station's end of the link at t_s (signed as the station)."""
+
+    def observe_station(self, observer: Callable[[Any], None]) -> None:
+        """Call observer with every message the station accepts."""
+
+    def true_position(self, index: int) -> tuple[float, float]:
+        """The robot's position now (ground truth, m)."""
+
+    def wheel_speed_radps(self, index: int) -> float:
+        """The robot's faster wheel's speed now (ground truth, rad/s)."""
+
+    def add_event(self, t_s: float, kind: EventKind, text: str, robot: int | None = None) -> None:
+        """Record an event of the run."""
+
+    def medium(self) -> tuple[RadioChannel | None, CanBusModel | None]:
+        """The radio channel or the CAN bus model the run carries its traffic on (the rogue joins it)."""
 
 
 @dataclass
@@ -100,7 +137,7 @@ class FaultInjector:
         self._rogue: RogueNode | None = None
         self._done: set[tuple[int, str]] = set()
         self._reads_sent = 0
-        self._sim: Simulation | None = None
+        self._control: RunControl | None = None
         self._logs: list[_RobotLog] = []
         self._taps: list[_Tap] = []
         # Station cycles: t, phase, target valid, target estimate (x, y), largest command (m/s), desired centroid.
@@ -116,19 +153,24 @@ class FaultInjector:
         """Endpoints the radio channel / CAN bus needs besides the station and the robots."""
         return [ROGUE_ENDPOINT] if any(f.kind == "rogue" for f in self.faults) else []
 
-    def attach(self, sim: Simulation, key: bytes, rogue_key: bytes) -> None:
-        """Bind to a set-up simulation (its radio or bus, station link, robots) before the first tick."""
-        self._sim = sim
-        n = len(sim.scenario.robots)
-        self._logs = [_RobotLog() for _ in range(n)]
-        self._taps = [self._new_tap(key) for _ in range(n)]
+    def attach(self, control: RunControl, robot_count: int, key: bytes, rogue_key: bytes) -> None:
+        """Bind to a set-up run of ``robot_count`` robots before the first tick."""
+        self._control = control
+        self._logs = [_RobotLog() for _ in range(robot_count)]
+        self._taps = [self._new_tap(key) for _ in range(robot_count)]
         self._key = key
-        sim.link.observers.append(self._station_message)
+        control.observe_station(self._station_message)
+        radio, canbus = control.medium()
         for f in self.faults:
             if f.kind == "rogue":
                 # The rogue signs on the network's time base, with the tick's time (plausible, fresh timestamps).
-                self._rogue = RogueNode(f, radio=sim.radio, canbus=sim.canbus, own_key=rogue_key,
+                self._rogue = RogueNode(f, radio=radio, canbus=canbus, own_key=rogue_key,
                                         clock_10us=self._signing_time_10us)
+
+    def _run(self) -> RunControl:
+        if self._control is None:
+            raise RuntimeError("FaultInjector: attach() it to a run first")
+        return self._control
 
     def _signing_time_10us(self) -> int:
         return SimClock(self._now_s).signing_timestamp_10us()
@@ -139,47 +181,45 @@ class FaultInjector:
 
     # -- hooks -----------------------------------------------------------------------------------------------
     def before_tick(self, t: float) -> None:
-        sim = self._sim
-        assert sim is not None
+        run = self._run()
         self._now_s = t
-        if sim.radio is not None:
+        packets = run.radio_packets()
+        if packets is not None:
             active = [f.loss_prob for f in self.faults if f.kind in RADIO_FAULTS and f.active(t)]
             loss = max(active) if active else None
             if loss != self._loss:
-                sim.radio.set_packet_loss(loss)
+                run.set_radio_loss(loss)
                 self._loss = loss
-                sim.recording.events.append((t, f"fault: radio packet loss {loss or 0.0:.0%}"))
+                run.add_event(t, EventKind.FAULT_RADIO_LOSS, f"fault: radio packet loss {loss or 0.0:.0%}")
             for i, f in enumerate(self.faults):
                 for edge, at in (("start", f.start_s), ("end", f.end_s)):
                     if f.kind in RADIO_FAULTS and t >= at - 1e-9 and (i, edge) not in self._radio_marks:
-                        c = sim.radio.counters
-                        self._radio_marks[(i, edge)] = (c.packets_sent, c.packets_lost)
+                        self._radio_marks[(i, edge)] = packets[:2]
         for i, f in enumerate(self.faults):
             if f.kind != "firmware_restart":
                 continue
             if t >= f.start_s - 1e-9 and (i, "kill") not in self._done:
                 self._done.add((i, "kill"))
-                self._pids[i] = [sim.kill_robot(f.robot - 1)]
-                sim.recording.events.append((t, f"fault: robot {f.robot} firmware killed"))
+                self._pids[i] = [run.kill_robot(f.robot - 1)]
+                run.add_event(t, EventKind.FAULT_FIRMWARE_KILLED, f"fault: robot {f.robot} firmware killed", f.robot)
             if t >= f.end_s - 1e-9 and (i, "restart") not in self._done:
                 self._done.add((i, "restart"))
-                self._pids.setdefault(i, []).append(sim.restart_robot(f.robot - 1))
+                self._pids.setdefault(i, []).append(run.restart_robot(f.robot - 1))
                 self._taps[f.robot - 1] = self._new_tap(self._key)
-                sim.recording.events.append((t, f"fault: robot {f.robot} firmware restarted"))
+                run.add_event(t, EventKind.FAULT_FIRMWARE_RESTARTED, f"fault: robot {f.robot} firmware restarted",
+                              f.robot)
         if t >= self.kill_s - 1e-9 and (-1, "kill") not in self._done:
             self._done.add((-1, "kill"))
-            sim.recording.events.append((t, "fault: station killed (no more cycles, nothing sent)"))
-        self._read_params(sim, t)
+            run.add_event(t, EventKind.FAULT_STATION_KILLED, "fault: station killed (no more cycles, nothing sent)")
+        self._read_params(run, t)
         if self._rogue is not None:
             self._rogue.tick(t)
 
-    def _read_params(self, sim: Simulation, t: float) -> None:
+    def _read_params(self, run: RunControl, t: float) -> None:
         if self.read_params_s is None or self._reads_sent >= len(self._logs):
             return
         if t >= self.read_params_s + self._reads_sent * READ_PARAMS_EVERY_S - 1e-9 and self.station_running(t):
-            d = dialect()
-            sim.clock.set(t)  # the station's link sends at its clock's time: now, between two station cycles
-            sim.link.send(d.MAVLink_param_request_list_message(self._reads_sent + 1, 0))
+            run.send_from_station(dialect().MAVLink_param_request_list_message(self._reads_sent + 1, 0), t)
             self._reads_sent += 1
 
     def station_running(self, t: float) -> bool:
@@ -202,16 +242,13 @@ class FaultInjector:
 
     def sent(self, index: int, data: bytes | list[bytes], t: float) -> None:
         """What robot ``index``'s firmware sent in its step at t."""
-        sim = self._sim
-        assert sim is not None
         log = self._logs[index]
         for msg in self._taps[index].outbound(data):
             kind = msg.get_type()
             if kind == "CS_ROBOT_STATE":
-                pose = sim.world.poses()[index]
                 log.telemetry.append(_Telemetry(
                     t, int(msg.status), int(msg.cmd_seq), (float(msg.x_m), float(msg.y_m)),
-                    (float(pose[0]), float(pose[1])),
+                    self._run().true_position(index),
                     {"crc": int(msg.rx_crc_errors), "unsigned": int(msg.rx_unsigned),
                      "bad_signature": int(msg.rx_bad_signature), "replayed": int(msg.rx_replayed)}))
             elif kind == "PARAM_VALUE":
@@ -222,9 +259,7 @@ class FaultInjector:
         log = self._logs[index]
         if t < self.kill_s or (log.stop is not None and "wheel_radps_after_0_5s" in log.stop):
             return
-        sim = self._sim
-        assert sim is not None
-        wheels = float(np.max(np.abs(sim.world.wheel_speeds_radps()[index])))
+        wheels = self._run().wheel_speed_radps(index)
         if log.stop is None and status & STATUS_FAILSAFE and duties == (0.0, 0.0):
             log.stop = {"t_s": t, "wheel_radps_at_stop": wheels}
         elif log.stop is not None and t >= log.stop["t_s"] + 0.5 - 1e-9:
@@ -245,13 +280,12 @@ class FaultInjector:
             self._station_params.setdefault(msg.get_srcSystem(), {})[str(msg.param_id)] = float(msg.param_value)
 
     # -- the report ------------------------------------------------------------------------------------------
-    def summary(self) -> dict[str, Any]:
-        sim = self._sim
-        assert sim is not None
+    def summary(self, timeline: Timeline) -> dict[str, Any]:
+        """The report's "faults" block, measured on the run's timeline."""
         out: dict[str, Any] = {
             "schedule": [{k: v for k, v in vars(f).items() if not (isinstance(v, float) and math.isinf(v))}
                          for f in self.faults],
-            "measurements": [self._measure(i, f, sim) for i, f in enumerate(self.faults)],
+            "measurements": [self._measure(i, f, timeline) for i, f in enumerate(self.faults)],
             "robot_rejects": [log.telemetry[-1].rejects if log.telemetry else None for log in self._logs],
             "robot_cmd_seq_max": [max((x.cmd_seq for x in log.telemetry), default=None) for log in self._logs],
             "robot_armed_last": [bool(log.telemetry[-1].status & STATUS_ARMED) if log.telemetry else None
@@ -264,21 +298,21 @@ class FaultInjector:
                                   for i in range(len(self._logs))}
         return out
 
-    def _measure(self, i: int, f: Fault, sim: Simulation) -> dict[str, Any]:
+    def _measure(self, i: int, f: Fault, timeline: Timeline) -> dict[str, Any]:
         if f.kind == "station_kill":
             return self._measure_station_kill(f)
         if f.kind == "firmware_restart":
-            return {**self._measure_restart(f, sim), "pids": self._pids.get(i, [])}
+            return {**self._measure_restart(f, timeline), "pids": self._pids.get(i, [])}
         if f.kind == "uwb_outage":
             return self._measure_uwb(f)
         if f.kind == "target_lost":
-            return self._measure_target_lost(f, sim)
-        out = {"kind": f.kind, **_window_motion(sim, f.start_s, f.end_s + 5.0)}
-        if f.kind in RADIO_FAULTS and sim.radio is not None and (i, "start") in self._radio_marks:
-            c = sim.radio.counters
+            return self._measure_target_lost(f, timeline)
+        out = {"kind": f.kind, **_window_motion(timeline, f.start_s, f.end_s + 5.0)}
+        packets = self._run().radio_packets()
+        if f.kind in RADIO_FAULTS and packets is not None and (i, "start") in self._radio_marks:
             sent0, lost0 = self._radio_marks[(i, "start")]
-            sent1, lost1 = self._radio_marks.get((i, "end"), (c.packets_sent, c.packets_lost))
-            receivers = len(sim.radio.endpoints) - 1  # broadcast: every packet has one delivery per other endpoint
+            sent1, lost1 = self._radio_marks.get((i, "end"), packets[:2])
+            receivers = packets[2]  # broadcast: every packet has one delivery per other endpoint
             out["packets_sent"], out["packets_lost"] = sent1 - sent0, lost1 - lost0
             out["loss_fraction"] = (lost1 - lost0) / max(1, (sent1 - sent0) * receivers)
         return out
@@ -298,10 +332,9 @@ class FaultInjector:
                 "wheel_radps_after_0_5s": stop.get("wheel_radps_after_0_5s")})
         return {"kind": f.kind, "killed_s": f.start_s, "robots": robots}
 
-    def _measure_restart(self, f: Fault, sim: Simulation) -> dict[str, Any]:
-        events = sim.recording.events
-        paused = [te for te, text in events if "mission paused" in text and te >= f.start_s]
-        resumed = [te for te, text in events if "mission resumed" in text and te >= f.end_s]
+    def _measure_restart(self, f: Fault, timeline: Timeline) -> dict[str, Any]:
+        paused = [te for te in timeline.times(EventKind.MISSION_PAUSED) if te >= f.start_s]
+        resumed = [te for te in timeline.times(EventKind.MISSION_RESUMED) if te >= f.end_s]
         tel = self._logs[f.robot - 1].telemetry
         armed = [x.t_s for x in tel if x.t_s >= f.end_s and x.status & STATUS_ARMED]
         out: dict[str, Any] = {"kind": f.kind, "robot": f.robot, "killed_s": f.start_s, "restarted_s": f.end_s,
@@ -310,8 +343,8 @@ class FaultInjector:
                                "station_resumed_s": resumed[0] if resumed else None}
         if paused:
             # From 0.5 s after the pause (every robot's command is zero from then) until the restart.
-            out["paused_motion"] = _window_motion(sim, paused[0] + 0.5, max(f.end_s, paused[0] + 0.6))
-        out.update(_window_motion(sim, f.start_s, f.end_s + 10.0))
+            out["paused_motion"] = _window_motion(timeline, paused[0] + 0.5, max(f.end_s, paused[0] + 0.6))
+        out.update(_window_motion(timeline, f.start_s, f.end_s + 10.0))
         return out
 
     def _measure_uwb(self, f: Fault) -> dict[str, Any]:
@@ -330,7 +363,7 @@ class FaultInjector:
                 "estimate_error_before_m": _mean(before), "estimate_error_max_during_m": max(during, default=None),
                 "estimate_error_after_m": _mean(after)}
 
-    def _measure_target_lost(self, f: Fault, sim: Simulation) -> dict[str, Any]:
+    def _measure_target_lost(self, f: Fault, timeline: Timeline) -> dict[str, Any]:
         rows = [r for r in self._station if f.start_s - 5.0 <= r[0] < f.end_s + 10.0]
         pairs = list(zip(rows, rows[1:], strict=False))
         # Per station cycle (0.05 s): how far the tracker's target estimate and the desired centroid moved.
@@ -347,17 +380,16 @@ class FaultInjector:
                 "max_reference_step_m": max((d for late, d in desired if late), default=None),
                 "max_command_mps_before": max(before, default=None),
                 "max_command_mps_during_and_after": max(after, default=None),
-                **_window_motion(sim, f.start_s, f.end_s + 10.0)}
+                **_window_motion(timeline, f.start_s, f.end_s + 10.0)}
 
 
 def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
-def _window_motion(sim: Simulation, t0: float, t1: float) -> dict[str, Any]:
+def _window_motion(rec: Timeline, t0: float, t1: float) -> dict[str, Any]:
     """Ground truth in [t0, t1): the robots' largest speed (m/s), the centroid's largest distance from the target
     (m) and that distance at the window's end."""
-    rec = sim.recording
     t = np.array(rec.t_s)
     mask = (t >= t0) & (t < t1)
     if mask.sum() < 2:

@@ -1,2 +1,3 @@
-"""The simulated physical world: differential-drive robots, the target, obstacles, contacts (world) and the sensors
-sampled from it (sensors). Pure simulation on simulated time: no I/O, no processes, no clocks."""
+"""The simulated physical world: differential-drive robots, obstacles, contacts and the safety monitor (world), the
+target robot's motions (targets) and the sensors sampled from the world (sensors). Pure simulation on simulated
+time: no I/O, no processes, no clocks."""

@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from hil.model.world import ENCODER_COUNTS_PER_WHEEL_REV, TARGET_ID, World, wrap_pi
+from hil.model.targets import wrap_pi
+from hil.model.world import ENCODER_COUNTS_PER_WHEEL_REV, TARGET_ID, World
 from station.validation import check_settings, setting
 
 

@@ -15,7 +15,8 @@ import numpy as np
 
 from hil.links.radio import RadioChannel, RadioConfig
 from hil.model.sensors import SensorConfig, Sensors
-from hil.model.world import Obstacle, SafetyMonitor, ScriptedTarget, World, line_trajectory
+from hil.model.targets import ScriptedTarget, line_trajectory
+from hil.model.world import Obstacle, SafetyMonitor, World
 from station.constants import CONTROL_PERIOD_S
 from station.validation import positive_float
 

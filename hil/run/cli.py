@@ -86,7 +86,7 @@ def _run(args: argparse.Namespace) -> int:
                          qemu_links=args.qemu_links, firmware_spin_us=args.spin_us)
     sim = Simulation(scenario, options, progress=None if args.quiet else Progress())
     report = sim.run()
-    write_outputs(sim, report)
+    write_outputs(sim.record, report)
     if not args.quiet:
         print("\n".join(summary_lines(report, args.out)))
     return 0

@@ -48,18 +48,16 @@ import numpy as np
 from hil.faults.schedule import Fault, parse_checks, parse_faults
 from hil.links.radio import RadioConfig
 from hil.model.sensors import SensorConfig
-from hil.model.world import (
-    ROBOT_BODY_RADIUS_M,
+from hil.model.targets import (
     ArcTrajectory,
     EvasiveTarget,
-    Obstacle,
     ScriptedTarget,
     Target,
     Waypoint,
     WaypointTrajectory,
-    WorldConfig,
     line_trajectory,
 )
+from hil.model.world import ROBOT_BODY_RADIUS_M, Obstacle, WorldConfig
 from station.cluster import handedness
 from station.constants import CONTROL_RATE_HZ, STATION_RATE_HZ
 from station.missions import EXAMPLES_DIR, Mission, MissionError, parse_mission

@@ -191,7 +191,7 @@ def serve(args: argparse.Namespace) -> int:
                              firmware_spin_us=0)  # a step every 10 ms of wall time: spinning would only burn CPU
         sim = ServeSimulation(scenario, options, args.radio)
         report: dict[str, Any] = sim.run()
-        write_outputs(sim, report)
+        write_outputs(sim.record, report)
         print("\n".join(summary_lines(report, out)), flush=True)
     return 0
 

@@ -39,6 +39,8 @@ from hil.links.radio import RadioChannel
 from hil.links.station_link import CanStationLink, RadioStationLink
 from hil.model.sensors import Sensors, UwbFix
 from hil.model.world import TARGET_ID, SafetyMonitor, World
+from hil.report.record import EventKind, LinkRecord, RunRecord, StationRow, Timeline
+from hil.report.summary import build_report
 from hil.run.firmware import (
     ARM_IMAGE,
     DEFAULT_SPIN_US,
@@ -111,18 +113,6 @@ class RunOptions:
 
 
 @dataclass
-class Recording:
-    """What the run recorded, one row per firmware tick (after the world step)."""
-
-    t_s: list[float] = field(default_factory=list)
-    robots: list[np.ndarray] = field(default_factory=list)
-    target: list[tuple[float, float]] = field(default_factory=list)
-    uwb: list[UwbFix] = field(default_factory=list)
-    station: list[tuple[float, str, float]] = field(default_factory=list)  # t, phase, tracking error
-    events: list[tuple[float, str]] = field(default_factory=list)
-
-
-@dataclass
 class _Robot:
     """The HIL's side of one robot: its firmware and running totals (its lockstep link is row ``index`` of the
     Simulation's LockstepLinks)."""
@@ -139,14 +129,14 @@ class _Robot:
     duties: tuple[float, float] = (0.0, 0.0)
     status: int = 0
     failsafe_seen_clear: bool = False
-    failsafe_events: int = 0
     emergency_ticks: int = 0
     radio_pending: bytearray = field(default_factory=bytearray)
     down: bool = False        # its firmware was killed (fault schedule) and not restarted yet
 
 
 class Simulation:
-    """One lockstep run of a scenario (see the module docstring). Use ``run()`` once; it closes everything."""
+    """One lockstep run of a scenario (see the module docstring). Use ``run()`` once; it closes everything and leaves
+    the run's ``record`` (hil.report.record.RunRecord). Implements the fault injector's RunControl."""
 
     def __init__(self, scenario: Scenario, options: RunOptions,
                  progress: Callable[[float, float], None] | None = None) -> None:
@@ -154,7 +144,9 @@ class Simulation:
             options.duration_s, min(scenario.from_s, options.duration_s / 2))
         self.options = options
         self.progress = progress
-        self.recording = Recording()
+        self.timeline = Timeline()
+        self.record: RunRecord | None = None
+        self._station_phase: str | None = None
         self.wall_time_s = math.nan
         self.sim_time_s = 0.0
         self._robots: list[_Robot] = []
@@ -192,9 +184,32 @@ class Simulation:
                     gc.unfreeze()
             finally:
                 self._teardown()
-        from hil.report.summary import build_report
+        self.record = self._run_record()
+        return build_report(self.record)
 
-        return build_report(self)
+    def _run_record(self) -> RunRecord:
+        sc, opt, mon = self.scenario, self.options, self.monitor
+        if self.radio is not None:
+            rc = self.radio.counters
+            link = LinkRecord("serial", self.radio.utilization(), rc.packets_sent, rc.packets_lost, rc.bytes_sent,
+                              rc.bytes_overflow, rc.bytes_corrupted, baud=self.radio.config.baud)
+        else:
+            assert self.canbus is not None
+            cc = self.canbus.counters
+            link = LinkRecord("can", self.canbus.utilization(), cc.frames_sent, 0, malformed=cc.malformed,
+                              bitrate=self.canbus.bitrate, data_bitrate=self.canbus.data_bitrate)
+        shape = sc.mission.shape
+        return RunRecord(
+            scenario=sc.name, mission=sc.mission.name, mission_kind=sc.mission.kind,
+            shape=(shape.p_m, shape.q_m, shape.beta_rad), from_s=sc.from_s, robot_count=len(sc.robots),
+            obstacles=sc.obstacles, target_radii_m=(sc.target.avoid_radius_m, sc.target.detect_radius_m),
+            seed=opt.seed, link_kind=opt.link, firmware=opt.firmware, out_dir=opt.out_dir,
+            sim_time_s=self.sim_time_s, wall_time_s=self.wall_time_s, wall_breakdown_s=dict(self.wall_breakdown_s),
+            timeline=self.timeline, min_target_distance_m=mon.min_target_distance_m,
+            min_robot_distance_m=mon.min_robot_distance_m, min_obstacle_distance_m=mon.min_obstacle_distance_m,
+            violations=tuple(mon.violations), contacts=tuple(self.world.contacts), link=link,
+            sensors=self.sensors.counters, final_status=self.final_status,
+            faults=self.faults.summary(self.timeline) if self.faults is not None else None)
 
     def _setup(self, workdir: Path) -> None:
         sc, opt = self.scenario, self.options
@@ -235,7 +250,38 @@ class Simulation:
         self._set_params()
         if self.faults is not None:
             other_key = np.random.default_rng(seeds[2]).bytes(32)  # the rogue's own key, never the installation's
-            self.faults.attach(self, key, other_key if other_key != key else bytes(32))
+            self.faults.attach(self, len(sc.robots), key, other_key if other_key != key else bytes(32))
+
+    # -- the fault injector's RunControl ----------------------------------------------------------------------
+    def set_radio_loss(self, prob: float | None) -> None:
+        if self.radio is not None:
+            self.radio.set_packet_loss(prob)
+
+    def radio_packets(self) -> tuple[int, int, int] | None:
+        if self.radio is None:
+            return None
+        c = self.radio.counters
+        return c.packets_sent, c.packets_lost, len(self.radio.endpoints) - 1
+
+    def send_from_station(self, msg: Any, t_s: float) -> None:
+        self.clock.set(t_s)  # the station's link sends at its clock's time: now, between two station cycles
+        self.link.send(msg)
+
+    def observe_station(self, observer: Callable[[Any], None]) -> None:
+        self.link.observers.append(observer)
+
+    def true_position(self, index: int) -> tuple[float, float]:
+        pose = self.world.poses()[index]
+        return float(pose[0]), float(pose[1])
+
+    def wheel_speed_radps(self, index: int) -> float:
+        return float(np.max(np.abs(self.world.wheel_speeds_radps()[index])))
+
+    def add_event(self, t_s: float, kind: EventKind, text: str, robot: int | None = None) -> None:
+        self.timeline.add_event(t_s, kind, text, robot)
+
+    def medium(self) -> tuple[RadioChannel | None, CanBusModel | None]:
+        return self.radio, self.canbus
 
     def kill_robot(self, index: int) -> int | None:
         """Fault schedule: end robot ``index``'s firmware by its PID now (returned); its motors get no power until
@@ -253,8 +299,7 @@ class Simulation:
         returns its PID."""
         old = self._robots[index]
         fw = start_firmware(self._fw_opts, [index + 1])[0]
-        self._robots[index] = _Robot(index, fw, old.name, failsafe_events=old.failsafe_events,
-                                     emergency_ticks=old.emergency_ticks)
+        self._robots[index] = _Robot(index, fw, old.name, emergency_ticks=old.emergency_ticks)
         self._lockstep.attach(index, fw.hil_read_fd, fw.hil_write_fd)
         return fw.pid
 
@@ -278,7 +323,7 @@ class Simulation:
         self.runtime = StationRuntime(
             self.link, sc.mission, self.clock, robot_ids=tuple(range(1, len(sc.robots) + 1)),
             config=RuntimeConfig(rate_hz=sc.station.rate_hz, obstacle_rate_hz=sc.station.obstacle_rate_hz),
-            log=lambda text: self.recording.events.append((self.clock.now_s(), text)))
+            log=lambda text: self.timeline.add_event(self.clock.now_s(), EventKind.STATION, text))
 
     def _station_tick(self, k: int, t: float) -> None:
         """Run the station's cycle when it is due at tick k (time t)."""
@@ -288,9 +333,23 @@ class Simulation:
             self.clock.set(t)
             status = self.runtime.cycle()
             self.final_status = status
-            self.recording.station.append((t, status.phase, status.tracking_error_m))
+            self.timeline.station.append(StationRow(t, status.phase, status.tracking_error_m))
+            self._note_phase(t, status)
             if self.faults is not None:
                 self.faults.after_station(t, status)
+
+    def _note_phase(self, t: float, status: RuntimeStatus) -> None:
+        """Typed events of the station's phase changes: the mission started, paused, resumed."""
+        before, now = self._station_phase, status.phase
+        self._station_phase = now
+        if before == now or now in ("waiting_for_robots", "stopped"):
+            return
+        if now == "paused":
+            self.timeline.add_event(t, EventKind.MISSION_PAUSED, f"station paused the mission ({status.fault})")
+        elif before in (None, "waiting_for_robots"):
+            self.timeline.add_event(t, EventKind.MISSION_STARTED, f"station started the mission ({now})")
+        elif before == "paused":
+            self.timeline.add_event(t, EventKind.MISSION_RESUMED, f"station ended the pause ({now})")
 
     def _inject_fix(self, packet: bytes) -> None:
         """A CS_TARGET_FIX packet to the station's end of its link (no airtime)."""
@@ -372,7 +431,7 @@ class Simulation:
             return  # most ticks: UWB fixes come at 10 Hz
         d = dialect()
         for fix in fixes:
-            self.recording.uwb.append(fix)
+            self.timeline.uwb.append(fix)
             if fix.tag == TARGET_ID:
                 msg = d.MAVLink_cs_target_fix_message(int(round(fix.t_s * 1e6)), fix.x_m, fix.y_m, 1, 100)
                 self._inject_fix(self._fix_encoder.encode(msg))
@@ -534,14 +593,14 @@ class Simulation:
         if not failsafe:
             robot.failsafe_seen_clear = True
         elif robot.failsafe_seen_clear and not robot.status & STATUS_FAILSAFE:
-            robot.failsafe_events += 1
-            self.recording.events.append((t, f"robot {robot.index + 1} entered failsafe"))
+            self.timeline.add_event(t, EventKind.ROBOT_FAILSAFE, f"robot {robot.index + 1} entered failsafe",
+                                    robot.index + 1)
         if status & STATUS_INSIDE_COLLISION_RADIUS:
             robot.emergency_ticks += 1
         robot.status = status
 
     def _record(self) -> None:
-        rec = self.recording
+        rec = self.timeline
         rec.t_s.append(self.world.t_s)
         rec.robots.append(self.world.poses())
         ts = self.world.target_state()

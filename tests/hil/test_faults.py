@@ -84,7 +84,9 @@ def test_two_second_radio_outage_stops_the_robots_pauses_and_recovers_the_format
     events = [e["text"] for e in report["events"]]
     assert report["failsafe_events"] == 3, events  # every robot's watchdog stopped it once
     # One pause message per robot as each falls silent, one resume when they report again.
-    assert report["station_pauses"] >= 1 and sum("mission resumed" in e for e in events) == 1, events
+    kinds = [e["kind"] for e in report["events"]]
+    assert report["station_pauses"] == kinds.count("mission_paused") == 1, events  # one pause, however many robots
+    assert kinds.count("mission_resumed") == 1, events
     m = _measurement(report)
     assert m["end_centroid_error_m"] < 0.06, m  # 5 s after the outage the centroid is back on the target
     assert report["shape"]["last_10s"]["max_p_m"] < 0.1 and report["shape"]["last_10s"]["max_q_m"] < 0.1

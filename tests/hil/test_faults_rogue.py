@@ -129,8 +129,8 @@ def _assert_every_robot_counted_every_rogue_packet(faults: dict[str, Any]) -> No
 
 def _largest_deviation_m(sim: Simulation, reference: Simulation) -> float:
     """The largest distance between a robot's position in one run and in the other at the same tick."""
-    a = np.array(sim.recording.robots)[:, :, :2]
-    c = np.array(reference.recording.robots)[:, :, :2]
+    a = np.array(sim.timeline.robots)[:, :, :2]
+    c = np.array(reference.timeline.robots)[:, :, :2]
     assert a.shape == c.shape
     return float(np.max(np.hypot(*(a - c).transpose(2, 0, 1))))
 
@@ -149,7 +149,7 @@ def test_signing_key_appears_in_no_output_log_report_or_repository_file(tmp_path
     sc = load_scenario(ROGUE).with_duration(12.0, 5.0)
     sim = Simulation(sc, RunOptions(seed=SEED, out_dir=out, workdir=work))
     report = sim.run()
-    write_outputs(sim, report)
+    write_outputs(sim.record, report)
     print("\n".join(summary_lines(report, out)))
     key = (work / "signing.key").read_bytes()
     assert len(key) == 32

@@ -170,8 +170,8 @@ def test_qemu_firmware_runs_the_escort_start_in_lockstep(tmp_path: Path) -> None
     received = report["link"]["station_received"]
     assert received.get("CS_ROBOT_STATE", 0) >= 3 * 10 * 2 and received.get("COMMAND_ACK", 0) == 3
     # The robots drove toward their places around the target.
-    start = sim.recording.robots[0][:, :2]
-    end = sim.recording.robots[-1][:, :2]
+    start = sim.timeline.robots[0][:, :2]
+    end = sim.timeline.robots[-1][:, :2]
     assert max(math.dist(a, b) for a, b in zip(start, end, strict=True)) > 0.2
 
 

@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from hil.model.world import Obstacle, ScriptedTarget, World, line_trajectory
+from hil.model.targets import ScriptedTarget, line_trajectory
+from hil.model.world import Obstacle, World
 from hil.report.plot import plot_trajectory
 
 OFFSETS = np.array([[0.0, 1.155], [-1.0, -0.577], [1.0, -0.577]])  # 2 m equilateral triangle about the centroid

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from hil.model.sensors import CompassConfig, GyroConfig, SensorConfig, Sensors, UwbConfig, _wrap_int32
-from hil.model.world import MAX_WHEEL_SPEED_RADPS, TRACK_WIDTH_M, WHEEL_RADIUS_M, ScriptedTarget, World, line_trajectory
+from hil.model.targets import ScriptedTarget, line_trajectory
+from hil.model.world import MAX_WHEEL_SPEED_RADPS, TRACK_WIDTH_M, WHEEL_RADIUS_M, World
 
 
 def _run(sensors: Sensors, world: World, seconds: float, dt_s: float = 0.01):

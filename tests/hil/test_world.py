@@ -6,22 +6,24 @@ import numpy as np
 import pytest
 
 from hil import native
+from hil.model.targets import (
+    ArcTrajectory,
+    EvasiveTarget,
+    ScriptedTarget,
+    Waypoint,
+    WaypointTrajectory,
+    line_trajectory,
+)
 from hil.model.world import (
     ENCODER_COUNTS_PER_WHEEL_REV,
     MAX_WHEEL_SPEED_RADPS,
     MOTOR_TIME_CONSTANT_S,
     TRACK_WIDTH_M,
     WHEEL_RADIUS_M,
-    ArcTrajectory,
-    EvasiveTarget,
     Obstacle,
     SafetyMonitor,
-    ScriptedTarget,
-    Waypoint,
-    WaypointTrajectory,
     World,
     WorldConfig,
-    line_trajectory,
 )
 
 
