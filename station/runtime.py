@@ -233,8 +233,8 @@ class StationRuntime:
             raise ValueError(f"duration_s: must be a finite number > 0 or None, got {duration_s!r}")
         period = 1.0 / self.config.rate_hz
         cycles = None if duration_s is None else max(1, round(duration_s * self.config.rate_hz))
-        next_t = self.clock.now_s()
-        done = 0
+        start_t = next_t = self.clock.now_s()
+        done = scheduled = 0
         try:
             while cycles is None or done < cycles:
                 if should_stop is not None and should_stop():
@@ -247,10 +247,12 @@ class StationRuntime:
                 done += 1
                 if on_cycle is not None:
                     on_cycle(status)
-                next_t += period
+                scheduled += 1
+                next_t = start_t + scheduled * period  # from the count: a long run does not drift
                 if self.clock.now_s() > next_t + period:
                     self._overruns += 1
-                    next_t = self.clock.now_s()
+                    start_t = next_t = self.clock.now_s()
+                    scheduled = 0
         finally:
             if stop_at_end and not self._stopped:
                 try:

@@ -74,7 +74,6 @@ class RogueNode:
         self._segmenter = canfd.Segmenter(fault.can_node_id)
         self._recorded: dict[str, deque[tuple[float, bytes, int]]] = {
             k: deque(maxlen=RECORDED_PER_TYPE) for k in REPLAYED_TYPES}
-        self._next_round_s = fault.start_s
         self._encoders = [Encoder(sysid, compid, key=key, clock_10us=clock_10us)
                           for sysid, compid in ((STATION_SYSTEM_ID, STATION_COMPONENT_ID), (ROGUE_SYSTEM_ID, 1))
                           for key in (None, own_key)]
@@ -83,9 +82,9 @@ class RogueNode:
     def tick(self, t_s: float) -> None:
         """Listen to what reached the rogue by t_s; send a round when one is due."""
         self._listen(t_s)
-        if self.fault.active(t_s) and t_s >= self._next_round_s - 1e-9:
+        next_round_s = self.fault.start_s + self.counters.rounds * self.fault.period_s  # from the count: no drift
+        if self.fault.active(t_s) and t_s >= next_round_s - 1e-9:
             self._round(t_s)
-            self._next_round_s += self.fault.period_s
 
     # -- internals -----------------------------------------------------------------------------------------------
     def _listen(self, t_s: float) -> None:

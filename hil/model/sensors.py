@@ -5,8 +5,10 @@ Every rate and noise is a field of a frozen dataclass (``SensorConfig`` and its 
 the ``World`` being sampled, so the same seed and the same call sequence give the same readings.
 
 Sampling: ``Sensors.poll(world)`` returns every reading that fell due since the last call. A sensor with rate f is due
-at k / f seconds (k = 0, 1, ...); a due sample is taken from the world's state at the call and stamped with the call's
-time, so call ``poll`` at least as often as the fastest rate (the harness calls it every control tick).
+at k / f seconds (k = 0, 1, ...), computed from k in whole microseconds against the world's integer clock (never by
+adding up periods, so the count is exact however long the run); a due sample is taken from the world's state at the
+call and stamped with the call's time, so call ``poll`` at least as often as the fastest rate (the harness calls it
+every control tick).
 A UWB fix describes the position at its stamp ``t_s`` and becomes available ``latency_s`` later (``t_avail_s``);
 ``poll`` returns only fixes whose ``t_avail_s`` has been reached.
 """
@@ -185,17 +187,27 @@ def _wrap_int32(value: int) -> int:
 
 
 class _Schedule:
-    """Sample times k / rate_hz, counted by integer so they never drift."""
+    """Sample k falls due at round(k * 1e6 / rate_hz) microseconds: computed from the count k and compared with the
+    world's integer clock, so a run of any length takes exactly one sample per period."""
 
     def __init__(self, rate_hz: float) -> None:
         self.rate_hz = rate_hz
         self.k = 0
 
-    def due(self, t_s: float) -> bool:
-        """True (and advance past all samples up to t_s) if one or more samples fell due by ``t_s``."""
-        if self.k / self.rate_hz > t_s + 1e-9:
+    def _due_us(self, k: int) -> int:
+        return round(k * 1_000_000 / self.rate_hz)
+
+    def due(self, t_us: int) -> bool:
+        """True (and advance past every sample due by ``t_us``) if one or more samples fell due by ``t_us``."""
+        if self._due_us(self.k) > t_us:
             return False
-        self.k = math.floor(t_s * self.rate_hz + 1e-9) + 1
+        k = math.floor(t_us * self.rate_hz / 1_000_000) + 1  # the first sample after t_us, up to rounding:
+        for _ in range(3):
+            if self._due_us(k - 1) > t_us:
+                k -= 1
+            elif self._due_us(k) <= t_us:
+                k += 1
+        self.k = max(k, self.k + 1)
         return True
 
 
@@ -229,25 +241,26 @@ class Sensors:
         """Return the readings that fell due since the last call (see the module docstring)."""
         if world.n != self.n:
             raise ValueError(f"world has {world.n} robots, sensors were made for {self.n}")
-        t = world.t_s
+        t_us = world.t_us
+        t = t_us / 1e6
         frame = SensorFrame()
-        if self._enc.due(t):
+        if self._enc.due(t_us):
             counts = world.encoder_counts()
             if self.config.encoder.counts_per_rev != world.params.encoder_counts_per_wheel_rev:
                 scale = self.config.encoder.counts_per_rev / world.params.encoder_counts_per_wheel_rev
                 counts = np.floor(counts * scale).astype(np.int64)
             frame.encoders = [EncoderReading(t, i, _wrap_int32(left), _wrap_int32(right))
                               for i, (left, right) in enumerate(counts.tolist())]
-        if self._gyro.due(t):
+        if self._gyro.due(t_us):
             frame.gyros = self._read_gyros(world, t)
-        if self._compass.due(t):
+        if self._compass.due(t_us):
             c = self.config.compass
             noise = self._rng.normal(0.0, c.noise_std_rad, self.n) if c.noise_std_rad > 0 else np.zeros(self.n)
             heading = world.poses()[:, 2]
             frame.compasses = [CompassReading(t, i, wrap_pi(float(heading[i] + c.offset_rad + noise[i])))
                                for i in range(self.n)]
-        if self._uwb.due(t):
-            self._measure_uwb(world, t)
+        if self._uwb.due(t_us):
+            self._measure_uwb(world, t_us)
         while self._pending and self._pending[0].t_avail_s <= t + 1e-9:
             frame.uwb.append(self._pending.popleft())
         return frame
@@ -273,8 +286,10 @@ class Sensors:
         self._gyro_next += 1
         return row
 
-    def _measure_uwb(self, world: World, t: float) -> None:
+    def _measure_uwb(self, world: World, t_us: int) -> None:
         u = self.config.uwb
+        t = t_us / 1e6
+        t_avail = (t_us + round(u.latency_s * 1e6)) / 1e6
         tags: list[tuple[int | str, float, float]] = [(i, float(p[0]), float(p[1]))
                                                       for i, p in enumerate(world.poses())]
         ts = world.target_state()
@@ -291,4 +306,4 @@ class Sensors:
             sigma = u.outlier_sigma_m if outlier else u.sigma_m
             self.counters.uwb_fixes += 1
             self.counters.uwb_outliers += int(outlier)
-            self._pending.append(UwbFix(t, t + u.latency_s, tag, x + sigma * nx, y + sigma * ny, outlier))
+            self._pending.append(UwbFix(t, t_avail, tag, x + sigma * nx, y + sigma * ny, outlier))

@@ -7,7 +7,9 @@ gearbox), ``MAX_WHEEL_SPEED_RADPS`` (at duty 1), ``MOTOR_TIME_CONSTANT_S`` (each
 first-order lag; the steady-state wheel speed is ``duty * MAX_WHEEL_SPEED_RADPS`` with ``duty`` in [-1, 1]) and
 ``ROBOT_BODY_RADIUS_M`` (the body as a disc, for collision detection).
 
-Integration: ``World.step(dt_s)`` splits ``dt_s`` into equal sub-steps of at most ``WorldConfig.physics_dt_s``
+Time is an integer count of microseconds (``t_us``; ``t_s`` is derived from it), so it never drifts however long a
+run is; a step is a whole number of microseconds. Integration: ``World.step(dt_s)`` splits ``dt_s`` into equal
+sub-steps of at most ``WorldConfig.physics_dt_s``
 (1 ms by default, 1 kHz). In each sub-step the lag is integrated exactly (the wheel speed relaxes exponentially to its
 steady state), the pose moves along the exact arc of the sub-step's mean wheel speeds, and the wheel angles advance by
 the exact integral of the wheel speeds. Encoder counts are the wheel angles quantized (floor) to whole counts.
@@ -154,10 +156,10 @@ class World:
         names = [o.name for o in self.obstacles]
         if len(set(names)) != len(names):
             raise ValueError(f"obstacle names must be unique, got {names}")
-        self.t_s = 0.0
+        self._t_us = 0
         self.contacts: list[Contact] = []
         self._substep_cache: tuple[float, tuple[int, float, object, float]] | None = None
-        self._sub_times = np.zeros(1)
+        self._sub_offsets_us = np.zeros(1)
         self._build_contact_candidates()
         self._buf: _SubstepBuffers | None = None
         buf = self._buffers(1)
@@ -167,6 +169,16 @@ class World:
         self._record_contacts(np.array([0.0]), buf, None if ts is None else np.array([[ts.x_m, ts.y_m]]))
 
     # --- reading -----------------------------------------------------------------------------------------------
+    @property
+    def t_us(self) -> int:
+        """Simulated time since the start, whole microseconds."""
+        return self._t_us
+
+    @property
+    def t_s(self) -> float:
+        """Simulated time since the start, seconds (``t_us`` / 1e6: never a sum of steps)."""
+        return self._t_us / 1e6
+
     def poses(self) -> np.ndarray:
         """Return a copy of the robot poses, shape (n, 3): x_m, y_m, theta_rad."""
         return self._pose.copy()
@@ -231,12 +243,17 @@ class World:
 
         The robots' sub-steps run in the native core (``hil_world_substeps``), in the same operations and order as
         the closed form of the lag and the cumulative sums of the arcs; the target advances sub-step by sub-step,
-        seeing the robots where they were at the start of each. Raises ValueError for more than 100000 sub-steps.
+        seeing the robots where they were at the start of each. Raises ValueError for more than 100000 sub-steps or a
+        dt_s that is not a whole number of microseconds.
         """
         dt_s = check_number("dt_s", dt_s, positive=True)
+        dt_us = round(dt_s * 1e6)
+        if dt_us < 1 or abs(dt_s * 1e6 - dt_us) > 1e-3:
+            raise ValueError(f"dt_s must be a whole number of microseconds, got {dt_s!r}")
         n_sub, h, weights_p, decay_n = self._substep_constants(dt_s)
         buf = self._buffers(n_sub)
         t0 = self.t_s
+        t0_us = self._t_us
         p = self.params
         n = self.n
         before = None
@@ -249,8 +266,7 @@ class World:
                                              self._duty_p, *now[3:], *after[3:], buf.x_p, buf.y_p)
         if rc != 0:
             raise RuntimeError(f"hil_world_substeps failed with {rc}")
-        times = t0 + self._sub_times
-        times[-1] = t0 + dt_s
+        times = (t0_us + self._sub_offsets_us) / 1e6  # from the integer clock: sub-step k ends at t0 + k dt / n
         target_xy = None
         if self.target is not None:
             if before is not None:
@@ -259,7 +275,7 @@ class World:
             target_xy = self.target.advance_substeps(t0, times, before)
         self._banks = (after, now)
         self._wheel_radps, self._wheel_angle_rad, self._pose = after[:3]
-        self.t_s = float(times[-1])
+        self._t_us = t0_us + dt_us
         self._record_contacts(times, buf, target_xy)
 
     def _substep_constants(self, dt_s: float) -> tuple[int, float, object, float]:
@@ -275,7 +291,7 @@ class World:
         tau = self.params.motor_time_constant_s
         decay = math.exp(-h / tau)
         self._weights = decay ** np.arange(n_sub) * ((tau / h) * (1.0 - decay))  # kept alive for its pointer
-        self._sub_times = h * np.arange(1, n_sub + 1)
+        self._sub_offsets_us = round(dt_s * 1e6) * np.arange(1, n_sub + 1) / n_sub
         value = (n_sub, h, native.double_pointer(self._weights), decay ** n_sub)
         self._substep_cache = (dt_s, value)
         return value

@@ -130,3 +130,37 @@ def test_sensor_config_from_dict_sets_fields_and_rejects_bad_ones():
         SensorConfig.from_dict({"compass": {"rate_hz": 0}})
     with pytest.raises(ValueError, match="latency_s must be a number"):
         SensorConfig.from_dict({"uwb": {"latency_s": "fast"}})
+
+
+@pytest.mark.slow
+def test_an_hour_of_simulated_time_takes_every_sensors_samples_exactly():
+    """The world's clock is whole microseconds and each schedule is computed from its sample count, so after 3,600 s
+    every sensor has taken exactly rate x 3,600 samples, one per period at its due time (a clock summed 0.01 s at a
+    time used to fire the 10 Hz compass and UWB twice per period after 269.5 s)."""
+    rates = {"encoder": 100.0, "gyro": 50.0, "compass": 30.0, "uwb": 10.0}  # 30 Hz: a period of 33,333.3 us
+    tables = {name: {"rate_hz": rate} for name, rate in rates.items()}
+    tables["uwb"].update(dropout_prob=0.0)  # every epoch gives a fix: the count is exact
+    cfg = SensorConfig.from_dict(tables)
+    target = ScriptedTarget(line_trajectory((0.0, 5.0), 0.0, 0.1, start_s=0.0, stop_s=1.0))
+    world = World(np.array([[0.0, 0.0, 0.0]]), target=target)
+    sensors = Sensors(cfg, 1, np.random.default_rng(3))
+    stamps: dict[str, list[float]] = {name: [] for name in rates}
+    uwb_delivered = 0
+    seconds, tick_s = 3600, 0.01
+    for _ in range(round(seconds / tick_s)):
+        frame = sensors.poll(world)
+        for name, readings in (("encoder", frame.encoders), ("gyro", frame.gyros), ("compass", frame.compasses)):
+            stamps[name] += [r.t_s for r in readings]
+        stamps["uwb"] += [f.t_s for f in frame.uwb if f.tag == 0]
+        uwb_delivered += len(frame.uwb)
+        world.step(tick_s)
+    assert sensors.counters.uwb_fixes == 2 * seconds * rates["uwb"]  # the robot and the target, every epoch
+    assert uwb_delivered == sensors.counters.uwb_fixes  # the last epoch's fixes (latency 0.05 s) came before the end
+    for name, rate in rates.items():
+        expected = round(seconds * rate)
+        got = np.array(stamps[name])
+        assert got.size == expected, (name, got.size, expected)
+        # Each sample is taken at the first tick at or after its due time k / rate: never twice, never skipped.
+        due = np.arange(expected) / rate
+        assert np.all(got >= due - 1e-9) and np.all(got - due < tick_s - 1e-9), name
+    assert world.t_us == seconds * 1_000_000 and world.t_s == float(seconds)
