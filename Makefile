@@ -56,11 +56,11 @@ apt:
 	fi
 
 venv: $(VENV)/.stamp
-$(VENV)/.stamp: requirements.txt pyproject.toml
+$(VENV)/.stamp: requirements.txt pyproject.toml setup.py
 	@echo "setup: creating $(VENV) with pinned packages"
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	@$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt
-	@$(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e . \
+	@CLUSTERSPACE_SKIP_BUILD_STEP=1 $(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e . \
 	  >$(VENV)/editable-install.log 2>&1 || { cat $(VENV)/editable-install.log; exit 1; }
 	@touch $@
 

@@ -11,8 +11,8 @@ import ctypes
 import os
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-LIBRARY = REPO / "build" / "hil" / "libhilnative.so"
+from hil import artifacts
+
 LIBRARY_ENV = "CLUSTERSPACE_HIL_NATIVE"  # another build of the library (make test runs one under ASan and UBSan)
 ABI_VERSION = 2  # hil_native_abi_version() of the sources this module was written against
 
@@ -49,12 +49,14 @@ class NativeLibraryError(RuntimeError):
 
 
 def load(path: Path | None = None) -> ctypes.CDLL:
-    """Open the library (``path``, else $CLUSTERSPACE_HIL_NATIVE, else build/hil/libhilnative.so) and declare its
-    functions; raises NativeLibraryError with the fix when it cannot."""
+    """Open the library (``path``, else $CLUSTERSPACE_HIL_NATIVE, else the first built one, hil.artifacts) and declare
+    its functions; raises NativeLibraryError with the fix when it cannot."""
     if path is None:
-        path = Path(os.environ[LIBRARY_ENV]) if os.environ.get(LIBRARY_ENV) else LIBRARY
+        override = os.environ.get(LIBRARY_ENV)
+        path = Path(override) if override else artifacts.find(artifacts.NATIVE_LIBRARY)
     if not path.is_file():
-        raise NativeLibraryError(f"no HIL native library at {path}: build it with `make firmware`")
+        raise NativeLibraryError(f"no HIL native library at {path}: build it with `make firmware` in a checkout (pip "
+                                 "install builds it when a C compiler is there: install gcc and reinstall)")
     try:
         lib = ctypes.CDLL(str(path))
     except OSError as exc:

@@ -1,7 +1,9 @@
 # Protocol: the clusterspace MAVLink 2 dialect, generated at build time by the pinned pymavlink's mavgen.
 #   build/generated/c/          C headers (mavgen --lang=C --wire-protocol=2.0), included only through firmware/core/cs_mavlink.h
-#   build/generated/python/     clusterspace.py, linked into the .venv's pymavlink/dialects/v20 (and v10) so that
-#                               mavutil.mavlink_connection(url, dialect="clusterspace") and mavlogdump.py --dialect work
+#   build/generated/python/     clusterspace.py: station.link.dialect loads it in-process (nothing else is needed for
+#                               the station, the HIL and mavutil.mavlink_connection(url, dialect="clusterspace")); for
+#                               other processes of the .venv (mavlogdump.py --dialect clusterspace) it is also copied
+#                               into the .venv's pymavlink/dialects/v20 and v10 (python -m station.link.dialect install)
 #   build/generated/c/cs_vectors.h   the shared test vectors of protocol/vectors/ as C data (no file I/O in tests)
 #   build/generated/c/cs_constants.h the shared facts of protocol/constants.toml and the XML's CS_* enums as C macros
 #                               (protocol/tools/gen_constants.py; the station and the HIL read the same two files)
@@ -33,15 +35,9 @@ $(PROTO_STAMP): $(PROTO_XML) $(PROTO_CONSTANTS) protocol/tools/gen_constants.py 
 	@$(PY) protocol/tools/gen_constants.py --out $(PROTO_CONST_H)
 	@touch $@
 
-# The .venv may be recreated without the XML changing: relink then, without regenerating.
-# v10 gets the same (MAVLink 2) module: mavutil imports dialects.v10.<name> until it has seen a MAVLink 2 packet,
-# unless MAVLINK20 is set in the environment; the v2.0 module parses MAVLink 1 too.
-$(PROTO_PY_STAMP): $(PROTO_STAMP) $(VENV)/.stamp
-	@pm=$(PROTO_PYMAVLINK); for v in v20 v10; do \
-	  ln -sfn $(abspath $(PROTO_GEN)/python/clusterspace.py) $$pm/dialects/$$v/clusterspace.py; \
-	  rm -f $$pm/dialects/$$v/clusterspace.xml; \
-	  rm -f $$pm/dialects/$$v/__pycache__/clusterspace.*; \
-	done
+# The .venv may be recreated without the XML changing: copy again then, without regenerating.
+$(PROTO_PY_STAMP): $(PROTO_STAMP) $(VENV)/.stamp station/link/dialect.py
+	@$(PY) -m station.link.dialect install >/dev/null
 	@touch $@
 
 $(PROTO_VEC_H): protocol/tools/vectors_to_c.py $(PROTO_VECTORS) $(PROTO_STAMP)

@@ -31,11 +31,11 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
 
+from hil import artifacts
 from station.validation import check_choice, check_number
 
-REPO = Path(__file__).resolve().parents[2]
-HOST_BINARY = REPO / "build" / "host" / "robot"
-ARM_IMAGE = REPO / "build" / "arm" / "robot.elf"
+HOST_BINARY = artifacts.find(artifacts.HOST_FIRMWARE)
+ARM_IMAGE = artifacts.find(artifacts.ARM_IMAGE)
 QEMU_COMMAND = ("qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none",
                 "-semihosting-config", "enable=on,target=native", "-icount", "shift=0,align=off,sleep=off")
 QEMU_LINKS = ("fifo", "uart")
@@ -226,7 +226,8 @@ class HostFirmware(Firmware):
     def start(self) -> None:
         o = self.options
         if not o.binary.is_file():
-            raise FirmwareError(f"no host firmware at {o.binary}: build it with `make firmware`")
+            raise FirmwareError(f"no host firmware at {o.binary}: build it with `make firmware` in a checkout (pip "
+                                "install builds it when a C compiler is there: install gcc and reinstall)")
         hil_path = o.workdir / f"hil{self.robot_id}.sock"
         hil_l = self._unix_listener(hil_path, socket.SOCK_STREAM)
         radio_l = can_l = None

@@ -28,14 +28,10 @@ SIGNATURE_LEN = 13
 
 
 def dialect() -> ModuleType:
-    """The generated clusterspace dialect module (build/generated/python, linked into pymavlink by `make`)."""
-    try:
-        from pymavlink.dialects.v20 import clusterspace
-    except ImportError as exc:
-        raise RuntimeError(
-            "the clusterspace MAVLink dialect is not generated: run `make protocol-generate` (or `make test`)"
-        ) from exc
-    return clusterspace
+    """The generated clusterspace dialect module (station.link.dialect.load: raises DialectError when missing)."""
+    from station.link.dialect import load  # not at import time: `python -m station.link.dialect` imports this package
+
+    return load()
 
 
 def unix_timestamp_10us() -> int:
