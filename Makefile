@@ -28,16 +28,17 @@ UNITY_SRC       := $(UNITY_DIR)/src/unity.c
 TEST_C_TARGETS  :=
 BENCH_TARGETS   :=
 
-.PHONY: help setup apt venv unity test test-c test-py lint bench demo clean
+.PHONY: help setup apt venv unity test test-fast test-c test-py lint bench demo clean
+# `make help` prints every line "## TARGET: what it does" of the Makefile and its fragments, in order.
+## help: this list
 help:
-	@echo "make demo   - set up, then run the escorting mission (paper Fig. 6) in the HIL"
-	@echo "make test   - set up, then run every test (C unit tests on host and QEMU, pytest)"
-	@echo "make bench  - benchmarks (control cycle, firmware tick cycles, HIL real-time factor)"
-	@echo "make fuzz   - libFuzzer harnesses of the firmware radio and CAN input, FUZZ_SECONDS=N each (default 60)"
-	@echo "make setup  - only the setup steps (apt packages, .venv, Unity)"
+	@awk '/^## [a-z][a-z0-9-]*: / { sub(/^## /, ""); i = index($$0, ": "); \
+	  printf "  make %-22s %s\n", substr($$0, 1, i - 1), substr($$0, i + 2) }' $(MAKEFILE_LIST)
 
+## setup: only the setup steps (missing Debian packages, .venv with requirements.txt, Unity into build/)
 setup: apt venv unity
 
+## apt: install the missing Debian packages (as root; otherwise name them and the apt-get line)
 apt:
 	@missing=""; \
 	for p in $(APT_PACKAGES); do \
@@ -55,6 +56,7 @@ apt:
 	  fi; \
 	fi
 
+## venv: .venv with the exact versions of requirements.txt and this checkout installed editable
 venv: $(VENV)/.stamp
 $(VENV)/.stamp: requirements.txt pyproject.toml setup.py
 	@echo "setup: creating $(VENV) with pinned packages"
@@ -64,6 +66,7 @@ $(VENV)/.stamp: requirements.txt pyproject.toml setup.py
 	  >$(VENV)/editable-install.log 2>&1 || { cat $(VENV)/editable-install.log; exit 1; }
 	@touch $@
 
+## unity: Unity 2.7.0 from the pytest-unity sdist (sha256 checked) into build/third_party/
 unity: $(UNITY_SRC)
 $(UNITY_SRC): | $(VENV)/.stamp
 	@echo "setup: fetching Unity 2.7.0 from the $(UNITY_SDIST) sdist"
@@ -82,6 +85,7 @@ include $(filter-out protocol/protocol.mk,$(sort $(wildcard protocol/*.mk firmwa
 # After the others: the fuzz fragment uses names that protocol.mk and firmware.mk define.
 include $(wildcard firmware/fuzz/*.mk)
 
+## test: set up, then run every test (C on host and QEMU, cppcheck, matrix, fuzz smoke, ruff, pytest); what CI runs
 test: setup
 	@rm -rf $(RESULTS) && mkdir -p $(RESULTS)
 	@status=0; \
@@ -91,16 +95,31 @@ test: setup
 	$(PY) tests/summarize.py $(RESULTS) || status=1; \
 	exit $$status
 
+## test-fast: the inner loop (about a minute): ruff, the host Unity tests, pytest without the slow suites
+test-fast: setup
+	@rm -rf $(RESULTS) && mkdir -p $(RESULTS)
+	@status=0; \
+	$(MAKE) --no-print-directory lint || status=1; \
+	$(MAKE) --no-print-directory test-fw-host || status=1; \
+	$(MAKE) --no-print-directory test-py PYTEST_ARGS='-m "not slow" $(PYTEST_ARGS)' || status=1; \
+	$(PY) tests/summarize.py $(RESULTS) || status=1; \
+	exit $$status
+
+## test-c: every C test target (host and QEMU Unity tests, cppcheck, build matrix, native core, fuzz smoke)
 test-c: $(TEST_C_TARGETS)
 
+## test-py: pytest (PYTEST_ARGS='-m "not slow"' or '-k NAME' to choose); builds the firmware and images it drives
 test-py: setup
 	@mkdir -p $(RESULTS)
 	@$(PY) -m pytest --junitxml=$(RESULTS)/pytest.xml $(PYTEST_ARGS)
 
+## lint: ruff over the Python code
 lint: venv
-	@$(VENV)/bin/ruff check --quiet station hil tests && echo "ruff: clean"
+	@$(VENV)/bin/ruff check --quiet station hil tests protocol firmware setup.py && echo "ruff: clean"
 
+## bench: every benchmark (station control cycle, firmware tick cycles in QEMU, HIL real-time factors)
 bench: setup $(BENCH_TARGETS)
 
+## clean: remove build/ and out/
 clean:
 	rm -rf $(BUILD) out

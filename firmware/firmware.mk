@@ -31,11 +31,14 @@ $(BUILD)/host/tests/%: firmware/tests/%.c $(FW_HOST_OBJ) $(BUILD)/host/obj/unity
 	  $(FW_HOST_OBJ) $(BUILD)/host/obj/unity.o -lm -o $@
 
 .PHONY: firmware-tests test-fw-host cppcheck
+## firmware-tests: build the host Unity test binaries (ASan and UBSan)
 firmware-tests: $(FW_TEST_BINS)
 
+## test-fw-host: run the Unity tests on the host under ASan and UBSan
 test-fw-host: setup $(FW_TEST_BINS)
 	@$(PY) tests/run_unity.py --label host $(FW_TEST_BINS)
 
+## cppcheck: static analysis of the firmware, its ports and the HIL native core
 cppcheck: apt | $(FW_GENERATED)
 	@cppcheck --quiet --error-exitcode=1 --std=c99 --enable=warning,portability,performance \
 	  --inline-suppr --suppress=missingIncludeSystem --suppress=toomanyconfigs $(FW_INC) -Ihil/native firmware/core firmware/ports hil/native \
@@ -50,6 +53,7 @@ FW_MATRIX_DIR := $(BUILD)/matrix
 FW_ARM_MATRIX_FLAGS := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os -ffunction-sections
 FW_DOUBLE_SYMS := '^__aeabi_(d[a-z0-9]*|[a-z0-9]*2d)$$|^(sin|cos|tan|atan2|atan|sqrt|fabs|floor|ceil|fmod|exp|log|pow)$$'
 .PHONY: fw-std-matrix
+## fw-std-matrix: build the core with gcc -std=c11, clang -std=c99 and arm-none-eabi-gcc (single precision only)
 fw-std-matrix: apt | $(FW_GENERATED)
 	@mkdir -p $(FW_MATRIX_DIR)
 	@set -e; for src in $(FW_CORE_SRC); do \

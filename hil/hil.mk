@@ -1,11 +1,13 @@
 # HIL world benchmark: real-time factor of the physics, sensors, radio and safety monitor without firmware.
 .PHONY: bench-hil-world
 BENCH_TARGETS += bench-hil-world
+## bench-hil-world: real-time factor of the HIL world, sensors, radio and monitor without firmware
 bench-hil-world: venv
 	@$(PY) -m hil.run.bench_world --seconds 300
 
 # The main job: the paper's escorting mission (Fig. 6) in lockstep HIL with the host firmware.
 DEMO_OUT := out/demo
+## demo: set up, then fly the paper's escorting mission (Fig. 6) in the HIL: out/demo/report.json, trajectory.png
 demo: setup firmware
 	@$(PY) -m hil run hil/scenarios/fig6_escort.toml --out $(DEMO_OUT)
 
@@ -13,6 +15,7 @@ demo: setup firmware
 # 300 s QEMU run takes several minutes on 2 cores).
 .PHONY: bench-hil-rtf
 BENCH_TARGETS += bench-hil-rtf
+## bench-hil-rtf: real-time factor of fig6_escort with host firmware (300 s) and QEMU firmware (20 s)
 bench-hil-rtf: setup firmware firmware-arm
 	@$(PY) -m hil.run.bench --firmware host --seconds 300
 	@$(PY) -m hil.run.bench --firmware qemu --seconds 20

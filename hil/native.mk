@@ -16,6 +16,7 @@ $(HIL_NATIVE_LIB): $(HIL_NATIVE_SRC) $(HIL_NATIVE_HDR) $(HIL_NATIVE_SHARED) $(FW
 $(HIL_NATIVE_LIB): $(PROTO_STAMP)
 
 .PHONY: hil-native
+## hil-native: build/hil/libhilnative.so, the HIL's native core
 hil-native: $(HIL_NATIVE_LIB)
 # Everything that runs the HIL needs it: `make firmware` builds what a HIL run starts and loads.
 firmware: hil-native
@@ -34,6 +35,7 @@ $(HIL_NATIVE_SAN_LIB): $(HIL_NATIVE_SRC) $(HIL_NATIVE_HDR) $(HIL_NATIVE_SHARED) 
 $(HIL_NATIVE_SAN_LIB): $(PROTO_STAMP)
 
 .PHONY: test-hil-native-san
+## test-hil-native-san: the tests of the HIL native core against its ASan and UBSan build
 test-hil-native-san: setup $(HIL_NATIVE_SAN_LIB) $(PROTO_PY_STAMP)
 	@mkdir -p $(RESULTS)
 	@LD_PRELOAD="$$($(FW_CC) -print-file-name=libasan.so):$$($(FW_CC) -print-file-name=libubsan.so)" \

@@ -44,9 +44,11 @@ $(PROTO_VEC_H): protocol/tools/vectors_to_c.py $(PROTO_VECTORS) $(PROTO_STAMP)
 	@$(PY) protocol/tools/vectors_to_c.py --out $@ $(PROTO_VECTORS)
 
 .PHONY: protocol-generate protocol-vectors
+## protocol-generate: mavgen C and Python of the dialect, cs_constants.h and the test vectors as C, into build/generated
 protocol-generate: $(PROTO_PY_STAMP) $(PROTO_VEC_H)
 
 # Regenerate protocol/vectors/*.json (commit the result after review).
+## protocol-vectors: regenerate protocol/vectors/*.json with pymavlink (review, then commit them)
 protocol-vectors: $(PROTO_PY_STAMP)
 	@$(PY) protocol/tools/make_vectors.py --out protocol/vectors
 

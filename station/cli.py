@@ -4,7 +4,8 @@
         --log out/logs
 
 Exit status: 0 after the run (or Ctrl-C / SIGTERM: the robots are stopped first), 1 when the link fails during the
-run, 2 for a user mistake (bad URL, bad mission file, missing or unsafe key file, bad option), printed as one line.
+run or no robot was heard within --robot-timeout, 2 for a user mistake (bad URL, bad mission file, missing or unsafe
+key file, bad option), printed as one line.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ EXIT_OK, EXIT_LINK_FAILED, EXIT_USAGE = 0, 1, 2
 STATUS_PERIOD_TTY_S = 0.2  # status line refresh on a terminal
 STATUS_PERIOD_LOG_S = 1.0  # one status line per second when stderr is not a terminal
 STOP_CONFIRM_S = 2.0  # at the end, how long to wait for the robots to report disarmed (repeating the stop)
+ROBOT_TIMEOUT_S = 10.0  # default: give up when no robot has reported this long after the start
 
 
 class UsageError(Exception):
@@ -72,6 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=positive_float, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
     p.add_argument("--robot-ids", type=_robot_ids, default=(1, 2, 3), metavar="A,B,C",
                    help="MAVLink system ids of robots 1, 2, 3 (default 1,2,3)")
+    p.add_argument("--robot-timeout", type=positive_float, default=ROBOT_TIMEOUT_S, metavar="S",
+                   help=f"exit with status 1 when no robot has reported within S seconds (default {ROBOT_TIMEOUT_S:g})")
     p.add_argument("--no-arm", action="store_true", help="do not send arm commands at start")
     p.add_argument("--quiet", action="store_true", help="no status line (operator messages only)")
     return p
@@ -152,6 +156,7 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     display = _Display(out, args.quiet)
     link = _open(args, tlog)
     stop_requested: list[int] = []
+    unheard: list[str] = []  # set when no robot reported within --robot-timeout
 
     def request_stop(signum: int, frame: FrameType | None) -> None:
         if stop_requested:  # a second Ctrl-C: do not wait for the cycle to end
@@ -166,9 +171,17 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     except ValueError as exc:
         link.close()
         raise UsageError(str(exc)) from None
+    started = time.monotonic()
+
+    def on_cycle(status: RuntimeStatus) -> None:
+        display.status(status)
+        if not unheard and time.monotonic() - started > args.robot_timeout and not any(
+                r.states_received for r in status.robots):
+            unheard.append(_unheard_reason(args, status))
+
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        status = runtime.run(args.duration, should_stop=lambda: bool(stop_requested), on_cycle=display.status)
+        status = runtime.run(args.duration, should_stop=lambda: bool(stop_requested or unheard), on_cycle=on_cycle)
     except KeyboardInterrupt:  # a second Ctrl-C; run() has stopped the robots
         status = runtime.status()
     except LinkError as exc:
@@ -178,10 +191,21 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
         for s, handler in previous.items():
             signal.signal(s, handler)
         link.close()
+    if unheard:
+        display.message(f"error: {unheard[0]}")
+        return EXIT_LINK_FAILED
     display.message(f"{'interrupted' if stop_requested else 'done'} after {status.cycles} cycles; "
                     f"sent {status.link.sent_packets}, received {status.link.rx_accepted}, "
                     f"rejected {status.link_rejected}, overruns {status.overruns}")
     return EXIT_OK
+
+
+def _unheard_reason(args: argparse.Namespace, status: RuntimeStatus) -> str:
+    """One line: no robot reported, with what the link did see (nothing at all, or only rejected packets)."""
+    seen = f"received {status.link.rx_accepted} messages, rejected {status.link_rejected}"
+    hint = ("check that the key file is the robots' one" if status.link_rejected else
+            "check the URL (a listener, tcp:HOST:PORT, serial device), that the robots run, and the --robot-ids")
+    return f"no robot heard within {args.robot_timeout:g} s on {args.link} ({seen}): {hint}"
 
 
 def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:

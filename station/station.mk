@@ -1,5 +1,6 @@
 # Station benchmark: median time of one control cycle for 3 robots (target <= 50 us).
 .PHONY: bench-station
+## bench-station: median time of the station's control cycle for 3 robots
 bench-station: setup
 	@$(PY) -m station.bench_control --json $(BUILD)/bench/station_control.json
 

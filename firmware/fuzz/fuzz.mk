@@ -38,11 +38,14 @@ FUZZ_RUN = $(PY) firmware/fuzz/run_fuzz.py --seeds $(FUZZ_DIR)/seeds --corpus $(
              --findings $(FUZZ_DIR)/findings --regressions $(FUZZ_REGRESSIONS)
 
 .PHONY: fuzz fuzz-build test-fuzz-smoke
+## fuzz-build: the libFuzzer harnesses and their seeds
 fuzz-build: $(FUZZ_BINS) $(FUZZ_SEEDS_STAMP)
 
+## fuzz: each libFuzzer harness (radio bytes, CAN frames, dispatch) for FUZZ_SECONDS (default 60)
 fuzz: setup fuzz-build
 	@$(FUZZ_RUN) --seconds $(FUZZ_SECONDS) $(FUZZ_BINS)
 
+## test-fuzz-smoke: each harness briefly, plus the regression inputs (part of make test)
 test-fuzz-smoke: setup fuzz-build
 	@$(FUZZ_RUN) --seconds $(FUZZ_SMOKE_SECONDS) --results $(RESULTS) $(FUZZ_BINS)
 

@@ -34,11 +34,11 @@ from hil.report.record import EventKind, Timeline
 from station.clock import SimClock
 from station.constants import STATION_SYSTEM_ID, STATUS_ARMED, STATUS_ESTIMATOR_DEGRADED, STATUS_FAILSAFE
 from station.link.codec import Parser, Verifier, dialect
+from station.params import ParamDownload
 from station.runtime import RuntimeStatus
 
 __all__ = ["FaultInjector", "RunControl"]
 
-READ_PARAMS_EVERY_S = 1.0
 
 
 class RunControl(Protocol):
@@ -126,23 +126,24 @@ class _RobotLog:
 class FaultInjector:
     """The fault schedule of one run (see the module docstring). Raises ValueError for a fault the link lacks."""
 
-    def __init__(self, faults: tuple[Fault, ...], read_params_s: float | None, link: str) -> None:
+    def __init__(self, faults: tuple[Fault, ...], read_params_s: float | None, link: str,
+                 read_params_every_s: float = 1.0) -> None:
         for i, f in enumerate(faults):
             if f.kind in RADIO_FAULTS and link != "serial":
                 raise ValueError(f"faults[{i}]: {f.kind} needs --link serial (the radio); this run uses {link}")
         self.faults = faults
         self.read_params_s = read_params_s
+        self.read_params_every_s = read_params_every_s
         self.link = link
         self._loss: float | None = None
         self._rogue: RogueNode | None = None
         self._done: set[tuple[int, str]] = set()
-        self._reads_sent = 0
+        self._downloads: list[ParamDownload] = []  # the parameter read-back, one per robot
         self._control: RunControl | None = None
         self._logs: list[_RobotLog] = []
         self._taps: list[_Tap] = []
         # Station cycles: t, phase, target valid, target estimate (x, y), largest command (m/s), desired centroid.
         self._station: list[tuple[float, str, bool, tuple[float, float], float, tuple[float, float] | None]] = []
-        self._station_params: dict[int, dict[str, float]] = {}
         self._now_s = 0.0
         self._radio_marks: dict[tuple[int, str], tuple[int, int]] = {}  # (fault, start|end): (sent, lost)
         self._pids: dict[int, list[int | None]] = {}  # firmware_restart fault index: [killed PID, new PID]
@@ -216,11 +217,19 @@ class FaultInjector:
             self._rogue.tick(t)
 
     def _read_params(self, run: RunControl, t: float) -> None:
-        if self.read_params_s is None or self._reads_sent >= len(self._logs):
+        """Robot k's table from read_params_s + k * read_params_every_s on (all at once with 0: their answers then
+        overflow the radio's buffers), and again what each one missed (station.params)."""
+        if self.read_params_s is None or not self.station_running(t):
             return
-        if t >= self.read_params_s + self._reads_sent * READ_PARAMS_EVERY_S - 1e-9 and self.station_running(t):
-            run.send_from_station(dialect().MAVLink_param_request_list_message(self._reads_sent + 1, 0), t)
-            self._reads_sent += 1
+        requests = [msg for download in self._downloads for msg in download.due(t)]
+        k = len(self._downloads)
+        while k < len(self._logs) and t >= self.read_params_s + k * self.read_params_every_s - 1e-9:
+            download = ParamDownload(k + 1)
+            self._downloads.append(download)
+            requests += download.start(t)
+            k += 1
+        for msg in requests:
+            run.send_from_station(msg, t)
 
     def station_running(self, t: float) -> bool:
         return t < self.kill_s - 1e-9
@@ -276,8 +285,9 @@ class FaultInjector:
         self._station.append((t, status.phase, status.target_valid, status.target_position, speed, desired))
 
     def _station_message(self, msg: Any) -> None:
-        if msg.get_type() == "PARAM_VALUE":
-            self._station_params.setdefault(msg.get_srcSystem(), {})[str(msg.param_id)] = float(msg.param_value)
+        for download in self._downloads:
+            if download.take(msg, self._now_s):
+                break
 
     # -- the report ------------------------------------------------------------------------------------------
     def summary(self, timeline: Timeline) -> dict[str, Any]:
@@ -294,8 +304,9 @@ class FaultInjector:
         if self._rogue is not None:
             out["rogue"] = self._rogue.counters.as_dict()
         if self.read_params_s is not None:
-            out["params_read"] = {str(i + 1): dict(sorted(self._station_params.get(i + 1, {}).items()))
-                                  for i in range(len(self._logs))}
+            out["params_read"] = {str(d.robot_id): dict(sorted(d.values.items())) for d in self._downloads}
+            out["params_retries"] = {str(d.robot_id): d.retries for d in self._downloads}
+            out["params_missing"] = {str(d.robot_id): d.missing for d in self._downloads}
         return out
 
     def _measure(self, i: int, f: Fault, timeline: Timeline) -> dict[str, Any]:

@@ -19,8 +19,9 @@ Each fault has a ``kind``, a ``start_s`` (simulated seconds) and, for the kinds 
     can_node_id = 66           # this node id (255: the station's, so its frames interleave with the station's)
 
     [checks]
-    read_params_s = 36.0       # the station asks every robot for all its parameters (PARAM_REQUEST_LIST, one robot
-                               # per second from then) and the report lists what they answered
+    read_params_s = 36.0       # the station asks each robot for all its parameters (PARAM_REQUEST_LIST), then
+                               # re-requests what it missed (station.params); the report lists the answers
+    read_params_every_s = 1.0  # between two robots' first requests (0: all at once, their answers overflow the radio)
 
 ``parse_faults`` validates (one line per mistake: "FILE: faults[i].field: reason"); hil.faults.injector runs them.
 """
@@ -111,12 +112,14 @@ def parse_faults(top: Table, duration_s: float, robots: int) -> tuple[Fault, ...
     return tuple(out)
 
 
-def parse_checks(top: Table, duration_s: float) -> float | None:
-    """``[checks] read_params_s`` (None when absent); it must leave the robots time to answer."""
+def parse_checks(top: Table, duration_s: float) -> tuple[float | None, float]:
+    """``[checks] read_params_s`` (None when absent; it must leave the robots time to answer) and
+    ``read_params_every_s`` (the time between two robots' requests, default 1 s; 0: all at once)."""
     t = top.table("checks", required=False)
     value = t.number("read_params_s", minimum=0.0, maximum=duration_s) if t.has("read_params_s") else None
+    every = t.number("read_params_every_s", default=1.0, minimum=0.0, maximum=5.0)
     t.finish()
     if value is not None and value > duration_s - 4.0:
-        t.fail("read_params_s", f"must be at most duration_s - 4 ({duration_s - 4.0:g}): one robot per second "
-                                "answers, with a second to spare")
-    return value
+        t.fail("read_params_s", f"must be at most duration_s - 4 ({duration_s - 4.0:g}): the robots' answers and "
+                                "the re-requests of what they missed take a few seconds")
+    return value, every

@@ -334,9 +334,13 @@ class StationEndpoint(ABC):
 
 
 class PtyEndpoint(StationEndpoint):
-    """A pseudo-terminal: the station opens ``address`` (the slave path, e.g. /dev/pts/7) as a serial port."""
+    """A pseudo-terminal: the station opens ``address`` (the slave path, e.g. /dev/pts/7) as a serial port.
 
-    def __init__(self, max_pending_bytes: int = 65536) -> None:
+    The pty's own buffer is the modem's: what does not fit is dropped and counted (``max_pending_bytes`` 0), as on a
+    serial line nobody reads. A station that opens the pty later flushes that buffer and sees only fresh bytes; a
+    queue here would hand it seconds of old telemetry after it opened."""
+
+    def __init__(self, max_pending_bytes: int = 0) -> None:
         super().__init__(max_pending_bytes)
         self._master, self._slave = os.openpty()
         # Raw line discipline: no echo, no line editing, no CR/LF translation; the station sets its own baud.

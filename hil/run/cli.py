@@ -85,8 +85,12 @@ def _run(args: argparse.Namespace) -> int:
                          firmware=args.firmware, out_dir=args.out, duration_s=args.duration,
                          qemu_links=args.qemu_links, firmware_spin_us=args.spin_us)
     sim = Simulation(scenario, options, progress=None if args.quiet else Progress())
-    report = sim.run()
+    with sim.stop_on_signals():
+        report = sim.run()
     write_outputs(sim.record, report)
+    if sim.stop_signal is not None:
+        print(f"hil run: stopped by {sim.stop_signal} after {sim.sim_time_s:.2f} s of {sim.scenario.duration_s:g} s",
+              file=sys.stderr)
     if not args.quiet:
         print("\n".join(summary_lines(report, args.out)))
     return 0

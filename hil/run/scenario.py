@@ -146,6 +146,7 @@ class Scenario:
     mission_data: dict[str, Any] = field(default_factory=dict)  # the mission as TOML data (changes merged)
     faults: tuple[Fault, ...] = ()
     read_params_s: float | None = None
+    read_params_every_s: float = 1.0
 
     def with_duration(self, duration_s: float, from_s: float | None = None) -> Scenario:
         """A copy with another duration (and transient); raises ValueError when from_s is not below duration_s."""
@@ -394,7 +395,7 @@ def parse_scenario(data: dict[str, Any], source: str = "scenario", base: Path | 
             if len(k) > 16:
                 params_t.fail(k, "parameter names have at most 16 characters (MAVLink param_id)")
         faults = parse_faults(top, duration, len(robots))
-        read_params_s = parse_checks(top, duration)
+        read_params_s, read_params_every_s = parse_checks(top, duration)
         top.finish()
     except MissionError as exc:
         raise ScenarioError(str(exc)) from None
@@ -402,7 +403,7 @@ def parse_scenario(data: dict[str, Any], source: str = "scenario", base: Path | 
                     seed=int(seed_f), mission=mission, mission_source=mission_source, robots=robots, target=target,
                     obstacles=obstacles, world=world, sensors=sensors, radio=radio, can=can_cfg, station=station,
                     firmware_params=params, mission_data=mission_data, faults=faults,
-                    read_params_s=read_params_s)
+                    read_params_s=read_params_s, read_params_every_s=read_params_every_s)
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -190,8 +190,12 @@ def serve(args: argparse.Namespace) -> int:
                              duration_s=args.duration, workdir=Path(args.workdir) if args.workdir else None,
                              firmware_spin_us=0)  # a step every 10 ms of wall time: spinning would only burn CPU
         sim = ServeSimulation(scenario, options, args.radio)
-        report: dict[str, Any] = sim.run()
+        with sim.stop_on_signals():  # Ctrl-C and SIGTERM alike: end the run, then report it
+            report: dict[str, Any] = sim.run()
         write_outputs(sim.record, report)
+        if sim.stop_signal is not None:
+            print(f"hil serve: stopped by {sim.stop_signal} after {sim.sim_time_s:.2f} s of "
+                  f"{sim.scenario.duration_s:g} s", flush=True)
         print("\n".join(summary_lines(report, out)), flush=True)
     return 0
 

@@ -20,14 +20,17 @@ Same scenario, seed, link and firmware kind: the same report (wall times aside).
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import math
 import select
+import signal
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import FrameType
 from typing import Any, TextIO
 
 import numpy as np
@@ -147,6 +150,7 @@ class Simulation:
         self.timeline = Timeline()
         self.record: RunRecord | None = None
         self._station_phase: str | None = None
+        self.stop_signal: str | None = None  # the signal that ended the run early (stop_on_signals)
         self.wall_time_s = math.nan
         self.sim_time_s = 0.0
         self._robots: list[_Robot] = []
@@ -155,7 +159,7 @@ class Simulation:
         self.final_status: RuntimeStatus | None = None
         self.wall_breakdown_s: dict[str, float] = {}
         sc = self.scenario
-        self.faults = FaultInjector(sc.faults, sc.read_params_s, options.link) if (
+        self.faults = FaultInjector(sc.faults, sc.read_params_s, options.link, sc.read_params_every_s) if (
             sc.faults or sc.read_params_s is not None) else None
 
     # -- life cycle -------------------------------------------------------------------------------------------
@@ -186,6 +190,23 @@ class Simulation:
                 self._teardown()
         self.record = self._run_record()
         return build_report(self.record)
+
+    @contextlib.contextmanager
+    def stop_on_signals(self) -> Iterator[None]:
+        """While inside: SIGINT and SIGTERM end the run after the tick in progress (``stop_signal`` names the
+        signal), and ``run()`` reports it as usual; a second one raises KeyboardInterrupt at once."""
+
+        def handler(signum: int, frame: FrameType | None) -> None:
+            if self.stop_signal is not None:
+                raise KeyboardInterrupt
+            self.stop_signal = signal.Signals(signum).name
+
+        previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield
+        finally:
+            for s, old in previous.items():
+                signal.signal(s, old)
 
     def _run_record(self) -> RunRecord:
         sc, opt, mon = self.scenario, self.options, self.monitor
@@ -386,6 +407,8 @@ class Simulation:
         clock = time.perf_counter
         spent = dict.fromkeys(("sensors", "send", "bookkeeping", "station", "firmware_wait", "world"), 0.0)
         for k in range(ticks):
+            if self.stop_signal is not None:
+                break  # a SIGINT or SIGTERM asked to end the run: it ends after a whole tick, reported as usual
             t_us = k * TICK_US
             t = t_us / 1e6
             c0 = clock()

@@ -18,6 +18,7 @@ from station.constants import STATION_COMPONENT_ID, STATION_SYSTEM_ID
 from station.link.base import Link, LinkClosed, LinkCounters, LinkError, LinkTimeout
 from station.link.codec import Encoder, Verifier, unix_timestamp_10us
 from station.link.keys import load_key_file
+from station.link.url import check_url
 
 __all__ = ["Link", "LinkClosed", "LinkCounters", "LinkError", "LinkTimeout", "open_link"]
 
@@ -44,8 +45,7 @@ def open_link(
     unsigned_msgids: ids accepted unsigned (default: HEARTBEAT only). tlog: append every sent and accepted
     packet to this .tlog file. Raises ValueError for bad arguments, LinkError when the transport cannot open.
     """
-    if not isinstance(url, str) or not url:
-        raise ValueError("url must be a non-empty string, e.g. 'tcp:127.0.0.1:5760' or 'can:virtual:chan0'")
+    check_url(url)  # one line with the fix for a URL no transport takes (station.link.url)
     if key is not None and key_file is not None:
         raise ValueError("give key or key_file, not both")
     if key_file is not None:
@@ -58,8 +58,6 @@ def open_link(
     verifier = Verifier(key, unsigned_msgids, new_stream_window_10us, own_system_id=system_id)
     if url.startswith("can:"):
         parts = url.split(":", 2)
-        if len(parts) != 3 or not parts[1] or not parts[2]:
-            raise ValueError(f"CAN url must be can:<interface>:<channel>, got {url!r}")
         from station.link.can_stream import CanStreamLink
 
         return CanStreamLink(parts[1], parts[2], encoder, verifier, tlog=tlog, **backend_kwargs)

@@ -4,6 +4,7 @@ station/link/canfd.py (the C twin: firmware/core/canfd_stream.c); frames are rea
 
 from __future__ import annotations
 
+import errno
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +28,13 @@ class CanStreamLink(Link):
         self._can = can
         try:
             self._bus = can.Bus(interface=interface, channel=channel, fd=True, **bus_kwargs)
-        except Exception as exc:  # python-can raises CanError, ImportError, OSError, ValueError by interface
+        except OSError as exc:
+            if exc.errno == errno.EAFNOSUPPORT:  # the kernel has no AF_CAN
+                raise LinkError(f"cannot open CAN interface {interface!r}: this machine has no SocketCAN (the "
+                                "kernel refuses AF_CAN sockets); use the HIL's user-space bus, can:clusterspace:PATH"
+                                ) from None
+            raise LinkError(f"cannot open CAN interface {interface!r} channel {channel!r}: {exc}") from exc
+        except Exception as exc:  # python-can raises CanError, ImportError, ValueError by interface
             raise LinkError(f"cannot open CAN interface {interface!r} channel {channel!r}: {exc}") from exc
         self._segmenter = canfd.Segmenter(encoder.system_id if node_id is None else node_id)
         self._reassembler = canfd.Reassembler()

@@ -26,6 +26,11 @@ class MavlinkStreamLink(Link):
             )
         except Exception as exc:  # mavutil raises many kinds (OSError, SerialException, ValueError)
             raise LinkError(f"cannot open {url!r}: {exc}") from exc
+        port = getattr(self._conn, "port", None)
+        if hasattr(port, "reset_input_buffer"):
+            # A serial device or pty holds what arrived while nobody had it open (seconds of old telemetry on a
+            # pty): drop it, the station acts on fresh messages only.
+            port.reset_input_buffer()
         self._parser = Parser()
         self.url = url
         super().__init__(encoder, verifier, tlog)

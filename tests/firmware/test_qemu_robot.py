@@ -20,6 +20,8 @@ from station.link.codec import dialect
 from tests.firmware import qemu_support as q
 from tests.firmware import robot_binary_support as rb
 
+pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
+
 
 @pytest.fixture(scope="module")
 def robot_image() -> Path:

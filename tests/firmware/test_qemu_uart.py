@@ -10,6 +10,8 @@ import pytest
 
 from tests.firmware import qemu_support as q
 
+pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
+
 GREETING = b"clusterspace mps2 selftest\n"
 IO_TIMEOUT_S = 10.0
 

@@ -25,6 +25,8 @@ from hil.run.firmware import HOST_BINARY
 from hil.run.scenario import SCENARIOS_DIR, Scenario, load_scenario, parse_scenario
 from hil.run.sim import RunOptions, Simulation
 
+pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
+
 ROGUE = SCENARIOS_DIR / "faults" / "rogue.toml"
 REPO = Path(__file__).resolve().parents[2]
 PARAM_COUNT = 23

@@ -22,6 +22,8 @@ from hil.run.scenario import SCENARIOS_DIR, load_scenario, parse_scenario
 from hil.run.sim import RunOptions, Simulation
 from station.clock import SIM_SIGNING_EPOCH_UNIX_S
 
+pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
+
 TRACKING_LIMIT_M = 0.05
 RUNS: dict[str, tuple[float | None, str, str]] = {
     # name: (simulated seconds, link, firmware)

@@ -18,6 +18,8 @@ from hil.run.scenario import load_scenario
 from hil.run.sim import RunOptions, Simulation
 from station.link.keys import create_key_file
 
+pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
+
 WAIT_S = 10.0
 
 

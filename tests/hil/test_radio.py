@@ -9,6 +9,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from hil.links.radio import PtyEndpoint, RadioChannel, RadioConfig, TcpEndpoint  # noqa: E402
+from station.link.codec import dialect  # noqa: E402
 
 BYTE_S = 10 / 57600
 
@@ -133,7 +134,8 @@ def _pump_until(endpoint, predicate, rounds: int = 100) -> bytes:
 def test_mavlink_station_talks_to_robot_through_endpoint_and_channel(kind):
     endpoint = PtyEndpoint() if kind == "pty" else TcpEndpoint()
     with endpoint:
-        station = mavutil.mavlink_connection(endpoint.address, baud=57600, source_system=255)
+        dialect()  # registered for mavutil: the MAVLink 2 dialect whatever ran before in this process
+        station = mavutil.mavlink_connection(endpoint.address, baud=57600, source_system=255, dialect="clusterspace")
         try:
             robot = mavutil.mavlink.MAVLink(None, srcSystem=1)
             robot.robust_parsing = True

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import select
+import signal
 import subprocess
 import sys
 import time
@@ -14,6 +15,8 @@ from pathlib import Path
 import pytest
 
 from hil.run.firmware import HOST_BINARY, stop_process
+
+pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
 
 REPO = Path(__file__).resolve().parents[2]
 ANNOUNCE_TIMEOUT_S = 30.0
@@ -73,3 +76,25 @@ def test_station_started_by_hand_connects_to_serve_and_flies_the_escort(tmp_path
     assert report["link"]["rejected"] == 0
     # The station's commands reached the robots: they drove toward their places around the target.
     assert max(report["robot_travel_m"]) > 0.5, report["robot_travel_m"]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_and_ctrl_c_end_serve_with_its_summary_and_report(tmp_path: Path, sig: signal.Signals) -> None:
+    if not HOST_BINARY.is_file():
+        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware`")
+    out = tmp_path / "out"
+    serve = subprocess.Popen(
+        [sys.executable, "-m", "hil", "serve", "fig6_escort", "--duration", "120", "--workdir", str(tmp_path / "w"),
+         "--out", str(out)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, bufsize=0)
+    try:
+        _read_command(serve)
+        time.sleep(1.0)
+        serve.send_signal(sig)
+        said = serve.communicate(timeout=60)[0].decode(errors="replace")
+    finally:
+        stop_process(serve)  # type: ignore[arg-type]
+    assert serve.returncode == 0, said
+    assert f"hil serve: stopped by {sig.name} after" in said and "tracking after" in said, said
+    assert "Traceback" not in said
+    report = json.loads((out / "report.json").read_text())
+    assert 0.5 < report["sim_time_s"] < 30.0

@@ -155,7 +155,7 @@ def test_serial_backend_over_a_pty_sends_and_receives_signed_packets():
 def test_open_link_rejects_bad_arguments_with_clear_errors(tmp_path):
     with pytest.raises(ValueError, match="signing is on by default"):
         open_link("udpin:127.0.0.1:0")
-    with pytest.raises(ValueError, match="can:<interface>:<channel>"):
+    with pytest.raises(ValueError, match="can:INTERFACE:CHANNEL"):
         open_link("can:virtual", key=KEY)
     with pytest.raises(ValueError, match="32 bytes"):
         open_link("can:virtual:x", key=b"short")

@@ -23,6 +23,8 @@ from station.missions import EXAMPLES_DIR
 from station.runtime import POSITIONING_SYSTEM_ID
 from tests.station.sim_robots import SimRobot
 
+pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
+
 ESCORT = str(EXAMPLES_DIR / "escort.toml")
 RUN_LIMIT_S = 30.0
 
@@ -58,7 +60,7 @@ def test_bad_link_url_is_one_line_with_exit_2(key_file: Path) -> None:
     assert_one_line_usage_error(station("--link", "/nonexistent/ttyRADIO", "--mission", ESCORT, "--key-file",
                                         str(key_file)), "--link /nonexistent/ttyRADIO", "could not open port")
     assert_one_line_usage_error(station("--link", "can:virtual", "--mission", ESCORT, "--key-file", str(key_file)),
-                                "can:<interface>:<channel>")
+                                "can:INTERFACE:CHANNEL")
 
 
 def test_bad_mission_field_names_the_file_and_field_with_exit_2(key_file: Path, tmp_path: Path) -> None:

@@ -25,6 +25,8 @@ $(HOST_ROBOT_SAN): $(HOST_PORT_SRC) $(HOST_PORT_HDR) $(FW_HOST_OBJ) $(FW_CORE_HD
 	$(FW_CC) $(HOST_SAN_CFLAGS) $(HOST_PORT_SRC) $(FW_HOST_OBJ) -lm -o $@
 
 .PHONY: firmware firmware-host-images
+## firmware: build/host/robot, its ASan build robot-san, the HIL native core and the generated dialect
 firmware: $(HOST_ROBOT) $(HOST_ROBOT_SAN)
+## firmware-host-images: the same as firmware (what the tests of the host binaries need)
 firmware-host-images: firmware
 test-py: firmware

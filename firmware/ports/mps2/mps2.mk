@@ -81,15 +81,20 @@ $(ARM_PROBE_ELF): $(ARM_BUILD)/obj/port/probe_main.o $(ARM_CORE_OBJ) $(ARM_PORT_
 	$(ARM_CC) $(ARM_LDFLAGS) -Wl,-Map=$(@:.elf=.map) $^ $(ARM_LIBS) -o $@
 
 .PHONY: firmware-arm firmware-arm-tests firmware-arm-images test-fw-qemu size bench-fw-cycles
+## firmware-arm: build/arm/robot.elf, the robot image for qemu-system-arm -M mps2-an386
 firmware-arm: $(ARM_ROBOT_ELF)
+## firmware-arm-tests: the Unity tests as Cortex-M4 images
 firmware-arm-tests: $(ARM_TEST_ELFS)
 # Everything tests/firmware/test_qemu_*.py runs (pytest builds nothing itself).
+## firmware-arm-images: every image the QEMU tests run (robot, probe, cycle bench, UART self-test)
 firmware-arm-images: $(ARM_ROBOT_ELF) $(ARM_PROBE_ELF) $(ARM_BENCH_ELF) $(ARM_SELFTEST_ELF)
 
+## test-fw-qemu: run the Unity tests on the emulated Cortex-M4 (exit status through semihosting)
 test-fw-qemu: setup $(ARM_TEST_ELFS)
 	@$(PY) tests/run_unity.py --label qemu --timeout $(QEMU_TIMEOUT_S) \
 	  --runner '$(QEMU_ARM) -serial null -kernel {}' $(ARM_TEST_ELFS)
 
+## size: flash and RAM of every image against the 64 KiB / 16 KiB budget
 # text = code + constants (+ .data's flash copy is in data), data = initialised RAM, bss = zeroed RAM incl. stack.
 size: $(ARM_ROBOT_ELF) $(ARM_BENCH_ELF) $(ARM_PROBE_ELF) $(ARM_SELFTEST_ELF) $(ARM_TEST_ELFS)
 	@$(ARM_SIZE) $^
@@ -98,6 +103,7 @@ size: $(ARM_ROBOT_ELF) $(ARM_BENCH_ELF) $(ARM_PROBE_ELF) $(ARM_SELFTEST_ELF) $(A
 	    printf "%-40s flash %6d of %d (%3d%%)  RAM %6d of %d (%3d%%, stack included)\n", \
 	      $$6, f, flash, 100 * f / flash, r, ram, 100 * r / ram } END { exit bad }'
 
+## bench-fw-cycles: cycles of one firmware tick on the Cortex-M4 (QEMU -icount)
 bench-fw-cycles: $(ARM_BENCH_ELF)
 	@timeout --kill-after=5 $(QEMU_TIMEOUT_S) $(QEMU_ARM) -serial null -kernel $(ARM_BENCH_ELF)
 
