@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!-- clusterspace MAVLink 2 dialect: robot telemetry, broadcast velocity commands, obstacles, HIL lockstep.
      Message ids 42100-42107 (free in every dialect shipped with pymavlink 2.4.50; ICAROUS uses 42000-42001).
-     Frames as in DESIGN.md: global frame x east, y north, metres; headings counter-clockwise from +x, radians,
+     Frames as in docs/design.md: global frame x east, y north, metres; headings counter-clockwise from +x, radians,
      wrapped to (-pi, pi]. Every float is IEEE 754 single precision, little-endian on the wire. -->
 <mavlink>
   <include>common.xml</include>
@@ -27,6 +27,39 @@
       </entry>
       <entry value="32" name="CS_ROBOT_STATUS_SENSOR_FAULT">
         <description>A sensor read failed on the last control tick (no encoders: motors at zero); also set while no HIL sensor data has arrived.</description>
+      </entry>
+    </enum>
+    <enum name="CS_SYSTEM_ID">
+      <description>MAVLink system ids with a fixed role. Robots are systems 1 to the CS_VELOCITY_CMD element count.</description>
+      <entry value="250" name="CS_SYSTEM_ID_POSITIONING">
+        <description>The positioning system that sends CS_TARGET_FIX (component CS_COMPONENT_ID_POSITIONING); in HIL also the harness's end of the lockstep links (CS_HIL_SENSORS).</description>
+      </entry>
+      <entry value="255" name="CS_SYSTEM_ID_STATION">
+        <description>The station (component CS_COMPONENT_ID_STATION): the only sender of CS_VELOCITY_CMD, CS_OBSTACLE and CS_SESSION_OPEN that robots obey.</description>
+      </entry>
+    </enum>
+    <enum name="CS_COMPONENT_ID">
+      <description>MAVLink component ids of the nodes with a fixed role.</description>
+      <entry value="1" name="CS_COMPONENT_ID_POSITIONING">
+        <description>The positioning system and the HIL harness (with CS_SYSTEM_ID_POSITIONING).</description>
+      </entry>
+      <entry value="190" name="CS_COMPONENT_ID_STATION">
+        <description>The station (with CS_SYSTEM_ID_STATION); the value of MAV_COMP_ID_MISSIONPLANNER.</description>
+      </entry>
+    </enum>
+    <enum name="CS_CAN_PRIORITY">
+      <description>Priority classes of the CAN FD mapping: bits 28..26 of the 29-bit identifier, 0 highest (protocol/README.md). Which message takes which class: protocol/constants.toml [can_priority].</description>
+      <entry value="1" name="CS_CAN_PRIORITY_HIL">
+        <description>HIL lockstep messages.</description>
+      </entry>
+      <entry value="2" name="CS_CAN_PRIORITY_COMMAND">
+        <description>Commands that move, stop or arm robots: CS_VELOCITY_CMD, COMMAND_LONG, CS_SESSION_OPEN.</description>
+      </entry>
+      <entry value="4" name="CS_CAN_PRIORITY_TELEMETRY">
+        <description>Telemetry, link diagnostics and the obstacle list: CS_ROBOT_STATE, CS_LINK_STATUS, CS_OBSTACLE.</description>
+      </entry>
+      <entry value="6" name="CS_CAN_PRIORITY_BULK">
+        <description>Everything else: heartbeats, parameters, acknowledgements, target fixes.</description>
       </entry>
     </enum>
   </enums>

@@ -29,6 +29,7 @@ from station.cluster_n import regulated_indices
 from station.control import create_cluster_controller
 from station.cycle import ClusterStation
 from station.missions import EXAMPLES_DIR, Mission, load_mission, parse_mission
+from station.validation import positive_int
 
 TARGET_US = 50.0
 SIZES = (2, 3, 4, 6, 10, 12)
@@ -84,11 +85,9 @@ def sized_routes(n: int) -> tuple[Callable[[int], object], Callable[[int], objec
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cycles", type=int, default=20000)
+    parser.add_argument("--cycles", type=positive_int, default=20000)
     parser.add_argument("--json", type=Path, default=None, help="also write the numbers to this file")
     args = parser.parse_args(argv)
-    if args.cycles < 1:
-        parser.error("--cycles must be >= 1")
 
     mission = load_mission(EXAMPLES_DIR / "escort.toml")
     ctl = create_cluster_controller(mission.gains, mission.robot_speed_mps)

@@ -4,7 +4,8 @@
         --fix-key-file positioning.key --log out/logs
 
 Exit status: 0 after the run (or Ctrl-C / SIGTERM: the robots are stopped first), 1 when the link fails during the
-run, 2 for a user mistake (bad URL, bad mission file, missing or unsafe key file, bad option), printed as one line.
+run or no robot was heard within --robot-timeout, 2 for a user mistake (bad URL, bad mission file, missing or unsafe
+key file, bad option), printed as one line.
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import math
 import signal
 import sys
 import time
@@ -22,17 +22,13 @@ from types import FrameType
 from typing import NoReturn, TextIO
 
 from station.clock import WallClock
-from station.command_pack import MAX_COMMANDED_ROBOT_ID, check_robot_ids
+from station.command_pack import check_robot_ids
+from station.constants import MAX_COMMANDED_ROBOTS, POSITIONING_SYSTEM_ID, STATION_RATE_HZ
 from station.link import Link, LinkError, open_link
 from station.link.keys import KeyFileError, load_key_file
 from station.missions import MissionError, load_mission
-from station.runtime import (
-    POSITIONING_SYSTEM_ID,
-    RuntimeConfig,
-    RuntimeStatus,
-    StationRuntime,
-    station_unsigned_msgids,
-)
+from station.runtime import RuntimeConfig, RuntimeStatus, StationRuntime, station_unsigned_msgids
+from station.validation import positive_float
 
 __all__ = ["main"]
 
@@ -41,6 +37,7 @@ STATUS_PERIOD_TTY_S = 0.2  # status line refresh on a terminal
 STATUS_PERIOD_LOG_S = 1.0  # one status line per second when stderr is not a terminal
 STOP_CONFIRM_S = 2.0  # at the end, how long to wait for the robots to report disarmed (repeating the stop)
 NEW_STREAM_MAX_AGE_S = 5.0  # a signed stream first heard this far behind the station's clock is a recording
+ROBOT_TIMEOUT_S = 10.0  # default: give up when no robot has reported this long after the start
 
 
 class UsageError(Exception):
@@ -52,16 +49,6 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{message} (see --help)")
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
-
-
 _COUNT_WORDS = ("no", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten", "eleven", "twelve")
 
 
@@ -70,9 +57,9 @@ def _robot_ids(text: str) -> tuple[int, ...]:
         ids = tuple(int(part) for part in text.split(","))
     except ValueError:
         ids = ()
-    if not ids or len(set(ids)) != len(ids) or not all(1 <= i <= MAX_COMMANDED_ROBOT_ID for i in ids):
+    if not ids or len(set(ids)) != len(ids) or not all(1 <= i <= MAX_COMMANDED_ROBOTS for i in ids):
         raise argparse.ArgumentTypeError(
-            f"must be distinct system ids in 1..{MAX_COMMANDED_ROBOT_ID}, one per robot, like 1,2,3, got {text!r}")
+            f"must be distinct system ids in 1..{MAX_COMMANDED_ROBOTS}, one per robot, like 1,2,3, got {text!r}")
     return ids
 
 
@@ -105,10 +92,13 @@ def build_parser() -> argparse.ArgumentParser:
         "can then steer the cluster within the tracker's speed bound"))
     p.add_argument("--insecure-unsigned", action="store_true", help="no signing at all (testing only)")
     p.add_argument("--log", metavar="DIR", help="write the .tlog of every message sent and received into DIR")
-    p.add_argument("--rate-hz", type=_positive, default=20.0, metavar="N", help="control rate (default 20)")
-    p.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
+    p.add_argument("--rate-hz", type=positive_float, default=float(STATION_RATE_HZ), metavar="N",
+                   help=f"control rate (default {STATION_RATE_HZ})")
+    p.add_argument("--duration", type=positive_float, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
     p.add_argument("--robot-ids", type=_robot_ids, default=None, metavar="A,B,C",
                    help="MAVLink system ids of the mission's robots 1..N, in order (default 1,2,..,N)")
+    p.add_argument("--robot-timeout", type=positive_float, default=ROBOT_TIMEOUT_S, metavar="S",
+                   help=f"exit with status 1 when no robot has reported within S seconds (default {ROBOT_TIMEOUT_S:g})")
     p.add_argument("--no-arm", action="store_true", help="do not send arm commands at start")
     p.add_argument("--quiet", action="store_true", help="no status line (operator messages only)")
     return p
@@ -200,6 +190,7 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     display = _Display(out, args.quiet)
     link = _open(args, tlog)
     stop_requested: list[int] = []
+    unheard: list[str] = []  # set when no robot reported within --robot-timeout
 
     def request_stop(signum: int, frame: FrameType | None) -> None:
         if stop_requested:  # a second Ctrl-C: do not wait for the cycle to end
@@ -217,9 +208,17 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     except ValueError as exc:
         link.close()
         raise UsageError(str(exc)) from None
+    started = time.monotonic()
+
+    def on_cycle(status: RuntimeStatus) -> None:
+        display.status(status)
+        if not unheard and time.monotonic() - started > args.robot_timeout and not any(
+                r.states_received for r in status.robots):
+            unheard.append(_unheard_reason(args, status))
+
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        status = runtime.run(args.duration, should_stop=lambda: bool(stop_requested), on_cycle=display.status)
+        status = runtime.run(args.duration, should_stop=lambda: bool(stop_requested or unheard), on_cycle=on_cycle)
     except KeyboardInterrupt:  # a second Ctrl-C; run() has stopped the robots
         status = runtime.status()
     except LinkError as exc:
@@ -229,12 +228,23 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
         for s, handler in previous.items():
             signal.signal(s, handler)
         link.close()
+    if unheard:
+        display.message(f"error: {unheard[0]}")
+        return EXIT_LINK_FAILED
     display.message(f"{'interrupted' if stop_requested else 'done'} after {status.cycles} cycles; "
                     f"sent {status.link.sent_packets}, received {status.link.rx_accepted}, "
                     f"rejected {status.link_rejected}, fixes {status.fixes_used} used, "
                     f"{status.fixes_rejected_total} rejected {status.fixes_rejected or ''}, "
                     f"overruns {status.overruns}")
     return EXIT_OK
+
+
+def _unheard_reason(args: argparse.Namespace, status: RuntimeStatus) -> str:
+    """One line: no robot reported, with what the link did see (nothing at all, or only rejected packets)."""
+    seen = f"received {status.link.rx_accepted} messages, rejected {status.link_rejected}"
+    hint = ("check that the key file is the robots' one" if status.link_rejected else
+            "check the URL (a listener, tcp:HOST:PORT, serial device), that the robots run, and the --robot-ids")
+    return f"no robot heard within {args.robot_timeout:g} s on {args.link} ({seen}): {hint}"
 
 
 def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:

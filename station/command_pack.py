@@ -11,9 +11,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from station.constants import MAX_COMMANDED_ROBOTS
+
 __all__ = ["MAX_COMMANDED_ROBOT_ID", "check_robot_ids", "pack_velocity_commands"]
 
-MAX_COMMANDED_ROBOT_ID = 4  # CS_VELOCITY_CMD carries robots 1..4
+MAX_COMMANDED_ROBOT_ID = MAX_COMMANDED_ROBOTS  # CS_VELOCITY_CMD.xdot_mps elements (protocol/clusterspace.xml)
 
 
 def check_robot_ids(robot_ids: Sequence[object], robot_count: int) -> tuple[int, ...]:

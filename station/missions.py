@@ -57,10 +57,12 @@ import numpy as np
 from station.avoidance import RobotAvoidanceConfig
 from station.cluster import REGULATED_NAMES, SingularConfigurationError, check_shape, inverse
 from station.cluster_n import MAX_CLUSTER_ROBOTS, MIN_CLUSTER_ROBOTS, regulated_names
+from station.constants import OBSTACLE_LIST_CAPACITY, ROBOT
 from station.control import PidGains
 from station.formation import Formation, closest_pair, inside_polygon, polygon_crossing, positions, regular_formation
 from station.tracker import TargetEstimate, TrackerConfig
 from station.trajectory import TrajectoryLimits
+from station.validation import Table, ValidationError
 
 __all__ = [
     "Formation",
@@ -83,13 +85,12 @@ EXAMPLES_DIR = Path(__file__).with_name("missions")
 SPEED_CONFIDENCE = 4.0
 # ... and only after this many fixes since the tracker (re)started (its first velocities are noise).
 HEADING_MIN_FIXES = 10
-OBSTACLE_LIST_CAPACITY = 8  # CS_OBSTACLE list capacity of the firmware (CS_AVOIDANCE_MAX_OBSTACLES)
 MAX_STATIC_OBSTACLES = OBSTACLE_LIST_CAPACITY - 1  # one entry is the target
 DEFAULT_TARGET_INFLUENCE_RADIUS_M = 1.0
 DEFAULT_TARGET_COLLISION_RADIUS_M = 0.6
-# Formation sides: robots closer than two body radii (0.25 m each, firmware CS_ROBOT_BODY_RADIUS_M) touch; sides
-# beyond a kilometre are no formation (and p^2 overflows for absurd values, turning the kinematics into NaN).
-MIN_ROBOT_SPACING_M = 0.5
+# Formation sides: robots closer than two body radii (protocol/constants.toml) touch; sides beyond a kilometre are
+# no formation (and p^2 overflows for absurd values, turning the kinematics into NaN).
+MIN_ROBOT_SPACING_M = 2.0 * ROBOT.body_radius_m
 MAX_SHAPE_SIDE_M = 1000.0
 # Gains: the loop integrates its command once per cycle, so the error shrinks by (1 - kp dt) per cycle: at 20 Hz it
 # rings above kp = 20 /s and diverges above 40 /s. 10 /s keeps a factor two for the link's delay and for faster
@@ -108,7 +109,7 @@ ENTRAPMENT_PATH_SAMPLES = 20  # shapes checked between the safe and the final en
 MAX_TARGET_SPEED_MPS = 10.0  # a plausibility bound above this (36 km/h) refuses nothing a ground target does
 
 
-class MissionError(ValueError):
+class MissionError(ValidationError):
     """A mission file is unreadable or invalid; str() is one line naming the file, the field and the reason."""
 
 
@@ -182,94 +183,7 @@ class Mission:
         return None if self.safe_shape is None else as_formation(self.safe_shape)
 
 
-class _Table:
-    """Reads one TOML table, tracking the dotted field name for messages and the keys it has used."""
-
-    def __init__(self, source: str, path: str, data: object) -> None:
-        self.source, self.path = source, path
-        if not isinstance(data, dict):
-            self.fail("", f"must be a table, got {type(data).__name__}")
-        self.data: dict[str, Any] = data  # type: ignore[assignment]
-        self.used: set[str] = set()
-
-    def field(self, key: str) -> str:
-        return f"{self.path}.{key}" if self.path else key
-
-    def fail(self, key: str, reason: str) -> None:
-        name = self.field(key) if key else (self.path or "mission")
-        raise MissionError(f"{self.source}: {name}: {reason}")
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def number(self, key: str, *, default: float | None = None, minimum: float = -math.inf,
-               maximum: float = math.inf, positive: bool = False) -> float:
-        self.used.add(key)
-        if key not in self.data:
-            if default is None:
-                self.fail(key, "is missing")
-            return float(default)
-        value = self.data[key]
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            self.fail(key, f"must be a number, got {value!r}")
-        try:
-            value = float(value)
-        except OverflowError:  # a TOML integer of hundreds of digits
-            self.fail(key, "must be finite, got an integer too large for a float")
-        if not math.isfinite(value):
-            self.fail(key, f"must be finite, got {value!r}")
-        if positive and value <= 0:
-            self.fail(key, f"must be > 0, got {value!r}")
-        if not minimum <= value <= maximum:
-            self.fail(key, f"must be in [{minimum:g}, {maximum:g}], got {value!r}")
-        return float(value)
-
-    def text(self, key: str, *, default: str | None = None, choices: tuple[str, ...] = ()) -> str:
-        self.used.add(key)
-        value = self.data.get(key, default)
-        if value is None:
-            self.fail(key, "is missing")
-        if not isinstance(value, str) or not value:
-            self.fail(key, f"must be a non-empty string, got {value!r}")
-        if choices and value not in choices:
-            self.fail(key, f"must be one of {', '.join(choices)}, got {value!r}")
-        return value  # type: ignore[return-value]
-
-    def boolean(self, key: str, *, default: bool) -> bool:
-        self.used.add(key)
-        value = self.data.get(key, default)
-        if not isinstance(value, bool):
-            self.fail(key, f"must be true or false, got {value!r}")
-        return value
-
-    def tables(self, key: str) -> list[_Table]:
-        """The array of tables `key` ([[key]] in TOML); a missing one is an empty list."""
-        self.used.add(key)
-        value = self.data.get(key, [])
-        if not isinstance(value, list):
-            self.fail(key, f"must be an array of tables ([[{key}]]), got {type(value).__name__}")
-        return [_Table(self.source, f"{self.field(key)}[{k}]", item) for k, item in enumerate(value)]
-
-    def table(self, key: str, *, required: bool = True) -> _Table:
-        """The sub-table `key`; a missing one is an error when required, else an empty table."""
-        self.used.add(key)
-        if key not in self.data:
-            if required:
-                self.fail(key, "is missing (a table)")
-            return _Table(self.source, self.field(key), {})
-        return _Table(self.source, self.field(key), self.data[key])
-
-    def forbid(self, key: str, reason: str) -> None:
-        if key in self.data:
-            self.fail(key, f"not allowed: {reason}")
-
-    def finish(self) -> None:
-        unknown = sorted(set(self.data) - self.used)
-        if unknown:
-            self.fail(unknown[0], f"unknown key (known here: {', '.join(sorted(self.used))})")
-
-
-def _shape(table: _Table, signed_beta: bool) -> Shape:
+def _shape(table: Table, signed_beta: bool) -> Shape:
     lo = -180.0 if signed_beta else 0.0
     shape = Shape(
         p_m=table.number("p_m", positive=True, maximum=MAX_SHAPE_SIDE_M),
@@ -280,7 +194,7 @@ def _shape(table: _Table, signed_beta: bool) -> Shape:
     return _checked_shape(table, shape, signed_beta)
 
 
-def _checked_shape(table: _Table, shape: Shape, signed_beta: bool) -> Shape:
+def _checked_shape(table: Table, shape: Shape, signed_beta: bool) -> Shape:
     """The 3-robot shape's singularity and spacing checks (table names the field in messages)."""
     try:
         check_shape(shape.p_m, shape.q_m, shape.beta_rad, signed_beta=signed_beta)
@@ -295,14 +209,14 @@ def _checked_shape(table: _Table, shape: Shape, signed_beta: bool) -> Shape:
     return shape
 
 
-def _integer(table: _Table, key: str, default: int, minimum: int, maximum: int) -> int:
+def _integer(table: Table, key: str, default: int, minimum: int, maximum: int) -> int:
     value = table.number(key, default=default, minimum=minimum, maximum=maximum)
     if not value.is_integer():
         table.fail(key, f"must be an integer, got {table.data[key]!r}")
     return int(value)
 
 
-def _number_list(table: _Table, key: str, count: int, minimum: float, maximum: float, positive: bool,
+def _number_list(table: Table, key: str, count: int, minimum: float, maximum: float, positive: bool,
                  what: str) -> tuple[float, ...]:
     """The list `key` of `count` numbers (what: their meaning, for the message)."""
     table.used.add(key)
@@ -312,12 +226,12 @@ def _number_list(table: _Table, key: str, count: int, minimum: float, maximum: f
     if not isinstance(value, list) or len(value) != count:
         got = f"{len(value)} numbers" if isinstance(value, list) else repr(value)
         table.fail(key, f"must be a list of {count} numbers ({what}), got {got}")
-    items = _Table(table.source, table.path, {f"{key}[{k}]": v for k, v in enumerate(value)})  # shape.p_m[1]
+    items = table.child(table.path, {f"{key}[{k}]": v for k, v in enumerate(value)})  # shape.p_m[1]
     return tuple(items.number(f"{key}[{k}]", minimum=minimum, maximum=maximum, positive=positive)
                  for k in range(count))
 
 
-def _formation(table: _Table, robots: int, signed_beta: bool) -> Shape | Formation:
+def _formation(table: Table, robots: int, signed_beta: bool) -> Shape | Formation:
     """A [shape]-like table for `robots` robots: the 3-robot (p_m, q_m, beta_deg) form, explicit lists or
     form = "regular" with radius_m. 3 robots give a Shape (and the paper's checks), other N a Formation."""
     if table.has("form"):
@@ -342,7 +256,7 @@ def _formation(table: _Table, robots: int, signed_beta: bool) -> Shape | Formati
     return _checked_formation(table, formation)
 
 
-def _checked_formation(table: _Table, formation: Formation) -> Formation:
+def _checked_formation(table: Table, formation: Formation) -> Formation:
     """An N-robot shape's singularity and spacing checks (table names the field in messages)."""
     try:
         xy = positions(formation)
@@ -381,7 +295,7 @@ def _enclosure_problem(xy: np.ndarray) -> str | None:
     return None
 
 
-def _entrapment_path(table: _Table, final_table: _Table, safe: Shape | Formation, final: Shape | Formation,
+def _entrapment_path(table: Table, final_table: Table, safe: Shape | Formation, final: Shape | Formation,
                      signed_beta: bool) -> None:
     """The escape-window check: the target (the centroid) inside the polygon of robots 1..N, in order, for the safe
     shape (messages name table.safe), the final shape (final_table) and the shapes MissionProfile passes through
@@ -405,7 +319,7 @@ def _entrapment_path(table: _Table, final_table: _Table, safe: Shape | Formation
         table.fail("safe", f"at {where} {problem}")
 
 
-def _gains(top: _Table, robots: int) -> dict[str, PidGains]:
+def _gains(top: Table, robots: int) -> dict[str, PidGains]:
     """The [gains] table: one entry per regulated variable (3 robots), or p and beta shared by every p_k, beta_k."""
     gains_t = top.table("gains")
     keys = REGULATED_NAMES if robots == 3 else ("xc", "yc", "thc", "p") + (("beta",) if robots > 2 else ())
@@ -426,7 +340,7 @@ def _gains(top: _Table, robots: int) -> dict[str, PidGains]:
     return {name: read[key] for name, key in shared.items()}
 
 
-def _robot_avoidance(av: _Table, shapes: list[Shape | Formation], signed_beta: bool) -> RobotAvoidanceConfig | None:
+def _robot_avoidance(av: Table, shapes: list[Shape | Formation], signed_beta: bool) -> RobotAvoidanceConfig | None:
     """The robot-robot avoidance keys of [avoidance]; defaults fit inside the tightest spacing of the shapes."""
     tightest = min(closest_pair(_shape_xy(s, signed_beta))[0] for s in shapes)
     big_default = min(DEFAULT_ROBOT_INFLUENCE_RADIUS_M, tightest - ROBOT_FIELD_MARGIN_M)
@@ -442,7 +356,7 @@ def _robot_avoidance(av: _Table, shapes: list[Shape | Formation], signed_beta: b
     return RobotAvoidanceConfig(big, small, gain, top_speed)
 
 
-def _field_radii(table: _Table, prefix: str, influence: float | None, collision: float | None) -> tuple[float, float]:
+def _field_radii(table: Table, prefix: str, influence: float | None, collision: float | None) -> tuple[float, float]:
     big = table.number(f"{prefix}influence_radius_m", default=influence, positive=True)
     small = table.number(f"{prefix}collision_radius_m", default=collision, positive=True)
     if not small < big:
@@ -456,7 +370,7 @@ def _formation_clearance_m(shape: Shape | Formation, signed_beta: bool) -> float
     return float(np.min(np.hypot(xy[:, 0], xy[:, 1])))
 
 
-def _avoidance(top: _Table, shapes: list[Shape | Formation], signed_beta: bool
+def _avoidance(top: Table, shapes: list[Shape | Formation], signed_beta: bool
                ) -> tuple[ObstacleSpec, tuple[ObstacleSpec, ...], RobotAvoidanceConfig | None]:
     av = top.table("avoidance", required=False)
     big, small = _field_radii(av, "target_", DEFAULT_TARGET_INFLUENCE_RADIUS_M, DEFAULT_TARGET_COLLISION_RADIUS_M)
@@ -483,7 +397,7 @@ def _avoidance(top: _Table, shapes: list[Shape | Formation], signed_beta: bool
 
 def parse_mission(data: dict[str, Any], source: str = "mission") -> Mission:
     """Validate a parsed TOML document; source names it in messages. Raises MissionError."""
-    top = _Table(source, "", data)
+    top = Table(source, "", data, MissionError, "mission")
     kind = top.text("kind", choices=KINDS)
     name = top.text("name", default=Path(source).stem or kind)
     robots = _integer(top, "robots", 3, MIN_CLUSTER_ROBOTS, MAX_CLUSTER_ROBOTS)

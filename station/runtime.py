@@ -35,19 +35,19 @@ import numpy as np
 
 from station.clock import Clock
 from station.command_pack import check_robot_ids, pack_velocity_commands
+from station.constants import POSITIONING_SYSTEM_ID, STATION_RATE_HZ, STATUS_ARMED, STATUS_ESTIMATOR_DEGRADED
 from station.cycle import ClusterStation, StepResult
-from station.fleet import CS_ROBOT_STATUS_ARMED, MAV_CMD_COMPONENT_ARM_DISARM, RobotStatus, RobotTrack
+from station.fleet import MAV_CMD_COMPONENT_ARM_DISARM, RobotStatus, RobotTrack
 from station.link import Link, LinkCounters, LinkError
 from station.link.codec import dialect, signature_timestamp
 from station.missions import Mission
 from station.tracker import TargetEstimate
+from station.validation import check_settings, setting
 
 __all__ = ["POSITIONING_SYSTEM_ID", "RUNTIME_PHASES", "RuntimeConfig", "RuntimeStatus", "StationRuntime",
            "station_unsigned_msgids"]
 
-POSITIONING_SYSTEM_ID = 250  # sender of CS_TARGET_FIX
 MAX_EVENTS = 200  # operator messages kept for the status/report (oldest dropped)
-CS_ROBOT_STATUS_ESTIMATOR_DEGRADED = 8
 ARM_WAIT_STATES = ("unknown", "pending")  # arm states in which a returning robot is not yet ready to drive
 # Arm states of the robots stop() disarms. Pending or unanswered: the robot may have armed and its answer be lost or on
 # the way (a slow link); disarming one that is not armed does nothing, leaving one armed leaves it to its watchdog.
@@ -64,37 +64,26 @@ _LOGGER = logging.getLogger("station.runtime")
 class RuntimeConfig:
     """Rates and limits of the loop (all > 0). See StationRuntime."""
 
-    rate_hz: float = 20.0
-    obstacle_rate_hz: float = 2.0
-    heartbeat_rate_hz: float = 1.0
-    silent_after_s: float = 1.0
-    max_drain: int = 500
+    rate_hz: float = setting(float(STATION_RATE_HZ), positive=True, unit="Hz")
+    obstacle_rate_hz: float = setting(2.0, positive=True, unit="Hz")
+    heartbeat_rate_hz: float = setting(1.0, positive=True, unit="Hz")
+    silent_after_s: float = setting(1.0, positive=True, unit="s")
+    max_drain: int = setting(500, minimum=1, integer=True, unit="messages")
     arm: bool = True
-    arm_retry_s: float = 1.0
-    arm_attempts: int = 5
-    stop_repeats: int = 3
+    arm_retry_s: float = setting(1.0, positive=True, unit="s")
+    arm_attempts: int = setting(5, minimum=1, integer=True)
+    stop_repeats: int = setting(3, minimum=1, integer=True)
     # > 0: stop() waits up to this long (wall time, on the link) for each robot it disarmed to report a state without
     # the ARMED bit, and repeats the stop to the others every stop_retry_s (a lost frame must not leave one armed).
-    stop_confirm_s: float = 0.0
-    stop_retry_s: float = 0.2
+    stop_confirm_s: float = setting(0.0, minimum=0.0, unit="s")
+    stop_retry_s: float = setting(0.2, positive=True, unit="s")
     # A signed target fix is used only when its signing time is within [now - fix_max_age_s, now + fix_max_ahead_s]
     # of the station's signing clock: older ones come too late for the tracker (it takes a fix as of now).
-    fix_max_age_s: float = 0.5
-    fix_max_ahead_s: float = 0.2
+    fix_max_age_s: float = setting(0.5, positive=True, unit="s")
+    fix_max_ahead_s: float = setting(0.2, positive=True, unit="s")
 
     def __post_init__(self) -> None:
-        for name in ("rate_hz", "obstacle_rate_hz", "heartbeat_rate_hz", "silent_after_s", "arm_retry_s",
-                     "stop_retry_s", "fix_max_age_s", "fix_max_ahead_s"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
-                raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
-        for name in ("max_drain", "arm_attempts", "stop_repeats"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name}: must be an integer >= 1, got {value!r}")
-        if isinstance(self.stop_confirm_s, bool) or not isinstance(self.stop_confirm_s, int | float) or not (
-                math.isfinite(self.stop_confirm_s) and self.stop_confirm_s >= 0):
-            raise ValueError(f"stop_confirm_s: must be a finite number >= 0, got {self.stop_confirm_s!r}")
+        check_settings(self)
         if self.obstacle_rate_hz > self.rate_hz or self.heartbeat_rate_hz > self.rate_hz:
             raise ValueError(f"obstacle_rate_hz and heartbeat_rate_hz must not exceed rate_hz ({self.rate_hz})")
 
@@ -276,8 +265,8 @@ class StationRuntime:
             raise ValueError(f"duration_s: must be a finite number > 0 or None, got {duration_s!r}")
         period = 1.0 / self.config.rate_hz
         cycles = None if duration_s is None else max(1, round(duration_s * self.config.rate_hz))
-        next_t = self.clock.now_s()
-        done = 0
+        start_t = next_t = self.clock.now_s()
+        done = scheduled = 0
         try:
             while cycles is None or done < cycles:
                 if should_stop is not None and should_stop():
@@ -290,10 +279,12 @@ class StationRuntime:
                 done += 1
                 if on_cycle is not None:
                     on_cycle(status)
-                next_t += period
+                scheduled += 1
+                next_t = start_t + scheduled * period  # from the count: a long run does not drift
                 if self.clock.now_s() > next_t + period:
                     self._overruns += 1
-                    next_t = self.clock.now_s()
+                    start_t = next_t = self.clock.now_s()
+                    scheduled = 0
         finally:
             if stop_at_end and not self._stopped:
                 try:
@@ -354,7 +345,7 @@ class StationRuntime:
                 continue
             kind, src = msg.get_type(), msg.get_srcSystem()
             self._received[kind] += 1
-            if kind == "CS_ROBOT_STATE" and src in pending and not int(msg.status) & CS_ROBOT_STATUS_ARMED:
+            if kind == "CS_ROBOT_STATE" and src in pending and not int(msg.status) & STATUS_ARMED:
                 pending.discard(src)
         return pending
 
@@ -483,7 +474,7 @@ class StationRuntime:
     def _unready(self) -> tuple[int, ...]:
         """Robots heard but not ready to drive: arming not settled (when the runtime arms) or position unknown."""
         return tuple(i for i in self.robot_ids if (self.config.arm and self._robots[i].arm_state in ARM_WAIT_STATES)
-                     or self._robots[i].status_flags & CS_ROBOT_STATUS_ESTIMATOR_DEGRADED)
+                     or self._robots[i].status_flags & STATUS_ESTIMATOR_DEGRADED)
 
     def _wait_ready(self, t: float, unready: tuple[int, ...], fix: tuple[float, float] | None) -> None:
         fault = "robot " + ", ".join(map(str, unready)) + " back: waiting for it to be armed and locate itself"

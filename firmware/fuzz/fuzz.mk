@@ -15,7 +15,7 @@ FUZZ_SECONDS   ?= 60
 FUZZ_SMOKE_SECONDS ?= 4
 FUZZ_REGRESSIONS := protocol/vectors/regressions
 
-# The dispatch harness needs the link module (branch fwlink); without it only radio and CAN are built.
+# The dispatch harness needs the link module (firmware/core/link.h); without it only radio and CAN are built.
 FUZZ_SRC       := $(filter-out $(if $(wildcard firmware/core/link.h),,firmware/fuzz/fuzz_dispatch.c), \
                     $(sort $(wildcard firmware/fuzz/fuzz_*.c)))
 FUZZ_BINS      := $(patsubst firmware/fuzz/%.c,$(FUZZ_DIR)/bin/%,$(FUZZ_SRC))
@@ -38,11 +38,14 @@ FUZZ_RUN = $(PY) firmware/fuzz/run_fuzz.py --seeds $(FUZZ_DIR)/seeds --corpus $(
              --findings $(FUZZ_DIR)/findings --regressions $(FUZZ_REGRESSIONS)
 
 .PHONY: fuzz fuzz-build test-fuzz-smoke
+## fuzz-build: the libFuzzer harnesses and their seeds
 fuzz-build: $(FUZZ_BINS) $(FUZZ_SEEDS_STAMP)
 
+## fuzz: each libFuzzer harness (radio bytes, CAN frames, dispatch) for FUZZ_SECONDS (default 60)
 fuzz: setup fuzz-build
 	@$(FUZZ_RUN) --seconds $(FUZZ_SECONDS) $(FUZZ_BINS)
 
+## test-fuzz-smoke: each harness briefly, plus the regression inputs (part of make test)
 test-fuzz-smoke: setup fuzz-build
 	@$(FUZZ_RUN) --seconds $(FUZZ_SMOKE_SECONDS) --results $(RESULTS) $(FUZZ_BINS)
 

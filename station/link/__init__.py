@@ -14,14 +14,14 @@ from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+from station.constants import STATION_COMPONENT_ID, STATION_SYSTEM_ID
 from station.link.base import Link, LinkClosed, LinkCounters, LinkError, LinkTimeout
 from station.link.codec import Encoder, Verifier, unix_timestamp_10us
 from station.link.keys import load_key_file
+from station.link.url import check_url
 
 __all__ = ["Link", "LinkClosed", "LinkCounters", "LinkError", "LinkTimeout", "open_link"]
 
-STATION_SYSTEM_ID = 255
-STATION_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER
 
 
 def open_link(
@@ -49,8 +49,7 @@ def open_link(
     signed stream more than this far behind clock_10us() (0: off). tlog: append every sent and accepted packet to
     this .tlog file. Raises ValueError for bad arguments, LinkError when the transport cannot open.
     """
-    if not isinstance(url, str) or not url:
-        raise ValueError("url must be a non-empty string, e.g. 'tcp:127.0.0.1:5760' or 'can:virtual:chan0'")
+    check_url(url)  # one line with the fix for a URL no transport takes (station.link.url)
     if key is not None and key_file is not None:
         raise ValueError("give key or key_file, not both")
     if key_file is not None:
@@ -65,8 +64,6 @@ def open_link(
                         max_age_10us=new_stream_max_age_10us)
     if url.startswith("can:"):
         parts = url.split(":", 2)
-        if len(parts) != 3 or not parts[1] or not parts[2]:
-            raise ValueError(f"CAN url must be can:<interface>:<channel>, got {url!r}")
         from station.link.can_stream import CanStreamLink
 
         return CanStreamLink(parts[1], parts[2], encoder, verifier, tlog=tlog, **backend_kwargs)

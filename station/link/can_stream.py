@@ -4,24 +4,20 @@ station/link/canfd.py (the C twin: firmware/core/canfd_stream.c); frames are rea
 
 from __future__ import annotations
 
+import errno
 from pathlib import Path
 from typing import Any
 
+from station.constants import can_priority
 from station.link import canfd
 from station.link.base import Link, LinkError
 from station.link.codec import Encoder, Parser, Verifier, dialect
 
 
 def priority_for(msgid: int | None) -> int:
-    """CAN priority of a message id: HIL lockstep first, then commands, telemetry, everything else."""
-    d = dialect()
-    if msgid in (d.MAVLINK_MSG_ID_CS_HIL_SENSORS, d.MAVLINK_MSG_ID_CS_HIL_ACTUATORS):
-        return canfd.PRIO_HIL
-    if msgid in (d.MAVLINK_MSG_ID_CS_VELOCITY_CMD, d.MAVLINK_MSG_ID_COMMAND_LONG, d.MAVLINK_MSG_ID_CS_SESSION_OPEN):
-        return canfd.PRIO_COMMAND
-    if msgid in (d.MAVLINK_MSG_ID_CS_ROBOT_STATE, d.MAVLINK_MSG_ID_CS_OBSTACLE, d.MAVLINK_MSG_ID_CS_LINK_STATUS):
-        return canfd.PRIO_TELEMETRY
-    return canfd.PRIO_BULK
+    """CAN priority of a message id (protocol/constants.toml [can_priority]; unknown and None: BULK)."""
+    message = dialect().mavlink_map.get(msgid) if msgid is not None else None
+    return can_priority(message.msgname if message is not None else None)
 
 
 class CanStreamLink(Link):
@@ -32,7 +28,13 @@ class CanStreamLink(Link):
         self._can = can
         try:
             self._bus = can.Bus(interface=interface, channel=channel, fd=True, **bus_kwargs)
-        except Exception as exc:  # python-can raises CanError, ImportError, OSError, ValueError by interface
+        except OSError as exc:
+            if exc.errno == errno.EAFNOSUPPORT:  # the kernel has no AF_CAN
+                raise LinkError(f"cannot open CAN interface {interface!r}: this machine has no SocketCAN (the "
+                                "kernel refuses AF_CAN sockets); use the HIL's user-space bus, can:clusterspace:PATH"
+                                ) from None
+            raise LinkError(f"cannot open CAN interface {interface!r} channel {channel!r}: {exc}") from exc
+        except Exception as exc:  # python-can raises CanError, ImportError, ValueError by interface
             raise LinkError(f"cannot open CAN interface {interface!r} channel {channel!r}: {exc}") from exc
         self._segmenter = canfd.Segmenter(encoder.system_id if node_id is None else node_id)
         self._reassembler = canfd.Reassembler()

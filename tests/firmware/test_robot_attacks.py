@@ -22,11 +22,12 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
+from station.constants import CAN_PRIORITY, STATION_COMPONENT_ID, STATION_SYSTEM_ID
 from station.link.codec import Encoder
 from tests.firmware import robot_binary_support as rb
 from tests.firmware.qemu_support import stop_process
 
-STATION_SYSID, STATION_COMPID = 255, 190
+STATION_SYSID, STATION_COMPID = STATION_SYSTEM_ID, STATION_COMPONENT_ID
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -187,7 +188,7 @@ class _CanHil:
     the frames the robot says it wrote, and decodes the robot's messages (reassembled per source, verified)."""
 
     def __init__(self, hil: socket.socket, can: socket.socket, key: bytes) -> None:
-        from hil.station_link import CanReceiver
+        from hil.links.station_link import CanReceiver
         from station.link.codec import Parser, Verifier
 
         self.hil, self.can = hil, can
@@ -253,7 +254,7 @@ def test_can_hold_and_release_of_the_stations_commands_is_refused_as_stale(tmp_p
 
         def frames(msg) -> list[bytes]:
             packet = station.encode(msg)
-            return [f.to_canfd_bytes() for f in segmenter.segment(packet, canfd.PRIO_COMMAND)]
+            return [f.to_canfd_bytes() for f in segmenter.segment(packet, CAN_PRIORITY["COMMAND"])]
 
         _, msgs = hil.step()
         nonce = next(m.boot_nonce for m in msgs if m.get_type() == "CS_LINK_STATUS")
@@ -267,7 +268,7 @@ def test_can_hold_and_release_of_the_stations_commands_is_refused_as_stale(tmp_p
         for k in range(10):  # the next 10 commands: held
             first, second = frames(_velocity(d, 1000 + k, hil.time_us))
             seq = int.from_bytes(second[:4], "little") & 0xFF
-            wedge = canfd.StreamFrame(canfd.make_id(canfd.PRIO_COMMAND, False, 1, STATION_SYSID, seq + 7), b"\0")
+            wedge = canfd.StreamFrame(canfd.make_id(CAN_PRIORITY["COMMAND"], False, 1, STATION_SYSID, seq + 7), b"\0")
             hil.queue += [first, wedge.to_canfd_bytes(), second]
             held += [first, second]
             for _ in range(5):

@@ -1,7 +1,7 @@
 """Attacks on the positioning feed and on the radio's framing, in lockstep HIL with the real firmware binaries and
 the station runtime in the loop; each attacked run is compared with the same scenario without the attacker.
 
-- Fake target fixes (hil/scenarios/faults/fake_fixes.toml, hil.spoofer): unsigned and wrongly signed fixes of a
+- Fake target fixes (hil/scenarios/faults/fake_fixes.toml, hil.faults.spoofer): unsigned and wrongly signed fixes of a
   target walking away, and replays of genuine fixes, ten a second for 25 s, claiming the positioning system. On the
   wire at the station's end they move the cluster 0 m (the run is identical to the clean one); on the radio and on CAN
   the station's target estimate is identical and the robots drift only by the airtime the fakes take. Every fake is
@@ -21,9 +21,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hil.firmware import HOST_BINARY
-from hil.scenario import SCENARIOS_DIR, Scenario, parse_scenario
-from hil.sim import RunOptions, Simulation
+from hil.run.firmware import HOST_BINARY
+from hil.run.scenario import SCENARIOS_DIR, Scenario, parse_scenario
+from hil.run.sim import RunOptions, Simulation
+from station.constants import STATION_SYSTEM_ID
 
 FAULTS_DIR = SCENARIOS_DIR / "faults"
 SEED = 5
@@ -62,8 +63,8 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> Any:
 
 def _deviation_m(sim: Simulation, reference: Simulation) -> float:
     """The largest distance between a robot's position in one run and in the other at the same tick."""
-    a = np.array(sim.recording.robots)[:, :, :2]
-    c = np.array(reference.recording.robots)[:, :, :2]
+    a = np.array(sim.timeline.robots)[:, :, :2]
+    c = np.array(reference.timeline.robots)[:, :, :2]
     assert a.shape == c.shape
     return float(np.max(np.hypot(*(a - c).transpose(2, 0, 1))))
 
@@ -91,7 +92,7 @@ def test_fake_fixes_on_the_wire_move_the_cluster_zero_metres_and_are_all_counted
         msg = log.recv_match(type="CS_LINK_STATUS")
         if msg is None:
             break
-        if msg.get_srcSystem() == 255:
+        if msg.get_srcSystem() == STATION_SYSTEM_ID:
             own.append(msg)
     log.close()
     assert own and own[-1].fixes_rejected == sum(attacked["link"]["fixes_rejected"].values())  # logged after the attack
@@ -126,6 +127,10 @@ def test_fake_header_flood_causes_no_failsafe_no_pause_and_every_header_is_count
     sent = flood["sent"]["fake_header"]
     assert sent == 250
     assert attacked["failsafe_events"] == 0 and attacked["station_pauses"] == 0
+    attack_events = [(e["t_s"], e["kind"]) for e in attacked["events"] if e["kind"].startswith("fault_attack")]
+    fault = attacked["faults"]["schedule"][0]
+    assert [kind for _, kind in attack_events] == ["fault_attack_started", "fault_attack_ended"], attack_events
+    assert [t for t, _ in attack_events] == pytest.approx([fault["start_s"], fault["start_s"] + fault["duration_s"]])
     assert attacked["collisions"] == 0
     for axis in ("rms_x_m", "rms_y_m"):
         assert attacked["tracking"][axis] < clean["tracking"][axis] + 0.01, (attacked["tracking"], clean["tracking"])
@@ -136,7 +141,7 @@ def test_fake_header_flood_causes_no_failsafe_no_pause_and_every_header_is_count
 
 
 def test_fake_fixes_fault_entries_are_validated_naming_the_field() -> None:
-    from hil.scenario import ScenarioError
+    from hil.run.scenario import ScenarioError
 
     for fault, words in ((dict(route="air"), "faults[0].route: must be one of"),
                          (dict(ways=["unsigned", "unsigned"]), "faults[0].ways: must be a list of distinct"),

@@ -1,4 +1,4 @@
-"""Fault scenarios in lockstep HIL (issue 6, item 1): real firmware binaries, the station runtime in the loop.
+"""Fault scenarios in lockstep HIL: real firmware binaries, the station runtime in the loop.
 
 Every scenario is hil/scenarios/faults/*.toml (the escort mission from formation, faults from 10-15 s); each run
 happens once per module and its report.json "faults" block holds what the fault did, as measured. Pass criteria:
@@ -19,14 +19,17 @@ happens once per module and its report.json "faults" block holds what the fault 
 from __future__ import annotations
 
 import math
+import tomllib
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from hil.firmware import HOST_BINARY
-from hil.scenario import SCENARIOS_DIR, ScenarioError, load_scenario, parse_scenario
-from hil.sim import RunOptions, Simulation
+from hil.run.firmware import HOST_BINARY
+from hil.run.scenario import SCENARIOS_DIR, ScenarioError, load_scenario, parse_scenario
+from hil.run.sim import RunOptions, Simulation
+
+pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
 
 FAULTS_DIR = SCENARIOS_DIR / "faults"
 SEED = 4
@@ -84,7 +87,9 @@ def test_two_second_radio_outage_stops_the_robots_pauses_and_recovers_the_format
     events = [e["text"] for e in report["events"]]
     assert report["failsafe_events"] == 3, events  # every robot's watchdog stopped it once
     # One pause message per robot as each falls silent, one resume when they report again.
-    assert report["station_pauses"] >= 1 and sum("mission resumed" in e for e in events) == 1, events
+    kinds = [e["kind"] for e in report["events"]]
+    assert report["station_pauses"] == kinds.count("mission_paused") == 1, events  # one pause, however many robots
+    assert kinds.count("mission_resumed") == 1, events
     m = _measurement(report)
     assert m["end_centroid_error_m"] < 0.06, m  # 5 s after the outage the centroid is back on the target
     assert report["shape"]["last_10s"]["max_p_m"] < 0.1 and report["shape"]["last_10s"]["max_q_m"] < 0.1
@@ -194,3 +199,20 @@ def test_scenario_base_file_is_merged_under_the_file_and_a_missing_base_is_named
     with pytest.raises(ScenarioError, match="base: no scenario file"):
         parse_scenario({"base": "nope.toml"}, "x.toml", FAULTS_DIR)
     assert math.isinf(sc.faults[0].duration_s)
+
+
+def test_three_robots_answering_at_once_lose_parameters_and_the_station_asks_again(tmp_path: Path) -> None:
+    """All three robots answer PARAM_REQUEST_LIST in the same ticks: on the shared 57600-baud radio their air packets
+    interleave, receivers drop the broken MAVLink packets and PARAM_VALUEs are lost; the station re-requests each
+    missing index until every table is complete."""
+    if not HOST_BINARY.is_file():
+        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware` (make test does)")
+    data = tomllib.loads((FAULTS_DIR / "nominal.toml").read_text())
+    data.update(duration_s=12.0, from_s=2.0, checks={"read_params_s": 6.0, "read_params_every_s": 0.0})
+    scenario = parse_scenario(data, "all_at_once.toml", FAULTS_DIR)
+    report = Simulation(scenario, RunOptions(seed=SEED, out_dir=tmp_path)).run()
+    faults = report["faults"]
+    assert report["link"]["rejected_by_station"] > 0  # answers were lost on the way
+    assert sum(faults["params_retries"].values()) >= 1, faults["params_retries"]
+    assert faults["params_missing"] == {"1": [], "2": [], "3": []}
+    assert [len(faults["params_read"][r]) for r in ("1", "2", "3")] == [23, 23, 23]

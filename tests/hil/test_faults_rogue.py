@@ -1,6 +1,6 @@
-"""A rogue node on the radio and on CAN (issue 6, item 2), in lockstep HIL with the real firmware binaries.
+"""A rogue node on the radio and on CAN, in lockstep HIL with the real firmware binaries.
 
-hil/scenarios/faults/rogue.toml: from 5 s to 30 s the rogue (hil.rogue) sends, once a second, forged velocity
+hil/scenarios/faults/rogue.toml: from 5 s to 30 s the rogue (hil.faults.rogue) sends, once a second, forged velocity
 commands, PARAM_SETs (VT_V_MAX 0.01, WD_TIMEOUT 10) and disarm commands, unsigned and signed with its own key, as
 the station and as itself, and replays genuine station packets it recorded 2 s or more earlier. Then the station
 reads every robot's parameters back (PARAM_REQUEST_LIST). Each run is compared with the same scenario without the
@@ -19,11 +19,13 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hil.firmware import HOST_BINARY
-from hil.rogue import ROGUE_SEQ_BASE
-from hil.scenario import SCENARIOS_DIR, Scenario, load_scenario, parse_scenario
-from hil.sim import RunOptions, Simulation
-from hil.summary import summary_lines, write_outputs
+from hil.faults.rogue import ROGUE_SEQ_BASE
+from hil.report.summary import summary_lines, write_outputs
+from hil.run.firmware import HOST_BINARY
+from hil.run.scenario import SCENARIOS_DIR, Scenario, load_scenario, parse_scenario
+from hil.run.sim import RunOptions, Simulation
+
+pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
 
 ROGUE = SCENARIOS_DIR / "faults" / "rogue.toml"
 REPO = Path(__file__).resolve().parents[2]
@@ -129,8 +131,8 @@ def _assert_every_robot_counted_every_rogue_packet(faults: dict[str, Any]) -> No
 
 def _largest_deviation_m(sim: Simulation, reference: Simulation) -> float:
     """The largest distance between a robot's position in one run and in the other at the same tick."""
-    a = np.array(sim.recording.robots)[:, :, :2]
-    c = np.array(reference.recording.robots)[:, :, :2]
+    a = np.array(sim.timeline.robots)[:, :, :2]
+    c = np.array(reference.timeline.robots)[:, :, :2]
     assert a.shape == c.shape
     return float(np.max(np.hypot(*(a - c).transpose(2, 0, 1))))
 
@@ -149,7 +151,7 @@ def test_signing_key_appears_in_no_output_log_report_or_repository_file(tmp_path
     sc = load_scenario(ROGUE).with_duration(12.0, 5.0)
     sim = Simulation(sc, RunOptions(seed=SEED, out_dir=out, workdir=work))
     report = sim.run()
-    write_outputs(sim, report)
+    write_outputs(sim.record, report)
     print("\n".join(summary_lines(report, out)))
     key = (work / "signing.key").read_bytes()
     assert len(key) == 32

@@ -1,7 +1,7 @@
 """The paper's missions end to end in lockstep HIL: real firmware binaries, the station runtime in the loop.
 
-Durations are shortened where the criterion allows (the transient `from_s` stays as in the scenario). Criteria
-(issue 5): no collision and no robot inside any avoidance radius r in every scenario; escort, patrol and oriented
+Durations are shortened where the criterion allows (the transient `from_s` stays as in the scenario). Criteria:
+no collision and no robot inside any avoidance radius r in every scenario; escort, patrol and oriented
 escort track the target within 0.05 m RMS per axis (ground truth) after the transient; shape errors bounded; the
 entrapped target never leaves the robots' triangle. Each run's report is computed once per module.
 """
@@ -17,10 +17,12 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
-from hil.firmware import ARM_IMAGE, HOST_BINARY, FirmwareError
-from hil.scenario import SCENARIOS_DIR, load_scenario, parse_scenario
-from hil.sim import RunOptions, Simulation
+from hil.run.firmware import ARM_IMAGE, HOST_BINARY, FirmwareError
+from hil.run.scenario import SCENARIOS_DIR, load_scenario, parse_scenario
+from hil.run.sim import RunOptions, Simulation
 from station.clock import SIM_SIGNING_EPOCH_UNIX_S
+
+pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
 
 TRACKING_LIMIT_M = 0.05
 RUNS: dict[str, tuple[float | None, str, str]] = {
@@ -170,8 +172,8 @@ def test_qemu_firmware_runs_the_escort_start_in_lockstep(tmp_path: Path) -> None
     received = report["link"]["station_received"]
     assert received.get("CS_ROBOT_STATE", 0) >= 3 * 10 * 2 and received.get("COMMAND_ACK", 0) == 3
     # The robots drove toward their places around the target.
-    start = sim.recording.robots[0][:, :2]
-    end = sim.recording.robots[-1][:, :2]
+    start = sim.timeline.robots[0][:, :2]
+    end = sim.timeline.robots[-1][:, :2]
     assert max(math.dist(a, b) for a, b in zip(start, end, strict=True)) > 0.2
 
 
@@ -222,5 +224,5 @@ def test_scenario_firmware_parameters_are_set_through_the_param_protocol(tmp_pat
 
 @pytest.mark.parametrize("bad", [-1, 100_001, 2.5, True])
 def test_run_options_refuse_a_firmware_spin_outside_the_firmwares_range(bad: object) -> None:
-    with pytest.raises(ValueError, match="firmware_spin_us must be a whole number 0..100000"):
+    with pytest.raises(ValueError, match="firmware_spin_us must be"):
         RunOptions(seed=1, firmware_spin_us=bad)  # type: ignore[arg-type]

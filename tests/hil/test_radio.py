@@ -1,4 +1,4 @@
-"""Tests of hil.radio: half-duplex timing, loss, corruption, counters, and real bytes through a pty and TCP."""
+"""Tests of hil.links.radio: half-duplex timing, loss, corruption, counters, and real bytes through a pty and TCP."""
 
 import os
 
@@ -8,7 +8,8 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from hil.radio import PtyEndpoint, RadioChannel, RadioConfig, TcpEndpoint  # noqa: E402
+from hil.links.radio import PtyEndpoint, RadioChannel, RadioConfig, TcpEndpoint  # noqa: E402
+from station.link.codec import dialect  # noqa: E402
 
 BYTE_S = 10 / 57600
 
@@ -109,9 +110,9 @@ def test_bad_use_is_rejected_with_clear_errors():
         ch.push("station", b"x", 1.0)
     with pytest.raises(ValueError, match="unknown radio endpoint 'robot9'"):
         ch.push("robot9", b"x", 3.0)
-    with pytest.raises(ValueError, match="baud must be a positive integer"):
+    with pytest.raises(ValueError, match="baud must be > 0 bit/s"):
         RadioConfig(baud=0)
-    with pytest.raises(ValueError, match="packet_loss_prob is a probability"):
+    with pytest.raises(ValueError, match=r"packet_loss_prob must be in \[0, 1\]"):
         RadioConfig(packet_loss_prob=2.0)
     with pytest.raises(ValueError, match="topology"):
         RadioConfig(topology="mesh")
@@ -133,7 +134,8 @@ def _pump_until(endpoint, predicate, rounds: int = 100) -> bytes:
 def test_mavlink_station_talks_to_robot_through_endpoint_and_channel(kind):
     endpoint = PtyEndpoint() if kind == "pty" else TcpEndpoint()
     with endpoint:
-        station = mavutil.mavlink_connection(endpoint.address, baud=57600, source_system=255)
+        dialect()  # registered for mavutil: the MAVLink 2 dialect whatever ran before in this process
+        station = mavutil.mavlink_connection(endpoint.address, baud=57600, source_system=255, dialect="clusterspace")
         try:
             robot = mavutil.mavlink.MAVLink(None, srcSystem=1)
             robot.robust_parsing = True

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from hil.spoofer import FAKE_HEADER
+from hil.faults.spoofer import FAKE_HEADER
+from station.constants import POSITIONING_COMPONENT_ID, POSITIONING_SYSTEM_ID
 from station.link.codec import Encoder, Parser, Verifier, dialect
 from station.link.keys import load_key_file
 
@@ -73,12 +74,14 @@ def test_a_truncated_packet_or_signature_never_takes_the_next_packet_with_it() -
 def test_a_source_with_a_key_of_its_own_is_verified_with_that_key_and_counted_apart() -> None:
     d = dialect()
     fix = d.MAVLink_cs_target_fix_message(1, 2.0, 3.0, 1, 100)
-    good = Encoder(250, 1, key=FIX_KEY).encode(fix, timestamp_10us=500)
-    with_link_key = Encoder(250, 1, key=KEY).encode(fix, timestamp_10us=600)  # a robot's key is not enough
-    verifier = Verifier(KEY, source_keys={250: FIX_KEY})
+    positioning = (POSITIONING_SYSTEM_ID, POSITIONING_COMPONENT_ID)
+    good = Encoder(*positioning, key=FIX_KEY).encode(fix, timestamp_10us=500)
+    with_link_key = Encoder(*positioning, key=KEY).encode(fix, timestamp_10us=600)  # a robot's key is not enough
+    verifier = Verifier(KEY, source_keys={POSITIONING_SYSTEM_ID: FIX_KEY})
     parser = Parser(verifier.key_for)
     assert [m.get_type() for m in parser.feed(good + with_link_key) if verifier.accept(m)] == ["CS_TARGET_FIX"]
-    assert verifier.source_counters[250].bad_signature == 1 and verifier.source_counters[250].accepted == 1
+    counted = verifier.source_counters[POSITIONING_SYSTEM_ID]
+    assert counted.bad_signature == 1 and counted.accepted == 1
     assert verifier.counters.bad_signature == 1
 
 

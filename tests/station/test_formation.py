@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from hil.report import inside_triangle
+from hil.report.metrics import inside_triangle
 from station.cluster_common import SingularConfigurationError
 from station.formation import Formation, closest_pair, inside_polygon, polygon_crossing, positions, regular_formation
 

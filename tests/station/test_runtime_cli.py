@@ -15,13 +15,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil.canbus import BusServer
+from hil.links.canbus import BusServer
 from station.link import open_link
 from station.link.codec import dialect
 from station.link.keys import create_key_file, load_key_file
 from station.missions import EXAMPLES_DIR
 from station.runtime import POSITIONING_SYSTEM_ID
 from tests.station.sim_robots import SimRobot
+
+pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
 
 ESCORT = str(EXAMPLES_DIR / "escort.toml")
 RUN_LIMIT_S = 30.0
@@ -64,7 +66,7 @@ def test_bad_link_url_is_one_line_with_exit_2(key_file: Path) -> None:
     assert_one_line_usage_error(station("--link", "/nonexistent/ttyRADIO", "--mission", ESCORT, *keys),
                                 "--link /nonexistent/ttyRADIO", "could not open port")
     assert_one_line_usage_error(station("--link", "can:virtual", "--mission", ESCORT, *keys),
-                                "can:<interface>:<channel>")
+                                "can:INTERFACE:CHANNEL")
 
 
 def test_bad_mission_field_names_the_file_and_field_with_exit_2(key_file: Path, tmp_path: Path) -> None:
