@@ -290,7 +290,7 @@ class FaultInjector:
 
     def _read_params(self, run: RunControl, t: float) -> None:
         """Robot k's table from read_params_s + k * read_params_every_s on (all at once with 0: their answers then
-        overflow the radio's buffers), and again what each one missed (station.params)."""
+        interleave on the radio), and again what each one missed (station.params)."""
         if self.read_params_s is None or not self.station_running(t):
             return
         requests = [msg for download in self._downloads for msg in download.due(t)]

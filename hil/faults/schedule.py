@@ -25,7 +25,7 @@ Each fault has a ``kind``, a ``start_s`` (simulated seconds) and, for the kinds 
     [checks]
     read_params_s = 36.0       # the station asks each robot for all its parameters (PARAM_REQUEST_LIST), then
                                # re-requests what it missed (station.params); the report lists the answers
-    read_params_every_s = 1.0  # between two robots' first requests (0: all at once, their answers overflow the radio)
+    read_params_every_s = 1.0  # between two robots' first requests (0: all at once, their answers interleave on air)
 
 ``parse_faults`` validates (one line per mistake: "FILE: faults[i].field: reason"); hil.faults.injector runs them.
 """

@@ -201,18 +201,20 @@ def test_scenario_base_file_is_merged_under_the_file_and_a_missing_base_is_named
     assert math.isinf(sc.faults[0].duration_s)
 
 
-def test_three_robots_answering_at_once_lose_parameters_and_the_station_asks_again(tmp_path: Path) -> None:
+def test_three_robots_answering_at_once_on_a_lossy_radio_and_the_station_asks_again(tmp_path: Path) -> None:
     """All three robots answer PARAM_REQUEST_LIST in the same ticks: on the shared 57600-baud radio their air packets
-    interleave, receivers drop the broken MAVLink packets and PARAM_VALUEs are lost; the station re-requests each
-    missing index until every table is complete."""
+    interleave (the receivers drop the broken bytes and resynchronise, so the packets around them survive) and the
+    radio loses 5 % of its packets, PARAM_VALUEs among them; the station re-requests each missing index until every
+    table is complete."""
     if not HOST_BINARY.is_file():
         pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware` (make test does)")
     data = tomllib.loads((FAULTS_DIR / "nominal.toml").read_text())
-    data.update(duration_s=12.0, from_s=2.0, checks={"read_params_s": 6.0, "read_params_every_s": 0.0})
+    data.update(duration_s=12.0, from_s=2.0, checks={"read_params_s": 6.0, "read_params_every_s": 0.0},
+                radio={"packet_loss_prob": 0.05})
     scenario = parse_scenario(data, "all_at_once.toml", FAULTS_DIR)
     report = Simulation(scenario, RunOptions(seed=SEED, out_dir=tmp_path)).run()
     faults = report["faults"]
-    assert report["link"]["rejected_by_station"] > 0  # answers were lost on the way
+    assert report["link"]["rejected_by_station"] > 0  # interleaved answers broke packets on the way
     assert sum(faults["params_retries"].values()) >= 1, faults["params_retries"]
     assert faults["params_missing"] == {"1": [], "2": [], "3": []}
-    assert [len(faults["params_read"][r]) for r in ("1", "2", "3")] == [23, 23, 23]
+    assert [len(faults["params_read"][r]) for r in ("1", "2", "3")] == [24, 24, 24]  # the table, CMD_MAX_AGE last
