@@ -3,6 +3,7 @@
     python -m hil run SCENARIO.toml --out DIR [--seed N] [--link serial|can] [--firmware host|qemu] [--duration S]
                       [--qemu-links fifo|uart]
     python -m hil serve SCENARIO.toml --link serial|can [--radio pty|tcp] [--duration S]
+    python -m hil sweep SWEEP.toml --out DIR [--workers N] [--ray ADDRESS|auto] [--only TRIAL_ID]   (hil.sweep.cli)
 
 ``run`` is a lockstep run on simulated time (as fast as it goes): DIR/report.json, DIR/trajectory.png,
 DIR/station.tlog (and DIR/can.log with --link can). ``serve`` runs the world and the robots' firmware in real time
@@ -12,6 +13,7 @@ and prints the endpoint a separately started ``python -m station`` connects to. 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from pathlib import Path
 from typing import TextIO
@@ -19,6 +21,10 @@ from typing import TextIO
 from hil.run.firmware import DEFAULT_SPIN_US, FirmwareError
 from hil.run.scenario import ScenarioError, load_scenario
 from station.validation import nonnegative_int, positive_float
+
+# Commands of the rooms above this one, imported by name: each module's add_parser(subparsers) adds its command
+# with a ``handler`` default that runs it.
+COMMAND_MODULES = ("hil.sweep.cli",)
 
 
 class Progress:
@@ -73,6 +79,8 @@ def _parser() -> argparse.ArgumentParser:
     serve.add_argument("--workdir", type=Path, help="directory for the key file, mission file and sockets "
                                                     "(default: a new temporary one)")
     serve.add_argument("--out", type=Path, help="write report.json and trajectory.png here at the end")
+    for module in COMMAND_MODULES:
+        importlib.import_module(module).add_parser(sub)
     return parser
 
 
@@ -101,6 +109,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _run(args)
+        if hasattr(args, "handler"):
+            return int(args.handler(args))
         from hil.run.serve import serve
 
         return serve(args)

@@ -63,7 +63,8 @@ from station.constants import CONTROL_RATE_HZ, STATION_RATE_HZ
 from station.missions import EXAMPLES_DIR, Mission, MissionError, parse_mission
 from station.validation import Table, ValidationError
 
-__all__ = ["SCENARIOS_DIR", "CanConfig", "Scenario", "ScenarioError", "StationConfig", "TargetSpec", "load_scenario"]
+__all__ = ["SCENARIOS_DIR", "CanConfig", "Scenario", "ScenarioError", "StationConfig", "TargetSpec", "load_scenario",
+           "parse_scenario", "scenario_document"]
 
 SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 TARGET_KINDS = ("stationary", "line", "waypoints", "arc", "evasive")
@@ -406,9 +407,18 @@ def parse_scenario(data: dict[str, Any], source: str = "scenario", base: Path | 
                     read_params_s=read_params_s, read_params_every_s=read_params_every_s)
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file (a path, or a name in hil/scenarios/). Raises ScenarioError."""
+def scenario_document(path: str | Path) -> tuple[dict[str, Any], Path]:
+    """The TOML document of a scenario file (a path, or a name in hil/scenarios/) with the base files it names merged
+    in (no ``base`` key left), and the file's path: ``parse_scenario(document, str(path), path.parent)`` is
+    ``load_scenario(path)``, so a tool may change fields of the document before they are validated. Raises
+    ScenarioError."""
     path = Path(path)
     if not path.exists() and (SCENARIOS_DIR / f"{path}.toml").is_file():
         path = SCENARIOS_DIR / f"{path}.toml"
-    return parse_scenario(_read_toml(path), str(path), path.parent)
+    return _with_base(_read_toml(path), str(path), path.parent), path
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file (a path, or a name in hil/scenarios/). Raises ScenarioError."""
+    document, path = scenario_document(path)
+    return parse_scenario(document, str(path), path.parent)

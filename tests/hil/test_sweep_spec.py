@@ -1,0 +1,183 @@
+"""Sweep files: the plan (points, trials, seeds, keys), dotted paths into the scenario, the derived robot count, and
+bad files refused with one line naming the field and the reason."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hil.run.scenario import parse_scenario, scenario_document
+from hil.sweep.spec import SweepError, assign, load_sweep, parse_sweep, trial_document
+
+REPO = Path(__file__).resolve().parents[2]
+SWEEPS = REPO / "hil" / "sweeps"
+
+
+def _sweep(**extra: object) -> dict:
+    data: dict = {"scenario": "fig6_escort", "seeds": 3, "set": {"duration_s": 60.0}}
+    data.update(extra)
+    return data
+
+
+def test_the_example_sweeps_plan_their_points_and_trials() -> None:
+    uwb = load_sweep(SWEEPS / "uwb_noise.toml")
+    assert [p.values["sensors.uwb.sigma_m"] for p in uwb.points] == [0.01, 0.02, 0.05, 0.1, 0.15, 0.2]
+    assert len(uwb.trials) == 6 * 20 and len({t.id for t in uwb.trials}) == len({t.key for t in uwb.trials}) == 120
+    loss = load_sweep(SWEEPS / "radio_loss.toml")
+    assert [p.values["radio.packet_loss_prob"] for p in loss.points] == [0.0, 0.1, 0.2, 0.3, 0.4, 0.5]
+    assert loss.durations_s == (300.0,) * 6 and loss.firmware == "host"
+    doc = trial_document(loss.document, loss.points[3].changes)
+    assert parse_scenario(doc, str(loss.scenario_path), loss.scenario_path.parent).radio.packet_loss_prob == 0.3
+
+
+def test_grid_axes_are_crossed_in_order_and_random_samples_with_every_grid_point() -> None:
+    sweep = parse_sweep(_sweep(grid={"target.speed_mps": [0.05, 0.1], "sensors.uwb.sigma_m": [0.02, 0.1, 0.2]},
+                               random={"samples": 2, "radio.packet_loss_prob": {"uniform": [0.0, 0.3]},
+                                       "sensors.uwb.dropout_prob": {"choice": [0.0, 0.5]}}))
+    assert len(sweep.points) == 2 * 3 * 2 and len(sweep.trials) == 36
+    first = [(p.values["target.speed_mps"], p.values["sensors.uwb.sigma_m"]) for p in sweep.points[::2]]
+    assert first == [(0.05, 0.02), (0.05, 0.1), (0.05, 0.2), (0.1, 0.02), (0.1, 0.1), (0.1, 0.2)]
+    draws = {(p.values["radio.packet_loss_prob"], p.values["sensors.uwb.dropout_prob"]) for p in sweep.points}
+    assert len(draws) == 2 and all(0.0 <= a <= 0.3 and b in (0.0, 0.5) for a, b in draws)
+    alone = parse_sweep(_sweep(random={"samples": 2, "radio.packet_loss_prob": {"uniform": [0.0, 0.3]},
+                                       "sensors.uwb.dropout_prob": {"choice": [0.0, 0.5]}}))
+    drawn = ("radio.packet_loss_prob", "sensors.uwb.dropout_prob")
+    # The same draws with or without a grid.
+    assert [p.values for p in alone.points] == [{k: p.values[k] for k in drawn} for p in sweep.points[:2]]
+    for p in sweep.points:
+        assert p.changes[0] == ("duration_s", 60.0)  # [set] first, then the axes
+
+
+def test_fields_that_change_together_form_one_axis_and_unquoted_dotted_keys_read_the_same() -> None:
+    linked = parse_sweep(_sweep(grid={"speed": [{"target.speed_mps": 0.05, "duration_s": 120.0},
+                                                {"target.speed_mps": 0.2, "duration_s": 80.0}]}))
+    assert [a.kind for a in linked.axes] == ["linked"] and linked.axes[0].paths == ("target.speed_mps", "duration_s")
+    assert linked.durations_s == (120.0, 80.0)
+    nested = parse_sweep(_sweep(grid={"sensors": {"uwb": {"sigma_m": [0.02, 0.1]}}}))
+    quoted = parse_sweep(_sweep(grid={"sensors.uwb.sigma_m": [0.02, 0.1]}))
+    assert [t.key for t in nested.trials] == [t.key for t in quoted.trials]
+
+
+def test_run_seeds_derive_from_the_sweep_seed_and_the_trial_index() -> None:
+    common = parse_sweep(_sweep(grid={"sensors.uwb.sigma_m": [0.02, 0.1]}))
+    seeds = [[t.seed for t in common.trials if t.point == p] for p in (0, 1)]
+    assert seeds[0] == seeds[1] and len(set(seeds[0])) == 3  # common random numbers across points
+    again = parse_sweep(_sweep(grid={"sensors.uwb.sigma_m": [0.02, 0.1]}))
+    assert [t.seed for t in again.trials] == [t.seed for t in common.trials]
+    other = parse_sweep(_sweep(seed=2, grid={"sensors.uwb.sigma_m": [0.02, 0.1]}))
+    assert not set(t.seed for t in other.trials) & set(t.seed for t in common.trials)
+    independent = parse_sweep(_sweep(seeding="independent", grid={"sensors.uwb.sigma_m": [0.02, 0.1]}))
+    ind = [[t.seed for t in independent.trials if t.point == p] for p in (0, 1)]
+    assert not set(ind[0]) & set(ind[1])
+
+
+def test_a_trials_key_survives_a_changed_grid_and_more_seeds() -> None:
+    small = parse_sweep(_sweep(grid={"sensors.uwb.sigma_m": [0.02, 0.1]}))
+    bigger = parse_sweep(_sweep(seeds=5, grid={"sensors.uwb.sigma_m": [0.01, 0.02, 0.05, 0.1]}))
+    assert {t.key for t in small.trials} <= {t.key for t in bigger.trials}
+    moved = {t.key: t.id for t in bigger.trials}
+    assert moved[small.trials[3].key] == "p3-r0"  # point 1 of the small sweep is point 3 of the bigger one
+    other_fw = parse_sweep(_sweep(grid={"sensors.uwb.sigma_m": [0.02, 0.1]}), firmware="qemu")
+    assert not {t.key for t in small.trials} & {t.key for t in other_fw.trials}
+
+
+def test_dotted_paths_set_tables_arrays_and_create_missing_tables() -> None:
+    doc, _ = scenario_document("fig6_escort")
+    assign(doc, "target.speed_mps", 0.2)
+    assign(doc, "robots[1].x_m", -2.5)
+    assign(doc, "sensors.uwb.sigma_m", 0.3)
+    assert doc["target"]["speed_mps"] == 0.2 and doc["robots"][1]["x_m"] == -2.5
+    assert doc["sensors"] == {"uwb": {"sigma_m": 0.3}}
+    for path, reason in (("robots[3].x_m", "robots has 3 entries"), ("duration_s.x", "duration_s is not a table"),
+                         ("target[0]", "target is not an array"), ("faults[0].loss_prob", "no array to index")):
+        with pytest.raises(ValueError, match=reason.replace("[", r"\[")):
+            assign(doc, path, 1.0)
+
+
+def test_robot_count_places_n_robots_counter_clockwise_about_the_centroid() -> None:
+    doc, path = scenario_document("fig6_escort")
+    same = trial_document(doc, (("robots.count", 3),))
+    assert same == doc  # the scenario's own count changes nothing
+    four = trial_document(doc, (("robots.count", 4),))
+    xy = np.array([[r["x_m"], r["y_m"]] for r in four["robots"]])
+    old = np.array([[r["x_m"], r["y_m"]] for r in doc["robots"]])
+    centre, radius = old.mean(axis=0), np.mean(np.hypot(*(old - old.mean(axis=0)).T))
+    assert np.allclose(xy.mean(axis=0), centre, atol=1e-5)
+    assert np.allclose(np.hypot(*(xy - centre).T), radius, atol=1e-5)
+    assert xy[0, 0] == pytest.approx(centre[0], abs=1e-6) and xy[0, 1] > centre[1]  # robot 1 due north
+    angles = np.unwrap(np.arctan2(xy[:, 1] - centre[1], xy[:, 0] - centre[0]))
+    assert np.allclose(np.diff(angles), math.pi / 2, atol=1e-5)  # counter-clockwise, evenly
+    assert four["mission_changes"] == {"robots": 4}
+    # Back to three from four: the scenario loader accepts the placement (it checks the counter-clockwise order).
+    three = trial_document(four, (("robots.count", 3),))
+    three.pop("mission_changes")
+    assert len(parse_scenario(three, str(path), path.parent).robots) == 3
+
+
+def test_robot_counts_the_hil_cannot_run_yet_are_refused_in_one_line_naming_the_field() -> None:
+    sweep = load_sweep(SWEEPS / "cluster_size.toml", validate=False)
+    assert [p.values["robots.count"] for p in sweep.points] == list(range(2, 11))
+    for point in sweep.points:
+        doc = trial_document(sweep.document, point.changes)
+        assert len(doc["robots"]) == point.values["robots.count"] and doc["mission"] == "escort_4"
+    try:
+        load_sweep(SWEEPS / "cluster_size.toml")
+    except SweepError as exc:  # the HIL of 3-robot clusters: the mission or the robots are refused
+        assert len(str(exc).splitlines()) == 1 and ("mission" in str(exc) or "robots" in str(exc))
+    with pytest.raises(SweepError, match=r"point 0 \(robots.count = 5\).*robots"):
+        parse_sweep(_sweep(grid={"robots.count": [5]}))
+    assert len(parse_sweep(_sweep(grid={"robots.count": [3]})).trials) == 3
+
+
+@pytest.mark.parametrize(("change", "expected"), [
+    ({"seeds": 0}, "seeds: must be in [1, 100000], got 0"),
+    ({"seeds": 2.5}, "seeds: must be a whole number of seeds 1..100000, got 2.5"),
+    ({"scenario": "no_such_scenario"}, "scenario: no_such_scenario: cannot read"),
+    ({"colour": "red"}, "colour: unknown key"),
+    ({"firmware": "fpga"}, "firmware: must be one of host, qemu, got 'fpga'"),
+    ({"firmware": "qemu", "link": "can"}, "--link can needs --firmware host"),
+    ({"seeding": "random"}, "seeding: must be one of common, independent"),
+    ({"timeout_s": 0}, "timeout_s: must be > 0"),
+    ({"grid": {"target.speed_mps": 0.1}}, "grid.target.speed_mps: must be a non-empty array of values"),
+    ({"grid": {"target.speed_mps": []}}, "grid.target.speed_mps: must be a non-empty array"),
+    ({"grid": {"target.speed_mps": [-0.1]}}, "point 0 (target.speed_mps = -0.1): "),
+    ({"grid": {"target.sped_mps": [0.1]}}, "target.sped_mps: unknown key"),
+    ({"grid": {"robots[5].x_m": [0.1]}}, "robots[5].x_m: robots has 3 entries"),
+    ({"grid": {"two words": [1]}}, "grid.two words: is not a dotted path"),
+    ({"grid": {"s": [{"duration_s": 60.0}, {"from_s": 1.0}]}}, "grid.s: every table must set the same fields"),
+    ({"grid": {"s": [{"duration_s": 60.0}, 3]}}, "grid.s: must be an array of values or an array of tables"),
+    ({"random": {"radio.packet_loss_prob": {"uniform": [0, 0.5]}}}, "random.samples: is missing"),
+    ({"random": {"samples": 2, "radio.packet_loss_prob": {"normal": [0, 1]}}},
+     "random.radio.packet_loss_prob: must be one of { uniform = ..."),
+    ({"random": {"samples": 2, "radio.packet_loss_prob": {"uniform": [0.5, 0.1]}}}, "low must be below high"),
+    ({"random": {"samples": 2, "sensors.uwb.sigma_m": {"log_uniform": [0, 0.1]}}}, "low must be > 0"),
+    ({"random": {"samples": 2, "robots.count": {"integers": [2, 3.5]}}}, "must be two whole numbers"),
+    ({"random": {"samples": 2}}, "random: names no field to draw"),
+    ({"set": {"duration_s": 10.0}}, "from_s: must be below duration_s"),
+    ({"set": {"radio.baud": "fast"}}, "RadioConfig.baud must be a number"),
+])
+def test_a_bad_sweep_is_refused_with_one_line_naming_the_field(change: dict, expected: str) -> None:
+    with pytest.raises(SweepError) as info:
+        parse_sweep(_sweep(**change), "my_sweep.toml")
+    text = str(info.value)
+    assert text.startswith("my_sweep.toml: ") and expected in text and len(text.splitlines()) == 1
+
+
+def test_the_command_line_says_what_is_wrong_in_one_line(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text('scenario = "fig6_escort"\nseeds = 2\n[grid]\n"target.speed_mps" = [0.1, -1.0]\n')
+    res = subprocess.run([sys.executable, "-m", "hil", "sweep", str(bad), "--out", str(tmp_path / "out")],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert "point 1 (target.speed_mps = -1)" in res.stderr and "target.speed_mps: must be > 0" in res.stderr
+    assert not (tmp_path / "out").exists()  # nothing was written
+    broken = tmp_path / "broken.toml"
+    broken.write_text("seeds = [\n")
+    res = subprocess.run([sys.executable, "-m", "hil", "sweep", str(broken), "--out", str(tmp_path / "out")],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "not valid TOML" in res.stderr and "Traceback" not in res.stderr
