@@ -40,17 +40,22 @@ BOXES = {
               "radio (modem channel,\npty/TCP endpoints), canbus\n(sim-time model, bus server,\n"
               "python-can interface),\n"
               "lockstep, station_link"),
+    "sweep": (6.9, 10.0, 6.0, 1.45, "#e3e0f7", "hil/sweep  (Monte Carlo sweeps: python -m hil sweep)",
+              "spec: sweep files, dotted paths, seeds, keys; trial: one run (local or Ray)\n"
+              "local workers and ray_backend, chosen by name; results: resume, trials.csv\n"
+              "summary, plots (statistics: hil/report/stats.py); cli, bench"),
     "model": (6.9, 1.6, 6.0, 1.75, "#e6e6e6", "hil/model  (pure simulation, integer microseconds)",
               "world: robots, obstacles, contacts, safety monitor; targets: scripted, evasive\n"
               "sensors: encoders, gyro, compass, UWB (schedules from counts)\n"
               "hil/native (C, ctypes): physics sub-steps, contact check, lockstep framing"),
 }
-# (from, to, label): "from" uses "to".
+# (from, to, label[, (start, end)]): "from" uses "to"; start and end points where the boxes' sides would cross others.
 ARROWS = [
     ("run", "faults", ""), ("run", "links", ""), ("run", "report", ""), ("run", "model", ""),
     ("faults", "report", "record"), ("faults", "links", ""), ("links", "model", ""), ("report", "model", ""),
     ("firmware", "protocol", "generated at build"), ("station", "protocol", "read at import"),
     ("run", "station", "StationRuntime in the loop"),
+    ("sweep", "run", "", ((8.4, 10.0), (8.4, 9.8))), ("sweep", "report", "", ((10.1, 10.0), (10.3, 6.8))),
 ]
 
 
@@ -70,20 +75,20 @@ def draw(out: Path = OUT) -> Path:
                                     ec="0.3", lw=1.2))
         ax.text(x + 0.12, y + h - 0.12, title, ha="left", va="top", fontsize=10.5, weight="bold")
         ax.text(x + 0.12, y + h - 0.48, text, ha="left", va="top", fontsize=8.6, linespacing=1.35)
-    for a, b, label in ARROWS:
-        start, end = _anchor(a, b), _anchor(b, a)
+    for a, b, label, *through in ARROWS:
+        start, end = through[0] if through else (_anchor(a, b), _anchor(b, a))
         ax.add_patch(FancyArrowPatch(start, end, arrowstyle="-|>", mutation_scale=14, lw=1.1, color="0.25",
                                      connectionstyle="arc3,rad=0.0"))
         if label:
             ax.text((start[0] + end[0]) / 2, (start[1] + end[1]) / 2 + 0.08, label, fontsize=8, ha="center",
                     color="0.2", style="italic", bbox={"fc": "white", "ec": "none", "pad": 1.0})
-    ax.text(6.9, 10.25, "hil/  (Python): rooms; an arrow means \"imports\"; no circles", fontsize=10.5,
+    ax.text(6.9, 11.75, "hil/  (Python): rooms; an arrow means \"imports\"; no circles", fontsize=10.5,
             weight="bold")
     ax.text(0.2, 3.9, "The robots' firmware runs as real processes (or in QEMU) in lockstep with the HIL\n"
                       "(docs/lockstep.md); the station runs inside the HIL (hil run) or apart (hil serve).\n"
                       "Links: MAVLink 2, signed, over a radio-modem stream or CAN FD.", fontsize=9, va="top")
     ax.set_xlim(0, 13.1)
-    ax.set_ylim(1.4, 10.6)
+    ax.set_ylim(1.4, 12.1)
     ax.set_axis_off()
     fig.savefig(out, bbox_inches="tight")
     plt.close(fig)

@@ -134,5 +134,6 @@ def main(args: argparse.Namespace) -> int:
     print("\n".join(_table(summary)))
     failed = len(summary["failed_trials"])
     print(f"  {summary['ok']} of {summary['trials']} trials ok{f', {failed} failed' if failed else ''} "
-          f"({run.ran} run now, {run.kept} kept); {args.out}/trials.csv, summary.json, summary.md and the pictures")
+          f"({run.ran} run now, {run.kept} kept); {args.out}/trials.csv, summary.json, summary.md"
+          f"{'' if args.no_plots else ' and the pictures'}")
     return 1 if failed else 0

@@ -110,7 +110,11 @@ def run_sweep(sweep: Sweep, out_dir: Path, executor: Any, *, retry_failed: bool 
         run.failed += record["status"] != "ok"
         bar.finished(record["status"] == "ok")
 
-    specs = [sweep.trial_spec(t, trial_dir(out_dir, t).resolve()) for t in todo]
+    documents: dict[int, dict[str, Any]] = {}
+    for t in todo:
+        if t.point not in documents:
+            documents[t.point] = trial_document(sweep.document, sweep.points[t.point].changes)
+    specs = [sweep.trial_spec(t, trial_dir(out_dir, t).resolve(), documents[t.point]) for t in todo]
     try:
         executor.run(specs, [sweep.trial_timeout_s(t) for t in todo], on_result, bar.tick)
     finally:

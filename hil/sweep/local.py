@@ -29,6 +29,7 @@ STOP_GRACE_S = 10.0  # a stopped run ends its firmware (up to 5 s each for a stu
 POLL_S = 0.25  # how often the progress line is redrawn while nothing finishes
 LOG_TAIL_BYTES = 600
 IDLE_EXIT_S = 2.0
+RECYCLE_AFTER = 500  # trials per worker process before a fresh one takes over (whatever a long life accumulates)
 
 
 def default_workers() -> int:
@@ -50,9 +51,11 @@ class _Slot:
     spec: dict[str, Any] | None = None
     deadline: float = 0.0
     started: float = 0.0
+    trials: int = 0  # handed to this worker process
     buffer: bytearray = field(default_factory=bytearray)
 
     def start(self) -> None:
+        self.trials = 0
         self.log = self.log_path.open("ab")
         self.proc = subprocess.Popen([sys.executable, "-m", "hil.sweep.worker"], stdin=subprocess.PIPE,
                                      stdout=subprocess.PIPE, stderr=self.log, start_new_session=True)
@@ -60,13 +63,23 @@ class _Slot:
         self.buffer.clear()
 
     def assign(self, spec: dict[str, Any], timeout_s: float) -> None:
-        if self.proc is None:
-            self.start()
-        assert self.proc is not None and self.proc.stdin is not None
+        """Hand the worker a trial; a worker that has run RECYCLE_AFTER trials, or died while idle, is replaced."""
+        if self.proc is not None and (self.trials >= RECYCLE_AFTER or self.proc.poll() is not None):
+            self.stop()
+        for attempt in range(2):
+            if self.proc is None:
+                self.start()
+            assert self.proc is not None and self.proc.stdin is not None
+            try:
+                self.proc.stdin.write((json.dumps(spec) + "\n").encode("utf-8"))
+                self.proc.stdin.flush()
+                break
+            except BrokenPipeError:  # it died just now: a fresh one takes the trial (a second death: its exit
+                if attempt == 0:     # status and log tail fail the trial when its output closes)
+                    self.stop()
         self.spec, self.started = spec, time.monotonic()
         self.deadline = self.started + timeout_s
-        self.proc.stdin.write((json.dumps(spec) + "\n").encode("utf-8"))
-        self.proc.stdin.flush()
+        self.trials += 1
 
     def read(self) -> tuple[list[dict[str, Any]], bool]:
         """The result lines that arrived, and whether the worker closed its end (exited)."""

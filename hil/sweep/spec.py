@@ -146,10 +146,13 @@ class Sweep:
     def trial_timeout_s(self, trial: Trial) -> float:
         return self.timeout_s if self.timeout_s is not None else 120.0 + 2.0 * self.durations_s[trial.point]
 
-    def trial_spec(self, trial: Trial, out_dir: Path | None) -> dict[str, Any]:
-        """What a worker needs to run the trial, as JSON data (hil.sweep.trial.run_trial)."""
+    def trial_spec(self, trial: Trial, out_dir: Path | None, document: dict[str, Any] | None = None) -> dict[str, Any]:
+        """What a worker needs to run the trial, as JSON data (hil.sweep.trial.run_trial); ``document``: the
+        point's scenario document if already made (``trial_document``; shared by the point's trials, not changed)."""
+        if document is None:
+            document = trial_document(self.document, self.points[trial.point].changes)
         return {"id": trial.id, "key": trial.key, "point": trial.point, "replicate": trial.replicate,
-                "seed": trial.seed, "document": trial_document(self.document, self.points[trial.point].changes),
+                "seed": trial.seed, "document": document,
                 "source": str(self.scenario_path), "base_dir": str(self.scenario_path.parent),
                 "firmware": self.firmware, "link": self.link, "spin_us": self.spin_us, "files": self.files,
                 "out_dir": None if out_dir is None else str(out_dir)}
@@ -395,6 +398,7 @@ def parse_sweep(data: dict[str, Any], source: str = "sweep", base: Path | None =
     ``firmware`` overrides the file's. ``validate`` checks every point's scenario with the scenario loader (and
     reads each point's duration). Raises SweepError (one line: source, field, reason)."""
     base = base or Path(".")
+    data = dict(data) if isinstance(data, dict) else data
     top = Table(source, "", data, SweepError, "sweep")
     name = top.text("name", default=Path(source).stem or "sweep")
     description = top.text("description") if top.has("description") else ""

@@ -73,7 +73,8 @@ def run_trial(spec: dict[str, Any]) -> dict[str, Any]:
                 write_outputs(sim.record, report)
             else:
                 write_report(out, report)
-                (out / "station.tlog").unlink(missing_ok=True)
+                for log in ("station.tlog", "can.log"):
+                    (out / log).unlink(missing_ok=True)
             result.update(status="ok", report=report)
         except Exception as exc:  # the trial failed; the sweep goes on
             result["error"] = one_line(exc)
