@@ -27,7 +27,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Add the ``sweep`` command to the subparsers of ``python -m hil``."""
     p = sub.add_parser("sweep", help="Monte Carlo sweep of a scenario over a grid and random ranges of its fields, "
                                      "locally or on a Ray cluster")
-    p.add_argument("sweep", type=Path, help="sweep file (TOML; see docs/sweep.md)")
+    p.add_argument("sweep", type=Path, help="sweep file (TOML; see docs/sweep.md), or a name in hil/sweeps/")
     p.add_argument("--out", required=True, type=Path, help="output directory (a rerun resumes in it)")
     p.add_argument("--workers", type=positive_int, help="trials at a time (default: one per core; with --ray one per "
                                                         "CPU of the cluster)")

@@ -59,9 +59,10 @@ from hil.run.scenario import ScenarioError, parse_scenario, scenario_document
 from hil.run.sim import RunOptions
 from station.validation import Table, ValidationError
 
-__all__ = ["DERIVED_FIELDS", "Axis", "Point", "Sweep", "SweepError", "Trial", "assign", "load_sweep", "parse_sweep",
-           "trial_document"]
+__all__ = ["DERIVED_FIELDS", "SWEEPS_DIR", "Axis", "Point", "Sweep", "SweepError", "Trial", "assign", "load_sweep",
+           "parse_sweep", "run_seed", "trial_document"]
 
+SWEEPS_DIR = Path(__file__).resolve().parents[1] / "sweeps"
 SEEDINGS = ("common", "independent")
 FILES = ("report", "all")
 DISTRIBUTIONS = ("uniform", "log_uniform", "integers", "choice")
@@ -458,8 +459,10 @@ def _check_point(sweep: Sweep, point: Point) -> float:
 
 
 def load_sweep(path: str | Path, *, firmware: str | None = None, validate: bool = True) -> Sweep:
-    """Read and validate a sweep file (see ``parse_sweep``). Raises SweepError."""
+    """Read and validate a sweep file (a path, or a name in hil/sweeps/; see ``parse_sweep``). Raises SweepError."""
     path = Path(path)
+    if not path.exists() and (SWEEPS_DIR / f"{path}.toml").is_file():
+        path = SWEEPS_DIR / f"{path}.toml"
     try:
         data = tomllib.loads(path.read_bytes().decode("utf-8"))
     except OSError as exc:

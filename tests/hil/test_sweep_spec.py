@@ -181,3 +181,9 @@ def test_the_command_line_says_what_is_wrong_in_one_line(tmp_path: Path) -> None
     res = subprocess.run([sys.executable, "-m", "hil", "sweep", str(broken), "--out", str(tmp_path / "out")],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "not valid TOML" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_a_sweep_is_found_by_its_name_in_the_sweeps_directory() -> None:
+    assert load_sweep("radio_loss").name == "radio_loss"
+    with pytest.raises(SweepError, match="no_such_sweep: cannot read"):
+        load_sweep("no_such_sweep")
