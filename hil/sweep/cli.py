@@ -58,10 +58,14 @@ def _dry_run(sweep: Any) -> int:
 
 
 def _only(sweep: Any, args: argparse.Namespace) -> int:
-    from hil.sweep.driver import hil_run_line, rerun_trial, trial_dir
+    from hil.sweep.driver import SweepBusy, hil_run_line, rerun_trial, trial_dir
 
     trial = sweep.trial(args.only)
-    record, differences = rerun_trial(sweep, args.out, args.only)
+    try:
+        record, differences = rerun_trial(sweep, args.out, args.only)
+    except SweepBusy as exc:
+        print(f"hil sweep: {exc}", file=sys.stderr)
+        return 2
     where = trial_dir(args.out, trial)
     if record["status"] != "ok":
         print(f"sweep: trial {trial.id} failed: {record['error']} (details in {where})", file=sys.stderr)
@@ -103,7 +107,7 @@ def _stop_on_sigterm(signum: int, frame: FrameType | None) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from hil.sweep.driver import finish, run_sweep
+    from hil.sweep.driver import SweepBusy, finish, run_sweep
     from hil.sweep.executors import ExecutorUnavailable, make_executor
     from hil.sweep.spec import load_sweep
 
@@ -121,7 +125,7 @@ def main(args: argparse.Namespace) -> int:
     previous = signal.signal(signal.SIGTERM, _stop_on_sigterm)
     try:
         run = run_sweep(sweep, args.out, executor, retry_failed=args.retry_failed, progress=not args.quiet)
-    except ExecutorUnavailable as exc:
+    except (ExecutorUnavailable, SweepBusy) as exc:
         print(f"hil sweep: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -130,7 +134,11 @@ def main(args: argparse.Namespace) -> int:
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)
-    summary = finish(sweep, args.out, str(args.sweep), plots=not args.no_plots)
+    try:
+        summary = finish(sweep, args.out, str(args.sweep), plots=not args.no_plots)
+    except SweepBusy as exc:
+        print(f"hil sweep: {exc}", file=sys.stderr)
+        return 2
     print("\n".join(_table(summary)))
     failed = len(summary["failed_trials"])
     print(f"  {summary['ok']} of {summary['trials']} trials ok{f', {failed} failed' if failed else ''} "

@@ -9,9 +9,12 @@ the local workers' logs; DIR/plan.json the trials of the plan (id, key, point, r
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import shlex
 import sys
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, TextIO
@@ -25,7 +28,8 @@ from hil.sweep.spec import Sweep, Trial, trial_document
 from hil.sweep.summary import metric_values, point_summaries, write_summary
 from hil.sweep.trial import run_trial, write_report
 
-__all__ = ["WALL_CLOCK_FIELDS", "SweepRun", "comparable", "finish", "rerun_trial", "run_sweep", "trial_dir"]
+__all__ = ["WALL_CLOCK_FIELDS", "SweepBusy", "SweepRun", "comparable", "finish", "locked", "rerun_trial", "run_sweep",
+           "trial_dir"]
 
 WALL_CLOCK_FIELDS = ("wall_time_s", "real_time_factor", "wall_breakdown_s")
 
@@ -80,12 +84,36 @@ def _write_plan(sweep: Sweep, out_dir: Path) -> None:
     (out_dir / "plan.json").write_text(json.dumps(plan, indent=1) + "\n", encoding="utf-8")
 
 
+class SweepBusy(RuntimeError):  # noqa: N818 (a state, not a bug)
+    """Another sweep is running in the same output directory; str() is one line."""
+
+
+@contextlib.contextmanager
+def locked(out_dir: Path) -> Iterator[None]:
+    """Hold DIR/sweep.lock (flock) while inside, so two sweeps never write one directory; raises SweepBusy."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with (out_dir / "sweep.lock").open("a+") as lock:
+        try:
+            fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise SweepBusy(f"another sweep is running in {out_dir} (it holds {out_dir / 'sweep.lock'})") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(lock.fileno(), fcntl.LOCK_UN)
+
+
 def run_sweep(sweep: Sweep, out_dir: Path, executor: Any, *, retry_failed: bool = False, progress: bool = True,
               stream: TextIO | None = None) -> SweepRun:
     """Run the trials of the plan that no earlier run finished (failed ones too with ``retry_failed``). Each result
-    is on disk before the next is awaited; KeyboardInterrupt leaves the finished ones for the next run."""
-    stream = sys.stdout if stream is None else stream
-    out_dir.mkdir(parents=True, exist_ok=True)
+    is on disk before the next is awaited; KeyboardInterrupt leaves the finished ones for the next run. Raises
+    SweepBusy when another sweep runs in ``out_dir``."""
+    with locked(out_dir):
+        return _run_sweep(sweep, out_dir, executor, retry_failed, progress, sys.stdout if stream is None else stream)
+
+
+def _run_sweep(sweep: Sweep, out_dir: Path, executor: Any, retry_failed: bool, progress: bool,
+               stream: TextIO) -> SweepRun:
     _write_plan(sweep, out_dir)
     store = ResultStore(out_dir)
     store.load()
@@ -134,7 +162,13 @@ def current_records(sweep: Sweep, store: ResultStore) -> dict[str, dict[str, Any
 
 
 def finish(sweep: Sweep, out_dir: Path, sweep_file: str, *, plots: bool = True) -> dict[str, Any]:
-    """trials.csv, summary.json, summary.md and (``plots``) the pictures from every finished trial of the plan."""
+    """trials.csv, summary.json, summary.md and (``plots``) the pictures from every finished trial of the plan.
+    Raises SweepBusy when another sweep runs in ``out_dir``."""
+    with locked(out_dir):
+        return _finish(sweep, out_dir, sweep_file, plots)
+
+
+def _finish(sweep: Sweep, out_dir: Path, sweep_file: str, plots: bool) -> dict[str, Any]:
     store = ResultStore(out_dir)
     store.load()
     records = current_records(sweep, store)
@@ -183,6 +217,11 @@ def rerun_trial(sweep: Sweep, out_dir: Path, trial_id: str) -> tuple[dict[str, A
     compare its report with the recorded one: the differing fields (wall-clock ones aside), or None when none was
     recorded. The result is recorded when there was none, or only a failure."""
     trial = sweep.trial(trial_id)
+    with locked(out_dir):
+        return _rerun_trial(sweep, out_dir, trial)
+
+
+def _rerun_trial(sweep: Sweep, out_dir: Path, trial: Trial) -> tuple[dict[str, Any], list[str] | None]:
     store = ResultStore(out_dir)
     store.load()
     before = store.records.get(trial.key)

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from hil.report.stats import t_quantile, wilson_interval
-from hil.sweep.driver import comparable
+from hil.sweep.driver import comparable, locked
 from tests.hil.sweep_support import (
     REPO,
     alive,
@@ -194,3 +194,11 @@ def test_a_worker_that_dies_fails_its_trial_and_a_new_worker_takes_the_next(tmp_
     assert failed[0]["error"].startswith("worker exited with status -9")
     wait_for(lambda: not alive(firmware), 10, "the dead worker's firmware to end (its lockstep link closed)")
     assert "3 of 4 trials ok, 1 failed" in stdout
+
+
+def test_a_second_sweep_into_the_same_directory_is_refused_while_the_first_runs(small) -> None:
+    sweep, out, first = small
+    assert first.returncode == 0
+    with locked(out):  # as a running sweep holds it
+        res = _sweep([str(sweep), "--out", str(out), "--quiet"])
+    assert res.returncode == 2 and "another sweep is running in" in res.stderr and "Traceback" not in res.stderr
