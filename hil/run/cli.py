@@ -4,6 +4,7 @@
                       [--qemu-links fifo|uart]
     python -m hil serve SCENARIO.toml --link serial|can [--radio pty|tcp] [--duration S] [--key-file F]
                         [--fix-key-file F] [--monitor]
+    python -m hil sweep SWEEP.toml --out DIR [--workers N] [--ray ADDRESS|auto] [--only TRIAL_ID]   (hil.sweep.cli)
 
 ``run`` is a lockstep run on simulated time (as fast as it goes): DIR/report.json, DIR/trajectory.png,
 DIR/station.tlog (and DIR/can.log with --link can). ``serve`` runs the world and the robots' firmware in real time
@@ -13,6 +14,7 @@ and prints the endpoint a separately started ``python -m station`` connects to. 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from pathlib import Path
 from typing import TextIO
@@ -20,6 +22,10 @@ from typing import TextIO
 from hil.run.firmware import DEFAULT_SPIN_US, FirmwareError
 from hil.run.scenario import ScenarioError, load_scenario
 from station.validation import nonnegative_int, positive_float
+
+# Commands of the rooms above this one, imported by name: each module's add_parser(subparsers) adds its command
+# with a ``handler`` default that runs it.
+COMMAND_MODULES = ("hil.sweep.cli",)
 
 
 class Progress:
@@ -80,6 +86,8 @@ def _parser() -> argparse.ArgumentParser:
                                                          "default: a new one in the work directory)")
     serve.add_argument("--monitor", action="store_true", help="a second, listening radio on the channel as a "
                                                               "loopback TCP server (for MAVProxy)")
+    for module in COMMAND_MODULES:
+        importlib.import_module(module).add_parser(sub)
     return parser
 
 
@@ -108,6 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _run(args)
+        if hasattr(args, "handler"):
+            return int(args.handler(args))
         from hil.run.serve import serve
 
         return serve(args)
