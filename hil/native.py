@@ -14,7 +14,7 @@ from pathlib import Path
 from hil import artifacts
 
 LIBRARY_ENV = "CLUSTERSPACE_HIL_NATIVE"  # another build of the library (make test runs one under ASan and UBSan)
-ABI_VERSION = 2  # hil_native_abi_version() of the sources this module was written against
+ABI_VERSION = 3  # hil_native_abi_version() of the sources this module was written against
 
 _c_double_p = ctypes.POINTER(ctypes.c_double)
 _c_int_p = ctypes.POINTER(ctypes.c_int)

@@ -1,11 +1,11 @@
 """Facts shared by the firmware, the station and the HIL, read at import from the protocol's two source files.
 
 ``protocol/constants.toml`` holds what the MAVLink dialect cannot (the control period, the robot model, list
-capacities, which message takes which CAN priority); ``protocol/clusterspace.xml`` holds the CS_* enums (robot status
-bits, system and component ids, CAN priority classes) and the messages. The firmware gets the same values from
-``build/generated/c/cs_constants.h`` (protocol/tools/gen_constants.py) and from mavgen's headers, so there is nothing
-to keep in step by hand. An installed package carries both files (``station/protocol/``); a checkout reads them from
-``protocol/``.
+capacities, which message takes which CAN priority, the HIL native core's bounds, the C error codes);
+``protocol/clusterspace.xml`` holds the CS_* enums (robot status bits, system and component ids, CAN priority
+classes) and the messages. The firmware gets the same values from ``build/generated/c/cs_constants.h``
+(protocol/tools/gen_constants.py) and from mavgen's headers, so there is nothing to keep in step by hand. An
+installed package carries both files (``station/protocol/``); a checkout reads them from ``protocol/``.
 
 Raises ``ProtocolFilesError`` at import when the files are missing or malformed (a broken installation).
 """
@@ -21,10 +21,11 @@ from typing import Any
 from station.validation import Table, ValidationError
 
 __all__ = [
-    "CAN_PRIORITY", "CONTROL_PERIOD_US", "CONTROL_PERIOD_S", "CONTROL_RATE_HZ", "MAX_COMMANDED_ROBOTS",
-    "OBSTACLE_LIST_CAPACITY", "POSITIONING_COMPONENT_ID", "POSITIONING_SYSTEM_ID", "PROTOCOL_DIR", "ROBOT",
-    "ROBOT_STATUS", "STATION_COMPONENT_ID", "STATION_RATE_HZ", "STATION_SYSTEM_ID", "STATUS_ARMED",
-    "STATUS_ESTIMATOR_DEGRADED", "STATUS_FAILSAFE", "STATUS_INSIDE_COLLISION_RADIUS", "ProtocolFilesError",
+    "CAN_PRIORITY", "CAN_PRIORITY_CLASS", "CONTROL_PERIOD_US", "CONTROL_PERIOD_S", "CONTROL_RATE_HZ", "ERRORS",
+    "FIRMWARE_MAX_SPIN_US", "HIL_NATIVE", "MAX_COMMANDED_ROBOTS", "OBSTACLE_LIST_CAPACITY",
+    "POSITIONING_COMPONENT_ID", "POSITIONING_SYSTEM_ID", "PROTOCOL_DIR", "ROBOT", "ROBOT_STATUS",
+    "STATION_COMPONENT_ID", "STATION_RATE_HZ", "STATION_SYSTEM_ID", "STATUS_ARMED", "STATUS_ESTIMATOR_DEGRADED",
+    "STATUS_FAILSAFE", "STATUS_INSIDE_COLLISION_RADIUS", "ErrorCode", "HilNativeBounds", "ProtocolFilesError",
     "RobotModel", "can_priority", "find_protocol_dir",
 ]
 
@@ -49,6 +50,25 @@ class RobotModel:
     body_radius_m: float
 
 
+@dataclass(frozen=True)
+class HilNativeBounds:
+    """What one call of the HIL's native core (hil/native) takes at most; the C refuses more."""
+
+    lockstep_max_robots: int
+    world_max_robots: int
+    world_max_bodies: int
+    world_max_substeps: int
+    world_max_pairs: int
+
+
+@dataclass(frozen=True)
+class ErrorCode:
+    """One entry of the C error table: ``code`` (negative; C's CS_ERR_<name>) and what it means."""
+
+    code: int
+    meaning: str
+
+
 def find_protocol_dir() -> Path:
     """The directory holding constants.toml and clusterspace.xml: the installed copy, else the checkout's protocol/."""
     here = Path(__file__).resolve().parent
@@ -65,10 +85,12 @@ def _read_constants(path: Path) -> dict[str, Any]:
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ProtocolFilesError(f"{path}: {exc}") from None
     top = Table(str(path), "", data, _FileError, "constants")
-    timing, robot, limits, prio = (top.table(k) for k in ("timing", "robot", "limits", "can_priority"))
+    timing, robot, limits, prio, native, errors = (top.table(k) for k in (
+        "timing", "robot", "limits", "can_priority", "hil_native", "errors"))
     out: dict[str, Any] = {
         "control_period_us": timing.whole("control_period_us", 1, 1_000_000, "period in us"),
         "station_rate_hz": timing.whole("station_rate_hz", 1, 1000, "rate in Hz"),
+        "firmware_max_spin_us": timing.whole("firmware_max_spin_us", 0, 10_000_000, "time in us"),
         "robot": RobotModel(
             wheel_radius_m=robot.number("wheel_radius_m", positive=True),
             track_width_m=robot.number("track_width_m", positive=True),
@@ -77,6 +99,9 @@ def _read_constants(path: Path) -> dict[str, Any]:
             motor_time_constant_s=robot.number("motor_time_constant_s", positive=True),
             body_radius_m=robot.number("body_radius_m", positive=True)),
         "obstacle_list_capacity": limits.whole("obstacle_list_capacity", 1, 255, "count"),
+        "hil_native": HilNativeBounds(**{k: native.whole(k, 1, 1 << 30, "count") for k in (
+            "lockstep_max_robots", "world_max_robots", "world_max_bodies", "world_max_substeps", "world_max_pairs")}),
+        "errors": _read_errors(errors),
         "can_priority": {},
     }
     for cls in list(prio.data):
@@ -88,10 +113,26 @@ def _read_constants(path: Path) -> dict[str, Any]:
             if name in out["can_priority"]:
                 prio.fail(cls, f"{name} has a priority class already")
             out["can_priority"][name] = cls
-    for table in (top, timing, robot, limits):
+    for table in (top, timing, robot, limits, native, errors):
         table.finish()
     if 1_000_000 % out["control_period_us"] or (1_000_000 // out["control_period_us"]) % out["station_rate_hz"]:
         timing.fail("station_rate_hz", "must divide the control rate, which must be a whole number of Hz")
+    return out
+
+
+def _read_errors(table: Table) -> dict[str, ErrorCode]:
+    """[errors]: NAME = { code = -N, meaning = "..." } with N >= 2 (-1 stays unused), each code once."""
+    out: dict[str, ErrorCode] = {}
+    for name in list(table.data):
+        if not (name.isidentifier() and name.isupper()):
+            table.fail(name, "must be an upper-case C identifier (it becomes CS_ERR_<NAME>)")
+        entry = table.child(table.field(name), table.data[name])
+        table.used.add(name)
+        code = entry.whole("code", -127, -2, "negative code")
+        if code in {e.code for e in out.values()}:
+            entry.fail("code", f"{code} is another error's code already")
+        out[name] = ErrorCode(code, entry.text("meaning"))
+        entry.finish()
     return out
 
 
@@ -140,6 +181,9 @@ CONTROL_RATE_HZ: int = 1_000_000 // CONTROL_PERIOD_US
 STATION_RATE_HZ: int = _CONSTANTS["station_rate_hz"]
 ROBOT: RobotModel = _CONSTANTS["robot"]
 OBSTACLE_LIST_CAPACITY: int = _CONSTANTS["obstacle_list_capacity"]
+FIRMWARE_MAX_SPIN_US: int = _CONSTANTS["firmware_max_spin_us"]
+HIL_NATIVE: HilNativeBounds = _CONSTANTS["hil_native"]
+ERRORS: dict[str, ErrorCode] = _CONSTANTS["errors"]
 MAX_COMMANDED_ROBOTS: int = _array_length(_FIELD_TYPES, "CS_VELOCITY_CMD.xdot_mps", _XML)
 
 ROBOT_STATUS: dict[str, int] = {k.removeprefix("CS_ROBOT_STATUS_"): v for k, v in _ENUMS["CS_ROBOT_STATUS"].items()}
@@ -167,6 +211,7 @@ def _message_priorities(classes: dict[str, str], known: dict[str, int]) -> dict[
 
 
 _MESSAGE_PRIORITY: dict[str, int] = _message_priorities(_CONSTANTS["can_priority"], CAN_PRIORITY)
+CAN_PRIORITY_CLASS: dict[str, str] = dict(_CONSTANTS["can_priority"])  # message name -> class, e.g. "COMMAND"
 
 
 def can_priority(message_name: str | None) -> int:

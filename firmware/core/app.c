@@ -3,6 +3,11 @@
 
 #include <string.h>
 
+/* The scheduler holds the three rates cs_app_init adds. */
+CS_STATIC_ASSERT(CS_SCHEDULER_MAX_RATES >= 3u, "the scheduler holds the control, telemetry and heartbeat rates");
+/* The step's HIL buffer takes at least one whole header, so each read can make progress on a frame. */
+CS_STATIC_ASSERT(CS_APP_HIL_BUFFER_BYTES >= 16u && CS_APP_RADIO_CHUNK_BYTES >= 16u, "I/O chunks of a useful size");
+
 void cs_app_config_default(cs_app_config_t *cfg) {
     if (cfg == NULL) {
         return;
@@ -23,19 +28,29 @@ int cs_app_init(cs_app_t *app, const cs_app_config_t *cfg, const cs_hal_t *io) {
     if (cs_robot_init(&app->robot, &cfg->robot) != CS_OK || cs_link_init(&app->link, &cfg->link, io) != CS_OK) {
         return CS_ERR_ARGUMENT;
     }
-    (void)cs_scheduler_init(&app->sched, CS_SCHEDULER_BASE_HZ);
+    cs_mav_rx_cfg_t rx_cfg = {.key = NULL, .unsigned_msgids = NULL, .unsigned_count = 0u, .new_stream_window_10us = 0u};
+    cs_mav_tx_cfg_t tx_cfg = {
+        .system_id = cfg->link.system_id, .component_id = CS_LINK_COMPONENT_ID, .link_id = 0u, .first_seq = 0u,
+        .key = NULL};
+    /* Fixed, valid arguments: none of these can fail, and a broken invariant shows as a negative rate id. */
+    int status = cs_scheduler_init(&app->sched, CS_SCHEDULER_BASE_HZ);
     app->rate_control = cs_scheduler_add(&app->sched, "control", CS_RATE_CONTROL_HZ);
     app->rate_telemetry = cs_scheduler_add(&app->sched, "telemetry", CS_RATE_TELEMETRY_HZ);
     app->rate_heartbeat = cs_scheduler_add(&app->sched, "heartbeat", CS_RATE_HEARTBEAT_HZ);
     cs_hil_hal_init(&app->hh);
-    (void)cs_hil_hal_fill(&app->hh, &app->robot_hal);
-    cs_mav_rx_cfg_t rx_cfg = {.key = NULL, .unsigned_msgids = NULL, .unsigned_count = 0u, .new_stream_window_10us = 0u};
-    (void)cs_mav_rx_init(&app->hil_rx, &rx_cfg);
+    if (status == CS_OK) {
+        status = cs_hil_hal_fill(&app->hh, &app->robot_hal);
+    }
+    if (status == CS_OK) {
+        status = cs_mav_rx_init(&app->hil_rx, &rx_cfg);
+    }
     cs_mav_parser_reset(&app->hil_parser);
-    cs_mav_tx_cfg_t tx_cfg = {
-        .system_id = cfg->link.system_id, .component_id = CS_LINK_COMPONENT_ID, .link_id = 0u, .first_seq = 0u,
-        .key = NULL};
-    (void)cs_mav_tx_init(&app->hil_tx, &tx_cfg);
+    if (status == CS_OK) {
+        status = cs_mav_tx_init(&app->hil_tx, &tx_cfg);
+    }
+    if (status != CS_OK || app->rate_control < 0 || app->rate_telemetry < 0 || app->rate_heartbeat < 0) {
+        return CS_ERR_STATE;
+    }
     return CS_OK;
 }
 
@@ -55,10 +70,10 @@ static void take_sensors(cs_app_t *app, const mavlink_message_t *msg) {
     if (cs_hil_hal_set_sensors(&app->hh, &s) != CS_OK) {
         app->counters.sensors_rejected++;
     }
-    app->step_time_us = app->hh.time_us;
-    app->step_radio_total = m.radio_rx_bytes_total;
-    app->step_can_total = m.can_rx_frames_total;
-    app->step_pending = true;
+    app->lockstep.time_us = app->hh.time_us;
+    app->lockstep.radio_rx_target = m.radio_rx_bytes_total;
+    app->lockstep.can_rx_target = m.can_rx_frames_total;
+    app->lockstep.pending = true;
     app->counters.steps++;
 }
 
@@ -67,7 +82,7 @@ int cs_app_hil_input(cs_app_t *app, const uint8_t *bytes, size_t length, size_t 
         return CS_ERR_ARGUMENT;
     }
     *consumed = 0u;
-    if (app->step_pending) {
+    if (app->lockstep.pending) {
         return CS_ERR_STATE;
     }
     size_t offset = 0u;
@@ -96,11 +111,11 @@ int cs_app_step_totals(const cs_app_t *app, uint32_t *radio_rx_bytes_total, uint
     if (app == NULL || radio_rx_bytes_total == NULL || can_rx_frames_total == NULL) {
         return CS_ERR_ARGUMENT;
     }
-    if (!app->step_pending) {
+    if (!app->lockstep.pending) {
         return CS_ERR_STATE;
     }
-    *radio_rx_bytes_total = app->step_radio_total;
-    *can_rx_frames_total = app->step_can_total;
+    *radio_rx_bytes_total = app->lockstep.radio_rx_target;
+    *can_rx_frames_total = app->lockstep.can_rx_target;
     return CS_OK;
 }
 
@@ -129,7 +144,7 @@ static void apply_telemetry_rate(cs_app_t *app) {
     float hz = cs_param(cs_robot_params(&app->robot), CS_PARAM_TELEM_HZ);
     float ticks = (float)CS_SCHEDULER_BASE_HZ / hz + 0.5f;
     uint32_t divider = (uint32_t)cs_clamp_f(ticks, 1.0f, (float)CS_SCHEDULER_BASE_HZ);
-    (void)cs_scheduler_set_divider(&app->sched, app->rate_telemetry, divider);
+    (void)cs_scheduler_set_divider(&app->sched, app->rate_telemetry, divider); /* a valid id, a divider >= 1 */
 }
 
 int cs_app_tick(cs_app_t *app) {
@@ -139,13 +154,13 @@ int cs_app_tick(cs_app_t *app) {
     apply_telemetry_rate(app);
     cs_scheduler_tick(&app->sched);
     if (cs_scheduler_due(&app->sched, app->rate_control)) {
-        (void)cs_robot_tick(&app->robot, &app->robot_hal);
+        (void)cs_robot_tick(&app->robot, &app->robot_hal); /* fails only for NULL; faults are in the status flags */
     }
     uint32_t due = 0u;
     due |= cs_scheduler_due(&app->sched, app->rate_telemetry) ? CS_LINK_DUE_TELEMETRY : 0u;
     due |= cs_scheduler_due(&app->sched, app->rate_heartbeat) ? CS_LINK_DUE_HEARTBEAT : 0u;
-    (void)cs_link_service(&app->link, &app->robot, app->hh.time_us, due);
-    app->step_pending = false;
+    (void)cs_link_service(&app->link, &app->robot, app->hh.time_us, due); /* a count; drops are counted inside */
+    app->lockstep.pending = false;
     app->counters.ticks++;
     return CS_OK;
 }
@@ -156,7 +171,7 @@ int cs_app_hil_actuators(cs_app_t *app, uint8_t *out, size_t capacity) {
     }
     mavlink_cs_hil_actuators_t m;
     memset(&m, 0, sizeof m);
-    m.sim_time_us = app->step_time_us;
+    m.sim_time_us = app->lockstep.time_us;
     m.left_duty = app->hh.left_duty;
     m.right_duty = app->hh.right_duty;
     m.status = cs_link_status_bits(&app->link, app->robot.status.flags);
@@ -169,4 +184,124 @@ void cs_app_set_cpu_load(cs_app_t *app, uint32_t load_dpct) {
     if (app != NULL) {
         cs_link_set_cpu_load(&app->link, load_dpct);
     }
+}
+
+/* ---------- the lockstep step (cs_app_step) ---------- */
+
+static int step_failed(cs_app_t *app, cs_app_io_t io, int code) {
+    app->lockstep.failed_io = io;
+    return code;
+}
+
+/* Step 1: parses buffered HIL link bytes, reading more, until a CS_HIL_SENSORS makes a step pending.
+   Returns 1, 0 (no message yet) or the failure. */
+static int take_sensors_message(cs_app_t *app, const cs_app_port_t *port) {
+    cs_app_lockstep_t *ls = &app->lockstep;
+    uint32_t reads = 0u;
+    /* Bounded: each pass parses the whole buffer (a message may end in it) or reads, at most READS_PER_CALL times. */
+    for (uint32_t pass = 0u; !ls->pending && pass <= 2u * CS_APP_HIL_READS_PER_CALL; pass++) {
+        if (ls->hil_offset >= ls->hil_length) {
+            if (reads >= CS_APP_HIL_READS_PER_CALL) {
+                return 0;
+            }
+            reads++;
+            const int n = port->hil_read(port->user, ls->hil_buffer, sizeof ls->hil_buffer);
+            if (n <= 0) {
+                return n < 0 ? step_failed(app, CS_APP_IO_HIL_READ, n) : 0;
+            }
+            if ((size_t)n > sizeof ls->hil_buffer) {
+                return step_failed(app, CS_APP_IO_HIL_READ, CS_ERR_IO);
+            }
+            ls->hil_length = (size_t)n;
+            ls->hil_offset = 0u;
+        }
+        size_t used = 0u;
+        /* 1 (a step) or 0 (none yet): app is valid and no step is pending here. */
+        (void)cs_app_hil_input(app, ls->hil_buffer + ls->hil_offset, ls->hil_length - ls->hil_offset, &used);
+        ls->hil_offset += used;
+    }
+    return ls->pending ? 1 : 0;
+}
+
+/* Step 2, the radio: reads until the step's total is reached, never beyond. *reads counts toward the bound. */
+static int drain_radio(cs_app_t *app, const cs_app_port_t *port, uint32_t *reads) {
+    cs_app_lockstep_t *ls = &app->lockstep;
+    uint8_t chunk[CS_APP_RADIO_CHUNK_BYTES];
+    for (; (int32_t)(ls->radio_rx_target - ls->radio_rx_bytes) > 0; (*reads)++) { /* bounded by *reads */
+        if (*reads >= CS_APP_STEP_MAX_READS) {
+            return step_failed(app, CS_APP_IO_RADIO_READ, CS_ERR_TIMEOUT);
+        }
+        const uint32_t missing = ls->radio_rx_target - ls->radio_rx_bytes;
+        const size_t want = missing < sizeof chunk ? (size_t)missing : sizeof chunk;
+        const int n = port->radio_read(port->user, chunk, want);
+        if (n < 0 || (size_t)n > want) {
+            return step_failed(app, CS_APP_IO_RADIO_READ, n < 0 ? n : CS_ERR_IO);
+        }
+        ls->radio_rx_bytes += (uint32_t)n;
+        (void)cs_app_radio_input(app, chunk, (size_t)n); /* a count of messages; the link counts every drop */
+    }
+    return CS_OK;
+}
+
+/* Step 2, CAN: takes frames until the step's total is reached; a malformed datagram counts, as the bus sent it. */
+static int drain_can(cs_app_t *app, const cs_app_port_t *port, uint32_t *reads) {
+    cs_app_lockstep_t *ls = &app->lockstep;
+    for (; (int32_t)(ls->can_rx_target - ls->can_rx_frames) > 0; (*reads)++) { /* bounded by *reads */
+        if (*reads >= CS_APP_STEP_MAX_READS) {
+            return step_failed(app, CS_APP_IO_CAN_READ, CS_ERR_TIMEOUT);
+        }
+        cs_canfd_frame_t frame;
+        const int r = port->can_read(port->user, &frame);
+        if (r == 1) {
+            ls->can_rx_frames++;
+            (void)cs_app_can_input(app, &frame); /* a count of messages; the link counts every drop */
+        } else if (r == CS_ERR_PROTOCOL) {
+            ls->can_rx_frames++;
+            ls->can_rx_malformed++;
+        } else if (r != 0) {
+            return step_failed(app, CS_APP_IO_CAN_READ, r < 0 ? r : CS_ERR_IO);
+        }
+    }
+    return CS_OK;
+}
+
+int cs_app_step(cs_app_t *app, const cs_app_port_t *port) {
+    if (app == NULL || port == NULL || port->hil_read == NULL || port->hil_write == NULL) {
+        return CS_ERR_ARGUMENT;
+    }
+    app->lockstep.failed_io = CS_APP_IO_NONE;
+    int status = app->lockstep.pending ? 1 : take_sensors_message(app, port);
+    if (status != 1) {
+        return status;
+    }
+    /* The order of a step is the protocol's: every byte of the step in before the tick, none of the next. */
+    uint32_t reads = 0u;
+    status = port->radio_read != NULL ? drain_radio(app, port, &reads) : CS_OK;
+    if (status == CS_OK && port->can_read != NULL) {
+        status = drain_can(app, port, &reads);
+    }
+    if (status != CS_OK) {
+        return status; /* still pending: a later call reads on toward the same totals */
+    }
+    if (port->tick_begin != NULL) {
+        port->tick_begin(port->user);
+    }
+    (void)cs_app_tick(app); /* fails only for NULL */
+    if (port->tick_end != NULL) {
+        const int load_dpct = port->tick_end(port->user);
+        if (load_dpct >= 0) {
+            cs_app_set_cpu_load(app, (uint32_t)load_dpct);
+        }
+    }
+    /* The answer goes last: the HIL reads the tick's radio bytes and CAN frames by the totals it carries. */
+    uint8_t answer[CS_MAV_MAX_PACKET_LEN];
+    const int length = cs_app_hil_actuators(app, answer, sizeof answer);
+    if (length <= 0) {
+        return step_failed(app, CS_APP_IO_NONE, length < 0 ? length : CS_ERR_CAPACITY);
+    }
+    const int written = port->hil_write(port->user, answer, (size_t)length);
+    if (written != length) {
+        return step_failed(app, CS_APP_IO_HIL_WRITE, written < 0 ? written : CS_ERR_IO);
+    }
+    return 1;
 }

@@ -1,19 +1,37 @@
-/// clusterspace firmware: definitions shared by every core module.
-/// Error convention (libcanard style): functions that can fail return int, negative on error, >= 0 on success
-/// (often a count). Functions that cannot fail return void. All floating point is single precision (Cortex-M4F).
+/// clusterspace firmware: definitions shared by every core module, the ports and the HIL's native core.
+///
+/// Error convention, the one for all C in the project (libcanard's): a function that can fail returns int, >= 0 on
+/// success (CS_OK or a count) and a negative CS_ERR_* code on failure; a function that cannot fail returns void.
+/// The codes are one table, protocol/constants.toml [errors] (each name, code and meaning), generated into
+/// cs_constants.h (included here) as CS_ERR_<NAME> and read by the HIL's Python for the native core's answers.
+/// -1 is never returned: it is everyone's generic error, so a -1 seen anywhere is a bug. Arguments are checked at
+/// the top. A return code is used or, where it cannot matter, cast to (void) with a comment saying why.
+/// All floating point is single precision (Cortex-M4F).
 #ifndef CS_COMMON_H
 #define CS_COMMON_H
 
+#include <limits.h>
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
 
+#include "cs_constants.h"
+
 #define CS_OK 0
-#define CS_ERR_ARGUMENT (-2)   ///< A pointer was NULL or a value was out of range or not finite.
-#define CS_ERR_CAPACITY (-3)   ///< A fixed-size buffer or table is full.
-#define CS_ERR_STATE (-4)      ///< The call is not valid in the module's present state.
-#define CS_ERR_NOT_FOUND (-5)  ///< No such name, id or entry.
-#define CS_ERR_REJECTED (-6)   ///< Input was well-formed but refused (bad signature, replay, policy).
+
+/// CS_STATIC_ASSERT(condition, message): a compile-time check of an invariant such as "this bitmask has a bit for
+/// every parameter". C11's _Static_assert; in C99 (libcanard's fallback) a typedef of an array whose size is -1 when
+/// the condition is false. File scope in .c files only: the C99 form names its typedef after the line.
+#if defined(__STDC_VERSION__) && __STDC_VERSION__ >= 201112L
+#define CS_STATIC_ASSERT(condition, message) _Static_assert(condition, message)
+#else
+#define CS_STATIC_ASSERT(condition, message) CS_STATIC_ASSERT_AT_LINE_(condition, __LINE__)
+#define CS_STATIC_ASSERT_AT_LINE_(condition, line) CS_STATIC_ASSERT_NAMED_(condition, line)
+#define CS_STATIC_ASSERT_NAMED_(condition, line) typedef char cs_static_assert_line_##line[(condition) ? 1 : -1]
+#endif
+
+/// The number of bits of an unsigned integer member of a struct type, for CS_STATIC_ASSERT on bitmask widths.
+#define CS_MEMBER_BITS(type, member) (sizeof(((type *)0)->member) * CHAR_BIT)
 
 #define CS_PI_F 3.14159265358979323846f
 #define CS_TWO_PI_F 6.28318530717958647692f

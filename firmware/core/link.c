@@ -5,6 +5,14 @@
 
 #define LINK_FORCE_MAGIC 21196.0f  /* MAVLink's "force" value of MAV_CMD_COMPONENT_ARM_DISARM param2 */
 
+/* Table widths: a bit per parameter, a bit per obstacle entry, an element per robot id, a parser per CAN source. */
+CS_STATIC_ASSERT(CS_MEMBER_BITS(cs_link_t, params_pending) >= CS_PARAM_COUNT, "params_pending: a bit per parameter");
+CS_STATIC_ASSERT(CS_MEMBER_BITS(cs_link_t, obstacles_have) >= CS_AVOIDANCE_MAX_OBSTACLES,
+                 "obstacles_have: a bit per obstacle entry");
+CS_STATIC_ASSERT(sizeof(((mavlink_cs_velocity_cmd_t *)0)->xdot_mps) / sizeof(float) >= CS_LINK_MAX_ROBOT_ID,
+                 "CS_VELOCITY_CMD has an element for every robot id");
+CS_STATIC_ASSERT(CS_LINK_CAN_PARSERS <= CS_CANFD_MAX_SOURCES, "a parser per CAN source entry at most");
+
 static const uint32_t g_unsigned_ids[] = {MAVLINK_MSG_ID_HEARTBEAT};
 
 int cs_link_init(cs_link_t *link, const cs_link_config_t *cfg, const cs_hal_t *io) {
@@ -30,16 +38,17 @@ int cs_link_init(cs_link_t *link, const cs_link_config_t *cfg, const cs_hal_t *i
         .first_seq = 0u,
         .key = cfg->key,
     };
+    /* The arguments were checked above (a pointer to link, an id in range, a nonce not 0): these cannot fail. */
     (void)cs_mav_rx_init(&link->rx, &rx_cfg);
     (void)cs_mav_tx_init(&link->tx, &tx_cfg);
     cs_mav_parser_reset(&link->radio_parser);
     for (size_t i = 0; i < CS_LINK_CAN_PARSERS; i++) {
         cs_mav_parser_reset(&link->can_parsers[i]);
     }
-    (void)cs_canfd_rx_init(&link->can_rx);
+    (void)cs_canfd_rx_init(&link->can_rx);                       /* cannot fail: see above */
     (void)cs_canfd_rx_limit(&link->can_rx, CS_LINK_CAN_PARSERS); /* one MAVLink parser per source entry */
-    (void)cs_canfd_tx_init(&link->can_tx, cfg->system_id);
-    (void)cs_session_init(&link->session, cfg->boot_nonce);
+    (void)cs_canfd_tx_init(&link->can_tx, cfg->system_id);       /* cannot fail: see above */
+    (void)cs_session_init(&link->session, cfg->boot_nonce);      /* cannot fail: see above */
     link->status_due = true; /* the station learns the boot nonce from the first tick on */
     return CS_OK;
 }
@@ -58,11 +67,17 @@ static uint64_t sign_time_10us(const cs_link_t *link, uint64_t now_us) {
     return ts > CS_MAV_TIMESTAMP_MAX ? CS_MAV_TIMESTAMP_MAX : ts;
 }
 
+/* The priority class protocol/constants.toml [can_priority] gives each message (cs_constants.h), BULK for others. */
 static uint8_t can_priority(uint32_t msgid) {
-    if (msgid == MAVLINK_MSG_ID_CS_ROBOT_STATE || msgid == MAVLINK_MSG_ID_CS_LINK_STATUS) {
-        return CS_CANFD_PRIO_TELEMETRY;
+#define LINK_PRIORITY_CASE(message, priority_class) \
+    case MAVLINK_MSG_ID_##message:                  \
+        return (uint8_t)CS_CANFD_PRIO_##priority_class;
+    switch (msgid) {
+        CS_CAN_PRIORITY_TABLE(LINK_PRIORITY_CASE)
+    default:
+        return (uint8_t)CS_CANFD_PRIO_BULK;
     }
-    return CS_CANFD_PRIO_BULK;
+#undef LINK_PRIORITY_CASE
 }
 
 /* Packs and sends one message on every enabled transport. Returns 1 when at least one transport took it. */
@@ -428,7 +443,7 @@ static void on_session_open(cs_link_t *link, cs_robot_t *robot, const mavlink_me
     }
     const uint64_t sign_ts = cs_mav_signature_timestamp(msg);
     if (sign_ts > 0u) {
-        (void)cs_mav_rx_set_floor(&link->rx, sign_ts, msg);
+        (void)cs_mav_rx_set_floor(&link->rx, sign_ts, msg); /* cannot fail: a 48-bit timestamp */
         /* From now on sign on the station's time base (MAVLink's epoch when the station signs on it). */
         const uint64_t elapsed_10us = now_us / 10u;
         link->cfg.timestamp_base_10us = sign_ts > elapsed_10us ? sign_ts - elapsed_10us : 0u;
@@ -528,7 +543,7 @@ int cs_link_can_input(cs_link_t *link, cs_robot_t *robot, const cs_canfd_frame_t
     bool signed_accepted = false;
     int accepted = feed(link, robot, parser, chunk.data, chunk.length, now_us, &signed_accepted);
     if (signed_accepted) { /* a source that proved it holds the key keeps its reassembly entry */
-        (void)cs_canfd_rx_trust(&link->can_rx, chunk.source_index);
+        (void)cs_canfd_rx_trust(&link->can_rx, chunk.source_index); /* the index rx_accept just gave */
     }
     return accepted;
 }

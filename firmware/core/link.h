@@ -43,8 +43,9 @@
 #include "robot.h"
 #include "session.h"
 
-#define CS_LINK_COMPONENT_ID 1u          ///< MAV_COMP_ID_AUTOPILOT1.
-#define CS_LINK_MAX_ROBOT_ID 4u          ///< CS_VELOCITY_CMD has elements for robots 1..4.
+#define CS_LINK_COMPONENT_ID ((uint8_t)MAV_COMP_ID_AUTOPILOT1)  ///< The robots' MAVLink component id.
+/// CS_VELOCITY_CMD has an element for each robot 1..CS_LINK_MAX_ROBOT_ID (the dialect's array length).
+#define CS_LINK_MAX_ROBOT_ID CS_MAX_COMMANDED_ROBOTS
 #define CS_LINK_PARAMS_PER_SERVICE 4u    ///< PARAM_VALUEs sent per cs_link_service call at most.
 #define CS_LINK_ACK_QUEUE 4u             ///< COMMAND_ACKs waiting to be sent.
 /// CAN sources reassembled at once (the station, the other robots): frames of canfd_stream source entries beyond

@@ -233,7 +233,7 @@ static void test_bad_sensor_message_still_makes_a_step_and_other_messages_are_ig
     TEST_ASSERT_EQUAL_UINT32(1u, app.counters.hil_other);
     TEST_ASSERT_EQUAL_UINT32(1u, app.counters.sensors_rejected);
     TEST_ASSERT_EQUAL_UINT64(0u, app.hh.time_us); /* refused readings: time stays */
-    TEST_ASSERT_EQUAL_UINT64(0u, app.step_time_us);
+    TEST_ASSERT_EQUAL_UINT64(0u, app.lockstep.time_us);
 }
 
 int main(void) {

@@ -16,20 +16,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from hil import native
-from station.constants import POSITIONING_COMPONENT_ID, POSITIONING_SYSTEM_ID
+from station.constants import ERRORS, HIL_NATIVE, POSITIONING_COMPONENT_ID, POSITIONING_SYSTEM_ID
 
 HIL_SYSTEM_ID = POSITIONING_SYSTEM_ID  # the HIL and the positioning system speak as one system
 HIL_COMPONENT_ID = POSITIONING_COMPONENT_ID
-MAX_ROBOTS = 8            # HIL_MAX_ROBOTS
-SAMPLE_FIELDS = 10        # HIL_SAMPLE_FIELDS
-ACTUATOR_FIELDS = 6       # HIL_ACTUATOR_FIELDS
+MAX_ROBOTS = HIL_NATIVE.lockstep_max_robots
+SAMPLE_FIELDS = 10        # HIL_SAMPLE_FIELDS: the layout of SensorSample.row
+ACTUATOR_FIELDS = 6       # HIL_ACTUATOR_FIELDS: the layout of Actuators.from_row
 MAX_FRAME_BYTES = 280
 
-HIL_ERR_ARGUMENT = -1
-HIL_ERR_TIMEOUT = -2
-HIL_ERR_CLOSED = -3
-HIL_ERR_IO = -4
-HIL_ERR_PROTOCOL = -5
+# The native core's answers: the firmware's error codes (protocol/constants.toml [errors]).
+HIL_ERR_ARGUMENT = ERRORS["ARGUMENT"].code
+HIL_ERR_TIMEOUT = ERRORS["TIMEOUT"].code
+HIL_ERR_CLOSED = ERRORS["CLOSED"].code
+HIL_ERR_IO = ERRORS["IO"].code
+HIL_ERR_PROTOCOL = ERRORS["PROTOCOL"].code
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,7 @@ import numpy as np
 
 from hil import native
 from hil.model.targets import Target, TargetState, wrap_pi
-from station.constants import ROBOT
+from station.constants import HIL_NATIVE, ROBOT
 from station.validation import check_number, check_settings, setting
 
 WHEEL_RADIUS_M = ROBOT.wheel_radius_m
@@ -45,10 +45,10 @@ ROBOT_BODY_RADIUS_M = ROBOT.body_radius_m
 
 TARGET_ID = "target"
 
-# Bounds of the native core (HIL_WORLD_MAX_* in hil/native/world_core.h); with these the pairs stay within its bound.
-_MAX_ROBOTS = 64
-_MAX_BODIES = 1024
-_MAX_SUBSTEPS = 100000
+# Bounds of the native core (protocol/constants.toml [hil_native]); with these the pairs stay within its bound.
+_MAX_ROBOTS = HIL_NATIVE.world_max_robots
+_MAX_BODIES = HIL_NATIVE.world_max_bodies
+_MAX_SUBSTEPS = HIL_NATIVE.world_max_substeps
 
 
 @dataclass(frozen=True)

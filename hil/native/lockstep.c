@@ -77,31 +77,31 @@ static void reset_link(robot_link_t *link, int fd, int write_fd) {
 
 int hil_lockstep_init(void *ls) {
     if (ls == NULL) {
-        return HIL_ERR_ARGUMENT;
+        return CS_ERR_ARGUMENT;
     }
     for (int i = 0; i < (int)HIL_MAX_ROBOTS; i++) {
         reset_link(link_at(ls, i), -1, -1);
     }
     (void)cs_spin_backoff_init(&((hil_lockstep_t *)ls)->backoff);
-    return HIL_OK;
+    return CS_OK;
 }
 
 int hil_lockstep_attach(void *ls, int index, int read_fd, int write_fd) {
     robot_link_t *link = link_at(ls, index);
     if (link == NULL || read_fd < 0 || write_fd < 0) {
-        return HIL_ERR_ARGUMENT;
+        return CS_ERR_ARGUMENT;
     }
     reset_link(link, read_fd, write_fd);
-    return HIL_OK;
+    return CS_OK;
 }
 
 int hil_lockstep_detach(void *ls, int index) {
     robot_link_t *link = link_at(ls, index);
     if (link == NULL) {
-        return HIL_ERR_ARGUMENT;
+        return CS_ERR_ARGUMENT;
     }
     reset_link(link, -1, -1);
-    return HIL_OK;
+    return CS_OK;
 }
 
 /* The wire's 32-bit wrap of a whole number carried as a double (|value| < 2^53). */
@@ -112,7 +112,7 @@ static uint32_t wrap_u32(double value) {
 int hil_lockstep_encode(void *ls, int index, const double *sample, uint8_t *out, size_t capacity) {
     robot_link_t *link = link_at(ls, index);
     if (link == NULL || sample == NULL || out == NULL || !(sample[0] >= 0.0)) {
-        return HIL_ERR_ARGUMENT;
+        return CS_ERR_ARGUMENT;
     }
     mavlink_cs_hil_sensors_t m;
     memset(&m, 0, sizeof m);
@@ -128,9 +128,9 @@ int hil_lockstep_encode(void *ls, int index, const double *sample, uint8_t *out,
     m.can_rx_frames_total = wrap_u32(sample[9]);
     const int n = cs_mav_tx_pack(&link->tx, MAVLINK_MSG_ID_CS_HIL_SENSORS, &m, sizeof m, 0u, out, capacity);
     if (n == CS_ERR_CAPACITY) {
-        return HIL_ERR_CAPACITY;
+        return CS_ERR_CAPACITY;
     }
-    return n > 0 ? n : HIL_ERR_ARGUMENT;
+    return n > 0 ? n : CS_ERR_ARGUMENT;
 }
 
 /* Parses bytes until one CS_HIL_ACTUATORS completes (stored in row, *used = bytes taken) or the bytes run out. */
@@ -163,7 +163,7 @@ static bool parse_until_answer(robot_link_t *link, const uint8_t *bytes, size_t 
 int hil_lockstep_feed(void *ls, int index, const uint8_t *bytes, size_t length, double *out, size_t max_messages) {
     robot_link_t *link = link_at(ls, index);
     if (link == NULL || (bytes == NULL && length > 0u) || (out == NULL && max_messages > 0u)) {
-        return HIL_ERR_ARGUMENT;
+        return CS_ERR_ARGUMENT;
     }
     size_t off = 0u;
     size_t count = 0u;
@@ -182,12 +182,12 @@ int hil_lockstep_feed(void *ls, int index, const uint8_t *bytes, size_t length, 
 int hil_lockstep_counters(const void *ls, int index, uint32_t *out) {
     const robot_link_t *link = link_at((void *)(uintptr_t)ls, index);
     if (link == NULL || out == NULL) {
-        return HIL_ERR_ARGUMENT;
+        return CS_ERR_ARGUMENT;
     }
     out[0] = link->rx.counters.crc_errors;
     out[1] = link->other_messages;
     out[2] = link->rx.counters.unknown_msgid + link->rx.counters.bad_flags + link->rx.counters.bad_length;
-    return HIL_OK;
+    return CS_OK;
 }
 
 static int write_all(int fd, const uint8_t *bytes, size_t length, uint64_t deadline_ms) {
@@ -199,23 +199,23 @@ static int write_all(int fd, const uint8_t *bytes, size_t length, uint64_t deadl
             continue;
         }
         if (n < 0 && errno == EPIPE) {
-            return HIL_ERR_CLOSED;
+            return CS_ERR_CLOSED;
         }
         if (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR) {
-            return HIL_ERR_IO;
+            return CS_ERR_IO;
         }
         const int wait_ms = remaining_ms(deadline_ms);
         struct pollfd p = {fd, POLLOUT, 0};
         if (wait_ms == 0 || poll(&p, 1, wait_ms) == 0) {
-            return HIL_ERR_TIMEOUT;
+            return CS_ERR_TIMEOUT;
         }
     }
-    return done == length ? HIL_OK : HIL_ERR_TIMEOUT;
+    return done == length ? CS_OK : CS_ERR_TIMEOUT;
 }
 
 int hil_lockstep_send(void *ls, const double *samples, int timeout_ms, int *failed) {
     if (ls == NULL || samples == NULL || failed == NULL || timeout_ms < 0) {
-        return HIL_ERR_ARGUMENT;
+        return CS_ERR_ARGUMENT;
     }
     const uint64_t deadline_ms = monotonic_ms() + (uint64_t)timeout_ms;
     for (int i = 0; i < (int)HIL_MAX_ROBOTS; i++) {
@@ -233,7 +233,7 @@ int hil_lockstep_send(void *ls, const double *samples, int timeout_ms, int *fail
             return n;
         }
     }
-    return HIL_OK;
+    return CS_OK;
 }
 
 /* Takes robot i's answer from its buffered bytes, then from what its socket holds now. Returns 1 (answer in row),
@@ -251,10 +251,10 @@ static int try_answer(robot_link_t *link, double *row) {
     for (int pass = 0; pass < 64; pass++) {  /* 64 KiB per step at most: far more than one answer */
         const ssize_t n = read(link->fd, link->pending, sizeof link->pending);
         if (n == 0) {
-            return HIL_ERR_CLOSED;
+            return CS_ERR_CLOSED;
         }
         if (n < 0) {
-            return errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR ? 0 : HIL_ERR_IO;
+            return errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR ? 0 : CS_ERR_IO;
         }
         const bool found = parse_until_answer(link, link->pending, (size_t)n, &used, row);
         link->pending_len = (size_t)n - used;
@@ -268,7 +268,7 @@ static int try_answer(robot_link_t *link, double *row) {
 
 int hil_lockstep_collect(void *ls, uint64_t sim_time_us, int timeout_ms, double *out, int *failed) {
     if (ls == NULL || out == NULL || failed == NULL || timeout_ms < 0) {
-        return HIL_ERR_ARGUMENT;
+        return CS_ERR_ARGUMENT;
     }
     bool waiting[HIL_MAX_ROBOTS];
     int missing = 0;
@@ -294,7 +294,7 @@ int hil_lockstep_collect(void *ls, uint64_t sim_time_us, int timeout_ms, double 
             const int r = try_answer(link, row);
             if (r < 0 || (r == 1 && row[0] != (double)sim_time_us)) {
                 *failed = i;
-                return r < 0 ? r : HIL_ERR_PROTOCOL;
+                return r < 0 ? r : CS_ERR_PROTOCOL;
             }
             if (r == 1) {
                 waiting[i] = false;
@@ -322,7 +322,7 @@ int hil_lockstep_collect(void *ls, uint64_t sim_time_us, int timeout_ms, double 
         const int wait_ms = remaining_ms(deadline_ms);
         if (wait_ms == 0 || poll(fds, nfds, wait_ms) == 0) {
             *failed = index_of[0];
-            return HIL_ERR_TIMEOUT;
+            return CS_ERR_TIMEOUT;
         }
     }
     if (missing > 0) {
@@ -332,10 +332,10 @@ int hil_lockstep_collect(void *ls, uint64_t sim_time_us, int timeout_ms, double 
                 break;
             }
         }
-        return HIL_ERR_TIMEOUT;
+        return CS_ERR_TIMEOUT;
     }
     if (may_spin) {
         cs_spin_backoff_report(&state->backoff, contended);
     }
-    return HIL_OK;
+    return CS_OK;
 }

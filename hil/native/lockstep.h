@@ -13,7 +13,7 @@
 
 #include "hil_native.h"
 
-#define HIL_MAX_ROBOTS 8
+#define HIL_MAX_ROBOTS CS_HIL_LOCKSTEP_MAX_ROBOTS  ///< protocol/constants.toml [hil_native]
 #define HIL_SAMPLE_FIELDS 10
 #define HIL_ACTUATOR_FIELDS 6
 #define HIL_COUNTER_FIELDS 3  ///< crc_errors, other_messages, parse_errors (headers dropped: id, flags or length)
@@ -21,39 +21,39 @@
 /// Returns sizeof(hil_lockstep_t): the caller allocates that many bytes (any alignment of malloc or numpy).
 HIL_API size_t hil_lockstep_sizeof(void);
 
-/// Initialises ls with every link detached. Returns HIL_OK or HIL_ERR_ARGUMENT for NULL.
+/// Initialises ls with every link detached. Returns CS_OK or CS_ERR_ARGUMENT for NULL.
 HIL_API int hil_lockstep_init(void *ls);
 
 /// Attaches robot index (0-based) to read_fd (answers) and write_fd (sensor messages) with a fresh sender
-/// (sequence 0) and parser; the caller keeps owning both. Returns HIL_OK or HIL_ERR_ARGUMENT (NULL, index out of
+/// (sequence 0) and parser; the caller keeps owning both. Returns CS_OK or CS_ERR_ARGUMENT (NULL, index out of
 /// range, a descriptor < 0).
 HIL_API int hil_lockstep_attach(void *ls, int index, int read_fd, int write_fd);
 
-/// Detaches robot index (its firmware was stopped): send and collect skip it. Returns HIL_OK or HIL_ERR_ARGUMENT.
+/// Detaches robot index (its firmware was stopped): send and collect skip it. Returns CS_OK or CS_ERR_ARGUMENT.
 HIL_API int hil_lockstep_detach(void *ls, int index);
 
 /// Encodes sample (HIL_SAMPLE_FIELDS doubles) as robot index's next CS_HIL_SENSORS frame into out, without I/O
-/// (the sequence number advances). Returns the frame length, HIL_ERR_ARGUMENT or HIL_ERR_CAPACITY.
+/// (the sequence number advances). Returns the frame length, CS_ERR_ARGUMENT or CS_ERR_CAPACITY.
 HIL_API int hil_lockstep_encode(void *ls, int index, const double *sample, uint8_t *out, size_t capacity);
 
 /// Feeds received bytes to robot index's parser without I/O and stores each CS_HIL_ACTUATORS completed, in order,
 /// as HIL_ACTUATOR_FIELDS doubles in out (at most max_messages; later ones are dropped). Other messages, bad CRCs
-/// and stray bytes are counted and skipped. Returns the number of actuator messages or HIL_ERR_ARGUMENT.
+/// and stray bytes are counted and skipped. Returns the number of actuator messages or CS_ERR_ARGUMENT.
 HIL_API int hil_lockstep_feed(void *ls, int index, const uint8_t *bytes, size_t length, double *out,
                               size_t max_messages);
 
-/// Copies robot index's counters (HIL_COUNTER_FIELDS values) into out. Returns HIL_OK or HIL_ERR_ARGUMENT.
+/// Copies robot index's counters (HIL_COUNTER_FIELDS values) into out. Returns CS_OK or CS_ERR_ARGUMENT.
 HIL_API int hil_lockstep_counters(const void *ls, int index, uint32_t *out);
 
 /// Writes samples[i * HIL_SAMPLE_FIELDS ...] as a CS_HIL_SENSORS frame to every attached robot i, waiting at most
-/// timeout_ms in all for room. Returns HIL_OK, or HIL_ERR_TIMEOUT / HIL_ERR_IO / HIL_ERR_CLOSED with *failed set to
+/// timeout_ms in all for room. Returns CS_OK, or CS_ERR_TIMEOUT / CS_ERR_IO / CS_ERR_CLOSED with *failed set to
 /// the robot index (robots before it were written).
 HIL_API int hil_lockstep_send(void *ls, const double *samples, int timeout_ms, int *failed);
 
 /// Waits at most timeout_ms until every attached robot has answered with CS_HIL_ACTUATORS for sim_time_us and
 /// stores robot i's answer at out[i * HIL_ACTUATOR_FIELDS ...] (rows of detached robots are left as they were).
-/// Bytes after the answer stay buffered for the next step. Returns HIL_OK, or with *failed set to a robot index:
-/// HIL_ERR_TIMEOUT (no answer in time), HIL_ERR_CLOSED, HIL_ERR_IO, HIL_ERR_PROTOCOL (an answer for another time).
+/// Bytes after the answer stay buffered for the next step. Returns CS_OK, or with *failed set to a robot index:
+/// CS_ERR_TIMEOUT (no answer in time), CS_ERR_CLOSED, CS_ERR_IO, CS_ERR_PROTOCOL (an answer for another time).
 HIL_API int hil_lockstep_collect(void *ls, uint64_t sim_time_us, int timeout_ms, double *out, int *failed);
 
 #endif

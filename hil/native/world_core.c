@@ -28,11 +28,11 @@ int hil_world_substeps(int n, int n_sub, int n_bodies, double h_s, const double 
                        double *pose_out, double *x_m, double *y_m) {
     if (weights == NULL || duty == NULL || wheel_radps == NULL || wheel_angle_rad == NULL || pose == NULL ||
         wheel_radps_out == NULL || wheel_angle_rad_out == NULL || pose_out == NULL || x_m == NULL || y_m == NULL) {
-        return HIL_ERR_ARGUMENT;
+        return CS_ERR_ARGUMENT;
     }
     if (n < 1 || n > HIL_WORLD_MAX_ROBOTS || n_sub < 1 || n_sub > HIL_WORLD_MAX_SUBSTEPS || n_bodies < n ||
         n_bodies > HIL_WORLD_MAX_BODIES || !(h_s > 0.0) || !(wheel_radius_m > 0.0) || !(track_width_m > 0.0)) {
-        return HIL_ERR_ARGUMENT;
+        return CS_ERR_ARGUMENT;
     }
     const double k_v = 0.5 * wheel_radius_m * h_s;
     const double k_th = wheel_radius_m * h_s / track_width_m;
@@ -83,7 +83,7 @@ int hil_world_substeps(int n, int n_sub, int n_bodies, double h_s, const double 
         pose_out[p + 1u] = y_after;
         pose_out[p + 2u] = wrap_heading_rad(th_after);
     }
-    return HIL_OK;
+    return CS_OK;
 }
 
 /* |dx + i dy| as numpy's complex absolute computes it (its SIMD loop on CPUs with FMA, which the Python world used):
@@ -97,13 +97,13 @@ static double centre_distance_m(double dx_m, double dy_m) {
     return sqrt(fma(ratio, ratio, 1.0)) * larger;
 }
 
-/* A pair's body index: a whole number in [0, n_bodies) stored as a double, or -1. */
+/* A pair's body index: a whole number in [0, n_bodies) stored as a double, or CS_ERR_ARGUMENT. */
 static int body_index(double value, int n_bodies) {
     if (!(value >= 0.0 && value < (double)n_bodies)) {
-        return -1;
+        return CS_ERR_ARGUMENT;
     }
     const int index = (int)value;
-    return (double)index == value ? index : -1;
+    return (double)index == value ? index : CS_ERR_ARGUMENT;
 }
 
 int hil_world_contacts(int n_sub, int n_bodies, const double *x_m, const double *y_m, int n_pairs,
@@ -111,19 +111,19 @@ int hil_world_contacts(int n_sub, int n_bodies, const double *x_m, const double 
                        double *min_dist_m, double *touching, double *onsets, int max_onsets) {
     if (x_m == NULL || y_m == NULL || pair_a == NULL || pair_b == NULL || limit_m == NULL || min_dist_m == NULL ||
         touching == NULL || onsets == NULL) {
-        return HIL_ERR_ARGUMENT;
+        return CS_ERR_ARGUMENT;
     }
     if (n_sub < 1 || n_sub > HIL_WORLD_MAX_SUBSTEPS || n_bodies < 1 || n_bodies > HIL_WORLD_MAX_BODIES ||
         n_pairs < 0 || n_pairs > HIL_WORLD_MAX_PAIRS || max_onsets < 0) {
-        return HIL_ERR_ARGUMENT;
+        return CS_ERR_ARGUMENT;
     }
     for (int c = 0; c < n_pairs; c++) {
         if (body_index(pair_a[c], n_bodies) < 0 || body_index(pair_b[c], n_bodies) < 0) {
-            return HIL_ERR_ARGUMENT;
+            return CS_ERR_ARGUMENT;
         }
     }
     if ((long long)max_onsets < (long long)n_pairs * (long long)((n_sub + 1) / 2)) {
-        return HIL_ERR_CAPACITY;
+        return CS_ERR_CAPACITY;
     }
     const size_t stride = (size_t)n_bodies;
     int count = 0;

@@ -11,10 +11,11 @@
 
 #include "hil_native.h"
 
-#define HIL_WORLD_MAX_ROBOTS 64
-#define HIL_WORLD_MAX_SUBSTEPS 100000  ///< 100 s of 1 kHz physics in one World.step
-#define HIL_WORLD_MAX_BODIES 1024      ///< robots, the target and the obstacles
-#define HIL_WORLD_MAX_PAIRS 65536
+/* The bounds of one call: protocol/constants.toml [hil_native], which hil/model/world.py checks first. */
+#define HIL_WORLD_MAX_ROBOTS CS_HIL_WORLD_MAX_ROBOTS
+#define HIL_WORLD_MAX_SUBSTEPS CS_HIL_WORLD_MAX_SUBSTEPS  ///< 100 s of 1 kHz physics in one World.step
+#define HIL_WORLD_MAX_BODIES CS_HIL_WORLD_MAX_BODIES      ///< robots, the target and the obstacles
+#define HIL_WORLD_MAX_PAIRS CS_HIL_WORLD_MAX_PAIRS
 #define HIL_WORLD_CONTACT_FIELDS 3  ///< a contact onset: sub-step index, pair index, distance_m
 
 /// Advances n robots by n_sub sub-steps of h_s seconds with duty held: a wheel at speed w relaxes toward
@@ -23,7 +24,7 @@
 /// along the exact arc of each sub-step's mean speeds.
 /// Reads wheel_radps, wheel_angle_rad and pose, writes the state after the step to the *_out arrays (which may be
 /// the same arrays) with the heading wrapped to (-pi, pi], and each sub-step's robot positions to x_m and y_m.
-/// Returns HIL_OK or HIL_ERR_ARGUMENT (NULL, n, n_sub or n_bodies out of range, n_bodies < n, h_s or a length not
+/// Returns CS_OK or CS_ERR_ARGUMENT (NULL, n, n_sub or n_bodies out of range, n_bodies < n, h_s or a length not
 /// > 0; nothing is written).
 HIL_API int hil_world_substeps(int n, int n_sub, int n_bodies, double h_s, const double *weights, double decay_n,
                                double max_wheel_speed_radps, double wheel_radius_m, double track_width_m,
@@ -38,8 +39,8 @@ HIL_API int hil_world_substeps(int n, int n_sub, int n_bodies, double h_s, const
 /// record of HIL_WORLD_CONTACT_FIELDS doubles to onsets for every sub-step in which a pair touches and did not in
 /// the sub-step before; touching[p] (1.0 or 0.0) holds each pair's state before the first sub-step and is left
 /// with its state after the last. max_onsets must be at least n_pairs * ((n_sub + 1) / 2), the most there can be.
-/// Returns the number of onsets, HIL_ERR_ARGUMENT (NULL, a size or pair index out of range; nothing is written) or
-/// HIL_ERR_CAPACITY (max_onsets too small; nothing is written).
+/// Returns the number of onsets, CS_ERR_ARGUMENT (NULL, a size or pair index out of range; nothing is written) or
+/// CS_ERR_CAPACITY (max_onsets too small; nothing is written).
 HIL_API int hil_world_contacts(int n_sub, int n_bodies, const double *x_m, const double *y_m, int n_pairs,
                                const double *pair_a, const double *pair_b, const double *limit_m,
                                double *min_dist_m, double *touching, double *onsets, int max_onsets);

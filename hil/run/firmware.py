@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hil import artifacts
+from station.constants import FIRMWARE_MAX_SPIN_US
 from station.validation import check_choice, check_number
 
 HOST_BINARY = artifacts.find(artifacts.HOST_FIRMWARE)
@@ -48,7 +49,7 @@ STOP_TIMEOUT_S = 5.0
 START_ATTEMPTS = 3
 LET_OUT_S = 1.0  # a failed start: how long the guest may take from one FIFO open to the next
 DEFAULT_SPIN_US = 2000  # lockstep runs: longer than a whole lockstep step takes here (~150 us of wall time)
-MAX_SPIN_US = 100_000  # the host firmware's bound of --spin-us (MAX_SPIN_US in firmware/ports/host/main.c)
+MAX_SPIN_US = FIRMWARE_MAX_SPIN_US  # the host firmware's bound of --spin-us (protocol/constants.toml)
 SOCKET_BUFFER_BYTES = 1 << 20
 PR_SET_PDEATHSIG = 1  # prctl(2) option: signal to this process when its parent dies
 

@@ -5,7 +5,9 @@
 The values come from station.constants, which reads the same two files, so the firmware and the Python side cannot
 differ. The macro names are the firmware's (robot.h, avoidance.h, canfd_stream.h and scheduler.h use them); the
 CS_* enums themselves reach C through mavgen's headers (cs_mavlink.h), so only the CAN priority classes, which the
-transport layer needs without the dialect, are repeated here under the CS_CANFD_PRIO_ names.
+transport layer needs without the dialect, are repeated here under the CS_CANFD_PRIO_ names. The message table of
+[can_priority] is an X macro over message names, which the link expands into MAVLINK_MSG_ID_* cases; [errors] gives
+the CS_ERR_* codes every C function returns (firmware/core/cs_common.h includes this header).
 """
 
 from __future__ import annotations
@@ -34,6 +36,8 @@ def header() -> str:
         f"#define CS_CONTROL_PERIOD_US {c.CONTROL_PERIOD_US}u  ///< One control tick, microseconds.",
         f"#define CS_CONTROL_RATE_HZ {c.CONTROL_RATE_HZ}u  ///< Control ticks per second.",
         f"#define CS_STATION_RATE_HZ {c.STATION_RATE_HZ}u  ///< The station's default control rate, Hz.",
+        f"#define CS_FIRMWARE_MAX_SPIN_US {c.FIRMWARE_MAX_SPIN_US}u  ///< The most a host firmware polls for a "
+        "lockstep step.",
         "",
         "/* [robot]: the robot model */",
         f"#define CS_WHEEL_RADIUS_M {_float(r.wheel_radius_m)}",
@@ -50,6 +54,23 @@ def header() -> str:
         "/* CAN FD priority classes: enum CS_CAN_PRIORITY of clusterspace.xml (lower wins arbitration) */",
     ]
     lines += [f"#define CS_CANFD_PRIO_{name} {value}u" for name, value in c.CAN_PRIORITY.items()]
+    lines += [
+        "",
+        "/* [can_priority]: X(MESSAGE, CLASS) for each message with a class of its own (MAVLINK_MSG_ID_<MESSAGE>,",
+        "   CS_CANFD_PRIO_<CLASS>); every other message is BULK. */",
+    ]
+    entries = [f"X({name}, {cls})" for name, cls in c.CAN_PRIORITY_CLASS.items()]
+    lines += [" \\\n    ".join(["#define CS_CAN_PRIORITY_TABLE(X)", *entries])]
+    lines += [
+        "",
+        "/* [hil_native]: what one call of the HIL's native core takes at most (int, as its arguments) */",
+    ]
+    lines += [f"#define CS_HIL_{name.upper()} {value}" for name, value in vars(c.HIL_NATIVE).items()]
+    lines += [
+        "",
+        "/* [errors]: the one table of error codes (cs_common.h states the rule; -1 is left unused) */",
+    ]
+    lines += [f"#define CS_ERR_{name} ({e.code})  ///< {e.meaning}" for name, e in c.ERRORS.items()]
     lines += ["", "#endif", ""]
     return "\n".join(lines)
 

@@ -25,6 +25,7 @@ from hil.model.world import (
     World,
     WorldConfig,
 )
+from station.constants import ERRORS
 
 
 def _lag_distance(v_ss: float, t: float) -> float:
@@ -410,8 +411,9 @@ def test_native_contact_check_rejects_bad_pairs_and_small_buffers_without_writin
         return lib.hil_world_contacts(3, 2, ptr(x), ptr(y), 1, ptr(np.zeros(1)), ptr(np.array([pair_b])),
                                       ptr(limits), ptr(min_dist), ptr(touching), ptr(onsets), max_onsets)
 
-    assert check(2.0, 2) == -1 and check(0.5, 2) == -1  # HIL_ERR_ARGUMENT: body index out of range, not whole
-    assert check(1.0, 1) == -6  # HIL_ERR_CAPACITY: two onsets can happen in three sub-steps
+    argument, capacity = ERRORS["ARGUMENT"].code, ERRORS["CAPACITY"].code
+    assert check(2.0, 2) == argument and check(0.5, 2) == argument  # body index out of range, not whole
+    assert check(1.0, 1) == capacity  # two onsets can happen in three sub-steps
     assert min_dist[0] == -1.0 and touching[0] == 0.0 and np.all(onsets == -1.0)
     assert check(1.0, 2) == 2
     np.testing.assert_array_equal(onsets, [[0.0, 0.0, 0.1], [2.0, 0.0, 0.1]])

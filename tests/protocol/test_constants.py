@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil.links.lockstep import HIL_COMPONENT_ID, HIL_SYSTEM_ID
+from hil.links.lockstep import HIL_COMPONENT_ID, HIL_ERR_PROTOCOL, HIL_ERR_TIMEOUT, HIL_SYSTEM_ID
+from hil.links.lockstep import MAX_ROBOTS as LOCKSTEP_MAX_ROBOTS
 from hil.model.world import RobotParams
-from hil.run.firmware import HOST_BINARY
+from hil.run.firmware import HOST_BINARY, MAX_SPIN_US
 from hil.run.scenario import load_scenario
 from hil.run.sim import TICK_US, RunOptions, Simulation
 from station import constants as c
@@ -28,8 +29,12 @@ PROBE = r"""
 #include "avoidance.h"
 #include "canfd_stream.h"
 #include "cs_mavlink.h"
+#include "link.h"
 #include "robot.h"
 #include "scheduler.h"
+#define PRINT_ERROR(name) printf("err_" #name " %d\n", CS_ERR_##name);
+#define PRINT_PRIORITY(message, priority_class) \
+    printf("msgprio_" #message " %u\n", (unsigned)CS_CANFD_PRIO_##priority_class);
 int main(void) {
     printf("wheel_radius_m %.17g\n", (double)CS_WHEEL_RADIUS_M);
     printf("track_width_m %.17g\n", (double)CS_TRACK_WIDTH_M);
@@ -44,6 +49,12 @@ int main(void) {
            (unsigned)CS_CANFD_PRIO_COMMAND, (unsigned)CS_CANFD_PRIO_TELEMETRY, (unsigned)CS_CANFD_PRIO_BULK);
     printf("station %u\npositioning %u\n", (unsigned)CS_SYSTEM_ID_STATION, (unsigned)CS_SYSTEM_ID_POSITIONING);
     printf("failsafe %u\narmed %u\n", (unsigned)CS_ROBOT_STATUS_FAILSAFE, (unsigned)CS_ROBOT_STATUS_ARMED);
+    printf("max_robot_id %u\nmax_spin_us %u\n", (unsigned)CS_LINK_MAX_ROBOT_ID, (unsigned)CS_FIRMWARE_MAX_SPIN_US);
+    printf("lockstep_max_robots %d\nworld_max_robots %d\nworld_max_bodies %d\n", CS_HIL_LOCKSTEP_MAX_ROBOTS,
+           CS_HIL_WORLD_MAX_ROBOTS, CS_HIL_WORLD_MAX_BODIES);
+    printf("world_max_substeps %d\nworld_max_pairs %d\n", CS_HIL_WORLD_MAX_SUBSTEPS, CS_HIL_WORLD_MAX_PAIRS);
+    ERRORS(PRINT_ERROR)
+    CS_CAN_PRIORITY_TABLE(PRINT_PRIORITY)
     return 0;
 }
 """
@@ -53,7 +64,8 @@ def _firmware_view(tmp_path: Path) -> dict[str, float]:
     if not (GENERATED_C / "cs_constants.h").is_file():
         pytest.fail("build/generated/c/cs_constants.h is missing: run `make protocol-generate` (make test does)")
     src = tmp_path / "probe.c"
-    src.write_text(PROBE)
+    errors = " ".join(f"X({name})" for name in c.ERRORS)  # every code of the table, by its C name
+    src.write_text(f"#define ERRORS(X) {errors}\n" + PROBE)
     exe = tmp_path / "probe"
     subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", "-Ifirmware/core", "-Ifirmware/hal", f"-I{GENERATED_C}",
                     str(src), "-o", str(exe)], cwd=REPO, check=True, capture_output=True, timeout=120)
@@ -73,6 +85,13 @@ def test_the_compiled_firmware_sees_the_values_of_the_protocol_files(tmp_path: P
     assert [fw[f"prio_{k}"] for k in ("hil", "command", "telemetry", "bulk")] == [1, 2, 4, 6]
     assert (fw["station"], fw["positioning"]) == (c.STATION_SYSTEM_ID, c.POSITIONING_SYSTEM_ID) == (255, 250)
     assert (fw["failsafe"], fw["armed"]) == (c.STATUS_FAILSAFE, c.STATUS_ARMED)
+    assert fw["max_robot_id"] == c.MAX_COMMANDED_ROBOTS
+    assert fw["max_spin_us"] == c.FIRMWARE_MAX_SPIN_US == toml["timing"]["firmware_max_spin_us"] == MAX_SPIN_US
+    assert {k: fw[k] for k in toml["hil_native"]} == toml["hil_native"] == vars(c.HIL_NATIVE)
+    assert {name: fw[f"err_{name}"] for name in c.ERRORS} == {k: v["code"] for k, v in toml["errors"].items()}
+    assert -1 not in {e.code for e in c.ERRORS.values()}  # everyone's generic error stays unused
+    table = {name: fw[f"msgprio_{name}"] for name in c.CAN_PRIORITY_CLASS}
+    assert table == {name: c.can_priority(name) for names in toml["can_priority"].values() for name in names}
 
 
 def test_python_sides_read_the_same_values() -> None:
@@ -83,6 +102,8 @@ def test_python_sides_read_the_same_values() -> None:
                               "TELEMETRY": d.CS_CAN_PRIORITY_TELEMETRY, "BULK": d.CS_CAN_PRIORITY_BULK}
     assert (c.STATION_SYSTEM_ID, c.STATION_COMPONENT_ID) == (d.CS_SYSTEM_ID_STATION, d.MAV_COMP_ID_MISSIONPLANNER)
     assert (HIL_SYSTEM_ID, HIL_COMPONENT_ID) == (d.CS_SYSTEM_ID_POSITIONING, d.CS_COMPONENT_ID_POSITIONING)
+    assert LOCKSTEP_MAX_ROBOTS == c.HIL_NATIVE.lockstep_max_robots
+    assert (HIL_ERR_TIMEOUT, HIL_ERR_PROTOCOL) == (c.ERRORS["TIMEOUT"].code, c.ERRORS["PROTOCOL"].code)
     assert c.MAX_COMMANDED_ROBOTS == len(d.MAVLink_cs_velocity_cmd_message(0, [0.0] * 4, [0.0] * 4, 0, 1).xdot_mps)
     model = RobotParams()
     assert (model.wheel_radius_m, model.track_width_m, model.encoder_counts_per_wheel_rev,
@@ -122,3 +143,13 @@ def test_firmware_and_station_send_each_message_at_its_priority_on_the_bus(tmp_p
     assert {"CS_VELOCITY_CMD", "CS_OBSTACLE", "CS_SESSION_OPEN", "HEARTBEAT", "PARAM_SET"} <= station, station
     for (node, name), priorities in seen.items():
         assert priorities == {c.can_priority(name)}, (node, name, priorities)
+
+
+def test_the_error_table_refuses_minus_one_and_a_code_given_twice(tmp_path: Path) -> None:
+    text = (REPO / "protocol" / "constants.toml").read_text()
+    path = tmp_path / "constants.toml"
+    for bad, reason in ((text.replace("code = -3,", "code = -1,"), r"errors\.CAPACITY\.code: must be in \[-127, -2\]"),
+                        (text.replace("code = -3,", "code = -2,"), r"errors\.CAPACITY\.code: -2 is another error's")):
+        path.write_text(bad)
+        with pytest.raises(c.ProtocolFilesError, match=reason):
+            c._checked_constants(path)

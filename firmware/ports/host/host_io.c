@@ -374,13 +374,18 @@ int host_spin_until_readable(const host_ep_t *ep, uint32_t spin_us) {
     return HOST_SPIN_EXPIRED;
 }
 
+/* The code of a read or write that moved nothing (n <= 0, not EINTR or EAGAIN): the end, or an error. */
+static int end_or_error(ssize_t n) {
+    return n == 0 || errno == EPIPE || errno == ECONNRESET ? CS_ERR_CLOSED : CS_ERR_IO;
+}
+
 int host_read_bytes(host_ep_t *ep, uint8_t *buffer, size_t capacity, int timeout_ms) {
     if (ep->fd < 0 || capacity == 0u) {
-        return ep->fd < 0 ? -1 : 0;
+        return ep->fd < 0 ? CS_ERR_CLOSED : 0;
     }
     int ready = wait_fd(ep->fd, POLLIN, timeout_ms);
     if (ready <= 0) {
-        return ready < 0 ? -1 : 0;
+        return ready < 0 ? CS_ERR_IO : 0;
     }
     ssize_t n = read(ep->fd, buffer, capacity);
     if (n > 0) {
@@ -389,20 +394,21 @@ int host_read_bytes(host_ep_t *ep, uint8_t *buffer, size_t capacity, int timeout
     if (n < 0 && (errno == EINTR || errno == EAGAIN)) {
         return 0;
     }
+    const int code = end_or_error(n);
     host_ep_drop(ep);
-    return -1;
+    return code;
 }
 
 int host_write_bytes(host_ep_t *ep, const uint8_t *bytes, size_t length, int timeout_ms) {
     if (ep->out_fd < 0) {
-        return -1;
+        return CS_ERR_CLOSED;
     }
     uint64_t deadline = host_monotonic_us() + (uint64_t)timeout_ms * 1000u;
     size_t done = 0;
     while (done < length) { /* bounded by the deadline */
         uint64_t now = host_monotonic_us();
         if (now >= deadline) {
-            return -1;
+            return CS_ERR_TIMEOUT;
         }
         if (wait_fd(ep->out_fd, POLLOUT, (int)((deadline - now) / 1000u) + 1) <= 0) {
             continue;
@@ -412,8 +418,9 @@ int host_write_bytes(host_ep_t *ep, const uint8_t *bytes, size_t length, int tim
             continue;
         }
         if (n <= 0) {
+            const int code = end_or_error(n);
             host_ep_drop(ep);
-            return -1;
+            return code;
         }
         done += (size_t)n;
     }
@@ -422,11 +429,11 @@ int host_write_bytes(host_ep_t *ep, const uint8_t *bytes, size_t length, int tim
 
 int host_read_frame(host_ep_t *ep, cs_canfd_frame_t *frame, int timeout_ms) {
     if (ep->fd < 0) {
-        return -1;
+        return CS_ERR_CLOSED;
     }
     int ready = wait_fd(ep->fd, POLLIN, timeout_ms);
     if (ready <= 0) {
-        return ready < 0 ? -1 : 0;
+        return ready < 0 ? CS_ERR_IO : 0;
     }
     uint8_t raw[CANFD_FRAME_BYTES + 1];
     ssize_t n = recv(ep->fd, raw, sizeof raw, 0);
@@ -434,8 +441,9 @@ int host_read_frame(host_ep_t *ep, cs_canfd_frame_t *frame, int timeout_ms) {
         return 0;
     }
     if (n <= 0) { /* SOCK_SEQPACKET: a zero-length read is the peer closing */
+        const int code = end_or_error(n);
         host_ep_drop(ep);
-        return -1;
+        return code;
     }
     memset(frame, 0, sizeof(*frame));
     frame->can_id = (uint32_t)raw[0] | (uint32_t)raw[1] << 8 | (uint32_t)raw[2] << 16 | (uint32_t)raw[3] << 24;
@@ -450,12 +458,12 @@ int host_read_frame(host_ep_t *ep, cs_canfd_frame_t *frame, int timeout_ms) {
         memcpy(frame->data, raw + 8, 8u);
         return 1;
     }
-    return -2;
+    return CS_ERR_PROTOCOL;
 }
 
 int host_write_frame(host_ep_t *ep, const cs_canfd_frame_t *frame, int timeout_ms) {
     if (ep->out_fd < 0) {
-        return -1;
+        return CS_ERR_CLOSED;
     }
     uint8_t raw[CANFD_FRAME_BYTES];
     memset(raw, 0, sizeof raw);
@@ -465,12 +473,13 @@ int host_write_frame(host_ep_t *ep, const cs_canfd_frame_t *frame, int timeout_m
     raw[4] = frame->len;
     raw[5] = frame->flags;
     memcpy(raw + 8, frame->data, CS_CANFD_MAX_DATA);
-    if (wait_fd(ep->out_fd, POLLOUT, timeout_ms) <= 0) {
-        return -1;
+    const int ready = wait_fd(ep->out_fd, POLLOUT, timeout_ms);
+    if (ready <= 0) {
+        return ready < 0 ? CS_ERR_IO : CS_ERR_TIMEOUT;
     }
     ssize_t n = send(ep->out_fd, raw, sizeof raw, MSG_NOSIGNAL);
     if (n != (ssize_t)sizeof raw) {
-        return -1;
+        return n < 0 ? end_or_error(n) : CS_ERR_IO; /* a datagram goes whole or not at all */
     }
     return 1;
 }

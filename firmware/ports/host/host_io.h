@@ -1,8 +1,9 @@
 /// clusterspace host port: endpoints (loopback TCP, Unix sockets, a pty, stdio, SocketCAN), bounded byte and CAN
 /// frame I/O on file descriptors, and the signing key file. The only host code that touches the OS besides main.c.
 ///
-/// Every wait is bounded: functions that wait take a timeout in milliseconds. Errors are reported as one line
-/// into the caller's buffer (host_err_t), never printed here.
+/// Every wait is bounded: functions that wait take a timeout in milliseconds. Set-up errors are reported as one line
+/// into the caller's buffer (host_err_t), never printed here; the I/O functions return the firmware's CS_ERR_* codes
+/// (cs_common.h).
 #ifndef HOST_IO_H
 #define HOST_IO_H
 
@@ -10,6 +11,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "cs_common.h"
 #include "hal.h"
 
 #define HOST_ERR_LEN 512u
@@ -59,13 +61,13 @@ void host_ep_drop(host_ep_t *ep);
 void host_ep_close(host_ep_t *ep);
 
 /// Reads up to capacity bytes, waiting at most timeout_ms for the first. Returns the count (> 0), 0 on timeout,
-/// -1 on end of stream or error (then the connection is dropped).
+/// CS_ERR_CLOSED at the end of the stream or when not connected, CS_ERR_IO on an error (both drop the connection).
 int host_read_bytes(host_ep_t *ep, uint8_t *buffer, size_t capacity, int timeout_ms);
 
 /// host_spin_until_readable results.
 #define HOST_SPIN_READABLE 1
 #define HOST_SPIN_EXPIRED 0
-#define HOST_SPIN_CONTENDED (-1)
+#define HOST_SPIN_CONTENDED 2
 
 /// Polls ep for input without sleeping, yielding the CPU between polls, for at most spin_us. Returns
 /// HOST_SPIN_READABLE as soon as input is waiting (or the stream ended), HOST_SPIN_EXPIRED when spin_us passed
@@ -73,15 +75,17 @@ int host_read_bytes(host_ep_t *ep, uint8_t *buffer, size_t capacity, int timeout
 /// delays this process behind the others (spin_backoff.h says when to spin again).
 int host_spin_until_readable(const host_ep_t *ep, uint32_t spin_us);
 
-/// Writes all bytes, waiting at most timeout_ms in total. Returns length, or -1 (nothing more can be sent:
-/// not connected, error or timeout).
+/// Writes all bytes, waiting at most timeout_ms in total. Returns length, or (nothing more can be sent)
+/// CS_ERR_CLOSED when not connected or the peer closed, CS_ERR_TIMEOUT, CS_ERR_IO on an error.
 int host_write_bytes(host_ep_t *ep, const uint8_t *bytes, size_t length, int timeout_ms);
 
 /// Reads one CAN frame (72-byte canfd_frame or 16-byte can_frame, converted), waiting at most timeout_ms.
-/// Returns 1, 0 on timeout, -1 on end or error, -2 for a datagram of another size (dropped).
+/// Returns 1, 0 on timeout, CS_ERR_CLOSED at the end or when not connected, CS_ERR_IO on an error, CS_ERR_PROTOCOL
+/// for a datagram of another size (dropped; the connection stays).
 int host_read_frame(host_ep_t *ep, cs_canfd_frame_t *frame, int timeout_ms);
 
-/// Writes one 72-byte canfd_frame, waiting at most timeout_ms. Returns 1 or -1.
+/// Writes one 72-byte canfd_frame, waiting at most timeout_ms. Returns 1, or CS_ERR_CLOSED when not connected,
+/// CS_ERR_TIMEOUT, CS_ERR_IO.
 int host_write_frame(host_ep_t *ep, const cs_canfd_frame_t *frame, int timeout_ms);
 
 /// Reads a 32-byte signing key from path: a regular file of exactly 32 bytes, not accessible by group or others.

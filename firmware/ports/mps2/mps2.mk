@@ -34,7 +34,7 @@ QEMU_ARM      := qemu-system-arm -M mps2-an386 -nographic -monitor none \
                  -semihosting-config enable=on,target=native -icount shift=0,align=off,sleep=off
 QEMU_TIMEOUT_S ?= 60
 
-$(ARM_BUILD)/obj/port/%.o: $(ARM_PORT)/%.c $(ARM_PORT_HDR) $(FW_CORE_HDR) | apt
+$(ARM_BUILD)/obj/port/%.o: $(ARM_PORT)/%.c $(ARM_PORT_HDR) $(FW_CORE_HDR) | apt $(FW_GENERATED)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_CFLAGS) $(ARM_EXTRA_CFLAGS) -c $< -o $@
 
