@@ -76,7 +76,7 @@ static inline int cs_parse_u64_dec(const char *text, uint64_t max, uint64_t *out
             return CS_ERR_ARGUMENT;
         }
         const uint64_t digit = (uint64_t)(text[i] - '0');
-        if (value > (max - digit) / 10u) {
+        if (digit > max || value > (max - digit) / 10u) { /* digit > max first: max - digit must not wrap */
             return CS_ERR_ARGUMENT;
         }
         value = value * 10u + digit;

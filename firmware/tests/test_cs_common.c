@@ -101,6 +101,18 @@ static void bad_or_too_large_numbers_are_refused_and_leave_the_output(void) {
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_parse_u64_dec("1", 10u, NULL));
 }
 
+static void a_limit_below_nine_refuses_larger_single_digits(void) {
+    uint64_t v = 7u;
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_parse_u64_dec("4", 4u, &v));
+    TEST_ASSERT_TRUE(v == 4u);
+    const char *bad[] = {"5", "9", "10", "40"};
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_parse_u64_dec(bad[i], 4u, &v));
+        TEST_ASSERT_TRUE(v == 4u);
+    }
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_parse_u64_dec("1", 0u, &v));
+}
+
 int main(void) {
     UNITY_BEGIN();
     RUN_TEST(angle_inside_range_is_returned_unchanged);
@@ -115,5 +127,6 @@ int main(void) {
     RUN_TEST(nan_and_infinities_are_not_finite);
     RUN_TEST(decimal_whole_numbers_parse_up_to_the_limit);
     RUN_TEST(bad_or_too_large_numbers_are_refused_and_leave_the_output);
+    RUN_TEST(a_limit_below_nine_refuses_larger_single_digits);
     return UNITY_END();
 }
