@@ -21,14 +21,15 @@
  * FIFO holds 64 KiB, far more than a step's bytes, so neither side waits for the other. Reads or writes that move
  * nothing FIFO_CALLS_MAX times in a row (the HIL closed its end, or the call failed) end the program: a console
  * message and exit status 1, as a FIFO that cannot be opened does.
- * Lockstep exactly as the host port: for each CS_HIL_SENSORS the radio is read until the received byte total
- * reaches radio_rx_bytes_total, one tick runs (robot + link), its radio bytes are queued (or written) first, then
- * CS_HIL_ACTUATORS. Every UART wait sleeps (WFI) until a UART interrupt instead of polling, so QEMU sleeps too. Guest
- * time stands still while the core sleeps (mps2_sleep_masked()), so a wait is bounded by a count of wake-ups
- * (LOCKSTEP_WAKEUPS_MAX, then a console message and exit status 1), and a HIL that stops sending is left to end
- * QEMU (hil/run/firmware.py does, by its PID after its own step timeout; QEMU also dies with the HIL). The CPU load in
- * telemetry is the SysTick cycle meter's count over the previous tick (robot +
- * link), per 10 ms period. Needs QEMU's semihosting (-semihosting-config enable=on,target=native). */
+ * Lockstep exactly as the host port, by the same step (cs_app_step, app.h; this file lends it the UARTs or FIFOs):
+ * for each CS_HIL_SENSORS the radio is read until the received byte total reaches radio_rx_bytes_total, one tick
+ * runs (robot + link), its radio bytes are queued (or written) first, then CS_HIL_ACTUATORS; the board has no CAN,
+ * so the CAN total is not awaited. Every UART wait sleeps (WFI) until a UART interrupt instead of polling, so QEMU
+ * sleeps too. Guest time stands still while the core sleeps (mps2_sleep_masked()), so a wait is bounded by a count of
+ * wake-ups (the step's CS_APP_STEP_MAX_READS reads, then a console message and exit status 1), and a HIL that stops
+ * sending is left to end QEMU (hil/run/firmware.py does, by its PID after its own step timeout; QEMU also dies with
+ * the HIL). The CPU load in telemetry is the SysTick cycle meter's count over the previous tick (robot + link, between
+ * the step's tick hooks), per 10 ms period. Needs QEMU's semihosting (-semihosting-config enable=on,target=native). */
 #include <stdint.h>
 #include <string.h>
 
@@ -40,8 +41,7 @@
 #include "uart.h"
 
 #define CMDLINE_BYTES 1024u /* the kernel path, the key file and four FIFO paths */
-#define CHUNK_BYTES 64u
-#define LOCKSTEP_WAKEUPS_MAX 1000000u /* interrupts while one step waits; a step needs a few hundred */
+#define LOCKSTEP_WAKEUPS_MAX 1000000u /* interrupts while a UART drains for one message; it needs a few hundred */
 #define FIFO_CALLS_MAX 4u /* SYS_READ / SYS_WRITE calls in a row that move nothing before giving up */
 #define TICK_CYCLES (MPS2_SYSCLK_HZ / CS_RATE_CONTROL_HZ)
 #define EXIT_FAIL 1
@@ -56,7 +56,8 @@ typedef struct {
 } fifo_pair_t;
 
 /* Port state in .bss, so `make size` counts it against the RAM budget. The radio pair is here and not in main():
- * the cs_hal_t radio_write that writes to it has only the board as its user pointer. */
+ * the cs_hal_t radio_write that writes to it has only the board as its user pointer. The step's I/O functions below
+ * reach the board and the radio pair here too; their user pointer is the HIL link's pair (lockstep_io_t). */
 static mps2_board_t g_board;
 static cs_app_t g_app;
 static char g_cmdline[CMDLINE_BYTES];
@@ -104,11 +105,14 @@ static void parse_options(char *line, options_t *o) {
         if (strcmp(words[i], "--insecure-unsigned") == 0) {
             o->insecure = 1;
         } else if (strcmp(words[i], "--id") == 0 && i + 1u < count) {
-            const char *v = words[++i];
-            o->id = (v[0] >= '1' && v[0] <= '4' && v[1] == '\0') ? (unsigned)(v[0] - '0') : 0u;
-            if (o->id == 0u) {
-                fail("--id must be 1..4", EXIT_USAGE);
+            uint64_t id = 0u;
+            if (cs_parse_u64_dec(words[++i], CS_LINK_MAX_ROBOT_ID, &id) != CS_OK || id == 0u) {
+                mps2_console_puts("robot.elf: --id must be 1..");
+                mps2_console_put_u64(CS_LINK_MAX_ROBOT_ID);
+                mps2_console_putc('\n');
+                mps2_exit(EXIT_USAGE);
             }
+            o->id = (unsigned)id;
         } else if (strcmp(words[i], "--hil-fifos") == 0 && i + 2u < count) {
             o->hil_in = words[++i];
             o->hil_out = words[++i];
@@ -229,53 +233,71 @@ static int radio_fifo_write(void *user, const uint8_t *bytes, size_t length) {
     return (int)length;
 }
 
-/* Reads the radio until rx_total reaches target (never beyond: later bytes belong to later steps). UART0: sleeping
- * between bytes, bounded by a count of wake-ups; the FIFO: blocking reads of the missing count (the HIL wrote the
- * step's bytes before its CS_HIL_SENSORS), each of them moving at least one byte or ending the program. */
-static void radio_until(cs_app_t *app, uint32_t *rx_total, uint32_t target) {
-    uint8_t chunk[CHUNK_BYTES];
-    for (uint32_t wakeups = 0u; (int32_t)(target - *rx_total) > 0; wakeups++) {
-        if (wakeups >= LOCKSTEP_WAKEUPS_MAX) {
-            fail("lockstep timeout: radio bytes of the step did not arrive", EXIT_FAIL);
-        }
-        uint32_t need = target - *rx_total;
-        size_t want = need < CHUNK_BYTES ? (size_t)need : CHUNK_BYTES;
-        int n = g_radio_fifos.in >= 0 ? (int)fifo_read(&g_radio_fifos, chunk, want)
-                                      : mps2_uart_read(&g_board.radio, chunk, want);
-        if (n > 0) {
-            *rx_total += (uint32_t)n;
-            (void)cs_app_radio_input(app, chunk, (size_t)n);
-        } else {
-            mps2_uart_wait_rx(&g_board.radio);
-        }
-    }
-}
+/* The step's I/O on this board (cs_app_port_t): the HIL link on its FIFOs or UART1, the radio on its FIFOs or
+ * UART0, the cycle meter around the tick. */
+typedef struct {
+    fifo_pair_t hil;
+    mps2_cycle_meter_t tick_meter;
+} lockstep_io_t;
 
 /* Takes the next HIL bytes into buffer: returns their count, or 0 after sleeping until an interrupt (UART1, no
- * bytes yet). A FIFO read blocks until bytes are there (see fifo_read). */
-static size_t hil_receive(const fifo_pair_t *link, uint8_t *buffer, size_t capacity) {
+ * bytes yet; the step is asked for again). A FIFO read blocks until bytes are there (see fifo_read). */
+static int port_hil_read(void *user, uint8_t *buffer, size_t capacity) {
+    const fifo_pair_t *link = &((lockstep_io_t *)user)->hil;
     if (link->in < 0) {
         int n = mps2_uart_read(&g_board.hil, buffer, capacity);
         if (n <= 0) {
             mps2_uart_wait_rx(&g_board.hil);
-            return 0u;
+            return 0;
         }
-        return (size_t)n;
+        return n;
     }
     if (g_radio_fifos.out < 0) {
         wait_until_free(&g_board.radio, MPS2_UART_TX_QUEUE_BYTES); /* nothing may stay queued while QEMU blocks */
     }
-    return fifo_read(link, buffer, capacity);
+    return (int)fifo_read(link, buffer, capacity);
 }
 
-/* Sends one whole HIL message: UART1 once the transmit queue has room, or to the OUT FIFO (see fifo_write). */
-static void hil_send(const fifo_pair_t *link, const uint8_t *bytes, size_t length) {
+/* Sends the whole answer: UART1 once the transmit queue has room, or to the OUT FIFO (see fifo_write); either
+ * takes it all or ends the program. */
+static int port_hil_write(void *user, const uint8_t *bytes, size_t length) {
+    const fifo_pair_t *link = &((lockstep_io_t *)user)->hil;
     if (link->out < 0) {
         wait_until_free(&g_board.hil, length);
-        (void)mps2_uart_write(&g_board.hil, bytes, length);
-        return;
+        return mps2_uart_write(&g_board.hil, bytes, length);
     }
     fifo_write(link, bytes, length);
+    return (int)length;
+}
+
+/* The radio's next bytes of the step (never more than capacity, the step's missing count at most). UART0: what has
+ * arrived, or 0 after sleeping until an interrupt; the FIFO: one blocking read (the HIL wrote the step's bytes before
+ * its CS_HIL_SENSORS) that moves at least one byte or ends the program. */
+static int port_radio_read(void *user, uint8_t *buffer, size_t capacity) {
+    (void)user; /* the radio is the board's (and g_radio_fifos), not the HIL pair's */
+    if (g_radio_fifos.in >= 0) {
+        return (int)fifo_read(&g_radio_fifos, buffer, capacity);
+    }
+    int n = mps2_uart_read(&g_board.radio, buffer, capacity);
+    if (n <= 0) {
+        mps2_uart_wait_rx(&g_board.radio);
+        return 0;
+    }
+    return n;
+}
+
+static void port_tick_begin(void *user) {
+    mps2_cycle_meter_t *meter = &((lockstep_io_t *)user)->tick_meter;
+    mps2_cycle_meter_reset(meter);
+    mps2_cycle_meter_start(meter);
+}
+
+/* The CPU load of the tick just run: its cycles per 10 ms period, decipercent (at most 1000). */
+static int port_tick_end(void *user) {
+    mps2_cycle_meter_t *meter = &((lockstep_io_t *)user)->tick_meter;
+    mps2_cycle_meter_stop(meter);
+    const uint64_t load_dpct = mps2_cycle_meter_cycles(meter) * 1000u / TICK_CYCLES;
+    return load_dpct > 1000u ? 1000 : (int)load_dpct;
 }
 
 /* This boot's nonce (session.h). The emulated mps2-an386 has no random number generator and, under QEMU's -icount,
@@ -327,49 +349,31 @@ int main(void) {
         fail("application setup failed", EXIT_FAIL);
     }
     memset(key, 0, sizeof key);
-    fifo_pair_t link = {-1, -1, "HIL", "--hil-fifos"};
-    fifo_open_out(&link, o.hil_out); /* the open order of the top of this file */
+    lockstep_io_t io_ctx = {{-1, -1, "HIL", "--hil-fifos"}, {0u, 0u, 0u, 0u}};
+    fifo_open_out(&io_ctx.hil, o.hil_out); /* the open order of the top of this file */
     fifo_open_out(&g_radio_fifos, o.radio_out);
-    fifo_open_in(&link, o.hil_in);
+    fifo_open_in(&io_ctx.hil, o.hil_in);
     fifo_open_in(&g_radio_fifos, o.radio_in);
     mps2_console_puts("robot.elf: robot ");
     mps2_console_put_u64(o.id);
-    mps2_console_puts(link.in >= 0 ? ": HIL lockstep on semihosting FIFOs" : ": HIL lockstep on UART1");
+    mps2_console_puts(io_ctx.hil.in >= 0 ? ": HIL lockstep on semihosting FIFOs" : ": HIL lockstep on UART1");
     mps2_console_puts(o.key_file != NULL ? ", signed radio on " : ", INSECURE unsigned radio on ");
     mps2_console_puts(g_radio_fifos.in >= 0 ? "semihosting FIFOs\n" : "UART0\n");
     mps2_console_flush();
 
-    uint32_t radio_rx_total = 0u;
-    uint8_t hil[CHUNK_BYTES];
-    size_t hil_len = 0u;
-    size_t hil_off = 0u;
-    mps2_cycle_meter_t meter;
+    const cs_app_port_t port = {.user = &io_ctx, .hil_read = port_hil_read, .hil_write = port_hil_write,
+                                .radio_read = port_radio_read, .can_read = NULL,
+                                .tick_begin = port_tick_begin, .tick_end = port_tick_end};
     for (;;) { /* runs until QEMU is ended */
-        if (hil_off >= hil_len) {
-            hil_len = hil_receive(&link, hil, sizeof hil);
-            hil_off = 0u;
-            continue;
+        const int r = cs_app_step(&g_app, &port);
+        if (r == CS_ERR_TIMEOUT && g_app.lockstep.failed_io == CS_APP_IO_RADIO_READ) {
+            fail("lockstep timeout: radio bytes of the step did not arrive", EXIT_FAIL);
         }
-        size_t used = 0u;
-        int r = cs_app_hil_input(&g_app, hil + hil_off, hil_len - hil_off, &used);
-        hil_off += used;
-        if (r != 1) {
-            continue;
+        if (r < 0) {
+            fail("lockstep step failed (HIL link I/O)", EXIT_FAIL);
         }
-        uint32_t radio_total = 0u;
-        uint32_t can_total = 0u;
-        (void)cs_app_step_totals(&g_app, &radio_total, &can_total);
-        radio_until(&g_app, &radio_rx_total, radio_total);
-        mps2_cycle_meter_reset(&meter);
-        mps2_cycle_meter_start(&meter);
-        (void)cs_app_tick(&g_app);
-        mps2_cycle_meter_stop(&meter);
-        cs_app_set_cpu_load(&g_app, (uint32_t)(mps2_cycle_meter_cycles(&meter) * 1000u / TICK_CYCLES));
-        uint8_t out[CS_MAV_MAX_PACKET_LEN];
-        int len = cs_app_hil_actuators(&g_app, out, sizeof out);
-        if (len > 0) {
-            hil_send(&link, out, (size_t)len);
+        if (r == 1) {
+            (void)mps2_board_poll(&g_board); /* overrun counts, once per tick; it cannot fail for the board */
         }
-        (void)mps2_board_poll(&g_board); /* overrun counts, once per tick */
     }
 }
