@@ -139,9 +139,14 @@ int cs_app_can_input(cs_app_t *app, const cs_canfd_frame_t *frame) {
     return cs_link_can_input(&app->link, &app->robot, frame, app->hh.time_us);
 }
 
-/* TELEM_HZ is a parameter (PARAM_SET may change it at any time): follow it at the next tick boundary. */
+/* TELEM_HZ is a parameter (PARAM_SET may change it at any time): follow it at the next tick boundary. The divider
+   is a function of the value alone, and setting the same divider again changes nothing: work only on a change. */
 static void apply_telemetry_rate(cs_app_t *app) {
-    float hz = cs_param(cs_robot_params(&app->robot), CS_PARAM_TELEM_HZ);
+    const float hz = cs_param(cs_robot_params(&app->robot), CS_PARAM_TELEM_HZ);
+    if (hz == app->telemetry_hz_applied) {
+        return;
+    }
+    app->telemetry_hz_applied = hz;
     float ticks = (float)CS_SCHEDULER_BASE_HZ / hz + 0.5f;
     uint32_t divider = (uint32_t)cs_clamp_f(ticks, 1.0f, (float)CS_SCHEDULER_BASE_HZ);
     (void)cs_scheduler_set_divider(&app->sched, app->rate_telemetry, divider); /* a valid id, a divider >= 1 */
@@ -287,11 +292,9 @@ int cs_app_step(cs_app_t *app, const cs_app_port_t *port) {
         port->tick_begin(port->user);
     }
     (void)cs_app_tick(app); /* fails only for NULL */
-    if (port->tick_end != NULL) {
-        const int load_dpct = port->tick_end(port->user);
-        if (load_dpct >= 0) {
-            cs_app_set_cpu_load(app, (uint32_t)load_dpct);
-        }
+    uint32_t load_dpct = 0u;
+    if (port->tick_end != NULL && port->tick_end(port->user, &load_dpct)) {
+        cs_app_set_cpu_load(app, load_dpct);
     }
     /* The answer goes last: the HIL reads the tick's radio bytes and CAN frames by the totals it carries. */
     uint8_t answer[CS_MAV_MAX_PACKET_LEN];

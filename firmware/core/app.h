@@ -74,9 +74,10 @@ typedef struct {
     int (*can_read)(void *user, cs_canfd_frame_t *frame);
     /// Optional (NULL): called right before the control tick.
     void (*tick_begin)(void *user);
-    /// Optional (NULL): called right after the control tick. A result >= 0 is the CPU load to report in telemetry
-    /// from the next tick on, decipercent of a control period (cs_app_set_cpu_load); a negative one changes nothing.
-    int (*tick_end)(void *user);
+    /// Optional (NULL): called right after the control tick. Returns true with *cpu_load_dpct set to report that
+    /// CPU load in telemetry from the next tick on (decipercent of a control period, cs_app_set_cpu_load), false to
+    /// leave the load as it is.
+    bool (*tick_end)(void *user, uint32_t *cpu_load_dpct);
 } cs_app_port_t;
 
 /// Where the lockstep stands. The received totals count what cs_app_step read (not cs_app_radio_input calls).
@@ -101,6 +102,7 @@ typedef struct {
     int rate_control;
     int rate_telemetry;
     int rate_heartbeat;
+    float telemetry_hz_applied;  ///< The TELEM_HZ the telemetry divider was set for (0: none yet).
     cs_hil_hal_t hh;
     cs_hal_t robot_hal;          ///< hh's functions: what cs_robot_tick runs on.
     cs_mav_rx_t hil_rx;

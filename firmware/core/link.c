@@ -254,7 +254,8 @@ int cs_link_service(cs_link_t *link, const cs_robot_t *robot, uint64_t now_us, u
     }
     link->ack_count = 0;
     size_t params = 0;
-    for (size_t i = 0; i < CS_PARAM_COUNT && params < CS_LINK_PARAMS_PER_SERVICE; i++) {
+    /* Nothing pending (nearly every tick): the loop would only test CS_PARAM_COUNT clear bits. */
+    for (size_t i = 0; link->params_pending != 0u && i < CS_PARAM_COUNT && params < CS_LINK_PARAMS_PER_SERVICE; i++) {
         if ((link->params_pending & (1u << i)) != 0u) {
             link->params_pending &= ~(1u << i);
             sent += send_param(link, robot, i, now_us);

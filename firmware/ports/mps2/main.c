@@ -293,11 +293,12 @@ static void port_tick_begin(void *user) {
 }
 
 /* The CPU load of the tick just run: its cycles per 10 ms period, decipercent (at most 1000). */
-static int port_tick_end(void *user) {
+static bool port_tick_end(void *user, uint32_t *cpu_load_dpct) {
     mps2_cycle_meter_t *meter = &((lockstep_io_t *)user)->tick_meter;
     mps2_cycle_meter_stop(meter);
     const uint64_t load_dpct = mps2_cycle_meter_cycles(meter) * 1000u / TICK_CYCLES;
-    return load_dpct > 1000u ? 1000 : (int)load_dpct;
+    *cpu_load_dpct = load_dpct > 1000u ? 1000u : (uint32_t)load_dpct;
+    return true;
 }
 
 /* This boot's nonce (session.h). The emulated mps2-an386 has no random number generator and, under QEMU's -icount,
