@@ -21,6 +21,9 @@ from pathlib import Path
 RADIO_RAW, RADIO_PACKET, RADIO_REPLAY, RADIO_GAP = 0, 1, 2, 3
 CAN_RAW, CAN_ID_FRAME, CAN_PACKET, CAN_REPLAY = 0, 1, 2, 3
 D_RADIO, D_CAN, D_TRUSTED, D_REPLAY, D_TICK, D_GAP = 0, 1, 2, 3, 4, 5
+# fuzz_dispatch.c tick operation bits: the step drains radio bytes, a CAN frame; the HIL message in 7-byte reads; the
+# message's time 1 ms in the past.
+D_STEP_RADIO, D_STEP_CAN, D_STEP_SPLIT, D_STEP_BACKWARDS = 0x08, 0x10, 0x20, 0x40
 # fuzz_dispatch.c trusted kinds, and the fix-up byte that keeps the fields as given.
 D_KINDS = {"CS_VELOCITY_CMD": 0, "CS_OBSTACLE": 1, "PARAM_SET": 2, "COMMAND_LONG": 3}
 D_KIND_SESSION, D_KEEP_FIELDS = 6, 1
@@ -129,9 +132,11 @@ def can_seeds(vectors: list[Vector]) -> list[bytes]:
     return seeds
 
 
-def dispatch_tick(flags: int = 0x10) -> bytes:
-    """A tick with zero encoders, gyro, compass and a UWB fix at the origin (flags as fuzz_dispatch.c)."""
-    return bytes([D_TICK]) + bytes(8) + struct.pack("<ffff", 0.0, 0.0, 0.0, 0.0) + bytes([flags])
+def dispatch_tick(flags: int = 0x10, step: int = 0, drained: bytes = b"") -> bytes:
+    """A tick with zero encoders, gyro, compass and a UWB fix at the origin (flags as fuzz_dispatch.c); ``step``: the
+    operation byte's step bits (D_STEP_*), ``drained``: what they queue for the step (radio bytes with their count,
+    then a CAN frame as D_CAN's)."""
+    return bytes([D_TICK | step]) + bytes(8) + struct.pack("<ffff", 0.0, 0.0, 0.0, 0.0) + bytes([flags]) + drained
 
 
 def dispatch_seeds(vectors: list[Vector]) -> list[bytes]:
@@ -151,6 +156,14 @@ def dispatch_seeds(vectors: list[Vector]) -> list[bytes]:
     stale = bytes([D_TRUSTED, 0, 0x80, 0])  # a velocity command 1 s old: stale
     seeds.append(arm + stale + dispatch_tick() + bytes([D_RADIO, len(FAKE_HEADER)]) + FAKE_HEADER + dispatch_tick())
     seeds.append(bytes([D_TRUSTED, D_KIND_SESSION, 0x02, 4, 1, 2, 3, 4]) + dispatch_tick())  # another boot's nonce
+    # Steps that drain radio bytes and CAN frames to their totals, read the HIL link in pieces, go back in time.
+    for v in vectors[:2]:
+        radio = bytes([len(v.signed)]) + v.signed
+        seeds.append(arm + dispatch_tick() + dispatch_tick(step=D_STEP_RADIO | D_STEP_SPLIT, drained=radio))
+        can_id, length, flags, data = v.frames[0]
+        frame = can_id.to_bytes(4, "little") + bytes([FD_LENGTHS.index(length), flags]) + data
+        seeds.append(arm + dispatch_tick(step=D_STEP_RADIO | D_STEP_CAN, drained=radio + frame))
+    seeds.append(arm + dispatch_tick() * 2 + dispatch_tick(step=D_STEP_BACKWARDS) + dispatch_tick())
     return seeds
 
 
