@@ -11,8 +11,12 @@
 #include "mav_codec.h"
 #include "unity.h"
 
+#ifndef TLS_RADIO_CAP /* a test may keep less of the robot's output (RAM on the M4 is 16 KiB) */
 #define TLS_RADIO_CAP 1536u
+#endif
+#ifndef TLS_CAN_CAP
 #define TLS_CAN_CAP 16u
+#endif
 #define TLS_STATION_SYSID 255u
 #define TLS_STATION_COMPID 190u
 #define TLS_NONCE 0xC0FFEE01u  /* the boot nonce the tests give their robots */
