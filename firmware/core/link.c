@@ -40,7 +40,7 @@ int cs_link_init(cs_link_t *link, const cs_link_config_t *cfg, const cs_hal_t *i
     };
     /* The arguments were checked above (a pointer to link, an id in range, a nonce not 0): these cannot fail. */
     (void)cs_mav_rx_init(&link->rx, &rx_cfg);
-    (void)cs_mav_tx_init(&link->tx, &tx_cfg);
+    (void)cs_mav_tx_init(&link->tx, &tx_cfg); /* cannot fail: see above */
     cs_mav_parser_reset(&link->radio_parser);
     for (size_t i = 0; i < CS_LINK_CAN_PARSERS; i++) {
         cs_mav_parser_reset(&link->can_parsers[i]);

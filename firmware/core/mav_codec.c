@@ -367,6 +367,7 @@ int cs_mav_tx_pack(cs_mav_tx_t *tx, uint32_t msgid, const void *payload, size_t 
     }
     tx->sign.timestamp = ts;
     tx->status.signing = tx->signing ? &tx->sign : NULL;
+    /* mavgen's finalize returns the packet length, which mavlink_msg_to_send_buffer gives below anyway. */
     (void)mavlink_finalize_message_buffer(&msg, tx->system_id, tx->component_id, &tx->status, entry->min_msg_len,
                                           entry->max_msg_len, entry->crc_extra);
     const uint16_t written = mavlink_msg_to_send_buffer(out, &msg);

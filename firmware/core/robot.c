@@ -109,9 +109,11 @@ int cs_robot_init(cs_robot_t *robot, const cs_robot_config_t *cfg) {
     robot->params = params;
     robot->track_cfg = d.track;
     robot->avoid_cfg = d.avoid;
-    (void)cs_wheel_pid_init(&robot->wheel_left, &d.wheel);
-    (void)cs_wheel_pid_init(&robot->wheel_right, &d.wheel);
-    (void)cs_estimator_init(&robot->est, &d.est, cfg->initial_x_m, cfg->initial_y_m, cfg->initial_heading_rad);
+    /* config_ok checked the pose, derived_ok these settings: none of the three can fail. */
+    (void)cs_wheel_pid_init(&robot->wheel_left, &d.wheel);  /* checked above */
+    (void)cs_wheel_pid_init(&robot->wheel_right, &d.wheel); /* checked above */
+    (void)cs_estimator_init(&robot->est, &d.est, cfg->initial_x_m, cfg->initial_y_m, /* checked above */
+                            cfg->initial_heading_rad);
     robot->obstacle_count = 0;
     robot->obstacles_us = 0;
     robot->cmd_xdot_mps = 0.0f;
@@ -203,9 +205,9 @@ int cs_robot_param_set(cs_robot_t *robot, size_t index, float value) {
     limit_speed(&robot->cmd_xdot_mps, &robot->cmd_ydot_mps, cs_param(&next, CS_PARAM_CMD_MAX_MPS));
     robot->track_cfg = d.track;
     robot->avoid_cfg = d.avoid;
-    (void)cs_wheel_pid_configure(&robot->wheel_left, &d.wheel);
-    (void)cs_wheel_pid_configure(&robot->wheel_right, &d.wheel);
-    (void)cs_estimator_configure(&robot->est, &d.est);
+    (void)cs_wheel_pid_configure(&robot->wheel_left, &d.wheel);  /* derived_ok checked: cannot fail */
+    (void)cs_wheel_pid_configure(&robot->wheel_right, &d.wheel); /* as above */
+    (void)cs_estimator_configure(&robot->est, &d.est);           /* as above */
     return CS_OK;
 }
 
@@ -234,8 +236,9 @@ static uint32_t sense(cs_robot_t *robot, const cs_hal_t *hal, bool *wheels_ok) {
     int32_t right_counts = 0;
     *wheels_ok = hal->encoders_read(hal->user, &left_counts, &right_counts) == CS_OK;
     if (*wheels_ok) {
-        (void)cs_wheel_pid_measure(&robot->wheel_left, left_counts, dt, &st->wheel_left_radps);
-        (void)cs_wheel_pid_measure(&robot->wheel_right, right_counts, dt, &st->wheel_right_radps);
+        /* dt is the control period: > 0; a period above CS_WHEEL_PID_MAX_DT_S (below 2 Hz) only records counts. */
+        (void)cs_wheel_pid_measure(&robot->wheel_left, left_counts, dt, &st->wheel_left_radps);    /* see above */
+        (void)cs_wheel_pid_measure(&robot->wheel_right, right_counts, dt, &st->wheel_right_radps); /* see above */
     } else {
         flags |= CS_ROBOT_FLAG_SENSOR_FAULT;
     }
@@ -251,11 +254,11 @@ static uint32_t sense(cs_robot_t *robot, const cs_hal_t *hal, bool *wheels_ok) {
     }
     st->v_mps = v;
     st->omega_radps = omega;
-    (void)cs_estimator_predict(&robot->est, v, omega, dt);
+    (void)cs_estimator_predict(&robot->est, v, omega, dt); /* non-finite speeds are refused and change nothing */
 
     float heading = 0.0f;
     if (hal->compass_read(hal->user, &heading) == CS_OK) {
-        (void)cs_estimator_update_compass(&robot->est, heading);
+        (void)cs_estimator_update_compass(&robot->est, heading); /* 0: gated (counted); < 0: not finite, no change */
     } else {
         flags |= CS_ROBOT_FLAG_SENSOR_FAULT;
     }
@@ -263,7 +266,7 @@ static uint32_t sense(cs_robot_t *robot, const cs_hal_t *hal, bool *wheels_ok) {
     float fy = 0.0f;
     int got = hal->uwb_read(hal->user, &fx, &fy);
     if (got == 1) {
-        (void)cs_estimator_update_uwb(&robot->est, fx, fy);
+        (void)cs_estimator_update_uwb(&robot->est, fx, fy); /* 0: gated (counted); < 0: not finite, no change */
     } else if (got < 0) {
         flags |= CS_ROBOT_FLAG_SENSOR_FAULT;
     }
@@ -284,6 +287,7 @@ int cs_robot_tick(cs_robot_t *robot, const cs_hal_t *hal) {
     uint32_t flags = sense(robot, hal, &wheels_ok);
 
     cs_avoidance_out_t av;
+    /* The count of active obstacles is in av; on an error av is all zeros: no avoidance, the command alone. */
     (void)cs_avoidance_compute(&robot->avoid_cfg, robot->est.x_m, robot->est.y_m, robot->obstacles,
                                robot->obstacle_count, &av);
     flags |= av.active ? CS_ROBOT_FLAG_AVOID_ACTIVE : 0u;
@@ -301,9 +305,10 @@ int cs_robot_tick(cs_robot_t *robot, const cs_hal_t *hal) {
     } else {
         float xdot = av.vx_mps + (av.inside_r ? 0.0f : robot->cmd_xdot_mps);
         float ydot = av.vy_mps + (av.inside_r ? 0.0f : robot->cmd_ydot_mps);
-        (void)cs_velocity_track(&robot->track_cfg, robot->est.heading_rad, xdot, ydot, &tr);
-        (void)cs_wheel_pid_update(&robot->wheel_left, tr.left_radps, dt, &duty_left);
-        (void)cs_wheel_pid_update(&robot->wheel_right, tr.right_radps, dt, &duty_right);
+        /* On an error each leaves a safe output: tr all zeros (stop), the duty unchanged from the last tick. */
+        (void)cs_velocity_track(&robot->track_cfg, robot->est.heading_rad, xdot, ydot, &tr); /* see above */
+        (void)cs_wheel_pid_update(&robot->wheel_left, tr.left_radps, dt, &duty_left);    /* see above */
+        (void)cs_wheel_pid_update(&robot->wheel_right, tr.right_radps, dt, &duty_right); /* see above */
     }
     hal->motors_set(hal->user, duty_left, duty_right);
 

@@ -82,7 +82,7 @@ static void read_frame(fuzz_in_t *in, bool build_id, cs_canfd_frame_t *frame) {
     }
     frame->len = fd_lengths[fuzz_u8(in) & 0x0Fu];
     frame->flags = fuzz_u8(in);
-    (void)fuzz_bytes(in, frame->data, frame->len);
+    (void)fuzz_bytes(in, frame->data, frame->len); /* short at the end of the input: the rest stays zero */
 }
 
 static void packet_op(can_state_t *s, fuzz_in_t *in, bool sign) {

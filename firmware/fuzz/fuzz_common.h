@@ -166,7 +166,7 @@ static inline void fuzz_check_accepted(fuzz_replay_model_t *m, const mavlink_mes
     }
     for (size_t i = 0; i < CS_VECTOR_COUNT; i++) {
         if (cs_vectors[i].msgid == msg->msgid) {
-            (void)cs_vectors[i].decode_matches(msg);
+            (void)cs_vectors[i].decode_matches(msg); /* decoded for ASan; fuzzed fields need not match */
         }
     }
 }
@@ -205,7 +205,7 @@ static inline void fuzz_read_packet(fuzz_in_t *in, bool sign, fuzz_packet_t *p) 
     p->link_id = fuzz_u8(in);
     p->sign = sign;
     p->timestamp_10us = fuzz_uint(in, 6u);
-    (void)fuzz_bytes(in, p->payload, fuzz_u8(in));
+    (void)fuzz_bytes(in, p->payload, fuzz_u8(in)); /* short at the end of the input: the rest stays zero */
 }
 
 /// Packs p into out (CS_MAV_MAX_PACKET_LEN bytes); returns the byte count.

@@ -72,7 +72,7 @@ static mavlink_cs_hil_actuators_t step(void) {
     cs_mav_rx_t rx;
     cs_mav_parser_t parser;
     cs_mav_rx_cfg_t rc = {NULL, NULL, 0u, 0u};
-    (void)cs_mav_rx_init(&rx, &rc);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_rx_init(&rx, &rc));
     cs_mav_parser_reset(&parser);
     mavlink_message_t msg;
     size_t consumed = 0;
@@ -91,7 +91,7 @@ static mavlink_cs_hil_actuators_t step(void) {
 static void station_send(uint32_t msgid, const void *payload, size_t len) {
     tls_pack(&t, &t.signer, msgid, payload, len);
     plant.radio_total += (uint32_t)t.packet_len;
-    (void)cs_app_radio_input(&app, t.packet, t.packet_len);
+    (void)cs_app_radio_input(&app, t.packet, t.packet_len); /* a count; the tests check the effect */
 }
 
 /* The station opens the robot's session, armed; its clock reads the simulated time. */
@@ -99,7 +99,7 @@ static void station_arm(void) {
     t.station_time_us = plant.time_us;
     tls_session_open(&t, &t.signer, 1u, TLS_NONCE, 1u);
     plant.radio_total += (uint32_t)t.packet_len;
-    (void)cs_app_radio_input(&app, t.packet, t.packet_len);
+    (void)cs_app_radio_input(&app, t.packet, t.packet_len); /* a count; the tests check the effect */
 }
 
 static void station_velocity(uint16_t seq, float vx) {
@@ -147,7 +147,7 @@ static void count_one_second(size_t *states, size_t *beats) {
     *states = 0;
     *beats = 0;
     for (int i = 0; i < 100; i++) {
-        (void)step();
+        (void)step(); /* only the output is counted */
         *states += tls_count(&t, MAVLINK_MSG_ID_CS_ROBOT_STATE);
         *beats += tls_count(&t, MAVLINK_MSG_ID_HEARTBEAT);
         t.radio_len = 0; /* each step's output counted once */

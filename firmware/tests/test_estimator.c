@@ -35,7 +35,7 @@ static int world_step(world_t *w, cs_estimator_t *est, float v, float omega, int
     w->th_rad = cs_wrap_pi_rad(w->th_rad + omega * DT_S);
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_estimator_predict(est, v * w->speed_scale, omega + w->gyro_bias_radps, DT_S));
     if (w->compass_on && k % 5 == 0) {
-        (void)cs_estimator_update_compass(est, w->th_rad + test_noise_gauss(&w->noise, 0.03f));
+        (void)cs_estimator_update_compass(est, w->th_rad + test_noise_gauss(&w->noise, 0.03f)); /* may be gated */
     }
     int accepted = 0;
     if (w->uwb_on && k % 10 == 0) {
@@ -78,7 +78,7 @@ static void test_uwb_and_compass_pull_a_wrong_start_onto_the_truth(void) {
     world_t w = {.x_m = 1.5f, .y_m = -1.0f, .th_rad = 2.0f, .speed_scale = 1.0f, .uwb_on = true,
                  .compass_on = true, .noise = {12345u}};
     for (int k = 0; k < 300; k++) {
-        (void)world_step(&w, &est, 0.3f, 0.2f, k);
+        (void)world_step(&w, &est, 0.3f, 0.2f, k); /* fixes accepted: not checked here */
     }
     TEST_ASSERT_TRUE(pos_error(&w, &est) < 0.05f);
     TEST_ASSERT_FLOAT_WITHIN(0.05f, 0.0f, cs_wrap_pi_rad(est.heading_rad - w.th_rad));
@@ -93,7 +93,7 @@ static void test_heading_becomes_observable_from_uwb_fixes_while_driving(void) {
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_estimator_init(&est, &c, 0.0f, 0.0f, 0.6f));
     world_t w = {.speed_scale = 1.0f, .uwb_on = true, .noise = {777u}}; /* no compass, true heading 0 */
     for (int k = 0; k < 1000; k++) {
-        (void)world_step(&w, &est, 0.5f, 0.0f, k);
+        (void)world_step(&w, &est, 0.5f, 0.0f, k); /* fixes accepted: not checked here */
     }
     TEST_ASSERT_FLOAT_WITHIN(0.1f, 0.0f, est.heading_rad);
     TEST_ASSERT_TRUE(pos_error(&w, &est) < 0.1f);
@@ -105,7 +105,7 @@ static void test_outlier_fix_is_rejected_and_changes_nothing(void) {
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_estimator_init(&est, &c, 0.0f, 0.0f, 0.0f));
     world_t w = {.speed_scale = 1.0f, .uwb_on = true, .compass_on = true, .noise = {99u}};
     for (int k = 0; k < 200; k++) {
-        (void)world_step(&w, &est, 0.2f, 0.0f, k);
+        (void)world_step(&w, &est, 0.2f, 0.0f, k); /* fixes accepted: not checked here */
     }
     cs_estimator_t before = est;
     TEST_ASSERT_EQUAL_INT(0, cs_estimator_update_uwb(&est, w.x_m + 1.5f, w.y_m));
@@ -125,18 +125,18 @@ static void test_uwb_dropout_is_ridden_through_then_flagged_then_recovered(void)
     world_t w = {.speed_scale = 1.03f, .uwb_on = true, .compass_on = true, .noise = {4242u}};
     int k = 0;
     for (; k < 300; k++) {
-        (void)world_step(&w, &est, 0.4f, 0.1f, k);
+        (void)world_step(&w, &est, 0.4f, 0.1f, k); /* fixes accepted: not checked here */
     }
     TEST_ASSERT_FALSE(est.degraded);
     /* 1.5 s without fixes: dead reckoning with 3 % encoder error stays within a few cm, not yet degraded. */
     w.uwb_on = false;
     for (int j = 0; j < 150; j++, k++) {
-        (void)world_step(&w, &est, 0.4f, 0.1f, k);
+        (void)world_step(&w, &est, 0.4f, 0.1f, k); /* fixes accepted: not checked here */
     }
     TEST_ASSERT_FALSE(est.degraded);
     TEST_ASSERT_TRUE(pos_error(&w, &est) < 0.06f);
     for (int j = 0; j < 100; j++, k++) {
-        (void)world_step(&w, &est, 0.4f, 0.1f, k);
+        (void)world_step(&w, &est, 0.4f, 0.1f, k); /* fixes accepted: not checked here */
     }
     TEST_ASSERT_TRUE(est.degraded);
     w.uwb_on = true;
@@ -156,16 +156,16 @@ static void test_moved_robot_is_reacquired_after_the_gate_reopens(void) {
     world_t w = {.speed_scale = 1.0f, .uwb_on = true, .compass_on = true, .noise = {31337u}};
     int k = 0;
     for (; k < 200; k++) {
-        (void)world_step(&w, &est, 0.0f, 0.0f, k);
+        (void)world_step(&w, &est, 0.0f, 0.0f, k); /* fixes accepted: not checked here */
     }
     w.x_m += 2.0f; /* picked up and put down 2 m away: consistent fixes the gate must first refuse */
     uint32_t rejected_before = est.uwb_rejected;
     for (int j = 0; j < 100; j++, k++) {
-        (void)world_step(&w, &est, 0.0f, 0.0f, k);
+        (void)world_step(&w, &est, 0.0f, 0.0f, k); /* fixes accepted: not checked here */
     }
     TEST_ASSERT_TRUE(est.uwb_rejected >= rejected_before + 10u);
     for (int j = 0; j < 300; j++, k++) {
-        (void)world_step(&w, &est, 0.0f, 0.0f, k);
+        (void)world_step(&w, &est, 0.0f, 0.0f, k); /* fixes accepted: not checked here */
     }
     TEST_ASSERT_FALSE(est.degraded);
     TEST_ASSERT_TRUE(pos_error(&w, &est) < 0.05f);
@@ -177,7 +177,7 @@ static void test_compass_bounds_heading_drift_from_a_biased_gyro(void) {
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_estimator_init(&est, &c, 0.0f, 0.0f, 0.0f));
     world_t w = {.speed_scale = 1.0f, .gyro_bias_radps = 0.02f, .compass_on = true, .noise = {5u}};
     for (int k = 0; k < 2000; k++) {
-        (void)world_step(&w, &est, 0.0f, 0.3f, k);
+        (void)world_step(&w, &est, 0.0f, 0.3f, k); /* fixes accepted: not checked here */
     }
     /* Without the compass the heading would be 0.4 rad off after 20 s. */
     TEST_ASSERT_FLOAT_WITHIN(0.06f, 0.0f, cs_wrap_pi_rad(est.heading_rad - w.th_rad));

@@ -309,7 +309,7 @@ static void test_command_long_with_nan_or_out_of_range_params_is_denied_and_chan
             invalid += 3u;
             TEST_ASSERT_EQUAL_UINT32(invalid, link.counters.commands_invalid);
             TEST_ASSERT_EQUAL(armed != 0, cs_link_armed(&link));
-            (void)cs_link_service(&link, &robot, now_us, 0u);
+            (void)cs_link_service(&link, &robot, now_us, 0u); /* sends the acks, read below */
             mavlink_message_t msg;
             tls_last(&t, MAVLINK_MSG_ID_COMMAND_ACK, &msg);
             TEST_ASSERT_EQUAL_UINT8(MAV_RESULT_DENIED, mavlink_msg_command_ack_get_result(&msg));

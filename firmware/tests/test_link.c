@@ -74,7 +74,7 @@ static void send_velocity(cs_mav_tx_t *tx, uint16_t seq, uint8_t count, float vx
     tls_velocity(&cmd, seq, count, vx);
     cmd.station_time_us = now_us;
     tls_pack(&t, tx, MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd);
-    (void)deliver(now_us);
+    (void)deliver(now_us); /* a count; callers check the effect */
 }
 
 static void last_state(mavlink_cs_robot_state_t *st) {
@@ -204,7 +204,7 @@ static void test_param_request_list_sends_every_parameter_over_a_few_services(vo
     TEST_ASSERT_EQUAL_UINT32((CS_PARAM_COUNT + CS_LINK_PARAMS_PER_SERVICE - 1u) / CS_LINK_PARAMS_PER_SERVICE,
                              services);
     cs_mav_rx_cfg_t r = {tls_key, NULL, 0u, 0u};
-    (void)cs_mav_rx_init(&t.rx, &r);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_rx_init(&t.rx, &r));
     size_t offset = 0;
     uint32_t seen = 0;
     mavlink_message_t msg;
@@ -231,8 +231,8 @@ static void set_param(cs_mav_tx_t *tx, const char *name, float value) {
     ps.param_value = value;
     ps.param_type = MAV_PARAM_TYPE_REAL32;
     tls_pack(&t, tx, MAVLINK_MSG_ID_PARAM_SET, &ps, sizeof ps);
-    (void)deliver(0u);
-    (void)cs_link_service(&link, &robot, 0u, 0u);
+    (void)deliver(0u);                              /* a count; callers check the effect */
+    (void)cs_link_service(&link, &robot, 0u, 0u); /* sends the PARAM_VALUE answer */
 }
 
 static float answered_value(void) {
@@ -283,7 +283,7 @@ static void test_param_request_read_by_name_and_by_index(void) {
 static uint8_t last_ack_result(uint16_t *command) {
     mavlink_message_t msg;
     mavlink_command_ack_t ack;
-    (void)cs_link_service(&link, &robot, 0u, 0u);
+    (void)cs_link_service(&link, &robot, 0u, 0u); /* sends the queued ack, read below */
     tls_last(&t, MAVLINK_MSG_ID_COMMAND_ACK, &msg);
     mavlink_msg_command_ack_decode(&msg, &ack);
     *command = ack.command;
@@ -469,7 +469,7 @@ static void rogue_can_flood(uint8_t first_node, uint32_t count) {
     f.len = 64u;
     for (uint32_t k = 0; k < count; k++) {
         f.can_id = cs_canfd_make_id(0u, true, 64u, (uint8_t)(first_node + k), 0u);
-        (void)cs_link_can_input(&link, &robot, &f, 0u);
+        (void)cs_link_can_input(&link, &robot, &f, 0u); /* junk: accepts none; the counters tell */
     }
 }
 

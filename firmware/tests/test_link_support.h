@@ -132,7 +132,7 @@ static bool tls_next(tls_t *t, size_t *offset, uint32_t msgid, mavlink_message_t
 /* Counts the robot's radio messages of msgid from the start of the buffer (fresh decoder each time). */
 static size_t tls_count(tls_t *t, uint32_t msgid) {
     cs_mav_rx_cfg_t r = {tls_key, NULL, 0u, 0u};
-    (void)cs_mav_rx_init(&t->rx, &r);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_rx_init(&t->rx, &r));
     cs_mav_parser_reset(&t->parser);
     size_t offset = 0;
     size_t count = 0;
@@ -147,7 +147,7 @@ static size_t tls_count(tls_t *t, uint32_t msgid) {
 static void tls_last(tls_t *t, uint32_t msgid, mavlink_message_t *out) {
     memset(out, 0, sizeof(*out));
     cs_mav_rx_cfg_t r = {tls_key, NULL, 0u, 0u};
-    (void)cs_mav_rx_init(&t->rx, &r);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_rx_init(&t->rx, &r));
     cs_mav_parser_reset(&t->parser);
     size_t offset = 0;
     bool found = false;

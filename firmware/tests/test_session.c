@@ -61,8 +61,8 @@ static void test_session_refuses_a_zero_nonce_and_another_boots_nonce(void) {
 
 static void test_command_older_than_the_bound_is_stale_and_a_fresh_one_moves_the_estimate_forward(void) {
     cs_session_t s;
-    (void)cs_session_init(&s, 5u);
-    (void)cs_session_open(&s, 5u, 10000000u, 0u); /* station 10 s at local 0 */
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_session_init(&s, 5u));
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_session_open(&s, 5u, 10000000u, 0u)); /* station 10 s at local 0 */
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_session_take_command(&s, 10950000u, 1000000u, 200000u)); /* 50 ms old */
     TEST_ASSERT_EQUAL_INT(CS_ERR_REJECTED, cs_session_take_command(&s, 10790000u, 1000000u, 200000u));
     /* A command showing the station 30 ms further ahead (the opening was delayed) raises the estimate ... */
@@ -74,8 +74,8 @@ static void test_command_older_than_the_bound_is_stale_and_a_fresh_one_moves_the
 
 static void test_estimate_follows_a_slower_station_clock_within_the_drift_allowance(void) {
     cs_session_t s;
-    (void)cs_session_init(&s, 5u);
-    (void)cs_session_open(&s, 5u, 0u, 0u);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_session_init(&s, 5u));
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_session_open(&s, 5u, 0u, 0u));
     /* The station's clock runs 500 ppm slow: an hour later its commands, 20 ms in flight, are still fresh. */
     uint64_t local = 0u;
     for (int i = 0; i < 72000; i++) { /* 20 Hz for an hour */
@@ -211,7 +211,7 @@ static void test_can_hold_and_release_of_a_command_is_refused_as_stale(void) {
     tls_session_open(&t, &t.signer, ROBOT_ID, TLS_NONCE, 1u);
     int n = cs_canfd_tx_segment(&station_can, CS_CANFD_PRIO_COMMAND, t.packet, t.packet_len, frames, 5u);
     for (int i = 0; i < n; i++) {
-        (void)cs_link_can_input(&link, &robot, &frames[i], 0u);
+        (void)cs_link_can_input(&link, &robot, &frames[i], 0u); /* a count; the opening is checked */
     }
     TEST_ASSERT_TRUE(cs_link_armed(&link));
     cs_canfd_frame_t held[10][2];
@@ -259,7 +259,7 @@ static void test_link_status_reports_the_nonce_the_session_and_every_drop_counte
     const uint8_t fake[] = {0xFDu, 200u, 0x04u, 0u, 0u, 9u, 9u, 1u, 0u, 0u,    /* unknown incompat flag */
                             0xFDu, 40u, 0u, 0u, 0u, 9u, 9u, 0x55u, 0x55u, 0x55u, /* unknown id */
                             0xFDu, 200u, 0u, 0u, 0u, 9u, 9u, 0u, 0u, 0u};        /* HEARTBEAT is 9 bytes */
-    (void)cs_link_radio_input(&link, &robot, fake, sizeof fake, 10000u);
+    (void)cs_link_radio_input(&link, &robot, fake, sizeof fake, 10000u); /* none accepted; counters tell */
     open_session(7000000u, 20000u, 1u);
     const uint64_t opening_ts = t.station_ts_10us;
     pack_velocity(1u, 6000000u);

@@ -26,7 +26,7 @@ static void test_spinning_is_allowed_until_contention_is_reported(void) {
 
 static void test_one_contended_spin_alone_is_noise(void) {
     cs_spin_backoff_t b;
-    (void)cs_spin_backoff_init(&b);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_spin_backoff_init(&b));
     for (int i = 0; i < 10; i++) {
         TEST_ASSERT_TRUE(cs_spin_backoff_may_spin(&b));
         cs_spin_backoff_report(&b, i % 2 == 0); /* contended, then not, alternately: never two in a row */
@@ -36,7 +36,7 @@ static void test_one_contended_spin_alone_is_noise(void) {
 
 static void test_two_in_a_row_pause_and_pauses_double_up_to_the_maximum(void) {
     cs_spin_backoff_t b;
-    (void)cs_spin_backoff_init(&b);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_spin_backoff_init(&b));
     TEST_ASSERT_TRUE(cs_spin_backoff_may_spin(&b));
     cs_spin_backoff_report(&b, true);
     TEST_ASSERT_TRUE(cs_spin_backoff_may_spin(&b));
@@ -53,10 +53,10 @@ static void test_two_in_a_row_pause_and_pauses_double_up_to_the_maximum(void) {
 
 static void test_an_uncontended_spin_resets_the_pause(void) {
     cs_spin_backoff_t b;
-    (void)cs_spin_backoff_init(&b);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_spin_backoff_init(&b));
     cs_spin_backoff_report(&b, true);
     cs_spin_backoff_report(&b, true);
-    (void)sleeping_waits(&b, 100000u);
+    (void)sleeping_waits(&b, 100000u); /* sleeps out the pause; its length is another test's */
     cs_spin_backoff_report(&b, true);
     TEST_ASSERT_EQUAL_UINT32(2u * CS_SPIN_BACKOFF_MIN_WAITS, sleeping_waits(&b, 100000u));
     cs_spin_backoff_report(&b, false);

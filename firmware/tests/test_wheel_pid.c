@@ -41,7 +41,7 @@ static float run_loop(cs_wheel_pid_t *pid, motor_sim_t *m, float ref_radps, floa
     float sum = 0.0f;
     int n = 0;
     for (int k = 0; k < steps; k++) {
-        (void)cs_wheel_pid_measure(pid, m->counts, DT_S, NULL);
+        TEST_ASSERT_EQUAL_INT(CS_OK, cs_wheel_pid_measure(pid, m->counts, DT_S, NULL));
         float duty = 0.0f;
         TEST_ASSERT_EQUAL_INT(CS_OK, cs_wheel_pid_update(pid, ref_radps, DT_S, &duty));
         TEST_ASSERT_TRUE(duty >= -1.0f && duty <= 1.0f);
@@ -117,11 +117,11 @@ static void test_saturated_output_stops_integrator_and_recovers_without_windup(v
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_wheel_pid_init(&pid, &cfg));
     /* The load makes 11 rad/s unreachable (at most 12 - 4 = 8 rad/s): the output saturates at 1. */
     motor_sim_t m = {.load_radps = 4.0f};
-    (void)run_loop(&pid, &m, 11.0f, 1.0f);
+    (void)run_loop(&pid, &m, 11.0f, 1.0f); /* the mean speed: not checked here */
     TEST_ASSERT_EQUAL_FLOAT(1.0f, pid.duty);
     TEST_ASSERT_TRUE(pid.saturated);
     float integ_after_1s = pid.integrator;
-    (void)run_loop(&pid, &m, 11.0f, 2.0f);
+    (void)run_loop(&pid, &m, 11.0f, 2.0f); /* the mean speed: not checked here */
     TEST_ASSERT_FLOAT_WITHIN(1e-6f, integ_after_1s, pid.integrator);
     /* Integrator stopped as soon as the output saturated: it is far below its limit. */
     TEST_ASSERT_TRUE(pid.integrator < 0.5f);
@@ -143,8 +143,8 @@ static void test_derivative_acts_on_measurement_so_reference_step_gives_no_kick(
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_wheel_pid_update(&pid, 6.0f, DT_S, &duty));
     TEST_ASSERT_FLOAT_WITHIN(1e-6f, 0.5f, duty); /* feed-forward only */
     /* A rising measured speed does brake the output. */
-    (void)cs_wheel_pid_measure(&pid, 0, DT_S, NULL);
-    (void)cs_wheel_pid_measure(&pid, 300, DT_S, NULL);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_wheel_pid_measure(&pid, 0, DT_S, NULL));
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_wheel_pid_measure(&pid, 300, DT_S, NULL));
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_wheel_pid_update(&pid, 6.0f, DT_S, &duty));
     TEST_ASSERT_TRUE(duty < 0.5f - 0.01f);
 }

@@ -47,7 +47,7 @@ static robot_link_t *link_at(void *ls, int index) {
 
 static uint64_t monotonic_us(void) {
     struct timespec ts;
-    (void)clock_gettime(CLOCK_MONOTONIC, &ts);
+    (void)clock_gettime(CLOCK_MONOTONIC, &ts); /* cannot fail for this clock */
     return (uint64_t)ts.tv_sec * 1000000u + (uint64_t)ts.tv_nsec / 1000u;
 }
 
@@ -69,9 +69,9 @@ static void reset_link(robot_link_t *link, int fd, int write_fd) {
     link->fd = fd;
     link->write_fd = write_fd;
     const cs_mav_tx_cfg_t tx_cfg = {HIL_SYSTEM_ID, HIL_COMPONENT_ID, 0u, 0u, NULL};
-    (void)cs_mav_tx_init(&link->tx, &tx_cfg);
+    (void)cs_mav_tx_init(&link->tx, &tx_cfg); /* fixed, valid settings: cannot fail */
     const cs_mav_rx_cfg_t rx_cfg = {NULL, NULL, 0u, 0u};  /* the HIL link is unsigned and point to point */
-    (void)cs_mav_rx_init(&link->rx, &rx_cfg);
+    (void)cs_mav_rx_init(&link->rx, &rx_cfg); /* fixed, valid settings: cannot fail */
     cs_mav_parser_reset(&link->parser);
 }
 
@@ -82,7 +82,7 @@ int hil_lockstep_init(void *ls) {
     for (int i = 0; i < (int)HIL_MAX_ROBOTS; i++) {
         reset_link(link_at(ls, i), -1, -1);
     }
-    (void)cs_spin_backoff_init(&((hil_lockstep_t *)ls)->backoff);
+    (void)cs_spin_backoff_init(&((hil_lockstep_t *)ls)->backoff); /* fails only for NULL */
     return CS_OK;
 }
 
@@ -312,7 +312,7 @@ int hil_lockstep_collect(void *ls, uint64_t sim_time_us, int timeout_ms, double 
         }
         const uint64_t before_us = monotonic_us();
         if (before_us < spin_until_us) {
-            (void)sched_yield();
+            (void)sched_yield(); /* always succeeds on Linux */
             if (monotonic_us() - before_us > CS_SPIN_CONTENDED_YIELD_US) {
                 spin_until_us = 0u;  /* sleep in poll() from now on (spin_backoff.h says why) */
                 contended = true;

@@ -29,7 +29,7 @@
 #define CANFD_FRAME_BYTES 72
 
 static void set_err(host_err_t *err, const char *fmt, const char *a, const char *b) {
-    (void)snprintf(err->text, sizeof err->text, fmt, a, b);
+    (void)snprintf(err->text, sizeof err->text, fmt, a, b); /* a longer message is cut, still one line */
 }
 
 static const char *kind_prefix(host_ep_kind_t kind) {
@@ -120,7 +120,7 @@ bool host_ep_parse(host_ep_t *ep, const char *text, uint32_t allowed, const char
 
 static void set_nodelay(int fd) {
     int one = 1;
-    (void)setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+    (void)setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one); /* latency only: bytes are the same */
 }
 
 static struct addrinfo *resolve(const host_ep_t *ep, bool passive, host_err_t *err) {
@@ -130,7 +130,7 @@ static struct addrinfo *resolve(const host_ep_t *ep, bool passive, host_err_t *e
     hints.ai_socktype = SOCK_STREAM;
     hints.ai_flags = passive ? AI_PASSIVE : 0;
     char port[8];
-    (void)snprintf(port, sizeof port, "%u", (unsigned)ep->port);
+    (void)snprintf(port, sizeof port, "%u", (unsigned)ep->port); /* at most 5 digits: fits */
     struct addrinfo *res = NULL;
     int rc = getaddrinfo(ep->host, port, &hints, &res);
     if (rc != 0) {
@@ -158,7 +158,7 @@ static int connect_retry(int domain, int type, const struct sockaddr *addr, sock
             return -1;
         }
         struct timespec pause = {0, 20 * 1000 * 1000};
-        (void)nanosleep(&pause, NULL);
+        (void)nanosleep(&pause, NULL); /* a signal cuts the pause short: the deadline still bounds the loop */
     }
 }
 
@@ -172,7 +172,7 @@ static bool open_tcp(host_ep_t *ep, int timeout_ms, host_err_t *err) {
     freeaddrinfo(res);
     if (fd < 0) {
         char where[96];
-        (void)snprintf(where, sizeof where, "tcp:%s:%u", ep->host, (unsigned)ep->port);
+        (void)snprintf(where, sizeof where, "tcp:%s:%u", ep->host, (unsigned)ep->port); /* host < 64: fits */
         set_err(err, "%s: cannot connect: %s", where, strerror(last_errno));
         return false;
     }
@@ -198,7 +198,7 @@ static bool open_tcpin(host_ep_t *ep, host_err_t *err) {
             close(fd);
         }
         char where[96];
-        (void)snprintf(where, sizeof where, "tcpin:%s:%u", ep->host, (unsigned)ep->port);
+        (void)snprintf(where, sizeof where, "tcpin:%s:%u", ep->host, (unsigned)ep->port); /* fits */
         set_err(err, "%s: cannot listen: %s", where, strerror(saved));
         return false;
     }
@@ -233,7 +233,7 @@ static bool open_pty(host_ep_t *ep, char *pty_path, size_t pty_path_len, host_er
         return false;
     }
     const char *slave = ptsname(fd);
-    (void)snprintf(pty_path, pty_path_len, "%s", slave);
+    (void)snprintf(pty_path, pty_path_len, "%s", slave); /* the caller's buffer holds a pty path */
     /* Keep the slave open ourselves (raw mode), so the master never reports a hang-up while no one else has it. */
     int keep = open(slave, O_RDWR | O_NOCTTY);
     struct termios tio;
@@ -243,7 +243,7 @@ static bool open_pty(host_ep_t *ep, char *pty_path, size_t pty_path_len, host_er
         tio.c_lflag &= (tcflag_t) ~(ECHO | ECHONL | ICANON | ISIG | IEXTEN);
         tio.c_cflag &= (tcflag_t) ~(CSIZE | PARENB);
         tio.c_cflag |= CS8;
-        (void)tcsetattr(keep, TCSANOW, &tio);
+        (void)tcsetattr(keep, TCSANOW, &tio); /* best effort: a cooked pty still carries the bytes */
     }
     ep->fd = fd;
     ep->out_fd = fd;
@@ -366,7 +366,7 @@ int host_spin_until_readable(const host_ep_t *ep, uint32_t spin_us) {
         if (before_us >= until_us) {
             break;
         }
-        (void)sched_yield();
+        (void)sched_yield(); /* always succeeds on Linux */
         if (host_monotonic_us() - before_us > CS_SPIN_CONTENDED_YIELD_US) {
             return HOST_SPIN_CONTENDED;
         }
@@ -512,13 +512,13 @@ bool host_load_key(const char *path, uint8_t key[32], host_err_t *err) {
 
 uint64_t host_monotonic_us(void) {
     struct timespec ts;
-    (void)clock_gettime(CLOCK_MONOTONIC, &ts);
+    (void)clock_gettime(CLOCK_MONOTONIC, &ts); /* cannot fail for this clock */
     return (uint64_t)ts.tv_sec * 1000000u + (uint64_t)ts.tv_nsec / 1000u;
 }
 
 uint64_t host_unix_timestamp_10us(void) {
     struct timespec ts;
-    (void)clock_gettime(CLOCK_REALTIME, &ts);
+    (void)clock_gettime(CLOCK_REALTIME, &ts); /* cannot fail for this clock */
     uint64_t s = (uint64_t)ts.tv_sec;
     s = s > MAVLINK_EPOCH_UNIX_S ? s - MAVLINK_EPOCH_UNIX_S : 0u;
     return s * 100000u + (uint64_t)ts.tv_nsec / 10000u;

@@ -137,8 +137,8 @@ int mps2_board_poll(mps2_board_t *board) {
     if (board == NULL) {
         return CS_ERR_ARGUMENT;
     }
-    (void)mps2_uart_poll(&board->radio);
-    (void)mps2_uart_poll(&board->hil);
+    (void)mps2_uart_poll(&board->radio); /* fails only for NULL */
+    (void)mps2_uart_poll(&board->hil);   /* fails only for NULL */
     return CS_OK;
 }
 

@@ -312,7 +312,7 @@ static uint32_t boot_nonce(void) {
     int got = 0;
     if (handle >= 0) {
         got = mps2_semihost_read(handle, (uint8_t *)&random, sizeof random);
-        (void)mps2_semihost_close(handle);
+        (void)mps2_semihost_close(handle); /* the nonce was read; a failed close leaks one host handle */
     }
     const uint32_t clock = mps2_semihost_time_s() * 2654435761u; /* Knuth's multiplicative hash: spread the bits */
     if (got != (int)sizeof random) {

@@ -34,7 +34,7 @@ static int semihost_call(int operation, const void *argument) {
 void mps2_console_flush(void) {
     if (g_console.length > 0u) {
         g_console.line[g_console.length] = '\0';
-        (void)semihost_call(SEMIHOST_SYS_WRITE0, g_console.line);
+        (void)semihost_call(SEMIHOST_SYS_WRITE0, g_console.line); /* the console: nowhere to report to */
         g_console.length = 0u;
     }
 }
@@ -166,7 +166,7 @@ int mps2_semihost_read_file(const char *path, uint8_t *buffer, size_t capacity) 
     uint8_t extra = 0u;
     int got = mps2_semihost_read(handle, buffer, capacity);
     int extra_got = mps2_semihost_read(handle, &extra, 1u);
-    (void)mps2_semihost_close(handle);
+    (void)mps2_semihost_close(handle); /* the file was read; a failed close leaks one host handle */
     if (got < 0 || extra_got != 0) {
         return CS_ERR_CAPACITY;
     }
@@ -177,6 +177,6 @@ void mps2_exit(int status) {
     mps2_console_flush();
     uint32_t block[2] = {SEMIHOST_ADP_STOPPED_APPLICATION_EXIT, (uint32_t)status};
     for (;;) {
-        (void)semihost_call(SEMIHOST_SYS_EXIT_EXTENDED, block);
+        (void)semihost_call(SEMIHOST_SYS_EXIT_EXTENDED, block); /* does not return when it works */
     }
 }

@@ -125,7 +125,7 @@ int mps2_uart_init(mps2_uart_t *uart, uintptr_t base, uint32_t baud_divisor) {
     UART_REG(uart, MPS2_UART_BAUDDIV) = baud_divisor;
     UART_REG(uart, MPS2_UART_STATE) = MPS2_UART_STATE_TXOVERRUN | MPS2_UART_STATE_RXOVERRUN;
     UART_REG(uart, MPS2_UART_INTSTATUS) = MPS2_UART_INT_TX | MPS2_UART_INT_RX;
-    (void)UART_REG(uart, MPS2_UART_DATA);
+    (void)UART_REG(uart, MPS2_UART_DATA); /* a register read that clears the receive flag, not a call */
     g_uarts[index] = uart;
     uart->ctrl = MPS2_UART_CTRL_TXEN | MPS2_UART_CTRL_RXEN | MPS2_UART_CTRL_RXINTEN;
     UART_REG(uart, MPS2_UART_CTRL) = uart->ctrl;

@@ -26,7 +26,7 @@ static void echo_hal_radio(const cs_hal_t *hal, const mps2_uart_t *radio) {
     uint8_t chunk[SELFTEST_CHUNK_BYTES];
     int count = hal->radio_read(hal->user, chunk, echo_room(radio));
     if (count > 0) {
-        (void)hal->radio_write(hal->user, chunk, (size_t)count);
+        (void)hal->radio_write(hal->user, chunk, (size_t)count); /* fits: count <= the queue's free room */
     }
 }
 
@@ -34,7 +34,7 @@ static void echo_uart(mps2_uart_t *uart) {
     uint8_t chunk[SELFTEST_CHUNK_BYTES];
     int count = mps2_uart_read(uart, chunk, echo_room(uart));
     if (count > 0) {
-        (void)mps2_uart_write(uart, chunk, (size_t)count);
+        (void)mps2_uart_write(uart, chunk, (size_t)count); /* fits: count <= the queue's free room */
     }
 }
 
@@ -43,12 +43,12 @@ int main(void) {
     if (mps2_board_init(&g_board) != CS_OK || mps2_board_fill_hal(&g_board, &hal) != CS_OK) {
         return 2;
     }
-    (void)hal.radio_write(hal.user, g_greeting, sizeof g_greeting - 1u);
-    (void)mps2_uart_write(&g_board.hil, g_greeting, sizeof g_greeting - 1u);
+    (void)hal.radio_write(hal.user, g_greeting, sizeof g_greeting - 1u); /* empty queue: fits; the host checks */
+    (void)mps2_uart_write(&g_board.hil, g_greeting, sizeof g_greeting - 1u); /* as above */
     for (;;) {
         echo_hal_radio(&hal, &g_board.radio);
         echo_uart(&g_board.hil);
-        (void)mps2_board_poll(&g_board);
+        (void)mps2_board_poll(&g_board); /* fails only for NULL */
         mps2_board_wait_input(&g_board);
     }
 }
