@@ -9,8 +9,8 @@
 #include "test_link_support.h"
 #include "unity.h"
 
-#define STEP_US 10000u
-#define HIL_SYSID 250u
+#define STEP_US CS_CONTROL_PERIOD_US
+#define HIL_SYSID ((uint8_t)CS_SYSTEM_ID_POSITIONING)
 
 static tls_t t;
 static cs_app_t app;

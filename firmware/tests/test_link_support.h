@@ -17,8 +17,8 @@
 #ifndef TLS_CAN_CAP
 #define TLS_CAN_CAP 16u
 #endif
-#define TLS_STATION_SYSID 255u
-#define TLS_STATION_COMPID 190u
+#define TLS_STATION_SYSID ((uint8_t)CS_SYSTEM_ID_STATION)        /* the dialect's ids */
+#define TLS_STATION_COMPID ((uint8_t)MAV_COMP_ID_MISSIONPLANNER)
 #define TLS_NONCE 0xC0FFEE01u  /* the boot nonce the tests give their robots */
 
 static const uint8_t tls_key[CS_MAV_KEY_LEN] = {

@@ -6,7 +6,7 @@
 #include "test_noise.h"
 #include "unity.h"
 
-#define TICK_US 10000u
+#define TICK_US CS_CONTROL_PERIOD_US
 
 typedef struct {
     uint64_t time_us;
