@@ -1,11 +1,12 @@
 <?xml version="1.0"?>
-<!-- clusterspace MAVLink 2 dialect: robot telemetry, broadcast velocity commands, obstacles, HIL lockstep.
-     Message ids 42100-42107 (free in every dialect shipped with pymavlink 2.4.50; ICAROUS uses 42000-42001).
+<!-- clusterspace MAVLink 2 dialect: robot telemetry, one broadcast velocity command for the whole cluster, obstacles, HIL lockstep.
+     Message ids 42100 and 42102-42108 (free in every dialect shipped with pymavlink 2.4.50; ICAROUS uses 42000-42001);
+     42101 was the four-robot CS_VELOCITY_CMD, replaced by CS_VELOCITY_BROADCAST: retired, never reused.
      Frames as in docs/design.md: global frame x east, y north, metres; headings counter-clockwise from +x, radians,
      wrapped to (-pi, pi]. Every float is IEEE 754 single precision, little-endian on the wire. -->
 <mavlink>
   <include>common.xml</include>
-  <version>3</version>
+  <version>4</version>
   <dialect>0</dialect>
   <enums>
     <enum name="CS_ROBOT_STATUS" bitmask="true">
@@ -30,12 +31,12 @@
       </entry>
     </enum>
     <enum name="CS_SYSTEM_ID">
-      <description>MAVLink system ids with a fixed role. Robots are systems 1 to the CS_VELOCITY_CMD element count.</description>
+      <description>MAVLink system ids with a fixed role. Robots are systems 1 to 32, the robots CS_VELOCITY_BROADCAST carries (robot_mask).</description>
       <entry value="250" name="CS_SYSTEM_ID_POSITIONING">
         <description>The positioning system that sends CS_TARGET_FIX (component CS_COMPONENT_ID_POSITIONING); in HIL also the harness's end of the lockstep links (CS_HIL_SENSORS).</description>
       </entry>
       <entry value="255" name="CS_SYSTEM_ID_STATION">
-        <description>The station (component CS_COMPONENT_ID_STATION): the only sender of CS_VELOCITY_CMD, CS_OBSTACLE and CS_SESSION_OPEN that robots obey.</description>
+        <description>The station (component CS_COMPONENT_ID_STATION): the only sender of CS_VELOCITY_BROADCAST, CS_OBSTACLE and CS_SESSION_OPEN that robots obey.</description>
       </entry>
     </enum>
     <enum name="CS_COMPONENT_ID">
@@ -53,7 +54,7 @@
         <description>HIL lockstep messages.</description>
       </entry>
       <entry value="2" name="CS_CAN_PRIORITY_COMMAND">
-        <description>Commands that move, stop or arm robots: CS_VELOCITY_CMD, COMMAND_LONG, CS_SESSION_OPEN.</description>
+        <description>Commands that move, stop or arm robots: CS_VELOCITY_BROADCAST, COMMAND_LONG, CS_SESSION_OPEN.</description>
       </entry>
       <entry value="4" name="CS_CAN_PRIORITY_TELEMETRY">
         <description>Telemetry, link diagnostics and the obstacle list: CS_ROBOT_STATE, CS_LINK_STATUS, CS_OBSTACLE.</description>
@@ -65,30 +66,12 @@
   </enums>
   <messages>
     <message id="42100" name="CS_ROBOT_STATE">
-      <description>Robot state telemetry, sent by each robot to the station at the telemetry rate.</description>
-      <field type="uint64_t" name="time_us" units="us">Robot time since boot (in HIL lockstep: simulated time), microseconds.</field>
+      <description>Robot state telemetry, sent by each robot to the station at the telemetry rate (TELEM_HZ): what the station's control loop needs and no more (14 bytes of payload). Diagnostics (drop counters, CPU load) travel in CS_LINK_STATUS.</description>
       <field type="float" name="x_m" units="m">Estimated x position (east), global frame, metres.</field>
       <field type="float" name="y_m" units="m">Estimated y position (north), global frame, metres.</field>
-      <field type="float" name="heading_rad" units="rad">Estimated heading, counter-clockwise from +x, radians, in (-pi, pi].</field>
-      <field type="float" name="v_mps" units="m/s">Estimated forward (linear) speed, metres per second, positive forward.</field>
-      <field type="float" name="omega_radps" units="rad/s">Estimated angular rate, radians per second, counter-clockwise positive.</field>
-      <field type="float" name="wheel_left_radps" units="rad/s">Measured left wheel angular speed, radians per second, positive drives forward.</field>
-      <field type="float" name="wheel_right_radps" units="rad/s">Measured right wheel angular speed, radians per second, positive drives forward.</field>
+      <field type="int16_t" name="heading_cdeg" units="cdeg">Estimated heading, counter-clockwise from +x, centidegrees (resolution 0.01 deg = 0.17 mrad), in [-18000, 18000]; INT16_MIN when the estimate is not finite.</field>
       <field type="uint16_t" name="status" enum="CS_ROBOT_STATUS" display="bitmask">Status and fault flags (CS_ROBOT_STATUS bits).</field>
-      <field type="uint16_t" name="cmd_seq">Sequence number (CS_VELOCITY_CMD.seq) of the last velocity command the robot accepted, count.</field>
-      <field type="uint16_t" name="rx_crc_errors">Received packets dropped for a bad CRC since boot, count, wraps at 65535.</field>
-      <field type="uint16_t" name="rx_unsigned">Received unsigned packets rejected by the signing policy since boot, count, wraps at 65535.</field>
-      <field type="uint16_t" name="rx_bad_signature">Received packets rejected for a wrong signature since boot, count, wraps at 65535.</field>
-      <field type="uint16_t" name="rx_replayed">Received signed packets rejected as replays (timestamp not increasing per stream) since boot, count, wraps at 65535.</field>
-      <field type="uint16_t" name="cpu_load" units="d%">Control-loop CPU load, decipercent (0..1000 = 0..100 %).</field>
-    </message>
-    <message id="42101" name="CS_VELOCITY_CMD">
-      <description>Broadcast velocity command from the station: one global-frame velocity per robot, robots 1..4 in elements 0..3.</description>
-      <field type="uint64_t" name="station_time_us" units="us">Station time when the command was computed, microseconds (station clock; in HIL lockstep: simulated time).</field>
-      <field type="float[4]" name="xdot_mps" units="m/s">Commanded global x (east) velocity of robot k+1 in element k, metres per second.</field>
-      <field type="float[4]" name="ydot_mps" units="m/s">Commanded global y (north) velocity of robot k+1 in element k, metres per second.</field>
-      <field type="uint16_t" name="seq">Command sequence number, count, increases by 1 per command and wraps at 65535.</field>
-      <field type="uint8_t" name="robot_count">Number of valid elements in xdot_mps and ydot_mps, 1..4; later elements are ignored.</field>
+      <field type="uint16_t" name="cmd_seq">Sequence number (CS_VELOCITY_BROADCAST.seq) of the last velocity command the robot accepted, count.</field>
     </message>
     <message id="42102" name="CS_OBSTACLE">
       <description>One entry of the station's obstacle list (capacity 8), one message per entry; the whole list is sent as entries index = 0..count-1. Avoidance field of eq. 27-30: d^2 = ((x-xa)/nu)^2 + ((y-ya)/xi)^2 with R &gt; r &gt; 0.</description>
@@ -137,7 +120,7 @@
       <field type="uint8_t" name="quality" units="%">Fix quality, percent (0..100, 100 best); 0 with valid = 0.</field>
     </message>
     <message id="42106" name="CS_LINK_STATUS">
-      <description>Link and session diagnostics of one node, at 1 Hz: a robot sends it (signed) with its heartbeat and on its first control tick; the station writes its own into its .tlog. Every counter counts since boot (the station: since start), wraps at 2^32.</description>
+      <description>Link, session and load diagnostics of one node: a robot sends it (signed) on its first control tick, after each session opening and with every LSTAT_PERIOD-th heartbeat (1 Hz: every one, by default); the station writes its own into its .tlog. Every counter counts since boot (the station: since start), wraps at 2^32.</description>
       <field type="uint64_t" name="time_us" units="us">Sender's time (robot: since boot, in HIL lockstep simulated time; station: its clock), microseconds.</field>
       <field type="uint64_t" name="session_time_us" units="us">station_time_us of the CS_SESSION_OPEN that opened the robot's session, microseconds; 0 while no session is open (the station: 0).</field>
       <field type="uint32_t" name="boot_nonce">Random number the robot drew at boot (never 0); the station must quote it in CS_SESSION_OPEN. The station: 0.</field>
@@ -153,13 +136,21 @@
       <field type="uint32_t" name="rx_can_gaps">CAN FD frames lost to sequence gaps of their source, count.</field>
       <field type="uint32_t" name="rx_streams_full">Signed packets of a new stream refused because the stream table was full, count.</field>
       <field type="uint32_t" name="fixes_rejected">Robot: UWB fixes its estimator rejected (innovation gate); station: target fixes rejected for any reason (unsigned, bad signature, replayed, stale, implausible, wrong sender), count.</field>
+      <field type="uint16_t" name="cpu_load" units="d%">Robot: control-loop CPU load, decipercent (0..1000 = 0..100 %); station: 0.</field>
     </message>
     <message id="42107" name="CS_SESSION_OPEN">
       <description>Station to one robot: opens a session of the robot's present boot (it quotes the boot nonce of the robot's CS_LINK_STATUS) and gives the robot the station's clock. Signed; the robot arms only on this message with arm = 1. Packets signed before it are refused afterwards.</description>
-      <field type="uint64_t" name="station_time_us" units="us">Station time when sent, microseconds: the clock of CS_VELOCITY_CMD.station_time_us, from which the robot judges a command's age.</field>
+      <field type="uint64_t" name="station_time_us" units="us">Station time when sent, microseconds: the clock of CS_VELOCITY_BROADCAST.station_time_us, from which the robot judges a command's age.</field>
       <field type="uint32_t" name="boot_nonce">The boot nonce of the robot's CS_LINK_STATUS; a robot refuses any other value.</field>
       <field type="uint8_t" name="target_system">System id of the robot.</field>
       <field type="uint8_t" name="arm">1: open the session and arm; 0: open it disarmed (parameters and commands accepted, motors off).</field>
+    </message>
+    <message id="42108" name="CS_VELOCITY_BROADCAST">
+      <description>Broadcast velocity command from the station: one global-frame velocity per robot of a cluster of up to 32 robots (system ids 1..32), in fixed point. The robot with system id k reads elements 2(k-1) (east) and 2(k-1)+1 (north) when bit k-1 of robot_mask is set. The elements above the highest id in the mask are zero, so MAVLink 2 trims them from the wire: a cluster with ids 1..N costs at most 14 + 4 N payload bytes. Replaces CS_VELOCITY_CMD (id 42101: four robots, float; retired, the id is not reused).</description>
+      <field type="uint64_t" name="station_time_us" units="us">Station time when the command was computed, microseconds (station clock; in HIL lockstep: simulated time); a robot refuses a command older than CMD_MAX_AGE on its estimate of this clock.</field>
+      <field type="uint32_t" name="robot_mask" display="bitmask">Bit k-1 set: the elements of the robot with system id k hold its command; a robot whose bit is clear takes nothing from this message.</field>
+      <field type="uint16_t" name="seq">Command sequence number, count, increases by 1 per command and wraps at 65535.</field>
+      <field type="int16_t[64]" name="velocity_mmps" units="mm/s">Commanded global velocities, millimetres per second (resolution 1 mm/s, range -32.768 to 32.767 m/s): element 2(k-1) is the x (east) and element 2(k-1)+1 the y (north) velocity of the robot with system id k.</field>
     </message>
   </messages>
 </mavlink>

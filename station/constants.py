@@ -12,6 +12,7 @@ Raises ``ProtocolFilesError`` at import when the files are missing or malformed 
 
 from __future__ import annotations
 
+import math
 import tomllib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -21,11 +22,11 @@ from typing import Any
 from station.validation import Table, ValidationError
 
 __all__ = [
-    "CAN_PRIORITY", "CONTROL_PERIOD_US", "CONTROL_PERIOD_S", "CONTROL_RATE_HZ", "MAX_COMMANDED_ROBOTS",
-    "OBSTACLE_LIST_CAPACITY", "POSITIONING_COMPONENT_ID", "POSITIONING_SYSTEM_ID", "PROTOCOL_DIR", "ROBOT",
-    "ROBOT_STATUS", "STATION_COMPONENT_ID", "STATION_RATE_HZ", "STATION_SYSTEM_ID", "STATUS_ARMED",
-    "STATUS_ESTIMATOR_DEGRADED", "STATUS_FAILSAFE", "STATUS_INSIDE_COLLISION_RADIUS", "ProtocolFilesError",
-    "RobotModel", "can_priority", "find_protocol_dir",
+    "CAN_PRIORITY", "CONTROL_PERIOD_US", "CONTROL_PERIOD_S", "CONTROL_RATE_HZ", "HEADING_UNIT_RAD",
+    "MAX_COMMANDED_ROBOTS", "OBSTACLE_LIST_CAPACITY", "POSITIONING_COMPONENT_ID", "POSITIONING_SYSTEM_ID",
+    "PROTOCOL_DIR", "ROBOT", "ROBOT_STATUS", "STATION_COMPONENT_ID", "STATION_RATE_HZ", "STATION_SYSTEM_ID",
+    "STATUS_ARMED", "STATUS_ESTIMATOR_DEGRADED", "STATUS_FAILSAFE", "STATUS_INSIDE_COLLISION_RADIUS",
+    "ProtocolFilesError", "RobotModel", "VELOCITY_UNIT_MPS", "can_priority", "find_protocol_dir",
 ]
 
 
@@ -95,8 +96,9 @@ def _read_constants(path: Path) -> dict[str, Any]:
     return out
 
 
-def _read_enums(path: Path) -> tuple[dict[str, dict[str, int]], dict[str, str]]:
-    """The CS_* enums of the dialect ({enum: {entry: value}}) and each message field's type ({MSG.field: type})."""
+def _read_enums(path: Path) -> tuple[dict[str, dict[str, int]], dict[str, str], dict[str, str]]:
+    """The CS_* enums of the dialect ({enum: {entry: value}}), each message field's type ({MSG.field: type}) and
+    each field's units ({MSG.field: units}, only for fields that have them)."""
     try:
         root = ET.parse(path).getroot()
     except (OSError, ET.ParseError) as exc:
@@ -105,7 +107,9 @@ def _read_enums(path: Path) -> tuple[dict[str, dict[str, int]], dict[str, str]]:
              for e in root.iter("enum")}
     types = {f"{m.get('name')}.{f.get('name')}": f.get("type", "") for m in root.iter("message")
              for f in m.iter("field")}
-    return enums, types
+    units = {f"{m.get('name')}.{f.get('name')}": f.get("units", "") for m in root.iter("message")
+             for f in m.iter("field") if f.get("units")}
+    return enums, types, units
 
 
 def _enum(enums: dict[str, dict[str, int]], enum: str, entry: str, path: Path) -> int:
@@ -122,6 +126,26 @@ def _array_length(types: dict[str, str], field: str, path: Path) -> int:
     return int(kind[kind.index("[") + 1:-1])
 
 
+# SI value of one count of a fixed-point field, by its MAVLink units (the dialect's units attribute).
+_FIXED_POINT_UNITS = {"mm/s": 1e-3, "cm/s": 1e-2, "cdeg": math.pi / 18000.0, "mm": 1e-3, "cm": 1e-2}
+
+
+def _unit_scale(units: dict[str, str], field: str, path: Path) -> float:
+    unit = units.get(field, "")
+    if unit not in _FIXED_POINT_UNITS:
+        raise ProtocolFilesError(f"{path}: {field} has units {unit!r}, not a fixed-point unit the code converts "
+                                 f"({', '.join(_FIXED_POINT_UNITS)})")
+    return _FIXED_POINT_UNITS[unit]
+
+
+def _integer_bits(types: dict[str, str], field: str, path: Path) -> int:
+    kind = types.get(field, "")
+    bits = {"uint8_t": 8, "uint16_t": 16, "uint32_t": 32, "uint64_t": 64}.get(kind)
+    if bits is None:
+        raise ProtocolFilesError(f"{path}: {field} is not an unsigned integer field (got {kind!r})")
+    return bits
+
+
 def _checked_constants(path: Path) -> dict[str, Any]:
     try:
         return _read_constants(path)
@@ -132,7 +156,7 @@ def _checked_constants(path: Path) -> dict[str, Any]:
 PROTOCOL_DIR = find_protocol_dir()
 _CONSTANTS = _checked_constants(PROTOCOL_DIR / "constants.toml")
 _XML = PROTOCOL_DIR / "clusterspace.xml"
-_ENUMS, _FIELD_TYPES = _read_enums(_XML)
+_ENUMS, _FIELD_TYPES, _FIELD_UNITS = _read_enums(_XML)
 
 CONTROL_PERIOD_US: int = _CONSTANTS["control_period_us"]
 CONTROL_PERIOD_S: float = CONTROL_PERIOD_US / 1e6
@@ -140,7 +164,12 @@ CONTROL_RATE_HZ: int = 1_000_000 // CONTROL_PERIOD_US
 STATION_RATE_HZ: int = _CONSTANTS["station_rate_hz"]
 ROBOT: RobotModel = _CONSTANTS["robot"]
 OBSTACLE_LIST_CAPACITY: int = _CONSTANTS["obstacle_list_capacity"]
-MAX_COMMANDED_ROBOTS: int = _array_length(_FIELD_TYPES, "CS_VELOCITY_CMD.xdot_mps", _XML)
+# The velocity broadcast: two elements (east, north) per robot, a mask bit per robot; robot k is system id k.
+MAX_COMMANDED_ROBOTS: int = _array_length(_FIELD_TYPES, "CS_VELOCITY_BROADCAST.velocity_mmps", _XML) // 2
+if MAX_COMMANDED_ROBOTS != _integer_bits(_FIELD_TYPES, "CS_VELOCITY_BROADCAST.robot_mask", _XML):
+    raise ProtocolFilesError(f"{_XML}: CS_VELOCITY_BROADCAST: robot_mask must have one bit per robot of velocity_mmps")
+VELOCITY_UNIT_MPS: float = _unit_scale(_FIELD_UNITS, "CS_VELOCITY_BROADCAST.velocity_mmps", _XML)
+HEADING_UNIT_RAD: float = _unit_scale(_FIELD_UNITS, "CS_ROBOT_STATE.heading_cdeg", _XML)
 
 ROBOT_STATUS: dict[str, int] = {k.removeprefix("CS_ROBOT_STATUS_"): v for k, v in _ENUMS["CS_ROBOT_STATUS"].items()}
 STATUS_FAILSAFE: int = _enum(_ENUMS, "CS_ROBOT_STATUS", "FAILSAFE", _XML)

@@ -12,11 +12,12 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from station.constants import STATUS_ARMED
+from station.constants import HEADING_UNIT_RAD, STATUS_ARMED
 
 __all__ = ["ARM_STATES", "LINK_STATUS_COUNTERS", "RobotStatus", "RobotTrack"]
 
 MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAX_HEADING_CDEG = 18000  # CS_ROBOT_STATE.heading_cdeg: a heading in [-180, 180] degrees
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_TEMPORARILY_REJECTED = 1
 MAV_RESULT_UNSUPPORTED = 3
@@ -33,8 +34,9 @@ class RobotStatus:
     """Snapshot of one robot for the status line and the HIL report.
 
     pose: (x_m, y_m, heading_rad) of its last CS_ROBOT_STATE or None. age_s: station time since it was last
-    heard (inf if never). status_flags: CS_ROBOT_STATUS bits. rx_rejected: the robot's own reject counters
-    (crc, unsigned, bad signature, replayed) as it last reported them.
+    heard (inf if never). status_flags: CS_ROBOT_STATUS bits. robot_time_us: the robot's clock in its last
+    CS_LINK_STATUS. rx_rejected: the robot's own reject counters (crc, unsigned, bad signature, replayed) as its
+    last CS_LINK_STATUS reported them (link_status: every counter of it; cpu_load_dpct its load).
     """
 
     robot_id: int
@@ -50,6 +52,7 @@ class RobotStatus:
     rx_rejected: dict[str, int]
     link_status: dict[str, int] = field(default_factory=dict)
     reboots: int = 0
+    cpu_load_dpct: int = 0
 
 
 # CS_LINK_STATUS counters reported per robot (RobotStatus.link_status keys are these names).
@@ -79,6 +82,7 @@ class RobotTrack:
     session_nonce: int = 0  # the boot nonce the last CS_SESSION_OPEN quoted
     link_status: dict[str, int] = field(default_factory=dict)
     reboots: int = 0
+    cpu_load_dpct: int = 0
 
     def update_link_status(self, msg: Any) -> bool:
         """Take a CS_LINK_STATUS; True when its boot nonce differs from the one known (the robot rebooted: it is
@@ -87,6 +91,11 @@ class RobotTrack:
         rebooted = self.boot_nonce != 0 and nonce != self.boot_nonce
         self.boot_nonce = nonce
         self.link_status = {name: int(getattr(msg, name)) for name in LINK_STATUS_COUNTERS}
+        self.rx_rejected = {"crc": self.link_status["rx_crc_errors"], "unsigned": self.link_status["rx_unsigned"],
+                            "bad_signature": self.link_status["rx_bad_signature"],
+                            "replayed": self.link_status["rx_replayed"]}
+        self.robot_time_us = int(msg.time_us)
+        self.cpu_load_dpct = int(msg.cpu_load)
         if rebooted:
             self.reboots += 1
             self.arm_state, self.arm_attempts, self.arm_sent_s = "unknown", 0, -math.inf
@@ -94,19 +103,18 @@ class RobotTrack:
         return rebooted
 
     def update_state(self, t_s: float, msg: Any) -> bool:
-        """Take a CS_ROBOT_STATE received at station time t_s; False (and counted) when its pose is not finite."""
-        pose = (float(msg.x_m), float(msg.y_m), float(msg.heading_rad))
-        if not all(math.isfinite(v) for v in pose):
+        """Take a CS_ROBOT_STATE received at station time t_s; False (and counted) when its pose is not finite (a
+        heading outside [-18000, 18000] cdeg: the robot's INT16_MIN for a heading it does not know)."""
+        heading_cdeg = int(msg.heading_cdeg)
+        pose = (float(msg.x_m), float(msg.y_m), heading_cdeg * HEADING_UNIT_RAD)
+        if not all(math.isfinite(v) for v in pose) or abs(heading_cdeg) > MAX_HEADING_CDEG:
             self.invalid_states += 1
             return False
         self.pose = pose
         self.last_rx_s = t_s
-        self.robot_time_us = int(msg.time_us)
         self.status_flags = int(msg.status)
         self.cmd_seq = int(msg.cmd_seq)
         self.states_received += 1
-        self.rx_rejected = {"crc": int(msg.rx_crc_errors), "unsigned": int(msg.rx_unsigned),
-                            "bad_signature": int(msg.rx_bad_signature), "replayed": int(msg.rx_replayed)}
         armed_bit = bool(self.status_flags & STATUS_ARMED)
         if armed_bit:
             self.seen_armed_bit = True
@@ -161,4 +169,5 @@ class RobotTrack:
             robot_time_us=self.robot_time_us, status_flags=self.status_flags, cmd_seq=self.cmd_seq,
             arm_state=self.arm_state, states_received=self.states_received, invalid_states=self.invalid_states,
             rx_rejected=dict(self.rx_rejected), link_status=dict(self.link_status), reboots=self.reboots,
+            cpu_load_dpct=self.cpu_load_dpct,
         )

@@ -4,11 +4,11 @@ One cycle(): drain the link (bounded) -> robot states (CS_ROBOT_STATE), robot li
 (CS_LINK_STATUS) and the target fix (CS_TARGET_FIX from the positioning system, system id 250, signed with its own
 key; a fix whose signing time is more than fix_max_age_s behind the station's signing clock or fix_max_ahead_s
 ahead of it is stale, one from another sender is refused, the tracker refuses implausible ones: all counted) ->
-ClusterStation.step -> one signed CS_VELOCITY_CMD broadcast; the obstacle list (CS_OBSTACLE: the target with the
-mission's R, r, then the mission's static obstacles) at obstacle_rate_hz; HEARTBEAT at heartbeat_rate_hz, and the
-station's own CS_LINK_STATUS into its .tlog; arming of each robot once its boot nonce is heard: a CS_SESSION_OPEN
-quoting it (the robot arms only on that), followed by robot_params as PARAM_SETs. A robot that reports a new boot
-nonce rebooted: its session is opened again.
+ClusterStation.step -> one signed CS_VELOCITY_BROADCAST for the whole cluster; the obstacle list (CS_OBSTACLE: the
+target with the mission's R, r, then the mission's static obstacles) at obstacle_rate_hz; HEARTBEAT at
+heartbeat_rate_hz, and the station's own CS_LINK_STATUS into its .tlog; arming of each robot once its boot nonce is
+heard: a CS_SESSION_OPEN quoting it (the robot arms only on that), followed by robot_params as PARAM_SETs. A robot
+that reports a new boot nonce rebooted: its session is opened again.
 
 A robot silent for more than silent_after_s pauses the mission: every robot is commanded zero from that cycle on
 and one message says which robot and why. When it reports again, is armed again (a rebooted robot boots disarmed:
@@ -164,7 +164,8 @@ class StationRuntime:
     """The station loop for one mission over one link (see the module docstring).
 
     robot_ids: the MAVLink system ids of robots 1..N of the cluster, N the mission's robot count (default
-    1..N; distinct, and within what the command message carries: station.command_pack, 1..4 with CS_VELOCITY_CMD).
+    1..N; distinct, and within what the command message carries: station.command_pack, 1..32 with
+    CS_VELOCITY_BROADCAST).
     log: called with each operator message (default: the "station.runtime" logger).
     robot_params: firmware parameters (name -> value) sent to every robot after each opening of its session (so a
     rebooted robot gets them again). The link is used, not owned: the caller closes it. Raises ValueError for bad
@@ -456,7 +457,7 @@ class StationRuntime:
         self.link.log_only(self._mav.MAVLink_cs_link_status_message(
             _time_us(t), 0, 0, c.rx_crc_errors, c.rx_unsigned_rejected, c.rx_bad_signature, c.rx_replayed,
             st.fixes_rejected.get("stale", 0), c.rx_too_old, c.rx_unknown_msgid, c.rx_bad_flags, c.rx_bad_length,
-            c.can_lost_frames, c.rx_streams_full, st.fixes_rejected_total))
+            c.can_lost_frames, c.rx_streams_full, st.fixes_rejected_total, 0))
 
     def _hold(self, t: float, phase: str, fault: str | None, fix: tuple[float, float] | None) -> None:
         """Robots commanded zero; the tracker still takes the fix."""

@@ -30,6 +30,12 @@
 /// Builds the 29-bit identifier (with CS_CAN_EFF_FLAG). Fields are masked to their widths.
 uint32_t cs_canfd_make_id(uint8_t priority, bool start, uint8_t count, uint8_t node_id, uint8_t seq);
 
+/// Source node id (bits 15..8) of a frame identifier of this layout (29-bit, protocol 1), 0 for any other frame.
+static inline uint8_t cs_canfd_source_node(uint32_t can_id) {
+    const bool stream = (can_id & CS_CAN_EFF_FLAG) != 0u && ((can_id >> 24) & 0x3u) == CS_CANFD_PROTOCOL_MAVLINK;
+    return stream ? (uint8_t)((can_id >> 8) & 0xFFu) : 0u;
+}
+
 /// Smallest valid CAN FD data length >= count (count <= 64); 64 for larger counts.
 uint8_t cs_canfd_dlc_len(size_t count);
 

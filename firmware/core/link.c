@@ -22,6 +22,8 @@ int cs_link_init(cs_link_t *link, const cs_link_config_t *cfg, const cs_hal_t *i
         .unsigned_msgids = g_unsigned_ids,
         .unsigned_count = sizeof g_unsigned_ids / sizeof g_unsigned_ids[0],
         .new_stream_window_10us = 0u,
+        .ignore_sysid_first = 1u, /* robots do not listen to robots (link.h) */
+        .ignore_sysid_last = (uint8_t)CS_LINK_MAX_ROBOT_ID,
     };
     cs_mav_tx_cfg_t tx_cfg = {
         .system_id = cfg->system_id,
@@ -140,10 +142,6 @@ static int send_param(cs_link_t *link, const cs_robot_t *robot, size_t index, ui
     return send_msg(link, MAVLINK_MSG_ID_PARAM_VALUE, &pv, sizeof pv, now_us);
 }
 
-static uint16_t sat16(uint32_t value) {
-    return value > 0xFFFFu ? (uint16_t)(value & 0xFFFFu) : (uint16_t)value;
-}
-
 uint16_t cs_link_status_bits(const cs_link_t *link, uint32_t robot_flags) {
     uint16_t bits = 0u;
     bits |= (robot_flags & CS_ROBOT_FLAG_FAILSAFE) != 0u ? (uint16_t)CS_ROBOT_STATUS_FAILSAFE : 0u;
@@ -155,26 +153,26 @@ uint16_t cs_link_status_bits(const cs_link_t *link, uint32_t robot_flags) {
     return bits;
 }
 
+/* Heading in CS_ROBOT_STATE's centidegrees, rounded; a heading that is not finite is sent as INT16_MIN (outside
+   (-18000, 18000]), which the station refuses as it refuses a non-finite position. */
+static int16_t heading_counts(float heading_rad) {
+    if (!cs_is_finite_f(heading_rad)) {
+        return INT16_MIN;
+    }
+    const float counts = cs_clamp_f(heading_rad / CS_HEADING_UNIT_RAD, -18000.0f, 18000.0f);
+    return (int16_t)(counts >= 0.0f ? counts + 0.5f : counts - 0.5f);
+}
+
 static int send_state(cs_link_t *link, const cs_robot_t *robot, uint64_t now_us) {
     cs_robot_status_t st;
     cs_robot_status(robot, &st);
     mavlink_cs_robot_state_t m;
     memset(&m, 0, sizeof m);
-    m.time_us = now_us;
     m.x_m = st.x_m;
     m.y_m = st.y_m;
-    m.heading_rad = st.heading_rad;
-    m.v_mps = st.v_mps;
-    m.omega_radps = st.omega_radps;
-    m.wheel_left_radps = st.wheel_left_radps;
-    m.wheel_right_radps = st.wheel_right_radps;
+    m.heading_cdeg = heading_counts(st.heading_rad);
     m.status = cs_link_status_bits(link, st.flags);
     m.cmd_seq = link->cmd_seq;
-    m.rx_crc_errors = sat16(link->rx.counters.crc_errors);
-    m.rx_unsigned = sat16(link->rx.counters.unsigned_rejected);
-    m.rx_bad_signature = sat16(link->rx.counters.bad_signature);
-    m.rx_replayed = sat16(link->rx.counters.replayed);
-    m.cpu_load = link->cpu_load_dpct;
     return send_msg(link, MAVLINK_MSG_ID_CS_ROBOT_STATE, &m, sizeof m, now_us);
 }
 
@@ -202,6 +200,7 @@ void cs_link_status_message(const cs_link_t *link, const cs_robot_t *robot, uint
     cs_robot_status_t rs;
     cs_robot_status(robot, &rs);
     st->fixes_rejected = rs.uwb_rejected;
+    st->cpu_load = link->cpu_load_dpct;
 }
 
 static int send_link_status(cs_link_t *link, const cs_robot_t *robot, uint64_t now_us) {
@@ -251,9 +250,17 @@ int cs_link_service(cs_link_t *link, const cs_robot_t *robot, uint64_t now_us, u
     }
     if ((due_mask & CS_LINK_DUE_HEARTBEAT) != 0u) {
         sent += send_heartbeat(link, robot, now_us);
+        /* CS_LINK_STATUS with every LSTAT_PERIOD-th heartbeat: diagnostics may go slower than the heartbeat on a
+           crowded radio (the link budget); a changed session or boot goes out at once (status_due). */
+        const float period = cs_param(cs_robot_params(robot), CS_PARAM_LSTAT_PERIOD) + 0.5f;
+        link->heartbeats_since_status++;
+        if (link->heartbeats_since_status >= (uint32_t)period) {
+            link->status_due = true;
+        }
     }
-    if ((due_mask & CS_LINK_DUE_HEARTBEAT) != 0u || link->status_due) {
+    if (link->status_due) {
         sent += send_link_status(link, robot, now_us);
+        link->heartbeats_since_status = 0u;
     }
     return sent;
 }
@@ -261,25 +268,22 @@ int cs_link_service(cs_link_t *link, const cs_robot_t *robot, uint64_t now_us, u
 /* ---------- receiving ---------- */
 
 static void on_velocity(cs_link_t *link, cs_robot_t *robot, const mavlink_message_t *msg, uint64_t now_us) {
-    mavlink_cs_velocity_cmd_t cmd;
-    mavlink_msg_cs_velocity_cmd_decode(msg, &cmd);
-    const size_t element = (size_t)link->cfg.system_id - 1u;
-    if (cmd.robot_count > CS_LINK_MAX_ROBOT_ID) {
-        link->counters.commands_invalid++;
-    } else if (element >= cmd.robot_count) {
+    mavlink_cs_velocity_broadcast_t cmd;
+    mavlink_msg_cs_velocity_broadcast_decode(msg, &cmd);
+    const size_t slot = (size_t)link->cfg.system_id - 1u; /* robot k: bit k-1, elements 2(k-1) and 2(k-1)+1 */
+    if ((cmd.robot_mask & (UINT32_C(1) << slot)) == 0u) {
         link->counters.not_for_us++;
     } else if (!link->armed) {
         link->counters.commands_disarmed++;
-    } else if (!cs_is_finite_f(cmd.xdot_mps[element]) || !cs_is_finite_f(cmd.ydot_mps[element])) {
-        link->counters.commands_invalid++; /* before the age check: a refused command must not move the clock */
     } else {
+        const float xdot_mps = (float)cmd.velocity_mmps[2u * slot] * CS_VELOCITY_UNIT_MPS;
+        const float ydot_mps = (float)cmd.velocity_mmps[2u * slot + 1u] * CS_VELOCITY_UNIT_MPS;
         const float max_age_s = cs_param(cs_robot_params(robot), CS_PARAM_CMD_MAX_AGE);
         const int fresh = cs_session_take_command(&link->session, cmd.station_time_us, now_us,
                                                   (uint64_t)(max_age_s * 1e6f));
         if (fresh == CS_ERR_REJECTED) {
             link->counters.stale_commands++;
-        } else if (fresh != CS_OK ||
-                   cs_robot_set_command(robot, cmd.xdot_mps[element], cmd.ydot_mps[element], now_us) != CS_OK) {
+        } else if (fresh != CS_OK || cs_robot_set_command(robot, xdot_mps, ydot_mps, now_us) != CS_OK) {
             link->counters.commands_invalid++;
         } else {
             link->cmd_seq = cmd.seq;
@@ -455,7 +459,7 @@ static void dispatch(cs_link_t *link, cs_robot_t *robot, const mavlink_message_t
         return;
     }
     switch (msg->msgid) {
-    case MAVLINK_MSG_ID_CS_VELOCITY_CMD:
+    case MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST:
         on_velocity(link, robot, msg, now_us);
         break;
     case MAVLINK_MSG_ID_CS_OBSTACLE:
@@ -512,6 +516,11 @@ int cs_link_radio_input(cs_link_t *link, cs_robot_t *robot, const uint8_t *bytes
 int cs_link_can_input(cs_link_t *link, cs_robot_t *robot, const cs_canfd_frame_t *frame, uint64_t now_us) {
     if (link == NULL || robot == NULL || frame == NULL) {
         return CS_ERR_ARGUMENT;
+    }
+    const uint8_t node = cs_canfd_source_node(frame->can_id);
+    if (node >= 1u && node <= CS_LINK_MAX_ROBOT_ID) {
+        link->counters.other_robot_frames++; /* an acceptance filter: robots do not listen to robots */
+        return 0;
     }
     cs_canfd_chunk_t chunk;
     if (cs_canfd_rx_accept(&link->can_rx, frame, &chunk) != 1) {

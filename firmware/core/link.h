@@ -1,7 +1,12 @@
 /// clusterspace firmware: the robot's MAVLink link to the station, over the radio byte stream and/or CAN FD.
 ///
 /// Receive: bytes (cs_link_radio_input) or CAN frames (cs_link_can_input, reassembled per source by canfd_stream)
-/// go through one cs_mav_rx_t (framing that resynchronises, the signing policy; mav_codec.h). Signing policy with a
+/// go through one cs_mav_rx_t (framing that resynchronises, the signing policy; mav_codec.h). Robots do not listen
+/// to robots: packets from system ids 1..CS_LINK_MAX_ROBOT_ID (the other robots' telemetry on a shared radio or
+/// bus, or this robot's own echo) are dropped after their CRC and before any signature work (counted in the rx
+/// counters' ignored_sysid), and so are CAN frames from those node ids before reassembly (other_robot_frames): a
+/// cluster of any size costs each robot only the station's traffic, and other robots never take stream-table or
+/// reassembly entries the station needs. Signing policy with a
 /// key: every packet must be signed (good signature, timestamp increasing per stream) except HEARTBEAT, which may
 /// come unsigned and changes nothing. Without a key (insecure mode) everything with a good CRC is taken.
 /// Sessions (session.h): the robot acts only on commands of a session opened since its boot. Until a CS_SESSION_OPEN
@@ -11,10 +16,11 @@
 /// before it are refused from then on (too_old), so no recording made before it moves the robot; afterwards the
 /// robot signs on the station's time base (its signing timestamp plus the elapsed time: MAVLink's epoch when the
 /// station signs on it). Accepted messages of the session are dispatched at once:
-/// - CS_VELOCITY_CMD: element (system_id - 1) goes to cs_robot_set_command when the robot is armed, the element
-///   exists (robot_count > system_id - 1) and the command is fresh: made (station_time_us) at most CMD_MAX_AGE
-///   before the robot's estimate of the station's clock, else it is counted stale. The accepted seq is reported as
-///   cmd_seq. The robot's own watchdog (WD_TIMEOUT, 0.5 s) does the rest: no valid command for that long, motors
+/// - CS_VELOCITY_BROADCAST: the robot's slot is its system id k: when bit k-1 of robot_mask is set, elements 2(k-1)
+///   and 2(k-1)+1 of velocity_mmps (east, north, CS_VELOCITY_UNIT_MPS per count) go to cs_robot_set_command if the
+///   robot is armed and the command is fresh: made (station_time_us) at most CMD_MAX_AGE before the robot's
+///   estimate of the station's clock, else it is counted stale. A clear bit: not for this robot. The accepted seq
+///   is reported as cmd_seq. The robot's own watchdog (WD_TIMEOUT, 0.5 s) does the rest: no valid command for that long, motors
 ///   to zero and failsafe.
 /// - CS_OBSTACLE: entries with the same station_time_us are gathered; when entries 0..count-1 are all there the list
 ///   replaces the robot's (count 0: empty list). A newer station_time_us restarts the gathering; entries of a list
@@ -27,8 +33,9 @@
 ///   MAV_RESULT_UNSUPPORTED. Each gets a COMMAND_ACK, as does a CS_SESSION_OPEN (command MAV_CMD_COMPONENT_ARM_DISARM).
 /// Robots boot disarmed: velocity commands are ignored (counted) until armed.
 /// Send (cs_link_service, once per control tick): queued COMMAND_ACKs, then at most CS_LINK_PARAMS_PER_SERVICE
-/// PARAM_VALUEs, then CS_ROBOT_STATE and HEARTBEAT when the caller says they are due (TELEM_HZ and 1 Hz from the
-/// scheduler), CS_LINK_STATUS with the heartbeat, on the first service and after each opening. Everything sent is
+/// PARAM_VALUEs, then CS_ROBOT_STATE (position, heading, status bits, cmd_seq) and HEARTBEAT when the caller says
+/// they are due (TELEM_HZ and 1 Hz from the scheduler), CS_LINK_STATUS (every drop counter, the session, the CPU
+/// load) with every LSTAT_PERIOD-th heartbeat, on the first service and after each opening. Everything sent is
 /// signed when a key is set, with the timestamp max(timestamp_base + now / 10 us, newest timestamp accepted + 1)
 /// (MAVLink's rule for a system without a clock), and goes to the radio and/or CAN through the port's cs_hal_t
 /// (radio_write, can_write). The link counts what the port accepted (the HIL lockstep totals) and what it refused.
@@ -44,7 +51,7 @@
 #include "session.h"
 
 #define CS_LINK_COMPONENT_ID 1u          ///< MAV_COMP_ID_AUTOPILOT1.
-#define CS_LINK_MAX_ROBOT_ID 4u          ///< CS_VELOCITY_CMD has elements for robots 1..4.
+#define CS_LINK_MAX_ROBOT_ID CS_MAX_COMMANDED_ROBOTS  ///< CS_VELOCITY_BROADCAST carries robots 1..32.
 #define CS_LINK_PARAMS_PER_SERVICE 4u    ///< PARAM_VALUEs sent per cs_link_service call at most.
 #define CS_LINK_ACK_QUEUE 4u             ///< COMMAND_ACKs waiting to be sent.
 /// CAN sources reassembled at once (the station, the other robots): frames of canfd_stream source entries beyond
@@ -64,17 +71,18 @@ typedef struct {
 } cs_link_config_t;
 
 typedef struct {
-    uint32_t commands_accepted;   ///< CS_VELOCITY_CMDs given to the robot.
-    uint32_t commands_disarmed;   ///< CS_VELOCITY_CMDs ignored because the robot was disarmed.
+    uint32_t commands_accepted;   ///< CS_VELOCITY_BROADCASTs whose command was given to the robot.
+    uint32_t commands_disarmed;   ///< CS_VELOCITY_BROADCASTs ignored because the robot was disarmed.
     uint32_t commands_invalid;    ///< Messages refused for their content (non-finite, bad index or count...).
     uint32_t not_for_us;          ///< Messages for another robot or without an element for this one.
     uint32_t params_rejected;     ///< PARAM_SETs refused (unknown name, out of range, rule broken).
     uint32_t obstacle_lists;      ///< Complete obstacle lists given to the robot.
     uint32_t ignored;             ///< Accepted messages the robot has no use for.
     uint32_t no_session;          ///< Messages dropped because no session of this boot was open (or a wrong nonce).
-    uint32_t stale_commands;      ///< CS_VELOCITY_CMDs older than CMD_MAX_AGE.
+    uint32_t stale_commands;      ///< CS_VELOCITY_BROADCASTs older than CMD_MAX_AGE.
     uint32_t arm_refused;         ///< COMMAND_LONG arm requests refused (arming needs CS_SESSION_OPEN).
     uint32_t can_sources_full;    ///< CAN frames dropped: more sources than CS_LINK_CAN_PARSERS.
+    uint32_t other_robot_frames;  ///< CAN frames from robot node ids (1..CS_LINK_MAX_ROBOT_ID), not reassembled.
     uint32_t tx_packets;          ///< Packets handed to the port.
     uint32_t tx_dropped;          ///< Packets the port refused (queue full or error), not sent.
     uint32_t radio_tx_bytes;      ///< Bytes the port's radio_write accepted so far (wraps).
@@ -93,6 +101,7 @@ typedef struct {
     cs_session_t session;
     bool armed;
     bool status_due;              ///< CS_LINK_STATUS goes out at the next service.
+    uint32_t heartbeats_since_status;  ///< Heartbeats sent since the last CS_LINK_STATUS (LSTAT_PERIOD).
     uint16_t cmd_seq;
     uint16_t cpu_load_dpct;
     uint32_t params_pending;      ///< Bit i: PARAM_VALUE of parameter i is due.
@@ -122,8 +131,8 @@ int cs_link_radio_input(cs_link_t *link, cs_robot_t *robot, const uint8_t *bytes
 int cs_link_can_input(cs_link_t *link, cs_robot_t *robot, const cs_canfd_frame_t *frame, uint64_t now_us);
 
 /// Sends what is due at HAL time now_us: queued acks, up to CS_LINK_PARAMS_PER_SERVICE parameter values, then
-/// CS_ROBOT_STATE and HEARTBEAT (with CS_LINK_STATUS) when due_mask has CS_LINK_DUE_TELEMETRY /
-/// CS_LINK_DUE_HEARTBEAT, and CS_LINK_STATUS when it is due on its own (first service, a session opened).
+/// CS_ROBOT_STATE and HEARTBEAT when due_mask has CS_LINK_DUE_TELEMETRY / CS_LINK_DUE_HEARTBEAT, CS_LINK_STATUS
+/// with every LSTAT_PERIOD-th heartbeat and when it is due on its own (first service, a session opened).
 /// Returns the number of packets sent (>= 0) or CS_ERR_ARGUMENT for NULL.
 int cs_link_service(cs_link_t *link, const cs_robot_t *robot, uint64_t now_us, uint32_t due_mask);
 
@@ -131,7 +140,8 @@ int cs_link_service(cs_link_t *link, const cs_robot_t *robot, uint64_t now_us, u
 void cs_link_set_cpu_load(cs_link_t *link, uint32_t load_dpct);
 
 /// Fills st with the link's CS_LINK_STATUS at HAL time now_us (counters since boot, the session, the boot nonce;
-/// fixes_rejected is the robot's own count of gated UWB fixes). Does nothing for NULL.
+/// fixes_rejected is the robot's own count of gated UWB fixes; cpu_load the last cs_link_set_cpu_load). Does
+/// nothing for NULL.
 void cs_link_status_message(const cs_link_t *link, const cs_robot_t *robot, uint64_t now_us,
                             mavlink_cs_link_status_t *st);
 

@@ -13,7 +13,8 @@ void cs_mav_parser_reset(cs_mav_parser_t *parser) {
 
 int cs_mav_rx_init(cs_mav_rx_t *rx, const cs_mav_rx_cfg_t *cfg) {
     if (rx == NULL || cfg == NULL || (cfg->unsigned_count > 0u && cfg->unsigned_msgids == NULL) ||
-        cfg->unsigned_count > CS_MAV_MAX_UNSIGNED_IDS) {
+        cfg->unsigned_count > CS_MAV_MAX_UNSIGNED_IDS || cfg->ignore_sysid_first > cfg->ignore_sysid_last ||
+        (cfg->ignore_sysid_first == 0u && cfg->ignore_sysid_last > 0u)) {
         return CS_ERR_ARGUMENT;
     }
     memset(rx, 0, sizeof(*rx));
@@ -26,6 +27,8 @@ int cs_mav_rx_init(cs_mav_rx_t *rx, const cs_mav_rx_cfg_t *cfg) {
     }
     rx->unsigned_count = cfg->unsigned_count;
     rx->new_stream_window_10us = cfg->new_stream_window_10us;
+    rx->ignore_sysid_first = cfg->ignore_sysid_first;
+    rx->ignore_sysid_last = cfg->ignore_sysid_last;
     return CS_OK;
 }
 
@@ -239,6 +242,13 @@ static int complete(cs_mav_rx_t *rx, cs_mav_parser_t *p, mavlink_message_t *msg)
     build_frame(p, crc, msg);
     const size_t need = p->need;
     const bool is_signed = (msg->incompat_flags & MAVLINK_IFLAG_SIGNED) != 0u;
+    if (rx->ignore_sysid_last > 0u && msg->sysid >= rx->ignore_sysid_first && msg->sysid <= rx->ignore_sysid_last) {
+        rx->counters.ignored_sysid++;
+        /* Its signature block is not checked, so it may hold the start of the next packet: searched again. */
+        p->seen = p->seen > need ? p->seen : need;
+        resync(rx, p, is_signed ? need - MAVLINK_SIGNATURE_BLOCK_LEN : need);
+        return 0;
+    }
     bool ok = true;
     if (rx->signing) {
         if (is_signed) {

@@ -47,6 +47,7 @@ typedef struct {
     uint32_t too_old;            ///< Signed packets with a timestamp below the floor.
     uint32_t streams_full;       ///< Signed packets of a new stream refused because the stream table is full.
     uint32_t junk_bytes;         ///< Bytes outside any frame (no start byte), skipped.
+    uint32_t ignored_sysid;      ///< Frames with a good CRC from a system id the caller ignores (not judged further).
 } cs_mav_rx_counters_t;
 
 typedef struct {
@@ -66,6 +67,10 @@ typedef struct {
     /// A stream not seen before is accepted only if its timestamp is at most this far (10 us units) behind the newest
     /// timestamp accepted on this link (MAVLink's rule uses one minute, 6000000). 0 disables this check.
     uint64_t new_stream_window_10us;
+    /// Frames from system ids ignore_sysid_first..ignore_sysid_last are dropped after their CRC check, before the
+    /// signing policy (counted in ignored_sysid; no signature is computed for them). 0..0: none ignored.
+    uint8_t ignore_sysid_first;
+    uint8_t ignore_sysid_last;
 } cs_mav_rx_cfg_t;
 
 typedef struct {
@@ -74,6 +79,8 @@ typedef struct {
     uint32_t unsigned_msgids[CS_MAV_MAX_UNSIGNED_IDS];
     size_t unsigned_count;
     uint64_t new_stream_window_10us;
+    uint8_t ignore_sysid_first;  ///< System ids ignored (cs_mav_rx_cfg_t); ignore_sysid_last 0: none.
+    uint8_t ignore_sysid_last;
     uint64_t newest_timestamp_10us;
     uint64_t floor_10us;         ///< Signed packets below this timestamp are refused (0: no floor).
     cs_mav_stream_t streams[CS_MAV_MAX_STREAMS];
@@ -106,7 +113,8 @@ void cs_mav_parser_reset(cs_mav_parser_t *parser);
 
 /// Initialises rx from cfg (the key and the id list are copied; cfg may be discarded afterwards). All counters and
 /// the stream table start empty, with no floor. Returns CS_OK, or CS_ERR_ARGUMENT when rx or cfg is NULL, or
-/// unsigned_msgids is NULL with a non-zero count, or the count exceeds CS_MAV_MAX_UNSIGNED_IDS.
+/// unsigned_msgids is NULL with a non-zero count, or the count exceeds CS_MAV_MAX_UNSIGNED_IDS, or the ignored
+/// system ids are not a range (ignore_sysid_first above ignore_sysid_last, or first 0 with last above 0).
 int cs_mav_rx_init(cs_mav_rx_t *rx, const cs_mav_rx_cfg_t *cfg);
 
 /// Starts a new epoch of the link (a session opening): from now on a signed packet with a timestamp below

@@ -31,6 +31,8 @@ static const cs_param_def_t k_defs[CS_PARAM_COUNT] = {
     [CS_PARAM_TELEM_HZ] = {"TELEM_HZ", 1.0f, 50.0f, 10.0f},
     /* Above the radio's queueing delay (tens of ms at 57600 baud), below the watchdog's longest. */
     [CS_PARAM_CMD_MAX_AGE] = {"CMD_MAX_AGE", 0.05f, 1.0f, 0.2f},
+    /* Diagnostics every second by default; 5 s lets 8 robots share a 57600-baud radio (README, link budget). */
+    [CS_PARAM_LSTAT_PERIOD] = {"LSTAT_PERIOD", 1.0f, 60.0f, 1.0f},
 };
 
 void cs_params_init(cs_params_t *params) {

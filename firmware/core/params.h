@@ -40,6 +40,7 @@ typedef enum {
     CS_PARAM_WD_TIMEOUT,     ///< WD_TIMEOUT: command watchdog, s (motors to zero and failsafe after it), at most 1.
     CS_PARAM_TELEM_HZ,       ///< TELEM_HZ: CS_ROBOT_STATE rate, Hz; the period is rounded to whole control ticks.
     CS_PARAM_CMD_MAX_AGE,    ///< CMD_MAX_AGE: velocity commands older than this (station time) are stale, s.
+    CS_PARAM_LSTAT_PERIOD,   ///< LSTAT_PERIOD: CS_LINK_STATUS with every this-many-th heartbeat (1 Hz), s, rounded.
     CS_PARAM_COUNT
 } cs_param_id_t;
 

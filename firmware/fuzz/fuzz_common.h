@@ -174,7 +174,7 @@ static inline void fuzz_check_accepted(fuzz_replay_model_t *m, const mavlink_mes
 /// The rx configuration every harness uses: the vectors' key, HEARTBEAT accepted unsigned, one-minute window.
 static inline void fuzz_rx_init_signed(cs_mav_rx_t *rx) {
     static const uint32_t unsigned_ids[] = {MAVLINK_MSG_ID_HEARTBEAT};
-    const cs_mav_rx_cfg_t cfg = {fuzz_key(), unsigned_ids, 1u, FUZZ_NEW_STREAM_WINDOW_10US};
+    const cs_mav_rx_cfg_t cfg = {fuzz_key(), unsigned_ids, 1u, FUZZ_NEW_STREAM_WINDOW_10US, 0u, 0u};
     FUZZ_CHECK(cs_mav_rx_init(rx, &cfg) == CS_OK);
 }
 

@@ -170,14 +170,14 @@ static void radio_op(dispatch_t *d, const uint8_t *bytes, size_t n) {
 }
 
 static void trusted_op(dispatch_t *d, fuzz_in_t *in) {
-    static const uint32_t kinds[] = {MAVLINK_MSG_ID_CS_VELOCITY_CMD, MAVLINK_MSG_ID_CS_OBSTACLE,
+    static const uint32_t kinds[] = {MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, MAVLINK_MSG_ID_CS_OBSTACLE,
                                      MAVLINK_MSG_ID_PARAM_SET, MAVLINK_MSG_ID_COMMAND_LONG,
                                      MAVLINK_MSG_ID_PARAM_REQUEST_READ, MAVLINK_MSG_ID_COMMAND_LONG,
                                      MAVLINK_MSG_ID_CS_SESSION_OPEN};
     const size_t kind = fuzz_u8(in) % (sizeof kinds / sizeof kinds[0]);
     const uint8_t fix = fuzz_u8(in);
     union {
-        mavlink_cs_velocity_cmd_t velocity;
+        mavlink_cs_velocity_broadcast_t velocity;
         mavlink_cs_obstacle_t obstacle;
         mavlink_param_set_t param_set;
         mavlink_command_long_t command;
@@ -191,7 +191,9 @@ static void trusted_op(dispatch_t *d, fuzz_in_t *in) {
     if ((fix & 0x01u) == 0u) {
         switch (kind) {
         case 0u: {
-            p.velocity.robot_count = (uint8_t)(1u + (fix >> 1) % CS_LINK_MAX_ROBOT_ID);
+            if ((fix & 0x02u) == 0u) {
+                p.velocity.robot_mask |= 1u; /* robot 1's slot: the fuzzed robot's */
+            }
             const uint64_t age_us = (fix & 0x80u) != 0u ? 1000000u : 10000u * ((fix >> 3) & 0xFu);
             const uint64_t now = cs_session_station_now_us(&d->link.session, d->sim.time_us);
             p.velocity.station_time_us = now > age_us ? now - age_us : 0u;
@@ -230,7 +232,7 @@ static void trusted_op(dispatch_t *d, fuzz_in_t *in) {
             break;
         }
     }
-    mavlink_cs_velocity_cmd_t sent_velocity;
+    mavlink_cs_velocity_broadcast_t sent_velocity;
     memcpy(&sent_velocity, p.bytes, sizeof sent_velocity);
     const uint64_t station_now_us = cs_session_station_now_us(&d->link.session, d->sim.time_us);
     const uint32_t commands = d->link.counters.commands_accepted;
@@ -247,8 +249,9 @@ static void trusted_op(dispatch_t *d, fuzz_in_t *in) {
     FUZZ_CHECK(d->link.rx.counters.accepted == accepted + 1u);
     if (d->link.counters.commands_accepted != commands) { /* the stale check held */
         const uint64_t max_age_us = (uint64_t)(cs_param(&d->robot.params, CS_PARAM_CMD_MAX_AGE) * 1e6f);
-        FUZZ_CHECK(kinds[kind] == MAVLINK_MSG_ID_CS_VELOCITY_CMD && d->link.session.open);
+        FUZZ_CHECK(kinds[kind] == MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST && d->link.session.open);
         FUZZ_CHECK(sent_velocity.station_time_us + max_age_us >= station_now_us);
+        FUZZ_CHECK((sent_velocity.robot_mask & 1u) != 0u); /* a robot takes only its own slot */
     }
 }
 

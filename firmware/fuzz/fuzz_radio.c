@@ -105,7 +105,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     radio_state_t s;
     memset(&s, 0, sizeof(s));
     fuzz_rx_init_signed(&s.rx_signed);
-    const cs_mav_rx_cfg_t open_cfg = {NULL, NULL, 0u, 0u};
+    const cs_mav_rx_cfg_t open_cfg = {NULL, NULL, 0u, 0u, 0u, 0u};
     FUZZ_CHECK(cs_mav_rx_init(&s.rx_open, &open_cfg) == CS_OK);
     fuzz_replay_model_init(&s.model);
     gap(&s);

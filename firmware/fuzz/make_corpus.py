@@ -22,7 +22,7 @@ RADIO_RAW, RADIO_PACKET, RADIO_REPLAY, RADIO_GAP = 0, 1, 2, 3
 CAN_RAW, CAN_ID_FRAME, CAN_PACKET, CAN_REPLAY = 0, 1, 2, 3
 D_RADIO, D_CAN, D_TRUSTED, D_REPLAY, D_TICK, D_GAP = 0, 1, 2, 3, 4, 5
 # fuzz_dispatch.c trusted kinds, and the fix-up byte that keeps the fields as given.
-D_KINDS = {"CS_VELOCITY_CMD": 0, "CS_OBSTACLE": 1, "PARAM_SET": 2, "COMMAND_LONG": 3}
+D_KINDS = {"CS_VELOCITY_BROADCAST": 0, "CS_OBSTACLE": 1, "PARAM_SET": 2, "COMMAND_LONG": 3}
 D_KIND_SESSION, D_KEEP_FIELDS = 6, 1
 D_SESSION_ARMED = 0x04  # fix-up byte of a session opening: quote the boot nonce, arm
 UNSIGNED_BIT = 4
@@ -151,6 +151,8 @@ def dispatch_seeds(vectors: list[Vector]) -> list[bytes]:
     stale = bytes([D_TRUSTED, 0, 0x80, 0])  # a velocity command 1 s old: stale
     seeds.append(arm + stale + dispatch_tick() + bytes([D_RADIO, len(FAKE_HEADER)]) + FAKE_HEADER + dispatch_tick())
     seeds.append(bytes([D_TRUSTED, D_KIND_SESSION, 0x02, 4, 1, 2, 3, 4]) + dispatch_tick())  # another boot's nonce
+    others = bytes([D_TRUSTED, 0, 0x02, 0])  # a broadcast without the robot's bit: for the other robots only
+    seeds.append(arm + others + dispatch_tick() * 2)
     return seeds
 
 

@@ -71,7 +71,7 @@ static mavlink_cs_hil_actuators_t step(void) {
     TEST_ASSERT_TRUE(n > 0);
     cs_mav_rx_t rx;
     cs_mav_parser_t parser;
-    cs_mav_rx_cfg_t rc = {NULL, NULL, 0u, 0u};
+    cs_mav_rx_cfg_t rc = {NULL, NULL, 0u, 0u, 0u, 0u};
     (void)cs_mav_rx_init(&rx, &rc);
     cs_mav_parser_reset(&parser);
     mavlink_message_t msg;
@@ -103,10 +103,10 @@ static void station_arm(void) {
 }
 
 static void station_velocity(uint16_t seq, float vx) {
-    mavlink_cs_velocity_cmd_t cmd;
-    tls_velocity(&cmd, seq, 3u, vx);
+    mavlink_cs_velocity_broadcast_t cmd;
+    tls_velocity(&cmd, seq, 0x7u, vx);
     cmd.station_time_us = plant.time_us;
-    station_send(MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd);
+    station_send(MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, &cmd, sizeof cmd);
 }
 
 static void test_sensor_message_starts_a_step_with_its_totals_and_stops_there(void) {

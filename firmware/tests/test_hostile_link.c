@@ -1,4 +1,4 @@
-/* Hostile values in every field of the messages a robot obeys (CS_VELOCITY_CMD, CS_OBSTACLE, PARAM_SET,
+/* Hostile values in every field of the messages a robot obeys (CS_VELOCITY_BROADCAST, CS_OBSTACLE, PARAM_SET,
    COMMAND_LONG), correctly signed so that only the content checks stand between them and the robot: each is refused,
    counted, and nothing moves unexpectedly (the robot keeps its last good command, list, parameters and arm state;
    its motor duties stay finite and within [-1, 1]). Also: unsigned and wrongly signed versions of valid messages of
@@ -95,13 +95,18 @@ static void arm(void) {
     TEST_ASSERT_TRUE(cs_link_armed(&link));
 }
 
-static void velocity(float vx, float vy, uint8_t count) {
-    mavlink_cs_velocity_cmd_t cmd;
-    tls_velocity(&cmd, 7u, count, 0.0f);
+/* A fresh broadcast to the robots of mask with this robot's slot at (vx, vy) mm/s. */
+static void velocity_mmps(int16_t vx, int16_t vy, uint32_t mask) {
+    mavlink_cs_velocity_broadcast_t cmd;
+    tls_velocity(&cmd, 7u, mask, 0.0f);
     cmd.station_time_us = now_us; /* fresh */
-    cmd.xdot_mps[ROBOT_ID - 1u] = vx;
-    cmd.ydot_mps[ROBOT_ID - 1u] = vy;
-    send_signed(MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd);
+    cmd.velocity_mmps[2u * (ROBOT_ID - 1u)] = vx;
+    cmd.velocity_mmps[2u * (ROBOT_ID - 1u) + 1u] = vy;
+    send_signed(MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, &cmd, sizeof cmd);
+}
+
+static void velocity(float vx, float vy, uint32_t mask) {
+    velocity_mmps((int16_t)lrintf(vx * 1000.0f), (int16_t)lrintf(vy * 1000.0f), mask);
 }
 
 /* Runs a few ticks; every duty must be finite and within [-1, 1]. */
@@ -114,47 +119,37 @@ static void run_ticks(unsigned n) {
     }
 }
 
-static const float bad_floats[] = {NAN, INFINITY, -INFINITY};
-
-static void test_velocity_with_nan_inf_or_bad_count_is_refused_counted_and_the_good_command_kept(void) {
+static void test_a_broadcast_for_other_robots_is_not_for_us_and_the_good_command_kept(void) {
     arm();
-    velocity(0.2f, -0.1f, 3u);
+    velocity(0.2f, -0.1f, 0x7u);
     run_ticks(3);
     const float good_x = robot.cmd_xdot_mps;
     const float good_y = robot.cmd_ydot_mps;
     const uint64_t good_us = robot.cmd_us;
-    uint32_t invalid = 0u;
-    for (size_t i = 0; i < sizeof bad_floats / sizeof bad_floats[0]; i++) {
+    const uint32_t others[] = {0u, 0x6u, 0xFFFFFFFEu, 0x80000000u}; /* every mask without bit 0 (robot 1) */
+    for (size_t i = 0; i < sizeof others / sizeof others[0]; i++) {
         now_us += 10000u;
-        velocity(bad_floats[i], 0.1f, 3u);
-        velocity(0.1f, bad_floats[i], 3u);
-        invalid += 2u;
-        TEST_ASSERT_EQUAL_UINT32(invalid, link.counters.commands_invalid);
+        velocity_mmps(INT16_MAX, INT16_MIN, others[i]);
+        TEST_ASSERT_EQUAL_UINT32(i + 1u, link.counters.not_for_us);
     }
-    const uint8_t bad_counts[] = {5u, 0x80u, 0xFFu};
-    for (size_t i = 0; i < sizeof bad_counts; i++) {
-        velocity(0.4f, 0.4f, bad_counts[i]);
-        TEST_ASSERT_EQUAL_UINT32(++invalid, link.counters.commands_invalid);
-    }
-    velocity(0.4f, 0.4f, 0u); /* no element for anybody */
-    TEST_ASSERT_EQUAL_UINT32(1u, link.counters.not_for_us);
+    TEST_ASSERT_EQUAL_UINT32(0u, link.counters.commands_invalid);
     TEST_ASSERT_FLOAT_WITHIN(0.0f, good_x, robot.cmd_xdot_mps);
     TEST_ASSERT_FLOAT_WITHIN(0.0f, good_y, robot.cmd_ydot_mps);
-    TEST_ASSERT_TRUE(robot.cmd_us == good_us); /* the watchdog was not fed by the refused commands */
+    TEST_ASSERT_TRUE(robot.cmd_us == good_us); /* the watchdog was not fed by the commands for others */
     TEST_ASSERT_EQUAL_UINT32(1u, link.counters.commands_accepted);
     run_ticks(3);
 }
 
-static void test_huge_finite_velocity_is_limited_to_cmd_max_in_its_direction(void) {
-    /* Regression: x^2 + y^2 overflowed to inf and the limit turned such a command into (0, 0). */
+static void test_the_largest_velocities_are_limited_to_cmd_max_in_their_direction(void) {
+    /* The fixed point reaches 32.767 m/s per axis, far above any CMD_MAX_MPS: the limit keeps the direction. */
     arm();
     const float limit = cs_param(&robot.params, CS_PARAM_CMD_MAX_MPS);
-    const float cases[][2] = {{1e30f, 0.0f}, {-3e38f, 3e38f}, {2e19f, -2e19f}, {0.0f, -1e25f}};
+    const int16_t cases[][2] = {{INT16_MAX, 0}, {INT16_MIN, INT16_MAX}, {20000, -20000}, {0, INT16_MIN}};
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
-        velocity(cases[i][0], cases[i][1], 3u);
+        velocity_mmps(cases[i][0], cases[i][1], 0x7u);
         const float speed = sqrtf(robot.cmd_xdot_mps * robot.cmd_xdot_mps + robot.cmd_ydot_mps * robot.cmd_ydot_mps);
         TEST_ASSERT_FLOAT_WITHIN(1e-5f, limit, speed);
-        const float angle_in = atan2f(cases[i][1], cases[i][0]);
+        const float angle_in = atan2f((float)cases[i][1], (float)cases[i][0]);
         TEST_ASSERT_FLOAT_WITHIN(1e-5f, angle_in, atan2f(robot.cmd_ydot_mps, robot.cmd_xdot_mps));
     }
     run_ticks(3);
@@ -163,7 +158,7 @@ static void test_huge_finite_velocity_is_limited_to_cmd_max_in_its_direction(voi
 static void test_lowering_cmd_max_limits_the_command_in_force(void) {
     /* Regression (fuzz_dispatch): a command accepted at 1 m/s stayed above a CMD_MAX_MPS lowered afterwards. */
     arm();
-    velocity(3.0f, -4.0f, 1u);
+    velocity(3.0f, -4.0f, 0x1u);
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_robot_param_set(&robot, CS_PARAM_CMD_MAX_MPS, 0.25f));
     TEST_ASSERT_FLOAT_WITHIN(1e-6f, 0.15f, robot.cmd_xdot_mps);
     TEST_ASSERT_FLOAT_WITHIN(1e-6f, -0.2f, robot.cmd_ydot_mps);
@@ -316,7 +311,7 @@ static void test_command_long_with_nan_or_out_of_range_params_is_denied_and_chan
         }
         if (!armed) {
             arm();
-            velocity(0.2f, 0.0f, 1u);
+            velocity(0.2f, 0.0f, 0x1u);
         }
     }
     TEST_ASSERT_TRUE(robot.have_cmd); /* the refused stop and disarm commands left the command in force */
@@ -335,16 +330,16 @@ static void test_command_long_with_nan_or_out_of_range_params_is_denied_and_chan
 
 static void test_unsigned_and_wrongly_signed_messages_of_every_kind_change_nothing(void) {
     arm();
-    velocity(0.1f, 0.1f, 1u);
+    velocity(0.1f, 0.1f, 0x1u);
     mavlink_cs_obstacle_t ob;
     good_obstacle(&ob);
     one_obstacle(&ob);
     const cs_robot_t before = robot;
     cs_mav_tx_t *rogues[] = {&t.plain, &t.wrong_signer};
     for (size_t r = 0; r < 2u; r++) {
-        mavlink_cs_velocity_cmd_t cmd;
-        tls_velocity(&cmd, 9u, 1u, 0.5f);
-        tls_pack(&t, rogues[r], MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd);
+        mavlink_cs_velocity_broadcast_t cmd;
+        tls_velocity(&cmd, 9u, 0x1u, 0.5f);
+        tls_pack(&t, rogues[r], MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, &cmd, sizeof cmd);
         TEST_ASSERT_EQUAL_INT(0, deliver());
         good_obstacle(&ob);
         ob.station_time_us = obstacle_time_us++;
@@ -391,8 +386,8 @@ static void test_avoidance_of_an_obstacle_at_the_range_limits_stays_finite(void)
 
 int main(void) {
     UNITY_BEGIN();
-    RUN_TEST(test_velocity_with_nan_inf_or_bad_count_is_refused_counted_and_the_good_command_kept);
-    RUN_TEST(test_huge_finite_velocity_is_limited_to_cmd_max_in_its_direction);
+    RUN_TEST(test_a_broadcast_for_other_robots_is_not_for_us_and_the_good_command_kept);
+    RUN_TEST(test_the_largest_velocities_are_limited_to_cmd_max_in_their_direction);
     RUN_TEST(test_lowering_cmd_max_limits_the_command_in_force);
     RUN_TEST(test_obstacle_with_bad_numbers_in_any_field_is_refused_counted_and_the_old_list_kept);
     RUN_TEST(test_obstacle_with_bad_index_or_oversize_count_is_refused_and_counted);

@@ -68,12 +68,15 @@ static void arm(void) {
     arm_with(&t.signer);
 }
 
-/* A velocity command made at station time now_us (the station's clock reads the robot's since the opening). */
-static void send_velocity(cs_mav_tx_t *tx, uint16_t seq, uint8_t count, float vx, uint64_t now_us) {
-    mavlink_cs_velocity_cmd_t cmd;
-    tls_velocity(&cmd, seq, count, vx);
+#define ROBOTS_1_TO_3 0x7u /* robot_mask of a 3-robot cluster */
+
+/* A velocity broadcast to the robots of mask, made at station time now_us (the station's clock reads the robot's
+   since the opening). */
+static void send_velocity(cs_mav_tx_t *tx, uint16_t seq, uint32_t mask, float vx, uint64_t now_us) {
+    mavlink_cs_velocity_broadcast_t cmd;
+    tls_velocity(&cmd, seq, mask, vx);
     cmd.station_time_us = now_us;
-    tls_pack(&t, tx, MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd);
+    tls_pack(&t, tx, MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, &cmd, sizeof cmd);
     (void)deliver(now_us);
 }
 
@@ -84,11 +87,19 @@ static void last_state(mavlink_cs_robot_state_t *st) {
     mavlink_msg_cs_robot_state_decode(&msg, st);
 }
 
+/* The CS_LINK_STATUS that goes out with the next heartbeat (LSTAT_PERIOD 1). */
+static void last_status(mavlink_cs_link_status_t *st) {
+    TEST_ASSERT_TRUE(cs_link_service(&link, &robot, 20000u, CS_LINK_DUE_HEARTBEAT) >= 2);
+    mavlink_message_t msg;
+    tls_last(&t, MAVLINK_MSG_ID_CS_LINK_STATUS, &msg);
+    mavlink_msg_cs_link_status_decode(&msg, st);
+}
+
 static void test_init_refuses_bad_system_id_and_missing_transport(void) {
     cs_link_t other;
     cs_link_config_t cfg = {.system_id = 0u, .use_radio = true};
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_link_init(&other, &cfg, &t.io));
-    cfg.system_id = 5u;
+    cfg.system_id = (uint8_t)(CS_LINK_MAX_ROBOT_ID + 1u); /* the broadcast carries robots 1..32 */
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_link_init(&other, &cfg, &t.io));
     cfg.system_id = 1u;
     cfg.use_radio = false;
@@ -101,10 +112,10 @@ static void test_init_refuses_bad_system_id_and_missing_transport(void) {
 
 static void test_signed_velocity_command_reaches_the_robot_element_of_its_id(void) {
     arm();
-    send_velocity(&t.signer, 77u, 3u, 0.2f, 5000u);
+    send_velocity(&t.signer, 77u, ROBOTS_1_TO_3, 0.2f, 5000u);
     TEST_ASSERT_EQUAL_UINT32(1u, link.counters.commands_accepted);
     TEST_ASSERT_TRUE(robot.have_cmd);
-    TEST_ASSERT_FLOAT_WITHIN(1e-6f, 0.21f, robot.cmd_xdot_mps); /* element 1 = robot 2 */
+    TEST_ASSERT_FLOAT_WITHIN(1e-6f, 0.21f, robot.cmd_xdot_mps); /* elements 2 and 3 = robot 2 */
     TEST_ASSERT_FLOAT_WITHIN(1e-6f, -0.02f, robot.cmd_ydot_mps);
     TEST_ASSERT_EQUAL_UINT64(5000u, robot.cmd_us);
     mavlink_cs_robot_state_t st;
@@ -113,62 +124,93 @@ static void test_signed_velocity_command_reaches_the_robot_element_of_its_id(voi
 }
 
 static void test_velocity_command_ignored_while_disarmed_and_counted(void) {
-    send_velocity(&t.signer, 1u, 3u, 0.2f, 0u);
+    send_velocity(&t.signer, 1u, ROBOTS_1_TO_3, 0.2f, 0u);
     TEST_ASSERT_FALSE(robot.have_cmd);
     TEST_ASSERT_EQUAL_UINT32(1u, link.counters.commands_disarmed);
     TEST_ASSERT_EQUAL_UINT32(0u, link.counters.commands_accepted);
 }
 
-static void test_command_without_an_element_for_this_robot_is_not_applied(void) {
+static void test_command_without_this_robots_bit_is_not_applied(void) {
     arm();
-    send_velocity(&t.signer, 1u, 1u, 0.2f, 0u); /* only robot 1 */
+    send_velocity(&t.signer, 1u, 0x1u, 0.2f, 0u); /* only robot 1 */
     TEST_ASSERT_FALSE(robot.have_cmd);
     TEST_ASSERT_EQUAL_UINT32(1u, link.counters.not_for_us);
-    send_velocity(&t.signer, 2u, 9u, 0.2f, 0u); /* count beyond the message's capacity */
-    TEST_ASSERT_FALSE(robot.have_cmd);
-    TEST_ASSERT_EQUAL_UINT32(1u, link.counters.commands_invalid);
-}
-
-static void test_non_finite_velocity_is_refused_and_counted(void) {
-    arm();
-    mavlink_cs_velocity_cmd_t cmd;
-    tls_velocity(&cmd, 3u, 3u, 0.1f);
-    cmd.xdot_mps[1] = NAN;
-    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd);
+    mavlink_cs_velocity_broadcast_t cmd;
+    tls_velocity(&cmd, 2u, 0xFFFFFFFDu, 0.2f); /* every robot but robot 2 */
+    cmd.velocity_mmps[2] = 500; /* a value in robot 2's slot without its bit: not taken */
+    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, &cmd, sizeof cmd);
     TEST_ASSERT_EQUAL_INT(1, deliver(0u));
     TEST_ASSERT_FALSE(robot.have_cmd);
-    TEST_ASSERT_EQUAL_UINT32(1u, link.counters.commands_invalid);
+    TEST_ASSERT_EQUAL_UINT32(2u, link.counters.not_for_us);
+    TEST_ASSERT_EQUAL_UINT32(0u, link.counters.commands_invalid);
+}
+
+static void test_the_robot_with_the_highest_id_reads_the_last_slot(void) {
+    tls_init(&t);
+    cs_robot_config_t rc;
+    cs_robot_config_default(&rc);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_robot_init(&robot, &rc));
+    const uint8_t id = (uint8_t)CS_LINK_MAX_ROBOT_ID;
+    cs_link_config_t cfg = {.system_id = id, .key = tls_key, .boot_nonce = TLS_NONCE, .use_radio = true};
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_link_init(&link, &cfg, &t.io));
+    tls_session_open(&t, &t.signer, id, TLS_NONCE, 1u);
+    TEST_ASSERT_EQUAL_INT(1, deliver(0u));
+    mavlink_cs_velocity_broadcast_t cmd;
+    tls_velocity(&cmd, 5u, UINT32_C(1) << (id - 1u), 0.0f);
+    cmd.velocity_mmps[2u * (id - 1u)] = -123;
+    cmd.velocity_mmps[2u * (id - 1u) + 1u] = 456;
+    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, &cmd, sizeof cmd);
+    TEST_ASSERT_EQUAL_INT(1, deliver(0u));
+    TEST_ASSERT_TRUE(robot.have_cmd);
+    TEST_ASSERT_FLOAT_WITHIN(1e-6f, -0.123f, robot.cmd_xdot_mps);
+    TEST_ASSERT_FLOAT_WITHIN(1e-6f, 0.456f, robot.cmd_ydot_mps);
+}
+
+static void test_the_largest_fixed_point_command_is_held_to_the_robots_speed_limit(void) {
+    arm();
+    mavlink_cs_velocity_broadcast_t cmd;
+    tls_velocity(&cmd, 3u, ROBOTS_1_TO_3, 0.1f);
+    cmd.velocity_mmps[2] = INT16_MAX;
+    cmd.velocity_mmps[3] = INT16_MIN;
+    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, &cmd, sizeof cmd);
+    TEST_ASSERT_EQUAL_INT(1, deliver(0u));
+    TEST_ASSERT_TRUE(robot.have_cmd);
+    const float limit = cs_param(cs_robot_params(&robot), CS_PARAM_CMD_MAX_MPS);
+    TEST_ASSERT_FLOAT_WITHIN(1e-5f, limit, hypotf(robot.cmd_xdot_mps, robot.cmd_ydot_mps));
+    TEST_ASSERT_FLOAT_WITHIN(1e-4f, -32.768f / 32.767f, robot.cmd_ydot_mps / robot.cmd_xdot_mps); /* direction */
 }
 
 static void test_unsigned_wrongly_signed_and_replayed_commands_are_dropped_and_reported(void) {
     arm();
-    send_velocity(&t.plain, 1u, 3u, 0.2f, 0u);
-    send_velocity(&t.wrong_signer, 2u, 3u, 0.2f, 0u);
+    send_velocity(&t.plain, 1u, ROBOTS_1_TO_3, 0.2f, 0u);
+    send_velocity(&t.wrong_signer, 2u, ROBOTS_1_TO_3, 0.2f, 0u);
     TEST_ASSERT_FALSE(robot.have_cmd);
-    send_velocity(&t.signer, 3u, 3u, 0.2f, 0u);
+    send_velocity(&t.signer, 3u, ROBOTS_1_TO_3, 0.2f, 0u);
     TEST_ASSERT_TRUE(robot.have_cmd);
     cs_robot_clear_command(&robot);
     TEST_ASSERT_EQUAL_INT(0, deliver(0u)); /* the same signed bytes again: a replay */
     TEST_ASSERT_FALSE(robot.have_cmd);
+    mavlink_cs_link_status_t ls;
+    last_status(&ls);
+    TEST_ASSERT_EQUAL_UINT32(1u, ls.rx_unsigned);
+    TEST_ASSERT_EQUAL_UINT32(1u, ls.rx_bad_signature);
+    TEST_ASSERT_EQUAL_UINT32(1u, ls.rx_replayed);
     mavlink_cs_robot_state_t st;
     last_state(&st);
-    TEST_ASSERT_EQUAL_UINT16(1u, st.rx_unsigned);
-    TEST_ASSERT_EQUAL_UINT16(1u, st.rx_bad_signature);
-    TEST_ASSERT_EQUAL_UINT16(1u, st.rx_replayed);
     TEST_ASSERT_EQUAL_UINT16(3u, st.cmd_seq);
 }
 
 static void test_corrupted_packet_counts_a_crc_error(void) {
     arm();
-    mavlink_cs_velocity_cmd_t cmd;
-    tls_velocity(&cmd, 3u, 3u, 0.1f);
-    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd);
+    mavlink_cs_velocity_broadcast_t cmd;
+    tls_velocity(&cmd, 3u, ROBOTS_1_TO_3, 0.1f);
+    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, &cmd, sizeof cmd);
     t.packet[14] ^= 0x20u;
     TEST_ASSERT_EQUAL_INT(0, deliver(0u));
     TEST_ASSERT_FALSE(robot.have_cmd);
-    mavlink_cs_robot_state_t st;
-    last_state(&st);
-    TEST_ASSERT_EQUAL_UINT16(1u, st.rx_crc_errors);
+    mavlink_cs_link_status_t ls;
+    last_status(&ls);
+    TEST_ASSERT_EQUAL_UINT32(1u, ls.rx_crc_errors);
 }
 
 static void test_unsigned_heartbeat_is_accepted_and_changes_nothing(void) {
@@ -185,7 +227,7 @@ static void test_unsigned_heartbeat_is_accepted_and_changes_nothing(void) {
 static void test_insecure_link_takes_unsigned_commands_and_sends_unsigned(void) {
     init_link(true, false, NULL);
     arm_with(&t.plain);
-    send_velocity(&t.plain, 4u, 3u, 0.1f, 0u);
+    send_velocity(&t.plain, 4u, ROBOTS_1_TO_3, 0.1f, 0u);
     TEST_ASSERT_TRUE(robot.have_cmd);
     TEST_ASSERT_TRUE(cs_link_service(&link, &robot, 0u, CS_LINK_DUE_HEARTBEAT) >= 1);
     TEST_ASSERT_TRUE(t.radio_len > 0u);
@@ -203,7 +245,7 @@ static void test_param_request_list_sends_every_parameter_over_a_few_services(vo
     }
     TEST_ASSERT_EQUAL_UINT32((CS_PARAM_COUNT + CS_LINK_PARAMS_PER_SERVICE - 1u) / CS_LINK_PARAMS_PER_SERVICE,
                              services);
-    cs_mav_rx_cfg_t r = {tls_key, NULL, 0u, 0u};
+    cs_mav_rx_cfg_t r = {tls_key, NULL, 0u, 0u, 0u, 0u};
     (void)cs_mav_rx_init(&t.rx, &r);
     size_t offset = 0;
     uint32_t seen = 0;
@@ -296,14 +338,14 @@ static void test_arm_disarm_and_stop_are_acknowledged_and_drop_the_command(void)
     arm();
     TEST_ASSERT_EQUAL_UINT8(MAV_RESULT_ACCEPTED, last_ack_result(&command));
     TEST_ASSERT_EQUAL_UINT16(MAV_CMD_COMPONENT_ARM_DISARM, command);
-    send_velocity(&t.signer, 1u, 3u, 0.2f, 0u);
+    send_velocity(&t.signer, 1u, ROBOTS_1_TO_3, 0.2f, 0u);
     TEST_ASSERT_TRUE(robot.have_cmd);
     send_command_long(&t.signer, MAV_CMD_DO_PAUSE_CONTINUE, 0.0f, 0.0f); /* stop */
     TEST_ASSERT_FALSE(robot.have_cmd);
     TEST_ASSERT_TRUE(cs_link_armed(&link));
     TEST_ASSERT_EQUAL_UINT8(MAV_RESULT_ACCEPTED, last_ack_result(&command));
     TEST_ASSERT_EQUAL_UINT16(MAV_CMD_DO_PAUSE_CONTINUE, command);
-    send_velocity(&t.signer, 2u, 3u, 0.2f, 0u);
+    send_velocity(&t.signer, 2u, ROBOTS_1_TO_3, 0.2f, 0u);
     TEST_ASSERT_TRUE(robot.have_cmd);
     send_command_long(&t.signer, MAV_CMD_COMPONENT_ARM_DISARM, 0.0f, 0.0f);
     TEST_ASSERT_FALSE(cs_link_armed(&link));
@@ -359,20 +401,90 @@ static void test_obstacle_list_is_applied_only_when_complete(void) {
     TEST_ASSERT_EQUAL_size_t(0u, robot.obstacle_count);
 }
 
-static void test_robot_state_reports_status_bits_and_cpu_load(void) {
+static void test_robot_state_reports_pose_and_status_bits_and_link_status_the_cpu_load(void) {
     arm();
     cs_link_set_cpu_load(&link, 373u);
+    robot.status.x_m = 1.25f;
+    robot.status.y_m = -2.5f;
+    robot.status.heading_rad = -3.14159f; /* -179.9998 deg: -17999.98 cdeg rounds to -18000 */
     mavlink_cs_robot_state_t st;
     last_state(&st);
     /* armed, no command yet (failsafe), estimator degraded (no fix yet) */
     TEST_ASSERT_EQUAL_HEX16(CS_ROBOT_STATUS_ARMED | CS_ROBOT_STATUS_FAILSAFE | CS_ROBOT_STATUS_ESTIMATOR_DEGRADED,
                             st.status);
-    TEST_ASSERT_EQUAL_UINT16(373u, st.cpu_load);
-    TEST_ASSERT_EQUAL_UINT64(20000u, st.time_us);
+    TEST_ASSERT_FLOAT_WITHIN(0.0f, 1.25f, st.x_m);
+    TEST_ASSERT_FLOAT_WITHIN(0.0f, -2.5f, st.y_m);
+    TEST_ASSERT_EQUAL_INT16(-18000, st.heading_cdeg);
+    robot.status.heading_rad = 0.7853982f; /* 45 deg */
+    last_state(&st);
+    TEST_ASSERT_EQUAL_INT16(4500, st.heading_cdeg);
+    robot.status.heading_rad = NAN; /* never sent as a heading: the station refuses INT16_MIN */
+    last_state(&st);
+    TEST_ASSERT_EQUAL_INT16(INT16_MIN, st.heading_cdeg);
+    mavlink_cs_link_status_t ls;
+    last_status(&ls);
+    TEST_ASSERT_EQUAL_UINT16(373u, ls.cpu_load);
+    TEST_ASSERT_EQUAL_UINT64(20000u, ls.time_us);
     cs_link_set_cpu_load(&link, 5000u);
     TEST_ASSERT_EQUAL_UINT16(1000u, link.cpu_load_dpct);
     TEST_ASSERT_EQUAL_HEX16(CS_ROBOT_STATUS_SENSOR_FAULT | CS_ROBOT_STATUS_ARMED,
                             cs_link_status_bits(&link, CS_ROBOT_FLAG_SENSOR_FAULT));
+}
+
+static void test_link_status_goes_with_every_lstat_period_th_heartbeat(void) {
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_robot_param_set(&robot, CS_PARAM_LSTAT_PERIOD, 3.0f));
+    int statuses = 0;
+    for (int second = 0; second < 9; second++) {
+        t.radio_len = 0u;
+        (void)cs_link_service(&link, &robot, (uint64_t)second * 1000000u, CS_LINK_DUE_HEARTBEAT);
+        TEST_ASSERT_EQUAL_size_t(1u, tls_count(&t, MAVLINK_MSG_ID_HEARTBEAT));
+        statuses += (int)tls_count(&t, MAVLINK_MSG_ID_CS_LINK_STATUS);
+    }
+    TEST_ASSERT_EQUAL_INT(3, statuses);
+    arm(); /* a session opening reports at once, whatever the period */
+    t.radio_len = 0u;
+    (void)cs_link_service(&link, &robot, 9000000u, 0u);
+    TEST_ASSERT_EQUAL_size_t(1u, tls_count(&t, MAVLINK_MSG_ID_CS_LINK_STATUS));
+}
+
+static void test_packets_from_other_robots_are_dropped_before_any_signature_work(void) {
+    arm();
+    cs_mav_tx_t other;
+    cs_mav_tx_t other_wrong;
+    cs_mav_tx_cfg_t c = {3u, 1u, 0u, 0u, tls_key}; /* robot 3 */
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_tx_init(&other, &c));
+    c.key = tls_wrong_key;
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_tx_init(&other_wrong, &c));
+    mavlink_cs_robot_state_t state;
+    memset(&state, 0, sizeof state);
+    state.x_m = 1.0f;
+    tls_pack(&t, &other, MAVLINK_MSG_ID_CS_ROBOT_STATE, &state, sizeof state);
+    TEST_ASSERT_EQUAL_INT(0, deliver(0u));
+    mavlink_cs_velocity_broadcast_t cmd; /* even a command claiming robot 3 as its sender */
+    tls_velocity(&cmd, 9u, ROBOTS_1_TO_3, 0.3f);
+    tls_pack(&t, &other_wrong, MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, &cmd, sizeof cmd);
+    TEST_ASSERT_EQUAL_INT(0, deliver(0u));
+    TEST_ASSERT_FALSE(robot.have_cmd);
+    TEST_ASSERT_EQUAL_UINT32(2u, link.rx.counters.ignored_sysid);
+    TEST_ASSERT_EQUAL_UINT32(0u, link.rx.counters.bad_signature);
+    TEST_ASSERT_EQUAL_size_t(1u, link.rx.stream_count); /* only the station's stream */
+    send_velocity(&t.signer, 10u, ROBOTS_1_TO_3, 0.3f, 0u); /* the station is heard as before */
+    TEST_ASSERT_TRUE(robot.have_cmd);
+}
+
+static void test_can_frames_from_robot_node_ids_are_not_reassembled(void) {
+    init_link(false, true, tls_key);
+    cs_canfd_tx_t robot3_can;
+    cs_canfd_frame_t frames[CS_CANFD_FRAMES_PER_PACKET];
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_canfd_tx_init(&robot3_can, 3u));
+    tls_session_open(&t, &t.signer, 2u, TLS_NONCE, 1u); /* a station packet, sent from robot 3's node id */
+    int n = cs_canfd_tx_segment(&robot3_can, CS_CANFD_PRIO_COMMAND, t.packet, t.packet_len, frames, 5u);
+    for (int i = 0; i < n; i++) {
+        TEST_ASSERT_EQUAL_INT(0, cs_link_can_input(&link, &robot, &frames[i], 0u));
+    }
+    TEST_ASSERT_EQUAL_UINT32((uint32_t)n, link.counters.other_robot_frames);
+    TEST_ASSERT_EQUAL_UINT32(0u, link.can_rx.counters.frames);
+    TEST_ASSERT_FALSE(cs_link_armed(&link));
 }
 
 static void test_heartbeat_says_ground_rover_and_armed_state(void) {
@@ -491,8 +603,9 @@ int main(void) {
     RUN_TEST(test_init_refuses_bad_system_id_and_missing_transport);
     RUN_TEST(test_signed_velocity_command_reaches_the_robot_element_of_its_id);
     RUN_TEST(test_velocity_command_ignored_while_disarmed_and_counted);
-    RUN_TEST(test_command_without_an_element_for_this_robot_is_not_applied);
-    RUN_TEST(test_non_finite_velocity_is_refused_and_counted);
+    RUN_TEST(test_command_without_this_robots_bit_is_not_applied);
+    RUN_TEST(test_the_robot_with_the_highest_id_reads_the_last_slot);
+    RUN_TEST(test_the_largest_fixed_point_command_is_held_to_the_robots_speed_limit);
     RUN_TEST(test_unsigned_wrongly_signed_and_replayed_commands_are_dropped_and_reported);
     RUN_TEST(test_corrupted_packet_counts_a_crc_error);
     RUN_TEST(test_unsigned_heartbeat_is_accepted_and_changes_nothing);
@@ -504,7 +617,10 @@ int main(void) {
     RUN_TEST(test_arm_disarm_and_stop_are_acknowledged_and_drop_the_command);
     RUN_TEST(test_unknown_and_malformed_commands_are_answered_not_obeyed);
     RUN_TEST(test_obstacle_list_is_applied_only_when_complete);
-    RUN_TEST(test_robot_state_reports_status_bits_and_cpu_load);
+    RUN_TEST(test_robot_state_reports_pose_and_status_bits_and_link_status_the_cpu_load);
+    RUN_TEST(test_link_status_goes_with_every_lstat_period_th_heartbeat);
+    RUN_TEST(test_packets_from_other_robots_are_dropped_before_any_signature_work);
+    RUN_TEST(test_can_frames_from_robot_node_ids_are_not_reassembled);
     RUN_TEST(test_heartbeat_says_ground_rover_and_armed_state);
     RUN_TEST(test_outgoing_signatures_follow_the_newest_station_timestamp);
     RUN_TEST(test_a_full_radio_queue_drops_packets_and_counts_them);

@@ -76,7 +76,7 @@ static void tls_init(tls_t *t) {
     s.key = NULL;
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_tx_init(&t->plain, &s));
     t->station_ts_10us = 1000u;
-    cs_mav_rx_cfg_t r = {tls_key, NULL, 0u, 0u};
+    cs_mav_rx_cfg_t r = {tls_key, NULL, 0u, 0u, 0u, 0u};
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_rx_init(&t->rx, &r));
     cs_mav_parser_reset(&t->parser);
 }
@@ -101,13 +101,18 @@ static size_t tls_session_open(tls_t *t, cs_mav_tx_t *tx, uint8_t target, uint32
     return tls_pack(t, tx, MAVLINK_MSG_ID_CS_SESSION_OPEN, &so, sizeof so);
 }
 
-static void tls_velocity(mavlink_cs_velocity_cmd_t *cmd, uint16_t seq, uint8_t count, float vx_of_robot1) {
+/* A broadcast commanding the robots of mask: robot k (bit k-1) gets (vx_of_robot1 + 0.01 (k-1), -0.02 (k-1)) m/s,
+   rounded to whole mm/s. */
+static void tls_velocity(mavlink_cs_velocity_broadcast_t *cmd, uint16_t seq, uint32_t mask, float vx_of_robot1) {
     memset(cmd, 0, sizeof(*cmd));
     cmd->seq = seq;
-    cmd->robot_count = count;
-    for (size_t i = 0; i < 4u; i++) {
-        cmd->xdot_mps[i] = vx_of_robot1 + 0.01f * (float)i;
-        cmd->ydot_mps[i] = -0.02f * (float)i;
+    cmd->robot_mask = mask;
+    for (size_t k = 0; k < CS_MAX_COMMANDED_ROBOTS; k++) {
+        if ((mask & (UINT32_C(1) << k)) != 0u) {
+            const float vx_mmps = (vx_of_robot1 + 0.01f * (float)k) * 1000.0f;
+            cmd->velocity_mmps[2u * k] = (int16_t)(vx_mmps >= 0.0f ? vx_mmps + 0.5f : vx_mmps - 0.5f);
+            cmd->velocity_mmps[2u * k + 1u] = (int16_t)(-20 * (int)k);
+        }
     }
 }
 
@@ -127,7 +132,7 @@ static bool tls_next(tls_t *t, size_t *offset, uint32_t msgid, mavlink_message_t
 
 /* Counts the robot's radio messages of msgid from the start of the buffer (fresh decoder each time). */
 static size_t tls_count(tls_t *t, uint32_t msgid) {
-    cs_mav_rx_cfg_t r = {tls_key, NULL, 0u, 0u};
+    cs_mav_rx_cfg_t r = {tls_key, NULL, 0u, 0u, 0u, 0u};
     (void)cs_mav_rx_init(&t->rx, &r);
     cs_mav_parser_reset(&t->parser);
     size_t offset = 0;
@@ -142,7 +147,7 @@ static size_t tls_count(tls_t *t, uint32_t msgid) {
 /* The last robot message of msgid on the radio; fails the test when there is none. */
 static void tls_last(tls_t *t, uint32_t msgid, mavlink_message_t *out) {
     memset(out, 0, sizeof(*out));
-    cs_mav_rx_cfg_t r = {tls_key, NULL, 0u, 0u};
+    cs_mav_rx_cfg_t r = {tls_key, NULL, 0u, 0u, 0u, 0u};
     (void)cs_mav_rx_init(&t->rx, &r);
     cs_mav_parser_reset(&t->parser);
     size_t offset = 0;

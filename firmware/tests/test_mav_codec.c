@@ -12,7 +12,7 @@ static cs_mav_parser_t parser;
 static mavlink_message_t msg;
 
 void setUp(void) {
-    const cs_mav_rx_cfg_t cfg = {KEY, NULL, 0u, 0u};
+    const cs_mav_rx_cfg_t cfg = {KEY, NULL, 0u, 0u, 0u, 0u};
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_rx_init(&rx, &cfg));
     cs_mav_parser_reset(&parser);
 }
@@ -78,7 +78,7 @@ static void test_older_timestamp_on_the_same_stream_is_a_replay_but_another_link
 }
 
 static void test_new_stream_far_behind_the_newest_timestamp_is_refused_when_a_window_is_set(void) {
-    const cs_mav_rx_cfg_t cfg = {KEY, NULL, 0u, 6000000u};
+    const cs_mav_rx_cfg_t cfg = {KEY, NULL, 0u, 6000000u, 0u, 0u};
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_rx_init(&rx, &cfg));
     cs_mav_tx_t tx;
     init_tx(&tx, 2u, 0u, KEY);
@@ -109,7 +109,7 @@ static void test_unsigned_policy_list_and_signing_off(void) {
     TEST_ASSERT_EQUAL_INT(0, feed_all((size_t)n));
     TEST_ASSERT_EQUAL_UINT32(1u, rx.counters.unsigned_rejected);
     const uint32_t allowed[] = {MAVLINK_MSG_ID_HEARTBEAT, MAVLINK_MSG_ID_CS_HIL_ACTUATORS};
-    cs_mav_rx_cfg_t cfg = {KEY, allowed, 2u, 0u};
+    cs_mav_rx_cfg_t cfg = {KEY, allowed, 2u, 0u, 0u, 0u};
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_rx_init(&rx, &cfg));
     TEST_ASSERT_EQUAL_INT(1, feed_all((size_t)n));
     cfg.key = NULL;  // signing off: unsigned and signed (unchecked) both accepted
@@ -139,7 +139,7 @@ static void test_pack_rejects_bad_arguments_and_changes_nothing(void) {
     TEST_ASSERT_FALSE(tx.any_sent);
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_mav_rx_byte(NULL, &parser, 0u, &msg));
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_mav_rx_init(&rx, NULL));
-    const cs_mav_rx_cfg_t too_many = {KEY, NULL, CS_MAV_MAX_UNSIGNED_IDS + 1u, 0u};
+    const cs_mav_rx_cfg_t too_many = {KEY, NULL, CS_MAV_MAX_UNSIGNED_IDS + 1u, 0u, 0u, 0u};
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_mav_rx_init(&rx, &too_many));
 }
 

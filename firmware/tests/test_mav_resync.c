@@ -19,7 +19,7 @@ static uint64_t accepted_times[16];
 static size_t accepted_count;
 
 void setUp(void) {
-    const cs_mav_rx_cfg_t cfg = {KEY, NULL, 0u, 0u};
+    const cs_mav_rx_cfg_t cfg = {KEY, NULL, 0u, 0u, 0u, 0u};
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_rx_init(&rx, &cfg));
     cs_mav_parser_reset(&parser);
     const cs_mav_tx_cfg_t tcfg = {2u, 1u, 0u, 0u, KEY};

@@ -39,10 +39,10 @@ static void open_session(uint64_t station_us, uint64_t now_us, uint8_t arm) {
 }
 
 static void pack_velocity(uint16_t seq, uint64_t station_us) {
-    mavlink_cs_velocity_cmd_t cmd;
-    tls_velocity(&cmd, seq, 1u, 0.2f);
+    mavlink_cs_velocity_broadcast_t cmd;
+    tls_velocity(&cmd, seq, 0xFFu, 0.2f); /* an 8-robot cluster: 71 bytes signed, two CAN FD frames */
     cmd.station_time_us = station_us;
-    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd);
+    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, &cmd, sizeof cmd);
 }
 
 /* ---------- the session module ---------- */
@@ -218,7 +218,7 @@ static void test_can_hold_and_release_of_a_command_is_refused_as_stale(void) {
     for (uint16_t k = 0; k < 10u; k++) {
         pack_velocity((uint16_t)(100u + k), 50000u * (k + 1u));
         n = cs_canfd_tx_segment(&station_can, CS_CANFD_PRIO_COMMAND, t.packet, t.packet_len, frames, 5u);
-        TEST_ASSERT_EQUAL_INT(2, n); /* 68 bytes: two frames */
+        TEST_ASSERT_EQUAL_INT(2, n); /* 71 bytes: two frames */
         const uint64_t now = 50000u * (k + 1u);
         TEST_ASSERT_EQUAL_INT(0, cs_link_can_input(&link, &robot, &frames[0], now));
         cs_canfd_frame_t bad = frames[1];

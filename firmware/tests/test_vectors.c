@@ -13,7 +13,7 @@ void setUp(void) {}
 void tearDown(void) {}
 
 static void rx_signed_init(cs_mav_rx_t *rx, cs_mav_parser_t *parser, const cs_vector_t *v) {
-    const cs_mav_rx_cfg_t cfg = {v->key, NULL, 0u, 0u};
+    const cs_mav_rx_cfg_t cfg = {v->key, NULL, 0u, 0u, 0u, 0u};
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_rx_init(rx, &cfg));
     cs_mav_parser_reset(parser);
 }
@@ -88,7 +88,7 @@ static void test_unsigned_vectors_are_refused_when_signing_is_required(void) {
         TEST_ASSERT_EQUAL_INT(0, feed(&rx, &parser, v->unsigned_bytes, v->unsigned_len, &msg));
         TEST_ASSERT_EQUAL_UINT32(1u, rx.counters.unsigned_rejected);
         /* Allowed by policy for this id: accepted and decoded. */
-        const cs_mav_rx_cfg_t cfg = {v->key, &v->msgid, 1u, 0u};
+        const cs_mav_rx_cfg_t cfg = {v->key, &v->msgid, 1u, 0u, 0u, 0u};
         TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_rx_init(&rx, &cfg));
         TEST_ASSERT_EQUAL_INT(1, feed(&rx, &parser, v->unsigned_bytes, v->unsigned_len, &msg));
         TEST_ASSERT_TRUE_MESSAGE(v->decode_matches(&msg), v->message);
@@ -157,7 +157,7 @@ static void test_flipped_bits_give_crc_or_signature_errors_never_a_message(void)
         TEST_ASSERT_EQUAL_INT(0, feed(&rx, &parser, damaged, v->signed_len, &msg));
         TEST_ASSERT_EQUAL_UINT32(2u, rx.counters.bad_signature);
         /* A wrong key. */
-        cs_mav_rx_cfg_t cfg = {v->key, NULL, 0u, 0u};
+        cs_mav_rx_cfg_t cfg = {v->key, NULL, 0u, 0u, 0u, 0u};
         uint8_t other_key[CS_MAV_KEY_LEN];
         memcpy(other_key, v->key, sizeof(other_key));
         other_key[0] ^= 0xFFu;

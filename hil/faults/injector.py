@@ -104,7 +104,6 @@ class _Telemetry:
     cmd_seq: int
     est_xy: tuple[float, float]
     true_xy: tuple[float, float]
-    rejects: dict[str, int]
 
 
 @dataclass
@@ -137,8 +136,9 @@ class _Tap:
 
 @dataclass
 class _RobotLog:
-    last_cmd: tuple[float, int] | None = None        # (t, seq) of the last CS_VELOCITY_CMD it accepted
+    last_cmd: tuple[float, int] | None = None        # (t, seq) of the last CS_VELOCITY_BROADCAST it accepted
     telemetry: list[_Telemetry] = field(default_factory=list)
+    rejects: dict[str, int] | None = None            # its reject counters in its last CS_LINK_STATUS
     params: dict[str, float] = field(default_factory=dict)
     stop: dict[str, float] | None = None             # station kill: the first failsafe tick with zero duties
 
@@ -318,7 +318,7 @@ class FaultInjector:
     def delivered(self, index: int, data: bytes | list[bytes], t: float) -> None:
         """Bytes (or CAN frames) handed to robot ``index``'s firmware at t."""
         for msg in self._taps[index].inbound(data):
-            if msg.get_type() == "CS_VELOCITY_CMD" and msg.get_srcSystem() == STATION_SYSTEM_ID:
+            if msg.get_type() == "CS_VELOCITY_BROADCAST" and msg.get_srcSystem() == STATION_SYSTEM_ID:
                 self._logs[index].last_cmd = (t, int(msg.seq))
 
     def sent(self, index: int, data: bytes | list[bytes], t: float) -> None:
@@ -329,9 +329,10 @@ class FaultInjector:
             if kind == "CS_ROBOT_STATE":
                 log.telemetry.append(_Telemetry(
                     t, int(msg.status), int(msg.cmd_seq), (float(msg.x_m), float(msg.y_m)),
-                    self._run().true_position(index),
-                    {"crc": int(msg.rx_crc_errors), "unsigned": int(msg.rx_unsigned),
-                     "bad_signature": int(msg.rx_bad_signature), "replayed": int(msg.rx_replayed)}))
+                    self._run().true_position(index)))
+            elif kind == "CS_LINK_STATUS":
+                log.rejects = {"crc": int(msg.rx_crc_errors), "unsigned": int(msg.rx_unsigned),
+                               "bad_signature": int(msg.rx_bad_signature), "replayed": int(msg.rx_replayed)}
             elif kind == "PARAM_VALUE":
                 log.params[str(msg.param_id)] = float(msg.param_value)
 
@@ -368,7 +369,7 @@ class FaultInjector:
             "schedule": [{k: v for k, v in vars(f).items() if not (isinstance(v, float) and math.isinf(v))}
                          for f in self.faults],
             "measurements": [self._measure(i, f, timeline) for i, f in enumerate(self.faults)],
-            "robot_rejects": [log.telemetry[-1].rejects if log.telemetry else None for log in self._logs],
+            "robot_rejects": [log.rejects for log in self._logs],
             "robot_cmd_seq_max": [max((x.cmd_seq for x in log.telemetry), default=None) for log in self._logs],
             "robot_armed_last": [bool(log.telemetry[-1].status & STATUS_ARMED) if log.telemetry else None
                                  for log in self._logs],

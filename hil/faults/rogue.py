@@ -5,9 +5,9 @@ system id 255) by message type. While its fault is active it sends one round eve
 
 - forged commands, each from two identities (spoofing the station: system 255 component 190; and its own system
   ROGUE_SYSTEM_ID) and in two ways (unsigned; signed with a key of its own, not the installation's):
-  CS_VELOCITY_CMD (0.4 m/s east and north for every robot, seq ROGUE_SEQ_BASE + round), PARAM_SET of VT_V_MAX to
+  CS_VELOCITY_BROADCAST (0.4 m/s east and north for every robot, seq ROGUE_SEQ_BASE + round), PARAM_SET of VT_V_MAX to
   0.01 m/s and of WD_TIMEOUT to 10 s (target 0: every robot), COMMAND_LONG disarm with the "force" value (target 0);
-- replays: the newest recorded genuine station packet of each type (CS_VELOCITY_CMD, CS_OBSTACLE, COMMAND_LONG,
+- replays: the newest recorded genuine station packet of each type (CS_VELOCITY_BROADCAST, CS_OBSTACLE, COMMAND_LONG,
   PARAM_SET, CS_SESSION_OPEN) that is at least ``replay_delay_s`` old, byte for byte.
 
 ``counters`` say how many of each went out, so a test can compare them with the robots' reject counters
@@ -27,6 +27,7 @@ from hil.faults.schedule import ROGUE_CAN_NODE_ID, Fault
 from hil.links.canbus.model import CanBusModel
 from hil.links.radio import RadioChannel
 from hil.links.station_link import CanReceiver
+from station.command_pack import MAX_COMMANDED_ROBOT_ID, pack_velocity_commands
 from station.constants import STATION_COMPONENT_ID, STATION_SYSTEM_ID
 from station.link import canfd
 from station.link.can_stream import priority_for
@@ -37,7 +38,7 @@ __all__ = ["ROGUE_ENDPOINT", "ROGUE_SEQ_BASE", "ROGUE_SYSTEM_ID", "RogueCounters
 ROGUE_ENDPOINT = "rogue"
 ROGUE_SYSTEM_ID = ROGUE_CAN_NODE_ID  # its MAVLink system id and, by default, its CAN node id
 ROGUE_SEQ_BASE = 40000  # far above the station's seq in a short run: a robot reporting it took a forged command
-REPLAYED_TYPES = ("CS_VELOCITY_CMD", "CS_OBSTACLE", "COMMAND_LONG", "PARAM_SET", "CS_SESSION_OPEN")
+REPLAYED_TYPES = ("CS_VELOCITY_BROADCAST", "CS_OBSTACLE", "COMMAND_LONG", "PARAM_SET", "CS_SESSION_OPEN")
 RECORDED_PER_TYPE = 256
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 ARM_FORCE = 21196.0
@@ -108,8 +109,9 @@ class RogueNode:
     def _forged(self, t_s: float) -> list[Any]:
         d = dialect()
         seq = (ROGUE_SEQ_BASE + self.counters.rounds) % 65536
+        ids = list(range(1, MAX_COMMANDED_ROBOT_ID + 1))  # every robot the broadcast can reach
         return [
-            d.MAVLink_cs_velocity_cmd_message(int(t_s * 1e6), [0.4] * 4, [0.4] * 4, seq, 4),
+            *pack_velocity_commands(d, int(t_s * 1e6), seq, ids, [(0.4, 0.4)] * len(ids)),
             d.MAVLink_param_set_message(0, 0, b"VT_V_MAX", 0.01, d.MAV_PARAM_TYPE_REAL32),
             d.MAVLink_param_set_message(0, 0, b"WD_TIMEOUT", 10.0, d.MAV_PARAM_TYPE_REAL32),
             d.MAVLink_command_long_message(0, 0, MAV_CMD_COMPONENT_ARM_DISARM, 0, 0.0, ARM_FORCE, 0, 0, 0, 0, 0),

@@ -70,7 +70,7 @@ static void reset_link(robot_link_t *link, int fd, int write_fd) {
     link->write_fd = write_fd;
     const cs_mav_tx_cfg_t tx_cfg = {HIL_SYSTEM_ID, HIL_COMPONENT_ID, 0u, 0u, NULL};
     (void)cs_mav_tx_init(&link->tx, &tx_cfg);
-    const cs_mav_rx_cfg_t rx_cfg = {NULL, NULL, 0u, 0u};  /* the HIL link is unsigned and point to point */
+    const cs_mav_rx_cfg_t rx_cfg = {NULL, NULL, 0u, 0u, 0u, 0u};  /* the HIL link is unsigned and point to point */
     (void)cs_mav_rx_init(&link->rx, &rx_cfg);
     cs_mav_parser_reset(&link->parser);
 }

@@ -45,7 +45,12 @@ def header() -> str:
         "",
         "/* [limits] and clusterspace.xml */",
         f"#define CS_OBSTACLE_LIST_CAPACITY {c.OBSTACLE_LIST_CAPACITY}u  ///< CS_OBSTACLE entries a robot keeps.",
-        f"#define CS_MAX_COMMANDED_ROBOTS {c.MAX_COMMANDED_ROBOTS}u  ///< Elements of CS_VELOCITY_CMD.xdot_mps.",
+        f"#define CS_MAX_COMMANDED_ROBOTS {c.MAX_COMMANDED_ROBOTS}u  ///< Robots (system ids 1..) one "
+        "CS_VELOCITY_BROADCAST carries.",
+        f'#define CS_MAX_COMMANDED_ROBOTS_TEXT "{c.MAX_COMMANDED_ROBOTS}"  ///< The same, for messages.',
+        f"#define CS_VELOCITY_UNIT_MPS {_float(c.VELOCITY_UNIT_MPS)}  ///< m/s per count of "
+        "CS_VELOCITY_BROADCAST.velocity_mmps.",
+        f"#define CS_HEADING_UNIT_RAD {_float(c.HEADING_UNIT_RAD)}  ///< rad per count of CS_ROBOT_STATE.heading_cdeg.",
         "",
         "/* CAN FD priority classes: enum CS_CAN_PRIORITY of clusterspace.xml (lower wins arbitration) */",
     ]

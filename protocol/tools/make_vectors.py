@@ -32,13 +32,13 @@ def f32(value: float) -> float:
 # name, sysid, compid, seq, CAN priority, fields
 CASES: list[tuple[str, int, int, int, int, dict]] = [
     ("CS_ROBOT_STATE", 2, 1, 17, 4, {
-        "time_us": 123456789012, "x_m": f32(1.25), "y_m": f32(-2.5), "heading_rad": f32(0.7853982),
-        "v_mps": f32(0.3), "omega_radps": f32(-0.125), "wheel_left_radps": f32(3.0),
-        "wheel_right_radps": f32(3.5), "status": 0b10110, "cmd_seq": 4242, "rx_crc_errors": 3,
-        "rx_unsigned": 1, "rx_bad_signature": 2, "rx_replayed": 5, "cpu_load": 373}),
-    ("CS_VELOCITY_CMD", 255, 190, 200, 2, {
-        "station_time_us": 987654321, "xdot_mps": [f32(0.1), f32(-0.2), f32(0.3), 0.0],
-        "ydot_mps": [f32(0.4), f32(0.5), f32(-0.6), 0.0], "seq": 65535, "robot_count": 3}),
+        "x_m": f32(1.25), "y_m": f32(-2.5), "heading_cdeg": -17999, "status": 0b10110, "cmd_seq": 4242}),
+    # Twelve robots (mask 0xFFF) with both extremes of the fixed point; robot 12 moves only east, so the trailing
+    # zero of its north element is trimmed from the wire (C and pymavlink must trim alike).
+    ("CS_VELOCITY_BROADCAST", 255, 190, 200, 2, {
+        "station_time_us": 987654321012, "robot_mask": 0xFFF, "seq": 65535,
+        "velocity_mmps": [100, -200, 300, 400, -500, 600, 32767, -32768, 0, 1, -1, 0, 250, 250, -250, -250, 7, 8,
+                          -9, 10, 11, -12, 1234, 0] + [0] * 40}),
     ("CS_OBSTACLE", 255, 190, 1, 4, {
         "station_time_us": 5000000, "x_m": f32(4.0), "y_m": f32(-1.5), "influence_radius_m": f32(1.2),
         "collision_radius_m": f32(0.4), "nu": f32(1.0), "xi": f32(0.5), "age_ms": 250, "obstacle_id": 7,
@@ -56,7 +56,7 @@ CASES: list[tuple[str, int, int, int, int, dict]] = [
         "time_us": 4000000007, "session_time_us": 98765432101, "boot_nonce": 0xC0FFEE01, "rx_crc_errors": 1,
         "rx_unsigned": 2, "rx_bad_signature": 3, "rx_replayed": 4, "rx_stale": 5, "rx_old_session": 6,
         "rx_unknown_msgid": 7, "rx_bad_flags": 8, "rx_bad_length": 9, "rx_can_gaps": 10, "rx_streams_full": 11,
-        "fixes_rejected": 4294967295}),
+        "fixes_rejected": 4294967295, "cpu_load": 373}),
     ("CS_SESSION_OPEN", 255, 190, 12, 2, {
         "station_time_us": 98765432101, "boot_nonce": 0xC0FFEE01, "target_system": 3, "arm": 1}),
     ("HEARTBEAT", 1, 1, 5, 6, {

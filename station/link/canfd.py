@@ -15,7 +15,10 @@ CANFD_BRS = 0x01
 CANFD_FDF = 0x04
 PROTOCOL_MAVLINK = 1
 MAX_DATA = 64
-MAX_SOURCES = 8
+# Sources a station-side receiver tracks: every node id the 8-bit field can hold, so no source (a robot of a cluster
+# of any size, the positioning system, a rogue) ever shares or loses an entry. The firmware's table is small and
+# fixed instead (canfd_stream.h), and it reassembles only the station's frames (link.h).
+MAX_SOURCES = 256
 MAX_PRIORITY = 7
 _FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
 
@@ -30,6 +33,23 @@ def make_id(priority: int, start: bool, count: int, node_id: int, seq: int) -> i
         | ((node_id & 0xFF) << 8)
         | (seq & 0xFF)
     )
+
+
+def fd_frame_time_s(data_length: int, nominal_bitrate: float, data_bitrate: float | None = None, *,
+                    extended: bool = True, brs: bool = True) -> float:
+    """Time on the bus in seconds of one CAN FD frame with data_length bytes (a valid FD length; bit stuffing not
+    counted): the arbitration phase (36 bits with a 29-bit id, 17 with 11) and the end (ACK, EOF, intermission: 12
+    bits) at the nominal rate; ESI, DLC, data, stuff count and CRC (17 bits up to 16 bytes, 21 above) at the data
+    rate when BRS is set (and a data rate is given)."""
+    arbitration = 36 if extended else 17
+    data_phase = 1 + 4 + 8 * data_length + 4 + (17 if data_length <= 16 else 21) + 1
+    rate = data_bitrate if (brs and data_bitrate) else nominal_bitrate
+    return (arbitration + 12) / nominal_bitrate + data_phase / rate
+
+
+def packet_frame_lengths(packet_bytes: int) -> list[int]:
+    """The padded data lengths of the frames one packet of packet_bytes becomes (Segmenter's cut)."""
+    return [fd_length(min(MAX_DATA, packet_bytes - offset)) for offset in range(0, packet_bytes, MAX_DATA)]
 
 
 def fd_length(count: int) -> int:
@@ -103,9 +123,11 @@ class _Source:
 
 @dataclass
 class Reassembler:
-    """Per-source state (at most MAX_SOURCES sources), as cs_canfd_rx_accept."""
+    """Per-source state (at most MAX_SOURCES sources), as cs_canfd_rx_accept; sources_full stays 0 with the
+    default capacity (one entry per possible node id)."""
 
     counters: ReassemblyCounters = field(default_factory=ReassemblyCounters)
+    capacity: int = MAX_SOURCES
     _sources: dict[int, _Source] = field(default_factory=dict)
 
     def accept(self, arbitration_id: int, is_extended_id: bool, data: bytes) -> Chunk | None:
@@ -123,7 +145,7 @@ class Reassembler:
         start = bool(arbitration_id & (1 << 23))
         source = self._sources.get(node_id)
         if source is None:
-            if len(self._sources) >= MAX_SOURCES:
+            if len(self._sources) >= self.capacity:
                 self.counters.sources_full += 1
                 return None
             source = self._sources[node_id] = _Source()

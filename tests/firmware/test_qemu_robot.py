@@ -16,6 +16,7 @@ from typing import Any
 
 import pytest
 
+from station.command_pack import pack_velocity_commands
 from station.link.codec import dialect
 from tests.firmware import qemu_support as q
 from tests.firmware import robot_binary_support as rb
@@ -61,15 +62,15 @@ def test_robot_image_runs_lockstep_answers_params_and_drives_on_signed_commands(
         assert set(values) == set(expected)
         for i in range(40):
             if i % 5 == 0:
-                st.send(d.MAVLink_cs_velocity_cmd_message(hil.time_us, [0.0, 0.3, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], i,
-                                                          3))
+                st.send(*pack_velocity_commands(d, hil.time_us, i, [1, 2, 3], [(0.0, 0.0), (0.3, 0.0), (0.0, 0.0)]))
             act, msgs = hil.step()
             got += msgs
         assert act.left_duty > 0.05 and act.right_duty > 0.05
         assert not act.status & d.CS_ROBOT_STATUS_FAILSAFE
         states = [m for m in got if m.get_type() == "CS_ROBOT_STATE"]
         assert len(states) == 5  # TELEM_HZ 10 (default) over 50 steps of 10 ms
-        assert 0 < states[-1].cpu_load < 1000, states[-1].cpu_load
+        statuses = [m for m in got if m.get_type() == "CS_LINK_STATUS"]
+        assert statuses and 0 < statuses[-1].cpu_load < 1000, [m.cpu_load for m in statuses]
 
 
 def test_robot_image_without_options_says_what_is_missing(robot_image: Path) -> None:

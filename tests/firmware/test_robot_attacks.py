@@ -22,6 +22,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
+from station.command_pack import pack_velocity_commands
 from station.constants import CAN_PRIORITY, STATION_COMPONENT_ID, STATION_SYSTEM_ID
 from station.link.codec import Encoder
 from tests.firmware import robot_binary_support as rb
@@ -36,7 +37,9 @@ def built() -> None:
 
 
 def _velocity(d, seq: int, t_us: int):
-    return d.MAVLink_cs_velocity_cmd_message(t_us, [0.3] * 4, [0.1] * 4, seq, 3)
+    """A broadcast to an 8-robot cluster (71 bytes signed: two CAN FD frames) driving robots 1..3."""
+    [msg] = pack_velocity_commands(d, t_us, seq, list(range(1, 9)), [(0.3, 0.1)] * 3 + [(0.2, 0.2)] * 5)
+    return msg
 
 
 def _record_a_session(tmp_path: Path, key_file: Path, key: bytes) -> list[tuple[int, bytes]]:

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from station.command_pack import pack_velocity_commands
 from tests.firmware import robot_binary_support as rb
 
 
@@ -23,8 +24,9 @@ def f32(value: float) -> float:
 
 
 def velocity(d, seq: int, vx: float, t_us: int, vy: float = 0.0):
-    """A command made at station time t_us (the tests' station clock reads the simulated time)."""
-    return d.MAVLink_cs_velocity_cmd_message(t_us, [vx, vx, vx, 0.0], [vy, vy, vy, 0.0], seq, 3)
+    """A broadcast to robots 1..3 made at station time t_us (the tests' station clock reads the simulated time)."""
+    [msg] = pack_velocity_commands(d, t_us, seq, [1, 2, 3], [(vx, vy)] * 3)
+    return msg
 
 
 def open_session_in_lockstep(st: rb.Station, hil: rb.Hil, robot_id: int) -> None:
@@ -83,9 +85,9 @@ def test_param_set_in_range_is_accepted_out_of_range_and_unsigned_are_refused(tm
         st.send(d.MAVLink_param_request_read_message(1, 1, b"WD_TIMEOUT", -1))
         got = st.receive_until(lambda ms: "WD_TIMEOUT" in param_values(ms))
         assert param_values(got)["WD_TIMEOUT"][0] == f32(0.8)
-        got = st.receive_until(lambda ms: any(m.get_type() == "CS_ROBOT_STATE" for m in ms))
+        got = st.receive_until(lambda ms: {"CS_ROBOT_STATE", "CS_LINK_STATUS"} <= {m.get_type() for m in ms})
         state = [m for m in got if m.get_type() == "CS_ROBOT_STATE"][-1]
-        assert state.rx_unsigned == 1
+        assert [m for m in got if m.get_type() == "CS_LINK_STATUS"][-1].rx_unsigned == 1
         assert state.status & d.CS_ROBOT_STATUS_SENSOR_FAULT  # no HIL: no sensors
 
 
@@ -159,13 +161,14 @@ def test_lockstep_ignores_and_counts_unsigned_wrongly_signed_and_replayed_comman
         for _ in range(60):  # past the watchdog
             hil.step()
         st.resend(good)  # a replay must not feed the watchdog
-        states = []
-        for _ in range(10):
+        states, statuses = [], []
+        for _ in range(110):  # a CS_LINK_STATUS goes with each 1 Hz heartbeat
             act, msgs = hil.step()
             states += [m for m in msgs if m.get_type() == "CS_ROBOT_STATE"]
+            statuses += [m for m in msgs if m.get_type() == "CS_LINK_STATUS"]
         assert act.status & d.CS_ROBOT_STATUS_FAILSAFE and act.left_duty == 0.0
-        s = states[-1]
-        assert (s.rx_unsigned, s.rx_bad_signature, s.rx_replayed, s.cmd_seq) == (1, 1, 1, 3)
+        s = statuses[-1]
+        assert (s.rx_unsigned, s.rx_bad_signature, s.rx_replayed, states[-1].cmd_seq) == (1, 1, 1, 3)
 
 
 def test_robot_exits_cleanly_when_the_hil_disconnects(tmp_path: Path) -> None:
@@ -183,7 +186,7 @@ def test_robot_exits_cleanly_when_the_hil_disconnects(tmp_path: Path) -> None:
     [
         (["--help"], 0, "usage: robot"),
         (["--id", "1", "--radio", "stdio"], 2, "--key-file FILE is required"),
-        (["--id", "7", "--insecure-unsigned", "--radio", "stdio"], 2, "--id must be 1..4"),
+        (["--id", "33", "--insecure-unsigned", "--radio", "stdio"], 2, "--id must be 1..32"),
         (["--id", "1", "--insecure-unsigned", "--radio", "tcp:192.0.2.1:9"], 2, "only loopback hosts"),
         (["--id", "1", "--insecure-unsigned", "--can", "socketcan:vcan0"], 1, "this kernel has no SocketCAN"),
         (["--id", "1", "--insecure-unsigned"], 2, "--radio or --can is required"),

@@ -28,6 +28,7 @@ PROBE = r"""
 #include "avoidance.h"
 #include "canfd_stream.h"
 #include "cs_mavlink.h"
+#include "link.h"
 #include "robot.h"
 #include "scheduler.h"
 int main(void) {
@@ -44,6 +45,10 @@ int main(void) {
            (unsigned)CS_CANFD_PRIO_COMMAND, (unsigned)CS_CANFD_PRIO_TELEMETRY, (unsigned)CS_CANFD_PRIO_BULK);
     printf("station %u\npositioning %u\n", (unsigned)CS_SYSTEM_ID_STATION, (unsigned)CS_SYSTEM_ID_POSITIONING);
     printf("failsafe %u\narmed %u\n", (unsigned)CS_ROBOT_STATUS_FAILSAFE, (unsigned)CS_ROBOT_STATUS_ARMED);
+    printf("max_robot_id %u\n", (unsigned)CS_LINK_MAX_ROBOT_ID);
+    printf("broadcast_elements %u\n", (unsigned)MAVLINK_MSG_CS_VELOCITY_BROADCAST_FIELD_VELOCITY_MMPS_LEN);
+    printf("velocity_unit_mps %.17g\nheading_unit_rad %.17g\n", (double)CS_VELOCITY_UNIT_MPS,
+           (double)CS_HEADING_UNIT_RAD);
     return 0;
 }
 """
@@ -73,6 +78,9 @@ def test_the_compiled_firmware_sees_the_values_of_the_protocol_files(tmp_path: P
     assert [fw[f"prio_{k}"] for k in ("hil", "command", "telemetry", "bulk")] == [1, 2, 4, 6]
     assert (fw["station"], fw["positioning"]) == (c.STATION_SYSTEM_ID, c.POSITIONING_SYSTEM_ID) == (255, 250)
     assert (fw["failsafe"], fw["armed"]) == (c.STATUS_FAILSAFE, c.STATUS_ARMED)
+    assert fw["max_robot_id"] == c.MAX_COMMANDED_ROBOTS == fw["broadcast_elements"] / 2 == 32
+    assert fw["velocity_unit_mps"] == float(np.float32(c.VELOCITY_UNIT_MPS)) == float(np.float32(0.001))
+    assert fw["heading_unit_rad"] == float(np.float32(c.HEADING_UNIT_RAD)) == float(np.float32(np.pi / 18000))
 
 
 def test_python_sides_read_the_same_values() -> None:
@@ -83,13 +91,14 @@ def test_python_sides_read_the_same_values() -> None:
                               "TELEMETRY": d.CS_CAN_PRIORITY_TELEMETRY, "BULK": d.CS_CAN_PRIORITY_BULK}
     assert (c.STATION_SYSTEM_ID, c.STATION_COMPONENT_ID) == (d.CS_SYSTEM_ID_STATION, d.MAV_COMP_ID_MISSIONPLANNER)
     assert (HIL_SYSTEM_ID, HIL_COMPONENT_ID) == (d.CS_SYSTEM_ID_POSITIONING, d.CS_COMPONENT_ID_POSITIONING)
-    assert c.MAX_COMMANDED_ROBOTS == len(d.MAVLink_cs_velocity_cmd_message(0, [0.0] * 4, [0.0] * 4, 0, 1).xdot_mps)
+    assert 2 * c.MAX_COMMANDED_ROBOTS == len(d.MAVLink_cs_velocity_broadcast_message(0, 0, 0, [0] * 64).velocity_mmps)
     model = RobotParams()
     assert (model.wheel_radius_m, model.track_width_m, model.encoder_counts_per_wheel_rev,
             model.max_wheel_speed_radps, model.motor_time_constant_s, model.body_radius_m) == (
         c.ROBOT.wheel_radius_m, c.ROBOT.track_width_m, c.ROBOT.encoder_counts_per_wheel_rev,
         c.ROBOT.max_wheel_speed_radps, c.ROBOT.motor_time_constant_s, c.ROBOT.body_radius_m)
-    table = {"CS_HIL_SENSORS": 1, "CS_HIL_ACTUATORS": 1, "CS_VELOCITY_CMD": 2, "COMMAND_LONG": 2, "CS_ROBOT_STATE": 4,
+    table = {"CS_HIL_SENSORS": 1, "CS_HIL_ACTUATORS": 1, "CS_VELOCITY_BROADCAST": 2, "COMMAND_LONG": 2,
+             "CS_ROBOT_STATE": 4,
              "CS_OBSTACLE": 4, "COMMAND_ACK": 6, "HEARTBEAT": 6, "PARAM_VALUE": 6, "PARAM_SET": 6, "CS_TARGET_FIX": 6}
     for name, prio in table.items():
         assert priority_for(getattr(d, f"MAVLINK_MSG_ID_{name}")) == prio == c.can_priority(name), name
@@ -119,6 +128,6 @@ def test_firmware_and_station_send_each_message_at_its_priority_on_the_bus(tmp_p
     station = {name for node, name in seen if node == c.STATION_SYSTEM_ID}
     assert {"CS_ROBOT_STATE", "CS_LINK_STATUS", "HEARTBEAT", "COMMAND_ACK", "PARAM_VALUE"} <= robots, robots
     # The station arms with CS_SESSION_OPEN (a COMMAND_LONG arm quotes no boot nonce and is refused).
-    assert {"CS_VELOCITY_CMD", "CS_OBSTACLE", "CS_SESSION_OPEN", "HEARTBEAT", "PARAM_SET"} <= station, station
+    assert {"CS_VELOCITY_BROADCAST", "CS_OBSTACLE", "CS_SESSION_OPEN", "HEARTBEAT", "PARAM_SET"} <= station, station
     for (node, name), priorities in seen.items():
         assert priorities == {c.can_priority(name)}, (node, name, priorities)

@@ -23,8 +23,9 @@ ROGUE_KEY = bytes(range(200, 232))
 _channels = itertools.count()
 
 
-def robot_state(t_us: int):
-    return dialect().MAVLink_cs_robot_state_message(t_us, 1.0, 2.0, 0.1, 0.2, 0.0, 1.0, 1.0, 0, 0, 0, 0, 0, 0, 0)
+def robot_state(seq: int):
+    """A robot state numbered by its cmd_seq."""
+    return dialect().MAVLink_cs_robot_state_message(1.0, 2.0, 573, 0, seq)
 
 
 def signed_state(t_us: int, ts: int, key: bytes = KEY) -> bytes:
@@ -102,7 +103,7 @@ def test_tcp_link_drops_and_counts_hostile_packets_and_still_takes_a_good_one(ki
         rogue.send_packet(b"\x00" * 300)
         rogue.send_packet(signed_state(77, 10_000))
         msg = station.wait_for("CS_ROBOT_STATE", 2.0)
-        assert msg.time_us == 77
+        assert msg.cmd_seq == 77
 
 
 def test_can_link_ignores_a_rogue_nodes_broken_and_foreign_frames_and_still_takes_a_good_packet():
@@ -136,7 +137,7 @@ def test_can_link_ignores_a_rogue_nodes_broken_and_foreign_frames_and_still_take
         assert c.rx_accepted == 0 and c.can_dropped_frames >= 5
         assert c.rx_unsigned_rejected == 1 and c.rx_bad_signature == 1 and c.rx_crc_errors >= 1
         robot.send(robot_state(99))
-        assert station.wait_for("CS_ROBOT_STATE", 2.0).time_us == 99
+        assert station.wait_for("CS_ROBOT_STATE", 2.0).cmd_seq == 99
         assert station.counters.rx_accepted == 1
 
 
@@ -190,7 +191,7 @@ def test_parser_and_verifier_survive_mutated_packets_and_accept_only_genuine_new
     # And afterwards the link still works: a fresh genuine packet is accepted.
     fresh = signed_state(100, 10_000)
     msgs = [m for m in Parser().feed(fresh) if verifier.accept(m)]
-    assert len(msgs) == 1 and msgs[0].time_us == 100
+    assert len(msgs) == 1 and msgs[0].cmd_seq == 100
 
 
 def test_a_packet_claiming_the_receivers_own_system_id_is_counted_as_replayed_and_takes_no_stream():

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from station.command_pack import decode_velocities, pack_velocity_commands
 from station.link import LinkClosed, LinkError, LinkTimeout, open_link
 from station.link.codec import Encoder, dialect
 
@@ -43,12 +44,14 @@ def open_pair(kind: str, *, key_a=KEY, key_b=KEY, signing_b=True, tlog=None):
     return a, b
 
 
-def robot_state(t_us: int):
-    return dialect().MAVLink_cs_robot_state_message(t_us, 1.5, -2.0, 0.25, 0.3, -0.1, 2.0, 2.5, 2, 7, 0, 0, 0, 0, 120)
+def robot_state(seq: int):
+    """A robot state numbered by its cmd_seq."""
+    return dialect().MAVLink_cs_robot_state_message(1.5, -2.0, -9000, 2, seq)
 
 
 def velocity_cmd(seq: int):
-    return dialect().MAVLink_cs_velocity_cmd_message(10 * seq, [0.1, 0.2, 0.3, 0.0], [-0.1, -0.2, -0.3, 0.0], seq, 3)
+    [msg] = pack_velocity_commands(dialect(), 10 * seq, seq, [1, 2, 3], [(0.1, -0.1), (0.2, -0.2), (0.3, -0.3)])
+    return msg
 
 
 def recv_type(link, msg_type: str, timeout_s: float = 2.0):
@@ -62,12 +65,13 @@ class TestLinkBackToBack:
         with a, b:
             b.send(robot_state(1000))
             got = recv_type(a, "CS_ROBOT_STATE")
-            assert (got.time_us, got.x_m, got.status, got.cpu_load) == (1000, 1.5, 2, 120)
+            assert (got.cmd_seq, got.x_m, got.heading_cdeg, got.status) == (1000, 1.5, -9000, 2)
             assert got.get_srcSystem() == 1
             a.send(velocity_cmd(5))
-            cmd = recv_type(b, "CS_VELOCITY_CMD")
-            assert cmd.seq == 5 and cmd.robot_count == 3
-            assert cmd.xdot_mps == pytest.approx([0.1, 0.2, 0.3, 0.0])
+            cmd = recv_type(b, "CS_VELOCITY_BROADCAST")
+            assert cmd.seq == 5 and cmd.robot_mask == 0b111
+            assert decode_velocities(cmd) == {1: pytest.approx((0.1, -0.1)), 2: pytest.approx((0.2, -0.2)),
+                                              3: pytest.approx((0.3, -0.3))}
             assert a.counters.rx_accepted == 1 and a.counters.sent_packets == 1
 
     def test_unsigned_sender_is_refused_except_for_heartbeat(self, kind):
@@ -95,10 +99,10 @@ class TestLinkBackToBack:
         with a, b:
             packet = Encoder(1, 1, key=KEY).encode(robot_state(3), timestamp_10us=123456)
             b.send_packet(packet, dialect().MAVLINK_MSG_ID_CS_ROBOT_STATE)
-            assert recv_type(a, "CS_ROBOT_STATE").time_us == 3
+            assert recv_type(a, "CS_ROBOT_STATE").cmd_seq == 3
             b.send_packet(packet, dialect().MAVLINK_MSG_ID_CS_ROBOT_STATE)
             b.send(robot_state(4))  # a fresh packet still gets through
-            assert recv_type(a, "CS_ROBOT_STATE").time_us == 4
+            assert recv_type(a, "CS_ROBOT_STATE").cmd_seq == 4
             assert a.counters.rx_replayed == 1
 
     def test_recv_is_bounded_close_is_idempotent_and_closed_links_refuse_work(self, kind):
@@ -130,8 +134,8 @@ class TestLinkBackToBack:
         run = subprocess.run([sys.executable, str(mavlogdump), "--dialect", "clusterspace", str(tlog)],
                              capture_output=True, text=True, timeout=60)
         assert run.returncode == 0, run.stderr
-        assert "CS_ROBOT_STATE" in run.stdout and "time_us : 77" in run.stdout
-        assert "CS_VELOCITY_CMD" in run.stdout
+        assert "CS_ROBOT_STATE" in run.stdout and "cmd_seq : 77" in run.stdout
+        assert "CS_VELOCITY_BROADCAST" in run.stdout
 
 
 def test_serial_backend_over_a_pty_sends_and_receives_signed_packets():
@@ -146,7 +150,7 @@ def test_serial_backend_over_a_pty_sends_and_receives_signed_packets():
                 data += os.read(master, 512)
             assert data[0] == 0xFD and data[2] & 0x01  # MAVLink 2, signed
             os.write(master, Encoder(1, 1, key=KEY).encode(robot_state(42)))
-            assert recv_type(link, "CS_ROBOT_STATE").time_us == 42
+            assert recv_type(link, "CS_ROBOT_STATE").cmd_seq == 42
     finally:
         os.close(master)
         os.close(slave)

@@ -24,7 +24,7 @@ FIX_KEY = bytes(range(40, 72))
 def _states(first: int, count: int, ts0: int = 1000) -> list[bytes]:
     enc = Encoder(1, 1, key=KEY)
     d = dialect()
-    return [enc.encode(d.MAVLink_cs_robot_state_message(first + k, 1.0, 2.0, 0, 0, 0, 0, 0, 16, 0, 0, 0, 0, 0, 0),
+    return [enc.encode(d.MAVLink_cs_robot_state_message(1.0, 2.0, 0, 16, first + k),  # cmd_seq numbers them
                        timestamp_10us=ts0 + 100 * k) for k in range(count)]
 
 
@@ -35,7 +35,7 @@ def _run(stream: bytes, chunk: int = 7) -> tuple[list[int], Verifier]:
     for i in range(0, len(stream), chunk):
         for msg in parser.feed(stream[i:i + chunk]):
             if verifier.accept(msg):
-                times.append(int(msg.time_us))
+                times.append(int(msg.cmd_seq))
     return times, verifier
 
 
@@ -57,7 +57,7 @@ def test_impossible_headers_are_dropped_at_once_and_counted_by_reason() -> None:
     parser = Parser(verifier.key_for)
     for k, (header, packet) in enumerate(zip(headers, packets, strict=True)):
         got = [m for m in parser.feed(header + packet) if verifier.accept(m)]
-        assert [int(m.time_us) for m in got] == [20 + k]  # taken with its own last byte: not a frame later
+        assert [int(m.cmd_seq) for m in got] == [20 + k]  # taken with its own last byte: not a frame later
     c = verifier.counters
     assert (c.bad_length, c.bad_flags, c.unknown_msgid, c.crc_errors) == (2, 1, 1, 0)
 
@@ -91,7 +91,7 @@ def test_a_new_stream_older_than_the_window_of_the_receivers_clock_is_refused() 
     old = _states(1, 1, ts0=now[0] - 600_000)[0]
     fresh = _states(2, 1, ts0=now[0] - 100_000)[0]
     got = [m for m in Parser().feed(old + fresh) if verifier.accept(m)]
-    assert [int(m.time_us) for m in got] == [2] and verifier.counters.too_old == 1
+    assert [int(m.cmd_seq) for m in got] == [2] and verifier.counters.too_old == 1
 
 
 def test_keygen_passphrase_derives_mavproxys_key(tmp_path: Path) -> None:

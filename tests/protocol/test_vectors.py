@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from station.command_pack import decode_velocities, pack_velocity_commands
 from station.link.canfd import CAN_EFF_FLAG, Reassembler, Segmenter
 from station.link.codec import Encoder, Parser, Verifier, dialect
 
@@ -50,7 +51,7 @@ def assert_fields(msg, vec: dict) -> None:
 def test_vectors_cover_at_least_six_message_kinds():
     kinds = {load(p)["message"] for p in VECTORS}
     assert len(kinds) >= 6
-    assert {"CS_ROBOT_STATE", "CS_VELOCITY_CMD", "CS_OBSTACLE", "CS_HIL_SENSORS", "CS_HIL_ACTUATORS"} <= kinds
+    assert {"CS_ROBOT_STATE", "CS_VELOCITY_BROADCAST", "CS_OBSTACLE", "CS_HIL_SENSORS", "CS_HIL_ACTUATORS"} <= kinds
 
 
 @pytest.mark.parametrize("path", VECTORS, ids=lambda p: p.stem)
@@ -146,3 +147,36 @@ def test_truncated_input_and_garbage_yield_nothing_then_a_good_packet_parses():
     garbage = bytes(rng.randrange(256) for _ in range(20000))
     assert decode_all(garbage, verifier, parser) == []
     assert len(decode_all(bytes(280) + good, verifier, parser)) == 1
+
+
+def test_the_broadcast_vector_decodes_to_the_commands_the_station_packed():
+    vec = load(next(p for p in VECTORS if p.stem == "cs_velocity_broadcast"))
+    msg = make_message(vec)
+    velocities = decode_velocities(msg)
+    assert sorted(velocities) == list(range(1, 13))  # robot_mask 0xFFF: robots 1..12
+    assert velocities[4] == pytest.approx((32.767, -32.768))  # both ends of the int16 fixed point
+    [again] = pack_velocity_commands(dialect(), msg.station_time_us, msg.seq, sorted(velocities),
+                                     [velocities[k] for k in sorted(velocities)])
+    assert list(again.velocity_mmps) == list(msg.velocity_mmps) and again.robot_mask == msg.robot_mask
+    # Robot 12 moves only east: its zero north element is trimmed from the wire (14 + 4 x 12 - 2 payload bytes).
+    assert bytes.fromhex(vec["unsigned_hex"])[1] == 14 + 4 * 12 - 2
+
+
+def test_the_station_reassembles_the_frames_of_every_robot_of_the_largest_cluster_at_once():
+    d = dialect()
+    reassembler, parsers = Reassembler(), {}
+    senders = {node: (Segmenter(node), Encoder(node, 1)) for node in range(1, 33)}
+    got = []
+    for round_ in range(3):  # interleaved: one frame of each robot's packet after the other
+        frames = {node: seg.segment(enc.encode(d.MAVLink_cs_link_status_message(round_, 0, node, *([7] * 13))), 4)
+                  for node, (seg, enc) in senders.items()}
+        for k in range(max(len(f) for f in frames.values())):
+            for node, fs in frames.items():
+                if k < len(fs):
+                    chunk = reassembler.accept(fs[k].arbitration_id, True, fs[k].data)
+                    assert chunk is not None
+                    parser = parsers.setdefault(chunk.node_id, Parser())
+                    got += parser.feed(chunk.data)
+    assert sorted((m.get_srcSystem(), m.time_us) for m in got) == sorted(
+        (node, r) for node in senders for r in range(3))
+    assert reassembler.counters.sources_full == reassembler.counters.lost == 0

@@ -15,6 +15,7 @@ import numpy as np
 
 from station.clock import SimClock
 from station.cluster import wrap_pi
+from station.command_pack import decode_velocities
 from station.link import Link, open_link
 from station.link.codec import dialect
 from station.runtime import POSITIONING_SYSTEM_ID, station_unsigned_msgids
@@ -44,7 +45,7 @@ def new_channel() -> str:
 
 @dataclass
 class SimRobot:
-    """A robot that needs arming, obeys CS_VELOCITY_CMD element id-1 and reports CS_ROBOT_STATE every step."""
+    """A robot that needs arming, obeys its slot of CS_VELOCITY_BROADCAST and reports CS_ROBOT_STATE every step."""
 
     robot_id: int
     link: Link
@@ -73,9 +74,8 @@ class SimRobot:
             if msg is None:
                 break
             kind = msg.get_type()
-            if kind == "CS_VELOCITY_CMD" and msg.robot_count >= self.robot_id:
-                k = self.robot_id - 1
-                self.command = (msg.xdot_mps[k], msg.ydot_mps[k])
+            if kind == "CS_VELOCITY_BROADCAST" and self.robot_id in (mine := decode_velocities(msg)):
+                self.command = mine[self.robot_id]
                 self.command_t = t
                 self.commands_seen.append((t, *self.command))
             elif kind == "CS_SESSION_OPEN" and msg.target_system == self.robot_id:
@@ -105,12 +105,11 @@ class SimRobot:
             self.boot_nonce = 0x1000 + self.robot_id
         if not self.silent and (not self._status_sent or int(t * 20) % 20 == 0):  # at boot, then about 1 Hz
             self._status_sent = True
-            self.link.send(mav.MAVLink_cs_link_status_message(int(t * 1e6), 0, self.boot_nonce, *([0] * 12)))
+            self.link.send(mav.MAVLink_cs_link_status_message(int(t * 1e6), 0, self.boot_nonce, *([0] * 13)))
         if not self.silent:
             status = mav.CS_ROBOT_STATUS_ARMED if self.armed else 0
             x, y, th = (float(v) for v in self.pose)
-            self.link.send(mav.MAVLink_cs_robot_state_message(
-                int(t * 1e6), x, y, th, 0.0, 0.0, 0.0, 0.0, status, 0, 0, 0, 0, 0, 0))
+            self.link.send(mav.MAVLink_cs_robot_state_message(x, y, round(math.degrees(wrap_pi(th)) * 100), status, 0))
 
 
 class Testbed:

@@ -92,7 +92,7 @@ def test_runtime_arms_robots_and_converges_to_the_formation_around_the_moving_ta
     assert {"forming", "tracking"} <= phases
     assert all(robot.armed and robot.arm_commands == 1 for robot in r.bed.robots)
     assert [rs.arm_state for rs in status.robots] == ["armed"] * 3
-    assert status.link_rejected == 0 and status.sent["CS_VELOCITY_CMD"] == 1200
+    assert status.link_rejected == 0 and status.sent["CS_VELOCITY_BROADCAST"] == 1200
     assert status.received["CS_ROBOT_STATE"] == 3600 and status.received["CS_TARGET_FIX"] == 600
     assert status.tracking_error_m < 0.1
     assert "tracking" in status.line() and "robots 1:ok 2:ok 3:ok" in status.line()
@@ -149,9 +149,9 @@ def test_station_tlog_holds_every_message_and_mavlogdump_reads_it(run, tmp_path:
     for kind, n in status.received.items():
         assert counts[kind] == n + (own_status if kind == "CS_LINK_STATUS" else 0), kind
     dump = subprocess.run([sys.executable, str(Path(sys.executable).with_name("mavlogdump.py")), "--dialect",
-                           "clusterspace", "--types", "CS_VELOCITY_CMD", str(tlog)],
+                           "clusterspace", "--types", "CS_VELOCITY_BROADCAST", str(tlog)],
                           capture_output=True, text=True, timeout=60, check=True)
-    assert dump.stdout.count("CS_VELOCITY_CMD") == status.sent["CS_VELOCITY_CMD"]
+    assert dump.stdout.count("CS_VELOCITY_BROADCAST") == status.sent["CS_VELOCITY_BROADCAST"]
 
 
 def test_obstacle_list_has_the_target_with_the_missions_radii_then_the_static_obstacles(run) -> None:
@@ -177,7 +177,7 @@ def test_packets_with_a_wrong_key_are_rejected_and_do_not_count_as_a_robot_repor
     rogue = open_link(r.bed.url, key=bytes(range(50, 82)), system_id=2, component_id=1)
     try:
         for _ in range(30):
-            rogue.send(dialect().MAVLink_cs_robot_state_message(0, 0.5, 2.5, 2.0, 0, 0, 0, 0, 16, 0, 0, 0, 0, 0, 0))
+            rogue.send(dialect().MAVLink_cs_robot_state_message(0.5, 2.5, 11459, 16, 0))
             status = r.step()
         # A start byte inside a bad signature may open a frame that the next bytes close: idle bytes close it.
         rogue.send_packet(b"\x00" * 300)
@@ -233,7 +233,7 @@ def test_run_on_a_sim_clock_repeats_cycles_at_the_rate_and_stops_the_robots_at_t
     status = r.runtime.run(2.0)
     assert status.cycles == 20 and status.phase == "stopped"
     assert r.clock.now_s() == pytest.approx(1.9)
-    assert status.sent["CS_VELOCITY_CMD"] == 20 + 3  # plus stop_repeats zero commands
+    assert status.sent["CS_VELOCITY_BROADCAST"] == 20 + 3  # plus stop_repeats zero commands
 
 
 def test_a_robot_that_never_answers_arming_is_retried_then_given_up_with_one_message(run) -> None:
@@ -254,9 +254,8 @@ def _report_only(robot):
             if robot.link.recv(0.0) is None:
                 break
         x, y, th = (float(v) for v in robot.pose)
-        robot.link.send(dialect().MAVLink_cs_link_status_message(int(t * 1e6), 0, 77, *([0] * 12)))
-        robot.link.send(dialect().MAVLink_cs_robot_state_message(int(t * 1e6), x, y, th, 0, 0, 0, 0, 0, 0, 0, 0, 0,
-                                                                 0, 0))
+        robot.link.send(dialect().MAVLink_cs_link_status_message(int(t * 1e6), 0, 77, *([0] * 13)))
+        robot.link.send(dialect().MAVLink_cs_robot_state_message(x, y, round(math.degrees(th) * 100), 0, 0))
     return step
 
 
@@ -265,7 +264,7 @@ def test_runtime_rejects_bad_robot_ids_and_bad_rates() -> None:
     mission = load_mission(EXAMPLES_DIR / "escort.toml")
     link = open_link(new_channel(), key=KEY)
     try:
-        for ids in ((1, 2), (1, 1, 2), (0, 1, 2), (1, 2, 5)):
+        for ids in ((1, 2), (1, 1, 2), (0, 1, 2), (1, 2, 33)):
             with pytest.raises(ValueError, match="robot_ids"):
                 StationRuntime(link, mission, clock, robot_ids=ids)
     finally:

@@ -109,16 +109,17 @@ def test_bad_options_are_one_line_with_exit_2(key_file: Path) -> None:
                                         "--fix-key-file", fix_key_of(key_file), "--robot-ids", "1,2"),
                                 "--robot-ids", "three distinct")
     assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", ESCORT, "--key-file", str(key_file),
-                                        "--fix-key-file", fix_key_of(key_file), "--robot-ids", "1,2,5"),
-                                "--robot-ids", "distinct system ids in 1..4")
+                                        "--fix-key-file", fix_key_of(key_file), "--robot-ids", "1,2,33"),
+                                "--robot-ids", "distinct system ids in 1..32")
     four = str(EXAMPLES_DIR / "escort_4.toml")
     assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", four, "--key-file", str(key_file),
                                         "--fix-key-file", fix_key_of(key_file), "--robot-ids", "1,2,3"),
                                 "--robot-ids", "four distinct", "has 4 robots")
     ten = str(EXAMPLES_DIR / "escort_10.toml")
     assert_one_line_usage_error(station("--link", "can:virtual:x", "--mission", ten, "--key-file", str(key_file),
-                                        "--fix-key-file", fix_key_of(key_file)),
-                                "need 10 distinct system ids", "CS_VELOCITY_CMD carries robot ids 1..4")
+                                        "--fix-key-file", fix_key_of(key_file), "--robot-ids",
+                                        "1,2,3,4,5,6,7,8,9,40"),
+                                "--robot-ids", "distinct system ids in 1..32")
 
 
 class BusRig:
@@ -239,7 +240,7 @@ def test_ctrl_c_stops_the_robots_first_and_the_tlog_is_readable_by_mavlogdump(ri
     (tlog,) = log_dir.glob("station-*.tlog")
     dump = subprocess.run([sys.executable, str(Path(sys.executable).with_name("mavlogdump.py")), "--dialect",
                            "clusterspace", str(tlog)], capture_output=True, text=True, timeout=60, check=True)
-    for kind in ("CS_VELOCITY_CMD", "CS_ROBOT_STATE", "CS_TARGET_FIX", "CS_OBSTACLE", "HEARTBEAT", "COMMAND_LONG",
+    for kind in ("CS_VELOCITY_BROADCAST", "CS_ROBOT_STATE", "CS_TARGET_FIX", "CS_OBSTACLE", "HEARTBEAT", "COMMAND_LONG",
                  "COMMAND_ACK"):
         assert kind in dump.stdout, kind
 

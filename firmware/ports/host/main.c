@@ -63,7 +63,8 @@ static const char *const g_usage =
     "usage: robot --id N (--key-file FILE | --insecure-unsigned) [--radio EP] [--can EP] [--hil EP]\n"
     "             [--timeout-s S] [--sign-base-10us T] [--spin-us N] [--boot-nonce N] [--help]\n"
     "One clusterspace robot's firmware on the host.\n"
-    "  --id N                robot id 1..4 (MAVLink system id, CAN node id, velocity element N-1)\n"
+    "  --id N                robot id 1.." CS_MAX_COMMANDED_ROBOTS_TEXT " (MAVLink system id, CAN node id, its slot in\n"
+    "                        the velocity broadcast)\n"
     "  --radio EP            tcp:HOST:PORT (connect), tcpin:HOST:PORT (listen), pty (prints the slave path),\n"
     "                        stdio, none (default)\n"
     "  --can EP              unix:PATH (the HIL's user-space CAN FD bus), socketcan:IFACE, none (default)\n"
@@ -119,7 +120,7 @@ static int parse_options(int argc, char **argv, options_t *o) {
             char *end = NULL;
             long id = strtol(v, &end, 10);
             if (end == NULL || *end != '\0' || id < 1 || id > (long)CS_LINK_MAX_ROBOT_ID) {
-                return usage_error("--id must be 1..4, got", v);
+                return usage_error("--id must be 1.." CS_MAX_COMMANDED_ROBOTS_TEXT ", got", v);
             }
             o->id = (unsigned)id;
         } else if (strcmp(a, "--timeout-s") == 0) {

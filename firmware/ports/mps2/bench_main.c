@@ -133,11 +133,10 @@ static uint64_t measure_app_ticks(bench_app_t *b, const cs_hal_t *io, uint32_t *
         };
         size_t cmd_len = 0u;
         if (i % 5u == 0u) {
-            mavlink_cs_velocity_cmd_t cmd = {.station_time_us = s.sim_time_us, .xdot_mps = {0.3f, 0.0f, 0.0f, 0.0f},
-                                             .ydot_mps = {0.05f, 0.0f, 0.0f, 0.0f}, .seq = (uint16_t)i,
-                                             .robot_count = 3u};
-            n = cs_mav_tx_pack(&b->station, MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd, 10u + i, b->packet,
-                               sizeof b->packet);
+            mavlink_cs_velocity_broadcast_t cmd = {.station_time_us = s.sim_time_us, .robot_mask = 0x7u,
+                                                   .seq = (uint16_t)i, .velocity_mmps = {300, 50}};
+            n = cs_mav_tx_pack(&b->station, MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, &cmd, sizeof cmd, 10u + i,
+                               b->packet, sizeof b->packet);
             cmd_len = n > 0 ? (size_t)n : 0u;
         }
         mps2_cycle_meter_start(&meter);

@@ -1,7 +1,7 @@
 /* clusterspace mps2 port: main of build/arm/robot.elf, the robot application on the emulated Cortex-M4.
  *
  * UART0 carries the radio (signed MAVLink), UART1 the HIL lockstep link. Options come from the semihosting
- * command line (QEMU -append): --id N (1..4), and --key-file PATH (read through semihosting, 32 bytes) or
+ * command line (QEMU -append): --id N (1..32), and --key-file PATH (read through semihosting, 32 bytes) or
  * --insecure-unsigned, optionally --sign-base-10us T (signing time at guest time 0, as the host port's option),
  * optionally --boot-nonce N (a fixed boot nonce for reproducible tests, as the host port's; else boot_nonce()),
  * optionally --hil-fifos IN OUT: the HIL lockstep link over two host FIFOs through semihosting instead of UART1
@@ -107,7 +107,7 @@ static void parse_options(char *line, options_t *o) {
             const char *v = words[++i];
             o->id = (v[0] >= '1' && v[0] <= '4' && v[1] == '\0') ? (unsigned)(v[0] - '0') : 0u;
             if (o->id == 0u) {
-                fail("--id must be 1..4", EXIT_USAGE);
+                fail("--id must be 1.." CS_MAX_COMMANDED_ROBOTS_TEXT, EXIT_USAGE);
             }
         } else if (strcmp(words[i], "--hil-fifos") == 0 && i + 2u < count) {
             o->hil_in = words[++i];

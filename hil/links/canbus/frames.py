@@ -13,6 +13,8 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
+from station.link.canfd import fd_frame_time_s
+
 CAN_EFF_FLAG = 0x80000000
 CAN_RTR_FLAG = 0x40000000
 CAN_ERR_FLAG = 0x20000000
@@ -139,10 +141,7 @@ def frame_time_s(frame: Frame, nominal_bitrate: int, data_bitrate: int | None = 
     if not frame.is_fd:
         bits = (67 if frame.is_extended else 47) + 8 * len(frame.data)
         return bits / nominal_bitrate
-    arbitration = 36 if frame.is_extended else 17
-    data_phase = 1 + 4 + 8 * len(frame.data) + 4 + (17 if len(frame.data) <= 16 else 21) + 1
-    rate = data_bitrate if (frame.brs and data_bitrate) else nominal_bitrate
-    return (arbitration + 12) / nominal_bitrate + data_phase / rate
+    return fd_frame_time_s(len(frame.data), nominal_bitrate, data_bitrate, extended=frame.is_extended, brs=frame.brs)
 
 
 def candump_line(frame: Frame, timestamp_s: float, channel: str = "vcan0") -> str:
