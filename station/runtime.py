@@ -10,7 +10,9 @@ heartbeat_rate_hz, and the station's own CS_LINK_STATUS into its .tlog; arming o
 heard: a CS_SESSION_OPEN quoting it (the robot arms only on that), followed by robot_params as PARAM_SETs. A robot
 that reports a new boot nonce rebooted: its session is opened again.
 
-A robot silent for more than silent_after_s pauses the mission: every robot is commanded zero from that cycle on
+The mission starts once every robot has reported and none reports ESTIMATOR_DEGRADED (its first reports may carry
+its boot pose: the trajectory starts from the measured formation). A robot silent for more than silent_after_s
+pauses the mission: every robot is commanded zero from that cycle on
 and one message says which robot and why. When it reports again, is armed again (a rebooted robot boots disarmed:
 the runtime re-arms it) and knows its position (no ESTIMATOR_DEGRADED bit: a rebooted robot's first reports carry
 its boot pose), the mission resumes (the trajectory restarts from the measured formation, ClusterStation.restart).
@@ -54,8 +56,9 @@ ARM_WAIT_STATES = ("unknown", "pending")  # arm states in which a returning robo
 DISARM_AT_STOP_STATES = ("armed", "pending", "no_answer")
 MAX_WAIT_STEPS = 1000  # bound on sleep_until() calls while waiting for one cycle's start
 MAX_STOP_CONFIRM_READS = 10_000  # bound on link reads while stop() waits for the robots to report disarmed
-# waiting_for_robots: not every robot has reported yet (all commanded zero). paused: some robot went silent (all
-# commanded zero). stopped: stop() was called. Others: ClusterStation's phases (station.cycle.PHASES).
+# waiting_for_robots: not every robot has reported yet, or one does not know its position (all commanded zero).
+# paused: some robot went silent (all commanded zero). stopped: stop() was called. Others: ClusterStation's phases
+# (station.cycle.PHASES).
 RUNTIME_PHASES = ("waiting_for_robots", "paused", "stopped", "waiting_for_target", "forming", "tracking", "singular")
 _LOGGER = logging.getLogger("station.runtime")
 
@@ -236,6 +239,13 @@ class StationRuntime:
         silent = tuple(i for i in self.robot_ids if self._robots[i].age_s(t) > self.config.silent_after_s)
         if never:
             self._hold(t, "waiting_for_robots", None, fix)
+        elif self._phase == "waiting_for_robots" and (lost := self._unlocated()):
+            # A robot's first reports may carry its boot pose, before its first position fix: the mission (the
+            # trajectory starts from the measured formation) waits until every robot knows where it is.
+            fault = "robot " + ", ".join(map(str, lost)) + " does not know its position yet (ESTIMATOR_DEGRADED)"
+            if fault != self._fault:
+                self._announce(f"waiting: {fault}", t)
+            self._hold(t, "waiting_for_robots", fault, fix)
         elif silent:
             self._pause(t, silent, fix)
         elif self._paused_by and (unready := self._unready()):
@@ -471,6 +481,10 @@ class StationRuntime:
             self._announce(f"{ages} (no CS_ROBOT_STATE): mission paused, all robots commanded to stop", t)
             self._paused_by = silent
         self._hold(t, "paused", "silent robot " + ", ".join(map(str, silent)), fix)
+
+    def _unlocated(self) -> tuple[int, ...]:
+        """Robots whose last state says their position estimate is degraded (no position fix yet)."""
+        return tuple(i for i in self.robot_ids if self._robots[i].status_flags & STATUS_ESTIMATOR_DEGRADED)
 
     def _unready(self) -> tuple[int, ...]:
         """Robots heard but not ready to drive: arming not settled (when the runtime arms) or position unknown."""

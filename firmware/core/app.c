@@ -15,6 +15,8 @@ void cs_app_config_default(cs_app_config_t *cfg) {
     cfg->link.use_can = false;
 }
 
+static void apply_telemetry_rate(cs_app_t *app);
+
 int cs_app_init(cs_app_t *app, const cs_app_config_t *cfg, const cs_hal_t *io) {
     if (app == NULL || cfg == NULL || io == NULL) {
         return CS_ERR_ARGUMENT;
@@ -27,6 +29,10 @@ int cs_app_init(cs_app_t *app, const cs_app_config_t *cfg, const cs_hal_t *io) {
     app->rate_control = cs_scheduler_add(&app->sched, "control", CS_RATE_CONTROL_HZ);
     app->rate_telemetry = cs_scheduler_add(&app->sched, "telemetry", CS_RATE_TELEMETRY_HZ);
     app->rate_heartbeat = cs_scheduler_add(&app->sched, "heartbeat", CS_RATE_HEARTBEAT_HZ);
+    /* Each robot sends in its own phase (its id's slot): a cluster that starts together does not burst the radio. */
+    apply_telemetry_rate(app);
+    (void)cs_scheduler_stagger(&app->sched, app->rate_telemetry, cfg->link.system_id - 1u);
+    (void)cs_scheduler_stagger(&app->sched, app->rate_heartbeat, cfg->link.system_id - 1u);
     cs_hil_hal_init(&app->hh);
     (void)cs_hil_hal_fill(&app->hh, &app->robot_hal);
     cs_mav_rx_cfg_t rx_cfg = {.key = NULL, .unsigned_msgids = NULL, .unsigned_count = 0u, .new_stream_window_10us = 0u};

@@ -63,6 +63,15 @@ int cs_scheduler_set_divider(cs_scheduler_t *sched, int id, uint32_t divider) {
     return CS_OK;
 }
 
+int cs_scheduler_stagger(cs_scheduler_t *sched, int id, uint32_t slot) {
+    if (sched == NULL || id < 0 || (size_t)id >= sched->count) {
+        return CS_ERR_ARGUMENT;
+    }
+    cs_scheduler_rate_t *r = &sched->rates[id];
+    r->countdown = (uint32_t)(((uint64_t)slot * CS_SCHEDULER_STAGGER_TICKS) % r->divider);
+    return CS_OK;
+}
+
 void cs_scheduler_tick(cs_scheduler_t *sched) {
     if (sched == NULL) {
         return;

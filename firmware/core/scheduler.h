@@ -12,6 +12,7 @@
 #include "cs_constants.h"
 
 #define CS_SCHEDULER_MAX_RATES 8u
+#define CS_SCHEDULER_STAGGER_TICKS 13u  ///< Phase step between the slots of cs_scheduler_stagger, base ticks.
 #define CS_SCHEDULER_BASE_HZ CS_CONTROL_RATE_HZ  ///< The firmware's base tick (protocol/constants.toml).
 
 /// The rates in Hz the firmware runs (the link module and the ports share them).
@@ -45,6 +46,13 @@ int cs_scheduler_add(cs_scheduler_t *sched, const char *name, uint32_t rate_hz);
 /// Changes rate id to one period every divider base ticks (1..base rate); the new period starts after the present
 /// one ends. Returns CS_OK, or CS_ERR_ARGUMENT (nothing changed) for NULL, an unknown id or a divider out of range.
 int cs_scheduler_set_divider(cs_scheduler_t *sched, int id, uint32_t divider);
+
+/// Staggers rate id for node slot (e.g. a robot's system id - 1): its next period starts (slot *
+/// CS_SCHEDULER_STAGGER_TICKS) mod divider base ticks from now instead of at once, so nodes that start together (a
+/// cluster in HIL lockstep, or powered on at once) do not all send in the same tick. The step is coprime to the
+/// dividers of 10 and 100 ticks, so consecutive slots get distinct phases. Call before the first tick, after the
+/// divider is set. Returns CS_OK or CS_ERR_ARGUMENT (NULL, unknown id).
+int cs_scheduler_stagger(cs_scheduler_t *sched, int id, uint32_t slot);
 
 /// Returns the id of the rate called name, or CS_ERR_NOT_FOUND (also for NULL).
 int cs_scheduler_find(const cs_scheduler_t *sched, const char *name);

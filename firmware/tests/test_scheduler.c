@@ -96,6 +96,35 @@ static void test_a_new_divider_takes_effect_after_the_present_period(void) {
     TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_scheduler_set_divider(NULL, telemetry, 10u));
 }
 
+/* The first tick on which each of ten slots' 10 Hz rate is due, and that it keeps its rate afterwards. */
+static void test_staggered_slots_send_in_distinct_ticks_at_the_same_rate(void) {
+    uint32_t first_due[10];
+    for (uint32_t slot = 0; slot < 10u; slot++) {
+        cs_scheduler_t s;
+        TEST_ASSERT_EQUAL_INT(CS_OK, cs_scheduler_init(&s, 100u));
+        const int id = cs_scheduler_add(&s, "telemetry", 10u);
+        TEST_ASSERT_EQUAL_INT(CS_OK, cs_scheduler_stagger(&s, id, slot));
+        first_due[slot] = 1000u;
+        uint32_t runs = 0;
+        for (uint32_t tick = 0; tick < 100u; tick++) {
+            cs_scheduler_tick(&s);
+            if (cs_scheduler_due(&s, id)) {
+                first_due[slot] = first_due[slot] < tick ? first_due[slot] : tick;
+                runs++;
+            }
+        }
+        TEST_ASSERT_EQUAL_UINT32(10u, runs);
+        TEST_ASSERT_EQUAL_UINT32((slot * CS_SCHEDULER_STAGGER_TICKS) % 10u, first_due[slot]);
+        for (uint32_t other = 0; other < slot; other++) {
+            TEST_ASSERT_NOT_EQUAL(first_due[other], first_due[slot]);
+        }
+    }
+    cs_scheduler_t s;
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_scheduler_init(&s, 100u));
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_scheduler_stagger(&s, 0, 1u));
+    TEST_ASSERT_EQUAL_INT(CS_ERR_ARGUMENT, cs_scheduler_stagger(NULL, 0, 1u));
+}
+
 int main(void) {
     UNITY_BEGIN();
     RUN_TEST(test_one_second_of_ticks_runs_each_rate_its_number_of_times);
@@ -104,5 +133,6 @@ int main(void) {
     RUN_TEST(test_rate_that_does_not_divide_the_base_or_repeats_a_name_is_refused);
     RUN_TEST(test_table_full_is_refused);
     RUN_TEST(test_a_new_divider_takes_effect_after_the_present_period);
+    RUN_TEST(test_staggered_slots_send_in_distinct_ticks_at_the_same_rate);
     return UNITY_END();
 }

@@ -16,11 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from hil import native
-from station.constants import POSITIONING_COMPONENT_ID, POSITIONING_SYSTEM_ID
+from station.constants import MAX_COMMANDED_ROBOTS, POSITIONING_COMPONENT_ID, POSITIONING_SYSTEM_ID
 
 HIL_SYSTEM_ID = POSITIONING_SYSTEM_ID  # the HIL and the positioning system speak as one system
 HIL_COMPONENT_ID = POSITIONING_COMPONENT_ID
-MAX_ROBOTS = 8            # HIL_MAX_ROBOTS
+MAX_ROBOTS = MAX_COMMANDED_ROBOTS  # HIL_MAX_ROBOTS (CS_MAX_COMMANDED_ROBOTS of the generated cs_constants.h)
 SAMPLE_FIELDS = 10        # HIL_SAMPLE_FIELDS
 ACTUATOR_FIELDS = 6       # HIL_ACTUATOR_FIELDS
 MAX_FRAME_BYTES = 280

@@ -11,9 +11,10 @@
 #ifndef HIL_LOCKSTEP_H
 #define HIL_LOCKSTEP_H
 
+#include "cs_constants.h"
 #include "hil_native.h"
 
-#define HIL_MAX_ROBOTS 8
+#define HIL_MAX_ROBOTS CS_MAX_COMMANDED_ROBOTS  ///< Every robot one velocity broadcast commands (system ids 1..32).
 #define HIL_SAMPLE_FIELDS 10
 #define HIL_ACTUATOR_FIELDS 6
 #define HIL_COUNTER_FIELDS 3  ///< crc_errors, other_messages, parse_errors (headers dropped: id, flags or length)

@@ -1,13 +1,16 @@
 """The figures of a HIL run's report.json, computed from what the run recorded (pure functions, numpy).
 
-- tracking: ground-truth centroid of the three robots minus the true target position, per axis, over the samples at
+- tracking: ground-truth centroid of the N robots minus the true target position, per axis, over the samples at
   or after ``from_s``: mean square error (m^2) and its root (m). The ``measured_`` figures are the same error from
-  UWB fixes, as the paper measured it: for each UWB epoch where the fixes of all three robots and of the target came
+  UWB fixes, as the paper measured it: for each UWB epoch where the fixes of all N robots and of the target came
   through, the mean of the robots' fixes minus the target's fix. Epochs whose error exceeds MEASURED_GATE_M are
   gross UWB outliers (10 sigma of the default 0.05 m fixes) and are left out, as any positioning log is cleaned;
   the ``measured_raw_`` figures keep them.
-- shape: RMS of (p, q, beta) of the true poses minus the mission's shape after ``from_s``.
-- entrapment: whether the true target lies inside the robots' triangle at each sample after ``from_s``.
+- shape: RMS of each shape variable of the true poses minus the mission's shape after ``from_s``: the sides p_k =
+  |r1 rk| and the skew angles beta_k at robot 1 (signed, station.cluster_n; for 3 robots of an unsigned mission the
+  paper's p, q and beta in [0, pi]); angle errors are wrapped to (-pi, pi].
+- entrapment: whether the true target lies inside the polygon of robots 1..N in order (station.formation's
+  inside_polygon) at each sample after ``from_s``.
 - paper: the paper's reported tracking errors beside ours, with how their unit was read.
 """
 
@@ -21,6 +24,8 @@ import numpy as np
 
 from hil.model.sensors import UwbFix
 from hil.model.world import TARGET_ID
+from station.cluster_n import regulated_names
+from station.formation import inside_polygon
 
 # Mas, Li, Acain, Kitts, section IV: "tracking mean square errors ... in x and y" of the escorting (Fig. 6) and
 # patrolling (Fig. 7) missions, "in meters".
@@ -76,50 +81,80 @@ def measured_tracking_errors(fixes: Sequence[UwbFix], n_robots: int, from_s: flo
     return out
 
 
-def shape_of(robots_xy: np.ndarray) -> np.ndarray:
-    """(p, q, beta) of each sample of ``robots_xy`` (T, 3, 2): p = |r1 r2|, q = |r1 r3|, beta at robot 1 in [0, pi]."""
-    xy = np.asarray(robots_xy)
-    a = xy[:, 1] - xy[:, 0]
-    b = xy[:, 2] - xy[:, 0]
-    p = np.hypot(a[:, 0], a[:, 1])
-    q = np.hypot(b[:, 0], b[:, 1])
-    beta = np.abs(np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]))
-    return np.column_stack([p, q, beta])
+def shape_names(robot_count: int) -> tuple[str, ...]:
+    """The shape variables of a cluster, in C's order: ("p", "q", "beta") for 3 robots (the paper's), ("p2", ...,
+    "pN", "beta3", ..., "betaN") for other N (station.cluster_n.regulated_names)."""
+    return regulated_names(robot_count)[3:]
 
 
-def shape_errors(t_s: np.ndarray, robots_xy: np.ndarray, shape: tuple[float, float, float],
-                 from_s: float) -> dict[str, float]:
-    """RMS and largest |error| of (p, q, beta) against the mission's ``shape`` after ``from_s``."""
+def shape_of(robots_xy: np.ndarray, signed_beta: bool = False) -> np.ndarray:
+    """The shape variables (p2..pN, beta3..betaN) of each sample of ``robots_xy`` (T, N, 2): p_k = |r1 rk| and
+    beta_k the angle at robot 1 from r1->r2 to r1->rk, signed in (-pi, pi], or in [0, pi] for 3 robots when not
+    ``signed_beta`` (the paper's beta)."""
+    xy = np.asarray(robots_xy, dtype=float)
+    d = xy[:, 1:] - xy[:, :1]                          # (T, N-1, 2): r1 -> rk
+    sides = np.hypot(d[..., 0], d[..., 1])
+    a, b = d[:, :1], d[:, 1:]                          # r1 -> r2, and r1 -> rk for k >= 3
+    betas = np.arctan2(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0], a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1])
+    if xy.shape[1] == 3 and not signed_beta:
+        betas = np.abs(betas)
+    return np.concatenate([sides, betas], axis=1)
+
+
+def _shape_errors_of(robots_xy: np.ndarray, shape: Sequence[float], signed_beta: bool) -> np.ndarray:
+    """Per-sample shape errors (T, 2N-3): measured minus the mission's, angles wrapped to (-pi, pi]."""
+    n_sides = np.asarray(robots_xy).shape[1] - 1
+    err = shape_of(robots_xy, signed_beta) - np.asarray(shape, dtype=float)
+    err[:, n_sides:] = (err[:, n_sides:] + math.pi) % (2 * math.pi) - math.pi
+    return err
+
+
+def shape_errors(t_s: np.ndarray, robots_xy: np.ndarray, shape: Sequence[float], from_s: float,
+                 signed_beta: bool = False) -> dict[str, float]:
+    """RMS and largest |error| of every shape variable against the mission's ``shape`` (the values in
+    shape_names' order) after ``from_s``: rms_<name>_m / max_<name>_m for sides, _rad for angles (rms_p_m,
+    rms_q_m, rms_beta_rad for 3 robots), and over all sides and all angles the largest RMS (rms_sides_worst_m,
+    rms_betas_worst_rad; 0 without angles)."""
+    xy = np.asarray(robots_xy, dtype=float)
+    n = xy.shape[1]
+    names = shape_names(n)
+    units = ["m" if k < n - 1 else "rad" for k in range(len(names))]
     mask = np.asarray(t_s) >= from_s
-    err = shape_of(np.asarray(robots_xy)[mask]) - np.array(shape)
-    if err.shape[0] == 0:
-        return dict.fromkeys(("rms_p_m", "rms_q_m", "rms_beta_rad", "max_p_m", "max_q_m", "max_beta_rad"), math.nan)
+    keys = [f"{kind}_{name}_{unit}" for kind in ("rms", "max") for name, unit in zip(names, units, strict=True)]
+    if not mask.any() or len(names) == 0:
+        out = dict.fromkeys(keys, math.nan)
+        out.update(rms_sides_worst_m=math.nan, rms_betas_worst_rad=math.nan)
+        return out
+    err = _shape_errors_of(xy[mask], shape, signed_beta)
     rms = np.sqrt(np.mean(np.square(err), axis=0))
     worst = np.max(np.abs(err), axis=0)
-    return {"rms_p_m": float(rms[0]), "rms_q_m": float(rms[1]), "rms_beta_rad": float(rms[2]),
-            "max_p_m": float(worst[0]), "max_q_m": float(worst[1]), "max_beta_rad": float(worst[2])}
-
-
-def inside_triangle(robots_xy: np.ndarray, point_xy: np.ndarray) -> np.ndarray:
-    """For each sample: True when ``point_xy`` (T, 2) lies inside (or on) the triangle ``robots_xy`` (T, 3, 2)."""
-    xy = np.asarray(robots_xy)
-    pt = np.asarray(point_xy)
-    signs = []
-    for i, j in ((0, 1), (1, 2), (2, 0)):
-        e = xy[:, j] - xy[:, i]
-        w = pt - xy[:, i]
-        signs.append(e[:, 0] * w[:, 1] - e[:, 1] * w[:, 0])
-    s = np.column_stack(signs)
-    return np.all(s >= 0, axis=1) | np.all(s <= 0, axis=1)
+    out = {f"rms_{name}_{unit}": float(v) for name, unit, v in zip(names, units, rms, strict=True)}
+    out.update({f"max_{name}_{unit}": float(v) for name, unit, v in zip(names, units, worst, strict=True)})
+    out["rms_sides_worst_m"] = float(np.max(rms[:n - 1]))
+    out["rms_betas_worst_rad"] = float(np.max(rms[n - 1:])) if n > 2 else 0.0
+    return out
 
 
 def entrapment_summary(t_s: np.ndarray, robots_xy: np.ndarray, target_xy: np.ndarray, from_s: float) -> dict[str, Any]:
-    """Samples after ``from_s`` with the target outside the robots' triangle, and the first such time."""
+    """Samples after ``from_s`` with the target outside the polygon of robots 1..N in order, and the first such
+    time (fewer than 3 robots enclose nothing: every sample counts as outside)."""
     mask = np.asarray(t_s) >= from_s
-    inside = inside_triangle(np.asarray(robots_xy)[mask], np.asarray(target_xy)[mask])
+    inside = np.atleast_1d(inside_polygon(np.asarray(robots_xy)[mask], np.asarray(target_xy)[mask]))
     outside = np.flatnonzero(~inside)
     return {"samples": int(inside.size), "outside_samples": int(outside.size),
             "first_outside_s": float(np.asarray(t_s)[mask][outside[0]]) if outside.size else None}
+
+
+def robot_distance_summary(robots_xy: np.ndarray) -> dict[str, Any]:
+    """The closest pair of robots over the recorded samples (T, N, 2): its distance, the pair (1-based) and the
+    sample index; None values for fewer than 2 robots or no samples."""
+    xy = np.asarray(robots_xy, dtype=float)
+    if xy.ndim != 3 or xy.shape[0] == 0 or xy.shape[1] < 2:
+        return {"distance_m": None, "robots": None, "sample": None}
+    i, j = np.triu_indices(xy.shape[1], k=1)
+    d = np.hypot(xy[:, i, 0] - xy[:, j, 0], xy[:, i, 1] - xy[:, j, 1])  # (T, pairs)
+    t_k, pair = np.unravel_index(int(np.argmin(d)), d.shape)
+    return {"distance_m": float(d[t_k, pair]), "robots": [int(i[pair]) + 1, int(j[pair]) + 1], "sample": int(t_k)}
 
 
 def paper_comparison(kind: str, measured: dict[str, float], truth: dict[str, float]) -> dict[str, Any]:

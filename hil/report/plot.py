@@ -1,7 +1,10 @@
 """Trajectory figures like the paper's Figs. 3-8, drawn from recorded arrays with matplotlib's Agg backend.
 
-Robots are circles (body size) in their own colours with trails, the target a star, obstacles a square with their
-detection radius R (dashed) and avoidance radius r (solid) circles, and the formation triangle at a few instants.
+Robots are circles (body size, numbered) in their own colours with trails, the target a star, obstacles a square with
+their detection radius R (dashed) and avoidance radius r (solid) circles, and the formation polygon of robots 1..N in
+their order (the triangle of three) at a few instants. Clusters of any size: up to six robots have the colours of the
+paper's figures, larger ones those of matplotlib's tab20 map, and a legend of one line per robot up to
+LEGEND_MAX_ROBOTS.
 """
 
 from __future__ import annotations
@@ -19,6 +22,15 @@ from matplotlib.patches import Circle, Polygon  # noqa: E402
 from hil.model.world import ROBOT_BODY_RADIUS_M, Obstacle  # noqa: E402
 
 ROBOT_COLOURS = ("tab:red", "tab:green", "tab:blue", "tab:orange", "tab:purple", "tab:brown")
+LEGEND_MAX_ROBOTS = 6
+
+
+def robot_colours(n: int) -> list[object]:
+    """One colour per robot: the six of ROBOT_COLOURS up to six robots, tab20's (cycling) beyond."""
+    if n <= len(ROBOT_COLOURS):
+        return list(ROBOT_COLOURS[:n])
+    cmap = matplotlib.colormaps["tab20"]
+    return [cmap(i % cmap.N) for i in range(n)]
 
 
 def _snapshot_indices(t_s: np.ndarray, snapshot_times_s: Sequence[float] | None, count: int) -> list[int]:
@@ -51,21 +63,23 @@ def plot_trajectory(out_path: str | Path, t_s: np.ndarray, robots_xy: np.ndarray
 
     fig, ax = plt.subplots(figsize=(7.5, 7.5), dpi=110)
     n = xy.shape[1]
+    colours = robot_colours(n)
     for ob in obstacles:
         ax.add_patch(Circle((ob.x_m, ob.y_m), ob.detect_radius_m, fill=False, ls="--", lw=1.0, color="0.45"))
         ax.add_patch(Circle((ob.x_m, ob.y_m), ob.avoid_radius_m, fill=False, ls="-", lw=1.2, color="0.3"))
         ax.plot(ob.x_m, ob.y_m, marker="s", ms=10, color="0.2", ls="none")
     for i in range(n):
-        colour = ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
-        ax.plot(xy[:, i, 0], xy[:, i, 1], color=colour, lw=1.0, alpha=0.8, label=f"robot {i + 1}")
+        label = f"robot {i + 1}" if n <= LEGEND_MAX_ROBOTS else (f"robots 1..{n} (trails)" if i == 0 else None)
+        ax.plot(xy[:, i, 0], xy[:, i, 1], color=colours[i], lw=1.0, alpha=0.8, label=label)
     if tgt is not None:
         ax.plot(tgt[:, 0], tgt[:, 1], color="k", lw=1.0, ls=":", label="target")
     for k in _snapshot_indices(t, snapshot_times_s, snapshots):
         if n >= 3:
-            ax.add_patch(Polygon(xy[k, :3], closed=True, fill=False, color="0.5", lw=0.8))
+            ax.add_patch(Polygon(xy[k], closed=True, fill=False, color="0.5", lw=0.8))
+        elif n == 2:
+            ax.plot(xy[k, :, 0], xy[k, :, 1], color="0.5", lw=0.8)
         for i in range(n):
-            colour = ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
-            ax.add_patch(Circle(tuple(xy[k, i]), body_radius_m, color=colour, alpha=0.6))
+            ax.add_patch(Circle(tuple(xy[k, i]), body_radius_m, color=colours[i], alpha=0.6))
             ax.text(xy[k, i, 0], xy[k, i, 1], str(i + 1), ha="center", va="center", fontsize=7, color="white")
         if tgt is not None:
             ax.plot(*tgt[k], marker="*", ms=16, color="gold", mec="k", ls="none")

@@ -106,7 +106,8 @@ class RunRecord:
     scenario: str
     mission: str
     mission_kind: str
-    shape: tuple[float, float, float]        # p_m, q_m, beta_rad of the mission
+    shape: tuple[float, ...]                 # the mission's shape values in hil.report.metrics.shape_names order
+                                             # (p_m, q_m, beta_rad for 3 robots; p2..pN, beta3..betaN otherwise)
     from_s: float
     robot_count: int
     obstacles: tuple[Obstacle, ...]
@@ -128,3 +129,4 @@ class RunRecord:
     sensors: SensorCounters
     final_status: RuntimeStatus | None
     faults: dict[str, Any] | None = None
+    signed_beta: bool = False                # the mission's skew angles are signed (always for N other than 3)

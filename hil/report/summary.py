@@ -51,7 +51,10 @@ def build_report(record: RunRecord) -> dict[str, Any]:
     target = np.array(tl.target).reshape(-1, 2)
     truth = rep.tracking_errors(t, robots, target, record.from_s)
     measured = rep.measured_tracking_errors(tl.uwb, record.robot_count, record.from_s)
-    p_m, q_m, beta_rad = record.shape
+    names = rep.shape_names(record.robot_count)
+    units = ["m" if k < record.robot_count - 1 else "rad" for k in range(len(names))]
+    shape_target = {f"{name}_{unit}": v for name, unit, v in zip(names, units, record.shape, strict=True)}
+    closest = rep.robot_distance_summary(robots)
     wall = record.wall_time_s
     report: dict[str, Any] = {
         "version": REPORT_VERSION,
@@ -76,12 +79,14 @@ def build_report(record: RunRecord) -> dict[str, Any]:
             "measured_epochs_gated_out": measured["epochs_gated_out"],
             "measured_raw_mse_x_m2": measured["raw_mse_x_m2"], "measured_raw_mse_y_m2": measured["raw_mse_y_m2"],
         },
-        "shape": {"target": {"p_m": p_m, "q_m": q_m, "beta_rad": beta_rad},
-                  **rep.shape_errors(t, robots, record.shape, record.from_s),
+        "robot_count": record.robot_count,
+        "shape": {"target": shape_target, "names": list(names),
+                  **rep.shape_errors(t, robots, record.shape, record.from_s, record.signed_beta),
                   "last_10s": rep.shape_errors(t, robots, record.shape,
-                                               max(record.from_s, record.sim_time_s - 10.0))},
+                                               max(record.from_s, record.sim_time_s - 10.0), record.signed_beta)},
         "min_target_distance_m": record.min_target_distance_m,
         "min_robot_distance_m": record.min_robot_distance_m,
+        "min_robot_distance_pair": closest["robots"],
         "min_obstacle_distance_m": record.min_obstacle_distance_m if record.obstacles else None,
         "robot_travel_m": [float(v) for v in np.sum(np.hypot(*np.diff(robots, axis=0).transpose(2, 0, 1)), axis=0)]
         if len(robots) > 1 else [0.0] * record.robot_count,
@@ -122,6 +127,29 @@ def write_outputs(record: RunRecord, report: dict[str, Any]) -> Path:
                                  f"{record.seed})")
 
 
+def _pair(report: dict[str, Any]) -> str:
+    pair = report.get("min_robot_distance_pair")
+    return f" (robots {pair[0]} and {pair[1]})" if pair else ""
+
+
+def _shape_line(sh: dict[str, Any]) -> str:
+    """The shape RMS of every variable (up to four robots), else the worst side and the worst skew angle."""
+    def f(v: Any) -> str:
+        return "n/a" if v is None else format(v, ".3f")
+
+    names = sh["names"]
+    parts = [f"{n} {f(sh.get(f'rms_{n}_m', sh.get(f'rms_{n}_rad')))} {'rad' if n.startswith('beta') else 'm'}"
+             for n in names]
+    if len(names) <= 5:
+        return "  shape RMS: " + ", ".join(parts)
+    sides = [n for n in names if not n.startswith("beta")]
+    betas = [n for n in names if n.startswith("beta")]
+    worst_side = max(sides, key=lambda n: sh.get(f"rms_{n}_m") or 0.0)
+    worst_beta = max(betas, key=lambda n: sh.get(f"rms_{n}_rad") or 0.0)
+    return (f"  shape RMS: sides {sides[0]}..{sides[-1]} at most {f(sh['rms_sides_worst_m'])} m ({worst_side}), "
+            f"skew angles {betas[0]}..{betas[-1]} at most {f(sh['rms_betas_worst_rad'])} rad ({worst_beta})")
+
+
 def summary_lines(report: dict[str, Any], out_dir: Path) -> list[str]:
     """A few lines for the terminal: tracking, shape, distances, collisions, real-time factor, where the files are."""
     tr, sh, link = report["tracking"], report["shape"], report["link"]
@@ -135,10 +163,10 @@ def summary_lines(report: dict[str, Any], out_dir: Path) -> list[str]:
         f"{report['link']['kind']} link, {report['firmware']} firmware",
         f"  tracking after {f(tr['from_s'], '.0f')} s: RMS x {f(tr['rms_x_m'])} m, y {f(tr['rms_y_m'])} m "
         f"(ground truth); from UWB fixes x {f(tr['measured_rms_x_m'])} m, y {f(tr['measured_rms_y_m'])} m",
-        f"  shape RMS: p {f(sh['rms_p_m'])} m, q {f(sh['rms_q_m'])} m, beta {f(sh['rms_beta_rad'])} rad",
+        _shape_line(sh),
         f"  min distances: robot-target {f(report['min_target_distance_m'])} m, robot-robot "
-        f"{f(report['min_robot_distance_m'])} m; collisions {report['collisions']}, inside an avoidance radius "
-        f"{report['avoidance_violations']}, failsafe events {report['failsafe_events']}",
+        f"{f(report['min_robot_distance_m'])} m{_pair(report)}; collisions {report['collisions']}, inside an "
+        f"avoidance radius {report['avoidance_violations']}, failsafe events {report['failsafe_events']}",
         f"  link: utilization {f(link.get('utilization'), '.1%')}, packets {link.get('packets_sent')}, "
         f"lost {link.get('packets_lost')}, rejected {link['rejected']}",
     ]

@@ -52,7 +52,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", help="scenario file (or a name in hil/scenarios/)")
     run.add_argument("--out", required=True, type=Path, help="output directory")
     run.add_argument("--seed", type=nonnegative_int, help="random seed (default: the scenario's)")
-    run.add_argument("--link", choices=("serial", "can"), default="serial", help="radio modem (serial) or CAN FD")
+    run.add_argument("--link", choices=("serial", "can"), default=None,
+                     help="radio modem (serial) or CAN FD (default: the scenario's link, serial unless it says)")
     run.add_argument("--firmware", choices=("host", "qemu"), default="host",
                      help="build/host/robot processes or QEMU running build/arm/robot.elf")
     run.add_argument("--duration", type=positive_float, help="simulated seconds (default: the scenario's)")
@@ -65,7 +66,7 @@ def _parser() -> argparse.ArgumentParser:
     serve = sub.add_parser("serve", help="run the world and the firmware in real time for a separately started "
                                          "station (python -m station)")
     serve.add_argument("scenario", help="scenario file (or a name in hil/scenarios/)")
-    serve.add_argument("--link", choices=("serial", "can"), default="serial")
+    serve.add_argument("--link", choices=("serial", "can"), default=None, help="default: the scenario's link")
     serve.add_argument("--radio", choices=("tcp", "pty"), default="tcp",
                        help="the station's radio endpoint: a loopback TCP server or a pseudo-terminal")
     serve.add_argument("--seed", type=nonnegative_int, help="random seed (default: the scenario's)")
@@ -88,7 +89,7 @@ def _run(args: argparse.Namespace) -> int:
     from hil.run.sim import RunOptions, Simulation
 
     scenario = load_scenario(args.scenario)
-    options = RunOptions(seed=scenario.seed if args.seed is None else args.seed, link=args.link,
+    options = RunOptions(seed=scenario.seed if args.seed is None else args.seed, link=args.link or scenario.link,
                          firmware=args.firmware, out_dir=args.out, duration_s=args.duration,
                          qemu_links=args.qemu_links, firmware_spin_us=args.spin_us)
     sim = Simulation(scenario, options, progress=None if args.quiet else Progress())

@@ -13,10 +13,17 @@ optional):
     duration_s = 300.0              # simulated run time
     from_s = 60.0                   # transient: tracking and shape errors count from here (0 <= from_s < duration_s)
     seed = 1                        # default seed (the CLI's --seed overrides it)
+    link = "serial"                 # optional: the link the run uses by default, "serial" (the radio modem) or
+                                    # "can" (CAN FD); the CLI's --link overrides it
     mission = "escort"              # a mission file: a path relative to this file, or a name in station/missions/,
                                     # or an embedded table [mission] in the mission file layout (station.missions)
     [mission_changes]               # optional: merged into the mission (same layout), e.g. orientation.thc_deg
-    [[robots]]  x_m, y_m, heading_deg          # three robots, numbered counter-clockwise
+    [[robots]]  x_m, y_m, heading_deg          # one table per robot of the mission (robots = N; 3 by default),
+                                               # robot 1 first; 3 robots of an unsigned mission counter-clockwise
+    [robots_start] x_m, y_m, radius_m, thc_deg, heading_deg   # or, instead of [[robots]]: the N robots evenly
+                                               # on a circle of radius_m about (x_m, y_m), robot 1 at bearing thc_deg
+                                               # (0: due north, as the cluster's thc), numbered counter-clockwise,
+                                               # all facing heading_deg
     [target]    kind = "stationary" | "line" | "waypoints" | "arc" | "evasive", with:
                 stationary: x_m, y_m, heading_deg
                 line:       start = [x, y], heading_deg, speed_mps, start_s, stop_s
@@ -68,7 +75,7 @@ __all__ = ["SCENARIOS_DIR", "CanConfig", "Scenario", "ScenarioError", "StationCo
 
 SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 TARGET_KINDS = ("stationary", "line", "waypoints", "arc", "evasive")
-ROBOT_COUNT = 3
+LINK_CHOICES = ("serial", "can")
 
 
 class ScenarioError(ValidationError):
@@ -148,6 +155,7 @@ class Scenario:
     faults: tuple[Fault, ...] = ()
     read_params_s: float | None = None
     read_params_every_s: float = 1.0
+    link: str = "serial"
 
     def with_duration(self, duration_s: float, from_s: float | None = None) -> Scenario:
         """A copy with another duration (and transient); raises ValueError when from_s is not below duration_s."""
@@ -208,22 +216,47 @@ def _target(top: Table, mission: Mission) -> TargetSpec:
     return spec
 
 
-def _robots(top: Table) -> tuple[tuple[float, float, float], ...]:
+def _robots_on_circle(top: Table, count: int) -> list[tuple[float, float, float]]:
+    """[robots_start]: count robots evenly on a circle, numbered counter-clockwise from robot 1 at bearing thc."""
+    t = top.table("robots_start")
+    x0, y0 = t.number("x_m", default=0.0), t.number("y_m", default=0.0)
+    radius = t.number("radius_m", positive=True)
+    thc = math.radians(t.number("thc_deg", default=0.0))
+    heading = math.radians(t.number("heading_deg", default=0.0))
+    t.finish()
+    # (sin thc, cos thc) points from the centre to robot 1; counter-clockwise numbering turns the bearing by -2 pi/N
+    # in thc's clockwise-from-north sense.
+    bearings = [thc - 2 * math.pi * k / count for k in range(count)]
+    return [(x0 + radius * math.sin(b), y0 + radius * math.cos(b), heading) for b in bearings]
+
+
+def _robots(top: Table, mission: Mission) -> tuple[tuple[float, float, float], ...]:
+    """The robots' starting poses: one [[robots]] table per robot of the mission, or [robots_start]."""
+    count = mission.robot_count
     top.used.add("robots")
     raw = top.data.get("robots")
-    if not isinstance(raw, list) or len(raw) != ROBOT_COUNT:
-        top.fail("robots", f"must be an array of {ROBOT_COUNT} tables [[robots]] with x_m, y_m, heading_deg")
-    out = []
-    for i, item in enumerate(raw):  # type: ignore[arg-type]
-        r = top.child(f"robots[{i}]", item)
-        out.append((r.number("x_m"), r.number("y_m"), math.radians(r.number("heading_deg", default=0.0))))
-        r.finish()
-    for i in range(ROBOT_COUNT):
-        for j in range(i + 1, ROBOT_COUNT):
-            if math.hypot(out[i][0] - out[j][0], out[i][1] - out[j][1]) < 2 * ROBOT_BODY_RADIUS_M:
-                top.fail("robots", f"robots {i + 1} and {j + 1} start overlapping (closer than "
-                                   f"{2 * ROBOT_BODY_RADIUS_M:g} m)")
-    if handedness(np.array(out, dtype=float).reshape(-1)) != 1:
+    if raw is not None and top.has("robots_start"):
+        top.fail("robots_start", "give either [[robots]] tables or [robots_start], not both")
+    if raw is None and top.has("robots_start"):
+        out = _robots_on_circle(top, count)
+    else:
+        if not isinstance(raw, list) or len(raw) != count:
+            got = f"{len(raw)} tables" if isinstance(raw, list) else "none"
+            top.fail("robots", f"must be an array of {count} tables [[robots]] with x_m, y_m, heading_deg (the "
+                               f"mission {mission.name!r} has {count} robots), got {got}; or give [robots_start]")
+        out = []
+        for i, item in enumerate(raw):  # type: ignore[arg-type]
+            r = top.child(f"robots[{i}]", item)
+            out.append((r.number("x_m"), r.number("y_m"), math.radians(r.number("heading_deg", default=0.0))))
+            r.finish()
+    xy = np.array(out, dtype=float)[:, 0:2]
+    gaps = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+    gaps[np.tril_indices(count)] = np.inf
+    i, j = np.unravel_index(int(np.argmin(gaps)), gaps.shape)
+    if gaps[i, j] < 2 * ROBOT_BODY_RADIUS_M:
+        top.fail("robots_start" if raw is None else "robots",
+                 f"robots {i + 1} and {j + 1} start overlapping (closer than {2 * ROBOT_BODY_RADIUS_M:g} m)")
+    if count == 3 and not mission.signed_beta and handedness(np.array(out, dtype=float).reshape(-1)) != 1:
         top.fail("robots", "must be numbered counter-clockwise (seen from robot 1, robot 3 counter-clockwise of "
                            "robot 2; docs/design.md)")
     return tuple(out)
@@ -356,12 +389,13 @@ def parse_scenario(data: dict[str, Any], source: str = "scenario", base: Path | 
         from_s = top.number("from_s", default=0.0, minimum=0.0)
         if from_s >= duration:
             top.fail("from_s", f"must be below duration_s ({duration:g})")
+        link = top.text("link", default="serial", choices=LINK_CHOICES)
         seed_f = top.number("seed", default=1, minimum=0)
         if seed_f != int(seed_f):
             top.fail("seed", f"must be a whole number, got {seed_f!r}")
         obstacles = _obstacles(top)
         mission, mission_source, mission_data = _mission(top, base or Path("."), obstacles)
-        robots = _robots(top)
+        robots = _robots(top, mission)
         target = _target(top, mission)
         world_t = top.table("world", required=False)
         world = WorldConfig(physics_dt_s=world_t.number("physics_dt_s", default=0.001, positive=True,
@@ -404,7 +438,7 @@ def parse_scenario(data: dict[str, Any], source: str = "scenario", base: Path | 
                     seed=int(seed_f), mission=mission, mission_source=mission_source, robots=robots, target=target,
                     obstacles=obstacles, world=world, sensors=sensors, radio=radio, can=can_cfg, station=station,
                     firmware_params=params, mission_data=mission_data, faults=faults,
-                    read_params_s=read_params_s, read_params_every_s=read_params_every_s)
+                    read_params_s=read_params_s, read_params_every_s=read_params_every_s, link=link)
 
 
 def load_scenario(path: str | Path) -> Scenario:

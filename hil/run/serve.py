@@ -220,7 +220,8 @@ def serve(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     with tempfile.TemporaryDirectory(prefix="hil-serve-") as tmp:
         out = Path(args.out) if args.out else Path(tmp) / "out"
-        options = RunOptions(seed=scenario.seed if args.seed is None else args.seed, link=args.link, out_dir=out,
+        options = RunOptions(seed=scenario.seed if args.seed is None else args.seed, link=args.link or scenario.link,
+                             out_dir=out,
                              duration_s=args.duration, workdir=Path(args.workdir) if args.workdir else None,
                              firmware_spin_us=0,  # a step every 10 ms of wall time: spinning would only burn CPU
                              key_file=args.key_file, fix_key_file=args.fix_key_file)

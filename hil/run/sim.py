@@ -227,10 +227,9 @@ class Simulation:
             cc = self.canbus.counters
             link = LinkRecord("can", self.canbus.utilization(), cc.frames_sent, 0, malformed=cc.malformed,
                               bitrate=self.canbus.bitrate, data_bitrate=self.canbus.data_bitrate)
-        shape = sc.mission.shape
         return RunRecord(
             scenario=sc.name, mission=sc.mission.name, mission_kind=sc.mission.kind,
-            shape=(shape.p_m, shape.q_m, shape.beta_rad), from_s=sc.from_s, robot_count=len(sc.robots),
+            shape=sc.mission.formation.values, from_s=sc.from_s, robot_count=len(sc.robots),
             obstacles=sc.obstacles, target_radii_m=(sc.target.avoid_radius_m, sc.target.detect_radius_m),
             seed=opt.seed, link_kind=opt.link, firmware=opt.firmware, out_dir=opt.out_dir,
             sim_time_s=self.sim_time_s, wall_time_s=self.wall_time_s, wall_breakdown_s=dict(self.wall_breakdown_s),
@@ -238,7 +237,8 @@ class Simulation:
             min_robot_distance_m=mon.min_robot_distance_m, min_obstacle_distance_m=mon.min_obstacle_distance_m,
             violations=tuple(mon.violations), contacts=tuple(self.world.contacts), link=link,
             sensors=self.sensors.counters, final_status=self.final_status,
-            faults=self.faults.summary(self.timeline) if self.faults is not None else None)
+            faults=self.faults.summary(self.timeline) if self.faults is not None else None,
+            signed_beta=sc.mission.signed_beta)
 
     def _setup(self, workdir: Path) -> None:
         sc, opt = self.scenario, self.options

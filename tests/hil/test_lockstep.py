@@ -12,11 +12,13 @@ from hil.links.lockstep import (
     HIL_ERR_CLOSED,
     HIL_ERR_PROTOCOL,
     HIL_ERR_TIMEOUT,
+    MAX_ROBOTS,
     Actuators,
     LockstepError,
     LockstepLinks,
     SensorSample,
 )
+from station.constants import MAX_COMMANDED_ROBOTS
 from station.link.codec import dialect
 
 
@@ -136,9 +138,28 @@ def test_collect_names_the_robot_that_is_late_closed_or_answers_another_time() -
 def test_bad_robot_index_is_a_value_error() -> None:
     links = LockstepLinks()
     with pytest.raises(ValueError, match="robot index"):
-        links.detach(8)
+        links.detach(MAX_ROBOTS)
     with pytest.raises(ValueError, match="cannot attach"):
         links.attach(0, -1)
+
+
+def test_every_robot_a_broadcast_commands_has_a_lockstep_link_in_the_native_core() -> None:
+    """The Python rows and the C table have one size (HIL_MAX_ROBOTS = CS_MAX_COMMANDED_ROBOTS): the last robot's
+    step goes out and its answer comes back in its own row."""
+    assert MAX_ROBOTS == MAX_COMMANDED_ROBOTS == 32
+    ours, theirs = socket.socketpair()
+    with ours, theirs:
+        ours.setblocking(False)
+        links = LockstepLinks()
+        last = MAX_ROBOTS - 1
+        links.attach(last, ours.fileno())
+        links.samples[last] = SensorSample(10_000, 7, 8, 0.0, 0.0, 0.0, 0.0, 0, 0, 0).row()
+        links.send(1.0)
+        assert dialect().MAVLink(None).parse_buffer(theirs.recv(4096))[0].encoder_right_counts == 8
+        theirs.send(_actuator_frame(_pymavlink(32, 1), 10_000, 0.5, -0.5, 16, 0, 0))
+        links.collect(10_000, 1.0)
+        assert links.answers[last].tolist() == [10_000, 0.5, -0.5, 16, 0, 0]
+        assert not links.answers[:last].any()
 
 
 def test_a_missing_native_library_says_how_to_build_it(tmp_path) -> None:

@@ -1,4 +1,5 @@
-"""Report figures from recorded arrays: tracking (ground truth and UWB), shape, triangle containment."""
+"""Report figures from recorded arrays: tracking (ground truth and UWB), shape of 3 and of N robots, polygon
+containment, the closest robot pair."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import numpy as np
 
 from hil.model.sensors import UwbFix
 from hil.report import metrics as rep
+from station.formation import inside_polygon, positions, regular_formation
 
 FORMATION = np.array([[0.0, 1.1547], [-1.0, -0.57735], [1.0, -0.57735]])  # p = q = 2, beta = 60 deg about (0, 0)
 
@@ -58,7 +60,7 @@ def test_shape_of_equilateral_formation_and_its_errors() -> None:
 def test_target_inside_triangle_is_detected_and_first_exit_reported() -> None:
     t, robots, target = _run(500)
     target[300:] += np.array([0.0, 2.0])  # leaves through robot 1's side
-    assert rep.inside_triangle(robots[:1], target[:1])[0]
+    assert inside_polygon(robots[:1], target[:1])[0]
     out = rep.entrapment_summary(t, robots, target, from_s=1.0)
     assert out["outside_samples"] == 200 and math.isclose(out["first_outside_s"], 3.0)
 
@@ -68,3 +70,52 @@ def test_paper_block_reads_mean_square_errors_as_rms_metres_and_json_is_strict()
     assert block["reported"] == {"x_m": 0.027, "y_m": 0.063} and "root-mean-square" in block["units"]
     assert rep.paper_comparison("entrapment", {}, {})["reported"] is None
     assert rep.json_safe({"a": [math.nan, 1.0, math.inf]}) == {"a": [None, 1.0, None]}
+
+
+def _regular_run(n: int, samples: int = 200) -> tuple[np.ndarray, np.ndarray, tuple[float, ...]]:
+    shape = regular_formation(n, 2.0)
+    xy = positions(shape, thc_rad=0.4)
+    return np.arange(samples) * 0.01, np.repeat(xy[None], samples, axis=0), shape.values
+
+
+def test_shape_names_are_the_papers_for_three_robots_and_p2_to_beta_n_otherwise() -> None:
+    assert rep.shape_names(3) == ("p", "q", "beta")
+    assert rep.shape_names(2) == ("p2",)
+    assert rep.shape_names(5) == ("p2", "p3", "p4", "p5", "beta3", "beta4", "beta5")
+
+
+def test_shape_of_n_robots_recovers_the_formation_and_names_each_error() -> None:
+    t, robots, values = _regular_run(6)
+    np.testing.assert_allclose(rep.shape_of(robots), np.repeat([values], len(t), axis=0), atol=1e-12)
+    robots[:, 2] *= 1.05  # robot 3 moves out along its radius: p3 and beta3 change, the others do not
+    err = rep.shape_errors(t, robots, values, from_s=0.0)
+    assert set(err) >= {"rms_p2_m", "rms_p6_m", "rms_beta3_rad", "rms_beta6_rad", "max_p4_m", "rms_sides_worst_m"}
+    assert err["rms_p3_m"] > 0.05 and err["rms_p4_m"] < 1e-12 and err["rms_beta5_rad"] < 1e-12
+    assert err["rms_sides_worst_m"] == err["rms_p3_m"] and err["rms_betas_worst_rad"] == err["rms_beta3_rad"] > 0
+    two_t, two, two_values = _regular_run(2)
+    assert rep.shape_errors(two_t, two, two_values, from_s=0.0)["rms_betas_worst_rad"] == 0.0
+
+
+def test_signed_skew_angles_near_pi_are_compared_across_the_wrap() -> None:
+    t = np.zeros(1)
+    robots = np.array([[[0.0, 0.0], [1.0, 0.0], [-1.0, -1e-3], [0.0, 1.0]]])  # beta3 just below -pi's mirror
+    target = (1.0, math.sqrt(2.0), 1.0, math.pi - 1e-3, math.pi / 2)  # beta3 written near +pi
+    err = rep.shape_errors(t, robots, target, from_s=0.0)
+    assert err["rms_beta3_rad"] < 3e-3  # wrapped: not 2 pi
+
+
+def test_entrapment_uses_the_polygon_of_all_n_robots() -> None:
+    t, robots, _ = _regular_run(5, samples=10)  # a pentagon of radius 2 m: inradius 1.62 m
+    target = np.zeros((10, 2))
+    assert rep.entrapment_summary(t, robots, target, from_s=0.0)["outside_samples"] == 0
+    target[6:] = [2.5, 0.0]  # outside every vertex's reach
+    out = rep.entrapment_summary(t, robots, target, from_s=0.0)
+    assert out["outside_samples"] == 4 and math.isclose(out["first_outside_s"], 0.06)
+    assert rep.entrapment_summary(t, robots[:, :2], np.zeros((10, 2)), from_s=0.0)["outside_samples"] == 10
+
+
+def test_the_closest_robot_pair_of_a_run_is_named() -> None:
+    t, robots, _ = _regular_run(8, samples=50)
+    robots[20, 4] = robots[20, 5] + [0.3, 0.0]  # robots 5 and 6 close at sample 20
+    out = rep.robot_distance_summary(robots)
+    assert out["robots"] == [5, 6] and out["sample"] == 20 and math.isclose(out["distance_m"], 0.3)

@@ -1,4 +1,5 @@
-"""Scenario files: every shipped scenario loads; a bad field is refused with one line naming it."""
+"""Scenario files: every shipped scenario loads (clusters of 2 to 12 robots too); a bad field is refused with one
+line naming it."""
 
 from __future__ import annotations
 
@@ -20,15 +21,21 @@ def _base() -> dict:
     return tomllib.loads((SCENARIOS_DIR / "fig6_escort.toml").read_text())
 
 
-def test_all_paper_scenarios_are_shipped() -> None:
+N_ROBOT_SCENARIOS = {"escort_2": 2, "escort_4": 4, "patrol_5": 5, "escort_6": 6, "obstacle_6": 6,
+                     "escort_8_radio": 8, "escort_10": 10, "escort_12_can": 12}
+
+
+def test_all_paper_scenarios_and_the_n_robot_ones_are_shipped() -> None:
     assert set(SHIPPED) >= {"fig3_obstacle", "fig4_obstacle_split", "fig6_escort", "fig7_patrol",
-                            "fig8_escort_obstacle", "oriented_escort", "entrapment"}
+                            "fig8_escort_obstacle", "oriented_escort", "entrapment"} | set(N_ROBOT_SCENARIOS)
 
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_scenario_loads_with_mission_and_consistent_radii(name: str) -> None:
     sc = load_scenario(SCENARIOS_DIR / f"{name}.toml")
-    assert sc.name == name and len(sc.robots) == 3 and 0 <= sc.from_s < sc.duration_s
+    robots = N_ROBOT_SCENARIOS.get(name, 3)
+    assert sc.name == name and len(sc.robots) == sc.mission.robot_count == robots and 0 <= sc.from_s < sc.duration_s
+    assert sc.link == ("can" if name.endswith("_can") else "serial")
     # The world's target radii are the ones the station sends to the robots.
     assert sc.target.avoid_radius_m == sc.mission.target_avoidance.collision_radius_m
     assert sc.target.detect_radius_m == sc.mission.target_avoidance.influence_radius_m
@@ -36,6 +43,34 @@ def test_shipped_scenario_loads_with_mission_and_consistent_radii(name: str) -> 
     for ob in sc.obstacles:
         assert any(m.x_m == ob.x_m and m.y_m == ob.y_m and m.collision_radius_m == ob.avoid_radius_m
                    and m.influence_radius_m == ob.detect_radius_m for m in sc.mission.obstacles)
+
+
+def test_robots_start_places_n_robots_counter_clockwise_on_a_circle() -> None:
+    sc = load_scenario("escort_10")
+    start = sc.robots
+    assert len(start) == 10
+    for k, (x, y, heading) in enumerate(start):
+        assert math.isclose(math.hypot(x, y), 4.0) and heading == 0.0
+        bearing = math.atan2(x, y)  # clockwise from north, as thc
+        assert math.isclose(math.remainder(bearing - (math.radians(15.0) - 2 * math.pi * k / 10), 2 * math.pi), 0.0,
+                            abs_tol=1e-9)
+
+
+@pytest.mark.parametrize(("change", "field", "reason"), [
+    (lambda d: d.update(mission="escort_4"), "robots", "has 4 robots"),
+    (lambda d: d.update(robots_start={"radius_m": 0.2}), "robots_start", "not both"),
+    (lambda d: (d.pop("robots"), d.update(robots_start={"radius_m": 0.2})), "robots_start", "start overlapping"),
+    (lambda d: (d.pop("robots"), d.update(robots_start={"radius_m": -1.0})), "robots_start.radius_m", "> 0"),
+    (lambda d: (d.pop("robots"), d.update(robots_start={"radius_m": 2.0, "spin": 1})), "robots_start.spin", ""),
+    (lambda d: d.update(link="wifi"), "link", ""),
+])
+def test_a_robot_count_or_start_that_does_not_fit_the_mission_is_refused(change, field: str, reason: str) -> None:
+    data = _base()
+    change(data)
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(data, "bad.toml", SCENARIOS_DIR)
+    text = str(err.value)
+    assert "\n" not in text and field in text and reason in text, text
 
 
 def test_scenario_name_resolves_in_the_scenarios_directory() -> None:

@@ -171,7 +171,7 @@ def test_the_station_reassembles_the_frames_of_every_robot_of_the_largest_cluste
         frames = {node: seg.segment(enc.encode(d.MAVLink_cs_link_status_message(round_, 0, node, *([7] * 13))), 4)
                   for node, (seg, enc) in senders.items()}
         for k in range(max(len(f) for f in frames.values())):
-            for node, fs in frames.items():
+            for fs in frames.values():
                 if k < len(fs):
                     chunk = reassembler.accept(fs[k].arbitration_id, True, fs[k].data)
                     assert chunk is not None

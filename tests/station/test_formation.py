@@ -8,7 +8,6 @@ import math
 import numpy as np
 import pytest
 
-from hil.report.metrics import inside_triangle
 from station.cluster_common import SingularConfigurationError
 from station.formation import Formation, closest_pair, inside_polygon, polygon_crossing, positions, regular_formation
 
@@ -32,6 +31,17 @@ def test_formation_sizes_are_checked() -> None:
         Formation((), ())
     with pytest.raises(SingularConfigurationError, match="centroid"):
         positions(Formation((2.0, 2.0, 2.0), (2 * math.pi / 3, -2 * math.pi / 3)))
+
+
+def inside_triangle(robots_xy: np.ndarray, point_xy: np.ndarray) -> np.ndarray:
+    """The plain reference: inside (or on) the triangle when the point is on one side of all three edges."""
+    signs = []
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        e = robots_xy[:, j] - robots_xy[:, i]
+        w = point_xy - robots_xy[:, i]
+        signs.append(e[:, 0] * w[:, 1] - e[:, 1] * w[:, 0])
+    s = np.column_stack(signs)
+    return np.all(s >= 0, axis=1) | np.all(s <= 0, axis=1)
 
 
 def test_inside_polygon_agrees_with_the_triangle_test_for_three_robots() -> None:
