@@ -32,8 +32,9 @@ def robot_image() -> Path:
 
 def _arm_and_list_params(st: Any, hil: Any, robot_id: int, steps: int, qemu: Any) -> tuple[Any, list[Any]]:
     """Open robot_id's session (armed: it quotes the boot nonce of the first tick's CS_LINK_STATUS) and ask it for
-    its parameters, run ``steps`` lockstep steps in all; the last answer and every message. Checks that it sent
-    heartbeats, acknowledged the arming and is armed."""
+    its parameters, run ``steps`` lockstep steps in all (robot k's first heartbeat comes (k - 1) x 13 steps after
+    boot: each robot sends in its own phase); the last answer and every message. Checks that it sent heartbeats,
+    acknowledged the arming and is armed."""
     d = st.dialect
     act, got = hil.step()
     assert robot_id in st.boot_nonces, qemu.log()  # the image drew a nonce (host entropy through semihosting)
@@ -57,7 +58,7 @@ def test_robot_image_runs_lockstep_answers_params_and_drives_on_signed_commands(
         st = rb.Station(key, radio)
         d = st.dialect
         hil = rb.Hil(hil_sock, st)
-        act, got = _arm_and_list_params(st, hil, 2, 10, qemu)
+        act, got = _arm_and_list_params(st, hil, 2, 20, qemu)  # robot 2's heartbeat phase: tick 13
         values = {m.param_id: m.param_value for m in got if m.get_type() == "PARAM_VALUE"}
         assert set(values) == set(expected)
         for i in range(40):
@@ -68,7 +69,7 @@ def test_robot_image_runs_lockstep_answers_params_and_drives_on_signed_commands(
         assert act.left_duty > 0.05 and act.right_duty > 0.05
         assert not act.status & d.CS_ROBOT_STATUS_FAILSAFE
         states = [m for m in got if m.get_type() == "CS_ROBOT_STATE"]
-        assert len(states) == 5  # TELEM_HZ 10 (default) over 50 steps of 10 ms
+        assert len(states) == 6  # TELEM_HZ 10 (default) over 60 steps of 10 ms
         statuses = [m for m in got if m.get_type() == "CS_LINK_STATUS"]
         assert statuses and 0 < statuses[-1].cpu_load < 1000, [m.cpu_load for m in statuses]
 
@@ -181,7 +182,7 @@ def test_robot_image_runs_lockstep_with_the_radio_on_fifos_too_and_exits_one_whe
             fds["radio-in"] = _open_fifo_writer(paths["radio-in"], qemu)
             st = rb.Station(key, FifoLink(fds["radio-out"], fds["radio-in"]))  # type: ignore[arg-type]
             hil = rb.Hil(FifoLink(fds["hil-out"], fds["hil-in"]), st)  # type: ignore[arg-type]
-            _, got = _arm_and_list_params(st, hil, 3, 20, qemu)
+            _, got = _arm_and_list_params(st, hil, 3, 30, qemu)  # robot 3: first heartbeat at tick 26
             assert {m.param_id for m in got if m.get_type() == "PARAM_VALUE"} == set(rb.firmware_params())
             assert hil.robot_radio_total > 64 * 4  # several reads of the radio's IN per step, many packets out
             assert "HIL lockstep on semihosting FIFOs, signed radio on semihosting FIFOs" in qemu.log()

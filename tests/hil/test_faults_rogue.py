@@ -29,7 +29,7 @@ pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out
 
 ROGUE = SCENARIOS_DIR / "faults" / "rogue.toml"
 REPO = Path(__file__).resolve().parents[2]
-PARAM_COUNT = 24
+PARAM_COUNT = 25
 SEED = 6
 
 

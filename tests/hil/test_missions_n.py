@@ -15,6 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from hil.report.record import EventKind
@@ -100,8 +101,12 @@ def test_every_robot_of_the_cluster_is_commanded_and_reports(runs) -> None:
     assert status is not None and [r.robot_id for r in status.robots] == list(range(1, 11))
     assert all(r.alive and r.arm_state == "armed" and r.states_received > 5 * SECONDS for r in status.robots)
     assert len(status.commands) == 10 and report["link"]["station_sent"]["CS_VELOCITY_BROADCAST"] == 20 * SECONDS
-    # Each robot drove its own way into the circle: ten commands, not one shared.
-    assert min(report["robot_travel_m"]) > 0.5 and len(set(round(v, 2) for v in report["robot_travel_m"])) == 10
+    # Each robot drove its own way into its own place on the circle around the target: ten commands, not one shared.
+    assert min(report["robot_travel_m"]) > 0.5
+    mission = sim.scenario.mission
+    places = positions(mission.formation, mission.thc_rad) + np.array(sim.timeline.target[-1])
+    end = sim.timeline.robots[-1][:, :2]
+    assert np.max(np.hypot(*(end - places).T)) < 0.15, np.round(end - places, 3)
 
 
 def test_eight_robots_share_one_57600_baud_radio_within_the_link_budget(runs) -> None:
