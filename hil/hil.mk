@@ -21,12 +21,12 @@ bench-hil-rtf: setup firmware firmware-arm
 	@$(PY) -m hil.run.bench --firmware qemu --seconds 20
 test-py: firmware-arm
 
-# Speed with N: escorts of 2, 3, 4, 6, 10 and 12 robots with host firmware (each on its scenario's link: the radio
-# at 57600 baud up to 6 robots, 115200 baud for 10, CAN FD for 12), 60 s each; the table at the end.
+# Speed with N: escorts of 2, 3, 4, 6, 8, 10 and 12 robots with host firmware (each on its scenario's link: the radio
+# at 57600 baud up to 8 robots, 115200 baud for 10, CAN FD for 12), 60 s each; the table at the end.
 .PHONY: bench-hil-n
 BENCH_TARGETS += bench-hil-n
 ## bench-hil-n: real-time factor and robot-seconds per wall second of escorts of 2 to 12 robots (host firmware)
 bench-hil-n: setup firmware
 	@$(PY) -m hil.run.bench --firmware host --seconds 60 \
-	  --scenario escort_2,fig6_escort,escort_4,escort_6,escort_10,escort_12_can
+	  --scenario escort_2,fig6_escort,escort_4,escort_6,escort_8_radio,escort_10,escort_12_can
 bench-hil-n: $(PROTO_PY_STAMP)
