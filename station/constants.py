@@ -1,7 +1,7 @@
 """Facts shared by the firmware, the station and the HIL, read at import from the protocol's two source files.
 
 ``protocol/constants.toml`` holds what the MAVLink dialect cannot (the control period, the robot model, list
-capacities, which message takes which CAN priority, the HIL native core's bounds, the C error codes);
+capacities, which message takes which CAN priority, the HIL world's bounds, the C error codes);
 ``protocol/clusterspace.xml`` holds the CS_* enums (robot status bits, system and component ids, CAN priority
 classes) and the messages. The firmware gets the same values from ``build/generated/c/cs_constants.h``
 (protocol/tools/gen_constants.py) and from mavgen's headers, so there is nothing to keep in step by hand. An
@@ -12,6 +12,7 @@ Raises ``ProtocolFilesError`` at import when the files are missing or malformed 
 
 from __future__ import annotations
 
+import math
 import tomllib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -22,11 +23,11 @@ from station.validation import Table, ValidationError
 
 __all__ = [
     "CAN_PRIORITY", "CAN_PRIORITY_CLASS", "CONTROL_PERIOD_US", "CONTROL_PERIOD_S", "CONTROL_RATE_HZ", "ERRORS",
-    "FIRMWARE_MAX_SPIN_US", "HIL_NATIVE", "MAX_COMMANDED_ROBOTS", "OBSTACLE_LIST_CAPACITY",
+    "FIRMWARE_MAX_SPIN_US", "HEADING_UNIT_RAD", "HIL_NATIVE", "MAX_COMMANDED_ROBOTS", "OBSTACLE_LIST_CAPACITY",
     "POSITIONING_COMPONENT_ID", "POSITIONING_SYSTEM_ID", "PROTOCOL_DIR", "ROBOT", "ROBOT_STATUS",
     "STATION_COMPONENT_ID", "STATION_RATE_HZ", "STATION_SYSTEM_ID", "STATUS_ARMED", "STATUS_ESTIMATOR_DEGRADED",
-    "STATUS_FAILSAFE", "STATUS_INSIDE_COLLISION_RADIUS", "ErrorCode", "HilNativeBounds", "ProtocolFilesError",
-    "RobotModel", "can_priority", "find_protocol_dir",
+    "STATUS_FAILSAFE", "STATUS_INSIDE_COLLISION_RADIUS", "VELOCITY_UNIT_MPS", "ErrorCode", "HilNativeBounds",
+    "ProtocolFilesError", "RobotModel", "can_priority", "find_protocol_dir",
 ]
 
 
@@ -52,7 +53,10 @@ class RobotModel:
 
 @dataclass(frozen=True)
 class HilNativeBounds:
-    """What one call of the HIL's native core (hil/native) takes at most; the C refuses more."""
+    """What one call of the HIL's native core (hil/native) takes at most; the C refuses more.
+
+    ``lockstep_max_robots`` is MAX_COMMANDED_ROBOTS (the velocity broadcast's robots, clusterspace.xml); the world's
+    bounds are protocol/constants.toml [hil_native]."""
 
     lockstep_max_robots: int
     world_max_robots: int
@@ -99,8 +103,8 @@ def _read_constants(path: Path) -> dict[str, Any]:
             motor_time_constant_s=robot.number("motor_time_constant_s", positive=True),
             body_radius_m=robot.number("body_radius_m", positive=True)),
         "obstacle_list_capacity": limits.whole("obstacle_list_capacity", 1, 255, "count"),
-        "hil_native": HilNativeBounds(**{k: native.whole(k, 1, 1 << 30, "count") for k in (
-            "lockstep_max_robots", "world_max_robots", "world_max_bodies", "world_max_substeps", "world_max_pairs")}),
+        "hil_native": {k: native.whole(k, 1, 1 << 30, "count") for k in (
+            "world_max_robots", "world_max_bodies", "world_max_substeps", "world_max_pairs")},
         "errors": _read_errors(errors),
         "can_priority": {},
     }
@@ -136,8 +140,9 @@ def _read_errors(table: Table) -> dict[str, ErrorCode]:
     return out
 
 
-def _read_enums(path: Path) -> tuple[dict[str, dict[str, int]], dict[str, str]]:
-    """The CS_* enums of the dialect ({enum: {entry: value}}) and each message field's type ({MSG.field: type})."""
+def _read_enums(path: Path) -> tuple[dict[str, dict[str, int]], dict[str, str], dict[str, str]]:
+    """The CS_* enums of the dialect ({enum: {entry: value}}), each message field's type ({MSG.field: type}) and
+    each field's units ({MSG.field: units}, only for fields that have them)."""
     try:
         root = ET.parse(path).getroot()
     except (OSError, ET.ParseError) as exc:
@@ -146,7 +151,9 @@ def _read_enums(path: Path) -> tuple[dict[str, dict[str, int]], dict[str, str]]:
              for e in root.iter("enum")}
     types = {f"{m.get('name')}.{f.get('name')}": f.get("type", "") for m in root.iter("message")
              for f in m.iter("field")}
-    return enums, types
+    units = {f"{m.get('name')}.{f.get('name')}": f.get("units", "") for m in root.iter("message")
+             for f in m.iter("field") if f.get("units")}
+    return enums, types, units
 
 
 def _enum(enums: dict[str, dict[str, int]], enum: str, entry: str, path: Path) -> int:
@@ -163,6 +170,26 @@ def _array_length(types: dict[str, str], field: str, path: Path) -> int:
     return int(kind[kind.index("[") + 1:-1])
 
 
+# SI value of one count of a fixed-point field, by its MAVLink units (the dialect's units attribute).
+_FIXED_POINT_UNITS = {"mm/s": 1e-3, "cm/s": 1e-2, "cdeg": math.pi / 18000.0, "mm": 1e-3, "cm": 1e-2}
+
+
+def _unit_scale(units: dict[str, str], field: str, path: Path) -> float:
+    unit = units.get(field, "")
+    if unit not in _FIXED_POINT_UNITS:
+        raise ProtocolFilesError(f"{path}: {field} has units {unit!r}, not a fixed-point unit the code converts "
+                                 f"({', '.join(_FIXED_POINT_UNITS)})")
+    return _FIXED_POINT_UNITS[unit]
+
+
+def _integer_bits(types: dict[str, str], field: str, path: Path) -> int:
+    kind = types.get(field, "")
+    bits = {"uint8_t": 8, "uint16_t": 16, "uint32_t": 32, "uint64_t": 64}.get(kind)
+    if bits is None:
+        raise ProtocolFilesError(f"{path}: {field} is not an unsigned integer field (got {kind!r})")
+    return bits
+
+
 def _checked_constants(path: Path) -> dict[str, Any]:
     try:
         return _read_constants(path)
@@ -173,7 +200,7 @@ def _checked_constants(path: Path) -> dict[str, Any]:
 PROTOCOL_DIR = find_protocol_dir()
 _CONSTANTS = _checked_constants(PROTOCOL_DIR / "constants.toml")
 _XML = PROTOCOL_DIR / "clusterspace.xml"
-_ENUMS, _FIELD_TYPES = _read_enums(_XML)
+_ENUMS, _FIELD_TYPES, _FIELD_UNITS = _read_enums(_XML)
 
 CONTROL_PERIOD_US: int = _CONSTANTS["control_period_us"]
 CONTROL_PERIOD_S: float = CONTROL_PERIOD_US / 1e6
@@ -182,9 +209,15 @@ STATION_RATE_HZ: int = _CONSTANTS["station_rate_hz"]
 ROBOT: RobotModel = _CONSTANTS["robot"]
 OBSTACLE_LIST_CAPACITY: int = _CONSTANTS["obstacle_list_capacity"]
 FIRMWARE_MAX_SPIN_US: int = _CONSTANTS["firmware_max_spin_us"]
-HIL_NATIVE: HilNativeBounds = _CONSTANTS["hil_native"]
 ERRORS: dict[str, ErrorCode] = _CONSTANTS["errors"]
-MAX_COMMANDED_ROBOTS: int = _array_length(_FIELD_TYPES, "CS_VELOCITY_CMD.xdot_mps", _XML)
+# The velocity broadcast: two elements (east, north) per robot, a mask bit per robot; robot k is system id k.
+MAX_COMMANDED_ROBOTS: int = _array_length(_FIELD_TYPES, "CS_VELOCITY_BROADCAST.velocity_mmps", _XML) // 2
+if MAX_COMMANDED_ROBOTS != _integer_bits(_FIELD_TYPES, "CS_VELOCITY_BROADCAST.robot_mask", _XML):
+    raise ProtocolFilesError(f"{_XML}: CS_VELOCITY_BROADCAST: robot_mask must have one bit per robot of velocity_mmps")
+VELOCITY_UNIT_MPS: float = _unit_scale(_FIELD_UNITS, "CS_VELOCITY_BROADCAST.velocity_mmps", _XML)
+HEADING_UNIT_RAD: float = _unit_scale(_FIELD_UNITS, "CS_ROBOT_STATE.heading_cdeg", _XML)
+# The lockstep table holds every robot one broadcast commands: its bound is the dialect's, not a number of its own.
+HIL_NATIVE: HilNativeBounds = HilNativeBounds(lockstep_max_robots=MAX_COMMANDED_ROBOTS, **_CONSTANTS["hil_native"])
 
 ROBOT_STATUS: dict[str, int] = {k.removeprefix("CS_ROBOT_STATUS_"): v for k, v in _ENUMS["CS_ROBOT_STATUS"].items()}
 STATUS_FAILSAFE: int = _enum(_ENUMS, "CS_ROBOT_STATUS", "FAILSAFE", _XML)

@@ -18,7 +18,11 @@
 ///              what the operation byte queued, ticks and answers; time advances 10 ms. Operation byte bit 3: n
 ///              (1 byte) and n untrusted radio bytes for the step to drain; bit 4: one CAN frame (as operation 1)
 ///              for it to drain; bit 5: the HIL link hands the message over 7 bytes a read; bit 6: the message's
-///              time is 1 ms before the last step's (its readings are refused, the step still runs);
+///              time is 1 ms before the last step's (its readings are refused, the step still runs); bit 7: a
+///              CS_VELOCITY_BROADCAST signed with the link's key leads the step's radio bytes: a byte b (bit 0: sent
+///              by robot id 1 + (b >> 3) % 32 instead of the station; bit 1: keep the mask as given, else robot 1's
+///              bit is set; bits 2-3: 0, 50 or 100 ms or 1 s older than the robot's estimate of the station's clock),
+///              the robot mask (4 bytes), n (1 byte) and n bytes of velocity_mmps (at most all 64 elements);
 ///   5..7 gap:  time advances by the next byte in milliseconds (the watchdog must act).
 /// Invariants:
 ///   - a radio, CAN or replay operation changes nothing the station controls: the robot's command (and watchdog
@@ -30,6 +34,11 @@
 ///     range, every stored obstacle passes cs_obstacle_check;
 ///   - what a step drains (untrusted radio bytes and CAN frames) changes nothing the station controls either (checked
 ///     in its tick_begin hook, between the drain and the tick), and it drains exactly to its totals;
+///   - a step's broadcast from a robot id is dropped after its CRC (counted) and changes nothing; the station's is
+///     dropped outside a session, counted not for us without robot 1's bit, ignored while disarmed, else taken when
+///     fresh (stale otherwise, never when older than CMD_MAX_AGE), and then the robot's command is its own slot's
+///     velocities in m/s (limited to CMD_MAX_MPS in their direction), stamped with the step's time, with the
+///     broadcast's seq; nothing else the station controls changes;
 ///   - every step is answered: one CS_HIL_ACTUATORS for the step's time whose duties are those given to the motors,
 ///     finite and within [-1, 1] and zero when the robot is disarmed or in failsafe, whose transmit totals are what
 ///     the robot wrote, and the status the telemetry reports is finite.
@@ -87,7 +96,7 @@ typedef struct {
 typedef struct {
     uint8_t hil[2u * CS_MAV_MAX_PACKET_LEN];  ///< The step's HIL link bytes (a stray byte, CS_HIL_SENSORS).
     size_t hil_length, hil_offset, hil_chunk;
-    uint8_t radio[255];                       ///< Untrusted radio bytes for the step to drain.
+    uint8_t radio[CS_MAV_MAX_PACKET_LEN + 255u];  ///< A signed broadcast (bit 7), then untrusted radio bytes.
     size_t radio_length, radio_offset;
     cs_canfd_frame_t frame;                   ///< An untrusted CAN frame for the step to drain.
     bool frame_queued;
@@ -95,6 +104,12 @@ typedef struct {
     size_t answer_length;
     uint32_t answers;
     controlled_t before;                      ///< Snapshot before the step; compared in tick_begin.
+    bool broadcast;                           ///< Bit 7: the step's radio starts with a signed broadcast ...
+    uint8_t broadcast_sender;                 ///< ... from this system id (the station's, or a robot's) ...
+    uint64_t broadcast_age_us;                ///< ... this much older than the station's clock (as the robot knows it)
+    mavlink_cs_velocity_broadcast_t sent;     ///< ... with these fields.
+    cs_link_counters_t counters_before;       ///< The link's counters before the step.
+    uint32_t ignored_sysid_before;            ///< Frames dropped for their system id before the step.
 } step_io_t;
 
 typedef struct {
@@ -106,7 +121,9 @@ typedef struct {
     cs_mav_tx_t hil;              ///< The HIL's end of the lockstep link.
     uint32_t radio_total;         ///< Radio bytes handed to steps so far (the lockstep total).
     uint32_t can_total;
-    uint64_t station_ts_10us;
+    uint64_t station_ts_10us;     ///< Signing time of the station's (and the robots') next packet.
+    uint16_t broadcast_seq;
+    uint8_t key[CS_MAV_KEY_LEN];  ///< The link's key: the station and the robots sign with it.
     uint8_t last[CS_MAV_MAX_PACKET_LEN];
     size_t last_len;
     step_io_t step;
@@ -193,14 +210,14 @@ static void radio_op(dispatch_t *d, const uint8_t *bytes, size_t n) {
 }
 
 static void trusted_op(dispatch_t *d, fuzz_in_t *in) {
-    static const uint32_t kinds[] = {MAVLINK_MSG_ID_CS_VELOCITY_CMD, MAVLINK_MSG_ID_CS_OBSTACLE,
+    static const uint32_t kinds[] = {MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, MAVLINK_MSG_ID_CS_OBSTACLE,
                                      MAVLINK_MSG_ID_PARAM_SET, MAVLINK_MSG_ID_COMMAND_LONG,
                                      MAVLINK_MSG_ID_PARAM_REQUEST_READ, MAVLINK_MSG_ID_COMMAND_LONG,
                                      MAVLINK_MSG_ID_CS_SESSION_OPEN};
     const size_t kind = fuzz_u8(in) % (sizeof kinds / sizeof kinds[0]);
     const uint8_t fix = fuzz_u8(in);
     union {
-        mavlink_cs_velocity_cmd_t velocity;
+        mavlink_cs_velocity_broadcast_t velocity;
         mavlink_cs_obstacle_t obstacle;
         mavlink_param_set_t param_set;
         mavlink_command_long_t command;
@@ -214,7 +231,9 @@ static void trusted_op(dispatch_t *d, fuzz_in_t *in) {
     if ((fix & 0x01u) == 0u) {
         switch (kind) {
         case 0u: {
-            p.velocity.robot_count = (uint8_t)(1u + (fix >> 1) % CS_LINK_MAX_ROBOT_ID);
+            if ((fix & 0x02u) == 0u) {
+                p.velocity.robot_mask |= 1u; /* robot 1's slot: the fuzzed robot's */
+            }
             const uint64_t age_us = (fix & 0x80u) != 0u ? 1000000u : 10000u * ((fix >> 3) & 0xFu);
             const uint64_t now = cs_session_station_now_us(&d->app.link.session, d->sim.time_us);
             p.velocity.station_time_us = now > age_us ? now - age_us : 0u;
@@ -253,7 +272,7 @@ static void trusted_op(dispatch_t *d, fuzz_in_t *in) {
             break;
         }
     }
-    mavlink_cs_velocity_cmd_t sent_velocity;
+    mavlink_cs_velocity_broadcast_t sent_velocity;
     memcpy(&sent_velocity, p.bytes, sizeof sent_velocity);
     const uint64_t station_now_us = cs_session_station_now_us(&d->app.link.session, d->sim.time_us);
     const uint32_t commands = d->app.link.counters.commands_accepted;
@@ -270,8 +289,9 @@ static void trusted_op(dispatch_t *d, fuzz_in_t *in) {
     FUZZ_CHECK(d->app.link.rx.counters.accepted == accepted + 1u);
     if (d->app.link.counters.commands_accepted != commands) { /* the stale check held */
         const uint64_t max_age_us = (uint64_t)(cs_param(&d->app.robot.params, CS_PARAM_CMD_MAX_AGE) * 1e6f);
-        FUZZ_CHECK(kinds[kind] == MAVLINK_MSG_ID_CS_VELOCITY_CMD && d->app.link.session.open);
+        FUZZ_CHECK(kinds[kind] == MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST && d->app.link.session.open);
         FUZZ_CHECK(sent_velocity.station_time_us + max_age_us >= station_now_us);
+        FUZZ_CHECK((sent_velocity.robot_mask & 1u) != 0u); /* a robot takes only its own slot */
     }
 }
 
@@ -321,10 +341,101 @@ static int step_can_read(void *user, cs_canfd_frame_t *frame) {
     return 1;
 }
 
-/* Between the drain and the tick: the untrusted bytes and frames the step took changed nothing of the station's. */
+/* The step's broadcast from the station, between the drain and the tick: counted as the robot's state and the mask
+   say, and when taken, the robot's command is its slot's (limited in its direction) and nothing else changed. */
+static void check_station_broadcast(const dispatch_t *d) {
+    const step_io_t *io = &d->step;
+    const cs_link_counters_t *was = &io->counters_before;
+    const cs_link_counters_t *now = &d->app.link.counters;
+    controlled_t expected = io->before;
+    /* Exact counts: the step's untrusted bytes cannot carry a packet signed with the link's key. */
+    if (!io->before.session.open) {
+        FUZZ_CHECK(now->no_session == was->no_session + 1u);
+    } else if ((io->sent.robot_mask & 1u) == 0u) {
+        FUZZ_CHECK(now->not_for_us == was->not_for_us + 1u);
+    } else if (!io->before.armed) {
+        FUZZ_CHECK(now->commands_disarmed == was->commands_disarmed + 1u);
+    } else if (now->commands_accepted == was->commands_accepted) {
+        FUZZ_CHECK(io->broadcast_age_us > 0u && now->stale_commands == was->stale_commands + 1u);
+    } else {
+        FUZZ_CHECK(now->commands_accepted == was->commands_accepted + 1u && d->app.link.cmd_seq == io->sent.seq);
+        const uint64_t max_age_us = (uint64_t)(cs_param(&d->app.robot.params, CS_PARAM_CMD_MAX_AGE) * 1e6f);
+        FUZZ_CHECK(io->sent.station_time_us + max_age_us >=
+                   cs_session_station_now_us(&io->before.session, d->app.hh.time_us)); /* the stale check held */
+        const cs_robot_t *r = &d->app.robot;
+        const float x = (float)io->sent.velocity_mmps[0] * CS_VELOCITY_UNIT_MPS; /* robot 1's slot */
+        const float y = (float)io->sent.velocity_mmps[1] * CS_VELOCITY_UNIT_MPS;
+        const float limit = cs_param(&r->params, CS_PARAM_CMD_MAX_MPS);
+        if (sqrtf(x * x + y * y) <= 0.9999f * limit) { /* clearly within the limit: taken as sent */
+            FUZZ_CHECK(r->cmd_xdot_mps == x && r->cmd_ydot_mps == y);
+        } else { /* at or beyond it: the same direction, parallel and not reversed (check_robot checks the speed) */
+            FUZZ_CHECK(fabsf(r->cmd_xdot_mps * y - r->cmd_ydot_mps * x) <= 1e-3f * sqrtf(x * x + y * y) * limit);
+            FUZZ_CHECK(r->cmd_xdot_mps * x + r->cmd_ydot_mps * y >= 0.0f);
+        }
+        FUZZ_CHECK(r->cmd_us == d->app.hh.time_us && r->have_cmd);
+        expected.cmd_xdot_mps = r->cmd_xdot_mps;
+        expected.cmd_ydot_mps = r->cmd_ydot_mps;
+        expected.cmd_us = r->cmd_us;
+        expected.have_cmd = true;
+        expected.session = d->app.link.session; /* the clock estimate follows a command taken */
+    }
+    if (io->broadcast_age_us == 0u && (io->sent.robot_mask & 1u) != 0u && io->before.armed) { /* in a session */
+        FUZZ_CHECK(now->commands_accepted == was->commands_accepted + 1u); /* fresh, ours, armed: taken */
+    }
+    check_unchanged(d, &expected);
+}
+
+/* Between the drain and the tick: the untrusted bytes and frames the step took changed nothing of the station's; a
+   broadcast from a robot id was dropped, the station's took effect as it says. */
 static void step_tick_begin(void *user) {
     dispatch_t *d = user;
-    check_unchanged(d, &d->step.before);
+    const step_io_t *io = &d->step;
+    if (io->broadcast && io->broadcast_sender == CS_SYSTEM_ID_STATION) {
+        check_station_broadcast(d);
+        return;
+    }
+    if (io->broadcast) { /* robots do not listen to robots: dropped after the CRC, however well signed */
+        FUZZ_CHECK(d->app.link.rx.counters.ignored_sysid >= io->ignored_sysid_before + 1u);
+    }
+    check_unchanged(d, &io->before);
+}
+
+/* Bit 7 of a tick: a signed CS_VELOCITY_BROADCAST as the first radio bytes of the step (after a gap, so that the
+   robot's parser starts on it), from the station or from a robot id. */
+static void queue_broadcast(dispatch_t *d, fuzz_in_t *in) {
+    step_io_t *io = &d->step;
+    const uint8_t b = fuzz_u8(in);
+    io->broadcast = true;
+    io->broadcast_sender = (b & 0x01u) != 0u ? (uint8_t)(1u + (b >> 3) % CS_LINK_MAX_ROBOT_ID)
+                                             : (uint8_t)CS_SYSTEM_ID_STATION;
+    static const uint64_t ages_us[4] = {0u, 50000u, 100000u, 1000000u};
+    io->broadcast_age_us = ages_us[(b >> 2) & 0x3u];
+    memset(&io->sent, 0, sizeof io->sent);
+    io->sent.robot_mask = (uint32_t)fuzz_uint(in, 4u);
+    if ((b & 0x02u) == 0u) {
+        io->sent.robot_mask |= 1u; /* robot 1's slot: the fuzzed robot's */
+    }
+    const size_t n = fuzz_u8(in);
+    const size_t room = sizeof io->sent.velocity_mmps;
+    /* fewer at the end of the input: the rest stays zero (and trims from the wire) */
+    (void)fuzz_bytes(in, (uint8_t *)io->sent.velocity_mmps, n < room ? n : room);
+    const uint64_t now = cs_session_station_now_us(&d->app.link.session, d->sim.time_us);
+    io->sent.station_time_us = now > io->broadcast_age_us ? now - io->broadcast_age_us : 0u;
+    io->sent.seq = ++d->broadcast_seq;
+    cs_mav_tx_t tx = d->station;
+    if (io->broadcast_sender != CS_SYSTEM_ID_STATION) {
+        const cs_mav_tx_cfg_t cfg = {io->broadcast_sender, CS_LINK_COMPONENT_ID, 0u, 0u, d->key};
+        FUZZ_CHECK(cs_mav_tx_init(&tx, &cfg) == CS_OK);
+    }
+    d->station_ts_10us += 1000u;
+    const int n_packed = cs_mav_tx_pack(&tx, MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, &io->sent, sizeof io->sent,
+                                        d->station_ts_10us, io->radio, CS_MAV_MAX_PACKET_LEN);
+    FUZZ_CHECK(n_packed > 0);
+    if (io->broadcast_sender == CS_SYSTEM_ID_STATION) {
+        d->station = tx; /* its sequence number moves on */
+    }
+    io->radio_length = (size_t)n_packed;
+    cs_mav_parser_reset(&d->app.link.radio_parser);
 }
 
 static void read_frame(fuzz_in_t *in, cs_canfd_frame_t *frame) {
@@ -341,7 +452,7 @@ static void read_frame(fuzz_in_t *in, cs_canfd_frame_t *frame) {
 static void check_answer(const dispatch_t *d) {
     cs_mav_rx_t rx;
     cs_mav_parser_t parser;
-    const cs_mav_rx_cfg_t cfg = {NULL, NULL, 0u, 0u};
+    const cs_mav_rx_cfg_t cfg = {NULL, NULL, 0u, 0u, 0u, 0u};
     FUZZ_CHECK(cs_mav_rx_init(&rx, &cfg) == CS_OK);
     cs_mav_parser_reset(&parser);
     mavlink_message_t msg;
@@ -377,8 +488,14 @@ static void tick_op(dispatch_t *d, fuzz_in_t *in, uint8_t op) {
     step_io_t *io = &d->step;
     io->radio_length = 0u;
     io->radio_offset = 0u;
+    io->broadcast = false;
+    io->counters_before = d->app.link.counters;
+    io->ignored_sysid_before = d->app.link.rx.counters.ignored_sysid;
+    if ((op & 0x80u) != 0u) {
+        queue_broadcast(d, in);
+    }
     if ((op & 0x08u) != 0u) {
-        io->radio_length = fuzz_bytes(in, io->radio, fuzz_u8(in));
+        io->radio_length += fuzz_bytes(in, io->radio + io->radio_length, fuzz_u8(in));
     }
     io->frame_queued = (op & 0x10u) != 0u;
     if (io->frame_queued) {
@@ -426,7 +543,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     memset(&d, 0, sizeof(d));
     d.sim.time_us = 1000000u;
     d.io = (cs_hal_t){.user = &d.sim, .radio_write = sim_radio_write, .can_write = sim_can_write};
-    uint8_t key[CS_MAV_KEY_LEN];
+    uint8_t *key = d.key; /* the station signs with it, and so do the robots of a step's broadcast */
     link_key(key);
     cs_app_config_t cfg;
     cs_app_config_default(&cfg);

@@ -22,10 +22,12 @@ RADIO_RAW, RADIO_PACKET, RADIO_REPLAY, RADIO_GAP = 0, 1, 2, 3
 CAN_RAW, CAN_ID_FRAME, CAN_PACKET, CAN_REPLAY = 0, 1, 2, 3
 D_RADIO, D_CAN, D_TRUSTED, D_REPLAY, D_TICK, D_GAP = 0, 1, 2, 3, 4, 5
 # fuzz_dispatch.c tick operation bits: the step drains radio bytes, a CAN frame; the HIL message in 7-byte reads; the
-# message's time 1 ms in the past.
-D_STEP_RADIO, D_STEP_CAN, D_STEP_SPLIT, D_STEP_BACKWARDS = 0x08, 0x10, 0x20, 0x40
+# message's time 1 ms in the past; a CS_VELOCITY_BROADCAST signed with the robot's key first on the step's radio.
+D_STEP_RADIO, D_STEP_CAN, D_STEP_SPLIT, D_STEP_BACKWARDS, D_STEP_BROADCAST = 0x08, 0x10, 0x20, 0x40, 0x80
+# Its fix-up byte: sent by robot id 1 + (byte >> 3) % 32; the mask as given (else robot 1's bit set); the age.
+D_BROADCAST_FROM_ROBOT, D_BROADCAST_KEEP_MASK, D_BROADCAST_50_MS_OLD, D_BROADCAST_1_S_OLD = 0x01, 0x02, 0x04, 0x0C
 # fuzz_dispatch.c trusted kinds, and the fix-up byte that keeps the fields as given.
-D_KINDS = {"CS_VELOCITY_CMD": 0, "CS_OBSTACLE": 1, "PARAM_SET": 2, "COMMAND_LONG": 3}
+D_KINDS = {"CS_VELOCITY_BROADCAST": 0, "CS_OBSTACLE": 1, "PARAM_SET": 2, "COMMAND_LONG": 3}
 D_KIND_SESSION, D_KEEP_FIELDS = 6, 1
 D_SESSION_ARMED = 0x04  # fix-up byte of a session opening: quote the boot nonce, arm
 UNSIGNED_BIT = 4
@@ -134,9 +136,34 @@ def can_seeds(vectors: list[Vector]) -> list[bytes]:
 
 def dispatch_tick(flags: int = 0x10, step: int = 0, drained: bytes = b"") -> bytes:
     """A tick with zero encoders, gyro, compass and a UWB fix at the origin (flags as fuzz_dispatch.c); ``step``: the
-    operation byte's step bits (D_STEP_*), ``drained``: what they queue for the step (radio bytes with their count,
-    then a CAN frame as D_CAN's)."""
+    operation byte's step bits (D_STEP_*), ``drained``: what they queue for the step in this order (the broadcast as
+    step_broadcast, radio bytes with their count, a CAN frame as D_CAN's)."""
     return bytes([D_TICK | step]) + bytes(8) + struct.pack("<ffff", 0.0, 0.0, 0.0, 0.0) + bytes([flags]) + drained
+
+
+def step_broadcast(fix: int, mask: int, velocities_mmps: list[int]) -> bytes:
+    """What a tick with D_STEP_BROADCAST reads for its signed CS_VELOCITY_BROADCAST (fuzz_dispatch.c): the fix-up byte
+    (D_BROADCAST_*), the robot mask and the velocity_mmps elements given (int16, east and north per robot)."""
+    elements = struct.pack(f"<{len(velocities_mmps)}h", *velocities_mmps)
+    return bytes([fix]) + mask.to_bytes(4, "little") + bytes([len(elements)]) + elements
+
+
+def broadcast_step_seeds(vectors: list[Vector], arm: bytes) -> list[bytes]:
+    """Steps whose radio brings a broadcast signed with the robot's key: taken, for others, stale, from a robot id,
+    outside a session, and all 32 robots' slots at full scale behind the vectors' (wrongly signed) broadcast."""
+    fresh = dispatch_tick(step=D_STEP_BROADCAST, drained=step_broadcast(0, 0x7, [300, 50, -120, 80, 0, -200]))
+    seeds = [arm + fresh + dispatch_tick(), fresh + dispatch_tick()]  # armed: taken; no session: dropped
+    for fix, mask in ((D_BROADCAST_KEEP_MASK, 0x6), (D_BROADCAST_KEEP_MASK, 0xFFFFFFFE), (D_BROADCAST_1_S_OLD, 0x1),
+                      (D_BROADCAST_FROM_ROBOT | (1 << 3), 0x3), (D_BROADCAST_FROM_ROBOT | (31 << 3), 0xFFFFFFFF)):
+        seeds.append(arm + dispatch_tick(step=D_STEP_BROADCAST, drained=step_broadcast(fix, mask, [250, -250])))
+    full = [32767, -32768] + [(-1) ** k * 500 * k for k in range(62)]
+    for v in vectors:
+        if v.name == "CS_VELOCITY_BROADCAST":
+            untrusted = bytes([len(v.signed)]) + v.signed
+            drained = step_broadcast(0, 0xFFFFFFFF, full) + untrusted
+            seeds.append(arm + dispatch_tick(step=D_STEP_BROADCAST | D_STEP_RADIO | D_STEP_SPLIT, drained=drained)
+                         + dispatch_tick(step=D_STEP_BROADCAST, drained=step_broadcast(D_BROADCAST_50_MS_OLD, 1, [1])))
+    return seeds
 
 
 def dispatch_seeds(vectors: list[Vector]) -> list[bytes]:
@@ -164,6 +191,9 @@ def dispatch_seeds(vectors: list[Vector]) -> list[bytes]:
         frame = can_id.to_bytes(4, "little") + bytes([FD_LENGTHS.index(length), flags]) + data
         seeds.append(arm + dispatch_tick(step=D_STEP_RADIO | D_STEP_CAN, drained=radio + frame))
     seeds.append(arm + dispatch_tick() * 2 + dispatch_tick(step=D_STEP_BACKWARDS) + dispatch_tick())
+    others = bytes([D_TRUSTED, 0, 0x02, 0])  # a broadcast without the robot's bit: for the other robots only
+    seeds.append(arm + others + dispatch_tick() * 2)
+    seeds += broadcast_step_seeds(vectors, arm)
     return seeds
 
 

@@ -20,7 +20,7 @@ from station.constants import ERRORS, HIL_NATIVE, POSITIONING_COMPONENT_ID, POSI
 
 HIL_SYSTEM_ID = POSITIONING_SYSTEM_ID  # the HIL and the positioning system speak as one system
 HIL_COMPONENT_ID = POSITIONING_COMPONENT_ID
-MAX_ROBOTS = HIL_NATIVE.lockstep_max_robots
+MAX_ROBOTS = HIL_NATIVE.lockstep_max_robots  # HIL_MAX_ROBOTS: every robot one velocity broadcast commands (32)
 SAMPLE_FIELDS = 10        # HIL_SAMPLE_FIELDS: the layout of SensorSample.row
 ACTUATOR_FIELDS = 6       # HIL_ACTUATOR_FIELDS: the layout of Actuators.from_row
 MAX_FRAME_BYTES = 280

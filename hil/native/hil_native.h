@@ -16,8 +16,9 @@
 #define HIL_API
 #endif
 
-/// 3: the error codes are the firmware's CS_ERR_* (2 had codes of its own).
-#define HIL_NATIVE_ABI_VERSION 3
+/// 4: a lockstep table holds CS_MAX_COMMANDED_ROBOTS (32) links, the rows hil_lockstep_send and _collect take (3 held
+/// 8); 3: the error codes are the firmware's CS_ERR_* (2 had codes of its own).
+#define HIL_NATIVE_ABI_VERSION 4
 
 /// Returns HIL_NATIVE_ABI_VERSION of the sources the library was built from.
 HIL_API int hil_native_abi_version(void);

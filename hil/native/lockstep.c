@@ -38,6 +38,9 @@ typedef struct {
     cs_spin_backoff_t backoff;  /* collects sleep at once while the CPU is found contended */
 } hil_lockstep_t;
 
+/* The HIL steps every robot one velocity broadcast can command (the table derives from the dialect). */
+CS_STATIC_ASSERT(HIL_MAX_ROBOTS == (int)CS_MAX_COMMANDED_ROBOTS, "lockstep table != CS_MAX_COMMANDED_ROBOTS");
+
 static robot_link_t *link_at(void *ls, int index) {
     if (ls == NULL || index < 0 || index >= (int)HIL_MAX_ROBOTS) {
         return NULL;
@@ -70,7 +73,7 @@ static void reset_link(robot_link_t *link, int fd, int write_fd) {
     link->write_fd = write_fd;
     const cs_mav_tx_cfg_t tx_cfg = {HIL_SYSTEM_ID, HIL_COMPONENT_ID, 0u, 0u, NULL};
     (void)cs_mav_tx_init(&link->tx, &tx_cfg); /* fixed, valid settings: cannot fail */
-    const cs_mav_rx_cfg_t rx_cfg = {NULL, NULL, 0u, 0u};  /* the HIL link is unsigned and point to point */
+    const cs_mav_rx_cfg_t rx_cfg = {NULL, NULL, 0u, 0u, 0u, 0u};  /* the HIL link is unsigned and point to point */
     (void)cs_mav_rx_init(&link->rx, &rx_cfg); /* fixed, valid settings: cannot fail */
     cs_mav_parser_reset(&link->parser);
 }
