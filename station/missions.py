@@ -28,7 +28,8 @@ File layout (angles in degrees in the file, radians in the dataclasses):
                    (the centroid) must lie inside the polygon of robots 1..N in order (no escape window) for the
                    safe shape, the final shape and every shape in between
     [gains]        xc, yc, thc, p, q, beta = {kp, ki, kd, i_limit}   (N robots: xc, yc, thc, p (every p_k),
-                   beta (every beta_k; none for N = 2))
+                   beta (every beta_k; none for N = 2); this shared form serves N = 3 too, q taking p's gains,
+                   so one file can be swept over the cluster size from 3 robots up)
     [limits]       robot_speed_mps, centroid_speed_mps, centroid_accel_mps2, turn_rate_degps, turn_accel_degps2,
                    shape_rate_mps, shape_accel_mps2, beta_rate_degps, beta_accel_degps2 (all but the first optional)
     [tracker]      fix_sigma_m, accel_sigma_mps2, gate_chi2, reacquire_after_s, max_target_speed_mps (all
@@ -320,9 +321,11 @@ def _entrapment_path(table: Table, final_table: Table, safe: Shape | Formation, 
 
 
 def _gains(top: Table, robots: int) -> dict[str, PidGains]:
-    """The [gains] table: one entry per regulated variable (3 robots), or p and beta shared by every p_k, beta_k."""
+    """The [gains] table: one entry per regulated variable (3 robots), or p and beta shared by every p_k, beta_k.
+    The shared form serves 3 robots too (q, the side p3, takes p's gains), so one file can be swept over sizes."""
     gains_t = top.table("gains")
-    keys = REGULATED_NAMES if robots == 3 else ("xc", "yc", "thc", "p") + (("beta",) if robots > 2 else ())
+    paper_form = robots == 3 and gains_t.has("q")
+    keys = REGULATED_NAMES if paper_form else ("xc", "yc", "thc", "p") + (("beta",) if robots > 2 else ())
     read: dict[str, PidGains] = {}
     for var in keys:
         g = gains_t.table(var)
@@ -335,7 +338,7 @@ def _gains(top: Table, robots: int) -> dict[str, PidGains]:
         g.finish()
     gains_t.finish()
     if robots == 3:
-        return read
+        return {name: read.get(name, read["p"]) for name in REGULATED_NAMES}  # q: p's in the shared form
     shared = {name: name.rstrip("0123456789") for name in regulated_names(robots)}  # p2..pN -> p, beta3.. -> beta
     return {name: read[key] for name, key in shared.items()}
 

@@ -96,7 +96,8 @@ def _table(summary: dict[str, Any]) -> list[str]:
 
         label = ", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}" for k, v in p["params"].items())
         lines.append(f"  {label or 'all'}: {p['ok']}/{p['trials']} ok; tracking RMS {mean_ci('tracking.rms_m')} m "
-                     f"(UWB-measured {mean_ci('tracking.measured_rms_m')}), shape p {mean_ci('shape.rms_p_m')} m, "
+                     f"(UWB-measured {mean_ci('tracking.measured_rms_m')}), "
+                     f"worst side {mean_ci('shape.rms_sides_worst_m')} m, "
                      f"collisions in {p['rates']['collision']['count']}, failsafe in "
                      f"{p['rates']['failsafe']['count']}")
     return lines

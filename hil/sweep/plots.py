@@ -29,13 +29,14 @@ __all__ = ["plot_sweep"]
 PANELS = (
     ("tracking RMS, ground truth (m)", [("tracking.rms_x_m", "x"), ("tracking.rms_y_m", "y")]),
     ("tracking RMS from UWB fixes (m)", [("tracking.measured_rms_x_m", "x"), ("tracking.measured_rms_y_m", "y")]),
-    ("shape RMS (m)", [("shape.rms_p_m", "p"), ("shape.rms_q_m", "q")]),
-    ("shape RMS beta (rad)", [("shape.rms_beta_rad", "beta")]),
+    ("shape RMS (m)", [("shape.rms_p_m", "p"), ("shape.rms_q_m", "q"), ("shape.rms_sides_worst_m", "worst side")]),
+    ("shape RMS skew angle (rad)", [("shape.rms_beta_rad", "beta"), ("shape.rms_betas_worst_rad", "worst angle")]),
     ("smallest distances (m)", [("min_robot_distance_m", "robot-robot"), ("min_target_distance_m", "robot-target")]),
 )
 BOXES = {"box_tracking.png": [("tracking.rms_m", "tracking RMS, ground truth (m)"),
                               ("tracking.measured_rms_m", "tracking RMS from UWB fixes (m)")],
-         "box_shape.png": [("shape.rms_p_m", "shape RMS p (m)"), ("shape.rms_beta_rad", "shape RMS beta (rad)")]}
+         "box_shape.png": [("shape.rms_sides_worst_m", "worst side RMS (m)"),
+                           ("shape.rms_betas_worst_rad", "worst skew angle RMS (rad)")]}  # any cluster size
 MAX_LINES = 6  # more combinations of the other axes than this: points only
 COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 

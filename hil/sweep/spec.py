@@ -31,9 +31,12 @@ A dotted path names a field of the scenario's TOML document, its base files merg
 tables by index (``"robots[0].x_m"``, ``"faults[0].loss_prob"``), the mission by ``mission`` (another mission file)
 or ``mission_changes.*`` (merged into the mission file). Unquoted dotted keys (``[set] sensors.uwb.sigma_m = 0.1``)
 read the same. A missing table on the way is created; the scenario loader then refuses unknown or bad fields with
-its own message. One derived field: ``robots.count = N`` places N robots evenly, numbered counter-clockwise from
-robot 1 due north, on the circle about the scenario's robots' centroid with their mean distance from it, headings
-robot 1's, and sets ``mission_changes.robots = N``; N equal to the scenario's robot count changes nothing.
+its own message. One derived field: ``robots.count = N`` makes the cluster N robots in the scenario format of N-robot
+clusters: it sets ``mission_changes.robots = N`` (the mission's size; a mission whose shape is for one size only, such
+as the paper's p, q, beta, is then refused by the loader) and, for a scenario with [robots_start], leaves the placing
+to it (N robots evenly on its circle); a scenario with [[robots]] tables gets [robots_start] instead, about their
+centroid with their mean distance from it, robot 1 at its bearing and heading (numbered counter-clockwise). N equal
+to the number of [[robots]] tables changes nothing.
 
 Each trial's run seed derives from the sweep's seed and the trial's index in its point (``seeding``); its key, under
 which a rerun finds it finished, is a hash of its scenario document (every change applied), seed, firmware and link.
@@ -213,24 +216,37 @@ def _robot_count(document: dict[str, Any], value: Any) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_ROBOTS:
         raise ValueError(f"must be a whole number of robots 1..{MAX_ROBOTS}, got {value!r}")
     robots = document.get("robots")
-    if not isinstance(robots, list) or not robots or not all(
+    if "robots_start" in document:
+        if robots is not None:
+            raise ValueError("the scenario gives both [[robots]] and [robots_start]")
+    elif isinstance(robots, list) and robots and all(
             isinstance(r, dict) and isinstance(r.get("x_m"), int | float) and isinstance(r.get("y_m"), int | float)
             for r in robots):
-        raise ValueError("needs the scenario's [[robots]] with x_m and y_m to place the robots about")
-    if len(robots) == value:
-        return
-    xy = np.array([[r["x_m"], r["y_m"]] for r in robots], dtype=float)
-    centre = xy.mean(axis=0)
-    radius = float(np.mean(np.hypot(*(xy - centre).T)))
-    heading = robots[0].get("heading_deg", 0.0)
-    angles = 2.0 * math.pi * np.arange(value) / value  # counter-clockwise from due north
-    document["robots"] = [{"x_m": round(float(centre[0] - radius * math.sin(a)), 6),
-                           "y_m": round(float(centre[1] + radius * math.cos(a)), 6), "heading_deg": heading}
-                          for a in angles]
+        if len(robots) == value:
+            return
+        document["robots_start"] = _ring_of(robots)
+        del document["robots"]
+    else:
+        raise ValueError("needs the scenario's [robots_start], or [[robots]] tables with x_m and y_m to place the "
+                         "robots about")
     changes = document.setdefault("mission_changes", {})
     if not isinstance(changes, dict):
         raise ValueError("needs mission_changes to be a table")
     changes["robots"] = value
+
+
+def _ring_of(robots: list[dict[str, Any]]) -> dict[str, float]:
+    """[robots_start] for robots placed as these: their centroid, their mean distance from it, robot 1's bearing
+    (degrees clockwise from north, as the cluster's thc) and heading."""
+    xy = np.array([[r["x_m"], r["y_m"]] for r in robots], dtype=float)
+    centre = xy.mean(axis=0)
+    offsets = xy - centre
+    radius = float(np.mean(np.hypot(offsets[:, 0], offsets[:, 1])))
+    if not radius > 0.0:
+        raise ValueError("the scenario's [[robots]] all start at one point: no circle to place the robots on")
+    bearing = math.degrees(math.atan2(offsets[0, 0], offsets[0, 1]))
+    return {"x_m": round(float(centre[0]), 6), "y_m": round(float(centre[1]), 6), "radius_m": round(radius, 6),
+            "thc_deg": round(bearing, 6), "heading_deg": robots[0].get("heading_deg", 0.0)}  # the loader checks it
 
 
 DERIVED_FIELDS: dict[str, Callable[[dict[str, Any], Any], None]] = {"robots.count": _robot_count}

@@ -41,6 +41,8 @@ METRICS = (
     Metric("shape.rms_p_m", "shape RMS p (m)"),
     Metric("shape.rms_q_m", "shape RMS q (m)"),
     Metric("shape.rms_beta_rad", "shape RMS beta (rad)"),
+    Metric("shape.rms_sides_worst_m", "worst side RMS (m)"),  # any cluster size: p2..pN, or p and q
+    Metric("shape.rms_betas_worst_rad", "worst skew angle RMS (rad)"),
     Metric("min_robot_distance_m", "min robot-robot (m)"),
     Metric("min_target_distance_m", "min robot-target (m)"),
 )
@@ -49,7 +51,8 @@ RATES = (("collision", "collisions", "collisions"), ("failsafe", "failsafe_event
          ("station_pause", "station_pauses", "station paused"),
          ("avoidance_violation", "avoidance_violations", "inside an avoidance radius"))
 _OTHER_SHAPE = re.compile(r"^shape\.rms_\w+$")  # the shape errors of other cluster sizes, whatever their names
-TABLE_METRICS = ("tracking.rms_m", "tracking.measured_rms_m", "shape.rms_p_m", "shape.rms_q_m", "shape.rms_beta_rad")
+TABLE_METRICS = ("tracking.rms_m", "tracking.measured_rms_m", "shape.rms_p_m", "shape.rms_q_m", "shape.rms_beta_rad",
+                 "shape.rms_sides_worst_m")
 
 
 def _derived(flat: dict[str, Any]) -> dict[str, Any]:

@@ -1,8 +1,10 @@
-"""Sweep files: the plan (points, trials, seeds, keys), dotted paths into the scenario, the derived robot count, and
-bad files refused with one line naming the field and the reason."""
+"""Sweep files: the plan (points, trials, seeds, keys), dotted paths into the scenario, the derived robot count (and
+a four-robot trial of the cluster-size sweep on the real firmware), and bad files refused with one line naming the
+field and the reason."""
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -11,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil.run.scenario import parse_scenario, scenario_document
+from hil.run.scenario import ScenarioError, parse_scenario, scenario_document
 from hil.sweep.spec import SweepError, assign, load_sweep, parse_sweep, trial_document
 
 REPO = Path(__file__).resolve().parents[2]
@@ -99,39 +101,64 @@ def test_dotted_paths_set_tables_arrays_and_create_missing_tables() -> None:
             assign(doc, path, 1.0)
 
 
-def test_robot_count_places_n_robots_counter_clockwise_about_the_centroid() -> None:
-    doc, path = scenario_document("fig6_escort")
-    same = trial_document(doc, (("robots.count", 3),))
-    assert same == doc  # the scenario's own count changes nothing
+def test_robot_count_turns_robots_tables_into_a_ring_and_sets_the_missions_size() -> None:
+    doc, path = scenario_document("fig6_escort")  # three [[robots]] tables, the paper's 3-robot mission
+    assert trial_document(doc, (("robots.count", 3),)) == doc  # the scenario's own count changes nothing
     four = trial_document(doc, (("robots.count", 4),))
-    xy = np.array([[r["x_m"], r["y_m"]] for r in four["robots"]])
+    assert "robots" not in four and four["mission_changes"] == {"robots": 4}
     old = np.array([[r["x_m"], r["y_m"]] for r in doc["robots"]])
-    centre, radius = old.mean(axis=0), np.mean(np.hypot(*(old - old.mean(axis=0)).T))
-    assert np.allclose(xy.mean(axis=0), centre, atol=1e-5)
-    assert np.allclose(np.hypot(*(xy - centre).T), radius, atol=1e-5)
-    assert xy[0, 0] == pytest.approx(centre[0], abs=1e-6) and xy[0, 1] > centre[1]  # robot 1 due north
-    angles = np.unwrap(np.arctan2(xy[:, 1] - centre[1], xy[:, 0] - centre[0]))
+    centre = old.mean(axis=0)
+    ring = four["robots_start"]
+    assert (ring["x_m"], ring["y_m"]) == pytest.approx(tuple(centre), abs=1e-5)
+    assert ring["radius_m"] == pytest.approx(np.mean(np.hypot(*(old - centre).T)), abs=1e-5)
+    assert ring["heading_deg"] == doc["robots"][0]["heading_deg"]
+    # The paper's p, q, beta are for three robots: that mission is refused for four, in one line.
+    with pytest.raises(ScenarioError, match="mission") as info:
+        parse_scenario(four, str(path), path.parent)
+    assert len(str(info.value).splitlines()) == 1
+    four["mission"] = "escort_4"  # a mission written for any size
+    robots = np.array(parse_scenario(four, str(path), path.parent).robots)[:, :2]
+    bearing = np.arctan2(*(old[0] - centre)[::-1])
+    assert np.arctan2(*(robots[0] - centre)[::-1]) == pytest.approx(bearing, abs=1e-6)  # robot 1 keeps its bearing
+    assert np.allclose(np.hypot(*(robots - centre).T), ring["radius_m"], atol=1e-5)
+    angles = np.unwrap(np.arctan2(robots[:, 1] - centre[1], robots[:, 0] - centre[0]))
     assert np.allclose(np.diff(angles), math.pi / 2, atol=1e-5)  # counter-clockwise, evenly
-    assert four["mission_changes"] == {"robots": 4}
-    # Back to three from four: the scenario loader accepts the placement (it checks the counter-clockwise order).
-    three = trial_document(four, (("robots.count", 3),))
-    three.pop("mission_changes")
-    assert len(parse_scenario(three, str(path), path.parent).robots) == 3
 
 
-def test_robot_counts_the_hil_cannot_run_yet_are_refused_in_one_line_naming_the_field() -> None:
-    sweep = load_sweep(SWEEPS / "cluster_size.toml", validate=False)
-    assert [p.values["robots.count"] for p in sweep.points] == list(range(2, 11))
+def test_robot_count_leaves_the_placing_of_a_ring_scenario_to_it() -> None:
+    doc, path = scenario_document("escort_10")  # [robots_start]: 10 robots on a 4 m ring
+    six = trial_document(doc, (("robots.count", 6),))
+    assert six["robots_start"] == doc["robots_start"] and six["mission_changes"] == {"robots": 6}
+    scenario = parse_scenario(six, str(path), path.parent)
+    assert len(scenario.robots) == scenario.mission.robot_count == 6
+    assert np.allclose(np.hypot(*np.array(scenario.robots)[:, :2].T), doc["robots_start"]["radius_m"])
+    with pytest.raises(ValueError, match=r"needs the scenario's \[robots_start\]"):
+        assign({"mission": "escort_4"}, "robots.count", 4)
+    with pytest.raises(ValueError, match="whole number of robots"):
+        assign(dict(doc), "robots.count", 2.5)
+
+
+@pytest.mark.slow  # a real firmware run
+def test_the_cluster_size_sweep_plans_3_to_10_robots_and_runs_a_four_robot_trial(tmp_path: Path) -> None:
+    sweep = load_sweep(SWEEPS / "cluster_size.toml")  # every point's scenario through the scenario loader
+    assert [p.values["robots.count"] for p in sweep.points] == list(range(3, 11))
     for point in sweep.points:
         doc = trial_document(sweep.document, point.changes)
-        assert len(doc["robots"]) == point.values["robots.count"] and doc["mission"] == "escort_4"
-    try:
-        load_sweep(SWEEPS / "cluster_size.toml")
-    except SweepError as exc:  # the HIL of 3-robot clusters: the mission or the robots are refused
-        assert len(str(exc).splitlines()) == 1 and ("mission" in str(exc) or "robots" in str(exc))
-    with pytest.raises(SweepError, match=r"point 0 \(robots.count = 5\).*robots"):
-        parse_sweep(_sweep(grid={"robots.count": [5]}))
-    assert len(parse_sweep(_sweep(grid={"robots.count": [3]})).trials) == 3
+        scenario = parse_scenario(doc, str(sweep.scenario_path), sweep.scenario_path.parent)
+        assert len(scenario.robots) == scenario.mission.robot_count == point.values["robots.count"]
+    # One trial of the file as it is: four robots (point 1), its first seed, 150 s of real firmware in lockstep.
+    trial = next(t for t in sweep.trials if t.point == 1 and t.replicate == 0)
+    out = tmp_path / "out"
+    res = subprocess.run([sys.executable, "-m", "hil", "sweep", str(SWEEPS / "cluster_size.toml"), "--out", str(out),
+                          "--only", trial.id], capture_output=True, text=True, timeout=600, cwd=REPO)
+    assert res.returncode == 0, res.stdout + res.stderr
+    report = json.loads((out / "trials" / trial.id / "report.json").read_text())
+    assert report["seed"] == trial.seed and report["robot_count"] == 4 and report["sim_time_s"] == pytest.approx(150)
+    assert report["shape"]["names"] == ["p2", "p3", "p4", "beta3", "beta4"]
+    assert report["collisions"] == 0 and report["avoidance_violations"] == 0, report["events"]
+    assert report["failsafe_events"] == 0 and report["station_pauses"] == 0, report["events"]
+    assert max(report["tracking"]["rms_x_m"], report["tracking"]["rms_y_m"]) < 0.05, report["tracking"]
+    assert report["shape"]["rms_sides_worst_m"] < 0.05 and report["shape"]["rms_betas_worst_rad"] < 0.05
 
 
 @pytest.mark.parametrize(("change", "expected"), [

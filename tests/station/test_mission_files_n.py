@@ -140,6 +140,15 @@ def test_bad_n_robot_fields_are_rejected_naming_the_field_and_the_reason(mutate,
     rejected(data, field, reason)
 
 
+def test_the_shared_gains_serve_three_robots_too_with_q_taking_ps() -> None:
+    m = parse_mission(with_robots(3, form="regular", radius_m=2.0))  # xc, yc, thc, p, beta: written for any N
+    assert m.robot_count == 3 and set(m.gains) == {"xc", "yc", "thc", "p", "q", "beta"}
+    assert m.gains["q"] == m.gains["p"]
+    data = with_robots(3, form="regular", radius_m=2.0)
+    data["gains"]["q"] = {"kp": 2.0}  # the paper's form: q as given
+    assert parse_mission(data).gains["q"].kp == 2.0
+
+
 def test_two_robots_have_no_skew_angle_gains_or_angles() -> None:
     data = with_robots(2, p_m=[2.4])
     data["gains"]["beta"] = {"kp": 1.0}
