@@ -17,7 +17,8 @@ OPENBLAS_NUM_THREADS ?= 1
 export OPENBLAS_NUM_THREADS
 
 # Debian 12 packages the build and tests use (installed with --no-install-recommends when missing).
-APT_PACKAGES := gcc make gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm cppcheck clang libclang-rt-14-dev
+APT_PACKAGES := gcc make gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm cppcheck clang libclang-rt-14-dev \
+                chromium chromium-driver
 
 UNITY_SDIST     := pytest-unity==0.1.0
 UNITY_SHA256    := cd3ceb4aeb4f7866f935957f91874999d8ae13ff014684464ade0b7071e28298

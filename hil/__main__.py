@@ -80,6 +80,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="host firmware polls this long for each lockstep step before it sleeps (0: always sleeps; "
                           f"default {DEFAULT_SPIN_US}, faster on virtual machines, see README)")
     run.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    run.add_argument("--no-mcap", action="store_true", help="do not write DIR/run.mcap (Foxglove's log format)")
+    run.add_argument("--foxglove", metavar="HOST:PORT", help="also serve the run live to Foxglove (WebSocket)")
     serve = sub.add_parser("serve", help="run the world and the firmware in real time for a separately started "
                                          "station (python -m station)")
     serve.add_argument("scenario", help="scenario file (or a name in hil/scenarios/)")
@@ -91,20 +93,30 @@ def _parser() -> argparse.ArgumentParser:
                                                                 "scenario's)")
     serve.add_argument("--workdir", type=Path, help="directory for the key file, mission file and sockets "
                                                     "(default: a new temporary one)")
-    serve.add_argument("--out", type=Path, help="write report.json and trajectory.png here at the end")
+    serve.add_argument("--out", type=Path, help="write report.json, trajectory.png and run.mcap here at the end")
+    serve.add_argument("--foxglove", metavar="HOST:PORT", help="serve the ground truth live to Foxglove, e.g. "
+                                                               "127.0.0.1:8765")
+    serve.add_argument("--console", metavar="HOST:PORT", help="serve the ground truth to a browser (view only), "
+                                                              "e.g. 127.0.0.1:8081")
     return parser
 
 
 def _run(args: argparse.Namespace) -> int:
     from hil.sim import RunOptions, Simulation
     from hil.summary import summary_lines, write_outputs
+    from hil.viz import attach
 
     scenario = load_scenario(args.scenario)
     options = RunOptions(seed=scenario.seed if args.seed is None else args.seed, link=args.link,
                          firmware=args.firmware, out_dir=args.out, duration_s=args.duration,
                          qemu_links=args.qemu_links, firmware_spin_us=args.spin_us)
     sim = Simulation(scenario, options, progress=None if args.quiet else Progress())
-    report = sim.run()
+    viz = attach(sim, mcap_path=None if args.no_mcap else args.out / "run.mcap", foxglove=args.foxglove)
+    try:
+        report = sim.run()
+    finally:
+        if viz is not None:
+            viz.close()
     write_outputs(sim, report)
     if not args.quiet:
         print("\n".join(summary_lines(report, args.out)))

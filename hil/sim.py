@@ -28,7 +28,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Protocol, TextIO
 
 import numpy as np
 
@@ -103,6 +103,22 @@ class RunOptions:
         check_spin_us(self.firmware_spin_us, "firmware_spin_us")
 
 
+class RunObserver(Protocol):
+    """Told of a run's progress, in the run's thread (keep each call cheap: it is inside the lockstep loop)."""
+
+    def on_start(self, sim: Simulation) -> None:
+        """Everything is started; no tick yet."""
+
+    def on_tick(self, sim: Simulation) -> None:
+        """A tick ended: the world was stepped to sim.sim_time_s."""
+
+    def on_station(self, sim: Simulation, status: RuntimeStatus) -> None:
+        """The in-process station ran a cycle (not called when the station runs outside, as in hil serve)."""
+
+    def on_end(self, sim: Simulation) -> None:
+        """The run ended (also after an error), before the firmware processes are ended."""
+
+
 @dataclass
 class Recording:
     """What the run recorded, one row per firmware tick (after the world step)."""
@@ -158,6 +174,7 @@ class Simulation:
         sc = self.scenario
         self.faults = FaultInjector(sc.faults, sc.read_params_s, options.link) if (
             sc.faults or sc.read_params_s is not None) else None
+        self.observers: list[RunObserver] = []  # e.g. hil.viz.HilViz: told of the start, each tick and the end
 
     # -- life cycle -------------------------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -170,6 +187,8 @@ class Simulation:
             try:
                 self._setup(workdir)
                 self._on_ready()
+                for observer in self.observers:
+                    observer.on_start(self)
                 # The loop allocates many short-lived, acyclic objects: move what exists out of the collector's
                 # view and collect less often (restored afterwards).
                 gc.collect()
@@ -184,7 +203,11 @@ class Simulation:
                     gc.set_threshold(*thresholds)
                     gc.unfreeze()
             finally:
-                self._teardown()
+                try:
+                    for observer in self.observers:
+                        observer.on_end(self)
+                finally:
+                    self._teardown()
         from hil.summary import build_report
 
         return build_report(self)
@@ -229,6 +252,11 @@ class Simulation:
         if self.faults is not None:
             other_key = np.random.default_rng(seeds[2]).bytes(32)  # the rogue's own key, never the installation's
             self.faults.attach(self, key, other_key if other_key != key else bytes(32))
+
+    def robot_outputs(self) -> list[tuple[int, tuple[float, float], bool]]:
+        """Per robot: the status flags (CS_ROBOT_STATUS) and wheel duties of its last CS_HIL_ACTUATORS, and
+        whether its firmware is down (fault schedule)."""
+        return [(r.status, r.duties, r.down) for r in self._robots]
 
     def kill_robot(self, index: int) -> int | None:
         """Fault schedule: end robot ``index``'s firmware by its PID now (returned); its motors get no power until
@@ -282,6 +310,8 @@ class Simulation:
             status = self.runtime.cycle()
             self.final_status = status
             self.recording.station.append((t, status.phase, status.tracking_error_m))
+            for observer in self.observers:
+                observer.on_station(self, status)
             if self.faults is not None:
                 self.faults.after_station(t, status)
 
@@ -351,6 +381,8 @@ class Simulation:
             spent["firmware_wait"] += c5 - c4
             spent["world"] += c6 - c5
             self.sim_time_s = (k + 1) * TICK_S
+            for observer in self.observers:
+                observer.on_tick(self)
             if self.progress is not None and k % progress_every == 0:
                 self.progress(t, sc.duration_s)
             self._after_tick(self.sim_time_s)

@@ -24,8 +24,9 @@ from typing import NoReturn, TextIO
 from station.clock import WallClock
 from station.link import Link, LinkError, open_link
 from station.link.keys import KeyFileError, load_key_file
-from station.missions import MissionError, load_mission
+from station.missions import Mission, MissionError, load_mission
 from station.runtime import RuntimeConfig, RuntimeStatus, StationRuntime, station_unsigned_msgids
+from station.viz import station_cli as viz_options
 
 __all__ = ["main"]
 
@@ -81,6 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="MAVLink system ids of robots 1, 2, 3 (default 1,2,3)")
     p.add_argument("--no-arm", action="store_true", help="do not send arm commands at start")
     p.add_argument("--quiet", action="store_true", help="no status line (operator messages only)")
+    viz_options.add_arguments(p)
     return p
 
 
@@ -167,23 +169,35 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
 
     display.message(f"mission {mission.name} ({mission.kind}) over {args.link}"
                     + (f", logging to {tlog}" if tlog else ""))
+    clock = WallClock()
+
+    def new_runtime(flown: Mission) -> StationRuntime:
+        return StationRuntime(link, flown, clock, robot_ids=args.robot_ids, config=config, log=display.message)
+
     try:
-        runtime = StationRuntime(link, mission, WallClock(), robot_ids=args.robot_ids, config=config,
-                                 log=display.message)
-    except ValueError as exc:
+        runtime = new_runtime(mission)
+        operator = viz_options.open_operator(args, runtime, mission_path=Path(args.mission), new_runtime=new_runtime,
+                                             tlog=tlog, log=display.message)
+    except ValueError as exc:  # bad robot ids, a bad --foxglove / --console address or token file
         link.close()
         raise UsageError(str(exc)) from None
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        status = runtime.run(args.duration, should_stop=lambda: bool(stop_requested), on_cycle=display.status)
+        if operator is not None:
+            status = operator.run(args.duration, should_stop=lambda: bool(stop_requested), on_cycle=display.status)
+            runtime = operator.runtime
+        else:
+            status = runtime.run(args.duration, should_stop=lambda: bool(stop_requested), on_cycle=display.status)
     except KeyboardInterrupt:  # a second Ctrl-C; run() has stopped the robots
-        status = runtime.status()
+        status = (operator.runtime if operator is not None else runtime).status()
     except LinkError as exc:
         display.message(f"error: link failed: {exc}")
         return EXIT_LINK_FAILED
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+        if operator is not None:
+            operator.close()
         link.close()
     display.message(f"{'interrupted' if stop_requested else 'done'} after {status.cycles} cycles; "
                     f"sent {status.link.sent_packets}, received {status.link.rx_accepted}, "

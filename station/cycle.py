@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -18,13 +19,21 @@ from station.missions import Mission, MissionProfile, load_mission
 from station.tracker import TargetEstimate, TargetTracker
 from station.trajectory import TrajectoryGenerator
 
-__all__ = ["PHASES", "ClusterStation", "StepResult"]
+__all__ = ["PHASES", "ClusterStation", "ReferenceSource", "StepResult"]
 
 # waiting_for_target: no target fix yet, robots stopped. forming: the desired cluster is still approaching the
 # mission's reference. tracking: the desired cluster is on the reference. singular: the measured formation is at a
 # singularity, robots stopped, `fault` says which.
 PHASES = ("waiting_for_target", "forming", "tracking", "singular")
 _REGULATED_IDX = (0, 1, 2, 6, 7, 8)
+
+
+class ReferenceSource(Protocol):
+    """Where the trajectory generator's reference comes from: the mission's profile, or an operator piloting."""
+
+    def reference(self, t_s: float, target: TargetEstimate, formed: bool) -> tuple[list[float], list[float]]:
+        """The reference (xc, yc, thc, p, q, beta) and its rate at t_s."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -55,7 +64,8 @@ class ClusterStation:
     def __init__(self, mission: Mission) -> None:
         self.mission = mission
         self.tracker = TargetTracker(mission.tracker)
-        self.profile = MissionProfile(mission)
+        self.profile: ReferenceSource = MissionProfile(mission)
+        self._mission_profile = self.profile
         self.generator = TrajectoryGenerator(mission.trajectory)
         self.controller: ClusterController = create_cluster_controller(
             mission.gains, mission.robot_speed_mps, signed_beta=mission.signed_beta
@@ -73,6 +83,12 @@ class ClusterStation:
         self.controller.reset()
         self._formed = False
         self._fresh = True
+
+    def set_reference(self, source: ReferenceSource | None) -> None:
+        """Take the reference from ``source`` instead of the mission's profile (None: the mission's again, where it
+        left off). The trajectory generator carries on from its desired state, so a switch is as smooth as the
+        mission's rate and acceleration limits; the controller, J^-1 and the robots' avoidance are unchanged."""
+        self.profile = self._mission_profile if source is None else source
 
     @classmethod
     def from_file(cls, path: str | Path) -> ClusterStation:

@@ -188,6 +188,8 @@ class StationRuntime:
         self._events: deque[tuple[float, str]] = deque(maxlen=MAX_EVENTS)
         self._overruns = 0
         self._stopped = False
+        self._held_by: str | None = None  # pause(): the operator's reason, until resume()
+        self._restart_next = False
         self._announce("waiting for robots " + ", ".join(map(str, ids)), 0.0)
 
     # -- public API -------------------------------------------------------------------------------------------
@@ -212,6 +214,8 @@ class StationRuntime:
             self._hold(t, "waiting_for_robots", None, fix)
         elif silent:
             self._pause(t, silent, fix)
+        elif self._held_by is not None:
+            self._hold(t, "paused", self._held_by, fix)
         elif self._paused_by and (unready := self._unready()):
             self._wait_ready(t, unready, fix)
         else:
@@ -263,6 +267,46 @@ class StationRuntime:
                     self.stop("end of run")
                 except LinkError as exc:
                     self._announce(f"could not stop the robots: {exc}", self.clock.now_s())
+        return self.status()
+
+    @property
+    def last_step(self) -> StepResult | None:
+        """The ClusterStation.step result of the last cycle that stepped the mission (None before the first)."""
+        return self._result
+
+    def pause(self, reason: str = "paused by the operator") -> None:
+        """Hold every robot at zero from the next cycle on (phase paused, fault ``reason``) until resume()."""
+        if self._held_by is None:
+            self._announce(f"{reason}: all robots commanded to stop", self.clock.now_s())
+        self._held_by = reason
+
+    def resume(self) -> None:
+        """End a pause(): the trajectory restarts from the measured formation, as after a silent robot."""
+        if self._held_by is not None:
+            self._held_by = None
+            self._restart_next = True
+            self._announce("resumed by the operator", self.clock.now_s())
+
+    def switch_mission(self, mission: Mission) -> None:
+        """Fly ``mission`` from the next cycle: a new ClusterStation keeping the target tracker, its trajectory
+        starting from the measured formation; the robots get the new obstacle list at once."""
+        tracker = self.station.tracker
+        self.mission = mission
+        self.station = ClusterStation(mission)
+        self.station.tracker = tracker
+        self._result = None
+        self._next_obstacles_s = -math.inf
+        self._announce(f"mission switched to {mission.name} ({mission.kind})", self.clock.now_s())
+
+    def watch(self) -> RuntimeStatus:
+        """After stop(): read what the link holds (robot states, target fixes) and send nothing, so a display stays
+        live while the robots stand. Raises RuntimeError before stop()."""
+        if not self._stopped:
+            raise RuntimeError("StationRuntime.watch: only after stop()")
+        t = self.clock.now_s()
+        if self._t is None or t > self._t:
+            self._t = t
+            self._target = self.station.tracker.update(t, self._drain(t))
         return self.status()
 
     def stop(self, reason: str = "stop requested") -> None:
@@ -406,11 +450,14 @@ class StationRuntime:
         self._hold(t, "paused", fault, fix)
 
     def _step(self, t: float, fix: tuple[float, float] | None) -> None:
+        restart, self._restart_next = self._restart_next, False
         if self._paused_by:
             self._announce(f"robot {', '.join(map(str, self._paused_by))} reporting again: mission resumed", t)
             self._paused_by = ()
             # Restart the desired trajectory from where the stopped robots are (no time integrated over the pause).
             self.station.restart()
+        elif restart:
+            self.station.restart()  # after the operator's pause: no time of the pause integrated
         elif self._phase == "waiting_for_robots":
             self._announce("all robots reporting: mission started", t)
         poses = np.array([self._robots[i].pose for i in self.robot_ids], dtype=float)

@@ -1,0 +1,92 @@
+"""The channels of one view (the station's ``/station/...`` or the HIL's ground truth ``/hil/...``), and the few
+encoders they share. Topics (PREFIX is /station or /hil), schemas and rates:
+
+- PREFIX/scene, foxglove.SceneUpdate, 10 Hz: robots (body, heading, number), target and obstacles with their
+  avoidance (r, red) and detection (R, yellow) circles, desired formation (green), measured one (grey), cluster arrow
+- PREFIX/trails, foxglove.SceneUpdate, 1 Hz: the robots' and the target's trails (a point every 0.5 s, last 120 s)
+- PREFIX/tf, foxglove.FrameTransform, 10 Hz: world -> cluster (the centroid, yaw -thc)
+- PREFIX/log, foxglove.Log, when they happen: operator messages, phase changes, the run's events
+- /station/status, JSON, every station cycle: phase, tracking and shape errors (desired - measured), speed-limit
+  scale, target estimate, what drives the cluster (mission or pilot)
+- /station/robots, JSON, 10 Hz: per robot pose, age, telemetry rate, status flags, arm state, rejects by reason
+- /station/link, JSON, 10 Hz: every counter the station's link exposes, rates
+- /hil/truth, JSON, every station cycle: true poses, firmware status flags and duties, target, centroid error, shape
+- /hil/link, JSON, 1 Hz: the radio's or CAN bus's counters and utilization
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import foxglove
+from foxglove.channels import FrameTransformChannel, LogChannel, SceneUpdateChannel
+from foxglove.messages import Log, LogLevel
+
+from station.viz.scene import timestamp
+
+__all__ = ["SCENE_RATE_HZ", "TRAIL_RATE_HZ", "ViewChannels", "json_number", "json_schema", "status_flag_names"]
+
+SCENE_RATE_HZ = 10.0
+TRAIL_RATE_HZ = 1.0
+STATUS_PREFIX = "CS_ROBOT_STATUS_"
+
+
+def json_number(value: float) -> str:
+    """A float as JSON text (null for NaN and infinities, which JSON cannot hold)."""
+    return repr(float(value)) if math.isfinite(value) else "null"
+
+
+def json_schema(title: str, properties: dict[str, Any]) -> dict[str, Any]:
+    """A JSON Schema object with these properties (Foxglove shows their names in its message path editor)."""
+    return {"title": title, "type": "object", "properties": properties}
+
+
+def status_flag_names() -> dict[int, str]:
+    """CS_ROBOT_STATUS bit -> short name (failsafe, armed, ...), read from the generated dialect."""
+    from station.link.codec import dialect
+
+    enum = dialect().enums["CS_ROBOT_STATUS"]
+    return {bit: e.name[len(STATUS_PREFIX):].lower() for bit, e in enum.items()
+            if e.name.startswith(STATUS_PREFIX) and not e.name.endswith("ENUM_END")}
+
+
+NUMBER = {"type": ["number", "null"]}
+
+
+class ViewChannels:
+    """The Foxglove-schema channels of one view, on one context: scene, trails, tf and log under ``prefix``."""
+
+    def __init__(self, context: foxglove.Context, prefix: str) -> None:
+        self.prefix = prefix
+        self.scene = SceneUpdateChannel(f"{prefix}/scene", context=context)
+        self.trails = SceneUpdateChannel(f"{prefix}/trails", context=context)
+        self.tf = FrameTransformChannel(f"{prefix}/tf", context=context)
+        self.log = LogChannel(f"{prefix}/log", context=context)
+        self._context = context
+
+    def json_channel(self, name: str, properties: dict[str, Any]) -> foxglove.Channel:
+        """A JSON channel PREFIX/name with a JSON schema of these properties."""
+        return foxglove.Channel(f"{self.prefix}/{name}", schema=json_schema(f"clusterspace.{name}", properties),
+                                message_encoding="json", context=self._context)
+
+    def message(self, text: str, t_ns: int, level: LogLevel = LogLevel.Info) -> None:
+        """One operator message on PREFIX/log."""
+        self.log.log(Log(timestamp=timestamp(t_ns), level=level, message=text, name=self.prefix.strip("/")),
+                     log_time=t_ns)
+
+
+def dumps(value: Any) -> bytes:
+    """JSON bytes of a small document (NaN and infinities as null)."""
+    return json.dumps(_finite(value), separators=(",", ":")).encode()
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value

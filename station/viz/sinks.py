@@ -1,0 +1,106 @@
+"""Where the visualization goes: one foxglove Context with two kinds of sink, an MCAP file and the live Foxglove
+WebSocket server. Every channel logged on the context reaches every sink opened on it.
+
+    viz = VizSink()
+    viz.open_mcap(Path("out/run.mcap"))          # simulated or wall time stamps, as the publishers log them
+    viz.serve("127.0.0.1", 8765)                 # Foxglove: open connection, ws://127.0.0.1:8765
+    ...
+    viz.close()                                  # finishes the MCAP file, stops the server
+
+Addresses: ``parse_bind("127.0.0.1:8765")``; a non-loopback address is allowed but warned about, since neither the
+Foxglove protocol nor this server authenticates anyone.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import socket
+from collections.abc import Callable
+from pathlib import Path
+
+import foxglove
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+
+__all__ = ["BindError", "VizSink", "is_loopback", "parse_bind", "warn_if_exposed"]
+
+MCAP_CHUNK_BYTES = 1 << 20
+
+
+class BindError(ValueError):
+    """A HOST:PORT that cannot be used; str() is one line."""
+
+
+def parse_bind(text: str, option: str) -> tuple[str, int]:
+    """HOST:PORT (or [IPv6]:PORT) -> (host, port), port 0..65535 (0: any free port). Raises BindError."""
+    host, sep, port_text = text.rpartition(":")
+    if not sep or not host:
+        raise BindError(f"{option} {text}: expected HOST:PORT, e.g. 127.0.0.1:8080")
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise BindError(f"{option} {text}: the port must be a number, got {port_text!r}") from None
+    if not 0 <= port <= 65535:
+        raise BindError(f"{option} {text}: the port must be in 0..65535, got {port}")
+    return host, port
+
+
+def is_loopback(host: str) -> bool:
+    """True for a loopback address or a name that resolves only to loopback addresses (localhost)."""
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        pass
+    try:
+        infos = socket.getaddrinfo(host, None)
+    except OSError:
+        return False
+    return bool(infos) and all(ipaddress.ip_address(info[4][0]).is_loopback for info in infos)
+
+
+def warn_if_exposed(what: str, host: str, port: int, warn: Callable[[str], None]) -> None:
+    """Warn (one line through ``warn``) when ``host`` is not a loopback address."""
+    if not is_loopback(host):
+        warn(f"warning: {what} listens on {host}:{port}, not on loopback: anyone who can reach this address "
+             "can connect (bind to 127.0.0.1 unless that is what you want)")
+
+
+class VizSink:
+    """A foxglove Context and the sinks opened on it (see the module docstring). close() is safe to call twice."""
+
+    def __init__(self) -> None:
+        self.context = foxglove.Context()
+        self._mcap: foxglove.MCAPWriter | None = None
+        self._server: foxglove.WebSocketServer | None = None
+        self.mcap_path: Path | None = None
+
+    def open_mcap(self, path: Path) -> Path:
+        """Write every channel of the context to ``path`` (replaced if it exists). Compression: zstd in the
+        logging thread (no compression threads competing with the run for the CPUs)."""
+        path.parent.mkdir(parents=True, exist_ok=True)
+        options = MCAPWriteOptions(compression=MCAPCompression.Zstd, chunk_size=MCAP_CHUNK_BYTES,
+                                   compression_threads=0, profile="")
+        self._mcap = foxglove.open_mcap(path, allow_overwrite=True, context=self.context, writer_options=options)
+        self.mcap_path = path
+        return path
+
+    def serve(self, host: str, port: int, *, name: str = "clusterspace") -> int:
+        """Start the Foxglove WebSocket server on host:port (port 0: any free one); returns the port."""
+        try:
+            self._server = foxglove.start_server(name=name, host=host, port=port, context=self.context)
+        except Exception as exc:  # the SDK raises its own error type for a port in use or a bad address
+            raise BindError(f"cannot start the Foxglove server on {host}:{port}: {exc}") from None
+        return int(self._server.port)
+
+    @property
+    def port(self) -> int | None:
+        return int(self._server.port) if self._server is not None else None
+
+    def close(self) -> None:
+        if self._mcap is not None:
+            self._mcap.close()
+            self._mcap = None
+        if self._server is not None:
+            self._server.stop()
+            self._server = None

@@ -1,0 +1,63 @@
+"""The station CLI's visualization options: --foxglove HOST:PORT, --console HOST:PORT, --console-token-file F, and
+the MCAP file that --log DIR writes beside the .tlog (same name, .mcap; wall-clock time stamps)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from station.missions import Mission
+from station.runtime import StationRuntime
+from station.viz.console import token_for
+from station.viz.operator import StationOperator, mission_choices
+from station.viz.sinks import VizSink, parse_bind, warn_if_exposed
+
+__all__ = ["add_arguments", "open_operator"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options, for ``python -m station``."""
+    parser.add_argument("--foxglove", metavar="HOST:PORT", help=(
+        "serve the live view to Foxglove (WebSocket, e.g. 127.0.0.1:8765; the layout is docs/foxglove/"
+        "clusterspace.json); a non-loopback address is warned about"))
+    parser.add_argument("--console", metavar="HOST:PORT", help=(
+        "serve the operator console (browser) on HOST:PORT, e.g. 127.0.0.1:8080; prints its URL with the token"))
+    parser.add_argument("--console-token-file", metavar="F", help=(
+        "the console token (a file readable by its owner only; default: a new random token, printed)"))
+
+
+def open_operator(args: argparse.Namespace, runtime: StationRuntime, *, mission_path: Path,
+                  new_runtime: Callable[[Mission], StationRuntime], tlog: Path | None,
+                  log: Callable[[str], None]) -> StationOperator | None:
+    """The StationOperator the options ask for (None when they ask for nothing). Raises BindError or ConsoleError
+    (one line) for a bad address, a port in use or a bad token file; nothing is left open then."""
+    if not (args.foxglove or args.console or tlog):
+        return None
+    if args.console_token_file and not args.console:
+        raise ValueError("--console-token-file needs --console HOST:PORT")
+    foxglove_at = parse_bind(args.foxglove, "--foxglove") if args.foxglove else None
+    console_at = parse_bind(args.console, "--console") if args.console else None
+    token = token_for(args.console_token_file) if console_at else None
+    sink = VizSink()
+    operator = None
+    try:
+        if tlog is not None:
+            path = sink.open_mcap(tlog.with_suffix(".mcap"))
+            log(f"writing the visualization to {path}")
+        if foxglove_at is not None:
+            warn_if_exposed("the Foxglove server", *foxglove_at, log)
+            port = sink.serve(*foxglove_at)
+            log(f"Foxglove: open a connection to ws://{foxglove_at[0]}:{port} (layout docs/foxglove/clusterspace.json)")
+        offset = time.time() - runtime.clock.now_s()
+        operator = StationOperator(runtime, new_runtime=new_runtime, missions=mission_choices(runtime.mission,
+                                   mission_path), sink=sink, log=log, time_offset_s=offset)
+        if console_at is not None and token is not None:
+            operator.start_console(*console_at, token)
+    except BaseException:
+        if operator is not None:
+            operator.close()
+        sink.close()
+        raise
+    return operator

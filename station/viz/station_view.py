@@ -1,0 +1,207 @@
+"""The station's view on its channels: what StationRuntime knows after each cycle, published under ``/station``.
+
+    viz = VizSink(); viz.open_mcap(path)
+    view = StationView(viz.context, runtime, time_offset_s=0.0)   # simulated time: stamps = station time
+    status = runtime.cycle(); view.publish(status)
+
+Per cycle only the status series is encoded (a formatted line of JSON); the scene, the robots' health and the link's
+counters follow at SCENE_RATE_HZ, the trails at TRAIL_RATE_HZ, so publishing stays a small part of a cycle
+(``make bench``). A channel that no sink listens to (a Foxglove server without clients) costs nothing.
+The signing key never enters any of it: the view reads the runtime's status, mission and step result only.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import fields
+from typing import Any
+
+import foxglove
+import numpy as np
+from foxglove.messages import LogLevel
+
+from station.cluster import inverse
+from station.runtime import RuntimeStatus, StationRuntime
+from station.viz.channels import (
+    NUMBER,
+    SCENE_RATE_HZ,
+    TRAIL_RATE_HZ,
+    ViewChannels,
+    dumps,
+    json_number,
+    status_flag_names,
+)
+from station.viz.scene import Disc, SceneBuilder, SceneFrame, TrailRecorder
+
+__all__ = ["ERROR_NAMES", "StationView", "desired_positions", "station_scene"]
+
+ERROR_NAMES = ("xc", "yc", "thc", "p", "q", "beta")
+ROBOT_BODY_RADIUS_M = 0.25  # drawn body of a robot (the firmware's CS_ROBOT_BODY_RADIUS_M)
+
+
+def desired_positions(desired_c: np.ndarray, signed_beta: bool) -> tuple[tuple[float, float], ...] | None:
+    """The robot positions of a desired cluster C (None when C is not finite or singular)."""
+    try:
+        r = inverse(np.asarray(desired_c, dtype=float), signed_beta=signed_beta)
+    except ValueError:
+        return None
+    return tuple((float(r[k]), float(r[k + 1])) for k in range(0, len(r), 3))
+
+
+def station_scene(runtime: StationRuntime, status: RuntimeStatus) -> SceneFrame:
+    """The scene as the station knows it: telemetry poses, the target estimate with the mission's radii, the
+    mission's obstacles, the measured cluster and the desired formation (while it is flying)."""
+    mission = runtime.mission
+    ta = mission.target_avoidance
+    target = Disc(status.target_position[0], status.target_position[1], 0.0, ta.collision_radius_m,
+                  ta.influence_radius_m) if status.target_valid else None
+    obstacles = tuple(Disc(o.x_m, o.y_m, 0.0, o.collision_radius_m, o.influence_radius_m) for o in mission.obstacles)
+    step = runtime.last_step
+    cluster = desired = None
+    if step is not None and status.phase in ("forming", "tracking"):
+        m = step.measured_c
+        if all(math.isfinite(v) for v in m[:3]):
+            cluster = (float(m[0]), float(m[1]), float(m[2]))
+        desired = desired_positions(step.desired_c, mission.signed_beta)
+    alerts = tuple(not r.alive or bool(r.status_flags & 1) for r in status.robots)
+    return SceneFrame(t_s=status.t_s, robots=tuple(r.pose for r in status.robots), alerts=alerts, target=target,
+                      obstacles=obstacles, cluster=cluster, desired=desired, body_radius_m=ROBOT_BODY_RADIUS_M)
+
+
+def _status_schema() -> dict[str, Any]:
+    return {"t_s": NUMBER, "cycle": {"type": "integer"}, "phase": {"type": "string"},
+            "fault": {"type": ["string", "null"]}, "tracking_error_m": NUMBER,
+            "errors": {"type": "object", "properties": {k: NUMBER for k in ERROR_NAMES}}, "scale": NUMBER,
+            "target_valid": {"type": "boolean"}, "target_x_m": NUMBER, "target_y_m": NUMBER,
+            "source": {"type": "string"}}
+
+
+class StationView:
+    """Publishes a StationRuntime's cycles (see the module docstring). ``time_offset_s`` maps the runtime's clock
+    to log times (0 for simulated time; the Unix time of clock zero for the wall clock); ``source`` tells what
+    drives the cluster ("mission" or "pilot"), set by its owner."""
+
+    def __init__(self, context: foxglove.Context, runtime: StationRuntime, *, time_offset_s: float = 0.0,
+                 scene_rate_hz: float = SCENE_RATE_HZ, trail_rate_hz: float = TRAIL_RATE_HZ) -> None:
+        self.runtime = runtime
+        self.time_offset_s = time_offset_s
+        self.source = "mission"
+        self.channels = ViewChannels(context, "/station")
+        self.status_channel = self.channels.json_channel("status", _status_schema())
+        self.robots_channel = self.channels.json_channel("robots", {"t_s": NUMBER, "robots": {"type": "array"}})
+        self.link_channel = self.channels.json_channel("link", {"t_s": NUMBER, "counters": {"type": "object"}})
+        self._count = len(runtime.robot_ids)
+        self.builder = SceneBuilder(self._count)
+        self.trails = TrailRecorder(self._count)
+        self.target_trail = TrailRecorder(1)
+        self._scene_period_s = 1.0 / scene_rate_hz
+        self._trail_period_s = 1.0 / trail_rate_hz
+        self._next_scene_s = -math.inf
+        self._next_trail_s = -math.inf
+        self._flags = status_flag_names()
+        self._last_event: tuple[float, str] | None = None
+        self._phase: str | None = None
+        self._prev_health: tuple[float, list[int], int, int] | None = None
+        self.published = 0
+
+    def rebind(self, runtime: StationRuntime) -> None:
+        """Follow another runtime of the same cluster (after an e-stop and a restart, or a mission switch)."""
+        self.runtime = runtime
+        self._last_event = None
+
+    def t_ns(self, t_s: float) -> int:
+        return int(round((t_s + self.time_offset_s) * 1e9))
+
+    def publish(self, status: RuntimeStatus) -> None:
+        """Publish one cycle's status (call after every cycle)."""
+        t_ns = self.t_ns(status.t_s)
+        self.published += 1
+        if self.status_channel.has_sinks():
+            self.status_channel.log(self._status_line(status), log_time=t_ns)
+        self._events(status)
+        if status.t_s >= self._next_scene_s:
+            self._next_scene_s = status.t_s + self._scene_period_s - 1e-6  # a cycle's float rounding
+            self._scene(status, t_ns)
+        if status.t_s >= self._next_trail_s:
+            self._next_trail_s = status.t_s + self._trail_period_s - 1e-6
+            if self.channels.trails.has_sinks():
+                self.channels.trails.log(self.builder.trails(self.trails, self.target_trail, t_ns), log_time=t_ns)
+
+    def message(self, text: str, t_s: float, level: LogLevel = LogLevel.Info) -> None:
+        """An operator message of the station's owner (the console) on /station/log."""
+        self.channels.message(text, self.t_ns(t_s), level)
+
+    # -- parts ---------------------------------------------------------------------------------------------------
+    def _status_line(self, s: RuntimeStatus) -> bytes:
+        e = s.errors
+        fault = "null" if s.fault is None else json.dumps(s.fault)
+        return (f'{{"t_s":{json_number(s.t_s)},"cycle":{s.cycles},"phase":"{s.phase}","fault":{fault},'
+                f'"tracking_error_m":{json_number(s.tracking_error_m)},"errors":{{"xc":{json_number(e[0])},'
+                f'"yc":{json_number(e[1])},"thc":{json_number(e[2])},"p":{json_number(e[3])},'
+                f'"q":{json_number(e[4])},"beta":{json_number(e[5])}}},"scale":{json_number(s.scale)},'
+                f'"target_valid":{"true" if s.target_valid else "false"},'
+                f'"target_x_m":{json_number(s.target_position[0])},"target_y_m":{json_number(s.target_position[1])},'
+                f'"source":"{self.source}"}}').encode()
+
+    def _events(self, status: RuntimeStatus) -> None:
+        if status.phase != self._phase:
+            if self._phase is not None:
+                self.channels.message(f"phase {self._phase} -> {status.phase}"
+                                      + (f" ({status.fault})" if status.fault else ""), self.t_ns(status.t_s))
+            self._phase = status.phase
+        events = status.events
+        if not events or events[-1] == self._last_event:
+            return
+        start = 0
+        if self._last_event is not None:
+            for k in range(len(events) - 1, -1, -1):
+                if events[k] == self._last_event:
+                    start = k + 1
+                    break
+        for t_s, text in events[start:]:
+            self.channels.message(text, self.t_ns(t_s), LogLevel.Warning if "stop" in text or "silent" in text
+                                  else LogLevel.Info)
+        self._last_event = events[-1]
+
+    def _scene(self, status: RuntimeStatus, t_ns: int) -> None:
+        frame = station_scene(self.runtime, status)
+        self.trails.sample(status.t_s, [None if p is None else (p[0], p[1]) for p in frame.robots])
+        self.target_trail.sample(status.t_s, [None if frame.target is None else (frame.target.x_m,
+                                                                                  frame.target.y_m)])
+        ch = self.channels
+        if ch.scene.has_sinks():
+            ch.scene.log(self.builder.scene(frame, t_ns), log_time=t_ns)
+        if frame.cluster is not None and ch.tf.has_sinks():
+            ch.tf.log(self.builder.cluster_transform(frame.cluster, t_ns), log_time=t_ns)
+        if self.robots_channel.has_sinks() or self.link_channel.has_sinks():
+            robots, link = self.health(status)
+            self.robots_channel.log(dumps({"t_s": status.t_s, "robots": robots}), log_time=t_ns)
+            self.link_channel.log(dumps({"t_s": status.t_s, **link}), log_time=t_ns)
+
+    def health(self, status: RuntimeStatus) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+        """Per-robot state and the station link's health (counters read generically from what the runtime
+        exposes), with rates over the interval since the last call."""
+        received = [r.states_received for r in status.robots]
+        prev = self._prev_health
+        dt = status.t_s - prev[0] if prev is not None else 0.0
+        robots = []
+        for k, r in enumerate(status.robots):
+            rate = (received[k] - prev[1][k]) / dt if prev is not None and dt > 0 else math.nan
+            entry: dict[str, Any] = {
+                "id": r.robot_id, "alive": r.alive, "age_s": r.age_s,
+                "x_m": r.pose[0] if r.pose else None, "y_m": r.pose[1] if r.pose else None,
+                "heading_rad": r.pose[2] if r.pose else None, "status_flags": r.status_flags,
+                "arm_state": r.arm_state, "states_received": r.states_received, "rate_hz": rate,
+                "invalid_states": r.invalid_states, "cmd_seq": r.cmd_seq, "rx_rejected": dict(r.rx_rejected),
+            }
+            for bit, name in self._flags.items():
+                entry[name] = bool(r.status_flags & bit)
+            robots.append(entry)
+        counters = {f.name: getattr(status.link, f.name) for f in fields(status.link)}
+        rx, tx = status.link.rx_accepted, status.link.sent_packets
+        link = {"counters": counters, "rejected": status.link_rejected, "overruns": status.overruns,
+                "rx_rate_hz": (rx - prev[2]) / dt if prev is not None and dt > 0 else None,
+                "tx_rate_hz": (tx - prev[3]) / dt if prev is not None and dt > 0 else None}
+        self._prev_health = (status.t_s, received, rx, tx)
+        return robots, link
