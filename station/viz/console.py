@@ -189,9 +189,10 @@ class ConsoleServer:
         app.router.add_get("/ws", self._websocket)
         for route in self._assets:
             app.router.add_get(route, self._asset)
-        runner = self._runner = web.AppRunner(app, access_log=None, handle_signals=False)
+        app.router.add_get("/favicon.ico", lambda request: web.Response(status=204, headers=SECURITY_HEADERS))
+        runner = self._runner = web.AppRunner(app, access_log=None, handle_signals=False, shutdown_timeout=1.0)
         await runner.setup()
-        await web.SockSite(runner, sock, shutdown_timeout=1.0).start()
+        await web.SockSite(runner, sock).start()
         self._ready.set()
         pusher = asyncio.ensure_future(self._push_state())
         try:

@@ -33,10 +33,10 @@ def open_operator(args: argparse.Namespace, runtime: StationRuntime, *, mission_
                   log: Callable[[str], None]) -> StationOperator | None:
     """The StationOperator the options ask for (None when they ask for nothing). Raises BindError or ConsoleError
     (one line) for a bad address, a port in use or a bad token file; nothing is left open then."""
-    if not (args.foxglove or args.console or tlog):
-        return None
     if args.console_token_file and not args.console:
         raise ValueError("--console-token-file needs --console HOST:PORT")
+    if not (args.foxglove or args.console or tlog):
+        return None
     foxglove_at = parse_bind(args.foxglove, "--foxglove") if args.foxglove else None
     console_at = parse_bind(args.console, "--console") if args.console else None
     token = token_for(args.console_token_file) if console_at else None

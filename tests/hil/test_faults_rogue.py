@@ -6,7 +6,7 @@ the station and as itself, and replays genuine station packets it recorded 2 s o
 reads every robot's parameters back (PARAM_REQUEST_LIST). Each run is compared with the same scenario without the
 rogue: no robot moved because of it, no parameter changed, no forged command was taken (cmd_seq), every robot stayed
 armed, and each packet is counted in the robots' telemetry (rx_unsigned, rx_bad_signature, rx_replayed). The
-signing key appears nowhere in the output, the logs or the repository.
+signing key appears nowhere in the output, the logs, the MCAP file or the repository.
 """
 
 from __future__ import annotations
@@ -18,12 +18,14 @@ from typing import Any
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 
 from hil.firmware import HOST_BINARY
 from hil.rogue import ROGUE_SEQ_BASE
 from hil.scenario import SCENARIOS_DIR, Scenario, load_scenario, parse_scenario
 from hil.sim import RunOptions, Simulation
 from hil.summary import summary_lines, write_outputs
+from hil.viz import attach
 
 ROGUE = SCENARIOS_DIR / "faults" / "rogue.toml"
 REPO = Path(__file__).resolve().parents[2]
@@ -148,7 +150,11 @@ def test_signing_key_appears_in_no_output_log_report_or_repository_file(tmp_path
     work, out = tmp_path / "work", tmp_path / "out"
     sc = load_scenario(ROGUE).with_duration(12.0, 5.0)
     sim = Simulation(sc, RunOptions(seed=SEED, out_dir=out, workdir=work))
-    report = sim.run()
+    viz = attach(sim, mcap_path=out / "run.mcap")  # as hil run does
+    try:
+        report = sim.run()
+    finally:
+        viz.close()
     write_outputs(sim, report)
     print("\n".join(summary_lines(report, out)))
     key = (work / "signing.key").read_bytes()
@@ -157,6 +163,9 @@ def test_signing_key_appears_in_no_output_log_report_or_repository_file(tmp_path
     files = [p for p in [*out.rglob("*"), *work.rglob("*")] if p.is_file() and p.name != "signing.key"]
     assert any(p.name == "station.tlog" for p in files) and any(p.name.endswith(".log") for p in files)
     blobs = {str(p): p.read_bytes() for p in files}
+    with (out / "run.mcap").open("rb") as f:  # its chunks are compressed: search every message as read back
+        for k, (schema, channel, message) in enumerate(make_reader(f).iter_messages()):
+            blobs[f"run.mcap {channel.topic} #{k}"] = message.data + schema.data
     blobs["stdout"], blobs["stderr"] = captured.out.encode(), captured.err.encode()
     tracked = subprocess.run(["git", "ls-files", "-z"], cwd=REPO, capture_output=True, check=True).stdout
     for name in tracked.decode().split("\0"):

@@ -77,6 +77,7 @@ function updateControls() {
   setBadge("mode", !page.controls ? "view only (no controls here)" : on ? "controls unlocked" : "view only",
     on ? "ok" : "off");
   el("tokenrow").style.display = page.controls && !on ? "flex" : "none";
+  el("controls").style.display = page.controls ? "" : "none";  // a view-only console (the HIL's) has none
   if (!on && page.piloting) setPiloting(false);
 }
 
