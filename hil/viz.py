@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import fields, is_dataclass
+from dataclasses import dataclass, fields, is_dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from hil.world import TargetState
 from station.runtime import RuntimeStatus
-from station.viz.channels import NUMBER, SCENE_RATE_HZ, TRAIL_RATE_HZ, ViewChannels, dumps, json_number
+from station.viz.channels import NUMBER, SCENE_RATE_HZ, TRAIL_RATE_HZ, ViewChannels, dumps
 from station.viz.console import ConsoleServer, describe
 from station.viz.scene import Disc, SceneBuilder, SceneFrame, TrailRecorder, frame_state
 from station.viz.sinks import VizSink, parse_bind, warn_if_exposed
@@ -30,35 +31,48 @@ from station.viz.station_view import StationView
 if TYPE_CHECKING:
     from hil.sim import Simulation
 
-__all__ = ["HilViz", "attach", "truth_frame"]
+__all__ = ["HilViz", "TruthSnapshot", "attach", "snapshot", "truth_frame"]
 
 CS_ROBOT_STATUS_FAILSAFE = 1
 CS_ROBOT_STATUS_ARMED = 16
 TICK_S = 0.01
 
 
-def truth_frame(sim: Simulation) -> SceneFrame:
-    """The ground-truth scene of a running Simulation: true poses (red: failsafe or firmware down), the true target
-    with its scenario radii, the obstacles, the true cluster frame (three robots or more)."""
+@dataclass(frozen=True)
+class TruthSnapshot:
+    """The ground truth at one tick, copied out of the Simulation (so a worker thread can use it)."""
+
+    t_s: float
+    poses: list[list[float]]
+    outputs: list[tuple[int, tuple[float, float], bool]]
+    target: TargetState | None
+
+
+def snapshot(sim: Simulation) -> TruthSnapshot:
+    return TruthSnapshot(sim.sim_time_s, sim.world.poses().tolist(), sim.robot_outputs(), sim.world.target_state())
+
+
+def truth_frame(sim: Simulation, snap: TruthSnapshot | None = None) -> SceneFrame:
+    """The ground-truth scene of a running Simulation (now, or at ``snap``): true poses (red: failsafe or firmware
+    down), the true target with its scenario radii, the obstacles, the true cluster frame (three robots or more)."""
+    snap = snap or snapshot(sim)
     sc = sim.scenario
-    poses = sim.world.poses()
-    robots = tuple((float(p[0]), float(p[1]), float(p[2])) for p in poses)
-    outputs = sim.robot_outputs()
-    alerts = tuple(bool(status & CS_ROBOT_STATUS_FAILSAFE) or down for status, _, down in outputs)
-    ts = sim.world.target_state()
+    robots = tuple((p[0], p[1], p[2]) for p in snap.poses)
+    alerts = tuple(bool(status & CS_ROBOT_STATUS_FAILSAFE) or down for status, _, down in snap.outputs)
+    ts = snap.target
     spec = sc.target
     target = None if ts is None else Disc(ts.x_m, ts.y_m, spec.body_radius_m, spec.avoid_radius_m,
                                           spec.detect_radius_m)
     obstacles = tuple(Disc(o.x_m, o.y_m, o.radius_m, o.avoid_radius_m, o.detect_radius_m) for o in sc.obstacles)
     cluster = None
     if len(robots) >= 3:
-        xc = sum(p[0] for p in robots) / len(robots)
-        yc = sum(p[1] for p in robots) / len(robots)
+        n = len(robots)
+        xc, yc = sum(p[0] for p in robots) / n, sum(p[1] for p in robots) / n
         x1, y1 = robots[0][0], robots[0][1]
-        others = robots[1:]
-        cluster = (xc, yc, math.atan2((len(robots) - 1) * x1 - sum(p[0] for p in others),
-                                      (len(robots) - 1) * y1 - sum(p[1] for p in others)))
-    return SceneFrame(t_s=sim.sim_time_s, robots=robots, alerts=alerts, target=target, obstacles=obstacles,
+        # thc of DESIGN.md, for any number of robots: the direction from the others' mean to robot 1.
+        cluster = (xc, yc, math.atan2((n - 1) * x1 - sum(p[0] for p in robots[1:]),
+                                      (n - 1) * y1 - sum(p[1] for p in robots[1:])))
+    return SceneFrame(t_s=snap.t_s, robots=robots, alerts=alerts, target=target, obstacles=obstacles,
                       cluster=cluster, desired=None, body_radius_m=sim.world.params.body_radius_m)
 
 
@@ -69,11 +83,11 @@ def _counters(obj: Any) -> dict[str, Any]:
     return {k: v for k, v in vars(obj).items() if not k.startswith("_") and isinstance(v, int | float)}
 
 
-def _shape(robots: tuple[tuple[float, float, float], ...]) -> tuple[float, float, float]:
+def _shape(robots: list[list[float]]) -> tuple[float, float, float]:
     """(p, q, beta) of the first three robots (NaN with fewer)."""
     if len(robots) < 3:
         return math.nan, math.nan, math.nan
-    (x1, y1, _), (x2, y2, _), (x3, y3, _) = robots[:3]
+    (x1, y1, _), (x2, y2, _), (x3, y3, _) = robots[0], robots[1], robots[2]
     p, q = math.hypot(x2 - x1, y2 - y1), math.hypot(x3 - x1, y3 - y1)
     ax, ay, bx, by = x2 - x1, y2 - y1, x3 - x1, y3 - y1
     return p, q, abs(math.atan2(ax * by - ay * bx, ax * bx + ay * by))
@@ -112,25 +126,45 @@ class HilViz:
         self._truth_every = max(1, round(1.0 / (sim.scenario.station.rate_hz * TICK_S)))
         runtime = getattr(sim, "runtime", None)
         if self.with_station and runtime is not None:
-            self.station_view = StationView(self.sink.context, runtime)
-        self.channels.message(f"scenario {sim.scenario.name}: {sim.scenario.description}", 0)
+            self.station_view = StationView(self.sink, runtime)
+        self.sink.worker.submit(self.channels.message, f"scenario {sim.scenario.name}: {sim.scenario.description}", 0)
 
     def on_station(self, sim: Simulation, status: RuntimeStatus) -> None:
         if self.station_view is not None:
             self.station_view.publish(status)
 
     def on_tick(self, sim: Simulation) -> None:
+        """Cheap in the run's loop: decide what is due, copy the truth out, hand it to the worker thread."""
         k = self._ticks
         self._ticks += 1
+        truth_due, scene_due, slow_due = (k % self._truth_every == 0, k % self._scene_every == 0,
+                                          k % self._trail_every == 0)
+        events = sim.recording.events
+        if len(events) > self._events_seen:
+            self.sink.worker.submit(self._messages, events[self._events_seen:])
+            self._events_seen = len(events)
+        if truth_due or scene_due:
+            self.sink.worker.submit(self._publish, sim, snapshot(sim), truth_due, scene_due, slow_due,
+                                    self._link_counters(sim) if slow_due else None)
+
+    def on_end(self, sim: Simulation) -> None:
         t_ns = int(round(sim.sim_time_s * 1e9))
-        if k % self._truth_every == 0:
-            self._publish_truth(sim, t_ns)
-        if len(sim.recording.events) > self._events_seen:
-            for t_s, text in sim.recording.events[self._events_seen:]:
-                self.channels.message(text, int(round(t_s * 1e9)))
-            self._events_seen = len(sim.recording.events)
-        if k % self._scene_every == 0:
-            frame = truth_frame(sim)
+        self.sink.worker.submit(self._publish, sim, snapshot(sim), True, False, False, self._link_counters(sim))
+        self.sink.worker.submit(self.channels.message, f"run ended at {sim.sim_time_s:.2f} s", t_ns)
+        self.sink.worker.drain()
+
+    # -- the worker thread ---------------------------------------------------------------------------------------
+    def _messages(self, events: list[tuple[float, str]]) -> None:
+        for t_s, text in events:
+            self.channels.message(text, int(round(t_s * 1e9)))
+
+    def _publish(self, sim: Simulation, snap: TruthSnapshot, truth_due: bool, scene_due: bool, slow_due: bool,
+                 link: dict[str, Any] | None) -> None:
+        t_ns = int(round(snap.t_s * 1e9))
+        if truth_due:
+            self._publish_truth(snap, t_ns)
+        if scene_due:
+            frame = truth_frame(sim, snap)
             self.trails.sample(frame.t_s, [(p[0], p[1]) for p in frame.robots if p is not None])
             self.target_trail.sample(frame.t_s, [None if frame.target is None else (frame.target.x_m,
                                                                                       frame.target.y_m)])
@@ -140,53 +174,40 @@ class HilViz:
             if frame.cluster is not None and ch.tf.has_sinks():
                 ch.tf.log(self.builder.cluster_transform(frame.cluster, t_ns), log_time=t_ns)
             if self.console_enabled:
-                self.latest = self._console_state(sim, frame)
-        if k % self._trail_every == 0:
-            if self.channels.trails.has_sinks():
-                self.channels.trails.log(self.builder.trails(self.trails, self.target_trail, t_ns), log_time=t_ns)
-            self._publish_link(sim, t_ns)
-
-    def on_end(self, sim: Simulation) -> None:
-        t_ns = int(round(sim.sim_time_s * 1e9))
-        self._publish_truth(sim, t_ns)
-        self._publish_link(sim, t_ns)
-        self.channels.message(f"run ended at {sim.sim_time_s:.2f} s", t_ns)
+                self.latest = self._console_state(sim, frame, snap)
+        if slow_due and self.channels.trails.has_sinks():
+            self.channels.trails.log(self.builder.trails(self.trails, self.target_trail, t_ns), log_time=t_ns)
+        if link is not None and self.link.has_sinks():
+            self.link.log(dumps({"t_s": snap.t_s, **link}), log_time=t_ns)
 
     # -- parts ---------------------------------------------------------------------------------------------------
-    def _publish_truth(self, sim: Simulation, t_ns: int) -> None:
+    def _publish_truth(self, snap: TruthSnapshot, t_ns: int) -> None:
         if not self.truth.has_sinks():
             return
-        poses = sim.world.poses()
-        outputs = sim.robot_outputs()
-        robots = tuple((float(p[0]), float(p[1]), float(p[2])) for p in poses)
-        rows = ",".join(
-            f'{{"x_m":{json_number(p[0])},"y_m":{json_number(p[1])},"heading_rad":{json_number(p[2])},'
-            f'"duty_left":{json_number(duties[0])},"duty_right":{json_number(duties[1])},"status_flags":{status},'
-            f'"down":{"true" if down else "false"}}}' for p, (status, duties, down) in zip(robots, outputs,
-                                                                                         strict=False))
-        ts = sim.world.target_state()
-        tx, ty = (ts.x_m, ts.y_m) if ts is not None else (math.nan, math.nan)
-        xc = sum(p[0] for p in robots) / len(robots)
-        yc = sum(p[1] for p in robots) / len(robots)
-        p, q, beta = _shape(robots)
-        line = (f'{{"t_s":{json_number(sim.sim_time_s)},"robots":[{rows}],"target_x_m":{json_number(tx)},'
-                f'"target_y_m":{json_number(ty)},"centroid_error_x_m":{json_number(xc - tx)},'
-                f'"centroid_error_y_m":{json_number(yc - ty)},"p_m":{json_number(p)},"q_m":{json_number(q)},'
-                f'"beta_rad":{json_number(beta)}}}')
-        self.truth.log(line.encode(), log_time=t_ns)
+        poses = snap.poses
+        robots = [{"x_m": p[0], "y_m": p[1], "heading_rad": p[2], "duty_left": duties[0], "duty_right": duties[1],
+                   "status_flags": status, "down": down}
+                  for p, (status, duties, down) in zip(poses, snap.outputs, strict=False)]
+        ts = snap.target
+        n = len(poses)
+        xc, yc = sum(p[0] for p in poses) / n, sum(p[1] for p in poses) / n
+        p, q, beta = _shape(poses)
+        doc = {"t_s": snap.t_s, "robots": robots, "target_x_m": ts.x_m if ts else None,
+               "target_y_m": ts.y_m if ts else None, "centroid_error_x_m": xc - ts.x_m if ts else None,
+               "centroid_error_y_m": yc - ts.y_m if ts else None, "p_m": p, "q_m": q, "beta_rad": beta}
+        self.truth.log(dumps(doc), log_time=t_ns)
 
-    def _publish_link(self, sim: Simulation, t_ns: int) -> None:
-        if not self.link.has_sinks():
-            return
+    @staticmethod
+    def _link_counters(sim: Simulation) -> dict[str, Any] | None:
+        """The radio's or CAN bus's counters now (copied in the run's thread)."""
         model = sim.radio if sim.radio is not None else sim.canbus
         if model is None:
-            return
-        self.link.log(dumps({"t_s": sim.sim_time_s, "kind": sim.options.link, "utilization": model.utilization(),
-                             "counters": _counters(model.counters)}), log_time=t_ns)
+            return None
+        return {"kind": sim.options.link, "utilization": model.utilization(), "counters": _counters(model.counters)}
 
-    def _console_state(self, sim: Simulation, frame: SceneFrame) -> dict[str, Any]:
+    def _console_state(self, sim: Simulation, frame: SceneFrame, snap: TruthSnapshot) -> dict[str, Any]:
         robots = []
-        for k, (pose, (status, _, down)) in enumerate(zip(frame.robots, sim.robot_outputs(), strict=False)):
+        for k, (pose, (status, _, down)) in enumerate(zip(frame.robots, snap.outputs, strict=False)):
             x, y, th = pose if pose is not None else (None, None, None)
             robots.append({"id": k + 1, "x": x, "y": y, "th": th, "alive": not down, "age_s": 0.0,
                            "armed": bool(status & CS_ROBOT_STATUS_ARMED),

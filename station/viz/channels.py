@@ -8,8 +8,8 @@ encoders they share. Topics (PREFIX is /station or /hil), schemas and rates:
 - PREFIX/log, foxglove.Log, when they happen: operator messages, phase changes, the run's events
 - /station/status, JSON, every station cycle: phase, tracking and shape errors (desired - measured), speed-limit
   scale, target estimate, what drives the cluster (mission or pilot)
-- /station/robots, JSON, 10 Hz: per robot pose, age, telemetry rate, status flags, arm state, rejects by reason
-- /station/link, JSON, 10 Hz: every counter the station's link exposes, rates
+- /station/robots, JSON, 2 Hz: per robot pose, age, telemetry rate, status flags, arm state, rejects by reason
+- /station/link, JSON, 2 Hz: every counter the station's link exposes, rates
 - /hil/truth, JSON, every station cycle: true poses, firmware status flags and duties, target, centroid error, shape
 - /hil/link, JSON, 1 Hz: the radio's or CAN bus's counters and utilization
 """
@@ -26,9 +26,11 @@ from foxglove.messages import Log, LogLevel
 
 from station.viz.scene import timestamp
 
-__all__ = ["SCENE_RATE_HZ", "TRAIL_RATE_HZ", "ViewChannels", "json_number", "json_schema", "status_flag_names"]
+__all__ = ["HEALTH_RATE_HZ", "SCENE_RATE_HZ", "TRAIL_RATE_HZ", "ViewChannels", "dumps", "json_number", "json_schema",
+           "status_flag_names"]
 
 SCENE_RATE_HZ = 10.0
+HEALTH_RATE_HZ = 2.0
 TRAIL_RATE_HZ = 1.0
 STATUS_PREFIX = "CS_ROBOT_STATUS_"
 
@@ -78,8 +80,11 @@ class ViewChannels:
 
 
 def dumps(value: Any) -> bytes:
-    """JSON bytes of a small document (NaN and infinities as null)."""
-    return json.dumps(_finite(value), separators=(",", ":")).encode()
+    """JSON bytes of a small document; NaN and infinities become null (JSON has none)."""
+    try:
+        return json.dumps(value, separators=(",", ":"), allow_nan=False).encode()
+    except ValueError:
+        return json.dumps(_finite(value), separators=(",", ":")).encode()
 
 
 def _finite(value: Any) -> Any:

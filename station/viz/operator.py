@@ -67,7 +67,7 @@ class StationOperator:
             self.missions[name] = runtime.mission if not self.missions else load_mission(path)
         self.sink = sink
         self._rearm = False
-        self.view = StationView(sink.context, runtime, time_offset_s=time_offset_s) if sink is not None else None
+        self.view = StationView(sink, runtime, time_offset_s=time_offset_s) if sink is not None else None
         self.console: ConsoleServer | None = None
         self._commands: queue.SimpleQueue[dict[str, Any]] = queue.SimpleQueue()
         self._status: RuntimeStatus | None = None
@@ -105,7 +105,7 @@ class StationOperator:
             return {"t_s": 0.0, "phase": "starting", "fault": None, "robots": [], "target": None, "obstacles": [],
                     "desired": None, "cluster": None, "missions": list(self.missions), "mission": "",
                     "estopped": False, "source": "mission", "events": []}
-        frame = station_scene(runtime, status)
+        frame = station_scene(runtime.mission, runtime.last_step, status)
         rates = self._robot_rates(status)
         robots = [{"id": r.robot_id, "x": r.pose[0] if r.pose else None, "y": r.pose[1] if r.pose else None,
                    "th": r.pose[2] if r.pose else None, "alive": r.alive, "age_s": r.age_s,

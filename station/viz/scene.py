@@ -30,7 +30,6 @@ from foxglove.messages import (
     Quaternion,
     SceneEntity,
     SceneUpdate,
-    SpherePrimitive,
     TextPrimitive,
     Timestamp,
     Vector3,
@@ -128,15 +127,17 @@ class SceneBuilder:
         self._avoid = _color((0.9, 0.15, 0.1), 0.9)
         self._obstacle = _color((0.35, 0.35, 0.4), 0.9)
         self._desired = _color((0.1, 0.8, 0.3), 0.9)
-        self._measured = _color((0.7, 0.7, 0.75), 0.6)
         self._frame = _color((0.2, 0.9, 0.9), 1.0)
         self._labels = [str(i + 1) for i in range(robot_count)]
         self._circles: dict[float, list[Point3]] = {}
         self._obstacles_key: tuple[Disc, ...] | None = None
         self._obstacles_entity: SceneEntity | None = None
         self._body_size: dict[float, Vector3] = {}
-        self._marker = Vector3(x=0.12, y=0.12, z=0.12)
+        self._flat_size: dict[float, Vector3] = {}
+        self._detect_fill = _color((0.95, 0.75, 0.1), 0.12)
+        self._avoid_fill = _color((0.9, 0.15, 0.1), 0.25)
         self._level = _yaw(0.0)
+        self._origin = Pose(position=Vector3(x=0.0, y=0.0, z=0.0), orientation=self._level)
 
     # -- pieces --------------------------------------------------------------------------------------------------
     def _circle(self, radius_m: float) -> list[Point3]:
@@ -151,6 +152,24 @@ class SceneBuilder:
         size = self._body_size.get(radius_m)
         if size is None:
             size = self._body_size[radius_m] = Vector3(x=2 * radius_m, y=2 * radius_m, z=BODY_HEIGHT_M)
+        return size
+
+    def _zones(self, disc: Disc, cylinders: list[CylinderPrimitive]) -> None:
+        """A moving disc's zones as flat translucent discs (cheaper than outlines to rebuild at every frame)."""
+        at = Pose(position=Vector3(x=disc.x_m, y=disc.y_m, z=0.005), orientation=self._level)
+        cylinders.append(CylinderPrimitive(pose=at, size=self._flat(disc.detect_radius_m), bottom_scale=1.0,
+                                           top_scale=1.0, color=self._detect_fill))
+        cylinders.append(CylinderPrimitive(pose=at, size=self._flat(disc.avoid_radius_m), bottom_scale=1.0,
+                                           top_scale=1.0, color=self._avoid_fill))
+        if disc.body_radius_m > 0:
+            body_pose = Pose(position=Vector3(x=disc.x_m, y=disc.y_m, z=0.5 * BODY_HEIGHT_M), orientation=self._level)
+            cylinders.append(CylinderPrimitive(pose=body_pose, size=self._size(disc.body_radius_m), bottom_scale=1.0,
+                                               top_scale=1.0, color=self._target))
+
+    def _flat(self, radius_m: float) -> Vector3:
+        size = self._flat_size.get(radius_m)
+        if size is None:
+            size = self._flat_size[radius_m] = Vector3(x=2 * radius_m, y=2 * radius_m, z=0.01)
         return size
 
     def _disc(self, disc: Disc, body: Color, lines: list[LinePrimitive], cylinders: list[CylinderPrimitive]) -> None:
@@ -199,32 +218,24 @@ class SceneBuilder:
                                        color=self._white, text=self._labels[i]))
         entities = [SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id=self._id("robots"), cylinders=cylinders,
                                 arrows=arrows, texts=texts)]
-        lines: list[LinePrimitive] = []
-        target_bodies: list[CylinderPrimitive] = []
+        target_parts: list[CylinderPrimitive] = []
         if frame.target is not None:
-            self._disc(frame.target, self._target, lines, target_bodies)
-        entities.append(SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id=self._id("target"), lines=lines,
-                                    cylinders=target_bodies))
+            self._zones(frame.target, target_parts)
+        entities.append(SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id=self._id("target"),
+                                    cylinders=target_parts))
         entities.append(self._obstacles(frame.obstacles, stamp))
         entities.append(self._formation(frame, stamp))
         return SceneUpdate(entities=entities)
 
     def _formation(self, frame: SceneFrame, stamp: Timestamp) -> SceneEntity:
-        """The desired formation (green polygon, markers), the measured one (grey) and the cluster frame's arrow."""
+        """The desired formation (a green polygon through the desired robot positions) and the cluster frame's
+        arrow at the measured centroid, pointing at robot 1."""
         lines: list[LinePrimitive] = []
-        spheres: list[SpherePrimitive] = []
         arrows: list[ArrowPrimitive] = []
-        origin = Pose(position=Vector3(x=0.0, y=0.0, z=0.0), orientation=self._level)
         if frame.desired:
-            pts = [Point3(x=x, y=y, z=0.03) for x, y in frame.desired]
-            lines.append(LinePrimitive(type=LinePrimitiveLineType.LineLoop, pose=origin, thickness=0.03, points=pts,
+            lines.append(LinePrimitive(type=LinePrimitiveLineType.LineLoop, pose=self._origin, thickness=0.03,
+                                       points=[Point3(x=x, y=y, z=0.03) for x, y in frame.desired],
                                        color=self._desired))
-            spheres += [SpherePrimitive(pose=Pose(position=Vector3(x=x, y=y, z=0.03), orientation=self._level),
-                                        size=self._marker, color=self._desired) for x, y in frame.desired]
-        located = [p for p in frame.robots if p is not None]
-        if len(located) >= 3:
-            lines.append(LinePrimitive(type=LinePrimitiveLineType.LineLoop, pose=origin, thickness=0.015,
-                                       points=[Point3(x=p[0], y=p[1], z=0.02) for p in located], color=self._measured))
         if frame.cluster is not None:
             xc, yc, thc = frame.cluster
             # The cluster frame's +y axis points at robot 1: draw it (an arrow along +x of a pose turned by pi/2-thc).
@@ -233,7 +244,7 @@ class SceneBuilder:
                                          shaft_length=0.5, shaft_diameter=0.04, head_length=0.15, head_diameter=0.12,
                                          color=self._frame))
         return SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id=self._id("formation"), lines=lines,
-                           spheres=spheres, arrows=arrows)
+                           arrows=arrows)
 
     def cluster_transform(self, cluster: tuple[float, float, float], t_ns: int) -> FrameTransform:
         """world -> cluster: the centroid, yaw -thc (the cluster frame's +y points at robot 1)."""
@@ -244,7 +255,7 @@ class SceneBuilder:
 
     def trails(self, robots: TrailRecorder, target: TrailRecorder | None, t_ns: int) -> SceneUpdate:
         """The recorded trails as line strips (robots in their colours, the target in orange)."""
-        origin = Pose(position=Vector3(x=0.0, y=0.0, z=0.0), orientation=self._level)
+        origin = self._origin
         lines = [LinePrimitive(type=LinePrimitiveLineType.LineStrip, pose=origin, thickness=0.02, points=list(track),
                                color=self._trail_colors[i]) for i, track in enumerate(robots.tracks) if len(track) > 1]
         if target is not None and len(target.tracks[0]) > 1:

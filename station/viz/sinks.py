@@ -7,6 +7,7 @@ WebSocket server. Every channel logged on the context reaches every sink opened 
     ...
     viz.close()                                  # finishes the MCAP file, stops the server
 
+The messages are built and encoded in the sink's PublishWorker thread, off the run's loop.
 Addresses: ``parse_bind("127.0.0.1:8765")``; a non-loopback address is allowed but warned about, since neither the
 Foxglove protocol nor this server authenticates anyone.
 """
@@ -14,14 +15,17 @@ Foxglove protocol nor this server authenticates anyone.
 from __future__ import annotations
 
 import ipaddress
+import queue
 import socket
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
 import foxglove
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
-__all__ = ["BindError", "VizSink", "is_loopback", "parse_bind", "warn_if_exposed"]
+__all__ = ["BindError", "PublishWorker", "VizSink", "is_loopback", "parse_bind", "warn_if_exposed"]
 
 MCAP_CHUNK_BYTES = 1 << 20
 
@@ -66,11 +70,58 @@ def warn_if_exposed(what: str, host: str, port: int, warn: Callable[[str], None]
              "can connect (bind to 127.0.0.1 unless that is what you want)")
 
 
+class PublishWorker:
+    """Runs the publishing jobs of a run in order, in a thread of its own: the loop that produces the data only
+    hands over immutable snapshots (a RuntimeStatus, a copy of the poses), building and encoding the messages
+    happens here. drain() waits for what was handed over; close() drains and ends the thread."""
+
+    def __init__(self, name: str = "viz-publish") -> None:
+        self._jobs: queue.SimpleQueue[tuple[Callable[..., None], tuple[object, ...]] | None] = queue.SimpleQueue()
+        self._idle = threading.Condition()
+        self._pending = 0
+        self.error: str | None = None
+        self.busy_s = 0.0  # wall time spent in jobs (for make bench)
+        self.jobs = 0
+        self._thread = threading.Thread(target=self._main, name=name, daemon=True)
+        self._thread.start()
+
+    def submit(self, job: Callable[..., None], *args: object) -> None:
+        with self._idle:
+            self._pending += 1
+        self._jobs.put((job, args))
+
+    def _main(self) -> None:
+        while (item := self._jobs.get()) is not None:
+            job, args = item
+            t0 = time.perf_counter()
+            try:
+                job(*args)
+            except Exception as exc:  # a publishing bug must not stop the run; the first is kept for close()
+                self.error = self.error or f"{type(exc).__name__}: {exc}"
+            self.busy_s += time.perf_counter() - t0
+            self.jobs += 1
+            with self._idle:
+                self._pending -= 1
+                if self._pending == 0:
+                    self._idle.notify_all()
+
+    def drain(self, timeout_s: float = 30.0) -> None:
+        with self._idle:
+            self._idle.wait_for(lambda: self._pending == 0, timeout_s)
+
+    def close(self, timeout_s: float = 30.0) -> None:
+        if self._thread.is_alive():
+            self.drain(timeout_s)
+            self._jobs.put(None)
+            self._thread.join(timeout_s)
+
+
 class VizSink:
     """A foxglove Context and the sinks opened on it (see the module docstring). close() is safe to call twice."""
 
     def __init__(self) -> None:
         self.context = foxglove.Context()
+        self.worker = PublishWorker()
         self._mcap: foxglove.MCAPWriter | None = None
         self._server: foxglove.WebSocketServer | None = None
         self.mcap_path: Path | None = None
@@ -98,6 +149,7 @@ class VizSink:
         return int(self._server.port) if self._server is not None else None
 
     def close(self) -> None:
+        self.worker.close()  # everything handed over is written before the file is finished
         if self._mcap is not None:
             self._mcap.close()
             self._mcap = None

@@ -1,38 +1,43 @@
 """The station's view on its channels: what StationRuntime knows after each cycle, published under ``/station``.
 
     viz = VizSink(); viz.open_mcap(path)
-    view = StationView(viz.context, runtime, time_offset_s=0.0)   # simulated time: stamps = station time
+    view = StationView(viz, runtime, time_offset_s=0.0)   # simulated time: stamps = station time
     status = runtime.cycle(); view.publish(status)
 
-Per cycle only the status series is encoded (a formatted line of JSON); the scene, the robots' health and the link's
-counters follow at SCENE_RATE_HZ, the trails at TRAIL_RATE_HZ, so publishing stays a small part of a cycle
-(``make bench``). A channel that no sink listens to (a Foxglove server without clients) costs nothing.
+The station's loop only hands each cycle's immutable status over; VizSink's worker thread builds and writes the
+messages. Per cycle only the status series is encoded (one small JSON document); the scene follows at
+SCENE_RATE_HZ, the robots' health and the link's counters at HEALTH_RATE_HZ, the trails at TRAIL_RATE_HZ
+(``make bench`` measures the cost). A channel that no sink listens to (a Foxglove server without clients) costs
+nothing.
 The signing key never enters any of it: the view reads the runtime's status, mission and step result only.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import fields
 from typing import Any
 
-import foxglove
 import numpy as np
 from foxglove.messages import LogLevel
 
 from station.cluster import inverse
+from station.cycle import StepResult
+from station.missions import Mission, ObstacleSpec
 from station.runtime import RuntimeStatus, StationRuntime
 from station.viz.channels import (
+    HEALTH_RATE_HZ,
     NUMBER,
     SCENE_RATE_HZ,
     TRAIL_RATE_HZ,
     ViewChannels,
     dumps,
-    json_number,
     status_flag_names,
 )
 from station.viz.scene import Disc, SceneBuilder, SceneFrame, TrailRecorder
+from station.viz.sinks import VizSink
 
 __all__ = ["ERROR_NAMES", "StationView", "desired_positions", "station_scene"]
 
@@ -49,15 +54,18 @@ def desired_positions(desired_c: np.ndarray, signed_beta: bool) -> tuple[tuple[f
     return tuple((float(r[k]), float(r[k + 1])) for k in range(0, len(r), 3))
 
 
-def station_scene(runtime: StationRuntime, status: RuntimeStatus) -> SceneFrame:
+@functools.lru_cache(maxsize=8)
+def _obstacle_discs(obstacles: tuple[ObstacleSpec, ...]) -> tuple[Disc, ...]:
+    return tuple(Disc(o.x_m, o.y_m, 0.0, o.collision_radius_m, o.influence_radius_m) for o in obstacles)
+
+
+def station_scene(mission: Mission, step: StepResult | None, status: RuntimeStatus) -> SceneFrame:
     """The scene as the station knows it: telemetry poses, the target estimate with the mission's radii, the
-    mission's obstacles, the measured cluster and the desired formation (while it is flying)."""
-    mission = runtime.mission
+    mission's obstacles, the measured cluster and the desired formation of the last step (while it is flying)."""
     ta = mission.target_avoidance
     target = Disc(status.target_position[0], status.target_position[1], 0.0, ta.collision_radius_m,
                   ta.influence_radius_m) if status.target_valid else None
-    obstacles = tuple(Disc(o.x_m, o.y_m, 0.0, o.collision_radius_m, o.influence_radius_m) for o in mission.obstacles)
-    step = runtime.last_step
+    obstacles = _obstacle_discs(mission.obstacles)
     cluster = desired = None
     if step is not None and status.phase in ("forming", "tracking"):
         m = step.measured_c
@@ -82,8 +90,10 @@ class StationView:
     to log times (0 for simulated time; the Unix time of clock zero for the wall clock); ``source`` tells what
     drives the cluster ("mission" or "pilot"), set by its owner."""
 
-    def __init__(self, context: foxglove.Context, runtime: StationRuntime, *, time_offset_s: float = 0.0,
+    def __init__(self, sink: VizSink, runtime: StationRuntime, *, time_offset_s: float = 0.0,
                  scene_rate_hz: float = SCENE_RATE_HZ, trail_rate_hz: float = TRAIL_RATE_HZ) -> None:
+        context = sink.context
+        self._worker = sink.worker
         self.runtime = runtime
         self.time_offset_s = time_offset_s
         self.source = "mission"
@@ -99,6 +109,8 @@ class StationView:
         self._trail_period_s = 1.0 / trail_rate_hz
         self._next_scene_s = -math.inf
         self._next_trail_s = -math.inf
+        self._health_period_s = 1.0 / HEALTH_RATE_HZ
+        self._next_health_s = -math.inf
         self._flags = status_flag_names()
         self._last_event: tuple[float, str] | None = None
         self._phase: str | None = None
@@ -114,15 +126,19 @@ class StationView:
         return int(round((t_s + self.time_offset_s) * 1e9))
 
     def publish(self, status: RuntimeStatus) -> None:
-        """Publish one cycle's status (call after every cycle)."""
-        t_ns = self.t_ns(status.t_s)
+        """Publish one cycle's status (call after every cycle): hands the immutable status, the last step and the
+        mission to the sink's worker thread, which builds and writes the messages."""
         self.published += 1
+        self._worker.submit(self._publish, status, self.runtime.last_step, self.runtime.mission, self.source)
+
+    def _publish(self, status: RuntimeStatus, step: StepResult | None, mission: Mission, source: str) -> None:
+        t_ns = self.t_ns(status.t_s)
         if self.status_channel.has_sinks():
-            self.status_channel.log(self._status_line(status), log_time=t_ns)
+            self.status_channel.log(self._status_line(status, source), log_time=t_ns)
         self._events(status)
         if status.t_s >= self._next_scene_s:
             self._next_scene_s = status.t_s + self._scene_period_s - 1e-6  # a cycle's float rounding
-            self._scene(status, t_ns)
+            self._scene(station_scene(mission, step, status), status, t_ns)
         if status.t_s >= self._next_trail_s:
             self._next_trail_s = status.t_s + self._trail_period_s - 1e-6
             if self.channels.trails.has_sinks():
@@ -130,19 +146,18 @@ class StationView:
 
     def message(self, text: str, t_s: float, level: LogLevel = LogLevel.Info) -> None:
         """An operator message of the station's owner (the console) on /station/log."""
-        self.channels.message(text, self.t_ns(t_s), level)
+        self._worker.submit(self.channels.message, text, self.t_ns(t_s), level)
 
     # -- parts ---------------------------------------------------------------------------------------------------
-    def _status_line(self, s: RuntimeStatus) -> bytes:
+    def _status_line(self, s: RuntimeStatus, source: str) -> bytes:
         e = s.errors
-        fault = "null" if s.fault is None else json.dumps(s.fault)
-        return (f'{{"t_s":{json_number(s.t_s)},"cycle":{s.cycles},"phase":"{s.phase}","fault":{fault},'
-                f'"tracking_error_m":{json_number(s.tracking_error_m)},"errors":{{"xc":{json_number(e[0])},'
-                f'"yc":{json_number(e[1])},"thc":{json_number(e[2])},"p":{json_number(e[3])},'
-                f'"q":{json_number(e[4])},"beta":{json_number(e[5])}}},"scale":{json_number(s.scale)},'
-                f'"target_valid":{"true" if s.target_valid else "false"},'
-                f'"target_x_m":{json_number(s.target_position[0])},"target_y_m":{json_number(s.target_position[1])},'
-                f'"source":"{self.source}"}}').encode()
+        err = s.tracking_error_m
+        return json.dumps({
+            "t_s": s.t_s, "cycle": s.cycles, "phase": s.phase, "fault": s.fault,
+            "tracking_error_m": err if math.isfinite(err) else None,
+            "errors": {"xc": e[0], "yc": e[1], "thc": e[2], "p": e[3], "q": e[4], "beta": e[5]}, "scale": s.scale,
+            "target_valid": s.target_valid, "target_x_m": s.target_position[0], "target_y_m": s.target_position[1],
+            "source": source}, separators=(",", ":")).encode()
 
     def _events(self, status: RuntimeStatus) -> None:
         if status.phase != self._phase:
@@ -164,8 +179,7 @@ class StationView:
                                   else LogLevel.Info)
         self._last_event = events[-1]
 
-    def _scene(self, status: RuntimeStatus, t_ns: int) -> None:
-        frame = station_scene(self.runtime, status)
+    def _scene(self, frame: SceneFrame, status: RuntimeStatus, t_ns: int) -> None:
         self.trails.sample(status.t_s, [None if p is None else (p[0], p[1]) for p in frame.robots])
         self.target_trail.sample(status.t_s, [None if frame.target is None else (frame.target.x_m,
                                                                                   frame.target.y_m)])
@@ -174,7 +188,8 @@ class StationView:
             ch.scene.log(self.builder.scene(frame, t_ns), log_time=t_ns)
         if frame.cluster is not None and ch.tf.has_sinks():
             ch.tf.log(self.builder.cluster_transform(frame.cluster, t_ns), log_time=t_ns)
-        if self.robots_channel.has_sinks() or self.link_channel.has_sinks():
+        if status.t_s >= self._next_health_s and (self.robots_channel.has_sinks() or self.link_channel.has_sinks()):
+            self._next_health_s = status.t_s + self._health_period_s - 1e-6
             robots, link = self.health(status)
             self.robots_channel.log(dumps({"t_s": status.t_s, "robots": robots}), log_time=t_ns)
             self.link_channel.log(dumps({"t_s": status.t_s, **link}), log_time=t_ns)

@@ -112,11 +112,13 @@ def test_scene_and_log_carry_what_the_report_says(run) -> None:
     logged = [(t, data) for t, data in messages["/hil/log"]]
     for event in report["events"]:
         assert any(abs(t - event["t_s"] * 1e9) < 1e3 and event["text"].encode() in data for t, data in logged), event
-    # The obstacle and the target's radii are in the scene (protobuf: the circles' radii as doubles).
+    # The obstacle's and the target's radii are in the scene (protobuf doubles: the obstacle's circles pass through
+    # (radius, 0); the target's zones are discs of diameter 2 r and 2 R).
     sc = load_scenario(SCENARIO)
     last_scene = messages["/hil/scene"][-1][1]
-    for radius in (sc.obstacles[0].avoid_radius_m, sc.obstacles[0].detect_radius_m, sc.target.avoid_radius_m):
-        assert np.float64(radius).tobytes() in last_scene, radius
+    for size in (sc.obstacles[0].avoid_radius_m, sc.obstacles[0].detect_radius_m, 2 * sc.target.avoid_radius_m,
+                 2 * sc.target.detect_radius_m):
+        assert np.float64(size).tobytes() in last_scene, size
 
 
 def test_robot_health_counts_every_robot_and_the_links_counters(run) -> None:
