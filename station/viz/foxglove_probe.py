@@ -1,6 +1,6 @@
 """A minimal client of the Foxglove WebSocket protocol (subprotocol foxglove.sdk.v1 or foxglove.websocket.v1), on
-aiohttp in a thread: subscribes to every channel the server advertises and counts (and keeps the last of) the messages of each
-topic. For benchmarks and tests that need a real subscriber: a server with no subscriber logs nothing.
+aiohttp in a thread: subscribes to every channel the server advertises and counts (and keeps the last of) the
+messages of each topic. For benchmarks and tests that need a real subscriber: a server with no subscriber logs nothing.
 
     probe = FoxgloveProbe("ws://127.0.0.1:8765"); probe.start()
     ...; probe.counts["/station/scene"]; probe.stop()
