@@ -173,8 +173,11 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]
         station = subprocess.Popen(
             [sys.executable, "-m", "station", *command.split("python -m station", 1)[1].split(), "--quiet",
              "--duration", "120", "--console", "127.0.0.1:0", "--console-token-file", str(token_file),
+             "--foxglove", "127.0.0.1:0",
              "--log", str(tmp / "station-logs")],
             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, bufsize=0)
+        foxglove_line = _lines_until(station, "Foxglove: open a connection to ", STARTUP_TIMEOUT_S, station_lines)
+        foxglove_url = foxglove_line.split("connection to ")[1].split()[0]
         console_line = _lines_until(station, "console: http://", STARTUP_TIMEOUT_S, station_lines)
         console_url = console_line.split("console: ")[1].split()[0]
         base_url = console_url.split("#")[0]
@@ -188,7 +191,7 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]
         driver.set_page_load_timeout(30)
         yield {"driver": driver, "console_url": console_url, "base_url": base_url, "truth": truth,
                "station_watch": station_watch, "token": token_file.read_text().strip(), "tmp": tmp,
-               "serve": serve, "station": station, "station_lines": station_lines,
+               "serve": serve, "station": station, "station_lines": station_lines, "foxglove_url": foxglove_url,
                "robots": len(load_scenario(SCENARIO).robots)}
     finally:
         if driver is not None:
@@ -273,6 +276,22 @@ def test_a_control_without_the_token_changes_nothing(system) -> None:
     a, b = truth.states[-11][1], truth.states[-1][1]
     assert all(0.02 < s < 1.0 for s in _speeds(a, b))  # the robots kept driving
     assert all(r["armed"] for r in b["robots"])
+
+
+def test_foxglove_live_server_sends_every_channel_with_foxglove_schemas(system) -> None:
+    from station.viz.foxglove_probe import FoxgloveProbe
+
+    probe = FoxgloveProbe(system["foxglove_url"]).start()
+    try:
+        time.sleep(2.0)
+    finally:
+        probe.stop()
+    assert probe.error is None
+    assert probe.schemas["/station/scene"] == "foxglove.SceneUpdate"
+    assert probe.schemas["/station/tf"] == "foxglove.FrameTransform"
+    assert probe.counts["/station/scene"] >= 10 and probe.counts["/station/status"] >= 20  # 10 Hz and 20 Hz
+    status = json.loads(probe.last["/station/status"][1])
+    assert status["phase"] == "tracking" and abs(probe.last["/station/status"][0] / 1e9 - time.time()) < 5.0
 
 
 def _hold_key(driver: Any, key: str, seconds: float, truth: Any) -> tuple[dict[str, Any], dict[str, Any]]:

@@ -135,3 +135,32 @@ def test_robot_health_counts_every_robot_and_the_links_counters(run) -> None:
     hil_link = _json(run, "/hil/link")[-1]
     assert hil_link["kind"] == "serial"
     assert hil_link["counters"]["packets_sent"] == run["report"]["link"]["packets_sent"]
+
+
+def test_the_foxglove_layout_names_only_channels_the_run_has(run) -> None:
+    layout = json.loads((REPO / "docs/foxglove/clusterspace.json").read_text())
+    paths: list[str] = []
+
+    def walk(node: Any) -> None:
+        if isinstance(node, dict):
+            for key, value in node.items():
+                if isinstance(key, str) and key.startswith("/"):
+                    paths.append(key)
+                walk(value)
+        elif isinstance(node, list):
+            for item in node:
+                walk(item)
+        elif isinstance(node, str) and node.startswith("/"):
+            paths.append(node)
+
+    walk(layout)
+    topics = {p.split(".")[0] for p in paths}
+    assert {"/station/scene", "/hil/scene", "/station/status", "/hil/truth"} <= topics
+    assert topics <= set(run["messages"]), topics - set(run["messages"])
+    status, truth = _json(run, "/station/status")[-1], _json(run, "/hil/truth")[-1]
+    for path in paths:
+        topic, _, field = path.partition(".")
+        doc = {"/station/status": status, "/hil/truth": truth}.get(topic)
+        if doc is not None and field:
+            for part in field.split("."):
+                doc = doc[part]  # a field the layout plots exists in the messages
