@@ -73,14 +73,17 @@ class _TimeStation:
         pass
 
 
-def _run(scenario: str, seconds: float, with_viz: bool,
-         out: Path) -> tuple[float, _TimeStation, dict[str, int], float]:
+def _run(scenario: str, seconds: float, kind: str, out: Path) -> tuple[float, _TimeStation, dict[str, int], float]:
+    """kind: none; mcap (as hil run: run.mcap, built in the loop's thread); live (as the station: run.mcap and the
+    Foxglove server with a subscribed client, built in the publishing thread)."""
     sc = load_scenario(scenario)
     sim = Simulation(sc, RunOptions(seed=sc.seed, out_dir=out, duration_s=seconds, step_timeout_s=60.0))
-    viz = attach(sim, mcap_path=out / "run.mcap", foxglove="127.0.0.1:0", log=lambda text: None) if with_viz \
-        else None
+    viz = None
+    if kind != "none":
+        viz = attach(sim, mcap_path=out / "run.mcap", foxglove="127.0.0.1:0" if kind == "live" else None,
+                     log=lambda text: None)
     probe = None
-    if viz is not None:
+    if viz is not None and kind == "live":
         probe = FoxgloveProbe(f"ws://127.0.0.1:{viz.sink.port}").start()
     timing = _TimeStation()
     sim.observers.append(timing)
@@ -105,37 +108,35 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not args.seconds > 0 or args.runs < 1:
         parser.error("--seconds must be > 0 and --runs >= 1")
-    rtf: dict[bool, list[float]] = {False: [], True: []}
+    kinds = ("none", "mcap", "live")
+    rtf: dict[str, list[float]] = {k: [] for k in kinds}
     cycle_us: list[float] = []
-    publish_us: list[float] = []
+    publish_us: dict[str, list[float]] = {"mcap": [], "live": []}
     received: dict[str, int] = {}
-    worker_us_per_cycle: list[float] = []
     with tempfile.TemporaryDirectory(prefix="hil-bench-viz-") as tmp:
         for k in range(args.runs):
-            for with_viz in (False, True):
-                factor, timing, counts, busy_s = _run(args.scenario, args.seconds, with_viz,
-                                                      Path(tmp) / f"{k}-{with_viz}")
-                rtf[with_viz].append(factor)
-                if with_viz and timing.publish is not None:
-                    publish_us += timing.publish.samples_us
-                    worker_us_per_cycle.append(busy_s * 1e6 / max(1, len(timing.publish.samples_us)))
-                    received = counts
-                elif timing.cycle is not None:
+            for kind in kinds:
+                factor, timing, counts, _ = _run(args.scenario, args.seconds, kind, Path(tmp) / f"{k}-{kind}")
+                rtf[kind].append(factor)
+                if kind == "none" and timing.cycle is not None:
                     cycle_us += timing.cycle.samples_us
-    cycle, publish = statistics.median(cycle_us), statistics.median(publish_us)
-    mean_cycle, mean_publish = statistics.fmean(cycle_us), statistics.fmean(publish_us)
-    print(f"station cycle ({args.scenario}, 3 robots): cycle() median {cycle:.1f} us (mean {mean_cycle:.1f}); "
-          f"publishing to MCAP and a live Foxglove client median {publish:.1f} us (mean {mean_publish:.1f}): "
-          f"{publish / cycle:.0%} of a cycle by medians, {mean_publish / mean_cycle:.0%} by means "
-          f"(target <= {PUBLISH_TARGET:.0%})")
-    work = statistics.median(worker_us_per_cycle)
-    print(f"  the publishing thread's own work (building, encoding, writing; station and ground-truth views): "
-          f"{work:.1f} us per station cycle, {work / mean_cycle:.0%} of a cycle's mean time")
-    plain, viz = statistics.median(rtf[False]), statistics.median(rtf[True])
-    print(f"hil run {args.scenario}, {args.seconds:g} s, {args.runs} alternated runs each: "
-          f"{plain:.1f}x real time without sinks ({', '.join(f'{v:.1f}' for v in rtf[False])}), {viz:.1f}x with "
-          f"run.mcap and the live server ({', '.join(f'{v:.1f}' for v in rtf[True])}): {viz / plain:.0%} of the "
-          f"speed (target >= {SPEED_TARGET:.0%})")
+                elif timing.publish is not None:
+                    publish_us[kind] += timing.publish.samples_us
+                if kind == "live":
+                    received = counts
+    cycle = statistics.fmean(cycle_us)
+    handover, inline = statistics.fmean(publish_us["live"]), statistics.fmean(publish_us["mcap"])
+    print(f"station cycle ({args.scenario}, 3 robots, in the HIL): cycle() mean {cycle:.1f} us "
+          f"(median {statistics.median(cycle_us):.1f}); publishing to MCAP and a live Foxglove client (the station's "
+          f"configuration, a publishing thread) costs the cycle {handover:.1f} us = {handover / cycle:.0%} "
+          f"(target <= {PUBLISH_TARGET:.0%}); built in the cycle's own thread (hil run's MCAP) {inline:.1f} us = "
+          f"{inline / cycle:.0%}")
+    med = {k: statistics.median(v) for k, v in rtf.items()}
+    runs = {k: ", ".join(f"{v:.1f}" for v in rtf[k]) for k in kinds}
+    print(f"hil run {args.scenario}, {args.seconds:g} s, {args.runs} alternated runs of each: {med['none']:.1f}x real "
+          f"time without sinks ({runs['none']}), {med['mcap']:.1f}x writing run.mcap ({runs['mcap']}): "
+          f"{med['mcap'] / med['none']:.0%} of the speed (target >= {SPEED_TARGET:.0%}); {med['live']:.1f}x with "
+          f"run.mcap and a live Foxglove client ({runs['live']})")
     print(f"  the live client received {sum(received.values())} messages on {len(received)} topics in the last run")
     return 0
 

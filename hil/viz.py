@@ -8,8 +8,8 @@ and/or the live Foxglove server. A Simulation observer (hil.sim.RunObserver); no
     sim.observers.append(viz)
     sim.run()              # on_end finishes the file
 
-Rates: truth at the station's rate (every station cycle's tick, 20 Hz), the scene at 10 Hz, the trails and the link
-counters at 1 Hz; ``make bench`` measures what it costs a run.
+Rates: truth at the station's rate (every station cycle's tick, 20 Hz), the scene at 10 Hz live and 5 Hz in the run.mcap
+of a lockstep run, the trails and the link counters at 1 Hz; ``make bench`` measures what it costs a run.
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ __all__ = ["HilViz", "TruthSnapshot", "attach", "snapshot", "truth_frame"]
 
 CS_ROBOT_STATUS_FAILSAFE = 1
 CS_ROBOT_STATUS_ARMED = 16
+FILE_SCENE_RATE_HZ = 5.0  # run.mcap of a lockstep run: the scene decimated (make bench: it keeps the run's speed)
 TICK_S = 0.01
 
 
@@ -96,13 +97,15 @@ def _shape(robots: list[list[float]]) -> tuple[float, float, float]:
 class HilViz:
     """A Simulation observer publishing the ground truth and the in-process station (see the module docstring)."""
 
-    def __init__(self, sink: VizSink, robot_count: int, *, station: bool = True) -> None:
+    def __init__(self, sink: VizSink, robot_count: int, *, station: bool = True,
+                 scene_rate_hz: float = SCENE_RATE_HZ) -> None:
         self.sink = sink
         self.channels = ViewChannels(sink.context, "/hil")
-        robot = {"type": "object", "properties": {k: NUMBER for k in (
-            "x_m", "y_m", "heading_rad", "duty_left", "duty_right", "status_flags")}}
+        per_robot = {"type": "array", "items": NUMBER}
         self.truth = self.channels.json_channel("truth", {
-            "t_s": NUMBER, "robots": {"type": "array", "items": robot}, "target_x_m": NUMBER, "target_y_m": NUMBER,
+            "t_s": NUMBER, **{k: per_robot for k in ("x_m", "y_m", "heading_rad", "duty_left", "duty_right",
+                                                       "status_flags", "down")},
+            "target_x_m": NUMBER, "target_y_m": NUMBER,
             "centroid_error_x_m": NUMBER, "centroid_error_y_m": NUMBER, "p_m": NUMBER, "q_m": NUMBER,
             "beta_rad": NUMBER})
         self.link = self.channels.json_channel("link", {"t_s": NUMBER, "kind": {"type": "string"},
@@ -112,7 +115,8 @@ class HilViz:
         self.target_trail = TrailRecorder(1)
         self.with_station = station
         self.station_view: StationView | None = None
-        self._scene_every = max(1, round(1.0 / (SCENE_RATE_HZ * TICK_S)))
+        self.scene_rate_hz = scene_rate_hz
+        self._scene_every = max(1, round(1.0 / (scene_rate_hz * TICK_S)))
         self._trail_every = max(1, round(1.0 / (TRAIL_RATE_HZ * TICK_S)))
         self._truth_every = 5
         self._ticks = 0
@@ -126,7 +130,7 @@ class HilViz:
         self._truth_every = max(1, round(1.0 / (sim.scenario.station.rate_hz * TICK_S)))
         runtime = getattr(sim, "runtime", None)
         if self.with_station and runtime is not None:
-            self.station_view = StationView(self.sink, runtime)
+            self.station_view = StationView(self.sink, runtime, scene_rate_hz=self.scene_rate_hz)
         self.sink.worker.submit(self.channels.message, f"scenario {sim.scenario.name}: {sim.scenario.description}", 0)
 
     def on_station(self, sim: Simulation, status: RuntimeStatus) -> None:
@@ -185,16 +189,17 @@ class HilViz:
         if not self.truth.has_sinks():
             return
         poses = snap.poses
-        robots = [{"x_m": p[0], "y_m": p[1], "heading_rad": p[2], "duty_left": duties[0], "duty_right": duties[1],
-                   "status_flags": status, "down": down}
-                  for p, (status, duties, down) in zip(poses, snap.outputs, strict=False)]
         ts = snap.target
         n = len(poses)
-        xc, yc = sum(p[0] for p in poses) / n, sum(p[1] for p in poses) / n
+        xs, ys = [p[0] for p in poses], [p[1] for p in poses]
+        xc, yc = sum(xs) / n, sum(ys) / n
         p, q, beta = _shape(poses)
-        doc = {"t_s": snap.t_s, "robots": robots, "target_x_m": ts.x_m if ts else None,
-               "target_y_m": ts.y_m if ts else None, "centroid_error_x_m": xc - ts.x_m if ts else None,
-               "centroid_error_y_m": yc - ts.y_m if ts else None, "p_m": p, "q_m": q, "beta_rad": beta}
+        doc = {"t_s": snap.t_s, "x_m": xs, "y_m": ys, "heading_rad": [p[2] for p in poses],
+               "duty_left": [o[1][0] for o in snap.outputs], "duty_right": [o[1][1] for o in snap.outputs],
+               "status_flags": [o[0] for o in snap.outputs], "down": [o[2] for o in snap.outputs],
+               "target_x_m": ts.x_m if ts else None, "target_y_m": ts.y_m if ts else None,
+               "centroid_error_x_m": xc - ts.x_m if ts else None, "centroid_error_y_m": yc - ts.y_m if ts else None,
+               "p_m": p, "q_m": q, "beta_rad": beta}
         self.truth.log(dumps(doc), log_time=t_ns)
 
     @staticmethod
@@ -232,15 +237,20 @@ class HilViz:
 
 
 def attach(sim: Simulation, *, mcap_path: Path | None = None, foxglove: str | None = None,
-           console: str | None = None, log: Callable[[str], None] = print) -> HilViz | None:
+           console: str | None = None, log: Callable[[str], None] = print, threaded: bool | None = None
+           ) -> HilViz | None:
     """Observe ``sim`` with the sinks asked for: an MCAP file, the live Foxglove server (HOST:PORT), the console
-    (HOST:PORT; view only: the ground truth). None when nothing is asked for. Raises BindError or ConsoleError (one
-    line) and leaves nothing open then; close() the result after the run."""
+    (HOST:PORT; view only: the ground truth). None when nothing is asked for. threaded (default: only with a
+    live sink, i.e. a run paced to the wall clock) builds the messages in a thread of their own (PublishWorker).
+    Raises BindError or ConsoleError (one line) and leaves nothing open then; close() the result after the run."""
     if mcap_path is None and not foxglove and not console:
         return None
     foxglove_at = parse_bind(foxglove, "--foxglove") if foxglove else None
     console_at = parse_bind(console, "--console") if console else None
-    viz = HilViz(VizSink(), robot_count=len(sim.scenario.robots))
+    live = bool(foxglove or console)
+    # A file of a lockstep run: the scene at FILE_SCENE_RATE_HZ (the series keep the station's rate); live: 10 Hz.
+    viz = HilViz(VizSink(threaded=live if threaded is None else threaded), robot_count=len(sim.scenario.robots),
+                 scene_rate_hz=SCENE_RATE_HZ if live else FILE_SCENE_RATE_HZ)
     try:
         if mcap_path is not None:
             viz.sink.open_mcap(mcap_path)

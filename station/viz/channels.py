@@ -10,7 +10,8 @@ encoders they share. Topics (PREFIX is /station or /hil), schemas and rates:
   scale, target estimate, what drives the cluster (mission or pilot)
 - /station/robots, JSON, 2 Hz: per robot pose, age, telemetry rate, status flags, arm state, rejects by reason
 - /station/link, JSON, 2 Hz: every counter the station's link exposes, rates
-- /hil/truth, JSON, every station cycle: true poses, firmware status flags and duties, target, centroid error, shape
+- /hil/truth, JSON, every station cycle: true poses, firmware flags and duties (arrays, one per robot), target,
+  centroid error, shape
 - /hil/link, JSON, 1 Hz: the radio's or CAN bus's counters and utilization
 """
 

@@ -75,7 +75,8 @@ class PublishWorker:
     hands over immutable snapshots (a RuntimeStatus, a copy of the poses), building and encoding the messages
     happens here. drain() waits for what was handed over; close() drains and ends the thread."""
 
-    def __init__(self, name: str = "viz-publish") -> None:
+    def __init__(self, name: str = "viz-publish", *, threaded: bool = True) -> None:
+        self.threaded = threaded
         self._jobs: queue.SimpleQueue[tuple[Callable[..., None], tuple[object, ...]] | None] = queue.SimpleQueue()
         self._idle = threading.Condition()
         self._pending = 0
@@ -83,9 +84,16 @@ class PublishWorker:
         self.busy_s = 0.0  # wall time spent in jobs (for make bench)
         self.jobs = 0
         self._thread = threading.Thread(target=self._main, name=name, daemon=True)
-        self._thread.start()
+        if threaded:
+            self._thread.start()
 
     def submit(self, job: Callable[..., None], *args: object) -> None:
+        if not self.threaded:  # in the caller's thread, e.g. a lockstep run that must not wait for the GIL
+            t0 = time.perf_counter()
+            job(*args)
+            self.busy_s += time.perf_counter() - t0
+            self.jobs += 1
+            return
         with self._idle:
             self._pending += 1
         self._jobs.put((job, args))
@@ -106,6 +114,8 @@ class PublishWorker:
                     self._idle.notify_all()
 
     def drain(self, timeout_s: float = 30.0) -> None:
+        if not self.threaded:
+            return
         with self._idle:
             self._idle.wait_for(lambda: self._pending == 0, timeout_s)
 
@@ -119,9 +129,11 @@ class PublishWorker:
 class VizSink:
     """A foxglove Context and the sinks opened on it (see the module docstring). close() is safe to call twice."""
 
-    def __init__(self) -> None:
+    def __init__(self, *, threaded: bool = True) -> None:
+        """threaded: build the messages in the worker's thread (a loop on the wall clock: the station), or in the
+        caller's (a lockstep run, whose loop would otherwise wait for the interpreter lock at every step)."""
         self.context = foxglove.Context()
-        self.worker = PublishWorker()
+        self.worker = PublishWorker(threaded=threaded)
         self._mcap: foxglove.MCAPWriter | None = None
         self._server: foxglove.WebSocketServer | None = None
         self.mcap_path: Path | None = None

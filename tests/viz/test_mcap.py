@@ -82,11 +82,11 @@ def test_station_status_has_one_message_per_cycle_and_ends_in_the_reported_phase
 def test_truth_series_gives_the_reports_tracking_error_and_distances(run) -> None:
     report, truth = run["report"], _json(run, "/hil/truth")
     n_robots = len(load_scenario(SCENARIO).robots)
-    assert all(len(row["robots"]) == n_robots for row in truth)
+    assert all(len(row["x_m"]) == len(row["y_m"]) == len(row["status_flags"]) == n_robots for row in truth)
     # One row per station cycle (its tick, after the world step) plus the last state.
     assert len(truth) == round(DURATION_S * STATION_RATE_HZ) + 1
     t = np.array([row["t_s"] for row in truth])
-    robots = np.array([[(r["x_m"], r["y_m"]) for r in row["robots"]] for row in truth])
+    robots = np.array([list(zip(row["x_m"], row["y_m"], strict=True)) for row in truth])
     target = np.array([(row["target_x_m"], row["target_y_m"]) for row in truth])
     from_s = report["tracking"]["from_s"]
     ours = rep.tracking_errors(t, robots, target, from_s)
@@ -104,9 +104,9 @@ def test_truth_series_gives_the_reports_tracking_error_and_distances(run) -> Non
 
 def test_scene_and_log_carry_what_the_report_says(run) -> None:
     messages, report = run["messages"], run["report"]
-    # The scene at 10 Hz from both views, the trails at 1 Hz.
+    # The scene at 5 Hz from both views (a lockstep run's file), the trails at 1 Hz.
     for prefix in ("/station", "/hil"):
-        assert len(messages[f"{prefix}/scene"]) == pytest.approx(DURATION_S * 10, abs=2)
+        assert len(messages[f"{prefix}/scene"]) == pytest.approx(DURATION_S * 5, abs=2)
         assert len(messages[f"{prefix}/trails"]) == pytest.approx(DURATION_S, abs=2)
     # Every event of the report is on /hil/log at its time (the report keeps the first 50).
     logged = [(t, data) for t, data in messages["/hil/log"]]
