@@ -32,7 +32,6 @@ from hil.scenario import Scenario, load_scenario
 from hil.sim import RunOptions, Simulation
 from hil.summary import summary_lines, write_outputs
 from hil.tomlwrite import dumps as toml_dumps
-from hil.viz import attach
 from station.link import canfd
 from station.link.can_stream import priority_for
 
@@ -191,6 +190,8 @@ def serve(args: argparse.Namespace) -> int:
                              duration_s=args.duration, workdir=Path(args.workdir) if args.workdir else None,
                              firmware_spin_us=0)  # a step every 10 ms of wall time: spinning would only burn CPU
         sim = ServeSimulation(scenario, options, args.radio)
+        from hil.viz import attach  # foxglove and aiohttp load only for a run that uses them
+
         viz = attach(sim, mcap_path=out / "run.mcap" if args.out else None, foxglove=args.foxglove,
                      console=args.console, log=lambda text: print(text, flush=True))
         try:
