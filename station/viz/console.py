@@ -189,7 +189,7 @@ class ConsoleServer:
         app.router.add_get("/ws", self._websocket)
         for route in self._assets:
             app.router.add_get(route, self._asset)
-        app.router.add_get("/favicon.ico", lambda request: web.Response(status=204, headers=SECURITY_HEADERS))
+        app.router.add_get("/favicon.ico", self._no_icon)
         runner = self._runner = web.AppRunner(app, access_log=None, handle_signals=False, shutdown_timeout=1.0)
         await runner.setup()
         await web.SockSite(runner, sock).start()
@@ -202,6 +202,9 @@ class ConsoleServer:
             for ws in list(self._clients):
                 await ws.close()
             await runner.cleanup()
+
+    async def _no_icon(self, request: web.Request) -> web.Response:
+        return web.Response(status=204, headers=SECURITY_HEADERS)
 
     async def _asset(self, request: web.Request) -> web.Response:
         body, ctype = self._assets[request.path]
