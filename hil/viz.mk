@@ -3,4 +3,4 @@
 .PHONY: bench-viz
 BENCH_TARGETS += bench-viz
 bench-viz: setup firmware
-	@$(PY) -m hil.bench_viz --seconds 60 --runs 3
+	@$(PY) -m hil.run.bench_viz --seconds 60 --runs 3

@@ -54,7 +54,8 @@ typedef struct {
     cs_app_counters_t counters;
 } cs_app_t;
 
-/// Fills cfg with cs_robot_config_default, system id 1, no key, radio on, CAN off, timestamp base 0.
+/// Fills cfg with cs_robot_config_default, system id 1, no key, radio on, CAN off, timestamp base 0 and boot nonce 0:
+/// the port must set link.boot_nonce (its best entropy, never 0) before cs_app_init.
 void cs_app_config_default(cs_app_config_t *cfg);
 
 /// Initialises app from cfg; io is the port's HAL whose radio_write / can_write the link uses (it must outlive app).
@@ -81,7 +82,7 @@ int cs_app_radio_input(cs_app_t *app, const uint8_t *bytes, size_t length);
 int cs_app_can_input(cs_app_t *app, const cs_canfd_frame_t *frame);
 
 /// Runs one base tick (100 Hz) at the present time: the control tick, then the link's due output (telemetry at
-/// 20 Hz, heartbeat at 1 Hz, acks and parameter values). Ends the pending step. Returns CS_OK or CS_ERR_ARGUMENT.
+/// TELEM_HZ, heartbeat at 1 Hz, acks and parameter values). Ends the pending step. Returns CS_OK or CS_ERR_ARGUMENT.
 int cs_app_tick(cs_app_t *app);
 
 /// Packs the CS_HIL_ACTUATORS answer of the last step (its sim_time_us, the duties of the last tick, the status

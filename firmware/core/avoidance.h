@@ -1,4 +1,4 @@
-/// clusterspace firmware: robot-level obstacle avoidance, the paper's eq. 27-30 as /work/shared/DESIGN.md gives them.
+/// clusterspace firmware: robot-level obstacle avoidance, the paper's eq. 27-30 as docs/design.md gives them.
 ///
 /// For each obstacle a with centre (xa, ya), shape (nu, xi) and radii R > r > 0:
 ///   d^2 = ((x - xa)/nu)^2 + ((y - ya)/xi)^2,   V = (min{0, (d^2 - R^2)/(d^2 - r^2)})^2,
@@ -14,8 +14,9 @@
 #define CS_AVOIDANCE_H
 
 #include "cs_common.h"
+#include "cs_constants.h"
 
-#define CS_AVOIDANCE_MAX_OBSTACLES 8u
+#define CS_AVOIDANCE_MAX_OBSTACLES CS_OBSTACLE_LIST_CAPACITY  ///< protocol/constants.toml [limits]
 /// Accepted ranges of an obstacle's fields (cs_obstacle_check): stretch factors nu, xi in [MIN, MAX]_STRETCH (their
 /// squares stay normal single-precision numbers, so d^2 is never 0/0), radii at most MAX_RADIUS_M, centre
 /// coordinates within +-MAX_COORD_M.

@@ -1,10 +1,11 @@
 """Link budget of the shared radio channel: bytes per second per robot and channel utilization.
 
 Counts every message station and robots send each second: each robot's CS_ROBOT_STATE at the control rate and
-its HEARTBEAT; the station's broadcast CS_VELOCITY_CMD at the control rate, its CS_OBSTACLE entries and its
-HEARTBEAT. Packet sizes are the full MAVLink 2 wire sizes from the generated dialect (header 10, CRC 2,
-signature 13 when signed; MAVLink 2 may trim trailing zero bytes, so real traffic is at most this). A serial byte
-costs 10 bits (start, 8 data, stop). All traffic shares one half-duplex channel (a radio modem).
+its HEARTBEAT with its CS_LINK_STATUS (diagnostics, at the heartbeat rate); the station's broadcast
+CS_VELOCITY_CMD at the control rate, its CS_OBSTACLE entries and its HEARTBEAT. Packet sizes are the full
+MAVLink 2 wire sizes from the generated dialect (header 10, CRC 2, signature 13 when signed; MAVLink 2 may trim
+trailing zero bytes, so real traffic is at most this). A serial byte costs 10 bits (start, 8 data, stop). All
+traffic shares one half-duplex channel (a radio modem).
 
     python -m station.link.budget --baud 57600 --robots 3 --rate-hz 20 [--unsigned]
 """
@@ -15,6 +16,8 @@ import argparse
 import math
 import sys
 from dataclasses import dataclass
+
+from station.validation import nonnegative_int, positive_float, positive_int
 
 MAVLINK2_OVERHEAD_BYTES = 12  # magic, len, incompat, compat, seq, sysid, compid, msgid (3), CRC (2)
 SIGNATURE_BYTES = 13
@@ -74,8 +77,9 @@ def link_budget(*, baud: int, robots: int, rate_hz: float, signed: bool = True, 
     command = packet_bytes("CS_VELOCITY_CMD", signed)
     obstacle = packet_bytes("CS_OBSTACLE", signed)
     heartbeat = packet_bytes("HEARTBEAT", signed)
+    status = packet_bytes("CS_LINK_STATUS", signed)  # each robot's diagnostics, with its heartbeat
 
-    robot = state * telemetry_hz + heartbeat * heartbeat_hz
+    robot = state * telemetry_hz + (heartbeat + status) * heartbeat_hz
     station = command * rate_hz + obstacle * obstacles * obstacle_hz + heartbeat * heartbeat_hz
     total = robots * robot + station
     bytes_per_s_capacity = baud / SERIAL_BITS_PER_BYTE
@@ -84,21 +88,22 @@ def link_budget(*, baud: int, robots: int, rate_hz: float, signed: bool = True, 
               + (obstacle * obstacles if obstacle_follows_rate else 0))
     fixed_obstacles = 0 if obstacle_follows_rate else obstacle * obstacles * obstacle_hz
     fixed_telemetry = 0 if telemetry_follows_rate else robots * state * telemetry_hz
-    fixed = (robots + 1) * heartbeat * heartbeat_hz + fixed_obstacles + fixed_telemetry
+    fixed = ((robots + 1) * heartbeat + robots * status) * heartbeat_hz + fixed_obstacles + fixed_telemetry
     max_rate = max(0.0, (bytes_per_s_capacity - fixed) / per_hz)
     return Budget(robot, station, total, total / robots, total / bytes_per_s_capacity, max_rate)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m station.link.budget", description=__doc__.splitlines()[0])
-    parser.add_argument("--baud", type=int, required=True)
-    parser.add_argument("--robots", type=int, required=True)
-    parser.add_argument("--rate-hz", type=float, required=True, help="control rate: telemetry and commands")
+    parser.add_argument("--baud", type=positive_int, required=True)
+    parser.add_argument("--robots", type=positive_int, required=True)
+    parser.add_argument("--rate-hz", type=positive_float, required=True, help="control rate: telemetry and commands")
     parser.add_argument("--unsigned", action="store_true", help="budget without the 13-byte signatures")
-    parser.add_argument("--heartbeat-hz", type=float, default=1.0)
-    parser.add_argument("--obstacles", type=int, default=1, help="obstacle entries sent (the target is one)")
-    parser.add_argument("--obstacle-rate-hz", type=float, default=None, help="default: the control rate")
-    parser.add_argument("--telemetry-hz", type=float, default=None,
+    parser.add_argument("--heartbeat-hz", type=positive_float, default=1.0)
+    parser.add_argument("--obstacles", type=nonnegative_int, default=1,
+                        help="obstacle entries sent (the target is one)")
+    parser.add_argument("--obstacle-rate-hz", type=positive_float, default=None, help="default: the control rate")
+    parser.add_argument("--telemetry-hz", type=positive_float, default=None,
                         help="each robot's CS_ROBOT_STATE rate; default: the control rate")
     args = parser.parse_args(argv)
     try:

@@ -6,12 +6,14 @@ encoders they share. Topics (PREFIX is /station or /hil), schemas and rates:
 - PREFIX/trails, foxglove.SceneUpdate, 1 Hz: the robots' and the target's trails (a point every 0.5 s, last 120 s)
 - PREFIX/tf, foxglove.FrameTransform, 10 Hz: world -> cluster (the centroid, yaw -thc)
 - PREFIX/log, foxglove.Log, when they happen: operator messages, phase changes, the run's events
-- /station/status, JSON, every station cycle: phase, tracking and shape errors (desired - measured), speed-limit
-  scale, target estimate, what drives the cluster (mission or pilot)
-- /station/robots, JSON, 2 Hz: per robot pose, age, telemetry rate, status flags, arm state, rejects by reason
-- /station/link, JSON, 2 Hz: every counter the station's link exposes, rates
+- /station/status, JSON, every station cycle: phase, tracking and shape errors (desired - measured, named by
+  station.cluster_n.regulated_names: xc, yc, thc, p, q, beta for 3 robots), speed-limit scale, target estimate, what
+  drives the cluster (mission or pilot)
+- /station/robots, JSON, 2 Hz: per robot pose, age, telemetry rate, status flags, arm state, reboots, rejects by
+  reason (drops: every counter of its CS_LINK_STATUS)
+- /station/link, JSON, 2 Hz: every counter the station's link exposes, rates, target fixes used and rejected
 - /hil/truth, JSON, every station cycle: true poses, firmware flags and duties (arrays, one per robot), target,
-  centroid error, shape
+  centroid error, shape (sides_m p2..pN, betas_rad beta3..betaN)
 - /hil/link, JSON, 1 Hz: the radio's or CAN bus's counters and utilization
 """
 
@@ -80,12 +82,15 @@ class ViewChannels:
                      log_time=t_ns)
 
 
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)  # configured once: dumps() runs at 20 Hz
+
+
 def dumps(value: Any) -> bytes:
     """JSON bytes of a small document; NaN and infinities become null (JSON has none)."""
     try:
-        return json.dumps(value, separators=(",", ":"), allow_nan=False).encode()
+        return _ENCODER.encode(value).encode()
     except ValueError:
-        return json.dumps(_finite(value), separators=(",", ":")).encode()
+        return _ENCODER.encode(_finite(value)).encode()
 
 
 def _finite(value: Any) -> Any:

@@ -25,8 +25,9 @@ from typing import Any
 
 from foxglove.messages import LogLevel
 
-from station.fleet import CS_ROBOT_STATUS_ARMED, CS_ROBOT_STATUS_FAILSAFE
-from station.missions import EXAMPLES_DIR, Mission, load_mission
+from station.cluster_n import regulated_indices, regulated_names
+from station.constants import STATUS_ARMED, STATUS_FAILSAFE
+from station.missions import EXAMPLES_DIR, Mission, MissionError, load_mission
 from station.pilot import PilotSource
 from station.runtime import RuntimeStatus, StationRuntime
 from station.viz.console import ConsoleServer, describe
@@ -36,35 +37,40 @@ from station.viz.station_view import StationView, station_scene
 
 __all__ = ["StationOperator", "mission_choices"]
 
-REGULATED_IDX = (0, 1, 2, 6, 7, 8)
 EVENTS_SHOWN = 12
 MAX_COMMANDS_PER_CYCLE = 50
 
 
-def mission_choices(running: Mission, running_path: Path) -> dict[str, Path]:
-    """The missions the console offers: the running one first, then the examples (station/missions/)."""
-    choices = {running.name: running_path}
+def mission_choices(running: Mission, running_path: Path) -> dict[str, Mission]:
+    """The missions the console offers: the running one first, then the examples (station/missions/) for as many
+    robots as the running one flies."""
+    choices = {running.name: running}
     for path in sorted(EXAMPLES_DIR.glob("*.toml")):
         if path.resolve() == running_path.resolve():
             continue
+        try:
+            mission = load_mission(path)
+        except MissionError:
+            continue  # an example the user broke is not offered
+        if mission.robot_count != running.robot_count:
+            continue
         name = path.stem if path.stem not in choices else f"{path.stem} ({path.name})"
-        choices[name] = path
+        choices[name] = mission
     return choices
 
 
 class StationOperator:
     """See the module docstring. ``new_runtime(mission)`` builds a fresh StationRuntime on the same link (after an
-    e-stop); ``missions`` maps names to mission files (loaded and validated here, once)."""
+    e-stop); ``missions`` maps names to the missions the console offers (mission_choices)."""
 
     def __init__(self, runtime: StationRuntime, *, new_runtime: Callable[[Mission], StationRuntime],
-                 missions: dict[str, Path], sink: VizSink | None, log: Callable[[str], None],
+                 missions: dict[str, Mission], sink: VizSink | None, log: Callable[[str], None],
                  time_offset_s: float = 0.0) -> None:
         self.runtime = runtime
         self._new_runtime = new_runtime
         self._log = log
-        self.missions: dict[str, Mission] = {}
-        for name, path in missions.items():
-            self.missions[name] = runtime.mission if not self.missions else load_mission(path)
+        self.missions = dict(missions)
+        self._error_names = regulated_names(runtime.mission.robot_count)
         self.sink = sink
         self._rearm = False
         self.view = StationView(sink, runtime, time_offset_s=time_offset_s) if sink is not None else None
@@ -109,13 +115,14 @@ class StationOperator:
         rates = self._robot_rates(status)
         robots = [{"id": r.robot_id, "x": r.pose[0] if r.pose else None, "y": r.pose[1] if r.pose else None,
                    "th": r.pose[2] if r.pose else None, "alive": r.alive, "age_s": r.age_s,
-                   "armed": bool(r.status_flags & CS_ROBOT_STATUS_ARMED),
-                   "failsafe": bool(r.status_flags & CS_ROBOT_STATUS_FAILSAFE), "arm_state": r.arm_state,
-                   "rate_hz": rates[k], "rejected": sum(r.rx_rejected.values())} for k, r in enumerate(status.robots)]
+                   "armed": bool(r.status_flags & STATUS_ARMED),
+                   "failsafe": bool(r.status_flags & STATUS_FAILSAFE), "arm_state": r.arm_state,
+                   "rate_hz": rates[k], "rejected": sum(r.drops.values()), "reboots": r.reboots}
+                  for k, r in enumerate(status.robots)]
         names = [n for n, m in self.missions.items() if m is runtime.mission or m.name == runtime.mission.name]
         return {**frame_state(frame), "phase": status.phase, "fault": status.fault, "robots": robots,
                 "tracking_error_m": status.tracking_error_m,
-                "errors": dict(zip(("xc", "yc", "thc", "p", "q", "beta"), status.errors, strict=True)),
+                "errors": dict(zip(self._error_names, status.errors, strict=True)),
                 "missions": list(self.missions), "mission": names[0] if names else runtime.mission.name,
                 "estopped": self.estopped, "source": "pilot" if self._pilot is not None else "mission",
                 "pilot_axes": list(self._pilot.axes) if self._pilot is not None else None,
@@ -191,9 +198,10 @@ class StationOperator:
             step = runtime.last_step
             if step is None:
                 return
-            start = [float(step.desired_c[k]) for k in REGULATED_IDX]
+            regulated = regulated_indices(runtime.mission.robot_count)
+            start = [float(step.desired_c[k]) for k in regulated]
             if not all(math.isfinite(v) for v in start):
-                start = [float(step.measured_c[k]) for k in REGULATED_IDX]
+                start = [float(step.measured_c[k]) for k in regulated]
             if not all(math.isfinite(v) for v in start):
                 return
             self._pilot = PilotSource(runtime.mission, start, t_s)

@@ -8,8 +8,8 @@ WebSocket server. Every channel logged on the context reaches every sink opened 
     viz.close()                                  # finishes the MCAP file, stops the server
 
 The messages are built and encoded in the sink's PublishWorker thread, off the run's loop.
-Addresses: ``parse_bind("127.0.0.1:8765")``; a non-loopback address is allowed but warned about, since neither the
-Foxglove protocol nor this server authenticates anyone.
+Addresses come parsed (station.validation.host_port); a non-loopback address is allowed but warned about, since the
+Foxglove protocol authenticates no one.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from pathlib import Path
 import foxglove
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
-__all__ = ["BindError", "PublishWorker", "VizSink", "is_loopback", "parse_bind", "warn_if_exposed"]
+__all__ = ["BindError", "PublishWorker", "VizSink", "is_loopback", "url_host", "warn_if_exposed"]
 
 MCAP_CHUNK_BYTES = 1 << 20
 
@@ -34,20 +34,9 @@ class BindError(ValueError):
     """A HOST:PORT that cannot be used; str() is one line."""
 
 
-def parse_bind(text: str, option: str) -> tuple[str, int]:
-    """HOST:PORT (or [IPv6]:PORT) -> (host, port), port 0..65535 (0: any free port). Raises BindError."""
-    host, sep, port_text = text.rpartition(":")
-    if not sep or not host:
-        raise BindError(f"{option} {text}: expected HOST:PORT, e.g. 127.0.0.1:8080")
-    if host.startswith("[") and host.endswith("]"):
-        host = host[1:-1]
-    try:
-        port = int(port_text)
-    except ValueError:
-        raise BindError(f"{option} {text}: the port must be a number, got {port_text!r}") from None
-    if not 0 <= port <= 65535:
-        raise BindError(f"{option} {text}: the port must be in 0..65535, got {port}")
-    return host, port
+def url_host(host: str) -> str:
+    """``host`` as it goes into a URL (an IPv6 address in brackets)."""
+    return f"[{host}]" if ":" in host else host
 
 
 def is_loopback(host: str) -> bool:

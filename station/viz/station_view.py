@@ -15,7 +15,6 @@ The signing key never enters any of it: the view reads the runtime's status, mis
 from __future__ import annotations
 
 import functools
-import json
 import math
 from dataclasses import fields
 from typing import Any
@@ -23,8 +22,11 @@ from typing import Any
 import numpy as np
 from foxglove.messages import LogLevel
 
-from station.cluster import inverse
+from station.cluster import SingularConfigurationError
+from station.cluster_n import regulated_names
+from station.constants import ROBOT, STATUS_FAILSAFE
 from station.cycle import StepResult
+from station.formation import Formation, positions
 from station.missions import Mission, ObstacleSpec
 from station.runtime import RuntimeStatus, StationRuntime
 from station.viz.channels import (
@@ -39,19 +41,22 @@ from station.viz.channels import (
 from station.viz.scene import Disc, SceneBuilder, SceneFrame, TrailRecorder
 from station.viz.sinks import VizSink
 
-__all__ = ["ERROR_NAMES", "StationView", "desired_positions", "station_scene"]
-
-ERROR_NAMES = ("xc", "yc", "thc", "p", "q", "beta")
-ROBOT_BODY_RADIUS_M = 0.25  # drawn body of a robot (the firmware's CS_ROBOT_BODY_RADIUS_M)
+__all__ = ["StationView", "desired_positions", "station_scene"]
 
 
-def desired_positions(desired_c: np.ndarray, signed_beta: bool) -> tuple[tuple[float, float], ...] | None:
-    """The robot positions of a desired cluster C (None when C is not finite or singular)."""
-    try:
-        r = inverse(np.asarray(desired_c, dtype=float), signed_beta=signed_beta)
-    except ValueError:
+def desired_positions(desired_c: np.ndarray, robot_count: int) -> tuple[tuple[float, float], ...] | None:
+    """The robot positions of a desired cluster C (3N: xc, yc, thc, phi.., p2..pN, beta3..betaN), from its
+    formation (station.formation.positions) placed at (xc, yc) and turned to thc; None when C is not finite or
+    the shape is singular."""
+    n = robot_count
+    c = np.asarray(desired_c, dtype=float)
+    if c.size != 3 * n or not np.all(np.isfinite(c)):
         return None
-    return tuple((float(r[k]), float(r[k + 1])) for k in range(0, len(r), 3))
+    try:
+        xy = positions(Formation(tuple(c[3 + n:2 + 2 * n].tolist()), tuple(c[2 + 2 * n:].tolist())), float(c[2]))
+    except (SingularConfigurationError, ValueError):
+        return None
+    return tuple((float(c[0] + x), float(c[1] + y)) for x, y in xy.tolist())
 
 
 @functools.lru_cache(maxsize=8)
@@ -71,16 +76,16 @@ def station_scene(mission: Mission, step: StepResult | None, status: RuntimeStat
         m = step.measured_c
         if all(math.isfinite(v) for v in m[:3]):
             cluster = (float(m[0]), float(m[1]), float(m[2]))
-        desired = desired_positions(step.desired_c, mission.signed_beta)
-    alerts = tuple(not r.alive or bool(r.status_flags & 1) for r in status.robots)
+        desired = desired_positions(step.desired_c, mission.robot_count)
+    alerts = tuple(not r.alive or bool(r.status_flags & STATUS_FAILSAFE) for r in status.robots)
     return SceneFrame(t_s=status.t_s, robots=tuple(r.pose for r in status.robots), alerts=alerts, target=target,
-                      obstacles=obstacles, cluster=cluster, desired=desired, body_radius_m=ROBOT_BODY_RADIUS_M)
+                      obstacles=obstacles, cluster=cluster, desired=desired, body_radius_m=ROBOT.body_radius_m)
 
 
-def _status_schema() -> dict[str, Any]:
+def _status_schema(error_names: tuple[str, ...]) -> dict[str, Any]:
     return {"t_s": NUMBER, "cycle": {"type": "integer"}, "phase": {"type": "string"},
             "fault": {"type": ["string", "null"]}, "tracking_error_m": NUMBER,
-            "errors": {"type": "object", "properties": {k: NUMBER for k in ERROR_NAMES}}, "scale": NUMBER,
+            "errors": {"type": "object", "properties": {k: NUMBER for k in error_names}}, "scale": NUMBER,
             "target_valid": {"type": "boolean"}, "target_x_m": NUMBER, "target_y_m": NUMBER,
             "source": {"type": "string"}}
 
@@ -98,7 +103,8 @@ class StationView:
         self.time_offset_s = time_offset_s
         self.source = "mission"
         self.channels = ViewChannels(context, "/station")
-        self.status_channel = self.channels.json_channel("status", _status_schema())
+        self._error_names = regulated_names(runtime.mission.robot_count)
+        self.status_channel = self.channels.json_channel("status", _status_schema(self._error_names))
         self.robots_channel = self.channels.json_channel("robots", {"t_s": NUMBER, "robots": {"type": "array"}})
         self.link_channel = self.channels.json_channel("link", {"t_s": NUMBER, "counters": {"type": "object"}})
         self._count = len(runtime.robot_ids)
@@ -134,7 +140,7 @@ class StationView:
     def _publish(self, status: RuntimeStatus, step: StepResult | None, mission: Mission, source: str) -> None:
         t_ns = self.t_ns(status.t_s)
         if self.status_channel.has_sinks():
-            self.status_channel.log(self._status_line(status, source), log_time=t_ns)
+            self.status_channel.base.log(self._status_line(status, source), t_ns)
         self._events(status)
         if status.t_s >= self._next_scene_s:
             self._next_scene_s = status.t_s + self._scene_period_s - 1e-6  # a cycle's float rounding
@@ -150,14 +156,11 @@ class StationView:
 
     # -- parts ---------------------------------------------------------------------------------------------------
     def _status_line(self, s: RuntimeStatus, source: str) -> bytes:
-        e = s.errors
-        err = s.tracking_error_m
-        return json.dumps({
-            "t_s": s.t_s, "cycle": s.cycles, "phase": s.phase, "fault": s.fault,
-            "tracking_error_m": err if math.isfinite(err) else None,
-            "errors": {"xc": e[0], "yc": e[1], "thc": e[2], "p": e[3], "q": e[4], "beta": e[5]}, "scale": s.scale,
+        return dumps({
+            "t_s": s.t_s, "cycle": s.cycles, "phase": s.phase, "fault": s.fault, "tracking_error_m": s.tracking_error_m,
+            "errors": dict(zip(self._error_names, s.errors, strict=True)), "scale": s.scale,
             "target_valid": s.target_valid, "target_x_m": s.target_position[0], "target_y_m": s.target_position[1],
-            "source": source}, separators=(",", ":")).encode()
+            "source": source})
 
     def _events(self, status: RuntimeStatus) -> None:
         if status.phase != self._phase:
@@ -208,7 +211,8 @@ class StationView:
                 "x_m": r.pose[0] if r.pose else None, "y_m": r.pose[1] if r.pose else None,
                 "heading_rad": r.pose[2] if r.pose else None, "status_flags": r.status_flags,
                 "arm_state": r.arm_state, "states_received": r.states_received, "rate_hz": rate,
-                "invalid_states": r.invalid_states, "cmd_seq": r.cmd_seq, "rx_rejected": dict(r.rx_rejected),
+                "invalid_states": r.invalid_states, "cmd_seq": r.cmd_seq, "reboots": r.reboots,
+                "rx_rejected": dict(r.rx_rejected), "drops": r.drops, "rejected": sum(r.drops.values()),
             }
             for bit, name in self._flags.items():
                 entry[name] = bool(r.status_flags & bit)
@@ -216,6 +220,7 @@ class StationView:
         counters = {f.name: getattr(status.link, f.name) for f in fields(status.link)}
         rx, tx = status.link.rx_accepted, status.link.sent_packets
         link = {"counters": counters, "rejected": status.link_rejected, "overruns": status.overruns,
+                "fixes_used": status.fixes_used, "fixes_rejected": dict(status.fixes_rejected),
                 "rx_rate_hz": (rx - prev[2]) / dt if prev is not None and dt > 0 else None,
                 "tx_rate_hz": (tx - prev[3]) / dt if prev is not None and dt > 0 else None}
         self._prev_health = (status.t_s, received, rx, tx)

@@ -1,13 +1,14 @@
 """Play the station and the HIL against the real build/host/robot binary (its sanitized build).
 
 The station side is station.link.codec (signed MAVLink 2 with the test's key); the HIL side speaks the lockstep
-of lockstep.md: CS_HIL_SENSORS with the radio total, then CS_HIL_ACTUATORS back, then exactly the radio bytes the
+of docs/lockstep.md: CS_HIL_SENSORS with the radio total, then CS_HIL_ACTUATORS back, then exactly the radio bytes the
 robot says it wrote. Every wait is bounded; every robot started is ended by its PID.
 """
 
 from __future__ import annotations
 
 import contextlib
+import math
 import re
 import socket
 import subprocess
@@ -17,6 +18,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from station.constants import (
+    CONTROL_PERIOD_S,
+    CONTROL_PERIOD_US,
+    POSITIONING_SYSTEM_ID,
+    STATION_COMPONENT_ID,
+    STATION_SYSTEM_ID,
+)
+from station.constants import ROBOT as MODEL
 from station.link.codec import Encoder, Parser, Verifier, dialect
 from station.link.keys import create_key_file
 from tests.firmware.qemu_support import read_exactly, stop_process
@@ -27,12 +36,13 @@ PARAMS_C = REPO / "firmware" / "core" / "params.c"
 BUILD_TIMEOUT_S = 300.0
 IO_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 5.0  # for waits of the tests themselves
-STEP_US = 10_000
-HIL_SYSID = 250
-STATION_SYSID = 255
-STATION_COMPID = 190
-COUNTS_PER_RADPS_STEP = 19150.0 / (2 * 3.141592653589793) * 0.01  # encoder counts per (rad/s * 10 ms)
-MAX_WHEEL_RADPS = 12.0
+STEP_US = CONTROL_PERIOD_US
+HIL_SYSID = POSITIONING_SYSTEM_ID
+STATION_SYSID = STATION_SYSTEM_ID
+STATION_COMPID = STATION_COMPONENT_ID
+# encoder counts per (rad/s * one step)
+COUNTS_PER_RADPS_STEP = MODEL.encoder_counts_per_wheel_rev / (2 * math.pi) * CONTROL_PERIOD_S
+MAX_WHEEL_RADPS = MODEL.max_wheel_speed_radps
 
 
 def build_robot() -> None:
@@ -108,7 +118,8 @@ def robot(tmp_path: Path, robot_id: int, key_file: Path | None, hil: bool,
 
 
 class Station:
-    """The station's end of the radio: signed (or unsigned, or wrongly signed) packets out, verified packets in."""
+    """The station's end of the radio: signed (or unsigned, or wrongly signed) packets out, verified packets in.
+    It remembers each robot's boot nonce from its CS_LINK_STATUS (boot_nonces) to open its session."""
 
     def __init__(self, key: bytes, sock: socket.socket) -> None:
         self.dialect = dialect()
@@ -116,11 +127,12 @@ class Station:
         self.signed = Encoder(STATION_SYSID, STATION_COMPID, key=key, clock_10us=self._clock)
         self.unsigned = Encoder(STATION_SYSID, STATION_COMPID, key=None)
         self.wrong = Encoder(STATION_SYSID, STATION_COMPID, key=bytes(32), clock_10us=self._clock)
-        self.parser = Parser()
         self.verifier = Verifier(key)
+        self.parser = Parser(self.verifier.key_for)
         self.sock = sock
         self.sent_bytes = 0
         self.last_packet = b""
+        self.boot_nonces: dict[int, int] = {}
 
     def _clock(self) -> int:
         self._ts += 1000
@@ -138,7 +150,17 @@ class Station:
         self.sent_bytes += len(data)
 
     def decode(self, data: bytes) -> list[Any]:
-        return [m for m in self.parser.feed(data) if self.verifier.accept(m)]
+        msgs = [m for m in self.parser.feed(data) if self.verifier.accept(m)]
+        for m in msgs:
+            if m.get_type() == "CS_LINK_STATUS":
+                self.boot_nonces[m.get_srcSystem()] = int(m.boot_nonce)
+        return msgs
+
+    def open_session(self, robot_id: int, station_time_us: int = 0, arm: bool = True) -> bytes:
+        """Sends the CS_SESSION_OPEN that quotes the robot's boot nonce (heard from its CS_LINK_STATUS)."""
+        assert robot_id in self.boot_nonces, "the robot's CS_LINK_STATUS has not been heard"
+        return self.send(self.dialect.MAVLink_cs_session_open_message(station_time_us, self.boot_nonces[robot_id],
+                                                                      robot_id, int(arm)))
 
     def receive_until(self, predicate, timeout_s: float = IO_TIMEOUT_S) -> list[Any]:
         """Reads the radio (wall-clock mode) until predicate(messages so far) holds or the timeout passes."""

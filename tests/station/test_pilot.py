@@ -1,6 +1,7 @@
 """Cluster-space piloting (station.pilot.PilotSource as the trajectory's reference) against ideal kinematic robots:
 the centroid goes the commanded way at the mission's speed limit, the formation turns, grows and skews, never past
-its bounds, and a stale command stops the cluster (dead man's switch). The mission's reference comes back after."""
+its bounds, and a stale command stops the cluster (dead man's switch). The mission's reference comes back after.
+Clusters of 2, 4 and 12 robots are piloted the same way."""
 
 from __future__ import annotations
 
@@ -10,7 +11,9 @@ import numpy as np
 import pytest
 
 from station.cluster import forward, inverse
+from station.cluster_n import regulated_indices
 from station.cycle import ClusterStation
+from station.formation import closest_pair
 from station.missions import EXAMPLES_DIR, load_mission
 from station.pilot import PilotSource, shape_bounds
 
@@ -111,3 +114,31 @@ def test_bad_commands_are_refused() -> None:
             pilot.command(0.0, axes)  # type: ignore[arg-type]
     pilot.command(0.0, (5.0, -5.0, 0, 0, 0))
     assert pilot.axes[:2] == (1.0, -1.0)
+
+
+@pytest.mark.parametrize("name", ["escort_2", "escort_4", "escort_12"])
+def test_a_cluster_of_n_robots_is_piloted_and_keeps_its_spacing(name: str) -> None:
+    mission = load_mission(EXAMPLES_DIR / f"{name}.toml")
+    n = mission.robot_count
+    regulated = regulated_indices(n)
+    f = mission.formation
+    poses = inverse(np.array([0.0, 0.0, mission.thc_rad, *([0.0] * n), *f.values])).reshape(n, 3)
+    station = ClusterStation(mission)
+    poses, t, _ = _fly(station, poses, 0.0, 2.0)
+    res = station.step(t, poses, (0.0, 0.0))
+    pilot = PilotSource(mission, [res.desired_c[k] for k in regulated], t)
+    station.set_reference(pilot)
+    before = forward(poses.reshape(-1))
+    poses, t, speeds = _fly(station, poses, t + DT_S, 8.0, pilot, (0, 1, 0, 0, 0))
+    assert forward(poses.reshape(-1))[1] - before[1] > 1.5
+    assert max(speeds) <= mission.trajectory.centroid_speed_mps + 1e-9
+    bounds = shape_bounds(mission)
+    for axes in ((0, 0, 0, 1, 1), (0, 0, 0, -1, -1)):  # as large and as small, as wide and as narrow as allowed
+        poses, t, _ = _fly(station, poses, t, 30.0, pilot, axes)
+        c = forward(poses.reshape(-1))
+        sides = c[3 + n:2 + 2 * n]
+        grew = max(sides) / max(f.sides_m)
+        assert grew > 1.3 if axes[3] > 0 else grew < 0.9, grew
+        assert bounds.side_min_m - 0.05 <= min(sides) and max(sides) <= bounds.side_max_m + 0.05, sides
+        assert closest_pair(poses[:, 0:2])[0] >= bounds.spacing_m - 0.05
+        assert all(abs(b) <= bounds.beta_max_rad + 0.05 for b in c[2 + 2 * n:])

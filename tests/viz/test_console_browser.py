@@ -3,7 +3,11 @@ chromium-driver, against `python -m hil serve` (the real firmware, paced to the 
 started `python -m station --console ...`. The HIL's ground truth comes from hil serve's own console stream (view
 only), read here with aiohttp: the page shows every robot moving; a control without the token changes nothing;
 piloting keys move the true centroid the commanded way; e-stop stops every robot within 0.5 s of the click.
-The console traffic, the station's MCAP and hil serve's run.mcap never carry the signing key."""
+The console traffic, the station's MCAP and hil serve's run.mcap never carry the signing key.
+
+Made for a loaded machine: the only time bound checked is the e-stop's 0.5 s, on the ground truth's simulated time
+(the click is placed on it through the wall-clock time the HIL reports with each state); every other wait is for
+a condition, bounded by a generous WAIT_S, and says what it waited for when it gives up."""
 
 from __future__ import annotations
 
@@ -27,8 +31,10 @@ import aiohttp
 import pytest
 from mcap.reader import make_reader
 
-from hil.firmware import HOST_BINARY
-from hil.scenario import load_scenario
+from hil.run.firmware import HOST_BINARY
+from hil.run.scenario import load_scenario
+
+pytestmark = pytest.mark.slow  # real firmware runs: left out of make test-fast
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIO = REPO / "hil/scenarios/faults/nominal.toml"  # the escort, starting in formation: short transient
@@ -36,9 +42,12 @@ CHROMIUM, CHROMEDRIVER = Path("/usr/bin/chromium"), Path("/usr/bin/chromedriver"
 CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update", "--disable-sync",
                   "--window-size=1320,820")
-STARTUP_TIMEOUT_S = 60.0
+STARTUP_TIMEOUT_S = 120.0
+WAIT_S = 90.0  # any wait for a condition: generous, for a machine shared with other test runs
+RUN_S = 1800  # hil serve's and the station's duration: the fixture ends both long before
 ESTOP_WITHIN_S = 0.5
 STOPPED_MPS = 0.02  # a robot slower than this counts as stopped (moving robots here go 0.1-0.4 m/s)
+MIN_SPAN_S = 0.05  # two ground-truth states at least this far apart in simulated time give a speed
 
 
 def _end(proc: subprocess.Popen[bytes], how: int) -> None:
@@ -106,13 +115,27 @@ class Watcher:
         assert self.states, f"no state from {self.url}"
         return self.states[-1][1]
 
-    def wait(self, predicate: Any, timeout_s: float, what: str) -> dict[str, Any]:
+    def wait(self, predicate: Any, what: str, timeout_s: float = WAIT_S) -> dict[str, Any]:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if self.states and predicate(self.states[-1][1]):
                 return self.states[-1][1]
             time.sleep(0.1)
-        raise AssertionError(f"timed out waiting for {what}; last state: {self.states[-1][1] if self.states else None}")
+        last = self.states[-1][1] if self.states else None
+        raise AssertionError(f"{self.url}: waited {timeout_s:g} s for {what}; last state: {last}")
+
+    def after(self, t_s: float, what: str) -> dict[str, Any]:
+        """The first state at or after simulated time t_s (waiting for it)."""
+        self.wait(lambda s: s["t_s"] >= t_s, what)
+        return next(s for _, s in self.states if s["t_s"] >= t_s)
+
+    def samples(self) -> list[dict[str, Any]]:
+        """Every state once, in simulated time order (a console repeats its latest state when the run lags)."""
+        out: list[dict[str, Any]] = []
+        for _, s in self.states:
+            if not out or s["t_s"] >= out[-1]["t_s"] + MIN_SPAN_S:
+                out.append(s)
+        return out
 
     def close(self) -> None:
         self._stop.set()
@@ -143,8 +166,27 @@ def _centroid(state: dict[str, Any]) -> tuple[float, float]:
 
 def _speeds(a: dict[str, Any], b: dict[str, Any]) -> list[float]:
     dt = b["t_s"] - a["t_s"]
+    assert dt >= MIN_SPAN_S, (a["t_s"], b["t_s"])
     return [math.hypot(rb["x"] - ra["x"], rb["y"] - ra["y"]) / dt for ra, rb in zip(a["robots"], b["robots"],
                                                                                      strict=True)]
+
+
+def _recent_speeds(truth: Watcher, span_s: float) -> list[float]:
+    """Each robot's mean speed over the last span_s of simulated time the ground truth has shown."""
+    end = truth.latest()
+    start = truth.after(end["t_s"] - span_s, "an earlier state")
+    return _speeds(start, end)
+
+
+def _sim_time_at(truth: Watcher, wall_s: float) -> float:
+    """The ground truth's simulated time at Unix time wall_s, interpolated between the states the HIL stamped
+    with the wall-clock time of their tick (hil serve runs on the wall clock, lagging it under load)."""
+    stamped = [s for _, s in truth.states if s.get("wall_time_s") is not None]
+    before = [s for s in stamped if s["wall_time_s"] <= wall_s]
+    later = [s for s in stamped if s["wall_time_s"] > wall_s]
+    assert before and later, "no ground-truth states around the click"
+    a, b = before[-1], later[0]
+    return a["t_s"] + (wall_s - a["wall_time_s"]) * (b["t_s"] - a["t_s"]) / (b["wall_time_s"] - a["wall_time_s"])
 
 
 @pytest.fixture(scope="module")
@@ -161,7 +203,7 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]
     token_file.write_text("browser-test-token-0123456789\n")
     token_file.chmod(0o600)
     serve = subprocess.Popen(
-        [sys.executable, "-m", "hil", "serve", str(SCENARIO), "--duration", "150", "--workdir", str(tmp / "work"),
+        [sys.executable, "-m", "hil", "serve", str(SCENARIO), "--duration", str(RUN_S), "--workdir", str(tmp / "work"),
          "--out", str(tmp / "serve-out"), "--console", "127.0.0.1:0"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, bufsize=0)
     station = driver = truth = station_watch = None
@@ -169,10 +211,10 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]
     station_lines: list[str] = []
     try:
         command = _lines_until(serve, "start the station with: python -m station", STARTUP_TIMEOUT_S, serve_lines)
-        truth_url = _lines_until(serve, "console (view only):", 5.0, serve_lines).split("view only): ")[1].split()[0]
+        truth_url = _lines_until(serve, "console (view only):", WAIT_S, serve_lines).split("view only): ")[1].split()[0]
         station = subprocess.Popen(
             [sys.executable, "-m", "station", *command.split("python -m station", 1)[1].split(), "--quiet",
-             "--duration", "120", "--console", "127.0.0.1:0", "--console-token-file", str(token_file),
+             "--duration", str(RUN_S), "--console", "127.0.0.1:0", "--console-token-file", str(token_file),
              "--foxglove", "127.0.0.1:0",
              "--log", str(tmp / "station-logs")],
             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, bufsize=0)
@@ -188,7 +230,7 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]
         for flag in (*CHROMIUM_FLAGS, f"--user-data-dir={tmp / 'chromium-profile'}"):
             options.add_argument(flag)
         driver = webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=options)
-        driver.set_page_load_timeout(30)
+        driver.set_page_load_timeout(WAIT_S)
         yield {"driver": driver, "console_url": console_url, "base_url": base_url, "truth": truth,
                "station_watch": station_watch, "token": token_file.read_text().strip(), "tmp": tmp,
                "serve": serve, "station": station, "station_lines": station_lines, "foxglove_url": foxglove_url,
@@ -209,33 +251,33 @@ def _page_state(driver: Any) -> dict[str, Any] | None:
     return driver.execute_script("return page.state;")
 
 
-def _wait_page(driver: Any, script: str, timeout_s: float, what: str) -> Any:
+def _wait_page(driver: Any, script: str, what: str, timeout_s: float = WAIT_S) -> Any:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         value = driver.execute_script(script)
         if value:
             return value
         time.sleep(0.1)
-    raise AssertionError(f"timed out waiting in the page for {what}")
+    raise AssertionError(f"waited {timeout_s:g} s in the page for {what}; its state: {_page_state(driver)}")
 
 
 def test_page_shows_every_robot_moving(system) -> None:
     driver, n = system["driver"], system["robots"]
     driver.get(system["console_url"])
-    _wait_page(driver, "return page.state && page.state.phase === 'tracking' && page.authorized;", 60.0,
-               "the mission tracking and the controls unlocked")
+    _wait_page(driver, "return page.state && page.state.phase === 'tracking' && page.authorized;",
+               "the mission tracking and the controls unlocked", STARTUP_TIMEOUT_S)
     assert "#token" not in driver.current_url  # the page takes the token out of the address bar
     first = _page_state(driver)
     canvas_before = driver.execute_script("return document.getElementById('map').toDataURL();")
-    time.sleep(4.0)
+    _wait_page(driver, f"return page.state.t_s >= {first['t_s'] + 4.0};", "4 s more of the mission on the page")
     later = _page_state(driver)
     canvas_after = driver.execute_script("return document.getElementById('map').toDataURL();")
     assert len(first["robots"]) == len(later["robots"]) == n
     assert len(driver.find_elements("css selector", "#robots tbody tr")) == n
     moved = [math.hypot(b["x"] - a["x"], b["y"] - a["y"]) for a, b in zip(first["robots"], later["robots"],
                                                                          strict=True)]
-    # The target drives east at 0.05 m/s, the cluster with it: about 0.2 m in 4 s.
-    assert later["t_s"] - first["t_s"] > 3.0 and all(d > 0.1 for d in moved), (first["t_s"], later["t_s"], moved)
+    # The target drives east at 0.05 m/s, the cluster with it: about 0.2 m in 4 s (of the station's time).
+    assert all(d > 0.1 for d in moved), (first["t_s"], later["t_s"], moved)
     assert canvas_before != canvas_after
     assert driver.find_element("id", "estop").is_enabled()
     driver.save_screenshot(str(system["tmp"] / "console.png"))
@@ -258,11 +300,11 @@ def test_a_control_without_the_token_changes_nothing(system) -> None:
     second.switch_to.new_window("tab")  # a fresh tab: no opener, so none of the operator tab's session storage
     second.get(base)
     try:
-        _wait_page(second, "return page.state !== null;", 20.0, "the view-only page's first state")
+        _wait_page(second, "return page.state !== null;", "the view-only page's first state")
         assert not second.find_element("id", "estop").is_enabled()
         second.execute_script("page.token = 'forged'; control('estop'); control('pause');")
-        time.sleep(1.0)
-        assert "refused" in second.find_element("id", "result").text
+        _wait_page(second, "return document.getElementById('result').textContent.includes('refused');",
+                   "the forged controls' answer")
     finally:
         second.close()
         second.switch_to.window(operator_tab)
@@ -270,12 +312,11 @@ def test_a_control_without_the_token_changes_nothing(system) -> None:
     status, _ = asyncio.run(_send_control(ws_url, {"type": "control", "command": "estop",
                                                    "token": system["token"]}, "http://evil.example"))
     assert status == 403
-    time.sleep(1.0)
-    after = watch.latest()
+    after = watch.after(before["t_s"] + 1.0, "the station's next second")
     assert not after["estopped"] and after["phase"] == before["phase"] == "tracking"
-    a, b = truth.states[-11][1], truth.states[-1][1]
-    assert all(0.02 < s < 1.0 for s in _speeds(a, b))  # the robots kept driving
-    assert all(r["armed"] for r in b["robots"])
+    truth.after(truth.latest()["t_s"] + 1.0, "a second more of the ground truth")
+    assert all(0.02 < s < 1.0 for s in _recent_speeds(truth, 1.0))  # the robots kept driving
+    assert all(r["armed"] for r in truth.latest()["robots"])
 
 
 def test_foxglove_live_server_sends_every_channel_with_foxglove_schemas(system) -> None:
@@ -283,26 +324,36 @@ def test_foxglove_live_server_sends_every_channel_with_foxglove_schemas(system) 
 
     probe = FoxgloveProbe(system["foxglove_url"]).start()
     try:
-        time.sleep(2.0)
+        deadline = time.monotonic() + WAIT_S
+        while time.monotonic() < deadline and not (probe.counts["/station/scene"] >= 10
+                                                   and probe.counts["/station/status"] >= 20):
+            time.sleep(0.1)
     finally:
         probe.stop()
     assert probe.error is None
     assert probe.schemas["/station/scene"] == "foxglove.SceneUpdate"
     assert probe.schemas["/station/tf"] == "foxglove.FrameTransform"
-    assert probe.counts["/station/scene"] >= 10 and probe.counts["/station/status"] >= 20  # 10 Hz and 20 Hz
-    status = json.loads(probe.last["/station/status"][1])
-    assert status["phase"] == "tracking" and abs(probe.last["/station/status"][0] / 1e9 - time.time()) < 5.0
+    assert probe.counts["/station/scene"] >= 10 and probe.counts["/station/status"] >= 20, dict(probe.counts)
+    scene, status = probe.counts["/station/scene"], probe.counts["/station/status"]
+    assert 1.5 <= status / scene <= 2.5, (status, scene)  # the status every cycle (20 Hz), the scene at 10 Hz
+    status_doc = json.loads(probe.last["/station/status"][1])
+    # Stamped with Unix time (not the station's own clock, which starts at 0): within minutes of now.
+    assert status_doc["phase"] == "tracking" and abs(probe.last["/station/status"][0] / 1e9 - time.time()) < 600
 
 
-def _hold_key(driver: Any, key: str, seconds: float, truth: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+def _hold_key(driver: Any, key: str, truth: Watcher, distance_m: float) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Hold ``key`` until the true centroid has moved distance_m; the ground truth before and after."""
     from selenium.webdriver.common.action_chains import ActionChains
 
     start = truth.latest()
+    x0, y0 = _centroid(start)
     ActionChains(driver).key_down(key).perform()
-    time.sleep(seconds)
-    ActionChains(driver).key_up(key).perform()
-    time.sleep(1.0)
-    return start, truth.latest()
+    try:
+        end = truth.wait(lambda s: math.dist(_centroid(s), (x0, y0)) >= distance_m,
+                         f"the centroid to move {distance_m} m while {key!r} is held")
+    finally:
+        ActionChains(driver).key_up(key).perform()
+    return start, end
 
 
 def test_piloting_keys_move_the_centroid_in_the_commanded_direction(system) -> None:
@@ -310,11 +361,11 @@ def test_piloting_keys_move_the_centroid_in_the_commanded_direction(system) -> N
 
     driver, truth, watch = system["driver"], system["truth"], system["station_watch"]
     driver.find_element("id", "pilot").click()
-    watch.wait(lambda s: s["source"] == "pilot", 5.0, "the station to take the pilot's reference")
-    start, end = _hold_key(driver, Keys.ARROW_UP, 4.0, truth)  # north
+    watch.wait(lambda s: s["source"] == "pilot", "the station to take the pilot's reference")
+    start, end = _hold_key(driver, Keys.ARROW_UP, truth, 0.5)  # north
     (x0, y0), (x1, y1) = _centroid(start), _centroid(end)
     assert y1 - y0 > 0.4 and abs(x1 - x0) < 0.5 * (y1 - y0), ((x0, y0), (x1, y1))
-    start, end = _hold_key(driver, Keys.ARROW_LEFT, 4.0, truth)  # west
+    start, end = _hold_key(driver, Keys.ARROW_LEFT, truth, 0.5)  # west
     (x0, y0), (x1, y1) = _centroid(start), _centroid(end)
     assert x0 - x1 > 0.4 and abs(y1 - y0) < 0.5 * (x0 - x1), ((x0, y0), (x1, y1))
     assert end["robots"] and all(r["armed"] and not r["failsafe"] for r in end["robots"])
@@ -326,26 +377,28 @@ def test_estop_stops_every_robot_within_half_a_second_of_the_click(system) -> No
 
     driver, truth, watch = system["driver"], system["truth"], system["station_watch"]
     ActionChains(driver).key_down(Keys.ARROW_RIGHT).perform()  # piloting east: the robots are moving
-    time.sleep(3.0)
-    moving = _speeds(truth.states[-6][1], truth.states[-1][1])
-    assert max(moving) > 0.1, moving
-    button = driver.find_element("id", "estop")
-    click_wall = time.monotonic()
-    button.click()
-    time.sleep(2.5)
-    ActionChains(driver).key_up(Keys.ARROW_RIGHT).perform()
-    # hil serve runs on the wall clock: simulated time = arrival - (latency >= 0) - offset. The smallest
-    # arrival - t_s over the samples bounds the offset from above, so click_sim is at or before the real click.
-    offset = min(arrived - s["t_s"] for arrived, s in truth.states)
-    click_sim = click_wall - offset
-    after = [s for _, s in truth.states if s["t_s"] >= click_sim + ESTOP_WITHIN_S]
+    try:
+        x0 = _centroid(truth.latest())[0]
+        truth.wait(lambda s: _centroid(s)[0] > x0 + 0.3, "the cluster to drive east")
+        moving = _recent_speeds(truth, 0.5)
+        assert max(moving) > 0.1, moving
+        button = driver.find_element("id", "estop")
+        click_wall = time.time()
+        button.click()
+        # The click's simulated time: where the ground truth was when the browser was told to click.
+        truth.wait(lambda s: s.get("wall_time_s", 0.0) > click_wall + 0.2, "the ground truth after the click")
+        click_sim = _sim_time_at(truth, click_wall)
+        truth.after(click_sim + ESTOP_WITHIN_S + 2.0, "2 s of ground truth after the e-stop's bound")
+    finally:
+        ActionChains(driver).key_up(Keys.ARROW_RIGHT).perform()
+    after = [s for s in truth.samples() if s["t_s"] >= click_sim + ESTOP_WITHIN_S]
     assert len(after) >= 10, "too few ground-truth samples after the e-stop"
     for a, b in zip(after, after[1:], strict=False):
         assert max(_speeds(a, b)) < STOPPED_MPS, (a["t_s"] - click_sim, _speeds(a, b))
-    final = watch.wait(lambda s: s["estopped"], 5.0, "the station to report the e-stop")
+    final = watch.wait(lambda s: s["estopped"], "the station to report the e-stop")
     assert final["phase"] == "stopped"
-    truth.wait(lambda s: not any(r["armed"] for r in s["robots"]), 5.0, "every robot to report disarmed")
-    _wait_page(driver, "return page.state && page.state.estopped;", 5.0, "the page to show the e-stop")
+    truth.wait(lambda s: not any(r["armed"] for r in s["robots"]), "every robot to report disarmed")
+    _wait_page(driver, "return page.state && page.state.estopped;", "the page to show the e-stop")
     assert not driver.find_element("id", "pilot").is_enabled()
 
 

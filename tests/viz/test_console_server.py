@@ -14,7 +14,7 @@ import aiohttp
 import pytest
 
 from station.viz.console import ConsoleError, ConsoleServer, check_control, load_token_file
-from station.viz.sinks import BindError, is_loopback, parse_bind, warn_if_exposed
+from station.viz.sinks import is_loopback, url_host, warn_if_exposed
 
 REPO = Path(__file__).resolve().parents[2]
 TOKEN = "a-console-token-for-tests-42"
@@ -135,11 +135,7 @@ def test_token_files_must_be_private_and_long_enough(tmp_path: Path) -> None:
 
 
 def test_addresses_and_the_non_loopback_warning() -> None:
-    assert parse_bind("127.0.0.1:8080", "--console") == ("127.0.0.1", 8080)
-    assert parse_bind("[::1]:0", "--console") == ("::1", 0)
-    for bad in ("8080", "127.0.0.1:http", "127.0.0.1:70000", ":80"):
-        with pytest.raises(BindError):
-            parse_bind(bad, "--console")
+    assert url_host("127.0.0.1") == "127.0.0.1" and url_host("::1") == "[::1]"
     assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
     assert not is_loopback("192.0.2.10") and not is_loopback("0.0.0.0")
     said: list[str] = []
@@ -150,15 +146,17 @@ def test_addresses_and_the_non_loopback_warning() -> None:
 
 
 @pytest.mark.parametrize(("args", "expected"), [
-    (["--console", "127.0.0.1"], "--console 127.0.0.1: expected HOST:PORT"),
-    (["--foxglove", "localhost:99999"], "--foxglove localhost:99999: the port must be in 0..65535"),
+    (["--console", "127.0.0.1"], "argument --console: must be HOST:PORT"),
+    (["--foxglove", "localhost:99999"], "argument --foxglove: the port must be a whole number 0..65535, got '99999'"),
     (["--console-token-file", "/nonexistent"], "--console-token-file needs --console"),
+    (["--console", "127.0.0.1:0", "--console-token-file", "/nonexistent"], "--console-token-file /nonexistent: cannot"),
 ])
 def test_station_refuses_bad_viz_options_in_one_line(tmp_path: Path, args: list[str], expected: str) -> None:
     key = tmp_path / "k"
     subprocess.run([sys.executable, "-m", "station.link.keygen", str(key)], check=True, capture_output=True)
     proc = subprocess.run([sys.executable, "-m", "station", "--link", "udpin:127.0.0.1:0", "--mission",
-                           "station/missions/escort.toml", "--key-file", str(key), "--duration", "1", *args],
+                           "station/missions/escort.toml", "--key-file", str(key), "--allow-unsigned-fixes",
+                           "--duration", "1", *args],
                           cwd=REPO, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     lines = [line for line in proc.stderr.splitlines() if line.startswith("station: error")]

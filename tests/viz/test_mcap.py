@@ -15,9 +15,12 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from hil import report as rep
-from hil.firmware import HOST_BINARY
-from hil.scenario import load_scenario
+from hil.report import metrics
+from hil.run.firmware import HOST_BINARY
+from hil.run.scenario import load_scenario
+from station.fleet import LINK_STATUS_COUNTERS
+
+pytestmark = pytest.mark.slow  # real firmware runs: left out of make test-fast
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIO = "fig8_escort_obstacle"  # an obstacle, a moving target, a detour: every part of the scene has content
@@ -83,13 +86,14 @@ def test_truth_series_gives_the_reports_tracking_error_and_distances(run) -> Non
     report, truth = run["report"], _json(run, "/hil/truth")
     n_robots = len(load_scenario(SCENARIO).robots)
     assert all(len(row["x_m"]) == len(row["y_m"]) == len(row["status_flags"]) == n_robots for row in truth)
-    # One row per station cycle (its tick, after the world step) plus the last state.
-    assert len(truth) == round(DURATION_S * STATION_RATE_HZ) + 1
+    # One row per station cycle after the first (the world at t = 0 is not in the run's timeline) and the last state.
+    assert len(truth) == round(DURATION_S * STATION_RATE_HZ)
+    assert truth[0]["t_s"] == pytest.approx(1.0 / STATION_RATE_HZ) and truth[-1]["t_s"] == pytest.approx(DURATION_S)
     t = np.array([row["t_s"] for row in truth])
     robots = np.array([list(zip(row["x_m"], row["y_m"], strict=True)) for row in truth])
     target = np.array([(row["target_x_m"], row["target_y_m"]) for row in truth])
     from_s = report["tracking"]["from_s"]
-    ours = rep.tracking_errors(t, robots, target, from_s)
+    ours = metrics.tracking_errors(t, robots, target, from_s)
     # The report samples every 10 ms tick, the channel every station cycle (50 ms): the same error, sampled less.
     for axis in ("rms_x_m", "rms_y_m"):
         assert ours[axis] == pytest.approx(report["tracking"][axis], rel=0.1), axis
@@ -98,7 +102,8 @@ def test_truth_series_gives_the_reports_tracking_error_and_distances(run) -> Non
     d_target = np.min(np.hypot(*(robots - target[:, None, :]).transpose(2, 0, 1)))
     assert report["min_target_distance_m"] - 1e-9 <= d_target <= report["min_target_distance_m"] + 0.05
     shape = report["shape"]
-    p = np.array([row["p_m"] for row in truth])[t >= from_s]
+    assert all(len(row["sides_m"]) == n_robots - 1 and len(row["betas_rad"]) == n_robots - 2 for row in truth)
+    p = np.array([row["sides_m"][0] for row in truth])[t >= from_s]
     assert math.sqrt(np.mean(np.square(p - shape["target"]["p_m"]))) == pytest.approx(shape["rms_p_m"], rel=0.15)
 
 
@@ -129,9 +134,18 @@ def test_robot_health_counts_every_robot_and_the_links_counters(run) -> None:
     for r in last:
         assert r["alive"] and r["armed"] and not r["failsafe"] and r["arm_state"] == "armed"
         assert set(r["rx_rejected"]) >= {"crc", "unsigned", "bad_signature", "replayed"}
+        # Every drop counter of the robot's CS_LINK_STATUS by name, and their sum; the report's, at the end, are at
+        # least as high (counters only grow), and their kinds are those that a clean run has (old session, fixes).
+        final = run["report"]["link"]["robot_link_status"][str(r["id"])]
+        assert set(r["drops"]) == set(LINK_STATUS_COUNTERS) == set(final)
+        assert all(0 <= r["drops"][k] <= final[k] for k in final) and r["rejected"] == sum(r["drops"].values())
+        assert {k for k, v in r["drops"].items() if v} <= {"rx_old_session", "fixes_rejected"}, r["drops"]
         assert 5.0 <= r["rate_hz"] <= 15.0  # telemetry at 10 Hz
     link = _json(run, "/station/link")[-1]
     assert link["counters"]["rx_accepted"] > 0 and link["rejected"] == 0
+    final = run["report"]["link"]
+    assert 0 < link["fixes_used"] <= final["fixes_used"]
+    assert all(0 < n <= final["fixes_rejected"][why] for why, n in link["fixes_rejected"].items())
     hil_link = _json(run, "/hil/link")[-1]
     assert hil_link["kind"] == "serial"
     assert hil_link["counters"]["packets_sent"] == run["report"]["link"]["packets_sent"]

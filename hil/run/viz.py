@@ -1,0 +1,259 @@
+"""The HIL's live views: the ground truth under ``/hil`` (scene, trails, truth series, radio or CAN counters, the
+run's events) and, when the station runs in the process (``hil run``), the station's own view under ``/station``
+(station.viz.StationView), on one foxglove context with its sinks: ``DIR/run.mcap`` stamped with simulated time,
+and/or the live Foxglove server. A Simulation observer (hil.run.sim.RunObserver) that reads the run's public state
+only: its timeline (true poses and target), robot_outputs(), link_record(), the scenario; nothing here reads the
+signing key.
+
+    viz = attach(sim, mcap_path=out / "run.mcap")   # or HilViz(VizSink(threaded=False), sim.scenario)
+    sim.run()                                       # on_end finishes the file
+    viz.close()
+
+Rates: truth at the station's rate (every station cycle's tick, 20 Hz), the scene at 10 Hz live and
+FILE_SCENE_RATE_HZ in the run.mcap of a lockstep run, the trails and the link counters at 1 Hz. In a lockstep run
+the messages are built in the loop's own thread while the firmware computes its step (a publishing thread would
+make the loop wait for the interpreter lock), the scene on a tick of its own between two station cycles;
+``make bench-viz`` measures what it costs the run.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from hil.run.scenario import Scenario
+from hil.run.sim import TICK_S, RobotOutput
+from station.cluster_n import forward_values
+from station.constants import ROBOT, STATUS_ARMED, STATUS_FAILSAFE
+from station.runtime import RuntimeStatus
+from station.viz.channels import NUMBER, SCENE_RATE_HZ, TRAIL_RATE_HZ, ViewChannels, dumps
+from station.viz.scene import Disc, SceneBuilder, SceneFrame, TrailRecorder, frame_state
+from station.viz.sinks import VizSink, url_host, warn_if_exposed
+from station.viz.station_view import StationView
+
+if TYPE_CHECKING:
+    from hil.run.sim import Simulation
+    from station.viz.console import ConsoleServer
+
+__all__ = ["FILE_SCENE_RATE_HZ", "HilViz", "TruthSample", "attach", "truth_frame"]
+
+FILE_SCENE_RATE_HZ = 5.0  # run.mcap of a lockstep run: the scene decimated (make bench-viz: it keeps the run's speed)
+EVENTS_SHOWN = 12
+
+
+@dataclass(frozen=True)
+class TruthSample:
+    """The ground truth at t_s: poses (N x 3, x_m, y_m, heading_rad, as the run's timeline holds them; never
+    changed after), the target's position (NaN when there is none) and each robot's output. wall_time_s: the Unix
+    time at which a run paced to the wall clock was at t_s (NaN otherwise): a console client maps its own clock
+    onto simulated time with it."""
+
+    t_s: float
+    poses: np.ndarray
+    target_xy: tuple[float, float]
+    outputs: tuple[RobotOutput, ...]
+    wall_time_s: float = math.nan
+
+
+def truth_frame(scenario: Scenario, sample: TruthSample) -> SceneFrame:
+    """The ground-truth scene: true poses (red: failsafe or firmware down), the true target with its scenario
+    radii, the obstacles, the true cluster frame (centroid and thc of station.cluster_n, any N)."""
+    poses = sample.poses
+    robots = tuple((float(x), float(y), float(th)) for x, y, th in poses.tolist())
+    alerts = tuple(bool(o.status_flags & STATUS_FAILSAFE) or o.down for o in sample.outputs)
+    tx, ty = sample.target_xy
+    spec = scenario.target
+    target = Disc(tx, ty, spec.body_radius_m, spec.avoid_radius_m, spec.detect_radius_m) if math.isfinite(tx) \
+        else None
+    obstacles = tuple(Disc(o.x_m, o.y_m, o.radius_m, o.avoid_radius_m, o.detect_radius_m) for o in scenario.obstacles)
+    c = forward_values(poses.ravel().tolist(), len(robots))
+    return SceneFrame(t_s=sample.t_s, robots=robots, alerts=alerts, target=target, obstacles=obstacles,
+                      cluster=(c[0], c[1], c[2]), desired=None, body_radius_m=ROBOT.body_radius_m)
+
+
+class HilViz:
+    """A Simulation observer publishing the ground truth and the in-process station (see the module docstring)."""
+
+    def __init__(self, sink: VizSink, scenario: Scenario, *, station: bool = True,
+                 scene_rate_hz: float = SCENE_RATE_HZ) -> None:
+        self.sink = sink
+        self.scenario = scenario
+        n = self.robot_count = len(scenario.robots)
+        self.channels = ViewChannels(sink.context, "/hil")
+        per_robot = {"type": "array", "items": NUMBER}
+        self.truth = self.channels.json_channel("truth", {
+            "t_s": NUMBER, **{k: per_robot for k in ("x_m", "y_m", "heading_rad", "duty_left", "duty_right",
+                                                       "status_flags", "down", "sides_m", "betas_rad")},
+            "target_x_m": NUMBER, "target_y_m": NUMBER, "centroid_error_x_m": NUMBER, "centroid_error_y_m": NUMBER})
+        self.link = self.channels.json_channel("link", {"t_s": NUMBER, "kind": {"type": "string"},
+                                                        "counters": {"type": "object"}})
+        self.builder = SceneBuilder(n, namespace="hil/")
+        self.trails = TrailRecorder(n)
+        self.target_trail = TrailRecorder(1)
+        self.with_station = station
+        self.station_view: StationView | None = None
+        self.scene_rate_hz = scene_rate_hz
+        self._signed = scenario.mission.signed_beta or n != 3
+        self._scene_every = max(1, round(1.0 / (scene_rate_hz * TICK_S)))
+        self._trail_every = max(1, round(1.0 / (TRAIL_RATE_HZ * TICK_S)))
+        self._truth_every = max(1, round(1.0 / (scenario.station.rate_hz * TICK_S)))
+        # The scene goes on a tick between two station cycles, where the loop has the least to do.
+        self._scene_phase = self._truth_every // 2 % self._scene_every
+        self._events_seen = 0
+        self._events_shown: deque[list[Any]] = deque(maxlen=EVENTS_SHOWN)
+        self.latest: dict[str, Any] | None = None  # the last truth scene as console state (see console_state)
+        self.console_enabled = False  # build the console's state at the scene rate (hil serve --console)
+        self.console: ConsoleServer | None = None
+
+    # -- RunObserver ---------------------------------------------------------------------------------------------
+    def on_start(self, sim: Simulation) -> None:
+        if self.with_station and sim.runtime is not None:
+            self.station_view = StationView(self.sink, sim.runtime, scene_rate_hz=self.scene_rate_hz)
+        sc = self.scenario
+        self.sink.worker.submit(self.channels.message, f"scenario {sc.name}: {sc.description}", 0)
+
+    def on_station(self, sim: Simulation, status: RuntimeStatus) -> None:
+        if self.station_view is not None:
+            self.station_view.publish(status)
+
+    def on_tick(self, sim: Simulation, k: int) -> None:
+        """Cheap when nothing is due: decide what is, take the sample out of the timeline, hand it over."""
+        events = sim.timeline.events
+        if len(events) > self._events_seen:
+            self.sink.worker.submit(self._messages, events[self._events_seen:])
+            self._events_seen = len(events)
+        truth_due = k % self._truth_every == 0
+        scene_due = k % self._scene_every == self._scene_phase
+        slow_due = k % self._trail_every == self._scene_phase
+        if k == 0 or not (truth_due or scene_due):
+            return
+        tl = sim.timeline
+        sample = TruthSample(tl.t_s[-1], tl.robots[-1], tl.target[-1], sim.robot_outputs(),
+                             time.time() if sim.paced else math.nan)
+        if truth_due:
+            self.sink.worker.submit(self._publish_truth, sample)
+        if scene_due:
+            self.sink.worker.submit(self._publish_scene, sample, asdict(sim.link_record()) if slow_due else None)
+
+    def on_end(self, sim: Simulation) -> None:
+        world = sim.world
+        ts = world.target_state()
+        sample = TruthSample(sim.sim_time_s, world.poses(), (ts.x_m, ts.y_m) if ts is not None else (math.nan,) * 2,
+                             sim.robot_outputs())
+        self.sink.worker.submit(self._publish_truth, sample)
+        self.sink.worker.submit(self._publish_link, sample.t_s, asdict(sim.link_record()))
+        self.sink.worker.submit(self.channels.message, f"run ended at {sim.sim_time_s:.2f} s",
+                                int(round(sim.sim_time_s * 1e9)))
+        self.sink.worker.drain()
+
+    # -- the publishing (the worker's thread, or the loop's) -----------------------------------------------------
+    def _messages(self, events: list[Any]) -> None:
+        for e in events:
+            self.channels.message(e.text, int(round(e.t_s * 1e9)))
+            self._events_shown.append([e.t_s, e.text])
+
+    def _publish_truth(self, sample: TruthSample) -> None:
+        if not self.truth.has_sinks():
+            return
+        n = self.robot_count
+        xs, ys, headings = sample.poses.T.tolist()
+        tx, ty = sample.target_xy
+        c = forward_values(sample.poses.ravel().tolist(), n)
+        betas = c[2 + 2 * n:] if self._signed else [abs(b) for b in c[2 + 2 * n:]]
+        outputs = sample.outputs
+        doc = {"t_s": sample.t_s, "x_m": xs, "y_m": ys, "heading_rad": headings,
+               "duty_left": [o.duties[0] for o in outputs], "duty_right": [o.duties[1] for o in outputs],
+               "status_flags": [o.status_flags for o in outputs], "down": [o.down for o in outputs],
+               "target_x_m": tx, "target_y_m": ty, "centroid_error_x_m": c[0] - tx, "centroid_error_y_m": c[1] - ty,
+               "sides_m": c[3 + n:2 + 2 * n], "betas_rad": betas}
+        self.truth.base.log(dumps(doc), int(round(sample.t_s * 1e9)))
+
+    def _publish_scene(self, sample: TruthSample, link: dict[str, Any] | None) -> None:
+        t_ns = int(round(sample.t_s * 1e9))
+        frame = truth_frame(self.scenario, sample)
+        self.trails.sample(frame.t_s, [(p[0], p[1]) for p in frame.robots])
+        self.target_trail.sample(frame.t_s, [None if frame.target is None else (frame.target.x_m, frame.target.y_m)])
+        ch = self.channels
+        if ch.scene.has_sinks():
+            ch.scene.log(self.builder.scene(frame, t_ns), log_time=t_ns)
+        if frame.cluster is not None and ch.tf.has_sinks():
+            ch.tf.log(self.builder.cluster_transform(frame.cluster, t_ns), log_time=t_ns)
+        if self.console_enabled:
+            self.latest = self._console_state(frame, sample)
+        if link is not None:
+            if ch.trails.has_sinks():
+                ch.trails.log(self.builder.trails(self.trails, self.target_trail, t_ns), log_time=t_ns)
+            self._publish_link(sample.t_s, link)
+
+    def _publish_link(self, t_s: float, link: dict[str, Any]) -> None:
+        if self.link.has_sinks():
+            kind = link.pop("kind")
+            self.link.base.log(dumps({"t_s": t_s, "kind": kind, "counters": link}), int(round(t_s * 1e9)))
+
+    def _console_state(self, frame: SceneFrame, sample: TruthSample) -> dict[str, Any]:
+        robots = []
+        for k, (pose, out) in enumerate(zip(frame.robots, sample.outputs, strict=True)):
+            x, y, th = pose if pose is not None else (None, None, None)
+            robots.append({"id": k + 1, "x": x, "y": y, "th": th, "alive": not out.down, "age_s": 0.0,
+                           "armed": bool(out.status_flags & STATUS_ARMED),
+                           "failsafe": bool(out.status_flags & STATUS_FAILSAFE), "rate_hz": None, "rejected": 0})
+        mission = self.scenario.mission.name
+        return {**frame_state(frame), "phase": "ground truth", "fault": None, "robots": robots,
+                "tracking_error_m": None, "errors": {}, "missions": [mission], "mission": mission, "estopped": False,
+                "source": "truth", "events": list(self._events_shown), "wall_time_s": sample.wall_time_s}
+
+    def close(self) -> None:
+        """Stop the console, finish the MCAP file, stop the Foxglove server; safe to call twice."""
+        if self.console is not None:
+            self.console.stop()
+            self.console = None
+        self.sink.close()
+
+    def console_state(self) -> dict[str, Any]:
+        """The ground truth as the console's state message (view only; the latest scene)."""
+        return self.latest or {"t_s": 0.0, "phase": "starting", "fault": None, "robots": [], "target": None,
+                               "obstacles": [], "desired": None, "cluster": None, "missions": [], "mission": "",
+                               "estopped": False, "source": "truth", "events": []}
+
+
+def attach(sim: Simulation, *, mcap_path: Path | None = None, foxglove: tuple[str, int] | None = None,
+           console: tuple[str, int] | None = None, log: Callable[[str], None] = print) -> HilViz | None:
+    """Observe ``sim`` with the sinks asked for: an MCAP file, the live Foxglove server at (host, port), the console
+    at (host, port; view only: the ground truth). None when nothing is asked for. A run paced to the wall clock
+    (hil serve) builds the messages in a publishing thread, a lockstep run in its loop (see the module docstring).
+    Raises BindError or ConsoleError (one line) and leaves nothing open then; close() the result after the run."""
+    if mcap_path is None and foxglove is None and console is None:
+        return None
+    live = foxglove is not None or console is not None
+    # A file of a lockstep run: the scene at FILE_SCENE_RATE_HZ (the series keep the station's rate); live: 10 Hz.
+    viz = HilViz(VizSink(threaded=sim.paced), sim.scenario,
+                 scene_rate_hz=SCENE_RATE_HZ if live else FILE_SCENE_RATE_HZ)
+    try:
+        if mcap_path is not None:
+            viz.sink.open_mcap(mcap_path)
+        if foxglove is not None:
+            warn_if_exposed("the Foxglove server", *foxglove, log)
+            port = viz.sink.serve(*foxglove, name=f"clusterspace hil {sim.scenario.name}")
+            log(f"hil: Foxglove: open a connection to ws://{url_host(foxglove[0])}:{port} "
+                "(layout docs/foxglove/clusterspace.json)")
+        if console is not None:
+            from station.viz.console import ConsoleServer, describe  # aiohttp loads only for a console
+
+            warn_if_exposed("the console", *console, log)
+            viz.console_enabled = True
+            viz.console = ConsoleServer(*console, token=None, state=viz.console_state, control=None,
+                                        title=f"clusterspace HIL ground truth: {sim.scenario.name}", log=log)
+            viz.console.start()
+            log(f"hil: {describe(viz.console)} (ground truth; the controls are on the station's console)")
+    except BaseException:
+        viz.close()
+        raise
+    sim.observers.append(viz)
+    return viz
