@@ -55,6 +55,7 @@ __all__ = [
     "check_formation",
     "forward",
     "forward_values",
+    "frame_values",
     "inverse",
     "inverse_jacobian",
     "inverse_values",
@@ -65,6 +66,7 @@ __all__ = [
     "robot_count_of",
     "shape_rates_values",
     "shape_terms",
+    "shape_values",
     "split",
 ]
 
@@ -105,6 +107,15 @@ def regulated_names(n: int) -> tuple[str, ...]:
 
 def forward_values(r: list[float], n: int) -> list[float]:
     """Forward position kinematics on plain floats: C (3n) of R (3n). No checks (see station.cluster.forward)."""
+    c = frame_values(r, n)
+    thc = c[2]
+    c += [wrap_pi(r[i] + thc) for i in range(2, 3 * n, 3)]
+    c += shape_values(r, n)
+    return c
+
+
+def frame_values(r: list[float], n: int) -> list[float]:
+    """The cluster frame part of C, [xc, yc, thc], of R (3n) on plain floats: forward_values' first 3. No checks."""
     x1, y1 = r[0], r[1]
     sum_x, sum_y = x1, y1
     u, v = (n - 1) * x1, (n - 1) * y1  # = N (x1 - xc), N (y1 - yc), without the rounding of xc
@@ -113,15 +124,19 @@ def forward_values(r: list[float], n: int) -> list[float]:
         sum_y += r[k + 1]
         u -= r[k]
         v -= r[k + 1]
-    thc = math.atan2(u, v)
-    c = [sum_x / n, sum_y / n, thc]
-    c += [wrap_pi(r[i] + thc) for i in range(2, 3 * n, 3)]
+    return [sum_x / n, sum_y / n, math.atan2(u, v)]
+
+
+def shape_values(r: list[float], n: int) -> list[float]:
+    """The shape part of C, (p2..pN, beta3..betaN), of R (3n) on plain floats: forward_values' last 2n - 3. No
+    checks."""
+    x1, y1 = r[0], r[1]
     dx2, dy2 = r[3] - x1, r[4] - y1
-    c.append(math.hypot(dx2, dy2))
     deltas = [(r[k] - x1, r[k + 1] - y1) for k in range(6, 3 * n, 3)]
-    c += [math.hypot(dx, dy) for dx, dy in deltas]
-    c += [math.atan2(dx2 * dy - dy2 * dx, dx2 * dx + dy2 * dy) for dx, dy in deltas]
-    return c
+    out = [math.hypot(dx2, dy2)]
+    out += [math.hypot(dx, dy) for dx, dy in deltas]
+    out += [math.atan2(dx2 * dy - dy2 * dx, dx2 * dx + dy2 * dy) for dx, dy in deltas]
+    return out
 
 
 def shape_terms(sides: list[float], betas: list[float]) -> ShapeTerms:

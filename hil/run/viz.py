@@ -9,11 +9,12 @@ signing key.
     sim.run()                                       # on_end finishes the file
     viz.close()
 
-Rates: truth at the station's rate (every station cycle's tick, 20 Hz), the scene at 10 Hz live and
-FILE_SCENE_RATE_HZ in the run.mcap of a lockstep run, the trails and the link counters at 1 Hz. In a lockstep run
+Rates: truth at the station's rate (every station cycle's tick, 20 Hz), the scene and the robots' outputs at
+SCENE_RATE_HZ live and FILE_SCENE_RATE_HZ in the run.mcap of a lockstep run, the trails, the obstacles and the link
+counters at 1 Hz. In a lockstep run
 the messages are built in the loop's own thread while the firmware computes its step (a publishing thread would
-make the loop wait for the interpreter lock), the scene on a tick of its own between two station cycles;
-``make bench-viz`` measures what it costs the run.
+make the loop wait for the interpreter lock), one message on each tick without a station cycle: on those the loop
+has nothing else to do until the firmware answers. ``make bench-viz`` measures what it costs the run.
 """
 
 from __future__ import annotations
@@ -30,10 +31,10 @@ import numpy as np
 
 from hil.run.scenario import Scenario
 from hil.run.sim import TICK_S, RobotOutput
-from station.cluster_n import forward_values
+from station.cluster_n import frame_values, shape_values
 from station.constants import ROBOT, STATUS_ARMED, STATUS_FAILSAFE
 from station.runtime import RuntimeStatus
-from station.viz.channels import NUMBER, SCENE_RATE_HZ, TRAIL_RATE_HZ, ViewChannels, dumps
+from station.viz.channels import NUMBER, SCENE_RATE_HZ, TRAIL_RATE_HZ, ViewChannels, dumps, status_flag_names
 from station.viz.scene import Disc, SceneBuilder, SceneFrame, TrailRecorder, frame_state
 from station.viz.sinks import VizSink, url_host, warn_if_exposed
 from station.viz.station_view import StationView
@@ -42,10 +43,11 @@ if TYPE_CHECKING:
     from hil.run.sim import Simulation
     from station.viz.console import ConsoleServer
 
-__all__ = ["FILE_SCENE_RATE_HZ", "HilViz", "TruthSample", "attach", "truth_frame"]
+__all__ = ["FILE_SCENE_RATE_HZ", "HilViz", "TruthSample", "attach", "scenario_obstacles", "truth_frame"]
 
-FILE_SCENE_RATE_HZ = 5.0  # run.mcap of a lockstep run: the scene decimated (make bench-viz: it keeps the run's speed)
+FILE_SCENE_RATE_HZ = 2.0  # run.mcap of a lockstep run: the scene decimated (make bench-viz: it keeps the run's speed)
 EVENTS_SHOWN = 12
+MAX_BACKLOG = 16  # a lockstep run runs more than one job on a tick when this many wait
 
 
 @dataclass(frozen=True)
@@ -62,20 +64,26 @@ class TruthSample:
     wall_time_s: float = math.nan
 
 
-def truth_frame(scenario: Scenario, sample: TruthSample) -> SceneFrame:
+def scenario_obstacles(scenario: Scenario) -> tuple[Disc, ...]:
+    """The scenario's obstacles in the world, with their body, avoidance (r) and detection (R) radii."""
+    return tuple(Disc(o.x_m, o.y_m, o.radius_m, o.avoid_radius_m, o.detect_radius_m) for o in scenario.obstacles)
+
+
+def truth_frame(scenario: Scenario, sample: TruthSample, obstacles: tuple[Disc, ...] | None = None) -> SceneFrame:
     """The ground-truth scene: true poses (red: failsafe or firmware down), the true target with its scenario
-    radii, the obstacles, the true cluster frame (centroid and thc of station.cluster_n, any N)."""
-    poses = sample.poses
-    robots = tuple((float(x), float(y), float(th)) for x, y, th in poses.tolist())
+    radii, the obstacles (``obstacles``: scenario_obstacles made already), the true cluster frame (centroid and thc
+    of station.cluster_n, any N)."""
+    flat = sample.poses.ravel().tolist()
+    robots = tuple((flat[k], flat[k + 1], flat[k + 2]) for k in range(0, len(flat), 3))
     alerts = tuple(bool(o.status_flags & STATUS_FAILSAFE) or o.down for o in sample.outputs)
     tx, ty = sample.target_xy
     spec = scenario.target
     target = Disc(tx, ty, spec.body_radius_m, spec.avoid_radius_m, spec.detect_radius_m) if math.isfinite(tx) \
         else None
-    obstacles = tuple(Disc(o.x_m, o.y_m, o.radius_m, o.avoid_radius_m, o.detect_radius_m) for o in scenario.obstacles)
-    c = forward_values(poses.ravel().tolist(), len(robots))
-    return SceneFrame(t_s=sample.t_s, robots=robots, alerts=alerts, target=target, obstacles=obstacles,
-                      cluster=(c[0], c[1], c[2]), desired=None, body_radius_m=ROBOT.body_radius_m)
+    xc, yc, thc = frame_values(flat, len(robots))
+    return SceneFrame(t_s=sample.t_s, robots=robots, alerts=alerts, target=target,
+                      obstacles=scenario_obstacles(scenario) if obstacles is None else obstacles,
+                      cluster=(xc, yc, thc), desired=None, body_radius_m=ROBOT.body_radius_m)
 
 
 class HilViz:
@@ -89,23 +97,26 @@ class HilViz:
         self.channels = ViewChannels(sink.context, "/hil")
         per_robot = {"type": "array", "items": NUMBER}
         self.truth = self.channels.json_channel("truth", {
-            "t_s": NUMBER, **{k: per_robot for k in ("x_m", "y_m", "heading_rad", "duty_left", "duty_right",
-                                                       "status_flags", "down", "sides_m", "betas_rad")},
+            "t_s": NUMBER, **{k: per_robot for k in ("x_m", "y_m", "heading_rad", "sides_m", "betas_rad")},
             "target_x_m": NUMBER, "target_y_m": NUMBER, "centroid_error_x_m": NUMBER, "centroid_error_y_m": NUMBER})
+        self.robots = self.channels.json_channel("robots", {"t_s": NUMBER, "robots": {"type": "array"}})
+        self._flags = status_flag_names()
         self.link = self.channels.json_channel("link", {"t_s": NUMBER, "kind": {"type": "string"},
                                                         "counters": {"type": "object"}})
         self.builder = SceneBuilder(n, namespace="hil/")
+        self._obstacles = scenario_obstacles(scenario)
+        self._frame: SceneFrame | None = None  # the last scene's (the worker's)
         self.trails = TrailRecorder(n)
         self.target_trail = TrailRecorder(1)
         self.with_station = station
         self.station_view: StationView | None = None
         self.scene_rate_hz = scene_rate_hz
         self._signed = scenario.mission.signed_beta or n != 3
-        self._scene_every = max(1, round(1.0 / (scene_rate_hz * TICK_S)))
-        self._trail_every = max(1, round(1.0 / (TRAIL_RATE_HZ * TICK_S)))
-        self._truth_every = max(1, round(1.0 / (scenario.station.rate_hz * TICK_S)))
-        # The scene goes on a tick between two station cycles, where the loop has the least to do.
-        self._scene_phase = self._truth_every // 2 % self._scene_every
+        # In ticks, each a whole number of station cycles: the truth every cycle, the scene and the slow parts
+        # (trails, obstacles, link counters) every few.
+        self._truth_every = every = max(1, round(1.0 / (scenario.station.rate_hz * TICK_S)))
+        self._scene_every = every * max(1, round(1.0 / (scene_rate_hz * TICK_S * every)))
+        self._trail_every = every * max(1, round(1.0 / (TRAIL_RATE_HZ * TICK_S * every)))
         self._events_seen = 0
         self._events_shown: deque[list[Any]] = deque(maxlen=EVENTS_SHOWN)
         self.latest: dict[str, Any] | None = None  # the last truth scene as console state (see console_state)
@@ -124,23 +135,36 @@ class HilViz:
             self.station_view.publish(status)
 
     def on_tick(self, sim: Simulation, k: int) -> None:
-        """Cheap when nothing is due: decide what is, take the sample out of the timeline, hand it over."""
+        """Decide what is due, take the sample out of the timeline and hand it over; in a lockstep run, then build
+        one message while the firmware computes (see the module docstring)."""
+        worker = self.sink.worker
         events = sim.timeline.events
         if len(events) > self._events_seen:
-            self.sink.worker.submit(self._messages, events[self._events_seen:])
+            worker.submit(self._messages, events[self._events_seen:])
             self._events_seen = len(events)
-        truth_due = k % self._truth_every == 0
-        scene_due = k % self._scene_every == self._scene_phase
-        slow_due = k % self._trail_every == self._scene_phase
-        if k == 0 or not (truth_due or scene_due):
+        if k % self._truth_every:
+            # No station cycle on this tick, so nothing to overlap the firmware's work with but one job: a station
+            # cycle's jobs spread over the ticks up to the next one.
+            if not worker.threaded:
+                worker.run_next()
             return
-        tl = sim.timeline
-        sample = TruthSample(tl.t_s[-1], tl.robots[-1], tl.target[-1], sim.robot_outputs(),
-                             time.time() if sim.paced else math.nan)
-        if truth_due:
-            self.sink.worker.submit(self._publish_truth, sample)
-        if scene_due:
-            self.sink.worker.submit(self._publish_scene, sample, asdict(sim.link_record()) if slow_due else None)
+        if k > 0:
+            tl = sim.timeline
+            sample = TruthSample(tl.t_s[-1], tl.robots[-1], tl.target[-1], sim.robot_outputs(),
+                                 time.time() if sim.paced else math.nan)
+            worker.submit(self._publish_truth, sample)
+            if k % self._scene_every == 0:  # small jobs: a lockstep loop runs one a tick
+                t_ns = int(round(sample.t_s * 1e9))
+                worker.submit(self._publish_scene, sample)
+                worker.submit(self._publish_transform, t_ns)
+                worker.submit(self._publish_robots, sample, t_ns)
+                if k % self._trail_every == 0:
+                    worker.submit(self._publish_trails, t_ns)
+                    worker.submit(self._publish_obstacles, t_ns)
+                    worker.submit(self._publish_link, sample.t_s, asdict(sim.link_record()))
+        if not worker.threaded:
+            while worker.backlog > MAX_BACKLOG:
+                worker.run_next()
 
     def on_end(self, sim: Simulation) -> None:
         world = sim.world
@@ -163,34 +187,52 @@ class HilViz:
         if not self.truth.has_sinks():
             return
         n = self.robot_count
-        xs, ys, headings = sample.poses.T.tolist()
+        flat = sample.poses.ravel().tolist()
+        xs, ys, headings = flat[0::3], flat[1::3], flat[2::3]
         tx, ty = sample.target_xy
-        c = forward_values(sample.poses.ravel().tolist(), n)
-        betas = c[2 + 2 * n:] if self._signed else [abs(b) for b in c[2 + 2 * n:]]
-        outputs = sample.outputs
-        doc = {"t_s": sample.t_s, "x_m": xs, "y_m": ys, "heading_rad": headings,
-               "duty_left": [o.duties[0] for o in outputs], "duty_right": [o.duties[1] for o in outputs],
-               "status_flags": [o.status_flags for o in outputs], "down": [o.down for o in outputs],
-               "target_x_m": tx, "target_y_m": ty, "centroid_error_x_m": c[0] - tx, "centroid_error_y_m": c[1] - ty,
-               "sides_m": c[3 + n:2 + 2 * n], "betas_rad": betas}
+        shape = shape_values(flat, n)
+        betas = shape[n - 1:] if self._signed else [abs(b) for b in shape[n - 1:]]
+        doc = {"t_s": sample.t_s, "x_m": xs, "y_m": ys, "heading_rad": headings, "target_x_m": tx, "target_y_m": ty,
+               "centroid_error_x_m": sum(xs) / n - tx, "centroid_error_y_m": sum(ys) / n - ty,
+               "sides_m": shape[:n - 1], "betas_rad": betas}
         self.truth.base.log(dumps(doc), int(round(sample.t_s * 1e9)))
 
-    def _publish_scene(self, sample: TruthSample, link: dict[str, Any] | None) -> None:
+    def _publish_robots(self, sample: TruthSample, t_ns: int) -> None:
+        """What each robot's firmware puts out: wheel duties, CS_ROBOT_STATUS flags (and by name), firmware down."""
+        if not self.robots.has_sinks():
+            return
+        robots = []
+        for k, out in enumerate(sample.outputs):
+            entry: dict[str, Any] = {"id": k + 1, "duty_left": out.duties[0], "duty_right": out.duties[1],
+                                     "status_flags": out.status_flags, "down": out.down}
+            for bit, name in self._flags.items():
+                entry[name] = bool(out.status_flags & bit)
+            robots.append(entry)
+        self.robots.base.log(dumps({"t_s": sample.t_s, "robots": robots}), t_ns)
+
+    def _publish_scene(self, sample: TruthSample) -> None:
         t_ns = int(round(sample.t_s * 1e9))
-        frame = truth_frame(self.scenario, sample)
+        frame = self._frame = truth_frame(self.scenario, sample, self._obstacles)
         self.trails.sample(frame.t_s, [(p[0], p[1]) for p in frame.robots])
         self.target_trail.sample(frame.t_s, [None if frame.target is None else (frame.target.x_m, frame.target.y_m)])
-        ch = self.channels
-        if ch.scene.has_sinks():
-            ch.scene.log(self.builder.scene(frame, t_ns), log_time=t_ns)
-        if frame.cluster is not None and ch.tf.has_sinks():
-            ch.tf.log(self.builder.cluster_transform(frame.cluster, t_ns), log_time=t_ns)
+        if self.channels.scene.has_sinks():
+            self.channels.scene.log(self.builder.scene(frame, t_ns), log_time=t_ns)
         if self.console_enabled:
             self.latest = self._console_state(frame, sample)
-        if link is not None:
-            if ch.trails.has_sinks():
-                ch.trails.log(self.builder.trails(self.trails, self.target_trail, t_ns), log_time=t_ns)
-            self._publish_link(sample.t_s, link)
+
+    def _publish_transform(self, t_ns: int) -> None:
+        """The cluster frame of the last scene (the jobs run in order)."""
+        frame, ch = self._frame, self.channels
+        if frame is not None and frame.cluster is not None and ch.tf.has_sinks():
+            ch.tf.log(self.builder.cluster_transform(frame.cluster, t_ns), log_time=t_ns)
+
+    def _publish_trails(self, t_ns: int) -> None:
+        if self.channels.trails.has_sinks():
+            self.channels.trails.log(self.builder.trails(self.trails, self.target_trail, t_ns), log_time=t_ns)
+
+    def _publish_obstacles(self, t_ns: int) -> None:
+        if self.channels.obstacles.has_sinks():
+            self.channels.obstacles.log(self.builder.obstacles(self._obstacles, t_ns), log_time=t_ns)
 
     def _publish_link(self, t_s: float, link: dict[str, Any]) -> None:
         if self.link.has_sinks():

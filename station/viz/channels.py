@@ -1,29 +1,33 @@
 """The channels of one view (the station's ``/station/...`` or the HIL's ground truth ``/hil/...``), and the few
 encoders they share. Topics (PREFIX is /station or /hil), schemas and rates:
 
-- PREFIX/scene, foxglove.SceneUpdate, 10 Hz: robots (body, heading, number), target and obstacles with their
-  avoidance (r, red) and detection (R, yellow) circles, desired formation (green), measured one (grey), cluster arrow
-- PREFIX/trails, foxglove.SceneUpdate, 1 Hz: the robots' and the target's trails (a point every 0.5 s, last 120 s)
-- PREFIX/tf, foxglove.FrameTransform, 10 Hz: world -> cluster (the centroid, yaw -thc)
+- PREFIX/scene, foxglove.SceneUpdate, 5 Hz (a lockstep run's file: 2 Hz): robots (body, heading, number), the
+  target with its avoidance (r, red) and detection (R, yellow) zones, the desired formation (green), the cluster's
+  arrow at the centroid
+- PREFIX/obstacles, foxglove.SceneUpdate, 1 Hz: the obstacles with their avoidance (r, red) and detection (R,
+  yellow) circles
+- PREFIX/trails, foxglove.SceneUpdate, 1 Hz: the robots' and the target's trails (a point a second, the last 120 s)
+- PREFIX/tf, foxglove.FrameTransform, at the scene's rate: world -> cluster (the centroid, yaw -thc)
 - PREFIX/log, foxglove.Log, when they happen: operator messages, phase changes, the run's events
 - /station/status, JSON, every station cycle: phase, tracking and shape errors (desired - measured, named by
   station.cluster_n.regulated_names: xc, yc, thc, p, q, beta for 3 robots), speed-limit scale, target estimate, what
   drives the cluster (mission or pilot)
-- /station/robots, JSON, 2 Hz: per robot pose, age, telemetry rate, status flags, arm state, reboots, rejects by
+- /station/robots, JSON, 1 Hz: per robot pose, age, telemetry rate, status flags, arm state, reboots, rejects by
   reason (drops: every counter of its CS_LINK_STATUS)
-- /station/link, JSON, 2 Hz: every counter the station's link exposes, rates, target fixes used and rejected
-- /hil/truth, JSON, every station cycle: true poses, firmware flags and duties (arrays, one per robot), target,
-  centroid error, shape (sides_m p2..pN, betas_rad beta3..betaN)
+- /station/link, JSON, 1 Hz: every counter the station's link exposes, rates, target fixes used and rejected
+- /hil/truth, JSON, every station cycle: true poses (arrays, one per robot), target, centroid error, shape
+  (sides_m p2..pN, betas_rad beta3..betaN)
+- /hil/robots, JSON, at the scene's rate: per robot the firmware's wheel duties, status flags (and by name), down
 - /hil/link, JSON, 1 Hz: the radio's or CAN bus's counters and utilization
 """
 
 from __future__ import annotations
 
-import json
 import math
 from typing import Any
 
 import foxglove
+import orjson
 from foxglove.channels import FrameTransformChannel, LogChannel, SceneUpdateChannel
 from foxglove.messages import Log, LogLevel
 
@@ -32,8 +36,8 @@ from station.viz.scene import timestamp
 __all__ = ["HEALTH_RATE_HZ", "SCENE_RATE_HZ", "TRAIL_RATE_HZ", "ViewChannels", "dumps", "json_number", "json_schema",
            "status_flag_names"]
 
-SCENE_RATE_HZ = 10.0
-HEALTH_RATE_HZ = 2.0
+SCENE_RATE_HZ = 5.0
+HEALTH_RATE_HZ = 1.0
 TRAIL_RATE_HZ = 1.0
 STATUS_PREFIX = "CS_ROBOT_STATUS_"
 
@@ -61,11 +65,13 @@ NUMBER = {"type": ["number", "null"]}
 
 
 class ViewChannels:
-    """The Foxglove-schema channels of one view, on one context: scene, trails, tf and log under ``prefix``."""
+    """The Foxglove-schema channels of one view, on one context: scene, obstacles, trails, tf and log under
+    ``prefix``."""
 
     def __init__(self, context: foxglove.Context, prefix: str) -> None:
         self.prefix = prefix
         self.scene = SceneUpdateChannel(f"{prefix}/scene", context=context)
+        self.obstacles = SceneUpdateChannel(f"{prefix}/obstacles", context=context)
         self.trails = SceneUpdateChannel(f"{prefix}/trails", context=context)
         self.tf = FrameTransformChannel(f"{prefix}/tf", context=context)
         self.log = LogChannel(f"{prefix}/log", context=context)
@@ -82,22 +88,7 @@ class ViewChannels:
                      log_time=t_ns)
 
 
-_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)  # configured once: dumps() runs at 20 Hz
-
-
 def dumps(value: Any) -> bytes:
-    """JSON bytes of a small document; NaN and infinities become null (JSON has none)."""
-    try:
-        return _ENCODER.encode(value).encode()
-    except ValueError:
-        return _ENCODER.encode(_finite(value)).encode()
-
-
-def _finite(value: Any) -> Any:
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    return value
+    """JSON bytes of a small document (orjson: the series go out at the station's rate, and the standard library's
+    encoder takes a microsecond per float); NaN and infinities become null (JSON has none), numpy values numbers."""
+    return orjson.dumps(value, option=orjson.OPT_SERIALIZE_NUMPY)

@@ -29,10 +29,12 @@ import secrets
 import socket
 import stat
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import orjson
 from aiohttp import WSMsgType, web
 
 __all__ = ["COMMANDS", "STATE_RATE_HZ", "ConsoleError", "ConsoleServer", "load_token_file", "new_token"]
@@ -83,16 +85,6 @@ def load_token_file(path: Path) -> str:
     return text
 
 
-def _finite(value: Any) -> Any:
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    return value
-
-
 def check_control(message: Any, token: str | None) -> tuple[dict[str, Any] | None, str | None]:
     """Validate a control message: (the message, None) or (None, why it is refused). The token is compared in
     constant time; a console without a token refuses every control."""
@@ -135,6 +127,7 @@ class ConsoleServer:
         self._clients: set[web.WebSocketResponse] = set()
         self._ready = threading.Event()
         self._stopping: asyncio.Event | None = None
+        self.cpu_s = 0.0  # the CPU time of the server's thread, known once it ended (stop())
         self.controls_accepted = 0
         self.controls_refused = 0
         self.origins_refused = 0
@@ -182,6 +175,7 @@ class ConsoleServer:
             loop.run_until_complete(self._serve(sock))
         finally:
             loop.close()
+            self.cpu_s = time.thread_time()
 
     async def _serve(self, sock: socket.socket) -> None:
         self._stopping = asyncio.Event()
@@ -279,7 +273,7 @@ class ConsoleServer:
             if not self._clients:
                 continue
             try:
-                text = json.dumps({"type": "state", **_finite(self._state())}, separators=(",", ":"))
+                text = orjson.dumps({"type": "state", **self._state()}, option=orjson.OPT_SERIALIZE_NUMPY).decode()
             except Exception as exc:  # a state provider's bug must not end the console
                 self._log(f"console: state unavailable: {exc}")
                 continue

@@ -96,7 +96,7 @@ def timestamp(t_ns: int) -> Timestamp:
 class TrailRecorder:
     """The last ``max_points`` positions of each of ``count`` tracks, sampled every ``period_s``."""
 
-    def __init__(self, count: int, period_s: float = 0.5, max_points: int = 240) -> None:
+    def __init__(self, count: int, period_s: float = 1.0, max_points: int = 120) -> None:
         self.period_s = period_s
         self._next_s = -math.inf
         self.tracks: list[deque[Point3]] = [deque(maxlen=max_points) for _ in range(count)]
@@ -199,7 +199,9 @@ class SceneBuilder:
 
     # -- messages ------------------------------------------------------------------------------------------------
     def scene(self, frame: SceneFrame, t_ns: int) -> SceneUpdate:
-        """The scene as one SceneUpdate: entities robots, target, obstacles, formation (replaced frame by frame)."""
+        """The moving scene as one SceneUpdate: entities robots, target, formation (replaced frame by frame). The
+        obstacles go in a message of their own (obstacles()): they do not move, and an entity's outlines cost as
+        much to hand to the SDK again as to build."""
         stamp = timestamp(t_ns)
         cylinders: list[CylinderPrimitive] = []
         arrows: list[ArrowPrimitive] = []
@@ -223,9 +225,12 @@ class SceneBuilder:
             self._zones(frame.target, target_parts)
         entities.append(SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id=self._id("target"),
                                     cylinders=target_parts))
-        entities.append(self._obstacles(frame.obstacles, stamp))
         entities.append(self._formation(frame, stamp))
         return SceneUpdate(entities=entities)
+
+    def obstacles(self, obstacles: tuple[Disc, ...], t_ns: int) -> SceneUpdate:
+        """The obstacles, each with its avoidance (red) and detection (yellow) circle, as one entity."""
+        return SceneUpdate(entities=[self._obstacles(obstacles, timestamp(t_ns))])
 
     def _formation(self, frame: SceneFrame, stamp: Timestamp) -> SceneEntity:
         """The desired formation (a green polygon through the desired robot positions) and the cluster frame's

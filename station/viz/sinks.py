@@ -7,7 +7,8 @@ WebSocket server. Every channel logged on the context reaches every sink opened 
     ...
     viz.close()                                  # finishes the MCAP file, stops the server
 
-The messages are built and encoded in the sink's PublishWorker thread, off the run's loop.
+The messages are built and encoded by the sink's PublishWorker: in a thread of its own, or where a lockstep loop
+has time to spare.
 Addresses come parsed (station.validation.host_port); a non-loopback address is allowed but warned about, since the
 Foxglove protocol authenticates no one.
 """
@@ -19,6 +20,7 @@ import queue
 import socket
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 
@@ -60,57 +62,82 @@ def warn_if_exposed(what: str, host: str, port: int, warn: Callable[[str], None]
 
 
 class PublishWorker:
-    """Runs the publishing jobs of a run in order, in a thread of its own: the loop that produces the data only
-    hands over immutable snapshots (a RuntimeStatus, a copy of the poses), building and encoding the messages
-    happens here. drain() waits for what was handed over; close() drains and ends the thread."""
+    """Runs the publishing jobs of a run in order. The loop that produces the data only hands over immutable
+    snapshots (a RuntimeStatus, a copy of the poses); building and encoding the messages is a job.
+
+    threaded: the jobs run in a thread of their own (a loop on the wall clock, which has time to spare between
+    cycles). Otherwise (a lockstep run, whose loop would wait for the interpreter lock at every step) they wait in a
+    queue until the owner runs them with run_next(), where its loop would otherwise wait, or drain(). A failing job
+    does not stop the run: ``failures`` counts them, ``error`` keeps the first.
+    drain() runs or waits for what was handed over; close() drains and ends the thread."""
 
     def __init__(self, name: str = "viz-publish", *, threaded: bool = True) -> None:
         self.threaded = threaded
         self._jobs: queue.SimpleQueue[tuple[Callable[..., None], tuple[object, ...]] | None] = queue.SimpleQueue()
+        self._queued: deque[tuple[Callable[..., None], tuple[object, ...]]] = deque()
         self._idle = threading.Condition()
         self._pending = 0
         self.error: str | None = None
-        self.busy_s = 0.0  # wall time spent in jobs (for make bench)
+        self.failures = 0
+        self.busy_s = 0.0  # wall time spent in jobs (for make bench-viz)
+        self.cpu_s = 0.0   # threaded: the CPU time of the worker's thread, known once it ended (close())
         self.jobs = 0
         self._thread = threading.Thread(target=self._main, name=name, daemon=True)
         if threaded:
             self._thread.start()
 
+    @property
+    def backlog(self) -> int:
+        """Jobs handed over and not run yet."""
+        return self._pending if self.threaded else len(self._queued)
+
     def submit(self, job: Callable[..., None], *args: object) -> None:
-        if not self.threaded:  # in the caller's thread, e.g. a lockstep run that must not wait for the GIL
-            t0 = time.perf_counter()
-            job(*args)
-            self.busy_s += time.perf_counter() - t0
-            self.jobs += 1
+        if not self.threaded:
+            self._queued.append((job, args))
             return
         with self._idle:
             self._pending += 1
         self._jobs.put((job, args))
 
+    def run_next(self) -> bool:
+        """Not threaded: run the oldest queued job now (in the caller's thread); False when none was queued."""
+        if not self._queued:
+            return False
+        self._run(*self._queued.popleft())
+        return True
+
+    def _run(self, job: Callable[..., None], args: tuple[object, ...]) -> None:
+        t0 = time.perf_counter()
+        try:
+            job(*args)
+        except Exception as exc:  # a publishing bug must not stop the run; the first is kept
+            self.failures += 1
+            self.error = self.error or f"{type(exc).__name__}: {exc}"
+        self.busy_s += time.perf_counter() - t0
+        self.jobs += 1
+
     def _main(self) -> None:
-        while (item := self._jobs.get()) is not None:
-            job, args = item
-            t0 = time.perf_counter()
-            try:
-                job(*args)
-            except Exception as exc:  # a publishing bug must not stop the run; the first is kept for close()
-                self.error = self.error or f"{type(exc).__name__}: {exc}"
-            self.busy_s += time.perf_counter() - t0
-            self.jobs += 1
-            with self._idle:
-                self._pending -= 1
-                if self._pending == 0:
-                    self._idle.notify_all()
+        try:
+            while (item := self._jobs.get()) is not None:
+                self._run(*item)
+                with self._idle:
+                    self._pending -= 1
+                    if self._pending == 0:
+                        self._idle.notify_all()
+        finally:
+            self.cpu_s = time.thread_time()  # the thread's whole life
 
     def drain(self, timeout_s: float = 30.0) -> None:
         if not self.threaded:
+            while self.run_next():
+                pass
             return
         with self._idle:
             self._idle.wait_for(lambda: self._pending == 0, timeout_s)
 
     def close(self, timeout_s: float = 30.0) -> None:
+        self.drain(timeout_s)
         if self._thread.is_alive():
-            self.drain(timeout_s)
             self._jobs.put(None)
             self._thread.join(timeout_s)
 

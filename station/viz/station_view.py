@@ -4,17 +4,16 @@
     view = StationView(viz, runtime, time_offset_s=0.0)   # simulated time: stamps = station time
     status = runtime.cycle(); view.publish(status)
 
-The station's loop only hands each cycle's immutable status over; VizSink's worker thread builds and writes the
-messages. Per cycle only the status series is encoded (one small JSON document); the scene follows at
-SCENE_RATE_HZ, the robots' health and the link's counters at HEALTH_RATE_HZ, the trails at TRAIL_RATE_HZ
-(``make bench`` measures the cost). A channel that no sink listens to (a Foxglove server without clients) costs
-nothing.
-The signing key never enters any of it: the view reads the runtime's status, mission and step result only.
+The station's loop only hands each cycle's immutable status over; VizSink's worker builds and writes the messages
+(in its thread, or where a lockstep loop has time to spare). Per cycle only the status series is encoded (one small
+JSON document); the scene follows at SCENE_RATE_HZ, the robots' health and the link's counters at HEALTH_RATE_HZ,
+the trails and the obstacles at TRAIL_RATE_HZ (``make bench-viz`` measures the cost). A channel that no sink
+listens to (a Foxglove server without clients) costs nothing. The signing key never enters any of it: the view
+reads the runtime's status, mission and step result only.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import fields
 from typing import Any
@@ -23,11 +22,10 @@ import numpy as np
 from foxglove.messages import LogLevel
 
 from station.cluster import SingularConfigurationError
-from station.cluster_n import regulated_names
+from station.cluster_n import check_formation, inverse_values, regulated_names, split
 from station.constants import ROBOT, STATUS_FAILSAFE
 from station.cycle import StepResult
-from station.formation import Formation, positions
-from station.missions import Mission, ObstacleSpec
+from station.missions import Mission
 from station.runtime import RuntimeStatus, StationRuntime
 from station.viz.channels import (
     HEALTH_RATE_HZ,
@@ -41,36 +39,39 @@ from station.viz.channels import (
 from station.viz.scene import Disc, SceneBuilder, SceneFrame, TrailRecorder
 from station.viz.sinks import VizSink
 
-__all__ = ["StationView", "desired_positions", "station_scene"]
+__all__ = ["StationView", "desired_positions", "obstacle_discs", "station_scene"]
 
 
 def desired_positions(desired_c: np.ndarray, robot_count: int) -> tuple[tuple[float, float], ...] | None:
-    """The robot positions of a desired cluster C (3N: xc, yc, thc, phi.., p2..pN, beta3..betaN), from its
-    formation (station.formation.positions) placed at (xc, yc) and turned to thc; None when C is not finite or
-    the shape is singular."""
+    """The robot positions of a desired cluster C (3N: xc, yc, thc, phi.., p2..pN, beta3..betaN), by the N-robot
+    inverse kinematics (station.cluster_n, as station.formation.positions places a formation); None when C is not
+    finite or its shape is singular."""
     n = robot_count
-    c = np.asarray(desired_c, dtype=float)
-    if c.size != 3 * n or not np.all(np.isfinite(c)):
+    c = np.asarray(desired_c, dtype=float).ravel().tolist()
+    if len(c) != 3 * n or not all(map(math.isfinite, c)):
         return None
     try:
-        xy = positions(Formation(tuple(c[3 + n:2 + 2 * n].tolist()), tuple(c[2 + 2 * n:].tolist())), float(c[2]))
-    except (SingularConfigurationError, ValueError):
+        terms = check_formation(*split(c, n))
+    except SingularConfigurationError:
         return None
-    return tuple((float(c[0] + x), float(c[1] + y)) for x, y in xy.tolist())
+    r = inverse_values(c, n, terms)
+    return tuple((r[k], r[k + 1]) for k in range(0, 3 * n, 3))
 
 
-@functools.lru_cache(maxsize=8)
-def _obstacle_discs(obstacles: tuple[ObstacleSpec, ...]) -> tuple[Disc, ...]:
-    return tuple(Disc(o.x_m, o.y_m, 0.0, o.collision_radius_m, o.influence_radius_m) for o in obstacles)
+def obstacle_discs(mission: Mission) -> tuple[Disc, ...]:
+    """The mission's obstacles with their collision (r) and influence (R) radii."""
+    return tuple(Disc(o.x_m, o.y_m, 0.0, o.collision_radius_m, o.influence_radius_m) for o in mission.obstacles)
 
 
-def station_scene(mission: Mission, step: StepResult | None, status: RuntimeStatus) -> SceneFrame:
+def station_scene(mission: Mission, step: StepResult | None, status: RuntimeStatus,
+                  obstacles: tuple[Disc, ...] | None = None) -> SceneFrame:
     """The scene as the station knows it: telemetry poses, the target estimate with the mission's radii, the
-    mission's obstacles, the measured cluster and the desired formation of the last step (while it is flying)."""
+    mission's obstacles (``obstacles``: obstacle_discs(mission) made already), the measured cluster and the desired
+    formation of the last step (while it is flying)."""
     ta = mission.target_avoidance
     target = Disc(status.target_position[0], status.target_position[1], 0.0, ta.collision_radius_m,
                   ta.influence_radius_m) if status.target_valid else None
-    obstacles = _obstacle_discs(mission.obstacles)
+    obstacles = obstacle_discs(mission) if obstacles is None else obstacles
     cluster = desired = None
     if step is not None and status.phase in ("forming", "tracking"):
         m = step.measured_c
@@ -122,6 +123,9 @@ class StationView:
         self._phase: str | None = None
         self._prev_health: tuple[float, list[int], int, int] | None = None
         self.published = 0
+        self._discs_of: Mission | None = None  # the mission whose obstacle_discs are in _discs
+        self._discs: tuple[Disc, ...] = ()
+        self._frame: SceneFrame | None = None  # the last scene's (the worker's)
 
     def rebind(self, runtime: StationRuntime) -> None:
         """Follow another runtime of the same cluster (after an e-stop and a restart, or a mission switch)."""
@@ -132,23 +136,62 @@ class StationView:
         return int(round((t_s + self.time_offset_s) * 1e9))
 
     def publish(self, status: RuntimeStatus) -> None:
-        """Publish one cycle's status (call after every cycle): hands the immutable status, the last step and the
-        mission to the sink's worker thread, which builds and writes the messages."""
+        """Publish one cycle's status (call after every cycle): decides what is due and hands the immutable status,
+        the last step and the mission to the sink's worker (see the module docstring) as small jobs: the series of
+        every cycle, then at their rates the scene, the cluster's transform, the trails, the obstacles, the health
+        (a lockstep loop runs one job a tick while the firmware computes: each must be short)."""
         self.published += 1
-        self._worker.submit(self._publish, status, self.runtime.last_step, self.runtime.mission, self.source)
+        t = status.t_s
+        submit = self._worker.submit
+        submit(self._publish_series, status, self.source)
+        if t < self._next_scene_s:
+            return
+        self._next_scene_s = t + self._scene_period_s - 1e-6  # a cycle's float rounding
+        t_ns = self.t_ns(t)
+        submit(self._publish_scene, status, self.runtime.last_step, self.runtime.mission, t_ns)
+        submit(self._publish_transform, t_ns)
+        if t >= self._next_trail_s:
+            self._next_trail_s = t + self._trail_period_s - 1e-6
+            submit(self._publish_trails, t_ns)
+            submit(self._publish_obstacles, t_ns)
+        if t >= self._next_health_s:
+            self._next_health_s = t + self._health_period_s - 1e-6
+            submit(self._publish_health, status, t_ns)
 
-    def _publish(self, status: RuntimeStatus, step: StepResult | None, mission: Mission, source: str) -> None:
-        t_ns = self.t_ns(status.t_s)
+    def _publish_series(self, status: RuntimeStatus, source: str) -> None:
         if self.status_channel.has_sinks():
-            self.status_channel.base.log(self._status_line(status, source), t_ns)
+            self.status_channel.base.log(self._status_line(status, source), self.t_ns(status.t_s))
         self._events(status)
-        if status.t_s >= self._next_scene_s:
-            self._next_scene_s = status.t_s + self._scene_period_s - 1e-6  # a cycle's float rounding
-            self._scene(station_scene(mission, step, status), status, t_ns)
-        if status.t_s >= self._next_trail_s:
-            self._next_trail_s = status.t_s + self._trail_period_s - 1e-6
-            if self.channels.trails.has_sinks():
-                self.channels.trails.log(self.builder.trails(self.trails, self.target_trail, t_ns), log_time=t_ns)
+
+    def _publish_scene(self, status: RuntimeStatus, step: StepResult | None, mission: Mission, t_ns: int) -> None:
+        if mission is not self._discs_of:
+            self._discs_of, self._discs = mission, obstacle_discs(mission)
+        frame = self._frame = station_scene(mission, step, status, self._discs)
+        self.trails.sample(status.t_s, [None if p is None else (p[0], p[1]) for p in frame.robots])
+        self.target_trail.sample(status.t_s, [None if frame.target is None else (frame.target.x_m,
+                                                                                  frame.target.y_m)])
+        if self.channels.scene.has_sinks():
+            self.channels.scene.log(self.builder.scene(frame, t_ns), log_time=t_ns)
+
+    def _publish_transform(self, t_ns: int) -> None:
+        """The cluster frame of the last scene (the jobs run in order)."""
+        frame, ch = self._frame, self.channels
+        if frame is not None and frame.cluster is not None and ch.tf.has_sinks():
+            ch.tf.log(self.builder.cluster_transform(frame.cluster, t_ns), log_time=t_ns)
+
+    def _publish_trails(self, t_ns: int) -> None:
+        if self.channels.trails.has_sinks():
+            self.channels.trails.log(self.builder.trails(self.trails, self.target_trail, t_ns), log_time=t_ns)
+
+    def _publish_obstacles(self, t_ns: int) -> None:
+        if self.channels.obstacles.has_sinks():
+            self.channels.obstacles.log(self.builder.obstacles(self._discs, t_ns), log_time=t_ns)
+
+    def _publish_health(self, status: RuntimeStatus, t_ns: int) -> None:
+        if self.robots_channel.has_sinks() or self.link_channel.has_sinks():
+            robots, link = self.health(status)
+            self.robots_channel.base.log(dumps({"t_s": status.t_s, "robots": robots}), t_ns)
+            self.link_channel.base.log(dumps({"t_s": status.t_s, **link}), t_ns)
 
     def message(self, text: str, t_s: float, level: LogLevel = LogLevel.Info) -> None:
         """An operator message of the station's owner (the console) on /station/log."""
@@ -181,21 +224,6 @@ class StationView:
             self.channels.message(text, self.t_ns(t_s), LogLevel.Warning if "stop" in text or "silent" in text
                                   else LogLevel.Info)
         self._last_event = events[-1]
-
-    def _scene(self, frame: SceneFrame, status: RuntimeStatus, t_ns: int) -> None:
-        self.trails.sample(status.t_s, [None if p is None else (p[0], p[1]) for p in frame.robots])
-        self.target_trail.sample(status.t_s, [None if frame.target is None else (frame.target.x_m,
-                                                                                  frame.target.y_m)])
-        ch = self.channels
-        if ch.scene.has_sinks():
-            ch.scene.log(self.builder.scene(frame, t_ns), log_time=t_ns)
-        if frame.cluster is not None and ch.tf.has_sinks():
-            ch.tf.log(self.builder.cluster_transform(frame.cluster, t_ns), log_time=t_ns)
-        if status.t_s >= self._next_health_s and (self.robots_channel.has_sinks() or self.link_channel.has_sinks()):
-            self._next_health_s = status.t_s + self._health_period_s - 1e-6
-            robots, link = self.health(status)
-            self.robots_channel.log(dumps({"t_s": status.t_s, "robots": robots}), log_time=t_ns)
-            self.link_channel.log(dumps({"t_s": status.t_s, **link}), log_time=t_ns)
 
     def health(self, status: RuntimeStatus) -> tuple[list[dict[str, Any]], dict[str, Any]]:
         """Per-robot state and the station link's health (counters read generically from what the runtime

@@ -33,6 +33,8 @@ from mcap.reader import make_reader
 
 from hil.run.firmware import HOST_BINARY
 from hil.run.scenario import load_scenario
+from station.constants import STATION_RATE_HZ as STATION_HZ
+from station.viz.channels import SCENE_RATE_HZ
 
 pytestmark = pytest.mark.slow  # real firmware runs: left out of make test-fast
 
@@ -335,7 +337,8 @@ def test_foxglove_live_server_sends_every_channel_with_foxglove_schemas(system) 
     assert probe.schemas["/station/tf"] == "foxglove.FrameTransform"
     assert probe.counts["/station/scene"] >= 10 and probe.counts["/station/status"] >= 20, dict(probe.counts)
     scene, status = probe.counts["/station/scene"], probe.counts["/station/status"]
-    assert 1.5 <= status / scene <= 2.5, (status, scene)  # the status every cycle (20 Hz), the scene at 10 Hz
+    # The status every cycle (20 Hz), the scene at SCENE_RATE_HZ (5 Hz): counted over the same subscription.
+    assert 0.75 * STATION_HZ / SCENE_RATE_HZ <= status / scene <= 1.25 * STATION_HZ / SCENE_RATE_HZ, (status, scene)
     status_doc = json.loads(probe.last["/station/status"][1])
     # Stamped with Unix time (not the station's own clock, which starts at 0): within minutes of now.
     assert status_doc["phase"] == "tracking" and abs(probe.last["/station/status"][0] / 1e9 - time.time()) < 600

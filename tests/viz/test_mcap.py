@@ -18,6 +18,8 @@ from mcap.reader import make_reader
 from hil.report import metrics
 from hil.run.firmware import HOST_BINARY
 from hil.run.scenario import load_scenario
+from hil.run.viz import FILE_SCENE_RATE_HZ
+from station.constants import STATUS_ARMED
 from station.fleet import LINK_STATUS_COUNTERS
 
 pytestmark = pytest.mark.slow  # real firmware runs: left out of make test-fast
@@ -27,8 +29,8 @@ SCENARIO = "fig8_escort_obstacle"  # an obstacle, a moving target, a detour: eve
 DURATION_S = 60.0
 FROM_S = 30.0
 STATION_RATE_HZ = 20.0
-FOXGLOVE_SCHEMAS = {"scene": "foxglove.SceneUpdate", "trails": "foxglove.SceneUpdate", "tf": "foxglove.FrameTransform",
-                    "log": "foxglove.Log"}
+FOXGLOVE_SCHEMAS = {"scene": "foxglove.SceneUpdate", "obstacles": "foxglove.SceneUpdate",
+                    "trails": "foxglove.SceneUpdate", "tf": "foxglove.FrameTransform", "log": "foxglove.Log"}
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +62,7 @@ def test_every_channel_is_there_with_foxglove_schemas_and_simulated_time_stamps(
         for name, schema in FOXGLOVE_SCHEMAS.items():
             assert schemas[f"{prefix}/{name}"] == (schema, "protobuf"), f"{prefix}/{name}"
             assert messages[f"{prefix}/{name}"], f"{prefix}/{name} is empty"
-    for topic in ("/station/status", "/station/robots", "/station/link", "/hil/truth", "/hil/link"):
+    for topic in ("/station/status", "/station/robots", "/station/link", "/hil/truth", "/hil/robots", "/hil/link"):
         assert schemas[topic][1] == "jsonschema" and messages[topic], topic
     # Simulated time: stamps from 0 to the run's end, nanoseconds; the summary counts what the reader read.
     sim_ns = run["report"]["sim_time_s"] * 1e9
@@ -85,7 +87,7 @@ def test_station_status_has_one_message_per_cycle_and_ends_in_the_reported_phase
 def test_truth_series_gives_the_reports_tracking_error_and_distances(run) -> None:
     report, truth = run["report"], _json(run, "/hil/truth")
     n_robots = len(load_scenario(SCENARIO).robots)
-    assert all(len(row["x_m"]) == len(row["y_m"]) == len(row["status_flags"]) == n_robots for row in truth)
+    assert all(len(row["x_m"]) == len(row["y_m"]) == len(row["heading_rad"]) == n_robots for row in truth)
     # One row per station cycle after the first (the world at t = 0 is not in the run's timeline) and the last state.
     assert len(truth) == round(DURATION_S * STATION_RATE_HZ)
     assert truth[0]["t_s"] == pytest.approx(1.0 / STATION_RATE_HZ) and truth[-1]["t_s"] == pytest.approx(DURATION_S)
@@ -109,10 +111,11 @@ def test_truth_series_gives_the_reports_tracking_error_and_distances(run) -> Non
 
 def test_scene_and_log_carry_what_the_report_says(run) -> None:
     messages, report = run["messages"], run["report"]
-    # The scene at 5 Hz from both views (a lockstep run's file), the trails at 1 Hz.
+    # The scene at FILE_SCENE_RATE_HZ from both views (a lockstep run's file), the trails and obstacles at 1 Hz.
     for prefix in ("/station", "/hil"):
-        assert len(messages[f"{prefix}/scene"]) == pytest.approx(DURATION_S * 5, abs=2)
+        assert len(messages[f"{prefix}/scene"]) == pytest.approx(DURATION_S * FILE_SCENE_RATE_HZ, abs=2)
         assert len(messages[f"{prefix}/trails"]) == pytest.approx(DURATION_S, abs=2)
+        assert len(messages[f"{prefix}/obstacles"]) == pytest.approx(DURATION_S, abs=2)
     # Every event of the report is on /hil/log at its time (the report keeps the first 50).
     logged = [(t, data) for t, data in messages["/hil/log"]]
     for event in report["events"]:
@@ -120,9 +123,10 @@ def test_scene_and_log_carry_what_the_report_says(run) -> None:
     # The obstacle's and the target's radii are in the scene (protobuf doubles: the obstacle's circles pass through
     # (radius, 0); the target's zones are discs of diameter 2 r and 2 R).
     sc = load_scenario(SCENARIO)
-    last_scene = messages["/hil/scene"][-1][1]
-    for size in (sc.obstacles[0].avoid_radius_m, sc.obstacles[0].detect_radius_m, 2 * sc.target.avoid_radius_m,
-                 2 * sc.target.detect_radius_m):
+    last_scene, last_obstacles = messages["/hil/scene"][-1][1], messages["/hil/obstacles"][-1][1]
+    for size in (sc.obstacles[0].avoid_radius_m, sc.obstacles[0].detect_radius_m):
+        assert np.float64(size).tobytes() in last_obstacles, size
+    for size in (2 * sc.target.avoid_radius_m, 2 * sc.target.detect_radius_m):
         assert np.float64(size).tobytes() in last_scene, size
 
 
@@ -146,6 +150,12 @@ def test_robot_health_counts_every_robot_and_the_links_counters(run) -> None:
     final = run["report"]["link"]
     assert 0 < link["fixes_used"] <= final["fixes_used"]
     assert all(0 < n <= final["fixes_rejected"][why] for why, n in link["fixes_rejected"].items())
+    # The ground truth's side: every robot's firmware armed, not in failsafe, not down, its duties in [-1, 1].
+    outputs = _json(run, "/hil/robots")
+    assert len(outputs) == pytest.approx(DURATION_S * FILE_SCENE_RATE_HZ, abs=2)
+    for r in outputs[-1]["robots"]:
+        assert r["armed"] and not r["failsafe"] and not r["down"] and r["status_flags"] & STATUS_ARMED
+        assert -1.0 <= r["duty_left"] <= 1.0 and -1.0 <= r["duty_right"] <= 1.0
     hil_link = _json(run, "/hil/link")[-1]
     assert hil_link["kind"] == "serial"
     assert hil_link["counters"]["packets_sent"] == run["report"]["link"]["packets_sent"]
