@@ -43,6 +43,7 @@ from station.link import canfd
 from station.link.can_stream import priority_for
 
 MAX_SLEEP_S = 0.05
+MAX_CATCH_UP_S = 0.05  # a loop late by more than this falls behind the wall clock instead of catching up
 MAX_FRAMES_PER_TICK = 4096
 MONITOR_ENDPOINT = "monitor"
 
@@ -98,6 +99,7 @@ class ServeSimulation(Simulation):
         self._fixes: deque[bytes] = deque()
         self._fix_segmenter = canfd.Segmenter(HIL_SYSTEM_ID)
         self._wall_start = math.nan
+        self.wall_lag_s = 0.0  # how far simulated time fell behind the wall clock for good (see _after_tick)
         self.announcement: list[str] = []
 
     def _nonce_seed(self) -> int | None:
@@ -197,6 +199,15 @@ class ServeSimulation(Simulation):
     def _after_tick(self, t_next: float) -> None:
         if math.isnan(self._wall_start):
             self._wall_start = time.monotonic()
+        remaining = self._wall_start + t_next - time.monotonic()
+        if remaining < -MAX_CATCH_UP_S:
+            # Behind the wall clock by more than a station period (a loaded machine): fall behind for good instead
+            # of catching up. Simulated time must never run faster than the wall clock for long: the robots estimate
+            # the station's clock from their own (simulated) one, and a burst of catching up would make every
+            # command look older than CMD_MAX_AGE for a long time (firmware/core/session.h).
+            self.wall_lag_s -= remaining
+            self._wall_start -= remaining
+            return
         for _ in range(100):
             remaining = self._wall_start + t_next - time.monotonic()
             if remaining <= 0:
@@ -243,6 +254,9 @@ def serve(args: argparse.Namespace) -> int:
         if sim.stop_signal is not None:
             print(f"hil serve: stopped by {sim.stop_signal} after {sim.sim_time_s:.2f} s of "
                   f"{sim.scenario.duration_s:g} s", flush=True)
+        if sim.wall_lag_s > 0:
+            print(f"hil serve: simulated time fell {sim.wall_lag_s:.2f} s behind the wall clock (a loaded machine)",
+                  flush=True)
         print("\n".join(summary_lines(report, out)), flush=True)
     return 0
 

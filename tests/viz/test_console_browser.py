@@ -271,15 +271,15 @@ def test_page_shows_every_robot_moving(system) -> None:
     assert "#token" not in driver.current_url  # the page takes the token out of the address bar
     first = _page_state(driver)
     canvas_before = driver.execute_script("return document.getElementById('map').toDataURL();")
-    _wait_page(driver, f"return page.state.t_s >= {first['t_s'] + 4.0};", "4 s more of the mission on the page")
+    # The target drives east at 0.05 m/s and the cluster with it: wait for every robot on the page to have moved
+    # 0.1 m (the HIL runs on the wall clock, slower than it under load: the distance, not the time, is the test).
+    start = json.dumps([[r["x"], r["y"]] for r in first["robots"]])
+    _wait_page(driver, f"const s = {start}; return page.state.robots.length === s.length && page.state.robots.every("
+                       "(r, i) => Math.hypot(r.x - s[i][0], r.y - s[i][1]) > 0.1);", "every robot to move 0.1 m")
     later = _page_state(driver)
     canvas_after = driver.execute_script("return document.getElementById('map').toDataURL();")
     assert len(first["robots"]) == len(later["robots"]) == n
     assert len(driver.find_elements("css selector", "#robots tbody tr")) == n
-    moved = [math.hypot(b["x"] - a["x"], b["y"] - a["y"]) for a, b in zip(first["robots"], later["robots"],
-                                                                         strict=True)]
-    # The target drives east at 0.05 m/s, the cluster with it: about 0.2 m in 4 s (of the station's time).
-    assert all(d > 0.1 for d in moved), (first["t_s"], later["t_s"], moved)
     assert canvas_before != canvas_after
     assert driver.find_element("id", "estop").is_enabled()
     driver.save_screenshot(str(system["tmp"] / "console.png"))
@@ -315,7 +315,10 @@ def test_a_control_without_the_token_changes_nothing(system) -> None:
                                                    "token": system["token"]}, "http://evil.example"))
     assert status == 403
     after = watch.after(before["t_s"] + 1.0, "the station's next second")
-    assert not after["estopped"] and after["phase"] == before["phase"] == "tracking"
+    # Still flying the mission (under load the lagging HIL can drop it from tracking to forming for a moment, never
+    # to paused or stopped), and every robot drives on.
+    flying = ("forming", "tracking")
+    assert not after["estopped"] and before["phase"] in flying and after["phase"] in flying, (before, after)
     truth.after(truth.latest()["t_s"] + 1.0, "a second more of the ground truth")
     assert all(0.02 < s < 1.0 for s in _recent_speeds(truth, 1.0))  # the robots kept driving
     assert all(r["armed"] for r in truth.latest()["robots"])
@@ -348,6 +351,9 @@ def _hold_key(driver: Any, key: str, truth: Watcher, distance_m: float) -> tuple
     """Hold ``key`` until the true centroid has moved distance_m; the ground truth before and after."""
     from selenium.webdriver.common.action_chains import ActionChains
 
+    # From rest: the trajectory brakes at the mission's acceleration limit after a key is released, so wait for
+    # the cluster to stand before measuring the next direction.
+    truth.wait(lambda s: max(_recent_speeds(truth, 0.5)) < 0.05, "the cluster to come to rest")
     start = truth.latest()
     x0, y0 = _centroid(start)
     ActionChains(driver).key_down(key).perform()
