@@ -109,8 +109,9 @@ class ServeSimulation(Simulation):
         return [MONITOR_ENDPOINT] if self.monitor_radio and self.options.link == "serial" else []
 
     def signing_time_10us(self, t_s: float) -> int:
-        """Wall-clock signing time (MAVLink's epoch): the loop's start plus the simulated time."""
-        return self._sign_base_10us + int(round(t_s * 100_000))
+        """Wall-clock signing time (MAVLink's epoch): the loop's start plus the simulated time, plus what the loop
+        fell behind the wall clock (so a target fix is signed with about the time the station receives it)."""
+        return self._sign_base_10us + int(round((t_s + self.wall_lag_s) * 100_000))
 
     # -- station side ---------------------------------------------------------------------------------------------
     def _setup_station(self, key: bytes, fix_key: bytes) -> None:
