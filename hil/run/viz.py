@@ -92,6 +92,7 @@ class HilViz:
     def __init__(self, sink: VizSink, scenario: Scenario, *, station: bool = True,
                  scene_rate_hz: float = SCENE_RATE_HZ) -> None:
         self.sink = sink
+        self._inline = not sink.worker.threaded
         self.scenario = scenario
         n = self.robot_count = len(scenario.robots)
         self.channels = ViewChannels(sink.context, "/hil")
@@ -138,16 +139,16 @@ class HilViz:
         """Decide what is due, take the sample out of the timeline and hand it over; in a lockstep run, then build
         one message while the firmware computes (see the module docstring)."""
         worker = self.sink.worker
+        if k % self._truth_every:
+            # No station cycle on this tick, so nothing to overlap the firmware's work with but one job: a station
+            # cycle's jobs spread over the ticks up to the next one.
+            if self._inline:
+                worker.run_next()
+            return
         events = sim.timeline.events
         if len(events) > self._events_seen:
             worker.submit(self._messages, events[self._events_seen:])
             self._events_seen = len(events)
-        if k % self._truth_every:
-            # No station cycle on this tick, so nothing to overlap the firmware's work with but one job: a station
-            # cycle's jobs spread over the ticks up to the next one.
-            if not worker.threaded:
-                worker.run_next()
-            return
         if k > 0:
             tl = sim.timeline
             sample = TruthSample(tl.t_s[-1], tl.robots[-1], tl.target[-1], sim.robot_outputs(),
@@ -162,7 +163,7 @@ class HilViz:
                     worker.submit(self._publish_trails, t_ns)
                     worker.submit(self._publish_obstacles, t_ns)
                     worker.submit(self._publish_link, sample.t_s, asdict(sim.link_record()))
-        if not worker.threaded:
+        if self._inline:
             while worker.backlog > MAX_BACKLOG:
                 worker.run_next()
 

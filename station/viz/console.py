@@ -12,7 +12,8 @@ and, with the token, control. The pages are served with a strict Content-Securit
     ...
     server.stop()
 
-``state()`` is called in the server's thread at STATE_RATE_HZ and must return a JSON-able dict; ``control(message)``
+``state()`` is called in the server's thread at STATE_RATE_HZ and must return a JSON-able dict (the same object
+when nothing changed: it is not encoded again); ``control(message)``
 (None: no controls at all) is called in the server's thread with a validated control message and returns None or
 an error text; it must only hand the command over to the station's own thread.
 """
@@ -39,7 +40,7 @@ from aiohttp import WSMsgType, web
 
 __all__ = ["COMMANDS", "STATE_RATE_HZ", "ConsoleError", "ConsoleServer", "load_token_file", "new_token"]
 
-STATE_RATE_HZ = 10.0
+STATE_RATE_HZ = 5.0  # the page draws every frame the browser paints; the positions it shows come at this rate
 STATIC_DIR = Path(__file__).with_name("static")
 ASSETS = {"/": ("index.html", "text/html"), "/console.js": ("console.js", "text/javascript"),
           "/console.css": ("console.css", "text/css")}
@@ -268,12 +269,16 @@ class ConsoleServer:
 
     async def _push_state(self) -> None:
         period = 1.0 / STATE_RATE_HZ
+        last: tuple[Any, str] | None = None  # the last state and its text: an unchanged state is not encoded again
         while True:
             await asyncio.sleep(period)
             if not self._clients:
                 continue
             try:
-                text = orjson.dumps({"type": "state", **self._state()}, option=orjson.OPT_SERIALIZE_NUMPY).decode()
+                state = self._state()
+                if last is None or state is not last[0]:
+                    last = (state, orjson.dumps({"type": "state", **state}, option=orjson.OPT_SERIALIZE_NUMPY).decode())
+                text = last[1]
             except Exception as exc:  # a state provider's bug must not end the console
                 self._log(f"console: state unavailable: {exc}")
                 continue

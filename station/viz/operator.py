@@ -81,6 +81,7 @@ class StationOperator:
         self.estopped = False
         self._rate_prev: tuple[float, list[int]] | None = None
         self._rates: list[float | None] = [None] * len(runtime.robot_ids)
+        self._console_cache: tuple[RuntimeStatus, bool, dict[str, Any]] | None = None  # (status, e-stopped, state)
 
     # -- console -------------------------------------------------------------------------------------------------
     def start_console(self, host: str, port: int, token: str) -> ConsoleServer:
@@ -111,6 +112,9 @@ class StationOperator:
             return {"t_s": 0.0, "phase": "starting", "fault": None, "robots": [], "target": None, "obstacles": [],
                     "desired": None, "cluster": None, "missions": list(self.missions), "mission": "",
                     "estopped": False, "source": "mission", "events": []}
+        cached = self._console_cache
+        if cached is not None and cached[0] is status and cached[1] == self.estopped:
+            return cached[2]  # no cycle since the last push: the same state (the console does not encode it again)
         frame = station_scene(runtime.mission, runtime.last_step, status)
         rates = self._robot_rates(status)
         robots = [{"id": r.robot_id, "x": r.pose[0] if r.pose else None, "y": r.pose[1] if r.pose else None,
@@ -120,16 +124,18 @@ class StationOperator:
                    "rate_hz": rates[k], "rejected": sum(r.drops.values()), "reboots": r.reboots}
                   for k, r in enumerate(status.robots)]
         names = [n for n, m in self.missions.items() if m is runtime.mission or m.name == runtime.mission.name]
-        return {**frame_state(frame), "phase": status.phase, "fault": status.fault, "robots": robots,
+        state = {**frame_state(frame), "phase": status.phase, "fault": status.fault, "robots": robots,
                 "tracking_error_m": status.tracking_error_m,
                 "errors": dict(zip(self._error_names, status.errors, strict=True)),
                 "missions": list(self.missions), "mission": names[0] if names else runtime.mission.name,
                 "estopped": self.estopped, "source": "pilot" if self._pilot is not None else "mission",
                 "pilot_axes": list(self._pilot.axes) if self._pilot is not None else None,
                 "link_rejected": status.link_rejected, "events": [list(e) for e in status.events[-EVENTS_SHOWN:]]}
+        self._console_cache = (status, self.estopped, state)
+        return state
 
     def _robot_rates(self, status: RuntimeStatus) -> list[float | None]:
-        """Telemetry rates over about a second (the console's thread asks 10 times a second)."""
+        """Telemetry rates over about a second (the console's thread asks STATE_RATE_HZ times a second)."""
         received = [r.states_received for r in status.robots]
         prev = self._rate_prev
         if prev is None:

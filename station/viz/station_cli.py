@@ -1,6 +1,6 @@
 """The station CLI's visualization options: --foxglove HOST:PORT, --console HOST:PORT, --console-token-file F, and
-the MCAP file that --log DIR writes beside the .tlog (same name, .mcap; wall-clock time stamps). The Foxglove SDK
-and aiohttp are imported only when an option asks for them."""
+the MCAP file that --log DIR writes beside the .tlog (same name, .mcap; wall-clock time stamps; --no-mcap: none).
+The Foxglove SDK and aiohttp are imported only when an option asks for them."""
 
 from __future__ import annotations
 
@@ -29,6 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "serve the operator console (browser) on HOST:PORT, e.g. 127.0.0.1:8080; prints its URL with the token"))
     parser.add_argument("--console-token-file", metavar="F", help=(
         "the console token (a file readable by its owner only; default: a new random token, printed)"))
+    parser.add_argument("--no-mcap", action="store_true", help="with --log, write no .mcap beside the .tlog")
 
 
 def open_operator(args: argparse.Namespace, runtime: StationRuntime, *, mission_path: Path,
@@ -38,6 +39,8 @@ def open_operator(args: argparse.Namespace, runtime: StationRuntime, *, mission_
     (ValueErrors, one line) for a port in use or a bad token file; nothing is left open then."""
     if args.console_token_file and not args.console:
         raise ValueError("--console-token-file needs --console HOST:PORT")
+    if args.no_mcap:
+        tlog = None
     if not (args.foxglove or args.console or tlog):
         return None
     from station.viz.console import token_for

@@ -83,6 +83,11 @@ def station_scene(mission: Mission, step: StepResult | None, status: RuntimeStat
                       obstacles=obstacles, cluster=cluster, desired=desired, body_radius_m=ROBOT.body_radius_m)
 
 
+def _run_all(jobs: list[tuple[Any, ...]]) -> None:
+    for fn, *args in jobs:
+        fn(*args)
+
+
 def _status_schema(error_names: tuple[str, ...]) -> dict[str, Any]:
     return {"t_s": NUMBER, "cycle": {"type": "integer"}, "phase": {"type": "string"},
             "fault": {"type": ["string", "null"]}, "tracking_error_m": NUMBER,
@@ -142,21 +147,23 @@ class StationView:
         (a lockstep loop runs one job a tick while the firmware computes: each must be short)."""
         self.published += 1
         t = status.t_s
-        submit = self._worker.submit
-        submit(self._publish_series, status, self.source)
-        if t < self._next_scene_s:
-            return
-        self._next_scene_s = t + self._scene_period_s - 1e-6  # a cycle's float rounding
-        t_ns = self.t_ns(t)
-        submit(self._publish_scene, status, self.runtime.last_step, self.runtime.mission, t_ns)
-        submit(self._publish_transform, t_ns)
-        if t >= self._next_trail_s:
-            self._next_trail_s = t + self._trail_period_s - 1e-6
-            submit(self._publish_trails, t_ns)
-            submit(self._publish_obstacles, t_ns)
-        if t >= self._next_health_s:
-            self._next_health_s = t + self._health_period_s - 1e-6
-            submit(self._publish_health, status, t_ns)
+        jobs: list[tuple[Any, ...]] = [(self._publish_series, status, self.source)]
+        if t >= self._next_scene_s:
+            self._next_scene_s = t + self._scene_period_s - 1e-6  # a cycle's float rounding
+            t_ns = self.t_ns(t)
+            jobs += [(self._publish_scene, status, self.runtime.last_step, self.runtime.mission, t_ns),
+                     (self._publish_transform, t_ns)]
+            if t >= self._next_trail_s:
+                self._next_trail_s = t + self._trail_period_s - 1e-6
+                jobs += [(self._publish_trails, t_ns), (self._publish_obstacles, t_ns)]
+            if t >= self._next_health_s:
+                self._next_health_s = t + self._health_period_s - 1e-6
+                jobs.append((self._publish_health, status, t_ns))
+        if self._worker.threaded:
+            self._worker.submit(_run_all, jobs)  # one hand-over a cycle: each wakes the publishing thread
+        else:
+            for job in jobs:
+                self._worker.submit(*job)
 
     def _publish_series(self, status: RuntimeStatus, source: str) -> None:
         if self.status_channel.has_sinks():
