@@ -1,6 +1,7 @@
-# Visualization benchmark: what publishing costs the station's cycle, and a HIL run's speed with run.mcap and a
-# live Foxglove client against the same run without (alternated runs).
+# Visualization benchmark: a HIL run's speed with run.mcap against the same run without (ABBA), and what publishing
+# costs python -m station's cycle on the wall clock (its CPU per cycle, every thread, against hil serve).
 .PHONY: bench-viz
 BENCH_TARGETS += bench-viz
+## bench-viz: what the visualization costs: hil run with and without run.mcap, python -m station with its options
 bench-viz: setup firmware
-	@$(PY) -m hil.run.bench_viz --seconds 60 --runs 3
+	@$(PY) -m hil.run.bench_viz --seconds 60 --runs 6

@@ -35,7 +35,7 @@ from station.cluster_n import frame_values, shape_values
 from station.constants import ROBOT, STATUS_ARMED, STATUS_FAILSAFE
 from station.runtime import RuntimeStatus
 from station.viz.channels import NUMBER, SCENE_RATE_HZ, TRAIL_RATE_HZ, ViewChannels, dumps, status_flag_names
-from station.viz.scene import Disc, SceneBuilder, SceneFrame, TrailRecorder, frame_state
+from station.viz.scene import Disc, SceneFrame, frame_state
 from station.viz.sinks import VizSink, url_host, warn_if_exposed
 from station.viz.station_view import StationView
 
@@ -95,7 +95,7 @@ class HilViz:
         self._inline = not sink.worker.threaded
         self.scenario = scenario
         n = self.robot_count = len(scenario.robots)
-        self.channels = ViewChannels(sink.context, "/hil")
+        self.channels = ViewChannels(sink.context, "/hil", n, namespace="hil/")
         per_robot = {"type": "array", "items": NUMBER}
         self.truth = self.channels.json_channel("truth", {
             "t_s": NUMBER, **{k: per_robot for k in ("x_m", "y_m", "heading_rad", "sides_m", "betas_rad")},
@@ -104,11 +104,7 @@ class HilViz:
         self._flags = status_flag_names()
         self.link = self.channels.json_channel("link", {"t_s": NUMBER, "kind": {"type": "string"},
                                                         "counters": {"type": "object"}})
-        self.builder = SceneBuilder(n, namespace="hil/")
         self._obstacles = scenario_obstacles(scenario)
-        self._frame: SceneFrame | None = None  # the last scene's (the worker's)
-        self.trails = TrailRecorder(n)
-        self.target_trail = TrailRecorder(1)
         self.with_station = station
         self.station_view: StationView | None = None
         self.scene_rate_hz = scene_rate_hz
@@ -157,11 +153,11 @@ class HilViz:
             if k % self._scene_every == 0:  # small jobs: a lockstep loop runs one a tick
                 t_ns = int(round(sample.t_s * 1e9))
                 worker.submit(self._publish_scene, sample)
-                worker.submit(self._publish_transform, t_ns)
+                worker.submit(self.channels.publish_transform, t_ns)
                 worker.submit(self._publish_robots, sample, t_ns)
                 if k % self._trail_every == 0:
-                    worker.submit(self._publish_trails, t_ns)
-                    worker.submit(self._publish_obstacles, t_ns)
+                    worker.submit(self.channels.publish_trails, t_ns)
+                    worker.submit(self.channels.publish_obstacles, self._obstacles, t_ns)
                     worker.submit(self._publish_link, sample.t_s, asdict(sim.link_record()))
         if self._inline:
             while worker.backlog > MAX_BACKLOG:
@@ -212,28 +208,10 @@ class HilViz:
         self.robots.base.log(dumps({"t_s": sample.t_s, "robots": robots}), t_ns)
 
     def _publish_scene(self, sample: TruthSample) -> None:
-        t_ns = int(round(sample.t_s * 1e9))
-        frame = self._frame = truth_frame(self.scenario, sample, self._obstacles)
-        self.trails.sample(frame.t_s, [(p[0], p[1]) for p in frame.robots])
-        self.target_trail.sample(frame.t_s, [None if frame.target is None else (frame.target.x_m, frame.target.y_m)])
-        if self.channels.scene.has_sinks():
-            self.channels.scene.log(self.builder.scene(frame, t_ns), log_time=t_ns)
+        frame = truth_frame(self.scenario, sample, self._obstacles)
+        self.channels.publish_scene(frame, int(round(sample.t_s * 1e9)))
         if self.console_enabled:
             self.latest = self._console_state(frame, sample)
-
-    def _publish_transform(self, t_ns: int) -> None:
-        """The cluster frame of the last scene (the jobs run in order)."""
-        frame, ch = self._frame, self.channels
-        if frame is not None and frame.cluster is not None and ch.tf.has_sinks():
-            ch.tf.log(self.builder.cluster_transform(frame.cluster, t_ns), log_time=t_ns)
-
-    def _publish_trails(self, t_ns: int) -> None:
-        if self.channels.trails.has_sinks():
-            self.channels.trails.log(self.builder.trails(self.trails, self.target_trail, t_ns), log_time=t_ns)
-
-    def _publish_obstacles(self, t_ns: int) -> None:
-        if self.channels.obstacles.has_sinks():
-            self.channels.obstacles.log(self.builder.obstacles(self._obstacles, t_ns), log_time=t_ns)
 
     def _publish_link(self, t_s: float, link: dict[str, Any]) -> None:
         if self.link.has_sinks():

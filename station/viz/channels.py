@@ -31,7 +31,7 @@ import orjson
 from foxglove.channels import FrameTransformChannel, LogChannel, SceneUpdateChannel
 from foxglove.messages import Log, LogLevel
 
-from station.viz.scene import timestamp
+from station.viz.scene import Disc, SceneBuilder, SceneFrame, TrailRecorder, timestamp
 
 __all__ = ["HEALTH_RATE_HZ", "SCENE_RATE_HZ", "TRAIL_RATE_HZ", "ViewChannels", "dumps", "json_number", "json_schema",
            "status_flag_names"]
@@ -66,10 +66,16 @@ NUMBER = {"type": ["number", "null"]}
 
 class ViewChannels:
     """The Foxglove-schema channels of one view, on one context: scene, obstacles, trails, tf and log under
-    ``prefix``."""
+    ``prefix``, and the scene's parts for a cluster of ``robot_count`` robots (entity ids under ``namespace``):
+    publish_scene() takes a SceneFrame and samples the trails; publish_transform() and publish_trails() follow the
+    last one (call them in that order, as one publishing job after another)."""
 
-    def __init__(self, context: foxglove.Context, prefix: str) -> None:
+    def __init__(self, context: foxglove.Context, prefix: str, robot_count: int, namespace: str = "") -> None:
         self.prefix = prefix
+        self.builder = SceneBuilder(robot_count, namespace=namespace)
+        self.robot_trails = TrailRecorder(robot_count)
+        self.target_trail = TrailRecorder(1)
+        self.frame: SceneFrame | None = None  # the last scene's
         self.scene = SceneUpdateChannel(f"{prefix}/scene", context=context)
         self.obstacles = SceneUpdateChannel(f"{prefix}/obstacles", context=context)
         self.trails = SceneUpdateChannel(f"{prefix}/trails", context=context)
@@ -86,6 +92,28 @@ class ViewChannels:
         """One operator message on PREFIX/log."""
         self.log.log(Log(timestamp=timestamp(t_ns), level=level, message=text, name=self.prefix.strip("/")),
                      log_time=t_ns)
+
+    def publish_scene(self, frame: SceneFrame, t_ns: int) -> None:
+        """The moving scene of ``frame`` on PREFIX/scene; its robots and target join their trails."""
+        self.frame = frame
+        self.robot_trails.sample(frame.t_s, [None if p is None else (p[0], p[1]) for p in frame.robots])
+        self.target_trail.sample(frame.t_s, [None if frame.target is None else (frame.target.x_m, frame.target.y_m)])
+        if self.scene.has_sinks():
+            self.scene.log(self.builder.scene(frame, t_ns), log_time=t_ns)
+
+    def publish_transform(self, t_ns: int) -> None:
+        """world -> cluster of the last scene on PREFIX/tf (none before one, or without a cluster frame)."""
+        frame = self.frame
+        if frame is not None and frame.cluster is not None and self.tf.has_sinks():
+            self.tf.log(self.builder.cluster_transform(frame.cluster, t_ns), log_time=t_ns)
+
+    def publish_trails(self, t_ns: int) -> None:
+        if self.trails.has_sinks():
+            self.trails.log(self.builder.trails(self.robot_trails, self.target_trail, t_ns), log_time=t_ns)
+
+    def publish_obstacles(self, obstacles: tuple[Disc, ...], t_ns: int) -> None:
+        if self.obstacles.has_sinks():
+            self.obstacles.log(self.builder.obstacles(obstacles, t_ns), log_time=t_ns)
 
 
 def dumps(value: Any) -> bytes:

@@ -36,7 +36,7 @@ from station.viz.channels import (
     dumps,
     status_flag_names,
 )
-from station.viz.scene import Disc, SceneBuilder, SceneFrame, TrailRecorder
+from station.viz.scene import Disc, SceneFrame
 from station.viz.sinks import VizSink
 
 __all__ = ["StationView", "desired_positions", "obstacle_discs", "station_scene"]
@@ -108,15 +108,12 @@ class StationView:
         self.runtime = runtime
         self.time_offset_s = time_offset_s
         self.source = "mission"
-        self.channels = ViewChannels(context, "/station")
+        self._count = len(runtime.robot_ids)
+        self.channels = ViewChannels(context, "/station", self._count)
         self._error_names = regulated_names(runtime.mission.robot_count)
         self.status_channel = self.channels.json_channel("status", _status_schema(self._error_names))
         self.robots_channel = self.channels.json_channel("robots", {"t_s": NUMBER, "robots": {"type": "array"}})
         self.link_channel = self.channels.json_channel("link", {"t_s": NUMBER, "counters": {"type": "object"}})
-        self._count = len(runtime.robot_ids)
-        self.builder = SceneBuilder(self._count)
-        self.trails = TrailRecorder(self._count)
-        self.target_trail = TrailRecorder(1)
         self._scene_period_s = 1.0 / scene_rate_hz
         self._trail_period_s = 1.0 / trail_rate_hz
         self._next_scene_s = -math.inf
@@ -130,7 +127,6 @@ class StationView:
         self.published = 0
         self._discs_of: Mission | None = None  # the mission whose obstacle_discs are in _discs
         self._discs: tuple[Disc, ...] = ()
-        self._frame: SceneFrame | None = None  # the last scene's (the worker's)
 
     def rebind(self, runtime: StationRuntime) -> None:
         """Follow another runtime of the same cluster (after an e-stop and a restart, or a mission switch)."""
@@ -152,10 +148,10 @@ class StationView:
             self._next_scene_s = t + self._scene_period_s - 1e-6  # a cycle's float rounding
             t_ns = self.t_ns(t)
             jobs += [(self._publish_scene, status, self.runtime.last_step, self.runtime.mission, t_ns),
-                     (self._publish_transform, t_ns)]
+                     (self.channels.publish_transform, t_ns)]
             if t >= self._next_trail_s:
                 self._next_trail_s = t + self._trail_period_s - 1e-6
-                jobs += [(self._publish_trails, t_ns), (self._publish_obstacles, t_ns)]
+                jobs += [(self.channels.publish_trails, t_ns), (self._publish_obstacles, t_ns)]
             if t >= self._next_health_s:
                 self._next_health_s = t + self._health_period_s - 1e-6
                 jobs.append((self._publish_health, status, t_ns))
@@ -173,26 +169,10 @@ class StationView:
     def _publish_scene(self, status: RuntimeStatus, step: StepResult | None, mission: Mission, t_ns: int) -> None:
         if mission is not self._discs_of:
             self._discs_of, self._discs = mission, obstacle_discs(mission)
-        frame = self._frame = station_scene(mission, step, status, self._discs)
-        self.trails.sample(status.t_s, [None if p is None else (p[0], p[1]) for p in frame.robots])
-        self.target_trail.sample(status.t_s, [None if frame.target is None else (frame.target.x_m,
-                                                                                  frame.target.y_m)])
-        if self.channels.scene.has_sinks():
-            self.channels.scene.log(self.builder.scene(frame, t_ns), log_time=t_ns)
-
-    def _publish_transform(self, t_ns: int) -> None:
-        """The cluster frame of the last scene (the jobs run in order)."""
-        frame, ch = self._frame, self.channels
-        if frame is not None and frame.cluster is not None and ch.tf.has_sinks():
-            ch.tf.log(self.builder.cluster_transform(frame.cluster, t_ns), log_time=t_ns)
-
-    def _publish_trails(self, t_ns: int) -> None:
-        if self.channels.trails.has_sinks():
-            self.channels.trails.log(self.builder.trails(self.trails, self.target_trail, t_ns), log_time=t_ns)
+        self.channels.publish_scene(station_scene(mission, step, status, self._discs), t_ns)
 
     def _publish_obstacles(self, t_ns: int) -> None:
-        if self.channels.obstacles.has_sinks():
-            self.channels.obstacles.log(self.builder.obstacles(self._discs, t_ns), log_time=t_ns)
+        self.channels.publish_obstacles(self._discs, t_ns)
 
     def _publish_health(self, status: RuntimeStatus, t_ns: int) -> None:
         if self.robots_channel.has_sinks() or self.link_channel.has_sinks():
