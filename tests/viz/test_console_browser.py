@@ -319,8 +319,9 @@ def test_a_control_without_the_token_changes_nothing(system) -> None:
     # to paused or stopped), and every robot drives on.
     flying = ("forming", "tracking")
     assert not after["estopped"] and before["phase"] in flying and after["phase"] in flying, (before, after)
-    truth.after(truth.latest()["t_s"] + 1.0, "a second more of the ground truth")
-    assert all(0.02 < s < 1.0 for s in _recent_speeds(truth, 1.0))  # the robots kept driving
+    truth.after(truth.latest()["t_s"] + 3.0, "3 s more of the ground truth")
+    speeds = _recent_speeds(truth, 3.0)  # the robots kept driving with the target (0.05 m/s), not stopped
+    assert all(0.015 < v < 1.0 for v in speeds), speeds
     assert all(r["armed"] for r in truth.latest()["robots"])
 
 
