@@ -11,10 +11,14 @@
 #include "mav_codec.h"
 #include "unity.h"
 
+#ifndef TLS_RADIO_CAP /* a test may keep less of the robot's output (RAM on the M4 is 16 KiB) */
 #define TLS_RADIO_CAP 1536u
+#endif
+#ifndef TLS_CAN_CAP
 #define TLS_CAN_CAP 16u
-#define TLS_STATION_SYSID 255u
-#define TLS_STATION_COMPID 190u
+#endif
+#define TLS_STATION_SYSID ((uint8_t)CS_SYSTEM_ID_STATION)        /* the dialect's ids */
+#define TLS_STATION_COMPID ((uint8_t)MAV_COMP_ID_MISSIONPLANNER)
 #define TLS_NONCE 0xC0FFEE01u  /* the boot nonce the tests give their robots */
 
 static const uint8_t tls_key[CS_MAV_KEY_LEN] = {
@@ -128,7 +132,7 @@ static bool tls_next(tls_t *t, size_t *offset, uint32_t msgid, mavlink_message_t
 /* Counts the robot's radio messages of msgid from the start of the buffer (fresh decoder each time). */
 static size_t tls_count(tls_t *t, uint32_t msgid) {
     cs_mav_rx_cfg_t r = {tls_key, NULL, 0u, 0u};
-    (void)cs_mav_rx_init(&t->rx, &r);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_rx_init(&t->rx, &r));
     cs_mav_parser_reset(&t->parser);
     size_t offset = 0;
     size_t count = 0;
@@ -143,7 +147,7 @@ static size_t tls_count(tls_t *t, uint32_t msgid) {
 static void tls_last(tls_t *t, uint32_t msgid, mavlink_message_t *out) {
     memset(out, 0, sizeof(*out));
     cs_mav_rx_cfg_t r = {tls_key, NULL, 0u, 0u};
-    (void)cs_mav_rx_init(&t->rx, &r);
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_rx_init(&t->rx, &r));
     cs_mav_parser_reset(&t->parser);
     size_t offset = 0;
     bool found = false;

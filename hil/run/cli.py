@@ -4,6 +4,7 @@
                       [--qemu-links fifo|uart] [--no-mcap] [--foxglove HOST:PORT]
     python -m hil serve SCENARIO.toml --link serial|can [--radio pty|tcp] [--duration S] [--key-file F]
                         [--fix-key-file F] [--monitor] [--foxglove HOST:PORT] [--console HOST:PORT]
+    python -m hil sweep SWEEP.toml --out DIR [--workers N] [--ray ADDRESS|auto] [--only TRIAL_ID]   (hil.sweep.cli)
 
 ``run`` is a lockstep run on simulated time (as fast as it goes): DIR/report.json, DIR/trajectory.png,
 DIR/station.tlog, DIR/run.mcap (and DIR/can.log with --link can). ``serve`` runs the world and the robots'
@@ -14,6 +15,7 @@ firmware in real time and prints the endpoint a separately started ``python -m s
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from pathlib import Path
 from typing import TextIO
@@ -21,6 +23,10 @@ from typing import TextIO
 from hil.run.firmware import DEFAULT_SPIN_US, FirmwareError
 from hil.run.scenario import ScenarioError, load_scenario
 from station.validation import host_port, nonnegative_int, positive_float
+
+# Commands of the rooms above this one, imported by name: each module's add_parser(subparsers) adds its command
+# with a ``handler`` default that runs it.
+COMMAND_MODULES = ("hil.sweep.cli",)
 
 
 class Progress:
@@ -88,6 +94,8 @@ def _parser() -> argparse.ArgumentParser:
                        help="serve the ground truth live to Foxglove (WebSocket), e.g. 127.0.0.1:8766")
     serve.add_argument("--console", metavar="HOST:PORT", type=host_port,
                        help="serve the ground truth to a browser (view only), e.g. 127.0.0.1:8081")
+    for module in COMMAND_MODULES:
+        importlib.import_module(module).add_parser(sub)
     return parser
 
 
@@ -125,6 +133,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _run(args)
+        if hasattr(args, "handler"):
+            return int(args.handler(args))
         from hil.run.serve import serve
 
         return serve(args)
