@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -21,12 +22,21 @@ from station.missions import Mission, MissionProfile, load_mission
 from station.tracker import TargetEstimate, TargetTracker
 from station.trajectory import TrajectoryGenerator
 
-__all__ = ["PHASES", "ClusterStation", "StepResult"]
+__all__ = ["PHASES", "ClusterStation", "ReferenceSource", "StepResult"]
 
 # waiting_for_target: no target fix yet, robots stopped. forming: the desired cluster is still approaching the
 # mission's reference. tracking: the desired cluster is on the reference. singular: the measured formation is at a
 # singularity, robots stopped, `fault` says which.
 PHASES = ("waiting_for_target", "forming", "tracking", "singular")
+
+
+class ReferenceSource(Protocol):
+    """Where the trajectory generator's reference comes from: the mission's profile, or an operator piloting."""
+
+    def reference(self, t_s: float, target: TargetEstimate, formed: bool) -> tuple[list[float], list[float]]:
+        """The reference and its rate at t_s: (xc, yc, thc, p, q, beta) for 3 robots, the 2N regulated variables
+        (xc, yc, thc, p2..pN, beta3..betaN) for N."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -62,7 +72,8 @@ class ClusterStation:
         self.robot_count = n = mission.robot_count
         self._regulated = regulated_indices(n)
         self.tracker = TargetTracker(mission.tracker)
-        self.profile = MissionProfile(mission)
+        self.profile: ReferenceSource = MissionProfile(mission)
+        self._mission_profile = self.profile
         self.generator = TrajectoryGenerator(mission.trajectory, n)
         avoidance = None if mission.robot_avoidance is None else RobotAvoidance(mission.robot_avoidance)
         self.controller: ClusterController = create_cluster_controller(
@@ -82,6 +93,12 @@ class ClusterStation:
         self.controller.reset()
         self._formed = False
         self._fresh = True
+
+    def set_reference(self, source: ReferenceSource | None) -> None:
+        """Take the reference from ``source`` instead of the mission's profile (None: the mission's again, where it
+        left off). The trajectory generator carries on from its desired state, so a switch is as smooth as the
+        mission's rate and acceleration limits; the controller, J^-1 and the robots' avoidance are unchanged."""
+        self.profile = self._mission_profile if source is None else source
 
     @classmethod
     def from_file(cls, path: str | Path) -> ClusterStation:

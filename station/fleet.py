@@ -54,6 +54,11 @@ class RobotStatus:
     reboots: int = 0
     cpu_load_dpct: int = 0
 
+    @property
+    def drops(self) -> dict[str, int]:
+        """Every drop counter the robot reported in its last CS_LINK_STATUS, by name (LINK_STATUS_COUNTERS)."""
+        return dict(self.link_status)
+
 
 # CS_LINK_STATUS counters reported per robot (RobotStatus.link_status keys are these names).
 LINK_STATUS_COUNTERS = ("rx_crc_errors", "rx_unsigned", "rx_bad_signature", "rx_replayed", "rx_stale",

@@ -43,6 +43,7 @@ from station.link import canfd
 from station.link.can_stream import priority_for
 
 MAX_SLEEP_S = 0.05
+MAX_CATCH_UP_S = 0.05  # a loop late by more than this falls behind the wall clock instead of catching up
 MAX_FRAMES_PER_TICK = 4096
 MONITOR_ENDPOINT = "monitor"
 
@@ -83,6 +84,8 @@ class MavlinkFramer:
 class ServeSimulation(Simulation):
     """A Simulation paced to the wall clock whose station is outside the process (see the module docstring)."""
 
+    paced = True
+
     def __init__(self, scenario: Scenario, options: RunOptions, radio_kind: str, monitor: bool = False) -> None:
         super().__init__(scenario, options)
         self.radio_kind = radio_kind
@@ -96,6 +99,7 @@ class ServeSimulation(Simulation):
         self._fixes: deque[bytes] = deque()
         self._fix_segmenter = canfd.Segmenter(HIL_SYSTEM_ID)
         self._wall_start = math.nan
+        self.wall_lag_s = 0.0  # how far simulated time fell behind the wall clock for good (see _after_tick)
         self.announcement: list[str] = []
 
     def _nonce_seed(self) -> int | None:
@@ -105,8 +109,9 @@ class ServeSimulation(Simulation):
         return [MONITOR_ENDPOINT] if self.monitor_radio and self.options.link == "serial" else []
 
     def signing_time_10us(self, t_s: float) -> int:
-        """Wall-clock signing time (MAVLink's epoch): the loop's start plus the simulated time."""
-        return self._sign_base_10us + int(round(t_s * 100_000))
+        """Wall-clock signing time (MAVLink's epoch): the loop's start plus the simulated time, plus what the loop
+        fell behind the wall clock (so a target fix is signed with about the time the station receives it)."""
+        return self._sign_base_10us + int(round((t_s + self.wall_lag_s) * 100_000))
 
     # -- station side ---------------------------------------------------------------------------------------------
     def _setup_station(self, key: bytes, fix_key: bytes) -> None:
@@ -195,6 +200,15 @@ class ServeSimulation(Simulation):
     def _after_tick(self, t_next: float) -> None:
         if math.isnan(self._wall_start):
             self._wall_start = time.monotonic()
+        remaining = self._wall_start + t_next - time.monotonic()
+        if remaining < -MAX_CATCH_UP_S:
+            # Behind the wall clock by more than a station period (a loaded machine): fall behind for good instead
+            # of catching up. Simulated time must never run faster than the wall clock for long: the robots estimate
+            # the station's clock from their own (simulated) one, and a burst of catching up would make every
+            # command look older than CMD_MAX_AGE for a long time (firmware/core/session.h).
+            self.wall_lag_s -= remaining
+            self._wall_start -= remaining
+            return
         for _ in range(100):
             remaining = self._wall_start + t_next - time.monotonic()
             if remaining <= 0:
@@ -226,12 +240,25 @@ def serve(args: argparse.Namespace) -> int:
                              firmware_spin_us=0,  # a step every 10 ms of wall time: spinning would only burn CPU
                              key_file=args.key_file, fix_key_file=args.fix_key_file)
         sim = ServeSimulation(scenario, options, args.radio, monitor=args.monitor)
-        with sim.stop_on_signals():  # Ctrl-C and SIGTERM alike: end the run, then report it
-            report: dict[str, Any] = sim.run()
+        viz = None
+        if args.out or args.foxglove or args.console:
+            from hil.run.viz import attach  # foxglove and aiohttp load only for a run that uses them
+
+            viz = attach(sim, mcap_path=out / "run.mcap" if args.out else None, foxglove=args.foxglove,
+                         console=args.console, log=lambda text: print(text, flush=True))
+        try:
+            with sim.stop_on_signals():  # Ctrl-C and SIGTERM alike: end the run, then report it
+                report: dict[str, Any] = sim.run()
+        finally:
+            if viz is not None:
+                viz.close()
         write_outputs(sim.record, report)
         if sim.stop_signal is not None:
             print(f"hil serve: stopped by {sim.stop_signal} after {sim.sim_time_s:.2f} s of "
                   f"{sim.scenario.duration_s:g} s", flush=True)
+        if sim.wall_lag_s > 0:
+            print(f"hil serve: simulated time fell {sim.wall_lag_s:.2f} s behind the wall clock (a loaded machine)",
+                  flush=True)
         print("\n".join(summary_lines(report, out)), flush=True)
     return 0
 

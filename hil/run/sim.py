@@ -31,7 +31,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
-from typing import Any, TextIO
+from typing import Any, NamedTuple, Protocol, TextIO
 
 import numpy as np
 
@@ -123,6 +123,34 @@ class RunOptions:
         check_spin_us(self.firmware_spin_us, "firmware_spin_us")
 
 
+class RobotOutput(NamedTuple):
+    """What a robot's firmware put out in its last CS_HIL_ACTUATORS: CS_ROBOT_STATUS flags and wheel duties in
+    [-1, 1]; down: its firmware is not running (fault schedule)."""
+
+    status_flags: int
+    duties: tuple[float, float]
+    down: bool
+
+
+class RunObserver(Protocol):
+    """Told of a run's progress, in the run's thread. on_tick and on_station run while the firmware computes its
+    step (between sending the steps and collecting the answers), so work there overlaps the firmware's."""
+
+    def on_start(self, sim: Simulation) -> None:
+        """Everything is started; no tick yet."""
+
+    def on_tick(self, sim: Simulation, k: int) -> None:
+        """Tick k at t = k * TICK_S: for k >= 1 the run's timeline ends with the world at t (sim.timeline), the
+        station has run its cycle of t if one was due, and sim.robot_outputs() are those applied up to t."""
+
+    def on_station(self, sim: Simulation, status: RuntimeStatus) -> None:
+        """The in-process station ran a cycle (not called when the station runs outside, as in hil serve)."""
+
+    def on_end(self, sim: Simulation) -> None:
+        """The run ended (also after an error), before the firmware processes are ended; sim.sim_time_s is the
+        end, and the world's last state is not in the timeline yet (sim.world has it)."""
+
+
 @dataclass
 class _Robot:
     """The HIL's side of one robot: its firmware and running totals (its lockstep link is row ``index`` of the
@@ -147,7 +175,10 @@ class _Robot:
 
 class Simulation:
     """One lockstep run of a scenario (see the module docstring). Use ``run()`` once; it closes everything and leaves
-    the run's ``record`` (hil.report.record.RunRecord). Implements the fault injector's RunControl."""
+    the run's ``record`` (hil.report.record.RunRecord). Implements the fault injector's RunControl. ``observers``
+    (RunObserver) are told of the run as it goes; ``paced``: the loop follows the wall clock (hil serve)."""
+
+    paced = False
 
     def __init__(self, scenario: Scenario, options: RunOptions,
                  progress: Callable[[float, float], None] | None = None) -> None:
@@ -165,10 +196,12 @@ class Simulation:
         self._can_log: TextIO | None = None
         self._station_every = int(round(CONTROL_RATE_HZ / self.scenario.station.rate_hz))
         self.final_status: RuntimeStatus | None = None
+        self.runtime: StationRuntime | None = None  # the in-process station (None when it runs outside: hil serve)
         self.wall_breakdown_s: dict[str, float] = {}
         sc = self.scenario
         self.faults = FaultInjector(sc.faults, sc.read_params_s, options.link, sc.read_params_every_s) if (
             sc.faults or sc.read_params_s is not None) else None
+        self.observers: list[RunObserver] = []  # e.g. hil.run.viz.HilViz: told of the start, each tick, the end
 
     # -- life cycle -------------------------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -181,6 +214,8 @@ class Simulation:
             try:
                 self._setup(workdir)
                 self._on_ready()
+                for observer in self.observers:
+                    observer.on_start(self)
                 # The loop allocates many short-lived, acyclic objects: move what exists out of the collector's
                 # view and collect less often (restored afterwards).
                 gc.collect()
@@ -195,7 +230,11 @@ class Simulation:
                     gc.set_threshold(*thresholds)
                     gc.unfreeze()
             finally:
-                self._teardown()
+                try:
+                    for observer in self.observers:
+                        observer.on_end(self)
+                finally:
+                    self._teardown()
         self.record = self._run_record()
         return build_report(self.record)
 
@@ -216,17 +255,20 @@ class Simulation:
             for s, old in previous.items():
                 signal.signal(s, old)
 
-    def _run_record(self) -> RunRecord:
-        sc, opt, mon = self.scenario, self.options, self.monitor
+    def link_record(self) -> LinkRecord:
+        """The radio channel's or the CAN bus model's counters now (at the end: the report's)."""
         if self.radio is not None:
             rc = self.radio.counters
-            link = LinkRecord("serial", self.radio.utilization(), rc.packets_sent, rc.packets_lost, rc.bytes_sent,
+            return LinkRecord("serial", self.radio.utilization(), rc.packets_sent, rc.packets_lost, rc.bytes_sent,
                               rc.bytes_overflow, rc.bytes_corrupted, baud=self.radio.config.baud)
-        else:
-            assert self.canbus is not None
-            cc = self.canbus.counters
-            link = LinkRecord("can", self.canbus.utilization(), cc.frames_sent, 0, malformed=cc.malformed,
-                              bitrate=self.canbus.bitrate, data_bitrate=self.canbus.data_bitrate)
+        assert self.canbus is not None
+        cc = self.canbus.counters
+        return LinkRecord("can", self.canbus.utilization(), cc.frames_sent, 0, malformed=cc.malformed,
+                          bitrate=self.canbus.bitrate, data_bitrate=self.canbus.data_bitrate)
+
+    def _run_record(self) -> RunRecord:
+        sc, opt, mon = self.scenario, self.options, self.monitor
+        link = self.link_record()
         return RunRecord(
             scenario=sc.name, mission=sc.mission.name, mission_kind=sc.mission.kind,
             shape=sc.mission.formation.values, from_s=sc.from_s, robot_count=len(sc.robots),
@@ -340,6 +382,10 @@ class Simulation:
         robots' until their sessions open, the positioning system's and the rogue's."""
         return SimClock(t_s).signing_timestamp_10us()
 
+    def robot_outputs(self) -> tuple[RobotOutput, ...]:
+        """Each robot's last output (RobotOutput), robot 1 first."""
+        return tuple(RobotOutput(r.status, r.duties, r.down) for r in self._robots)
+
     def kill_robot(self, index: int) -> int | None:
         """Fault schedule: end robot ``index``'s firmware by its PID now (returned); its motors get no power until
         restart_robot."""
@@ -392,10 +438,13 @@ class Simulation:
             if self.faults is not None and not self.faults.station_running(t):
                 return
             self.clock.set(t)
+            assert self.runtime is not None
             status = self.runtime.cycle()
             self.final_status = status
             self.timeline.station.append(StationRow(t, status.phase, status.tracking_error_m))
             self._note_phase(t, status)
+            for observer in self.observers:
+                observer.on_station(self, status)
             if self.faults is not None:
                 self.faults.after_station(t, status)
 
@@ -441,7 +490,7 @@ class Simulation:
         progress_every = max(1, ticks // 200)
         timeout = self.options.step_timeout_s
         clock = time.perf_counter
-        spent = dict.fromkeys(("sensors", "send", "bookkeeping", "station", "firmware_wait", "world"), 0.0)
+        spent = dict.fromkeys(("sensors", "send", "bookkeeping", "station", "observers", "firmware_wait", "world"), 0.0)
         for k in range(ticks):
             if self.stop_signal is not None:
                 break  # a SIGINT or SIGTERM asked to end the run: it ends after a whole tick, reported as usual
@@ -464,17 +513,21 @@ class Simulation:
             c3 = clock()
             self._station_tick(k, t)
             c4 = clock()
-            self._collect_actuators(t_us, t, timeout)
+            for observer in self.observers:
+                observer.on_tick(self, k)
             c5 = clock()
+            self._collect_actuators(t_us, t, timeout)
+            c6 = clock()
             self.world.set_duties([r.duties for r in self._robots])
             self.world.step(TICK_S)
-            c6 = clock()
+            c7 = clock()
             spent["sensors"] += c1 - c0
             spent["send"] += c2 - c1
             spent["bookkeeping"] += c3 - c2
             spent["station"] += c4 - c3
-            spent["firmware_wait"] += c5 - c4
-            spent["world"] += c6 - c5
+            spent["observers"] += c5 - c4
+            spent["firmware_wait"] += c6 - c5
+            spent["world"] += c7 - c6
             self.sim_time_s = (k + 1) * TICK_S
             if self.progress is not None and k % progress_every == 0:
                 self.progress(t, sc.duration_s)
