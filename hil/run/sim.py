@@ -424,15 +424,19 @@ class Simulation:
         """Called after each tick with the simulated time reached (a real-time subclass waits here)."""
 
     def _teardown(self) -> None:
-        for robot in self._robots:
-            self._lockstep.detach(robot.index)  # before the sockets close: their descriptor numbers may be reused
-            robot.fw.close()
-        link = getattr(self, "link", None)
-        if link is not None:
-            link.close()
-        if self._can_log is not None:
-            self._can_log.close()
-            self._can_log = None
+        """End every firmware process and close every connection, even when closing one of them fails (the first
+        error is raised after all are closed); safe to call twice."""
+        with contextlib.ExitStack() as closing:  # callbacks run last-in first-out, each one whatever the others do
+            if self._can_log is not None:
+                closing.callback(self._can_log.close)
+                self._can_log = None
+            link = getattr(self, "link", None)
+            if link is not None:
+                closing.callback(link.close)
+            for robot in reversed(self._robots):
+                closing.callback(robot.fw.close)
+                # Detached before its sockets close: their descriptor numbers may be reused.
+                closing.callback(self._lockstep.detach, robot.index)
 
     # -- the loop ---------------------------------------------------------------------------------------------
     def _loop(self) -> None:

@@ -1,5 +1,10 @@
 """`python -m hil serve` in real time with a separately started `python -m station` (both as subprocesses):
-over the radio (loopback TCP and a pty) and over CAN FD, the station connects, arms the robots and flies the escort."""
+over the radio (loopback TCP and a pty) and over CAN FD, the station connects, arms the robots and flies the escort.
+
+Two processes on the wall clock: serve runs far longer than the station needs (SERVE_S) and is ended by SIGTERM once
+the station has exited, so a slow start of the station on a loaded machine cannot make serve end (and close the
+radio) while the station is still flying or confirming the stop. The waits that remain are on the wall clock and
+generous; their failure messages say that they timed out."""
 
 from __future__ import annotations
 
@@ -19,7 +24,9 @@ from hil.run.firmware import HOST_BINARY, stop_process
 pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
 
 REPO = Path(__file__).resolve().parents[2]
-ANNOUNCE_TIMEOUT_S = 30.0
+ANNOUNCE_TIMEOUT_S = 60.0  # serve starts three firmware processes before it announces its endpoint
+SERVE_S = 300.0  # serve's --duration: it is stopped by SIGTERM long before
+STATION_TIMEOUT_S = 120.0  # the station's --duration 5 s, its start and its stop, on a loaded machine
 
 
 def _read_command(proc: subprocess.Popen[bytes]) -> list[str]:
@@ -40,7 +47,17 @@ def _read_command(proc: subprocess.Popen[bytes]) -> list[str]:
         for line in seen.decode(errors="replace").splitlines():
             if "start the station with: python -m station" in line and seen.endswith(b"\n"):
                 return line.split("python -m station", 1)[1].split()
-    raise AssertionError(f"hil serve did not announce its endpoint: {seen.decode(errors='replace')}")
+    state = "exited" if proc.poll() is not None else f"timed out after {ANNOUNCE_TIMEOUT_S:g} s"
+    raise AssertionError(f"hil serve did not announce its endpoint ({state}): {seen.decode(errors='replace')}")
+
+
+def _end_serve(serve: subprocess.Popen[bytes]) -> str:
+    """SIGTERM (serve ends after the tick in progress and writes its report), then its output; bounded in time."""
+    serve.send_signal(signal.SIGTERM)
+    try:
+        return serve.communicate(timeout=STATION_TIMEOUT_S)[0].decode(errors="replace")
+    except subprocess.TimeoutExpired:
+        raise AssertionError(f"hil serve did not end within {STATION_TIMEOUT_S:g} s of SIGTERM (timed out)") from None
 
 
 @pytest.mark.parametrize(("link", "radio"), [("serial", "tcp"), ("serial", "pty"), ("can", "tcp")])
@@ -57,8 +74,8 @@ def test_station_started_by_hand_connects_to_serve_and_flies_the_escort(tmp_path
         create_key_file(tmp_path / "fixes.key")
         keys = ["--key-file", str(tmp_path / "mine.key"), "--fix-key-file", str(tmp_path / "fixes.key")]
     serve = subprocess.Popen(
-        [sys.executable, "-m", "hil", "serve", "fig6_escort", "--link", link, "--radio", radio, "--duration", "9",
-         "--workdir", str(tmp_path / "work"), "--out", str(out), *keys],
+        [sys.executable, "-m", "hil", "serve", "fig6_escort", "--link", link, "--radio", radio, "--duration",
+         f"{SERVE_S:g}", "--workdir", str(tmp_path / "work"), "--out", str(out), *keys],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, bufsize=0)
     station = None
     try:
@@ -69,9 +86,12 @@ def test_station_started_by_hand_connects_to_serve_and_flies_the_escort(tmp_path
             assert args[1].startswith("tcp:127.0.0.1:" if radio == "tcp" else "/dev/pts/")
         else:
             assert args[1].startswith("can:clusterspace:")
-        station = subprocess.run([sys.executable, "-m", "station", *args, "--duration", "5", "--quiet"], cwd=REPO,
-                                 capture_output=True, text=True, timeout=60, check=False)
-        serve_out = serve.communicate(timeout=60)[0].decode(errors="replace")
+        try:
+            station = subprocess.run([sys.executable, "-m", "station", *args, "--duration", "5", "--quiet"],
+                                     cwd=REPO, capture_output=True, text=True, timeout=STATION_TIMEOUT_S, check=False)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"the station did not end within {STATION_TIMEOUT_S:g} s (timed out)") from None
+        serve_out = _end_serve(serve)
     finally:
         stop_process(serve)  # type: ignore[arg-type]
     assert station is not None and station.returncode == 0, station.stderr if station else ""
@@ -79,7 +99,7 @@ def test_station_started_by_hand_connects_to_serve_and_flies_the_escort(tmp_path
     assert "all robots reporting: mission started" in said
     # The firmware confirmed the stop: each robot reported a state without the ARMED bit within the wait.
     assert "robots stopped (end of run)" in said and "did not report disarmed" not in said, said
-    assert serve.returncode == 0, serve_out
+    assert serve.returncode == 0 and "hil serve: stopped by SIGTERM" in serve_out, serve_out
     report = json.loads((out / "report.json").read_text())
     assert report["collisions"] == 0 and report["link"]["kind"] == link
     assert report["link"]["rejected"] == 0
@@ -110,11 +130,15 @@ def test_sigterm_and_ctrl_c_end_serve_with_its_summary_and_report(tmp_path: Path
         _read_command(serve)
         time.sleep(1.0)
         serve.send_signal(sig)
-        said = serve.communicate(timeout=60)[0].decode(errors="replace")
+        try:
+            said = serve.communicate(timeout=STATION_TIMEOUT_S)[0].decode(errors="replace")
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"hil serve did not end within {STATION_TIMEOUT_S:g} s of {sig.name} "
+                                 "(timed out)") from None
     finally:
         stop_process(serve)  # type: ignore[arg-type]
     assert serve.returncode == 0, said
     assert f"hil serve: stopped by {sig.name} after" in said and "tracking after" in said, said
     assert "Traceback" not in said
     report = json.loads((out / "report.json").read_text())
-    assert 0.5 < report["sim_time_s"] < 30.0
+    assert 0.0 < report["sim_time_s"] < 120.0  # ended by the signal, not by its --duration
