@@ -152,9 +152,26 @@ static inline void fuzz_replay_accepted(fuzz_replay_model_t *m, const mavlink_me
     }
 }
 
+/// Whether msg's payload, zero-extended to the message's full length (extensions included), is the vector's. The
+/// generated decoder copies the wire bytes into the packed struct (zeros past a truncated payload), so the
+/// vector's decode_matches must answer exactly this: true for the vector's own content, false for any other.
+static inline bool fuzz_payload_is_vectors(const cs_vector_t *v, const mavlink_message_t *msg) {
+    const uint8_t *vector_payload = &v->unsigned_bytes[MAVLINK_NUM_HEADER_BYTES];
+    const size_t vector_len = v->unsigned_bytes[1];
+    const uint8_t *payload = (const uint8_t *)_MAV_PAYLOAD(msg);
+    bool same = true;
+    for (size_t k = 0; k < v->fields_len; k++) {
+        const uint8_t got = k < msg->len ? payload[k] : 0u;
+        const uint8_t want = k < vector_len ? vector_payload[k] : 0u;
+        same = same && got == want;
+    }
+    return same;
+}
+
 /// Checks one packet accepted by a receiver with the vectors' key and HEARTBEAT as the only unsigned id: it is
 /// correctly signed (by the oracle) and new for its stream, or an unsigned HEARTBEAT. Decodes it when its id is
-/// one of the vectors' so that ASan sees the generated decoders read it.
+/// one of the vectors' (ASan sees the generated decoders read it) and checks the decoded content against the wire
+/// bytes (fuzz_payload_is_vectors).
 static inline void fuzz_check_accepted(fuzz_replay_model_t *m, const mavlink_message_t *msg) {
     FUZZ_CHECK(msg->len <= MAVLINK_MAX_PAYLOAD_LEN);
     FUZZ_CHECK(msg->msgid <= 0xFFFFFFu);
@@ -166,7 +183,7 @@ static inline void fuzz_check_accepted(fuzz_replay_model_t *m, const mavlink_mes
     }
     for (size_t i = 0; i < CS_VECTOR_COUNT; i++) {
         if (cs_vectors[i].msgid == msg->msgid) {
-            (void)cs_vectors[i].decode_matches(msg);
+            FUZZ_CHECK(cs_vectors[i].decode_matches(msg) == fuzz_payload_is_vectors(&cs_vectors[i], msg));
         }
     }
 }

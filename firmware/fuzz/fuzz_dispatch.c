@@ -23,7 +23,9 @@
 ///   - after every operation the robot's command is finite and within CMD_MAX_MPS, every parameter is within its
 ///     range, every stored obstacle passes cs_obstacle_check;
 ///   - after every tick the motor duties given to the HAL are finite and within [-1, 1] and are zero when the robot
-///     is disarmed or in failsafe, and the status the telemetry reports is finite.
+///     is disarmed or in failsafe, and the status the telemetry reports is finite;
+///   - the watchdog: a tick WD_TIMEOUT or more after the last velocity command the robot accepted (or before any)
+///     reports failsafe and gives zero duties.
 #include <math.h>
 
 #include "fuzz_common.h"
@@ -110,6 +112,8 @@ typedef struct {
     uint64_t station_ts_10us;
     uint8_t last[CS_MAV_MAX_PACKET_LEN];
     size_t last_len;
+    bool commanded;            ///< The robot accepted a velocity command (the harness's own record, for the watchdog).
+    uint64_t last_command_us;  ///< When it accepted the last one.
 } dispatch_t;
 
 /// What only the station may change.
@@ -246,6 +250,8 @@ static void trusted_op(dispatch_t *d, fuzz_in_t *in) {
     radio_op(d, d->last, d->last_len);
     FUZZ_CHECK(d->link.rx.counters.accepted == accepted + 1u);
     if (d->link.counters.commands_accepted != commands) { /* the stale check held */
+        d->commanded = true;
+        d->last_command_us = d->sim.time_us;
         const uint64_t max_age_us = (uint64_t)(cs_param(&d->robot.params, CS_PARAM_CMD_MAX_AGE) * 1e6f);
         FUZZ_CHECK(kinds[kind] == MAVLINK_MSG_ID_CS_VELOCITY_CMD && d->link.session.open);
         FUZZ_CHECK(sent_velocity.station_time_us + max_age_us >= station_now_us);
@@ -277,6 +283,10 @@ static void tick_op(dispatch_t *d, fuzz_in_t *in) {
     cs_robot_status(&d->robot, &st);
     if (!cs_link_armed(&d->link) || (st.flags & CS_ROBOT_FLAG_FAILSAFE) != 0u) {
         FUZZ_CHECK(s->duty_left == 0.0f && s->duty_right == 0.0f);
+    }
+    const uint64_t watchdog_us = (uint64_t)(cs_param(&d->robot.params, CS_PARAM_WD_TIMEOUT) * 1.0e6f);
+    if (!d->commanded || s->time_us - d->last_command_us >= watchdog_us) {
+        FUZZ_CHECK((st.flags & CS_ROBOT_FLAG_FAILSAFE) != 0u && s->duty_left == 0.0f && s->duty_right == 0.0f);
     }
     const float reported[] = {st.x_m, st.y_m, st.heading_rad, st.v_mps, st.omega_radps, st.v_ref_mps,
                               st.omega_ref_radps, st.cmd_xdot_mps, st.cmd_ydot_mps, st.avoid_vx_mps, st.avoid_vy_mps};
