@@ -34,7 +34,8 @@ class RobotStatus:
 
     pose: (x_m, y_m, heading_rad) of its last CS_ROBOT_STATE or None. age_s: station time since it was last
     heard (inf if never). status_flags: CS_ROBOT_STATUS bits. rx_rejected: the robot's own reject counters
-    (crc, unsigned, bad signature, replayed) as it last reported them.
+    (crc, unsigned, bad signature, replayed) as it last reported them. refused: its messages the station refused for
+    a field no robot sends (station.inbound), by message type; invalid_states counts the CS_ROBOT_STATEs among them.
     """
 
     robot_id: int
@@ -50,6 +51,7 @@ class RobotStatus:
     rx_rejected: dict[str, int]
     link_status: dict[str, int] = field(default_factory=dict)
     reboots: int = 0
+    refused: dict[str, int] = field(default_factory=dict)
 
 
 # CS_LINK_STATUS counters reported per robot (RobotStatus.link_status keys are these names).
@@ -79,6 +81,14 @@ class RobotTrack:
     session_nonce: int = 0  # the boot nonce the last CS_SESSION_OPEN quoted
     link_status: dict[str, int] = field(default_factory=dict)
     reboots: int = 0
+    refused: dict[str, int] = field(default_factory=dict)
+
+    def refuse(self, kind: str) -> bool:
+        """Count one refused message of this type; True when it is the first of its type (worth telling)."""
+        self.refused[kind] = self.refused.get(kind, 0) + 1
+        if kind == "CS_ROBOT_STATE":
+            self.invalid_states += 1
+        return self.refused[kind] == 1
 
     def update_link_status(self, msg: Any) -> bool:
         """Take a CS_LINK_STATUS; True when its boot nonce differs from the one known (the robot rebooted: it is
@@ -161,4 +171,5 @@ class RobotTrack:
             robot_time_us=self.robot_time_us, status_flags=self.status_flags, cmd_seq=self.cmd_seq,
             arm_state=self.arm_state, states_received=self.states_received, invalid_states=self.invalid_states,
             rx_rejected=dict(self.rx_rejected), link_status=dict(self.link_status), reboots=self.reboots,
+            refused=dict(self.refused),
         )

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from station.inbound import problem
 from station.link.codec import dialect
 from station.validation import check_settings, setting
 
@@ -28,6 +29,7 @@ class ParamDownload:
     values: dict[str, float] = field(default_factory=dict)
     count: int | None = None           # the table's size, from the first PARAM_VALUE
     retries: int = 0                   # rounds of re-requests sent so far
+    refused: int = 0                   # PARAM_VALUEs of this robot refused: a field no robot sends (station.inbound)
     _names: dict[int, str] = field(default_factory=dict, init=False, repr=False)
     _last_s: float | None = field(default=None, init=False, repr=False)
 
@@ -49,16 +51,18 @@ class ParamDownload:
         return [dialect().MAVLink_param_request_list_message(self.robot_id, 0)]
 
     def take(self, msg: Any, t_s: float) -> bool:
-        """Take one accepted message; True when it was a PARAM_VALUE of this robot."""
+        """Take one accepted message; True when it was a PARAM_VALUE of this robot (used, or refused and counted in
+        ``refused``: a field no robot sends, see station.inbound, or a count other than the table's)."""
         if msg.get_type() != "PARAM_VALUE" or msg.get_srcSystem() != self.robot_id:
             return False
+        count = int(msg.param_count)
+        if problem(msg) is not None or (self.count is not None and count != self.count):
+            self.refused += 1  # NaN, a bad name or type, an index past the count, a table that changed its size
+            return True
         name = msg.param_id.decode("ascii", "replace") if isinstance(msg.param_id, bytes) else str(msg.param_id)
         self.values[name.rstrip("\x00")] = float(msg.param_value)
-        count, index = int(msg.param_count), int(msg.param_index)
-        if 0 < count <= 0xFFFF:
-            self.count = count
-        if 0 <= index < 0xFFFF:
-            self._names[index] = name
+        self.count = count
+        self._names[int(msg.param_index)] = name
         self._last_s = t_s
         return True
 

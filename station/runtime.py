@@ -4,7 +4,9 @@ One cycle(): drain the link (bounded) -> robot states (CS_ROBOT_STATE), robot li
 (CS_LINK_STATUS) and the target fix (CS_TARGET_FIX from the positioning system, system id 250, signed with its own
 key; a fix whose signing time is more than fix_max_age_s behind the station's signing clock or fix_max_ahead_s
 ahead of it is stale, one from another sender is refused, the tracker refuses implausible ones: all counted) ->
-ClusterStation.step -> one signed CS_VELOCITY_CMD broadcast; the obstacle list (CS_OBSTACLE: the target with the
+ClusterStation.step -> one signed CS_VELOCITY_CMD broadcast (a robot's message with a field no robot sends,
+station.inbound, is refused whole and counted in its RobotStatus.refused, the first of each type announced; an
+invalid fix is counted as "invalid"); the obstacle list (CS_OBSTACLE: the target with the
 mission's R, r, then the mission's static obstacles) at obstacle_rate_hz; HEARTBEAT at heartbeat_rate_hz, and the
 station's own CS_LINK_STATUS into its .tlog; arming of each robot once its boot nonce is heard: a CS_SESSION_OPEN
 quoting it (the robot arms only on that), followed by robot_params as PARAM_SETs. A robot that reports a new boot
@@ -35,9 +37,16 @@ import numpy as np
 
 from station.clock import Clock
 from station.command_pack import check_robot_ids, pack_velocity_commands
-from station.constants import POSITIONING_SYSTEM_ID, STATION_RATE_HZ, STATUS_ARMED, STATUS_ESTIMATOR_DEGRADED
+from station.constants import (
+    POSITIONING_SYSTEM_ID,
+    STATION_RATE_HZ,
+    STATION_SYSTEM_ID,
+    STATUS_ARMED,
+    STATUS_ESTIMATOR_DEGRADED,
+)
 from station.cycle import ClusterStation, StepResult
 from station.fleet import MAV_CMD_COMPONENT_ARM_DISARM, RobotStatus, RobotTrack
+from station.inbound import problem
 from station.link import Link, LinkCounters, LinkError
 from station.link.codec import dialect, signature_timestamp
 from station.missions import Mission
@@ -345,7 +354,8 @@ class StationRuntime:
                 continue
             kind, src = msg.get_type(), msg.get_srcSystem()
             self._received[kind] += 1
-            if kind == "CS_ROBOT_STATE" and src in pending and not int(msg.status) & STATUS_ARMED:
+            if kind == "CS_ROBOT_STATE" and src in pending and not int(msg.status) & STATUS_ARMED \
+                    and problem(msg) is None:
                 pending.discard(src)
         return pending
 
@@ -388,6 +398,13 @@ class StationRuntime:
             kind = msg.get_type()
             self._received[kind] += 1
             src = msg.get_srcSystem()
+            if src in self._robots and (reason := problem(msg)) is not None:
+                if self._robots[src].refuse(kind):
+                    self._announce(f"robot {src}: refused its {kind} ({reason}); further ones are counted", t)
+                continue
+            if kind == "COMMAND_ACK" and int(msg.target_system) not in (0, STATION_SYSTEM_ID):
+                self._ignored += 1  # the robot's answer to another ground station's command
+                continue
             if kind == "CS_ROBOT_STATE" and src in self._robots:
                 self._robots[src].update_state(t, msg)
             elif kind == "CS_LINK_STATUS" and src in self._robots:
@@ -415,10 +432,12 @@ class StationRuntime:
             if not now - self.config.fix_max_age_s * 1e5 <= stamp <= now + self.config.fix_max_ahead_s * 1e5:
                 self._fix_rejects["stale"] += 1
                 return None
-        xy = (float(msg.x_m), float(msg.y_m))
-        if msg.valid != 1 or not all(math.isfinite(v) for v in xy):
-            self._fix_rejects["invalid"] += int(msg.valid == 1)  # valid = 0 is the positioning system's "lost"
+        if problem(msg) is not None:
+            self._fix_rejects["invalid"] += 1
             return None
+        if msg.valid != 1:
+            return None  # the positioning system's "lost"
+        xy = (float(msg.x_m), float(msg.y_m))
         # Judged here, fix by fix, so that an implausible one cannot displace a good one of the same cycle.
         if not self.station.tracker.plausible(self.clock.now_s(), *xy):
             self._fix_rejects["implausible"] += 1

@@ -40,6 +40,7 @@ def _link_block(record: RunRecord) -> dict[str, Any]:
         block["fixes_used"] = status.fixes_used
         block["fixes_rejected"] = status.fixes_rejected
         block["robot_link_status"] = {str(r.robot_id): r.link_status for r in status.robots}
+        block["station_refused"] = {str(r.robot_id): r.refused for r in status.robots if r.refused}
     return block
 
 

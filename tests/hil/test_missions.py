@@ -64,6 +64,7 @@ def _assert_safe(report: dict[str, Any]) -> None:
     assert report["avoidance_violations"] == 0, report["avoidance_violation_list"]
     assert report["failsafe_events"] == 0 and report["station_pauses"] == 0, report["events"]
     assert report["link"]["rejected"] == 0
+    assert report["link"]["station_refused"] == {}  # the station takes every field the firmware sends
 
 
 @pytest.mark.parametrize("name", sorted(RUNS))

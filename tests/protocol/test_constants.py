@@ -122,3 +122,28 @@ def test_firmware_and_station_send_each_message_at_its_priority_on_the_bus(tmp_p
     assert {"CS_VELOCITY_CMD", "CS_OBSTACLE", "CS_SESSION_OPEN", "HEARTBEAT", "PARAM_SET"} <= station, station
     for (node, name), priorities in seen.items():
         assert priorities == {c.can_priority(name)}, (node, name, priorities)
+
+
+def test_the_world_moves_as_the_firmwares_robot_model_counts_it() -> None:
+    """Odometry with the shared robot model (what the firmware compiles: wheel radius, track width, counts per
+    revolution, the wheel speed at duty 1) over the world's encoder counts follows the world's true motion, and the
+    wheels settle at duty x MAX_WHEEL_SPEED_RADPS: a world whose robot differs from the firmware's drifts from it."""
+    from hil.model.world import World
+
+    model = c.ROBOT
+    world = World(np.array([[0.0, 0.0, 0.3]]))
+    world.set_duties(np.array([[0.35, 0.55]]))
+    pose = np.array([0.0, 0.0, 0.3])
+    counts = world.encoder_counts()[0].astype(float)
+    metres_per_count = 2.0 * np.pi * model.wheel_radius_m / model.encoder_counts_per_wheel_rev
+    for _ in range(300):  # 3 s in firmware ticks: a curve of about 1.5 m, turning by about 2 rad
+        world.step(c.CONTROL_PERIOD_S)
+        now = world.encoder_counts()[0].astype(float)
+        left, right = (now - counts) * metres_per_count
+        counts = now
+        ds, dth = (left + right) / 2.0, (right - left) / model.track_width_m
+        pose += [ds * np.cos(pose[2] + dth / 2.0), ds * np.sin(pose[2] + dth / 2.0), dth]
+    true = world.poses()[0]
+    assert np.hypot(*(true[:2] - pose[:2])) < 0.002 and abs(true[2] - pose[2]) < 0.002, (true, pose)
+    assert np.allclose(world.wheel_speeds_radps()[0], [0.35 * model.max_wheel_speed_radps,
+                                                        0.55 * model.max_wheel_speed_radps], rtol=1e-6)

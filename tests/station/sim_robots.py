@@ -17,7 +17,8 @@ from station.clock import SimClock
 from station.cluster import wrap_pi
 from station.link import Link, open_link
 from station.link.codec import dialect
-from station.runtime import POSITIONING_SYSTEM_ID, station_unsigned_msgids
+from station.missions import EXAMPLES_DIR, load_mission
+from station.runtime import POSITIONING_SYSTEM_ID, RuntimeConfig, StationRuntime, station_unsigned_msgids
 
 KEY = bytes(range(7, 39))
 FIX_KEY = bytes(range(100, 132))
@@ -141,3 +142,47 @@ class Testbed:
     def close(self) -> None:
         for link in [self.station_link, self.positioning, *(r.link for r in self.robots)]:
             link.close()
+
+
+DT_S = 0.05
+SCATTERED = np.array([[3.0, -2.0, 0.0], [0.5, 2.5, 2.0], [-1.5, -3.0, 1.0]])
+TARGET_VEL = np.array([0.15, 0.10])
+
+
+class Run:
+    """A testbed, a runtime on a SimClock and a moving target with noisy 10 Hz fixes."""
+
+    def __init__(self, mission_name: str = "escort", *, tlog: str | None = None, mission=None, fixes_from_s=0.0,
+                 **config) -> None:
+        self.mission = mission or load_mission(EXAMPLES_DIR / f"{mission_name}.toml")
+        self.clock = SimClock()
+        self.bed = Testbed(SCATTERED, self.clock, station_tlog=tlog)
+        self.messages: list[tuple[float, str]] = []
+        self.runtime = StationRuntime(self.bed.station_link, self.mission, self.clock,
+                                      config=RuntimeConfig(**config),
+                                      log=lambda text: self.messages.append((self.clock.now_s(), text)))
+        self.rng = np.random.default_rng(1)
+        self.k = 0
+        self.fixes_from_s = fixes_from_s
+
+    def target(self, t: float) -> np.ndarray:
+        return TARGET_VEL * t
+
+    def step(self):
+        self.clock.advance(DT_S)
+        t = self.clock.now_s()
+        fix = None
+        if self.k % 2 == 0 and t >= self.fixes_from_s:
+            fix = self.target(t) + self.rng.normal(0.0, 0.05, 2)
+        self.k += 1
+        self.bed.step(t, DT_S, fix)
+        return self.runtime.cycle()
+
+    def until(self, t_end: float):
+        statuses = []
+        for _ in range(int(round((t_end - self.clock.now_s()) / DT_S))):
+            statuses.append(self.step())
+        return statuses
+
+    def close(self) -> None:
+        self.bed.close()

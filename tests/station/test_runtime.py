@@ -17,50 +17,7 @@ from station.link import open_link
 from station.link.codec import dialect
 from station.missions import EXAMPLES_DIR, ObstacleSpec, load_mission
 from station.runtime import RuntimeConfig, StationRuntime
-from tests.station.sim_robots import KEY, Testbed, new_channel
-
-DT_S = 0.05
-SCATTERED = np.array([[3.0, -2.0, 0.0], [0.5, 2.5, 2.0], [-1.5, -3.0, 1.0]])
-TARGET_VEL = np.array([0.15, 0.10])
-
-
-class Run:
-    """A testbed, a runtime on a SimClock and a moving target with noisy 10 Hz fixes."""
-
-    def __init__(self, mission_name: str = "escort", *, tlog: str | None = None, mission=None, fixes_from_s=0.0,
-                 **config) -> None:
-        self.mission = mission or load_mission(EXAMPLES_DIR / f"{mission_name}.toml")
-        self.clock = SimClock()
-        self.bed = Testbed(SCATTERED, self.clock, station_tlog=tlog)
-        self.messages: list[tuple[float, str]] = []
-        self.runtime = StationRuntime(self.bed.station_link, self.mission, self.clock,
-                                      config=RuntimeConfig(**config),
-                                      log=lambda text: self.messages.append((self.clock.now_s(), text)))
-        self.rng = np.random.default_rng(1)
-        self.k = 0
-        self.fixes_from_s = fixes_from_s
-
-    def target(self, t: float) -> np.ndarray:
-        return TARGET_VEL * t
-
-    def step(self):
-        self.clock.advance(DT_S)
-        t = self.clock.now_s()
-        fix = None
-        if self.k % 2 == 0 and t >= self.fixes_from_s:
-            fix = self.target(t) + self.rng.normal(0.0, 0.05, 2)
-        self.k += 1
-        self.bed.step(t, DT_S, fix)
-        return self.runtime.cycle()
-
-    def until(self, t_end: float):
-        statuses = []
-        for _ in range(int(round((t_end - self.clock.now_s()) / DT_S))):
-            statuses.append(self.step())
-        return statuses
-
-    def close(self) -> None:
-        self.bed.close()
+from tests.station.sim_robots import DT_S, KEY, Run, new_channel
 
 
 @pytest.fixture
