@@ -193,8 +193,8 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     unheard: list[str] = []  # set when no robot reported within --robot-timeout
 
     def request_stop(signum: int, frame: FrameType | None) -> None:
-        if stop_requested:  # a second Ctrl-C: do not wait for the cycle to end
-            raise KeyboardInterrupt
+        # The first Ctrl-C (SIGTERM) ends the loop after its cycle; the robots are stopped and the station waits
+        # for them to report disarmed. A second one ends that wait at once; the stop commands still go out whole.
         stop_requested.append(signum)
 
     display.message(f"mission {mission.name} ({mission.kind}) over {args.link}"
@@ -218,9 +218,8 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
 
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        status = runtime.run(args.duration, should_stop=lambda: bool(stop_requested or unheard), on_cycle=on_cycle)
-    except KeyboardInterrupt:  # a second Ctrl-C; run() has stopped the robots
-        status = runtime.status()
+        status = runtime.run(args.duration, should_stop=lambda: bool(stop_requested or unheard), on_cycle=on_cycle,
+                             give_up_waiting=lambda: len(stop_requested) > 1)
     except LinkError as exc:
         display.message(f"error: link failed: {exc}")
         return EXIT_LINK_FAILED
@@ -231,6 +230,7 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     if unheard:
         display.message(f"error: {unheard[0]}")
         return EXIT_LINK_FAILED
+
     display.message(f"{'interrupted' if stop_requested else 'done'} after {status.cycles} cycles; "
                     f"sent {status.link.sent_packets}, received {status.link.rx_accepted}, "
                     f"rejected {status.link_rejected}, fixes {status.fixes_used} used, "

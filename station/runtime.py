@@ -63,6 +63,7 @@ ARM_WAIT_STATES = ("unknown", "pending")  # arm states in which a returning robo
 DISARM_AT_STOP_STATES = ("armed", "pending", "no_answer")
 MAX_WAIT_STEPS = 1000  # bound on sleep_until() calls while waiting for one cycle's start
 MAX_STOP_CONFIRM_READS = 10_000  # bound on link reads while stop() waits for the robots to report disarmed
+STOP_WAIT_SLICE_S = 0.05  # while it waits, stop() asks give_up_waiting at least this often
 # waiting_for_robots: not every robot has reported yet (all commanded zero). paused: some robot went silent (all
 # commanded zero). stopped: stop() was called. Others: ClusterStation's phases (station.cycle.PHASES).
 RUNTIME_PHASES = ("waiting_for_robots", "paused", "stopped", "waiting_for_target", "forming", "tracking", "singular")
@@ -262,12 +263,13 @@ class StationRuntime:
         return self.status()
 
     def run(self, duration_s: float | None = None, *, should_stop: Callable[[], bool] | None = None,
-            on_cycle: Callable[[RuntimeStatus], None] | None = None, stop_at_end: bool = True) -> RuntimeStatus:
+            on_cycle: Callable[[RuntimeStatus], None] | None = None, stop_at_end: bool = True,
+            give_up_waiting: Callable[[], bool] | None = None) -> RuntimeStatus:
         """Repeat cycle() at rate_hz for duration_s seconds (None: until should_stop() is true or Ctrl-C).
 
         Cycles follow a fixed schedule; a cycle that starts more than one period late is counted as an overrun
         and the schedule restarts from now. With stop_at_end the robots are stopped (stop()) however the loop
-        ends, also on KeyboardInterrupt (which is then re-raised).
+        ends, also on KeyboardInterrupt (which is then re-raised); give_up_waiting goes to stop().
         """
         if duration_s is not None and not (isinstance(duration_s, int | float) and math.isfinite(duration_s)
                                            and duration_s > 0):
@@ -297,15 +299,17 @@ class StationRuntime:
         finally:
             if stop_at_end and not self._stopped:
                 try:
-                    self.stop("end of run")
+                    self.stop("end of run", give_up_waiting=give_up_waiting)
                 except LinkError as exc:
                     self._announce(f"could not stop the robots: {exc}", self.clock.now_s())
         return self.status()
 
-    def stop(self, reason: str = "stop requested") -> None:
+    def stop(self, reason: str = "stop requested", *, give_up_waiting: Callable[[], bool] | None = None) -> None:
         """Command zero to every robot (stop_repeats times), send each MAV_CMD_DO_PAUSE_CONTINUE 0 ("stop") and
         disarm the ones that are armed or were sent an arm command; with stop_confirm_s, wait for those to report
-        disarmed (see RuntimeConfig). No cycle() after this. Raises LinkError when the link fails."""
+        disarmed (see RuntimeConfig), unless give_up_waiting() turns true meanwhile (checked every
+        STOP_WAIT_SLICE_S: the operator asked again; the commands themselves are always sent whole). No cycle()
+        after this. Raises LinkError when the link fails."""
         if self._stopped:
             return
         t = self.clock.now_s()
@@ -314,8 +318,12 @@ class StationRuntime:
         self._send_stop(t, self.robot_ids, disarm, self.config.stop_repeats)
         self._stopped = True
         self._phase, self._fault = "stopped", reason
-        unconfirmed = self._confirm_stop(set(disarm))
-        if unconfirmed:
+        unconfirmed = self._confirm_stop(set(disarm), give_up_waiting)
+        if unconfirmed and give_up_waiting is not None and give_up_waiting():
+            ids = ", ".join(str(i) for i in sorted(unconfirmed))
+            self._announce(f"robots stopped ({reason}); gave up waiting for robot {ids} to report disarmed",
+                           self.clock.now_s())
+        elif unconfirmed:
             ids = ", ".join(str(i) for i in sorted(unconfirmed))
             self._announce(f"robots stopped ({reason}); robot {ids} did not report disarmed within "
                            f"{self.config.stop_confirm_s:g} s", self.clock.now_s())
@@ -332,7 +340,7 @@ class StationRuntime:
                 self._send(self._mav.MAVLink_command_long_message(
                     robot_id, 0, MAV_CMD_COMPONENT_ARM_DISARM, 0, 0.0, 0, 0, 0, 0, 0, 0))
 
-    def _confirm_stop(self, pending: set[int]) -> set[int]:
+    def _confirm_stop(self, pending: set[int], give_up: Callable[[], bool] | None = None) -> set[int]:
         """Wait (stop_confirm_s of wall time, bounded in reads) until each robot in ``pending`` reports a state
         without the ARMED bit, repeating the stop to the others every stop_retry_s; return those that did not.
         A COMMAND_ACK does not count: one for the earlier arm command may still arrive and reads the same."""
@@ -343,13 +351,13 @@ class StationRuntime:
         deadline, next_retry = start + cfg.stop_confirm_s, start + cfg.stop_retry_s
         for _ in range(MAX_STOP_CONFIRM_READS):
             now = time.monotonic()
-            if not pending or now >= deadline:
+            if not pending or now >= deadline or (give_up is not None and give_up()):
                 break
             if now >= next_retry:
                 ids = sorted(pending)
                 self._send_stop(self.clock.now_s(), ids, ids, 1)
                 next_retry = now + cfg.stop_retry_s
-            msg = self.link.recv(max(0.0, min(deadline, next_retry) - now))
+            msg = self.link.recv(max(0.0, min(deadline, next_retry, now + STOP_WAIT_SLICE_S) - now))
             if msg is None:
                 continue
             kind, src = msg.get_type(), msg.get_srcSystem()

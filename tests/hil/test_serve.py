@@ -27,12 +27,13 @@ REPO = Path(__file__).resolve().parents[2]
 ANNOUNCE_TIMEOUT_S = 60.0  # serve starts three firmware processes before it announces its endpoint
 SERVE_S = 300.0  # serve's --duration: it is stopped by SIGTERM long before
 STATION_TIMEOUT_S = 120.0  # the station's --duration 5 s, its start and its stop, on a loaded machine
+WATCHDOG_WAIT_S = 2.0  # real time for serve's robots after the station ends: four times their WD_TIMEOUT
 
 
-def _read_command(proc: subprocess.Popen[bytes]) -> list[str]:
-    """The station command line that serve prints once it is ready (read unbuffered, bounded in time)."""
+def _wait_for(proc: subprocess.Popen[bytes], fd: int, needle: str, what: str) -> str:
+    """Read proc's output on fd (unbuffered) until a whole line holds needle; return everything read. Bounded by
+    ANNOUNCE_TIMEOUT_S; the failure says whether the process exited or the wait timed out."""
     deadline = time.monotonic() + ANNOUNCE_TIMEOUT_S
-    fd = proc.stdout.fileno()  # type: ignore[union-attr]
     seen = b""
     while time.monotonic() < deadline:
         ready, _, _ = select.select([fd], [], [], 0.5)
@@ -44,11 +45,26 @@ def _read_command(proc: subprocess.Popen[bytes]) -> list[str]:
         if not chunk:
             break
         seen += chunk
-        for line in seen.decode(errors="replace").splitlines():
-            if "start the station with: python -m station" in line and seen.endswith(b"\n"):
-                return line.split("python -m station", 1)[1].split()
+        text = seen.decode(errors="replace")
+        if any(needle in line for line in text.splitlines()) and text.endswith("\n"):
+            return text
     state = "exited" if proc.poll() is not None else f"timed out after {ANNOUNCE_TIMEOUT_S:g} s"
-    raise AssertionError(f"hil serve did not announce its endpoint ({state}): {seen.decode(errors='replace')}")
+    raise AssertionError(f"{what} ({state}): {seen.decode(errors='replace')}")
+
+
+def _read_command(proc: subprocess.Popen[bytes]) -> list[str]:
+    """The station command line that serve prints once it is ready."""
+    text = _wait_for(proc, proc.stdout.fileno(), "start the station with: python -m station",  # type: ignore[union-attr]
+                     "hil serve did not announce its endpoint")
+    line = next(line for line in text.splitlines() if "start the station with: python -m station" in line)
+    return line.split("python -m station", 1)[1].split()
+
+
+def _serve(tmp_path: Path, *args: str) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "hil", "serve", "fig6_escort", "--duration", f"{SERVE_S:g}", "--workdir",
+         str(tmp_path / "work"), "--out", str(tmp_path / "out"), *args],
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, bufsize=0)
 
 
 def _end_serve(serve: subprocess.Popen[bytes]) -> str:
@@ -142,3 +158,44 @@ def test_sigterm_and_ctrl_c_end_serve_with_its_summary_and_report(tmp_path: Path
     assert "Traceback" not in said
     report = json.loads((out / "report.json").read_text())
     assert 0.0 < report["sim_time_s"] < 120.0  # ended by the signal, not by its --duration
+
+
+@pytest.mark.parametrize("interrupts", [1, 2])
+def test_ctrl_c_on_the_station_stops_the_real_firmware(tmp_path: Path, interrupts: int) -> None:
+    """The station flying the robots of hil serve (real firmware, radio) gets Ctrl-C: once, it stops them and waits
+    until each firmware reports itself disarmed; twice in a row, the second ends that wait (the stop still goes out
+    whole). Either way every robot ends in failsafe, which the report's events show."""
+    if not HOST_BINARY.is_file():
+        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware`")
+    serve = _serve(tmp_path)
+    station = None
+    try:
+        args = _read_command(serve)
+        station = subprocess.Popen([sys.executable, "-m", "station", *args, "--quiet"], cwd=REPO,
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, bufsize=0)
+        said = _wait_for(station, station.stderr.fileno(), "all robots reporting: mission started",  # type: ignore
+                         "the station did not start the mission")
+        time.sleep(2.0)  # flying
+        for k in range(interrupts):
+            if k:
+                time.sleep(0.05)
+            station.send_signal(signal.SIGINT)
+        try:
+            said += station.communicate(timeout=STATION_TIMEOUT_S)[1].decode(errors="replace")
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"the station did not end within {STATION_TIMEOUT_S:g} s of Ctrl-C (timed out)") \
+                from None
+        time.sleep(WATCHDOG_WAIT_S)  # serve runs on: a robot that missed the stop meets its watchdog
+        serve_out = _end_serve(serve)
+    finally:
+        if station is not None:
+            stop_process(station)  # type: ignore[arg-type]
+        stop_process(serve)  # type: ignore[arg-type]
+    assert station.returncode == 0 and "Traceback" not in said and "interrupted after" in said, said
+    assert "robots stopped (end of run)" in said and "did not report disarmed" not in said, said
+    if interrupts == 1:  # confirmed by the firmware: each robot reported a state without the ARMED bit
+        assert "gave up waiting" not in said, said
+    assert serve.returncode == 0, serve_out
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    stopped = {e["robot"] for e in report["events"] if e["kind"] == "robot_failsafe"}
+    assert stopped == {1, 2, 3}, report["events"]

@@ -58,6 +58,7 @@ class SimRobot:
     obstacles: dict[int, tuple[float, float, float, float]] = field(default_factory=dict)
     obstacle_count: int = -1
     arm_commands: int = 0
+    pauses: int = 0  # MAV_CMD_DO_PAUSE_CONTINUE 0 ("stop") received; each clears the command, as the firmware does
     disarms_to_drop: int = 0  # the next that many disarm commands are ignored, as if lost on the link
     boot_nonce: int = 0  # 0: draw one from the robot id on the first step
     sessions: int = 0
@@ -88,6 +89,9 @@ class SimRobot:
                         self.link.send(mav.MAVLink_command_ack_message(mav.MAV_CMD_COMPONENT_ARM_DISARM,
                                                                        mav.MAV_RESULT_ACCEPTED))
             elif kind == "COMMAND_LONG" and msg.target_system == self.robot_id:
+                if msg.command == mav.MAV_CMD_DO_PAUSE_CONTINUE and msg.param1 == 0.0:
+                    self.pauses += 1
+                    self.command = (0.0, 0.0)
                 if msg.command == mav.MAV_CMD_COMPONENT_ARM_DISARM and msg.param1 == 0.0:
                     if self.disarms_to_drop > 0:
                         self.disarms_to_drop -= 1

@@ -138,9 +138,13 @@ class BusRig:
         self.positioning = open_link(self.url, key=fix_key, system_id=POSITIONING_SYSTEM_ID, component_id=1)
         assert load_key_file(self.key_path) == key
 
-    def fly(self, proc: subprocess.Popen[str], *, interrupt_after_s: float | None = None) -> None:
-        """Step the robots at 20 Hz on wall time until the station exits (bounded by RUN_LIMIT_S)."""
+    def fly(self, proc: subprocess.Popen[str], *, interrupt_after_s: float | None = None,
+            interrupt_again: SimRobot | None = None) -> None:
+        """Step the robots at 20 Hz on wall time until the station exits (bounded by RUN_LIMIT_S). With
+        interrupt_again, a second SIGINT follows as soon as that robot ignored a disarm (the station is waiting
+        for it to report disarmed)."""
         start = time.monotonic()
+        drops = interrupt_again.disarms_to_drop if interrupt_again is not None else 0
         t_prev = 0.0
         flying_since: float | None = None  # Ctrl-C comes that long after every robot is armed and commanded
         for _ in range(int(RUN_LIMIT_S * 20)):
@@ -157,6 +161,9 @@ class BusRig:
             if interrupt_after_s is not None and flying_since is not None and t > flying_since + interrupt_after_s:
                 proc.send_signal(signal.SIGINT)
                 interrupt_after_s = None
+            if interrupt_again is not None and interrupt_again.disarms_to_drop < drops:
+                proc.send_signal(signal.SIGINT)
+                interrupt_again = None
             time.sleep(0.05)
         # What the station sent while stopping may still be in the bus server (a thread of this process that a
         # loaded machine schedules late): drain until every robot saw the stop, bounded by 5 s.
@@ -223,7 +230,7 @@ def test_station_flies_robots_over_the_can_bus_for_its_duration_then_stops_them(
         # armed at start, disarmed at the end
         assert robot.arm_commands >= 2 and not robot.armed, rig.describe() + err[-1000:]
         assert any(abs(x) + abs(y) > 0.0 for _, x, y in robot.commands_seen)
-        assert robot.command == (0.0, 0.0)
+        assert robot.command == (0.0, 0.0) and robot.pauses >= 1  # zero velocity and a pause ("stop") command
 
 
 def test_ctrl_c_stops_the_robots_first_and_the_tlog_is_readable_by_mavlogdump(rig: BusRig) -> None:
@@ -235,6 +242,7 @@ def test_ctrl_c_stops_the_robots_first_and_the_tlog_is_readable_by_mavlogdump(ri
     assert rc == 0, err
     assert "Traceback" not in err and "interrupted after" in err and "robots stopped" in err
     assert all(robot.command == (0.0, 0.0) and not robot.armed for robot in rig.robots), rig.describe() + err[-1000:]
+    assert all(robot.pauses >= 1 for robot in rig.robots), rig.describe()  # Ctrl-C sends the pause ("stop") too
     assert "did not report disarmed" not in err and rig.robots[1].disarms_to_drop == 0
     (tlog,) = log_dir.glob("station-*.tlog")
     dump = subprocess.run([sys.executable, str(Path(sys.executable).with_name("mavlogdump.py")), "--dialect",
@@ -253,3 +261,21 @@ def test_a_robot_that_never_reports_disarmed_is_named_after_the_stop_is_repeated
     assert "robots stopped (end of run); robot 3 did not report disarmed within 2 s" in err
     assert rig.robots[2].armed and 1000 - rig.robots[2].disarms_to_drop >= 5  # first stop, then every 0.2 s
     assert not rig.robots[0].armed and not rig.robots[1].armed
+
+
+def test_a_second_ctrl_c_exits_without_waiting_for_a_robot_that_does_not_confirm(rig: BusRig) -> None:
+    """Robot 3 never reports disarmed: the first Ctrl-C stops every robot and waits (2 s) for the confirmations;
+    a second one, sent as soon as robot 3 ignored its first disarm, ends the wait at once (the stop itself went out
+    whole) and names the robot it gave up on."""
+    stubborn = rig.robots[2]
+    stubborn.disarms_to_drop = 1000
+    proc = start_station(rig)
+    rig.fly(proc, interrupt_after_s=1.0, interrupt_again=stubborn)
+    rc, err = finish(proc)
+    assert rc == 0 and "Traceback" not in err, err
+    assert "robots stopped (end of run); gave up waiting for robot 3 to report disarmed" in err, err
+    assert "interrupted after" in err and "did not report disarmed" not in err, err  # the wait was cut short
+    assert 1000 - stubborn.disarms_to_drop < 10, rig.describe()  # not the 2 s of repeats every 0.2 s
+    for robot in rig.robots:  # what the first Ctrl-C sent before the wait reached every robot
+        assert robot.command == (0.0, 0.0) and robot.pauses >= 1, rig.describe()
+    assert not rig.robots[0].armed and not rig.robots[1].armed and stubborn.armed
