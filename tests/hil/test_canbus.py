@@ -22,6 +22,8 @@ def short_dir():
     yield path
     shutil.rmtree(path, ignore_errors=True)
 
+BITRATE = 200  # bit/s: slow enough that three frames sent one after another queue behind the first
+
 
 def _raw_client(path: Path) -> socket.socket:
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
@@ -131,14 +133,18 @@ def test_candump_log_is_readable_by_python_can_and_matches_format(short_dir):
 
 def test_with_bitrate_lowest_id_wins_arbitration_and_frames_take_their_bit_time(short_dir):
     path = short_dir / "bus.sock"
-    with BusServer(str(path), bitrate=1000) as server:  # 1 kbit/s: a 1-byte classic frame takes 55 ms
+    with BusServer(str(path), bitrate=BITRATE) as server:  # a 1-byte classic frame takes 275 ms
         tx, rx = _raw_client(path), _raw_client(path)
         try:
             _wait_clients(server, 2)
             t0 = time.monotonic()
             tx.send(encode(0x700, b"\x00", is_extended=False, is_fd=False))
-            time.sleep(0.02)  # 0x700 is on the bus; the next three queue behind it and arbitrate
-            for ident in (0x300, 0x100, 0x200):
+            for _ in range(1000):  # until 0x700 is on the bus (the server counts its bit time), bounded
+                if server.counters.busy_s > 0.0:
+                    break
+                time.sleep(0.005)
+            assert server.counters.busy_s > 0.0, "the bus server did not take the first frame (timed out)"
+            for ident in (0x300, 0x100, 0x200):  # these queue behind it (for 275 ms) and arbitrate
                 tx.send(encode(ident, b"\x00", is_extended=False, is_fd=False))
             order = [decode(rx.recv(100)).can_id for _ in range(4)]
             elapsed = time.monotonic() - t0
@@ -146,8 +152,8 @@ def test_with_bitrate_lowest_id_wins_arbitration_and_frames_take_their_bit_time(
             tx.close()
             rx.close()
     assert order == [0x700, 0x100, 0x200, 0x300]
-    one = frame_time_s(decode(encode(0x1, b"\x00", is_extended=False, is_fd=False)), 1000)
-    assert one == pytest.approx(0.055)
+    one = frame_time_s(decode(encode(0x1, b"\x00", is_extended=False, is_fd=False)), BITRATE)
+    assert one == pytest.approx(0.275)
     assert elapsed >= 4 * one  # a lower bound only: the bus can never be faster than its bit time
     assert server.counters.busy_s == pytest.approx(4 * one)
 

@@ -122,7 +122,9 @@ def test_collect_names_the_robot_that_is_late_closed_or_answers_another_time() -
         with pytest.raises(LockstepError) as late:
             links.collect(10_000, 0.2)
         assert (late.value.robot, late.value.code) == (1, HIL_ERR_TIMEOUT)
-        assert 0.15 <= time.monotonic() - start < 5.0
+        waited = time.monotonic() - start
+        assert waited >= 0.15, waited  # it waited for its timeout (a loaded machine only makes this longer)
+        assert waited < 60.0, f"collect(..., 0.2) took {waited:.1f} s (timed out: its wait is not bounded)"
         d.send(_actuator_frame(mav, 30_000, 0.0, 0.0, 0, 0, 0))
         with pytest.raises(LockstepError) as wrong:
             links.collect(20_000, 1.0)

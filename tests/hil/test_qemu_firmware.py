@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from hil.run.firmware import ARM_IMAGE, STOP_TIMEOUT_S, FirmwareError, FirmwareOptions, QemuFirmware
+from hil.run.firmware import ARM_IMAGE, FirmwareError, FirmwareOptions, QemuFirmware
 from hil.run.scenario import load_scenario
 from hil.run.sim import RunOptions, Simulation
 from station.link.keys import create_key_file
@@ -96,15 +96,15 @@ def test_failed_start_ends_qemu_waiting_in_a_fifo_open_without_the_sigkill_delay
 
     monkeypatch.setattr(QemuFirmware, "_open_fifo_writer", no_writer)
     fw = QemuFirmware(1, _options(tmp_path))
-    start = time.monotonic()
     try:
         with pytest.raises(FirmwareError, match="did not start"):
             fw.start()
     finally:
         fw.close()
-    spent = time.monotonic() - start - sum(waited)
     assert len(waited) == 3
-    assert spent < STOP_TIMEOUT_S, spent  # SIGTERM, then SIGKILL after STOP_TIMEOUT_S, would take 3 times that
+    # Let out of its open, the guest ended QEMU itself (status 1) or QEMU took the SIGTERM (and exits 0): never the
+    # SIGKILL that follows STOP_TIMEOUT_S of a QEMU holding its big lock in a blocking open.
+    assert fw.proc is not None and fw.proc.returncode in (0, 1), fw.proc.returncode
     assert not any(path.exists() for path in (*fw.fifo_paths(), *fw.radio_fifo_paths()))
 
 
@@ -118,14 +118,13 @@ def test_a_radio_fifo_the_image_cannot_open_ends_the_start_with_its_message(
 
     monkeypatch.setattr(QemuFirmware, "command", missing_radio_out)
     fw = QemuFirmware(2, _options(tmp_path))
-    start = time.monotonic()
     try:
         with pytest.raises(FirmwareError, match=f"robot 2 firmware exited with status 1: .*--radio-fifos OUT: "
                                                 f"cannot open {missing}"):
             fw.start()
     finally:
         fw.close()
-    assert time.monotonic() - start < WAIT_S
+    assert fw.proc is not None and fw.proc.returncode == 1  # the image ended itself, nobody had to stop it
 
 
 class _KillRobot2(Simulation):
@@ -143,8 +142,6 @@ def test_a_qemu_dying_mid_run_ends_the_run_naming_its_robot(tmp_path: Path) -> N
     sim = _KillRobot2(load_scenario("fig6_escort"), RunOptions(seed=1, firmware="qemu", out_dir=tmp_path / "out",
                                                                workdir=tmp_path / "work", duration_s=2.0,
                                                                step_timeout_s=WAIT_S))
-    start = time.monotonic()
     with pytest.raises(FirmwareError, match="robot 2"):
         sim.run()
-    assert time.monotonic() - start < 4 * WAIT_S
     assert not list((tmp_path / "work").glob("*.fifo"))

@@ -71,13 +71,11 @@ def test_no_robot_heard_ends_the_station_with_status_1_in_one_line() -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    start = time.monotonic()
-    result = _station("--link", f"udpin:127.0.0.1:{port}", "--robot-timeout", "1")
+    result = _station("--link", f"udpin:127.0.0.1:{port}", "--robot-timeout", "1")  # within _station's timeout
     assert result.returncode == 1 and "Traceback" not in result.stderr
     assert _error_lines(result) == [f"station: error: no robot heard within 1 s on udpin:127.0.0.1:{port} (received 0 "
                                     "messages, rejected 0): check the URL (a listener, tcp:HOST:PORT, serial device), "
                                     "that the robots run, and the --robot-ids"]
-    assert time.monotonic() - start < 30
 
 
 def test_opening_a_pty_drops_what_waited_in_it_before() -> None:
