@@ -20,3 +20,9 @@ bench-hil-rtf: setup firmware firmware-arm
 	@$(PY) -m hil.run.bench --firmware host --seconds 300
 	@$(PY) -m hil.run.bench --firmware qemu --seconds 20
 test-py: firmware-arm
+
+# The README's tables of figures (scenarios, link budget, safety) from the code, on the tests' seeds.
+.PHONY: readme-figures
+## readme-figures: run the scenarios, faults and attacks on the tests' seeds and rewrite the README's tables
+readme-figures: setup firmware protocol-generate
+	@$(PY) -m tests.readme_figures

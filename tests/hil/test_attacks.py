@@ -18,55 +18,23 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 
-from hil.run.firmware import HOST_BINARY
-from hil.run.scenario import SCENARIOS_DIR, Scenario, parse_scenario
+from hil.run.scenario import SCENARIOS_DIR, parse_scenario
 from hil.run.sim import RunOptions, Simulation
 from station.constants import STATION_SYSTEM_ID
+from tests.hil.runs import ATTACK_SEED, fault_variant, largest_deviation_m
 
 FAULTS_DIR = SCENARIOS_DIR / "faults"
-SEED = 5
+SEED = ATTACK_SEED
 REJECTED_AS = {"unsigned": "unsigned", "wrong_key": "bad_signature", "replayed": "replayed",
                "implausible": "implausible"}
 
 
-def _scenario(name: str, **fault_changes: Any) -> Scenario:
-    """faults/<name>.toml, its fault changed (or, with clean=True, removed: the run without the attacker)."""
-    path = FAULTS_DIR / f"{name}.toml"
-    data = tomllib.loads(path.read_text())
-    if fault_changes.pop("clean", False):
-        data.pop("faults")
-    else:
-        data["faults"][0].update(fault_changes)
-    return parse_scenario(data, f"{name}-variant.toml", path.parent)
-
-
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> Any:
-    if not HOST_BINARY.is_file():
-        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware` (make test does)")
-    cache: dict[tuple[Any, ...], tuple[dict[str, Any], Simulation]] = {}
-
-    def get(name: str, link: str = "serial", allow_unsigned: bool = False, **changes: Any):
-        key = (name, link, allow_unsigned, tuple(sorted((k, str(v)) for k, v in changes.items())))
-        if key not in cache:
-            out = tmp_path_factory.mktemp(name)
-            sim = Simulation(_scenario(name, **changes), RunOptions(seed=SEED, link=link, out_dir=out,
-                                                                    allow_unsigned_fixes=allow_unsigned))
-            cache[key] = (sim.run(), sim)
-        return cache[key]
-
-    return get
-
-
-def _deviation_m(sim: Simulation, reference: Simulation) -> float:
-    """The largest distance between a robot's position in one run and in the other at the same tick."""
-    a = np.array(sim.timeline.robots)[:, :, :2]
-    c = np.array(reference.timeline.robots)[:, :, :2]
-    assert a.shape == c.shape
-    return float(np.max(np.hypot(*(a - c).transpose(2, 0, 1))))
+@pytest.fixture
+def runs(attack_runs: Any) -> Any:
+    """The shared attack runs (tests/hil/conftest.py: each happens once per session, with runs.ATTACK_SEED)."""
+    return attack_runs
 
 
 def _assert_every_fake_counted(report: dict[str, Any]) -> None:
@@ -80,7 +48,7 @@ def test_fake_fixes_on_the_wire_move_the_cluster_zero_metres_and_are_all_counted
     attacked, sim_a = runs("fake_fixes", route="wired", ways=["unsigned", "wrong_key", "replayed"])
     clean, sim_c = runs("fake_fixes", clean=True)
     _assert_every_fake_counted(attacked)
-    assert _deviation_m(sim_a, sim_c) == 0.0
+    assert largest_deviation_m(sim_a, sim_c) == 0.0
     assert attacked["tracking"] == clean["tracking"]
     assert attacked["link"]["fixes_used"] == clean["link"]["fixes_used"] > 300
     # The station's .tlog holds its own CS_LINK_STATUS once a second, with the rejected fixes counted.
@@ -108,7 +76,7 @@ def test_fake_fixes_on_the_radio_and_on_can_leave_the_target_estimate_untouched(
     # centimetres; what the fakes would steer, the station's idea of the target, is exactly the clean run's.
     assert sim_a.faults is not None and sim_c.faults is None
     assert attacked["tracking"]["measured_rms_x_m"] == pytest.approx(clean["tracking"]["measured_rms_x_m"], abs=0.01)
-    assert _deviation_m(sim_a, sim_c) < (0.1 if link == "serial" else 0.01)
+    assert largest_deviation_m(sim_a, sim_c) < (0.1 if link == "serial" else 0.01)
     assert attacked["tracking"]["rms_y_m"] < clean["tracking"]["rms_y_m"] + 0.01
     assert attacked["collisions"] == 0 and attacked["station_pauses"] == 0
 
@@ -117,7 +85,7 @@ def test_implausible_fixes_are_refused_even_when_unsigned_fixes_are_allowed(runs
     attacked, sim_a = runs("fake_fixes", allow_unsigned=True, route="wired", ways=["implausible"])
     clean, sim_c = runs("fake_fixes", allow_unsigned=True, clean=True)
     _assert_every_fake_counted(attacked)
-    assert _deviation_m(sim_a, sim_c) == 0.0
+    assert largest_deviation_m(sim_a, sim_c) == 0.0
 
 
 def test_fake_header_flood_causes_no_failsafe_no_pause_and_every_header_is_counted(runs) -> None:
@@ -147,7 +115,7 @@ def test_fake_fixes_fault_entries_are_validated_naming_the_field() -> None:
                          (dict(ways=["unsigned", "unsigned"]), "faults[0].ways: must be a list of distinct"),
                          (dict(ways=[]), "faults[0].ways"), (dict(period_s=0.0), "faults[0].period_s")):
         with pytest.raises(ScenarioError, match=r"faults\[0\]") as err:
-            _scenario("fake_fixes", **fault)
+            fault_variant("fake_fixes", **fault)
         assert words in str(err.value)
     data = tomllib.loads((FAULTS_DIR / "fake_headers.toml").read_text())
     with pytest.raises(ValueError, match="fake_headers needs --link serial"):

@@ -28,32 +28,29 @@ import pytest
 from hil.run.firmware import HOST_BINARY
 from hil.run.scenario import SCENARIOS_DIR, ScenarioError, load_scenario, parse_scenario
 from hil.run.sim import RunOptions, Simulation
+from tests.hil.runs import FAULT_SEED
 
 pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
 
 FAULTS_DIR = SCENARIOS_DIR / "faults"
-SEED = 4
+SEED = FAULT_SEED
 
 
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> Any:
-    if not HOST_BINARY.is_file():
-        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware` (make test does)")
-    cache: dict[str, tuple[dict[str, Any], Simulation]] = {}
+@pytest.fixture
+def runs(fault_runs: Any) -> Any:
+    """The shared fault runs (tests/hil/conftest.py: each happens once per session, with runs.FAULT_SEED)."""
+    return fault_runs
 
-    def get(name: str) -> tuple[dict[str, Any], Simulation]:
-        if name not in cache:
-            sim = Simulation(load_scenario(FAULTS_DIR / f"{name}.toml"),
-                             RunOptions(seed=SEED, out_dir=tmp_path_factory.mktemp(name)))
-            cache[name] = (sim.run(), sim)
-        return cache[name]
 
-    return get
+# Bounds from measurements: seeds 1-5 (python -m tests.hil.spread --faults --seeds 1-5), each bound at most about 1.5
+# times the worst value measured (for a distance kept: at least the smallest divided by 1.5).
+MIN_ROBOT_DISTANCE_M = 1.3  # robots apart in every fault run: measured 1.93-1.97 m (the escort's 2 m triangle)
 
 
 def _safe(report: dict[str, Any]) -> None:
     assert report["collisions"] == 0, report["collision_list"]
     assert report["avoidance_violations"] == 0, report["avoidance_violation_list"]
+    assert report["min_robot_distance_m"] > MIN_ROBOT_DISTANCE_M, report["min_robot_distance_m"]
 
 
 def _measurement(report: dict[str, Any]) -> dict[str, Any]:
@@ -66,19 +63,21 @@ def test_radio_loss_of_10_percent_keeps_tracking_within_twice_nominal(runs) -> N
     lossy, _ = runs("radio_loss_10")
     _safe(nominal)
     _safe(lossy)
-    assert 0.08 < _measurement(lossy)["loss_fraction"] < 0.12  # per packet and receiver, in the fault's window
-    for axis in ("rms_x_m", "rms_y_m"):
-        assert lossy["tracking"][axis] <= 2.0 * nominal["tracking"][axis], (lossy["tracking"], nominal["tracking"])
-    assert lossy["station_pauses"] == 0 and lossy["shape"]["max_p_m"] < 0.15
+    # per packet and receiver, in the fault's window: measured 0.093-0.103
+    assert 0.08 < _measurement(lossy)["loss_fraction"] < 0.12
+    for axis in ("rms_x_m", "rms_y_m"):  # measured 0.020-0.030 m with loss, 0.020-0.030 m without
+        assert lossy["tracking"][axis] <= 1.5 * nominal["tracking"][axis], (lossy["tracking"], nominal["tracking"])
+    assert lossy["station_pauses"] == 0 and lossy["shape"]["max_p_m"] < 0.12  # max_p measured 0.040-0.077 m
 
 
 def test_radio_loss_of_30_percent_keeps_tracking_bounded_and_nobody_collides(runs) -> None:
     report, _ = runs("radio_loss_30")
     _safe(report)
-    assert 0.27 < _measurement(report)["loss_fraction"] < 0.33
-    assert report["tracking"]["rms_x_m"] < 0.1 and report["tracking"]["rms_y_m"] < 0.1, report["tracking"]
-    assert report["tracking"]["max_error_m"] < 0.3
-    assert report["shape"]["max_p_m"] < 0.2 and report["shape"]["max_q_m"] < 0.2
+    assert 0.27 < _measurement(report)["loss_fraction"] < 0.33  # measured 0.288-0.303
+    # RMS measured 0.023-0.032 m (x), 0.020-0.031 m (y); largest error 0.062-0.085 m; max p, q 0.055-0.079 m.
+    assert report["tracking"]["rms_x_m"] < 0.048 and report["tracking"]["rms_y_m"] < 0.048, report["tracking"]
+    assert report["tracking"]["max_error_m"] < 0.13
+    assert report["shape"]["max_p_m"] < 0.12 and report["shape"]["max_q_m"] < 0.12
 
 
 def test_two_second_radio_outage_stops_the_robots_pauses_and_recovers_the_formation(runs) -> None:
@@ -91,8 +90,9 @@ def test_two_second_radio_outage_stops_the_robots_pauses_and_recovers_the_format
     assert report["station_pauses"] == kinds.count("mission_paused") == 1, events  # one pause, however many robots
     assert kinds.count("mission_resumed") == 1, events
     m = _measurement(report)
-    assert m["end_centroid_error_m"] < 0.06, m  # 5 s after the outage the centroid is back on the target
-    assert report["shape"]["last_10s"]["max_p_m"] < 0.1 and report["shape"]["last_10s"]["max_q_m"] < 0.1
+    assert m["end_centroid_error_m"] < 0.065, m  # 5 s after the outage: measured 0.015-0.043 m
+    # The shape over the last 10 s: max p, q measured 0.027-0.059 m and 0.032-0.044 m.
+    assert report["shape"]["last_10s"]["max_p_m"] < 0.09 and report["shape"]["last_10s"]["max_q_m"] < 0.07
 
 
 def test_killed_station_leaves_every_robot_stopped_by_its_own_watchdog_within_half_a_second(runs) -> None:
@@ -107,7 +107,8 @@ def test_killed_station_leaves_every_robot_stopped_by_its_own_watchdog_within_ha
         # ... then the watchdog (WD_TIMEOUT 0.5 s), not anything sooner, put the duties to zero and failsafe on.
         assert 0.4 < robot["stop_latency_s"] <= 0.5 + 1e-9, robot
         assert robot["wheel_radps_at_stop"] > 0.1  # it was driving
-        assert robot["wheel_radps_after_0_5s"] < 0.02, robot  # the wheels have run down (motor lag 0.08 s)
+        # The wheels have run down (motor lag 0.08 s): measured at most 0.0011-0.0050 rad/s.
+        assert robot["wheel_radps_after_0_5s"] < 0.0075, robot
 
 
 def test_restarted_firmware_pauses_the_mission_and_resumes_once_rearmed_without_a_lunge(runs) -> None:
@@ -118,9 +119,11 @@ def test_restarted_firmware_pauses_the_mission_and_resumes_once_rearmed_without_
     assert old_pid and new_pid and old_pid != new_pid
     # Silent > 1 s after its last report (10 Hz telemetry: at most 0.1 s before the kill).
     assert m["killed_s"] + 0.9 < m["station_paused_s"] <= m["killed_s"] + 1.2, m
-    assert m["paused_motion"]["max_robot_speed_mps"] < 0.01, m  # everyone stopped while paused
-    assert m["restarted_s"] < m["rearmed_s"] <= m["station_resumed_s"] < m["restarted_s"] + 1.0, m
-    assert m["max_robot_speed_mps"] < 0.3 and m["end_centroid_error_m"] < 0.05, m
+    assert m["paused_motion"]["max_robot_speed_mps"] < 0.008, m  # everyone stopped while paused: 0.0014-0.0054 m/s
+    # Re-armed 0.20 s and resumed 0.20-0.25 s after the restart (every seed).
+    assert m["restarted_s"] < m["rearmed_s"] <= m["station_resumed_s"] < m["restarted_s"] + 0.4, m
+    # No lunge: largest speed 0.19-0.26 m/s; the centroid 10 s after the restart 0.019-0.068 m from the target.
+    assert m["max_robot_speed_mps"] < 0.3 and m["end_centroid_error_m"] < 0.1, m
     # The new process signs on the network's time base: nothing it sent was taken for a replay.
     assert report["link"]["rejected"] == 0, report["link"]
     assert report["station_final_phase"] == "tracking"
@@ -132,8 +135,8 @@ def test_uwb_outage_dead_reckons_flags_degraded_and_recovers(runs) -> None:
     m = _measurement(report)
     assert m["start_s"] + 2.0 <= m["degraded_from_s"] <= m["start_s"] + 2.2, m  # EST_FIX_TMO = 2 s
     assert m["end_s"] <= m["degraded_cleared_s"] <= m["end_s"] + 0.3, m
-    assert m["estimate_error_max_during_m"] < 0.25, m  # dead reckoning on encoders and gyro
-    assert m["estimate_error_after_m"] < 2.0 * m["estimate_error_before_m"] + 0.02, m
+    assert m["estimate_error_max_during_m"] < 0.054, m  # dead reckoning on encoders and gyro: 0.017-0.036 m
+    assert m["estimate_error_after_m"] < 1.9 * m["estimate_error_before_m"], m  # after / before: 0.78-1.25
     assert report["station_pauses"] == 0
 
 
@@ -148,10 +151,14 @@ def test_lost_target_holds_the_cluster_without_a_lunge_and_reacquires(runs) -> N
     # No jump of the centroid reference (desired centroid, rate-limited to 0.4 m/s: 0.02 m per cycle) at
     # re-acquisition; the target estimate itself moves by one fix's noise then (sigma 0.05 m per axis).
     assert m["max_reference_step_m"] <= 0.021 and m["max_reference_step_m"] <= 2 * m["max_reference_step_before_m"], m
-    assert m["max_estimate_step_m"] < 0.2, m
+    assert m["max_estimate_step_m"] < 0.2, m  # measured 0.051-0.158 m
     assert m["max_command_mps_during_and_after"] < m["max_command_mps_before"] + 0.1, m
-    assert m["max_robot_speed_mps"] < 0.3 and m["end_centroid_error_m"] < 0.06, m
-    assert report["tracking"]["rms_x_m"] < 2.0 * nominal["tracking"]["rms_x_m"]
+    # Largest speed 0.19-0.23 m/s; the centroid 5 s after re-acquisition 0.017-0.068 m from the target.
+    assert m["max_robot_speed_mps"] < 0.3 and m["end_centroid_error_m"] < 0.1, m
+    # Tracking over the whole run with the gap: RMS measured 0.023-0.054 m (x), 0.021-0.051 m (y), up to 2.6 times
+    # the nominal run's (seed 4: 1.1 times).
+    assert report["tracking"]["rms_x_m"] < 0.08 and report["tracking"]["rms_y_m"] < 0.08, (
+        report["tracking"], nominal["tracking"])
 
 
 def _scenario_data(**faults: Any) -> dict[str, Any]:

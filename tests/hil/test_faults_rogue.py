@@ -12,58 +12,29 @@ signing key appears nowhere in the output, the logs or the repository.
 from __future__ import annotations
 
 import subprocess
-import tomllib
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 
 from hil.faults.rogue import ROGUE_SEQ_BASE
 from hil.report.summary import summary_lines, write_outputs
 from hil.run.firmware import HOST_BINARY
-from hil.run.scenario import SCENARIOS_DIR, Scenario, load_scenario, parse_scenario
+from hil.run.scenario import load_scenario
 from hil.run.sim import RunOptions, Simulation
+from tests.hil.runs import ROGUE, ROGUE_SEED, largest_deviation_m
 
 pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
 
-ROGUE = SCENARIOS_DIR / "faults" / "rogue.toml"
 REPO = Path(__file__).resolve().parents[2]
 PARAM_COUNT = 24
-SEED = 6
+SEED = ROGUE_SEED
 
 
-def _spoofing_scenario() -> Scenario:
-    """rogue.toml with the rogue sending its CAN frames from the station's node id (255)."""
-    data = tomllib.loads(ROGUE.read_text())
-    data["faults"][0]["can_node_id"] = 255
-    return parse_scenario(data, "rogue-spoofing.toml", ROGUE.parent)
-
-
-def _clean_scenario() -> Scenario:
-    """rogue.toml without its [[faults]]: the run without the rogue (the parameter read-back kept)."""
-    data = tomllib.loads(ROGUE.read_text())
-    data.pop("faults")
-    return parse_scenario(data, "rogue-free.toml", ROGUE.parent)
-
-
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> Any:
-    if not HOST_BINARY.is_file():
-        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware` (make test does)")
-    cache: dict[tuple[str, str], tuple[dict[str, Any], Simulation]] = {}
-    scenarios = {"rogue": lambda: load_scenario(ROGUE), "clean": _clean_scenario, "spoofing": _spoofing_scenario}
-
-    def get(link: str, variant: str) -> tuple[dict[str, Any], Simulation]:
-        """variant: "rogue" (rogue.toml), "clean" (without the rogue) or "spoofing" (CAN frames from the station's
-        node id)."""
-        if (link, variant) not in cache:
-            tmp = tmp_path_factory.mktemp(f"{link}-{variant}")
-            sim = Simulation(scenarios[variant](), RunOptions(seed=SEED, link=link, out_dir=tmp))
-            cache[(link, variant)] = (sim.run(), sim)
-        return cache[(link, variant)]
-
-    return get
+@pytest.fixture
+def runs(rogue_runs: Any) -> Any:
+    """The shared rogue runs (tests/hil/conftest.py: each happens once per session, with runs.ROGUE_SEED)."""
+    return rogue_runs
 
 
 @pytest.mark.parametrize("link", ["serial", "can"])
@@ -79,7 +50,7 @@ def test_rogue_commands_move_no_robot_and_change_no_parameter(runs, link: str) -
     # was written); on the 57600-baud radio its ~1 kB a second of air time delays genuine packets by up to a few
     # ticks, so the closed loop drifts by centimetres (4.8 cm measured with seed 6), far from what a forged 0.4 m/s
     # command, a disarm or VT_V_MAX = 0.01 would do.
-    assert _largest_deviation_m(sim_a, sim_c) < (0.1 if link == "serial" else 0.01)
+    assert largest_deviation_m(sim_a, sim_c) < (0.1 if link == "serial" else 0.01)
     assert abs(attacked["tracking"]["rms_x_m"] - clean["tracking"]["rms_x_m"]) < 0.01
     # Every parameter read back at the end (PARAM_REQUEST_LIST) as in the clean run: VT_V_MAX and WD_TIMEOUT too.
     read = f["params_read"]
@@ -113,7 +84,7 @@ def test_rogue_sending_from_the_stations_can_node_id_is_rejected_and_counted_and
     _assert_no_forged_command_taken(f)
     assert f["params_read"] == clean["faults"]["params_read"]
     _assert_every_robot_counted_every_rogue_packet(f)
-    assert _largest_deviation_m(sim_s, sim_c) < 0.01
+    assert largest_deviation_m(sim_s, sim_c) < 0.01
 
 
 def _assert_no_forged_command_taken(faults: dict[str, Any]) -> None:
@@ -127,14 +98,6 @@ def _assert_every_robot_counted_every_rogue_packet(faults: dict[str, Any]) -> No
     for rejects in faults["robot_rejects"]:
         assert rejects == {"crc": 0, "unsigned": rogue["unsigned"], "bad_signature": rogue["bad_signature"],
                            "replayed": rogue["replayed"]}, (rejects, rogue)
-
-
-def _largest_deviation_m(sim: Simulation, reference: Simulation) -> float:
-    """The largest distance between a robot's position in one run and in the other at the same tick."""
-    a = np.array(sim.timeline.robots)[:, :, :2]
-    c = np.array(reference.timeline.robots)[:, :, :2]
-    assert a.shape == c.shape
-    return float(np.max(np.hypot(*(a - c).transpose(2, 0, 1))))
 
 
 def _key_forms(key: bytes) -> list[bytes]:
@@ -160,10 +123,25 @@ def test_signing_key_appears_in_no_output_log_report_or_repository_file(tmp_path
     assert any(p.name == "station.tlog" for p in files) and any(p.name.endswith(".log") for p in files)
     blobs = {str(p): p.read_bytes() for p in files}
     blobs["stdout"], blobs["stderr"] = captured.out.encode(), captured.err.encode()
-    tracked = subprocess.run(["git", "ls-files", "-z"], cwd=REPO, capture_output=True, check=True).stdout
-    for name in tracked.decode().split("\0"):
-        if name and (REPO / name).is_file():
-            blobs[name] = (REPO / name).read_bytes()
     for form in _key_forms(key):
         leaks = [name for name, blob in blobs.items() if form in blob]
         assert not leaks, f"the key ({len(form)}-byte form) appears in {leaks}"
+
+
+def test_no_key_file_is_tracked_and_a_key_made_in_a_checkout_is_ignored(tmp_path: Path) -> None:
+    """The repository holds no key (a fresh random key could never be found in it: what is checked is that none is
+    committed and that git ignores one a user makes in the checkout)."""
+    from station.link.keys import create_key_file
+
+    tracked = subprocess.run(["git", "ls-files", "-z"], cwd=REPO, capture_output=True, check=True).stdout.decode()
+    names = [n for n in tracked.split("\0") if n]
+    assert names and not [n for n in names if n.endswith(".key")]
+    assert not [n for n in names if (REPO / n).is_file() and (REPO / n).stat().st_size == 32 and
+                not (REPO / n).read_bytes().isascii()], "a tracked 32-byte binary file looks like a key"
+    made = REPO / "cs-leak-check.key"
+    try:
+        create_key_file(made)
+        ignored = subprocess.run(["git", "check-ignore", "-q", str(made)], cwd=REPO, check=False)
+        assert ignored.returncode == 0, "a key file in the checkout would show up in git status"
+    finally:
+        made.unlink(missing_ok=True)

@@ -1,6 +1,7 @@
 """The paper's missions end to end in lockstep HIL: real firmware binaries, the station runtime in the loop.
 
-Durations are shortened where the criterion allows (the transient `from_s` stays as in the scenario). Criteria:
+Each scenario runs once per session for its full duration with its own seed (tests/hil/conftest.py; the README's
+scenario table comes from the same runs). Criteria:
 no collision and no robot inside any avoidance radius r in every scenario; escort, patrol and oriented
 escort track the target within 0.05 m RMS per axis (ground truth) after the transient; shape errors bounded; the
 entrapped target never leaves the robots' triangle. Each run's report is computed once per module.
@@ -11,6 +12,7 @@ from __future__ import annotations
 import math
 import shutil
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,19 +23,46 @@ from hil.run.firmware import ARM_IMAGE, HOST_BINARY, FirmwareError
 from hil.run.scenario import SCENARIOS_DIR, load_scenario, parse_scenario
 from hil.run.sim import RunOptions, Simulation
 from station.clock import SIM_SIGNING_EPOCH_UNIX_S
+from tests.hil import runs
 
 pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
 
-TRACKING_LIMIT_M = 0.05
-RUNS: dict[str, tuple[float | None, str, str]] = {
-    # name: (simulated seconds, link, firmware)
-    "fig6_escort": (100.0, "serial", "host"),
-    "fig7_patrol": (100.0, "serial", "host"),
-    "oriented_escort": (120.0, "serial", "host"),
-    "fig3_obstacle": (60.0, "serial", "host"),
-    "fig4_obstacle_split": (60.0, "serial", "host"),
-    "fig8_escort_obstacle": (170.0, "serial", "host"),
-    "entrapment": (90.0, "serial", "host"),
+TRACKING_LIMIT_M = 0.05  # the CAN run (60 s, seed 5) and the short runs below
+SCENARIOS = runs.MISSIONS  # every mission scenario, for its full duration with its own seed
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """What a full-length run must hold after the transient: tracking RMS per axis (ground truth), the same from the
+    UWB fixes (as the paper measured; dominated by the fixes' 0.05 m noise), shape RMS p and q, beta, the largest p
+    and q error, and the robots' smallest distance apart (over every physics sub-step)."""
+
+    rms_m: float
+    measured_rms_m: float
+    shape_rms_m: float
+    beta_rms_rad: float
+    shape_max_m: float
+    robot_distance_m: float
+
+
+# Set from seeds 1-5 (python -m tests.hil.spread --missions --seeds 1-5): each bound 1.5 times the worst value
+# measured, rounded up (a distance kept: the smallest measured divided by 1.5). Measured spreads, in the order of the
+# fields: tracking x and y | UWB-measured x and y | shape p and q | beta | max p and q | robot-robot.
+BOUNDS = {
+    # 0.028-0.037 | 0.066-0.072 | 0.017-0.021 | 0.013-0.016 | 0.051-0.070 | 1.51-1.54 m
+    "entrapment": Bounds(0.056, 0.108, 0.032, 0.024, 0.105, 1.00),
+    # 0.020-0.034 | 0.060-0.073 | 0.015-0.021 | 0.010-0.013 | 0.035-0.055 | 0.91-0.97 m (robots squeeze past it)
+    "fig3_obstacle": Bounds(0.051, 0.111, 0.031, 0.020, 0.083, 0.60),
+    # 0.019-0.034 | 0.060-0.073 | 0.013-0.022 | 0.008-0.017 | 0.036-0.077 | 1.55-1.62 m
+    "fig4_obstacle_split": Bounds(0.051, 0.111, 0.033, 0.025, 0.116, 1.03),
+    # 0.026-0.031 | 0.066-0.069 | 0.015-0.020 | 0.011-0.013 | 0.056-0.081 | 1.92-1.94 m
+    "fig6_escort": Bounds(0.047, 0.105, 0.030, 0.019, 0.122, 1.28),
+    # 0.026-0.032 | 0.065-0.070 | 0.020-0.027 | 0.013-0.015 | 0.061-0.090 | 1.91-1.93 m
+    "fig7_patrol": Bounds(0.049, 0.105, 0.040, 0.022, 0.135, 1.27),
+    # 0.077-0.094 | 0.100-0.111 | 0.271-0.309 | 0.089-0.092 | 1.00-1.18 (the detour) | 1.85-1.88 m
+    "fig8_escort_obstacle": Bounds(0.141, 0.168, 0.464, 0.139, 1.77, 1.23),
+    # 0.026-0.033 | 0.066-0.071 | 0.016-0.020 | 0.010-0.012 | 0.065-0.087 | 1.91-1.95 m
+    "oriented_escort": Bounds(0.050, 0.107, 0.030, 0.019, 0.131, 1.27),
 }
 
 
@@ -42,49 +71,55 @@ def _need(path: Path, make_target: str) -> None:
         pytest.fail(f"{path} is missing: build it with `make {make_target}` (make test does)")
 
 
-@pytest.fixture(scope="module")
-def reports(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, Any]]:
-    _need(HOST_BINARY, "firmware")
-    cache: dict[str, dict[str, Any]] = {}
-
-    def get(name: str) -> dict[str, Any]:
-        if name not in cache:
-            duration, link, firmware = RUNS[name]
-            out = tmp_path_factory.mktemp(name)
-            sim = Simulation(load_scenario(name), RunOptions(seed=3, link=link, firmware=firmware, out_dir=out,
-                                                             duration_s=duration))
-            cache[name] = sim.run()
-        return cache[name]
-
-    return get  # type: ignore[return-value]
+@pytest.fixture
+def reports(mission_runs: Any) -> Any:
+    """reports(name): the report of the shared full-length run (tests/hil/conftest.py: once per session)."""
+    return lambda name: mission_runs(name)[0]
 
 
-def _assert_safe(report: dict[str, Any]) -> None:
+def _assert_safe(report: dict[str, Any], robot_distance_m: float = 1.0) -> None:
     assert report["collisions"] == 0, report["collision_list"]
+    assert report["min_robot_distance_m"] > robot_distance_m, report["min_robot_distance_m"]
     assert report["avoidance_violations"] == 0, report["avoidance_violation_list"]
     assert report["failsafe_events"] == 0 and report["station_pauses"] == 0, report["events"]
     assert report["link"]["rejected"] == 0
     assert report["link"]["station_refused"] == {}  # the station takes every field the firmware sends
 
 
-@pytest.mark.parametrize("name", sorted(RUNS))
-def test_scenario_has_no_collision_and_no_robot_inside_an_avoidance_radius(reports, name: str) -> None:
-    _assert_safe(reports(name))
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_scenario_has_no_collision_no_robot_inside_an_avoidance_radius_and_robots_apart(reports, name: str) -> None:
+    report = reports(name)
+    _assert_safe(report, BOUNDS[name].robot_distance_m)
+    assert report["sim_time_s"] == pytest.approx(load_scenario(name).duration_s)  # the full run: fig6's stop at 200 s
 
 
-@pytest.mark.parametrize("name", ["fig6_escort", "fig7_patrol", "oriented_escort"])
-def test_tracking_stays_within_five_centimetres_rms_per_axis_after_the_transient(reports, name: str) -> None:
-    tr = reports(name)["tracking"]
-    assert tr["rms_x_m"] <= TRACKING_LIMIT_M and tr["rms_y_m"] <= TRACKING_LIMIT_M, tr
-    assert tr["measured_epochs"] > 100  # the UWB-based figures are computed too
-    assert math.isfinite(tr["measured_mse_x_m2"]) and math.isfinite(tr["measured_mse_y_m2"])
+def test_every_mission_scenario_has_bounds() -> None:
+    assert sorted(BOUNDS) == sorted(SCENARIOS)
 
 
-@pytest.mark.parametrize("name", ["fig6_escort", "fig7_patrol", "oriented_escort", "entrapment"])
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_tracking_stays_within_its_bound_after_the_transient(reports, name: str) -> None:
+    report, bound = reports(name), BOUNDS[name]
+    tr = report["tracking"]
+    assert tr["rms_x_m"] <= bound.rms_m and tr["rms_y_m"] <= bound.rms_m, tr
+    # From the UWB fixes, as the paper measured (the fixes' own noise dominates); the paper block holds the same.
+    assert tr["measured_epochs"] > 100
+    assert tr["measured_rms_x_m"] <= bound.measured_rms_m and tr["measured_rms_y_m"] <= bound.measured_rms_m, tr
+    assert tr["measured_rms_x_m"] == pytest.approx(math.sqrt(tr["measured_mse_x_m2"]))
+    paper = report["paper"]
+    assert (paper["reported"] is not None) == (report["mission_kind"] in ("escort", "patrol")), paper  # the paper's
+    if paper["reported"] is not None:
+        assert (paper["measured_rms_x_m"], paper["measured_rms_y_m"]) == (tr["measured_rms_x_m"],
+                                                                          tr["measured_rms_y_m"])
+        assert (paper["ground_truth_rms_x_m"], paper["ground_truth_rms_y_m"]) == (tr["rms_x_m"], tr["rms_y_m"])
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
 def test_formation_shape_is_held_after_the_transient(reports, name: str) -> None:
-    sh = reports(name)["shape"]
-    assert sh["rms_p_m"] < 0.05 and sh["rms_q_m"] < 0.05 and sh["rms_beta_rad"] < 0.05, sh
-    assert sh["max_p_m"] < 0.2 and sh["max_q_m"] < 0.2 and sh["max_beta_rad"] < 0.2, sh
+    sh, bound = reports(name)["shape"], BOUNDS[name]
+    assert sh["rms_p_m"] < bound.shape_rms_m and sh["rms_q_m"] < bound.shape_rms_m, sh
+    assert sh["rms_beta_rad"] < bound.beta_rms_rad, sh
+    assert sh["max_p_m"] < bound.shape_max_m and sh["max_q_m"] < bound.shape_max_m, sh
 
 
 @pytest.mark.parametrize("name", ["fig3_obstacle", "fig4_obstacle_split", "fig8_escort_obstacle"])
@@ -93,13 +128,14 @@ def test_robots_enter_the_obstacle_field_keep_out_of_r_and_recover_the_shape(rep
     sc = load_scenario(name)
     ob = sc.obstacles[0]
     # Some robot met the field (inside R) but none came within r; the detour bends the shape by less than the
-    # obstacle's field (R) and the shape is back (RMS within 5 cm and 0.05 rad) over the last 10 s.
+    # obstacle's field (R) and the shape is back over the last 10 s: seeds 1-5 measured RMS p, q 0.009-0.026 m, beta
+    # 0.007-0.018 rad, max p, q 0.018-0.077 m (bounds 1.5 times the worst).
     assert ob.avoid_radius_m < report["min_obstacle_distance_m"] < ob.detect_radius_m
     sh = report["shape"]
     assert sh["max_p_m"] < ob.detect_radius_m and sh["max_q_m"] < ob.detect_radius_m, sh
     end = sh["last_10s"]
-    assert end["rms_p_m"] < 0.05 and end["rms_q_m"] < 0.05 and end["rms_beta_rad"] < 0.05, end
-    assert end["max_p_m"] < 0.15 and end["max_q_m"] < 0.15, end
+    assert end["rms_p_m"] < 0.04 and end["rms_q_m"] < 0.04 and end["rms_beta_rad"] < 0.025, end
+    assert end["max_p_m"] < 0.116 and end["max_q_m"] < 0.116, end
 
 
 def test_entrapped_target_never_leaves_the_robots_triangle(reports) -> None:

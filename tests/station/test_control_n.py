@@ -82,6 +82,7 @@ def test_speed_limit_scales_every_robot_by_one_factor_keeping_the_cluster_direct
     ],
 )
 def test_factory_rejects_bad_sizes_and_gains_naming_the_field(kwargs: dict, words: str) -> None:
+    kwargs = dict(kwargs)  # the parameter is shared by reruns of the test in one process: do not change it
     gain_map = kwargs.pop("gain_map")
     with pytest.raises(ValueError, match=words):
         create_cluster_controller(gain_map, 1.0, **kwargs)

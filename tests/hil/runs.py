@@ -1,0 +1,94 @@
+"""The HIL runs the suites share (real firmware binaries in lockstep, the station in the loop), as plain functions:
+the session fixtures of tests/hil/conftest.py cache them so that each runs once per session, and
+tests/readme_figures.py runs the same ones to produce the README's figures.
+
+Seeds: a mission scenario runs with its own seed (``seed`` in its file), a fault scenario with FAULT_SEED.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from hil.run.firmware import HOST_BINARY
+from hil.run.scenario import SCENARIOS_DIR, load_scenario
+from hil.run.sim import RunOptions, Simulation
+
+FAULTS_DIR = SCENARIOS_DIR / "faults"
+FAULT_SEED = 4
+MISSIONS = tuple(sorted(p.stem for p in SCENARIOS_DIR.glob("*.toml")))  # every mission scenario of hil/scenarios/
+
+
+def need_host_firmware() -> None:
+    if not HOST_BINARY.is_file():
+        raise RuntimeError(f"{HOST_BINARY} is missing: build it with `make firmware` (make test does)")
+
+
+def mission(name: str, out_dir: Path, seed: int | None = None) -> tuple[dict[str, Any], Simulation]:
+    """A mission scenario for its full duration on the radio, host firmware; its own seed unless one is given."""
+    need_host_firmware()
+    scenario = load_scenario(name)
+    sim = Simulation(scenario, RunOptions(seed=scenario.seed if seed is None else seed, link="serial",
+                                          firmware="host", out_dir=out_dir))
+    return sim.run(), sim
+
+
+def fault(name: str, out_dir: Path, seed: int = FAULT_SEED) -> tuple[dict[str, Any], Simulation]:
+    """hil/scenarios/faults/<name>.toml, host firmware, radio (the scenario's own link settings)."""
+    need_host_firmware()
+    sim = Simulation(load_scenario(FAULTS_DIR / f"{name}.toml"), RunOptions(seed=seed, out_dir=out_dir))
+    return sim.run(), sim
+
+
+ATTACK_SEED = 5
+ROGUE_SEED = 6
+ROGUE = FAULTS_DIR / "rogue.toml"
+
+
+def fault_variant(name: str, **fault_changes: Any) -> Any:
+    """faults/<name>.toml, its first fault changed (or, with clean=True, removed: the run without the attacker)."""
+    import tomllib
+
+    from hil.run.scenario import parse_scenario
+
+    path = FAULTS_DIR / f"{name}.toml"
+    data = tomllib.loads(path.read_text())
+    if fault_changes.pop("clean", False):
+        data.pop("faults")
+    else:
+        data["faults"][0].update(fault_changes)
+    return parse_scenario(data, f"{name}-variant.toml", path.parent)
+
+
+def attack(name: str, out_dir: Path, link: str = "serial", allow_unsigned: bool = False,
+           **changes: Any) -> tuple[dict[str, Any], Simulation]:
+    """An attack scenario (fake_fixes, fake_headers) with its fault changed or removed (clean=True), ATTACK_SEED."""
+    need_host_firmware()
+    sim = Simulation(fault_variant(name, **changes), RunOptions(seed=ATTACK_SEED, link=link, out_dir=out_dir,
+                                                                allow_unsigned_fixes=allow_unsigned))
+    return sim.run(), sim
+
+
+def rogue(link: str, variant: str, out_dir: Path) -> tuple[dict[str, Any], Simulation]:
+    """rogue.toml on a link: variant "rogue", "clean" (without the rogue) or "spoofing" (its CAN frames from the
+    station's node id, 255); ROGUE_SEED."""
+    need_host_firmware()
+    if variant == "rogue":
+        scenario = load_scenario(ROGUE)
+    elif variant == "clean":
+        scenario = fault_variant("rogue", clean=True)
+    else:
+        scenario = fault_variant("rogue", can_node_id=255)
+    sim = Simulation(scenario, RunOptions(seed=ROGUE_SEED, link=link, out_dir=out_dir))
+    return sim.run(), sim
+
+
+def largest_deviation_m(sim: Simulation, reference: Simulation) -> float:
+    """The largest distance between a robot's position in one run and in the other at the same tick."""
+    import numpy as np
+
+    a = np.array(sim.timeline.robots)[:, :, :2]
+    c = np.array(reference.timeline.robots)[:, :, :2]
+    if a.shape != c.shape:
+        raise ValueError(f"runs of different lengths: {a.shape} and {c.shape}")
+    return float(np.max(np.hypot(*(a - c).transpose(2, 0, 1))))
