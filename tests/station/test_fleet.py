@@ -1,0 +1,141 @@
+"""station.fleet.RobotTrack on its own: the arming handshake (arm commands due, retries, giving up, the answers),
+the boot nonce and reboots, telemetry bookkeeping, refusals and the snapshot; messages are real pymavlink ones."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from station.constants import STATUS_ARMED, STATUS_FAILSAFE
+from station.fleet import (
+    LINK_STATUS_COUNTERS,
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_IN_PROGRESS,
+    MAV_RESULT_TEMPORARILY_REJECTED,
+    MAV_RESULT_UNSUPPORTED,
+    RobotTrack,
+)
+from station.link.codec import dialect
+
+RETRY_S, ATTEMPTS = 1.0, 3
+
+
+def _state(status: int = 0, pose: tuple[float, float, float] = (1.0, 2.0, 0.5), cmd_seq: int = 7) -> object:
+    return dialect().MAVLink_cs_robot_state_message(123_456, *pose, 0.0, 0.0, 0.0, 0.0, status, cmd_seq, 1, 2, 3, 4, 0)
+
+
+def _link_status(nonce: int, *counters: int) -> object:
+    values = list(counters) + [0] * (len(LINK_STATUS_COUNTERS) - len(counters))
+    return dialect().MAVLink_cs_link_status_message(5, 0, nonce, *values)
+
+
+def _heard(track: RobotTrack, t: float = 0.0, nonce: int = 0x1234) -> None:
+    track.update_link_status(_link_status(nonce))
+    assert track.update_state(t, _state())
+
+
+def test_nothing_is_due_before_the_robot_and_its_boot_nonce_are_heard() -> None:
+    track = RobotTrack(2)
+    assert not track.arm_due(10.0, RETRY_S, ATTEMPTS)  # never heard
+    assert track.update_state(1.0, _state())
+    assert not track.arm_due(10.0, RETRY_S, ATTEMPTS)  # heard, but no boot nonce yet
+    assert not track.update_link_status(_link_status(0x55))  # the first nonce is not a reboot
+    assert track.boot_nonce == 0x55 and track.arm_due(10.0, RETRY_S, ATTEMPTS)
+
+
+def test_arm_commands_repeat_every_retry_interval_then_the_runtime_gives_up_once() -> None:
+    track = RobotTrack(1)
+    _heard(track)
+    sent = []
+    for k in range(60):
+        t = 0.1 * k
+        if track.arm_due(t, RETRY_S, ATTEMPTS):
+            track.arm_sent(t)
+            sent.append(round(t, 3))
+        if track.arm_gave_up(t, RETRY_S, ATTEMPTS):
+            sent.append(("gave up", round(t, 3)))
+    assert sent == [0.0, 1.0, 2.0, ("gave up", 3.0)]
+    assert track.arm_state == "no_answer" and track.arm_attempts == ATTEMPTS and track.session_nonce == 0x1234
+    assert not track.arm_gave_up(9.0, RETRY_S, ATTEMPTS) and not track.arm_due(9.0, RETRY_S, ATTEMPTS)
+
+
+def test_not_giving_up_before_the_last_attempt_had_its_full_interval() -> None:
+    track = RobotTrack(1)
+    _heard(track)
+    for t in (0.0, 1.0, 2.0):
+        track.arm_sent(t)
+    assert not track.arm_gave_up(2.99, RETRY_S, ATTEMPTS) and track.arm_state == "pending"
+    assert track.arm_gave_up(3.0, RETRY_S, ATTEMPTS)
+
+
+@pytest.mark.parametrize(("result", "state", "said"), [
+    (MAV_RESULT_ACCEPTED, "armed", None),
+    (MAV_RESULT_UNSUPPORTED, "not_required", None),
+    (MAV_RESULT_TEMPORARILY_REJECTED, "pending", None),
+    (MAV_RESULT_IN_PROGRESS, "pending", None),
+    (2, "refused", "robot 3 refused to arm (MAV_RESULT 2)"),  # DENIED
+    (4, "refused", "robot 3 refused to arm (MAV_RESULT 4)"),  # FAILED
+])
+def test_arm_answers(result: int, state: str, said: str | None) -> None:
+    track = RobotTrack(3)
+    _heard(track)
+    track.arm_sent(0.0)
+    assert track.arm_ack(result) == said
+    assert track.arm_state == state
+    if state == "pending":
+        assert track.arm_due(RETRY_S, RETRY_S, ATTEMPTS)  # retried on the next interval
+
+
+def test_an_answer_after_the_handshake_settled_changes_nothing() -> None:
+    track = RobotTrack(1)
+    _heard(track)
+    track.arm_sent(0.0)
+    assert track.arm_ack(MAV_RESULT_ACCEPTED) is None and track.arm_state == "armed"
+    assert track.arm_ack(2) is None and track.arm_state == "armed"  # a late refusal of an earlier attempt
+    fresh = RobotTrack(1)
+    assert fresh.arm_ack(MAV_RESULT_ACCEPTED) is None and fresh.arm_state == "armed"  # unknown: taken
+
+
+def test_the_armed_bit_arms_and_losing_it_starts_the_handshake_again() -> None:
+    track = RobotTrack(1)
+    _heard(track)
+    track.arm_sent(0.0)
+    assert track.update_state(0.5, _state(STATUS_ARMED))
+    assert track.arm_state == "armed" and track.seen_armed_bit
+    assert track.update_state(0.6, _state(STATUS_FAILSAFE))  # disarmed (or rebooted) behind the station's back
+    assert track.arm_state == "pending" and track.arm_attempts == 0 and track.arm_due(0.6, RETRY_S, ATTEMPTS)
+    never = RobotTrack(2)
+    _heard(never)
+    never.arm_sent(0.0)
+    assert never.update_state(0.5, _state(0)) and never.arm_state == "pending"  # no ARMED bit seen yet: waiting
+
+
+def test_a_new_boot_nonce_is_a_reboot_and_resets_the_handshake() -> None:
+    track = RobotTrack(1)
+    _heard(track, nonce=0x1111)
+    track.arm_sent(0.0)
+    track.update_state(0.5, _state(STATUS_ARMED))
+    assert not track.update_link_status(_link_status(0x1111))  # the same boot
+    assert track.reboots == 0 and track.arm_state == "armed"
+    assert track.update_link_status(_link_status(0x2222, 9))
+    assert (track.boot_nonce, track.reboots, track.arm_state, track.arm_attempts) == (0x2222, 1, "unknown", 0)
+    assert not track.seen_armed_bit and track.arm_sent_s == -math.inf
+    assert track.link_status["rx_crc_errors"] == 9 and set(track.link_status) == set(LINK_STATUS_COUNTERS)
+    assert track.arm_due(0.6, RETRY_S, ATTEMPTS)
+
+
+def test_telemetry_is_kept_and_reported_in_the_snapshot() -> None:
+    track = RobotTrack(4)
+    assert track.age_s(3.0) == math.inf
+    _heard(track, t=2.0)
+    assert track.update_state(2.5, _state(STATUS_ARMED, (3.0, -1.0, 0.25), cmd_seq=42))
+    assert track.age_s(3.0) == pytest.approx(0.5)
+    assert track.refuse("HEARTBEAT") and not track.refuse("HEARTBEAT") and track.refuse("CS_ROBOT_STATE")
+    snap = track.snapshot(3.0, silent_after_s=1.0)
+    assert snap.alive and snap.pose == (3.0, -1.0, 0.25) and snap.cmd_seq == 42 and snap.robot_time_us == 123_456
+    assert snap.status_flags == STATUS_ARMED and snap.states_received == 2 and snap.invalid_states == 1
+    assert snap.rx_rejected == {"crc": 1, "unsigned": 2, "bad_signature": 3, "replayed": 4}
+    assert snap.refused == {"HEARTBEAT": 2, "CS_ROBOT_STATE": 1} and snap.arm_state == "armed"
+    assert not track.snapshot(3.6, silent_after_s=1.0).alive  # silent for more than silent_after_s
+    assert track.snapshot(3.5, silent_after_s=1.0).alive  # exactly silent_after_s: still alive
