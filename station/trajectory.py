@@ -101,7 +101,7 @@ class TrajectoryGenerator:
         """
         if self._c is None:
             raise ValueError("TrajectoryGenerator.step: call reset() with the start state first")
-        if not (isinstance(dt_s, int | float) and math.isfinite(dt_s) and dt_s > 0.0):
+        if isinstance(dt_s, bool) or not (isinstance(dt_s, int | float) and math.isfinite(dt_s) and dt_s > 0.0):
             raise ValueError(f"dt_s: must be a finite number > 0, got {dt_s!r}")
         return self._step(float(dt_s), finite_vector(reference, self.size, "reference"),
                           finite_vector(reference_rate, self.size, "reference_rate"))

@@ -245,3 +245,31 @@ def test_bad_limits_and_handedness_are_rejected() -> None:
         inverse(np.array([0, 0, 0, 0, 0, 0, 1.0, 1.0, 1.0]), handedness=0)
     with pytest.raises(ValueError, match="signed beta"):
         inverse(np.array([0, 0, 0, 0, 0, 0, 1.0, 1.0, 1.0]), signed_beta=True, handedness=-1)
+
+
+def test_condition_number_is_that_of_the_inverse_jacobian_and_inf_at_a_degenerate_shape() -> None:
+    """Against numpy's own cond of J^-1 built with limits that refuse nothing: signed and unsigned beta, both
+    numberings; inf where the shape is degenerate; bad input named."""
+    tiny = SingularityLimits(min_side_m=1e-300, min_median_m=1e-300, min_sin_beta=1e-300)
+    rng = np.random.default_rng(12)
+    for _ in range(20):
+        c = np.array([*rng.uniform(-3, 3, 2), rng.uniform(-3, 3), *rng.uniform(-1, 1, 2), rng.uniform(-3, 3),
+                      rng.uniform(0.5, 3.0), rng.uniform(0.5, 3.0), rng.uniform(0.3, 2.8)])
+        for signed in (False, True):
+            for hand in ((1, -1) if not signed else (1,)):
+                want = np.linalg.cond(inverse_jacobian(c, signed_beta=signed, handedness=hand, limits=tiny))
+                assert condition_number(c, signed_beta=signed, handedness=hand) == pytest.approx(want, rel=1e-12)
+    assert condition_number(c) == condition_number(c, signed_beta=False)  # unsigned is the default
+    degenerate = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 1.0])  # p = 0
+    assert condition_number(degenerate) == math.inf
+    assert condition_number(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 2.0, 0.0])) == math.inf  # unsigned beta 0
+    with pytest.raises(ValueError, match="C"):
+        condition_number(np.zeros(8))
+
+
+def test_handedness_names_its_argument_when_the_input_is_bad() -> None:
+    with pytest.raises(ValueError, match=r"\bR\b"):
+        handedness(np.zeros(8))
+    with pytest.raises(ValueError, match=r"\bR\b"):
+        handedness([math.nan] * 9)
+    assert handedness(np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 2.0, 0.0, 0.0])) == 1  # collinear counts as +1

@@ -56,3 +56,42 @@ def test_polygon_crossing_names_the_first_pair_of_crossing_edges() -> None:
     assert polygon_crossing(square) is None
     bow_tie = square[[0, 2, 1, 3]]
     assert polygon_crossing(bow_tie) == (0, 2)  # edges 1-2 and 3-4 of the bow tie cross
+
+
+def _segments_cross(p1: np.ndarray, p2: np.ndarray, q1: np.ndarray, q2: np.ndarray) -> bool:
+    """Proper crossing of two segments, solved as p1 + s (p2 - p1) = q1 + u (q2 - q1) with 0 < s, u < 1."""
+    d = np.array([p2 - p1, q1 - q2]).T
+    if abs(np.linalg.det(d)) < 1e-12:
+        return False
+    s, u = np.linalg.solve(d, q1 - p1)
+    return bool(0.0 < s < 1.0 and 0.0 < u < 1.0)
+
+
+def _even_odd_inside(poly: np.ndarray, point: np.ndarray) -> bool:
+    """Ray casting to +x (for simple polygons it agrees with the winding number)."""
+    inside = False
+    for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+        if (a[1] > point[1]) != (b[1] > point[1]):
+            x = a[0] + (point[1] - a[1]) * (b[0] - a[0]) / (b[1] - a[1])
+            inside ^= bool(point[0] < x)
+    return inside
+
+
+def test_polygon_crossing_and_inside_polygon_agree_with_independent_geometry_on_random_polygons() -> None:
+    rng = np.random.default_rng(21)
+    crossed = simple = 0
+    for _ in range(300):
+        n = int(rng.integers(4, 8))
+        poly = rng.uniform(-2.0, 2.0, (n, 2))
+        pairs = [(a, b) for a in range(n) for b in range(a + 2, n) if (b + 1) % n != a
+                 and _segments_cross(poly[a], poly[(a + 1) % n], poly[b], poly[(b + 1) % n])]
+        assert polygon_crossing(poly) == (pairs[0] if pairs else None), poly
+        if pairs:
+            crossed += 1
+            continue
+        simple += 1
+        points = rng.uniform(-2.5, 2.5, (40, 2))
+        expected = [_even_odd_inside(poly, p) for p in points]
+        got = inside_polygon(np.repeat(poly[None], len(points), axis=0), points)
+        assert got.tolist() == expected, poly
+    assert crossed > 50 and simple > 50  # both kinds were tried
