@@ -43,6 +43,7 @@ from station.link import canfd
 from station.link.can_stream import priority_for
 
 MAX_SLEEP_S = 0.05
+MAX_LAG_S = 0.05  # behind the wall clock by more than this (5 ticks): the time is dropped, not caught up
 MAX_FRAMES_PER_TICK = 4096
 MONITOR_ENDPOINT = "monitor"
 
@@ -96,6 +97,7 @@ class ServeSimulation(Simulation):
         self._fixes: deque[bytes] = deque()
         self._fix_segmenter = canfd.Segmenter(HIL_SYSTEM_ID)
         self._wall_start = math.nan
+        self.dropped_lag_s = 0.0  # wall time the loop fell behind and did not catch up (see _drop_lag)
         self.announcement: list[str] = []
 
     def _nonce_seed(self) -> int | None:
@@ -105,7 +107,7 @@ class ServeSimulation(Simulation):
         return [MONITOR_ENDPOINT] if self.monitor_radio and self.options.link == "serial" else []
 
     def signing_time_10us(self, t_s: float) -> int:
-        """Wall-clock signing time (MAVLink's epoch): the loop's start plus the simulated time."""
+        """Wall-clock signing time (MAVLink's epoch): the loop's start plus the simulated time (and any lag dropped)."""
         return self._sign_base_10us + int(round(t_s * 100_000))
 
     # -- station side ---------------------------------------------------------------------------------------------
@@ -195,11 +197,26 @@ class ServeSimulation(Simulation):
     def _after_tick(self, t_next: float) -> None:
         if math.isnan(self._wall_start):
             self._wall_start = time.monotonic()
+        remaining = self._wall_start + t_next - time.monotonic()
+        if remaining < -MAX_LAG_S:
+            self._drop_lag(-remaining)
+            return
         for _ in range(100):
-            remaining = self._wall_start + t_next - time.monotonic()
             if remaining <= 0:
                 break
             time.sleep(min(remaining, MAX_SLEEP_S))
+            remaining = self._wall_start + t_next - time.monotonic()
+
+    def _drop_lag(self, lag_s: float) -> None:
+        """The loop fell behind the wall clock (the process stalled, or a loaded machine starved it): go on from now
+        instead of catching up. Catching up would run the robots' clocks faster than the station's, and a robot's
+        estimate of the station's clock, which follows the newest command at once but comes back only at the drift
+        bound, would stay ahead by the lag: every later command would look older than CMD_MAX_AGE (measured: a 1.5 s
+        stall made every robot refuse all of the next 15 s of commands as stale). The signing time (the target
+        fixes') moves on by the lag too, so it stays on the wall clock."""
+        self._wall_start += lag_s
+        self._sign_base_10us += int(round(lag_s * 100_000))
+        self.dropped_lag_s += lag_s
 
     def _teardown(self) -> None:
         try:
@@ -231,6 +248,9 @@ def serve(args: argparse.Namespace) -> int:
         if sim.stop_signal is not None:
             print(f"hil serve: stopped by {sim.stop_signal} after {sim.sim_time_s:.2f} s of "
                   f"{sim.scenario.duration_s:g} s", flush=True)
+        if sim.dropped_lag_s > 0.0:
+            print(f"hil serve: fell behind the wall clock by {sim.dropped_lag_s:.2f} s in all (not caught up: the "
+                  "simulated time went on from the wall clock)", flush=True)
         print("\n".join(summary_lines(report, out)), flush=True)
     return 0
 

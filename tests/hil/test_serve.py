@@ -199,3 +199,51 @@ def test_ctrl_c_on_the_station_stops_the_real_firmware(tmp_path: Path, interrupt
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     stopped = {e["robot"] for e in report["events"] if e["kind"] == "robot_failsafe"}
     assert stopped == {1, 2, 3}, report["events"]
+
+
+def test_a_serve_that_stalls_goes_on_from_the_wall_clock_and_its_robots_keep_taking_commands(tmp_path: Path) -> None:
+    """hil serve is stopped for 1.5 s (SIGSTOP: what a loaded machine does to it) while a station flies its robots.
+    It drops the lost time instead of catching up: catching up ran the robots' clocks ahead of the station's and every
+    robot then refused all later commands as stale (312 each in 15 s before this was fixed). Checked on what the
+    robots report: their CS_LINK_STATUS rx_stale in the station's .tlog."""
+    if not HOST_BINARY.is_file():
+        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware`")
+    from pymavlink import mavutil
+
+    serve = _serve(tmp_path)
+    station = None
+    try:
+        args = _read_command(serve)
+        station = subprocess.Popen([sys.executable, "-m", "station", *args, "--duration", "15", "--quiet", "--log",
+                                    str(tmp_path / "log")], cwd=REPO, stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.PIPE, bufsize=0)
+        said = _wait_for(station, station.stderr.fileno(), "all robots reporting: mission started",  # type: ignore
+                         "the station did not start the mission")
+        time.sleep(2.0)
+        serve.send_signal(signal.SIGSTOP)
+        time.sleep(1.5)
+        serve.send_signal(signal.SIGCONT)
+        try:
+            said += station.communicate(timeout=STATION_TIMEOUT_S)[1].decode(errors="replace")
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"the station did not end within {STATION_TIMEOUT_S:g} s (timed out)") from None
+        serve_out = _end_serve(serve)
+    finally:
+        if station is not None:
+            stop_process(station)  # type: ignore[arg-type]
+        serve.send_signal(signal.SIGCONT)
+        stop_process(serve)  # type: ignore[arg-type]
+    assert station.returncode == 0, said
+    (tlog,) = (tmp_path / "log").glob("station-*.tlog")
+    log = mavutil.mavlink_connection(str(tlog), dialect="clusterspace")
+    stale: dict[int, int] = {}
+    for _ in range(1_000_000):
+        msg = log.recv_match(type="CS_LINK_STATUS")
+        if msg is None:
+            break
+        if msg.get_srcSystem() in (1, 2, 3):
+            stale[msg.get_srcSystem()] = msg.rx_stale
+    log.close()
+    assert sorted(stale) == [1, 2, 3] and max(stale.values()) < 10, stale
+    assert "fixes 0 used" not in said, said
+    assert "hil serve: fell behind the wall clock by" in serve_out, serve_out

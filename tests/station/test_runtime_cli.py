@@ -4,6 +4,7 @@ over the HIL's user-space CAN FD bus against in-process robots, ended by --durat
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -273,8 +274,11 @@ def test_a_second_ctrl_c_exits_without_waiting_for_a_robot_that_does_not_confirm
     rig.fly(proc, interrupt_after_s=1.0, interrupt_again=stubborn)
     rc, err = finish(proc)
     assert rc == 0 and "Traceback" not in err, err
-    assert "robots stopped (end of run); gave up waiting for robot 3 to report disarmed" in err, err
-    assert "interrupted after" in err and "did not report disarmed" not in err, err  # the wait was cut short
+    # The wait was cut short (no "did not report" after the full 2 s), naming robot 3; robots 1 and 2 too when the
+    # station had not read their disarmed reports yet (the second Ctrl-C follows their disarms by milliseconds).
+    gave_up = re.search(r"robots stopped \(end of run\); gave up waiting for robot ([0-9, ]+) to report disarmed", err)
+    assert gave_up is not None and "3" in gave_up.group(1).split(", "), err
+    assert "interrupted after" in err and "did not report disarmed" not in err, err
     assert 1000 - stubborn.disarms_to_drop < 10, rig.describe()  # not the 2 s of repeats every 0.2 s
     for robot in rig.robots:  # what the first Ctrl-C sent before the wait reached every robot
         assert robot.command == (0.0, 0.0) and robot.pauses >= 1, rig.describe()
