@@ -76,6 +76,26 @@ def _end_serve(serve: subprocess.Popen[bytes]) -> str:
         raise AssertionError(f"hil serve did not end within {STATION_TIMEOUT_S:g} s of SIGTERM (timed out)") from None
 
 
+def _flying_station(serve: subprocess.Popen[bytes], *station_args: str) -> tuple[subprocess.Popen[bytes], str]:
+    """A station started on serve's announced endpoint, once it has started the mission 2 s ago (its stderr so far)."""
+    args = _read_command(serve)
+    station = subprocess.Popen([sys.executable, "-m", "station", *args, "--quiet", *station_args], cwd=REPO,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, bufsize=0)
+    said = _wait_for(station, station.stderr.fileno(), "all robots reporting: mission started",  # type: ignore
+                     "the station did not start the mission")
+    time.sleep(2.0)  # flying
+    return station, said
+
+
+def _station_ends(station: subprocess.Popen[bytes], after: str) -> str:
+    """The rest of the station's stderr once it has exited (bounded: the failure says it timed out)."""
+    try:
+        return station.communicate(timeout=STATION_TIMEOUT_S)[1].decode(errors="replace")
+    except subprocess.TimeoutExpired:
+        raise AssertionError(f"the station did not end within {STATION_TIMEOUT_S:g} s of {after} (timed out)") \
+            from None
+
+
 @pytest.mark.parametrize(("link", "radio"), [("serial", "tcp"), ("serial", "pty"), ("can", "tcp")])
 def test_station_started_by_hand_connects_to_serve_and_flies_the_escort(tmp_path: Path, link: str,
                                                                         radio: str) -> None:
@@ -170,21 +190,12 @@ def test_ctrl_c_on_the_station_stops_the_real_firmware(tmp_path: Path, interrupt
     serve = _serve(tmp_path)
     station = None
     try:
-        args = _read_command(serve)
-        station = subprocess.Popen([sys.executable, "-m", "station", *args, "--quiet"], cwd=REPO,
-                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, bufsize=0)
-        said = _wait_for(station, station.stderr.fileno(), "all robots reporting: mission started",  # type: ignore
-                         "the station did not start the mission")
-        time.sleep(2.0)  # flying
+        station, said = _flying_station(serve)
         for k in range(interrupts):
             if k:
                 time.sleep(0.05)
             station.send_signal(signal.SIGINT)
-        try:
-            said += station.communicate(timeout=STATION_TIMEOUT_S)[1].decode(errors="replace")
-        except subprocess.TimeoutExpired:
-            raise AssertionError(f"the station did not end within {STATION_TIMEOUT_S:g} s of Ctrl-C (timed out)") \
-                from None
+        said += _station_ends(station, "Ctrl-C")
         time.sleep(WATCHDOG_WAIT_S)  # serve runs on: a robot that missed the stop meets its watchdog
         serve_out = _end_serve(serve)
     finally:
@@ -213,20 +224,11 @@ def test_a_serve_that_stalls_goes_on_from_the_wall_clock_and_its_robots_keep_tak
     serve = _serve(tmp_path)
     station = None
     try:
-        args = _read_command(serve)
-        station = subprocess.Popen([sys.executable, "-m", "station", *args, "--duration", "15", "--quiet", "--log",
-                                    str(tmp_path / "log")], cwd=REPO, stdout=subprocess.DEVNULL,
-                                   stderr=subprocess.PIPE, bufsize=0)
-        said = _wait_for(station, station.stderr.fileno(), "all robots reporting: mission started",  # type: ignore
-                         "the station did not start the mission")
-        time.sleep(2.0)
+        station, said = _flying_station(serve, "--duration", "15", "--log", str(tmp_path / "log"))
         serve.send_signal(signal.SIGSTOP)
         time.sleep(1.5)
         serve.send_signal(signal.SIGCONT)
-        try:
-            said += station.communicate(timeout=STATION_TIMEOUT_S)[1].decode(errors="replace")
-        except subprocess.TimeoutExpired:
-            raise AssertionError(f"the station did not end within {STATION_TIMEOUT_S:g} s (timed out)") from None
+        said += _station_ends(station, "its --duration")
         serve_out = _end_serve(serve)
     finally:
         if station is not None:
