@@ -30,3 +30,9 @@ bench-hil-n: setup firmware
 	@$(PY) -m hil.run.bench --firmware host --seconds 60 \
 	  --scenario escort_2,fig6_escort,escort_4,escort_6,escort_8_radio,escort_10,escort_12_can
 bench-hil-n: $(PROTO_PY_STAMP)
+
+# The README's tables of figures (scenarios, link budget, safety) from the code, on the tests' seeds.
+.PHONY: readme-figures
+## readme-figures: run the scenarios, faults and attacks on the tests' seeds and rewrite the README's tables
+readme-figures: setup firmware protocol-generate
+	@$(PY) -m tests.readme_figures

@@ -37,6 +37,8 @@ class RobotStatus:
     heard (inf if never). status_flags: CS_ROBOT_STATUS bits. robot_time_us: the robot's clock in its last
     CS_LINK_STATUS. rx_rejected: the robot's own reject counters (crc, unsigned, bad signature, replayed) as its
     last CS_LINK_STATUS reported them (link_status: every counter of it; cpu_load_dpct its load).
+    refused: its messages the station refused for a field no robot sends (station.inbound), by message type;
+    invalid_states counts the CS_ROBOT_STATEs among them.
     """
 
     robot_id: int
@@ -53,6 +55,7 @@ class RobotStatus:
     link_status: dict[str, int] = field(default_factory=dict)
     reboots: int = 0
     cpu_load_dpct: int = 0
+    refused: dict[str, int] = field(default_factory=dict)
 
     @property
     def drops(self) -> dict[str, int]:
@@ -88,6 +91,14 @@ class RobotTrack:
     link_status: dict[str, int] = field(default_factory=dict)
     reboots: int = 0
     cpu_load_dpct: int = 0
+    refused: dict[str, int] = field(default_factory=dict)
+
+    def refuse(self, kind: str) -> bool:
+        """Count one refused message of this type; True when it is the first of its type (worth telling)."""
+        self.refused[kind] = self.refused.get(kind, 0) + 1
+        if kind == "CS_ROBOT_STATE":
+            self.invalid_states += 1
+        return self.refused[kind] == 1
 
     def update_link_status(self, msg: Any) -> bool:
         """Take a CS_LINK_STATUS; True when its boot nonce differs from the one known (the robot rebooted: it is
@@ -175,4 +186,5 @@ class RobotTrack:
             arm_state=self.arm_state, states_received=self.states_received, invalid_states=self.invalid_states,
             rx_rejected=dict(self.rx_rejected), link_status=dict(self.link_status), reboots=self.reboots,
             cpu_load_dpct=self.cpu_load_dpct,
+            refused=dict(self.refused),
         )

@@ -4,7 +4,9 @@ One cycle(): drain the link (bounded) -> robot states (CS_ROBOT_STATE), robot li
 (CS_LINK_STATUS) and the target fix (CS_TARGET_FIX from the positioning system, system id 250, signed with its own
 key; a fix whose signing time is more than fix_max_age_s behind the station's signing clock or fix_max_ahead_s
 ahead of it is stale, one from another sender is refused, the tracker refuses implausible ones: all counted) ->
-ClusterStation.step -> one signed CS_VELOCITY_BROADCAST for the whole cluster; the obstacle list (CS_OBSTACLE: the
+ClusterStation.step -> one signed CS_VELOCITY_BROADCAST for the whole cluster (a robot's message with a field no
+robot sends, station.inbound, is refused whole and counted in its RobotStatus.refused, the first of each type
+announced; an invalid fix is counted as "invalid"); the obstacle list (CS_OBSTACLE: the
 target with the mission's R, r, then the mission's static obstacles) at obstacle_rate_hz; HEARTBEAT at
 heartbeat_rate_hz, and the station's own CS_LINK_STATUS into its .tlog; arming of each robot once its boot nonce is
 heard: a CS_SESSION_OPEN quoting it (the robot arms only on that), followed by robot_params as PARAM_SETs. A robot
@@ -37,9 +39,16 @@ import numpy as np
 
 from station.clock import Clock
 from station.command_pack import check_robot_ids, pack_velocity_commands
-from station.constants import POSITIONING_SYSTEM_ID, STATION_RATE_HZ, STATUS_ARMED, STATUS_ESTIMATOR_DEGRADED
+from station.constants import (
+    POSITIONING_SYSTEM_ID,
+    STATION_RATE_HZ,
+    STATION_SYSTEM_ID,
+    STATUS_ARMED,
+    STATUS_ESTIMATOR_DEGRADED,
+)
 from station.cycle import ClusterStation, StepResult
 from station.fleet import MAV_CMD_COMPONENT_ARM_DISARM, RobotStatus, RobotTrack
+from station.inbound import problem
 from station.link import Link, LinkCounters, LinkError
 from station.link.codec import dialect, signature_timestamp
 from station.missions import Mission
@@ -56,6 +65,7 @@ ARM_WAIT_STATES = ("unknown", "pending")  # arm states in which a returning robo
 DISARM_AT_STOP_STATES = ("armed", "pending", "no_answer")
 MAX_WAIT_STEPS = 1000  # bound on sleep_until() calls while waiting for one cycle's start
 MAX_STOP_CONFIRM_READS = 10_000  # bound on link reads while stop() waits for the robots to report disarmed
+STOP_WAIT_SLICE_S = 0.05  # while it waits, stop() asks give_up_waiting at least this often
 # waiting_for_robots: not every robot has reported yet, or one does not know its position (all commanded zero).
 # paused: some robot went silent (all commanded zero). stopped: stop() was called. Others: ClusterStation's phases
 # (station.cycle.PHASES).
@@ -268,12 +278,13 @@ class StationRuntime:
         return self.status()
 
     def run(self, duration_s: float | None = None, *, should_stop: Callable[[], bool] | None = None,
-            on_cycle: Callable[[RuntimeStatus], None] | None = None, stop_at_end: bool = True) -> RuntimeStatus:
+            on_cycle: Callable[[RuntimeStatus], None] | None = None, stop_at_end: bool = True,
+            give_up_waiting: Callable[[], bool] | None = None) -> RuntimeStatus:
         """Repeat cycle() at rate_hz for duration_s seconds (None: until should_stop() is true or Ctrl-C).
 
         Cycles follow a fixed schedule; a cycle that starts more than one period late is counted as an overrun
         and the schedule restarts from now. With stop_at_end the robots are stopped (stop()) however the loop
-        ends, also on KeyboardInterrupt (which is then re-raised).
+        ends, also on KeyboardInterrupt (which is then re-raised); give_up_waiting goes to stop().
         """
         if duration_s is not None and not (isinstance(duration_s, int | float) and math.isfinite(duration_s)
                                            and duration_s > 0):
@@ -303,7 +314,7 @@ class StationRuntime:
         finally:
             if stop_at_end and not self._stopped:
                 try:
-                    self.stop("end of run")
+                    self.stop("end of run", give_up_waiting=give_up_waiting)
                 except LinkError as exc:
                     self._announce(f"could not stop the robots: {exc}", self.clock.now_s())
         return self.status()
@@ -352,10 +363,12 @@ class StationRuntime:
             self._target = self.station.tracker.update(t, self._drain(t))
         return self.status()
 
-    def stop(self, reason: str = "stop requested") -> None:
+    def stop(self, reason: str = "stop requested", *, give_up_waiting: Callable[[], bool] | None = None) -> None:
         """Command zero to every robot (stop_repeats times), send each MAV_CMD_DO_PAUSE_CONTINUE 0 ("stop") and
         disarm the ones that are armed or were sent an arm command; with stop_confirm_s, wait for those to report
-        disarmed (see RuntimeConfig). No cycle() after this. Raises LinkError when the link fails."""
+        disarmed (see RuntimeConfig), unless give_up_waiting() turns true meanwhile (checked every
+        STOP_WAIT_SLICE_S: the operator asked again; the commands themselves are always sent whole). No cycle()
+        after this. Raises LinkError when the link fails."""
         if self._stopped:
             return
         t = self.clock.now_s()
@@ -364,8 +377,12 @@ class StationRuntime:
         self._send_stop(t, self.robot_ids, disarm, self.config.stop_repeats)
         self._stopped = True
         self._phase, self._fault = "stopped", reason
-        unconfirmed = self._confirm_stop(set(disarm))
-        if unconfirmed:
+        unconfirmed = self._confirm_stop(set(disarm), give_up_waiting)
+        if unconfirmed and give_up_waiting is not None and give_up_waiting():
+            ids = ", ".join(str(i) for i in sorted(unconfirmed))
+            self._announce(f"robots stopped ({reason}); gave up waiting for robot {ids} to report disarmed",
+                           self.clock.now_s())
+        elif unconfirmed:
             ids = ", ".join(str(i) for i in sorted(unconfirmed))
             self._announce(f"robots stopped ({reason}); robot {ids} did not report disarmed within "
                            f"{self.config.stop_confirm_s:g} s", self.clock.now_s())
@@ -382,7 +399,7 @@ class StationRuntime:
                 self._send(self._mav.MAVLink_command_long_message(
                     robot_id, 0, MAV_CMD_COMPONENT_ARM_DISARM, 0, 0.0, 0, 0, 0, 0, 0, 0))
 
-    def _confirm_stop(self, pending: set[int]) -> set[int]:
+    def _confirm_stop(self, pending: set[int], give_up: Callable[[], bool] | None = None) -> set[int]:
         """Wait (stop_confirm_s of wall time, bounded in reads) until each robot in ``pending`` reports a state
         without the ARMED bit, repeating the stop to the others every stop_retry_s; return those that did not.
         A COMMAND_ACK does not count: one for the earlier arm command may still arrive and reads the same."""
@@ -393,18 +410,19 @@ class StationRuntime:
         deadline, next_retry = start + cfg.stop_confirm_s, start + cfg.stop_retry_s
         for _ in range(MAX_STOP_CONFIRM_READS):
             now = time.monotonic()
-            if not pending or now >= deadline:
+            if not pending or now >= deadline or (give_up is not None and give_up()):
                 break
             if now >= next_retry:
                 ids = sorted(pending)
                 self._send_stop(self.clock.now_s(), ids, ids, 1)
                 next_retry = now + cfg.stop_retry_s
-            msg = self.link.recv(max(0.0, min(deadline, next_retry) - now))
+            msg = self.link.recv(max(0.0, min(deadline, next_retry, now + STOP_WAIT_SLICE_S) - now))
             if msg is None:
                 continue
             kind, src = msg.get_type(), msg.get_srcSystem()
             self._received[kind] += 1
-            if kind == "CS_ROBOT_STATE" and src in pending and not int(msg.status) & STATUS_ARMED:
+            if kind == "CS_ROBOT_STATE" and src in pending and not int(msg.status) & STATUS_ARMED \
+                    and problem(msg) is None:
                 pending.discard(src)
         return pending
 
@@ -447,6 +465,13 @@ class StationRuntime:
             kind = msg.get_type()
             self._received[kind] += 1
             src = msg.get_srcSystem()
+            if src in self._robots and (reason := problem(msg)) is not None:
+                if self._robots[src].refuse(kind):
+                    self._announce(f"robot {src}: refused its {kind} ({reason}); further ones are counted", t)
+                continue
+            if kind == "COMMAND_ACK" and int(msg.target_system) not in (0, STATION_SYSTEM_ID):
+                self._ignored += 1  # the robot's answer to another ground station's command
+                continue
             if kind == "CS_ROBOT_STATE" and src in self._robots:
                 self._robots[src].update_state(t, msg)
             elif kind == "CS_LINK_STATUS" and src in self._robots:
@@ -474,10 +499,12 @@ class StationRuntime:
             if not now - self.config.fix_max_age_s * 1e5 <= stamp <= now + self.config.fix_max_ahead_s * 1e5:
                 self._fix_rejects["stale"] += 1
                 return None
-        xy = (float(msg.x_m), float(msg.y_m))
-        if msg.valid != 1 or not all(math.isfinite(v) for v in xy):
-            self._fix_rejects["invalid"] += int(msg.valid == 1)  # valid = 0 is the positioning system's "lost"
+        if problem(msg) is not None:
+            self._fix_rejects["invalid"] += 1
             return None
+        if msg.valid != 1:
+            return None  # the positioning system's "lost"
+        xy = (float(msg.x_m), float(msg.y_m))
         # Judged here, fix by fix, so that an implausible one cannot displace a good one of the same cycle.
         if not self.station.tracker.plausible(self.clock.now_s(), *xy):
             self._fix_rejects["implausible"] += 1

@@ -41,7 +41,9 @@
 ///     broadcast's seq; nothing else the station controls changes;
 ///   - every step is answered: one CS_HIL_ACTUATORS for the step's time whose duties are those given to the motors,
 ///     finite and within [-1, 1] and zero when the robot is disarmed or in failsafe, whose transmit totals are what
-///     the robot wrote, and the status the telemetry reports is finite.
+///     the robot wrote, and the status the telemetry reports is finite;
+///   - the watchdog: a tick WD_TIMEOUT or more after the last velocity command the robot accepted (or before any)
+///     reports failsafe and gives zero duties.
 #include <math.h>
 
 #include "app.h"
@@ -127,6 +129,8 @@ typedef struct {
     uint8_t last[CS_MAV_MAX_PACKET_LEN];
     size_t last_len;
     step_io_t step;
+    bool commanded;            ///< The robot accepted a velocity command (the harness's own record, for the watchdog).
+    uint64_t last_command_us;  ///< When it accepted the last one.
 } dispatch_t;
 
 /* The robot's sensor reads: the HIL-fed HAL's values, failing as the tick's flags ask (what a driver may return). */
@@ -288,6 +292,8 @@ static void trusted_op(dispatch_t *d, fuzz_in_t *in) {
     radio_op(d, d->last, d->last_len);
     FUZZ_CHECK(d->app.link.rx.counters.accepted == accepted + 1u);
     if (d->app.link.counters.commands_accepted != commands) { /* the stale check held */
+        d->commanded = true;
+        d->last_command_us = d->sim.time_us;
         const uint64_t max_age_us = (uint64_t)(cs_param(&d->app.robot.params, CS_PARAM_CMD_MAX_AGE) * 1e6f);
         FUZZ_CHECK(kinds[kind] == MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST && d->app.link.session.open);
         FUZZ_CHECK(sent_velocity.station_time_us + max_age_us >= station_now_us);
@@ -343,7 +349,7 @@ static int step_can_read(void *user, cs_canfd_frame_t *frame) {
 
 /* The step's broadcast from the station, between the drain and the tick: counted as the robot's state and the mask
    say, and when taken, the robot's command is its slot's (limited in its direction) and nothing else changed. */
-static void check_station_broadcast(const dispatch_t *d) {
+static void check_station_broadcast(dispatch_t *d) {
     const step_io_t *io = &d->step;
     const cs_link_counters_t *was = &io->counters_before;
     const cs_link_counters_t *now = &d->app.link.counters;
@@ -377,6 +383,8 @@ static void check_station_broadcast(const dispatch_t *d) {
         expected.cmd_ydot_mps = r->cmd_ydot_mps;
         expected.cmd_us = r->cmd_us;
         expected.have_cmd = true;
+        d->commanded = true;
+        d->last_command_us = d->app.hh.time_us;
         expected.session = d->app.link.session; /* the clock estimate follows a command taken */
     }
     if (io->broadcast_age_us == 0u && (io->sent.robot_mask & 1u) != 0u && io->before.armed) { /* in a session */
@@ -524,6 +532,12 @@ static void tick_op(dispatch_t *d, fuzz_in_t *in, uint8_t op) {
     check_answer(d);
     cs_robot_status_t st;
     cs_robot_status(&d->app.robot, &st);
+    const uint64_t tick_us = d->app.hh.time_us;
+    const uint64_t watchdog_us = (uint64_t)(cs_param(&d->app.robot.params, CS_PARAM_WD_TIMEOUT) * 1.0e6f);
+    if (!d->commanded || (tick_us >= d->last_command_us && tick_us - d->last_command_us >= watchdog_us)) {
+        FUZZ_CHECK((st.flags & CS_ROBOT_FLAG_FAILSAFE) != 0u && d->app.hh.left_duty == 0.0f &&
+                   d->app.hh.right_duty == 0.0f);
+    }
     const float reported[] = {st.x_m, st.y_m, st.heading_rad, st.v_mps, st.omega_radps, st.v_ref_mps,
                               st.omega_ref_radps, st.cmd_xdot_mps, st.cmd_ydot_mps, st.avoid_vx_mps, st.avoid_vy_mps};
     for (size_t i = 0; i < sizeof reported / sizeof reported[0]; i++) {

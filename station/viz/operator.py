@@ -216,9 +216,10 @@ class StationOperator:
         self._pilot.command(t_s, axes)
 
     def run(self, duration_s: float | None, *, should_stop: Callable[[], bool],
-            on_cycle: Callable[[RuntimeStatus], None] | None = None) -> RuntimeStatus:
+            on_cycle: Callable[[RuntimeStatus], None] | None = None,
+            give_up_waiting: Callable[[], bool] | None = None) -> RuntimeStatus:
         """runtime.run with the console's commands; after an e-stop, watch the link until "resume" (a new runtime,
-        re-armed) or the end. Returns the last status."""
+        re-armed) or the end. Returns the last status. give_up_waiting goes to runtime.run (see its stop())."""
         end = None if duration_s is None else time.monotonic() + duration_s
 
         def cycle(status: RuntimeStatus) -> None:
@@ -230,7 +231,8 @@ class StationOperator:
             remaining = None if end is None else end - time.monotonic()
             if remaining is not None and remaining <= 0:
                 return self.runtime.status()
-            status = self.runtime.run(remaining, should_stop=lambda: should_stop() or self.estopped, on_cycle=cycle)
+            status = self.runtime.run(remaining, should_stop=lambda: should_stop() or self.estopped, on_cycle=cycle,
+                                      give_up_waiting=give_up_waiting)
             if not self.estopped or should_stop():
                 return status
             if not self._hold(end, should_stop, cycle):
