@@ -7,7 +7,7 @@ refuses such a message whole (nothing of it is used, the caller counts it) and s
 PARAM_VALUE and HEARTBEAT (a field any value of which is meaningful, such as a counter, says so); ``problem(msg)``
 applies them and the few rules that tie two fields together.
 
-    reason = problem(msg)     # None: use it; else e.g. "CS_ROBOT_STATE.heading_rad: nan is not finite"
+    reason = problem(msg)     # None: use it; else e.g. "CS_ROBOT_STATE.x_m: nan is not finite"
 """
 
 from __future__ import annotations
@@ -16,17 +16,13 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from station.constants import ROBOT, ROBOT_STATUS
+from station.constants import ROBOT_STATUS
+from station.fleet import MAX_HEADING_CDEG
 from station.link.codec import dialect
 
-__all__ = ["FIELD_RULES", "MAX_POSITION_M", "Rule", "bad_values", "problem"]
+__all__ = ["FIELD_RULES", "MAX_HEADING_CDEG", "MAX_POSITION_M", "Rule", "bad_values", "problem"]
 
 MAX_POSITION_M = 1.0e4  # |x|, |y| of a pose or a fix: 10 km, far beyond any positioning system's range
-# Twice what the robot model can do: an estimate may overshoot a little, a value past these is not a measurement.
-MAX_SPEED_MPS = 2.0 * ROBOT.max_wheel_speed_radps * ROBOT.wheel_radius_m
-MAX_YAW_RATE_RADPS = 2.0 * 2.0 * ROBOT.max_wheel_speed_radps * ROBOT.wheel_radius_m / ROBOT.track_width_m
-MAX_WHEEL_RADPS = 2.0 * ROBOT.max_wheel_speed_radps
-HEADING_LIMIT_RAD = math.pi + 1e-6  # (-pi, pi], with float32's rounding of pi
 MAX_CPU_LOAD = 1000  # decipercent
 MAX_QUALITY_PERCENT = 100
 PARAM_NAME_MAX = 16
@@ -72,7 +68,7 @@ class Rule:
         if self.kind == "finite":
             return [math.nan, math.inf, -math.inf] + ([self.limit * 1.5] if math.isfinite(self.limit) else [])
         if self.kind == "range":
-            return ([self.low - 1] if self.low > 0 else []) + [self.high + 1]
+            return ([self.low - 1] if self.low != 0 else []) + [self.high + 1]
         if self.kind == "bits":
             return [1 << b for b in range(16) if not self.mask & (1 << b)][:1]
         if self.kind == "one_of":
@@ -102,13 +98,9 @@ def _rules() -> dict[str, dict[str, Rule]]:
     counter = _any("a counter: every value, wrapping")
     return {
         "CS_ROBOT_STATE": {
-            "time_us": _any("the robot's own clock, informative (the station stamps arrivals on its clock)"),
-            "x_m": _finite(MAX_POSITION_M), "y_m": _finite(MAX_POSITION_M), "heading_rad": _finite(HEADING_LIMIT_RAD),
-            "v_mps": _finite(MAX_SPEED_MPS), "omega_radps": _finite(MAX_YAW_RATE_RADPS),
-            "wheel_left_radps": _finite(MAX_WHEEL_RADPS), "wheel_right_radps": _finite(MAX_WHEEL_RADPS),
+            "x_m": _finite(MAX_POSITION_M), "y_m": _finite(MAX_POSITION_M),
+            "heading_cdeg": Rule("range", low=-MAX_HEADING_CDEG, high=MAX_HEADING_CDEG),
             "status": Rule("bits", mask=status_mask), "cmd_seq": _any("a sequence number: every value, wrapping"),
-            "rx_crc_errors": counter, "rx_unsigned": counter, "rx_bad_signature": counter, "rx_replayed": counter,
-            "cpu_load": Rule("range", low=0, high=MAX_CPU_LOAD),
         },
         "CS_LINK_STATUS": {
             "time_us": _any("the sender's clock, informative"),
@@ -117,6 +109,7 @@ def _rules() -> dict[str, dict[str, Rule]]:
             **{name: counter for name in ("rx_crc_errors", "rx_unsigned", "rx_bad_signature", "rx_replayed",
                                           "rx_stale", "rx_old_session", "rx_unknown_msgid", "rx_bad_flags",
                                           "rx_bad_length", "rx_can_gaps", "rx_streams_full", "fixes_rejected")},
+            "cpu_load": Rule("range", low=0, high=MAX_CPU_LOAD),
         },
         "CS_TARGET_FIX": {
             "time_us": _any("the positioning system's clock, not trusted (the signature's time is)"),

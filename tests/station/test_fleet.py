@@ -22,12 +22,13 @@ RETRY_S, ATTEMPTS = 1.0, 3
 
 
 def _state(status: int = 0, pose: tuple[float, float, float] = (1.0, 2.0, 0.5), cmd_seq: int = 7) -> object:
-    return dialect().MAVLink_cs_robot_state_message(123_456, *pose, 0.0, 0.0, 0.0, 0.0, status, cmd_seq, 1, 2, 3, 4, 0)
+    x, y, heading = pose
+    return dialect().MAVLink_cs_robot_state_message(x, y, round(math.degrees(heading) * 100), status, cmd_seq)
 
 
 def _link_status(nonce: int, *counters: int) -> object:
     values = list(counters) + [0] * (len(LINK_STATUS_COUNTERS) - len(counters))
-    return dialect().MAVLink_cs_link_status_message(5, 0, nonce, *values)
+    return dialect().MAVLink_cs_link_status_message(5, 0, nonce, *values, 0)
 
 
 def _heard(track: RobotTrack, t: float = 0.0, nonce: int = 0x1234) -> None:
@@ -129,11 +130,13 @@ def test_telemetry_is_kept_and_reported_in_the_snapshot() -> None:
     track = RobotTrack(4)
     assert track.age_s(3.0) == math.inf
     _heard(track, t=2.0)
+    assert not track.update_link_status(_link_status(0x1234, 1, 2, 3, 4))  # the same boot: counters, no reboot
     assert track.update_state(2.5, _state(STATUS_ARMED, (3.0, -1.0, 0.25), cmd_seq=42))
     assert track.age_s(3.0) == pytest.approx(0.5)
     assert track.refuse("HEARTBEAT") and not track.refuse("HEARTBEAT") and track.refuse("CS_ROBOT_STATE")
     snap = track.snapshot(3.0, silent_after_s=1.0)
-    assert snap.alive and snap.pose == (3.0, -1.0, 0.25) and snap.cmd_seq == 42 and snap.robot_time_us == 123_456
+    assert snap.alive and snap.pose == pytest.approx((3.0, -1.0, 0.25), abs=1e-4) and snap.cmd_seq == 42
+    assert snap.robot_time_us == 5  # the clock of its last CS_LINK_STATUS
     assert snap.status_flags == STATUS_ARMED and snap.states_received == 2 and snap.invalid_states == 1
     assert snap.rx_rejected == {"crc": 1, "unsigned": 2, "bad_signature": 3, "replayed": 4}
     assert snap.refused == {"HEARTBEAT": 2, "CS_ROBOT_STATE": 1} and snap.arm_state == "armed"

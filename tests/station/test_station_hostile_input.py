@@ -45,14 +45,13 @@ def _good(kind: str, run: Run) -> dict[str, Any]:
     robot = run.bed.robots[ROBOT - 1]
     if kind == "CS_ROBOT_STATE":
         x, y, th = (float(v) for v in robot.pose)
-        return dict(time_us=t_us, x_m=x, y_m=y, heading_rad=th, v_mps=0.1, omega_radps=0.1, wheel_left_radps=1.0,
-                    wheel_right_radps=1.0, status=STATUS_ARMED, cmd_seq=1, rx_crc_errors=0, rx_unsigned=0,
-                    rx_bad_signature=0, rx_replayed=0, cpu_load=100)
+        return dict(x_m=x, y_m=y, heading_cdeg=round(math.degrees(math.remainder(th, 2 * math.pi)) * 100),
+                    status=STATUS_ARMED, cmd_seq=1)
     if kind == "CS_LINK_STATUS":
         return dict(time_us=t_us, session_time_us=0, boot_nonce=robot.boot_nonce,
                     **dict.fromkeys(("rx_crc_errors", "rx_unsigned", "rx_bad_signature", "rx_replayed", "rx_stale",
                                      "rx_old_session", "rx_unknown_msgid", "rx_bad_flags", "rx_bad_length",
-                                     "rx_can_gaps", "rx_streams_full", "fixes_rejected"), 0))
+                                     "rx_can_gaps", "rx_streams_full", "fixes_rejected"), 0), cpu_load=100)
     if kind == "CS_TARGET_FIX":
         x, y = run.target(run.clock.now_s())
         return dict(time_us=t_us, x_m=float(x), y_m=float(y), valid=1, quality=100)
@@ -191,10 +190,8 @@ def test_robot_track_refuses_a_state_whose_pose_is_not_finite_on_its_own() -> No
     """RobotTrack is pure bookkeeping and usable without the runtime: it keeps its own finite check."""
     track = RobotTrack(1)
     d = dialect()
-    for bad in ({"x_m": math.nan}, {"y_m": math.inf}, {"heading_rad": -math.inf}):
-        fields = dict(time_us=1, x_m=0.0, y_m=0.0, heading_rad=0.0, v_mps=0.0, omega_radps=0.0, wheel_left_radps=0.0,
-                      wheel_right_radps=0.0, status=0, cmd_seq=0, rx_crc_errors=0, rx_unsigned=0,
-                      rx_bad_signature=0, rx_replayed=0, cpu_load=0)
+    for bad in ({"x_m": math.nan}, {"y_m": math.inf}, {"heading_cdeg": -32768}):
+        fields = dict(x_m=0.0, y_m=0.0, heading_cdeg=0, status=0, cmd_seq=0)
         fields.update(bad)
         assert not track.update_state(1.0, d.MAVLink_cs_robot_state_message(**fields))
     assert track.invalid_states == 3 and track.pose is None and track.last_rx_s is None
@@ -219,11 +216,10 @@ def test_an_ack_for_another_ground_station_does_not_count_as_the_robots_answer()
 
 def test_problem_names_the_field_and_accepts_what_the_firmware_sends() -> None:
     d = dialect()
-    good = d.MAVLink_cs_robot_state_message(1, 0.5, -0.5, math.pi, 1.1, 3.0, 11.0, -11.0, STATUS_ARMED, 7, 1, 2, 3, 4,
-                                            1000)
+    good = d.MAVLink_cs_robot_state_message(0.5, -0.5, 18000, STATUS_ARMED, 7)
     assert problem(good) is None
-    assert problem(d.MAVLink_cs_robot_state_message(1, 0.5, -0.5, 4.0, 1.1, 3.0, 11.0, -11.0, 0, 7, 1, 2, 3, 4, 0)) \
-        == "CS_ROBOT_STATE.heading_rad: 4 is beyond +-3.14159"
+    assert problem(d.MAVLink_cs_robot_state_message(0.5, -0.5, 18001, 0, 7)) \
+        == "CS_ROBOT_STATE.heading_cdeg: 18001 is not in [-18000, 18000]"
     lost = d.MAVLink_cs_target_fix_message(1, math.nan, math.nan, 0, 0)
     assert problem(lost) is None  # a lost fix carries no position
     assert np.isnan(lost.x_m)
