@@ -25,7 +25,8 @@ MAV_RESULT_IN_PROGRESS = 5
 
 # unknown: not asked yet. pending: arm command sent, no answer yet. armed: acknowledged or ARMED bit seen.
 # not_required: the robot answered MAV_RESULT_UNSUPPORTED (its firmware has no arming). refused: denied or failed.
-# no_answer: every attempt went unanswered (the robot is driven anyway if its firmware needs no arming).
+# no_answer: every attempt went unanswered (the robot is driven anyway if its firmware needs no arming, and the arm
+# command is still repeated, ATTEMPTS times slower: a robot that only lost the first ones on a bad link arms later).
 ARM_STATES = ("unknown", "pending", "armed", "not_required", "refused", "no_answer")
 
 
@@ -145,14 +146,20 @@ class RobotTrack:
 
     def arm_due(self, t_s: float, retry_s: float, attempts: int) -> bool:
         """True when an arm command (CS_SESSION_OPEN) should go out now (boot nonce heard, not armed, retry interval
-        passed)."""
-        if self.last_rx_s is None or self.boot_nonce == 0 or self.arm_state not in ("unknown", "pending"):
+        passed): every retry_s for the first ``attempts``, then every attempts x retry_s while it stays unanswered
+        (no_answer), so a robot whose first answers were lost on a bad link is armed when one gets through."""
+        if self.last_rx_s is None or self.boot_nonce == 0:
+            return False
+        if self.arm_state == "no_answer":
+            return t_s - self.arm_sent_s >= attempts * retry_s
+        if self.arm_state not in ("unknown", "pending"):
             return False
         return self.arm_attempts < attempts and t_s - self.arm_sent_s >= retry_s
 
     def arm_sent(self, t_s: float) -> None:
         self.session_nonce = self.boot_nonce
-        self.arm_state = "pending"
+        if self.arm_state != "no_answer":  # the slow retries after giving up are announced once, not each time
+            self.arm_state = "pending"
         self.arm_attempts += 1
         self.arm_sent_s = t_s
 
@@ -165,7 +172,7 @@ class RobotTrack:
 
     def arm_ack(self, result: int) -> str | None:
         """Take a COMMAND_ACK of the arm command; return a message for the operator when it is not a success."""
-        if self.arm_state not in ("unknown", "pending"):
+        if self.arm_state not in ("unknown", "pending", "no_answer"):
             return None
         if result == MAV_RESULT_ACCEPTED:
             self.arm_state = "armed"

@@ -16,7 +16,9 @@ from hil.run.sim import RunOptions, Simulation
 
 FAULTS_DIR = SCENARIOS_DIR / "faults"
 FAULT_SEED = 4
-MISSIONS = tuple(sorted(p.stem for p in SCENARIOS_DIR.glob("*.toml")))  # every mission scenario of hil/scenarios/
+# Every three-robot mission scenario of hil/scenarios/ (the paper's cluster; the N-robot ones are
+# tests/hil/test_missions_n.py's).
+MISSIONS = tuple(sorted(p.stem for p in SCENARIOS_DIR.glob("*.toml") if len(load_scenario(p).robots) == 3))
 
 
 def need_host_firmware() -> None:

@@ -49,7 +49,7 @@ def test_arm_commands_repeat_every_retry_interval_then_the_runtime_gives_up_once
     track = RobotTrack(1)
     _heard(track)
     sent = []
-    for k in range(60):
+    for k in range(50):
         t = 0.1 * k
         if track.arm_due(t, RETRY_S, ATTEMPTS):
             track.arm_sent(t)
@@ -58,7 +58,13 @@ def test_arm_commands_repeat_every_retry_interval_then_the_runtime_gives_up_once
             sent.append(("gave up", round(t, 3)))
     assert sent == [0.0, 1.0, 2.0, ("gave up", 3.0)]
     assert track.arm_state == "no_answer" and track.arm_attempts == ATTEMPTS and track.session_nonce == 0x1234
-    assert not track.arm_gave_up(9.0, RETRY_S, ATTEMPTS) and not track.arm_due(9.0, RETRY_S, ATTEMPTS)
+    # Then slowly, every ATTEMPTS x RETRY_S after the last one, never announced again; the first answer arms it.
+    assert not track.arm_due(4.99, RETRY_S, ATTEMPTS) and track.arm_due(5.0, RETRY_S, ATTEMPTS)
+    track.arm_sent(5.0)
+    assert track.arm_state == "no_answer" and not track.arm_gave_up(9.0, RETRY_S, ATTEMPTS)
+    assert not track.arm_due(7.99, RETRY_S, ATTEMPTS) and track.arm_due(8.0, RETRY_S, ATTEMPTS)
+    assert track.arm_ack(MAV_RESULT_ACCEPTED) is None and track.arm_state == "armed"
+    assert not track.arm_due(20.0, RETRY_S, ATTEMPTS)
 
 
 def test_not_giving_up_before_the_last_attempt_had_its_full_interval() -> None:

@@ -193,15 +193,17 @@ def test_run_on_a_sim_clock_repeats_cycles_at_the_rate_and_stops_the_robots_at_t
     assert status.sent["CS_VELOCITY_BROADCAST"] == 20 + 3  # plus stop_repeats zero commands
 
 
-def test_a_robot_that_never_answers_arming_is_retried_then_given_up_with_one_message(run) -> None:
+def test_a_robot_that_never_answers_arming_is_retried_given_up_with_one_message_and_retried_slowly(run) -> None:
     r = run("escort", arm_retry_s=0.5, arm_attempts=3)
     robot = r.bed.robots[2]
     robot.link.close()  # robot 3 hears nothing from now on but keeps reporting on a send-only link
     robot.link = open_link(r.bed.url, key=KEY, system_id=3, component_id=1)
     robot.step = _report_only(robot)  # type: ignore[method-assign]
-    status = r.until(3.0)[-1]
+    status = r.until(2.4)[-1]  # heard at once: attempts at 0, 0.5 and 1.0 s, given up at 1.5 s
     assert status.robots[2].arm_state == "no_answer" and status.robots[0].arm_state == "armed"
     assert status.sent["CS_SESSION_OPEN"] == 2 + 3
+    status = r.until(5.0)[-1]  # then every 3 x 0.5 s (a robot that lost only its first answers still arms)
+    assert status.robots[2].arm_state == "no_answer" and status.sent["CS_SESSION_OPEN"] == 2 + 3 + 2
     assert sum("did not answer 3 arm commands" in text for _, text in r.messages) == 1
 
 
