@@ -1,18 +1,21 @@
 # The HIL's native core: build/hil/libhilnative.so, C99 loaded by the Python HIL with ctypes (hil/native.py).
-# It holds the per-tick hot paths of the lockstep loop (the HIL link's MAVLink framing with the firmware's own
-# mav_codec.c, the world's physics sub-steps); the Python classes keep their interfaces and own every policy.
+# It holds the lockstep loop's hot path: the engine that runs whole ticks (sensors, the radio or CAN model, every
+# robot's step, the world's physics sub-steps, contacts and safety monitor), the HIL link's MAVLink framing; the
+# Python classes keep their interfaces and are the models' references. It links the firmware library
+# (build/hil/libcsrobot.so, firmware/ports/lib/lib.mk, found beside it through its run path): the firmware's own
+# mav_codec.c frames the HIL link, and cs_lib_robot_step runs robots in-process.
 # Same warnings as the firmware; -fPIC for the shared object. Uses FW_* from firmware/firmware.mk.
 
 HIL_NATIVE_SRC    := $(sort $(wildcard hil/native/*.c))
 HIL_NATIVE_HDR    := $(sort $(wildcard hil/native/*.h))
-HIL_NATIVE_SHARED := firmware/core/mav_codec.c firmware/core/spin_backoff.c
 HIL_NATIVE_LIB    := $(BUILD)/hil/libhilnative.so
-HIL_NATIVE_CFLAGS := $(FW_STD) $(FW_WARN) -O2 -g -fPIC -fvisibility=hidden $(FW_INC) -Ihil/native \
+HIL_NATIVE_CFLAGS := $(FW_STD) $(FW_WARN) -O2 -g -fPIC -fvisibility=hidden $(FW_INC) -I$(LIB_PORT) -Ihil/native \
                      -D_POSIX_C_SOURCE=200809L
+HIL_NATIVE_LINK   := -L$(BUILD)/hil -lcsrobot -Wl,-rpath,'$$ORIGIN' -lm
 
-$(HIL_NATIVE_LIB): $(HIL_NATIVE_SRC) $(HIL_NATIVE_HDR) $(HIL_NATIVE_SHARED) $(FW_CORE_HDR) | $(FW_GENERATED)
+$(HIL_NATIVE_LIB): $(HIL_NATIVE_SRC) $(HIL_NATIVE_HDR) $(LIB_PORT_HDR) $(FW_CORE_HDR) $(ROBOT_LIB) | $(FW_GENERATED)
 	@mkdir -p $(@D)
-	$(FW_CC) $(HIL_NATIVE_CFLAGS) -shared $(HIL_NATIVE_SRC) $(HIL_NATIVE_SHARED) -lm -o $@
+	$(FW_CC) $(HIL_NATIVE_CFLAGS) -shared $(HIL_NATIVE_SRC) $(HIL_NATIVE_LINK) -o $@
 $(HIL_NATIVE_LIB): $(PROTO_STAMP)
 
 .PHONY: hil-native
@@ -27,11 +30,13 @@ bench-hil-world: hil-native
 # (tests/hil/test_lockstep.py, tests/hil/test_world.py): the sanitizer runtimes are preloaded into Python, which
 # is not instrumented itself (leak checks off: they would report the interpreter's own allocations).
 HIL_NATIVE_SAN_LIB := $(BUILD)/hil-san/libhilnative.so
-HIL_NATIVE_SAN_CFLAGS := $(FW_STD) $(FW_WARN) -O1 -g -fPIC -fvisibility=hidden $(FW_SAN) $(FW_INC) -Ihil/native \
-                         -D_POSIX_C_SOURCE=200809L
-$(HIL_NATIVE_SAN_LIB): $(HIL_NATIVE_SRC) $(HIL_NATIVE_HDR) $(HIL_NATIVE_SHARED) $(FW_CORE_HDR) | $(FW_GENERATED)
+HIL_NATIVE_SAN_CFLAGS := $(FW_STD) $(FW_WARN) -O1 -g -fPIC -fvisibility=hidden $(FW_SAN) $(FW_INC) -I$(LIB_PORT) \
+                         -Ihil/native -D_POSIX_C_SOURCE=200809L
+$(HIL_NATIVE_SAN_LIB): $(HIL_NATIVE_SRC) $(HIL_NATIVE_HDR) $(LIB_PORT_HDR) $(FW_CORE_HDR) $(ROBOT_LIB_SAN) \
+    | $(FW_GENERATED)
 	@mkdir -p $(@D)
-	$(FW_CC) $(HIL_NATIVE_SAN_CFLAGS) -shared $(HIL_NATIVE_SRC) $(HIL_NATIVE_SHARED) -lm -o $@
+	$(FW_CC) $(HIL_NATIVE_SAN_CFLAGS) -shared $(HIL_NATIVE_SRC) -L$(BUILD)/hil-san -lcsrobot -Wl,-rpath,'$$ORIGIN' \
+	  -lm -o $@
 $(HIL_NATIVE_SAN_LIB): $(PROTO_STAMP)
 
 .PHONY: test-hil-native-san

@@ -30,6 +30,42 @@ uint8_t cs_canfd_dlc_len(size_t count) {
     return len;
 }
 
+int cs_canfd_frame_from_linux(const uint8_t *raw, size_t length, cs_canfd_frame_t *frame) {
+    if (raw == NULL || frame == NULL) {
+        return CS_ERR_ARGUMENT;
+    }
+    memset(frame, 0, sizeof(*frame));
+    if (length < 4u) {
+        return CS_ERR_PROTOCOL;
+    }
+    frame->can_id = (uint32_t)raw[0] | (uint32_t)raw[1] << 8 | (uint32_t)raw[2] << 16 | (uint32_t)raw[3] << 24;
+    if (length == CS_CANFD_LINUX_BYTES) {
+        frame->len = raw[4] > CS_CANFD_MAX_DATA ? (uint8_t)CS_CANFD_MAX_DATA : raw[4];
+        frame->flags = raw[5];
+        memcpy(frame->data, raw + 8, CS_CANFD_MAX_DATA);
+        return 1;
+    }
+    if (length == CS_CAN_LINUX_BYTES) {
+        frame->len = raw[4] > 8u ? 8u : raw[4];
+        memcpy(frame->data, raw + 8, 8u);
+        return 1;
+    }
+    return CS_ERR_PROTOCOL;
+}
+
+void cs_canfd_frame_to_linux(const cs_canfd_frame_t *frame, uint8_t *raw) {
+    if (frame == NULL || raw == NULL) {
+        return;
+    }
+    memset(raw, 0, CS_CANFD_LINUX_BYTES);
+    for (size_t i = 0; i < 4u; i++) {
+        raw[i] = (uint8_t)(frame->can_id >> (8u * i));
+    }
+    raw[4] = frame->len;
+    raw[5] = frame->flags;
+    memcpy(raw + 8, frame->data, CS_CANFD_MAX_DATA);
+}
+
 int cs_canfd_tx_init(cs_canfd_tx_t *tx, uint8_t node_id) {
     if (tx == NULL) {
         return CS_ERR_ARGUMENT;

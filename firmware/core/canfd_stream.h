@@ -23,6 +23,18 @@
 #define CS_CANFD_MAX_SOURCES 8u     ///< Sources one receiver tracks.
 #define CS_CANFD_MAX_PRIORITY 7u
 #define CS_CANFD_FRAMES_PER_PACKET 5u  ///< Frames one 280-byte MAVLink packet needs (ceil(280 / 64)).
+#define CS_CANFD_LINUX_BYTES 72u       ///< A Linux `struct canfd_frame` datagram, as the HIL's bus carries it.
+#define CS_CAN_LINUX_BYTES 16u         ///< A Linux `struct can_frame` (classic CAN) datagram.
+
+/// Takes one datagram of a Linux CAN socket (little-endian, as on x86 and ARM): a `struct canfd_frame`
+/// (CS_CANFD_LINUX_BYTES: u32 can_id, u8 len, u8 flags, 2 reserved, 64 data) or a classic `struct can_frame`
+/// (CS_CAN_LINUX_BYTES: 8 data bytes, no flags) into frame, a length above the kind's limit cut to it. Returns 1, or
+/// CS_ERR_PROTOCOL for a datagram of another size (frame zeroed but for can_id), CS_ERR_ARGUMENT for NULL.
+int cs_canfd_frame_from_linux(const uint8_t *raw, size_t length, cs_canfd_frame_t *frame);
+
+/// Writes frame as a Linux `struct canfd_frame` datagram into raw (CS_CANFD_LINUX_BYTES, reserved bytes zero).
+/// Does nothing for NULL.
+void cs_canfd_frame_to_linux(const cs_canfd_frame_t *frame, uint8_t *raw);
 
 /// Priorities (lower wins arbitration): CS_CANFD_PRIO_HIL, _COMMAND, _TELEMETRY and _BULK of the generated
 /// cs_constants.h (enum CS_CAN_PRIORITY of clusterspace.xml; protocol/constants.toml says which message takes which).

@@ -4,12 +4,12 @@ The injector acts on the run only through the narrow ``RunControl`` interface: r
 robot's firmware, a message from the station, bytes on the wire at the station's end, the run's signing time base,
 ground truth, events, and the medium a rogue or a spoofer joins. The run calls the hooks (all on simulated time):
 ``before_tick`` (radio loss on/off, firmware kill and restart, the rogue node, the spoofers of hil.faults.spoofer,
-the parameter read-back), ``filter_uwb`` (UWB and target-fix outages), ``station_running`` (station kill),
-``fix_sent`` (each genuine target fix, which the spoofers tap), ``delivered`` / ``sent`` (taps on every robot's radio
-bytes or CAN frames, in and out) and ``actuated`` (each robot's CS_HIL_ACTUATORS). The taps decode what a robot
-receives with the robot's own signing policy (so they see the commands it accepts) and what it sends (its
-CS_ROBOT_STATE: status bits, cmd_seq, reject counters, pose estimate; its PARAM_VALUEs). Attackers starting and
-stopping are typed events (fault_attack_started, fault_attack_ended).
+the parameter read-back), ``blocked_fixes`` / ``filter_uwb`` (UWB and target-fix outages), ``station_running``
+(station kill), ``fix_sent`` (each genuine target fix, which the spoofers tap), ``delivered`` / ``sent`` (taps on
+every robot's radio bytes or CAN frames, in and out) and ``actuated`` (each robot's CS_HIL_ACTUATORS). The taps
+decode what a robot receives with the robot's own signing policy (so they see the commands it accepts) and what it
+sends (its CS_ROBOT_STATE: status bits, cmd_seq, reject counters, pose estimate; its PARAM_VALUEs). Attackers
+starting and stopping are typed events (fault_attack_started, fault_attack_ended).
 
 ``summary(timeline)`` is the report's "faults" block: the schedule, one measurement per fault (times in s, errors in
 m, speeds in m/s and rad/s, see ``_measure_*``), the rogue's and the spoofers' counters, each robot's last reported
@@ -306,13 +306,19 @@ class FaultInjector:
     def station_running(self, t: float) -> bool:
         return t < self.kill_s - 1e-9
 
-    def filter_uwb(self, fixes: list[UwbFix], t: float) -> list[UwbFix]:
+    def blocked_fixes(self, t: float) -> set[int | str]:
+        """The UWB tags whose fixes are cut off at t: robot indices (uwb_outage) and TARGET_ID (target_lost)."""
         blocked: set[int | str] = set()
         for f in self.faults:
             if f.active(t) and f.kind == "uwb_outage":
                 blocked.add(f.robot - 1)
             elif f.active(t) and f.kind == "target_lost":
                 blocked.add(TARGET_ID)
+        return blocked
+
+    def filter_uwb(self, fixes: list[UwbFix], t: float) -> list[UwbFix]:
+        """The fixes that get through at t (see blocked_fixes)."""
+        blocked = self.blocked_fixes(t)
         return [fix for fix in fixes if fix.tag not in blocked] if blocked else fixes
 
     def delivered(self, index: int, data: bytes | list[bytes], t: float) -> None:

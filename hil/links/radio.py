@@ -9,6 +9,9 @@ and reaches the receivers ``latency_s`` after it ends. Receivers: every other en
 topology "star" the hub (the first endpoint) hears everyone and the others hear only the hub. For each packet and
 receiver independently: the whole packet is lost with ``packet_loss_prob``; otherwise each byte is lost with
 ``byte_loss_prob`` and each remaining byte has one random bit flipped with ``byte_corrupt_prob``.
+Every random number is a uniform double of the generator (``Generator.random``): a packet's loss per receiver, then
+per byte its flip, its bit and its loss, so hil/native/radio_model.c reproduces the stream from the generator's
+state (``NativeRadioChannel``, hil.links.radio_native).
 
 Time is the caller's simulated time: ``push(sender, data, t_s)`` and ``receive(receiver, t_s)`` with ``t_s`` never
 decreasing. Randomness comes only from the ``numpy.random.Generator`` passed in; the same seed and the same calls
@@ -258,7 +261,9 @@ class RadioChannel:
         received = data
         if c.byte_corrupt_prob > 0.0:
             flip = self._rng.random(data.size) < c.byte_corrupt_prob
-            bits = self._rng.integers(0, 8, data.size, dtype=np.uint8)
+            # Uniform doubles only (the bit from one more), so a C model drawing from the same PCG64 stream
+            # (hil/native/radio_model.c) gives the same bytes.
+            bits = (self._rng.random(data.size) * 8.0).astype(np.uint8)
             received = np.where(flip, data ^ (np.uint8(1) << bits), data)
             corrupted = flip
         else:

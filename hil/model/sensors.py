@@ -1,8 +1,9 @@
 """Simulated sensors of the HIL harness: encoders, gyro, compass and UWB fixes for every robot and the target.
 
 Every rate and noise is a field of a frozen dataclass (``SensorConfig`` and its parts), settable per scenario with
-``SensorConfig.from_dict``. Randomness comes only from the ``numpy.random.Generator`` passed in, and time only from
-the ``World`` being sampled, so the same seed and the same call sequence give the same readings.
+``SensorConfig.from_dict``. Randomness comes only from the ``numpy.random.Generator`` passed in (through
+``SensorNoise``, which also plans the draws of the C model, hil.model.sensors_native), and time only from the
+``World`` being sampled, so the same seed and the same call sequence give the same readings.
 
 Sampling: ``Sensors.poll(world)`` returns every reading that fell due since the last call. A sensor with rate f is due
 at k / f seconds (k = 0, 1, ...), computed from k in whole microseconds against the world's integer clock (never by
@@ -17,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -193,13 +194,14 @@ class _Schedule:
     def __init__(self, rate_hz: float) -> None:
         self.rate_hz = rate_hz
         self.k = 0
+        self._next_us = 0  # _due_us(k), kept: most polls find nothing due
 
     def _due_us(self, k: int) -> int:
         return round(k * 1_000_000 / self.rate_hz)
 
     def due(self, t_us: int) -> bool:
         """True (and advance past every sample due by ``t_us``) if one or more samples fell due by ``t_us``."""
-        if self._due_us(self.k) > t_us:
+        if self._next_us > t_us:
             return False
         k = math.floor(t_us * self.rate_hz / 1_000_000) + 1  # the first sample after t_us, up to rounding:
         for _ in range(3):
@@ -208,11 +210,44 @@ class _Schedule:
             elif self._due_us(k) <= t_us:
                 k += 1
         self.k = max(k, self.k + 1)
+        self._next_us = self._due_us(self.k)
         return True
 
 
-class Sensors:
-    """The sensor suite of all robots (and the target's UWB tag), sampled from a ``World``."""
+@dataclass
+class SensorDraws:
+    """What one poll samples and the random numbers it uses (SensorNoise.draw): the encoders when ``encoder``, the
+    gyros' (2, n) standard normals (bias walk, white noise) when due, the compasses' (n,) noise (zeros when its
+    noise_std_rad is 0: nothing drawn), the UWB measurement's (tags, 2) uniforms (dropout, outlier) and (tags, 2)
+    standard normals (x, y); None for a sensor that is not due."""
+
+    encoder: bool
+    gyro: np.ndarray | None
+    compass: np.ndarray | None
+    uwb: tuple[np.ndarray, np.ndarray] | None
+
+
+DUE_ENCODER, DUE_GYRO, DUE_COMPASS, DUE_UWB = 0x01, 0x02, 0x04, 0x08  # SensorDrawBlock.flags bits
+
+
+@dataclass
+class SensorDrawBlock:
+    """The draws of several polls (SensorNoise.draw_block): each poll's due sensors (``flags``, DUE_* bits), and in
+    poll order the gyros' rows (readings, 2, n), the noisy compasses' rows (readings, n: none when the compass has
+    no noise) and the UWB measurements' rows (measurements, 4 * tags: the (tags, 2) uniforms, then the (tags, 2)
+    normals, flattened)."""
+
+    flags: np.ndarray
+    gyro: np.ndarray
+    compass: np.ndarray
+    uwb: np.ndarray
+
+
+class SensorNoise:
+    """The schedules of the sensor suite and its draws from the generator, in the order the readings take them:
+    the gyro biases at start, then per poll the gyros (GYRO_NORMALS_BLOCK readings drawn at once), the compasses,
+    the UWB measurement. ``Sensors`` samples through it, and so does the C model (hil.model.sensors_native), which
+    gets its draws planned ahead: the same numbers in the same order, so both read the same values."""
 
     def __init__(self, config: SensorConfig, n_robots: int, rng: np.random.Generator) -> None:
         if n_robots < 1:
@@ -220,15 +255,80 @@ class Sensors:
         self.config = config
         self.n = n_robots
         self._rng = rng
-        self._gyro_bias = config.gyro.bias_radps + rng.normal(0.0, config.gyro.bias_std_radps, n_robots) \
+        self.initial_gyro_bias = config.gyro.bias_radps + rng.normal(0.0, config.gyro.bias_std_radps, n_robots) \
             if config.gyro.bias_std_radps > 0 else np.full(n_robots, config.gyro.bias_radps)
         self._enc = _Schedule(config.encoder.rate_hz)
         self._gyro = _Schedule(config.gyro.rate_hz)
-        self._gyro_last_t = 0.0
         self._gyro_block = np.empty((0, 2, n_robots))
         self._gyro_next = 0
         self._compass = _Schedule(config.compass.rate_hz)
         self._uwb = _Schedule(config.uwb.rate_hz)
+
+    def draw(self, t_us: int, tags: int) -> SensorDraws:
+        """The draws of the poll at t_us (world time) with ``tags`` UWB tags (the robots, and the target's)."""
+        block = self.draw_block([t_us], tags)
+        due = int(block.flags[0])
+        return SensorDraws(bool(due & DUE_ENCODER), block.gyro[0] if due & DUE_GYRO else None,
+                           (block.compass[0] if self.config.compass.noise_std_rad > 0 else np.zeros(self.n))
+                           if due & DUE_COMPASS else None,
+                           (block.uwb[0, :2 * tags].reshape(tags, 2), block.uwb[0, 2 * tags:].reshape(tags, 2))
+                           if due & DUE_UWB else None)
+
+    def draw_block(self, polls_us: Sequence[int], tags: int) -> SensorDrawBlock:
+        """The draws of the polls at the times polls_us, in order: what ``draw`` would give poll by poll, as arrays
+        (for the C model, which takes many polls at once)."""
+        flags = np.zeros(len(polls_us), dtype=np.uint8)
+        gyro_parts: list[np.ndarray] = []
+        compass_rows: list[np.ndarray] = []
+        uwb_rows: list[np.ndarray] = []
+        c = self.config.compass
+        rng = self._rng
+        enc, gyro, compass, uwb = self._enc, self._gyro, self._compass, self._uwb
+        run_start = self._gyro_next  # gyro rows are taken from the block in runs, one slice each
+        for i, t_us in enumerate(polls_us):
+            f = DUE_ENCODER if enc.due(t_us) else 0
+            if gyro.due(t_us):
+                if self._gyro_next >= len(self._gyro_block):
+                    gyro_parts.append(self._gyro_block[run_start:self._gyro_next])
+                    self._gyro_normals()  # a new block; this poll takes its first row
+                    run_start = 0
+                else:
+                    self._gyro_next += 1
+                f |= DUE_GYRO
+            if compass.due(t_us):
+                f |= DUE_COMPASS
+                if c.noise_std_rad > 0:
+                    compass_rows.append(rng.normal(0.0, c.noise_std_rad, self.n))
+            if uwb.due(t_us):
+                f |= DUE_UWB
+                # The same number of variates per tag every time, so the stream does not depend on the outcomes.
+                uwb_rows.append(np.concatenate((rng.random(2 * tags), rng.normal(0.0, 1.0, 2 * tags))))
+            flags[i] = f
+        gyro_parts.append(self._gyro_block[run_start:self._gyro_next])
+        return SensorDrawBlock(flags, np.concatenate(gyro_parts) if gyro_parts else np.zeros((0, 2, self.n)),
+                               np.array(compass_rows).reshape(-1, self.n), np.array(uwb_rows).reshape(-1, 4 * tags))
+
+    def _gyro_normals(self) -> np.ndarray:
+        """The next gyro reading's standard normals (bias walk, white noise) per robot, shape (2, n): drawn
+        GYRO_NORMALS_BLOCK readings at a time (one generator call instead of two per reading), the same count
+        whatever the settings, so the stream depends only on the seed and the number of readings."""
+        if self._gyro_next >= len(self._gyro_block):
+            self._gyro_block = self._rng.standard_normal((GYRO_NORMALS_BLOCK, 2, self.n))
+            self._gyro_next = 0
+        row = self._gyro_block[self._gyro_next]
+        self._gyro_next += 1
+        return row
+
+
+class Sensors:
+    """The sensor suite of all robots (and the target's UWB tag), sampled from a ``World``."""
+
+    def __init__(self, config: SensorConfig, n_robots: int, rng: np.random.Generator) -> None:
+        self._noise = SensorNoise(config, n_robots, rng)
+        self.config = config
+        self.n = n_robots
+        self._gyro_bias = self._noise.initial_gyro_bias
+        self._gyro_last_t = 0.0
         self._pending: deque[UwbFix] = deque()
         self.counters = SensorCounters()
 
@@ -244,49 +344,38 @@ class Sensors:
         t_us = world.t_us
         t = t_us / 1e6
         frame = SensorFrame()
-        if self._enc.due(t_us):
+        d = self._noise.draw(t_us, self.n + (1 if world.target is not None else 0))
+        if d.encoder:
             counts = world.encoder_counts()
             if self.config.encoder.counts_per_rev != world.params.encoder_counts_per_wheel_rev:
                 scale = self.config.encoder.counts_per_rev / world.params.encoder_counts_per_wheel_rev
                 counts = np.floor(counts * scale).astype(np.int64)
             frame.encoders = [EncoderReading(t, i, _wrap_int32(left), _wrap_int32(right))
                               for i, (left, right) in enumerate(counts.tolist())]
-        if self._gyro.due(t_us):
-            frame.gyros = self._read_gyros(world, t)
-        if self._compass.due(t_us):
+        if d.gyro is not None:
+            frame.gyros = self._read_gyros(world, t, d.gyro)
+        if d.compass is not None:
             c = self.config.compass
-            noise = self._rng.normal(0.0, c.noise_std_rad, self.n) if c.noise_std_rad > 0 else np.zeros(self.n)
             heading = world.poses()[:, 2]
-            frame.compasses = [CompassReading(t, i, wrap_pi(float(heading[i] + c.offset_rad + noise[i])))
+            frame.compasses = [CompassReading(t, i, wrap_pi(float(heading[i] + c.offset_rad + d.compass[i])))
                                for i in range(self.n)]
-        if self._uwb.due(t_us):
-            self._measure_uwb(world, t_us)
+        if d.uwb is not None:
+            self._measure_uwb(world, t_us, *d.uwb)
         while self._pending and self._pending[0].t_avail_s <= t + 1e-9:
             frame.uwb.append(self._pending.popleft())
         return frame
 
-    def _read_gyros(self, world: World, t: float) -> list[GyroReading]:
+    def _read_gyros(self, world: World, t: float, normals: np.ndarray) -> list[GyroReading]:
         g = self.config.gyro
         dt = max(t - self._gyro_last_t, 0.0)
         self._gyro_last_t = t
-        walk, noise = self._gyro_normals()
+        walk, noise = normals
         if dt > 0:
             self._gyro_bias = self._gyro_bias + (g.bias_walk_radps_per_sqrt_s * math.sqrt(dt)) * walk
         rate = (world.yaw_rates_radps() + self._gyro_bias + g.noise_std_radps * noise).tolist()
         return [GyroReading(t, i, r) for i, r in enumerate(rate)]
 
-    def _gyro_normals(self) -> np.ndarray:
-        """The next gyro reading's standard normals (bias walk, white noise) per robot, shape (2, n): drawn
-        GYRO_NORMALS_BLOCK readings at a time (one generator call instead of two per reading), the same count
-        whatever the settings, so the stream depends only on the seed and the number of readings."""
-        if self._gyro_next >= len(self._gyro_block):
-            self._gyro_block = self._rng.standard_normal((GYRO_NORMALS_BLOCK, 2, self.n))
-            self._gyro_next = 0
-        row = self._gyro_block[self._gyro_next]
-        self._gyro_next += 1
-        return row
-
-    def _measure_uwb(self, world: World, t_us: int) -> None:
+    def _measure_uwb(self, world: World, t_us: int, draws: np.ndarray, normals: np.ndarray) -> None:
         u = self.config.uwb
         t = t_us / 1e6
         t_avail = (t_us + round(u.latency_s * 1e6)) / 1e6
@@ -295,9 +384,6 @@ class Sensors:
         ts = world.target_state()
         if ts is not None:
             tags.append((TARGET_ID, ts.x_m, ts.y_m))
-        # Draw the same number of variates per tag every time so the stream does not depend on the outcomes.
-        draws = self._rng.random((len(tags), 2))
-        normals = self._rng.normal(0.0, 1.0, (len(tags), 2))
         for (tag, x, y), (u_drop, u_out), (nx, ny) in zip(tags, draws, normals, strict=True):
             if u_drop < u.dropout_prob:
                 self.counters.uwb_dropouts += 1

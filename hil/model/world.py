@@ -110,6 +110,41 @@ class Contact:
 
 
 @dataclass(frozen=True)
+class PairTable:
+    """The body pairs a world checks for contacts and the safety monitor watches: ``pairs`` (kind, a, b) as
+    ``World.pair_distances`` names them, their bodies' columns (robots 0..n-1, then the target, then the obstacles),
+    the centre distance below which they touch and the avoidance radius (NaN for robot-robot pairs)."""
+
+    pairs: tuple[tuple[str, int | str, int | str], ...]
+    body_a: np.ndarray
+    body_b: np.ndarray
+    limit_m: np.ndarray
+    avoid_m: np.ndarray
+
+    def contact(self, t_s: float, index: int, distance_m: float) -> Contact:
+        """The Contact of pair ``index`` starting at t_s at centre distance distance_m."""
+        kind, a, b = self.pairs[index]
+        return Contact(t_s, kind, a, b, distance_m, float(self.limit_m[index]) - distance_m)
+
+    def violation(self, t_s: float, index: int, distance_m: float) -> Violation:
+        """The Violation of pair ``index`` (a robot and the target or an obstacle) entered at t_s."""
+        _, robot, what = self.pairs[index]
+        return Violation(t_s, int(robot), str(what), distance_m, float(self.avoid_m[index]))
+
+
+@dataclass(frozen=True)
+class SubstepPlan:
+    """How ``World.step(dt_s)`` splits a step: n_sub sub-steps of h_s, the lag's mean weight in each and its decay
+    over the step, and each sub-step's end in microseconds from the step's start (as floats)."""
+
+    n_sub: int
+    h_s: float
+    weights: np.ndarray
+    decay_n: float
+    offsets_us: np.ndarray
+
+
+@dataclass(frozen=True)
 class WorldConfig:
     """World settings: robot parameters and the physics sub-step (at most 2 ms, i.e. at least 500 Hz)."""
 
@@ -186,6 +221,10 @@ class World:
     def wheel_speeds_radps(self) -> np.ndarray:
         """Return a copy of the actual wheel speeds, shape (n, 2): left, right (rad/s)."""
         return self._wheel_radps.copy()
+
+    def wheel_angles_rad(self) -> np.ndarray:
+        """Return a copy of the wheel angles since the start, shape (n, 2): left, right (rad)."""
+        return self._wheel_angle_rad.copy()
 
     def body_rates(self) -> np.ndarray:
         """Return each robot's forward speed (m/s) and yaw rate (rad/s) now, shape (n, 2)."""
@@ -277,6 +316,16 @@ class World:
         self._wheel_radps, self._wheel_angle_rad, self._pose = after[:3]
         self._t_us = t0_us + dt_us
         self._record_contacts(times, buf, target_xy)
+
+    def pair_table(self) -> PairTable:
+        """The body pairs (see PairTable); the same objects as the world's own."""
+        return PairTable(self._pairs, self._pair_a.copy(), self._pair_b.copy(), self._limits.copy(),
+                         self._avoid_radii.copy())
+
+    def substep_plan(self, dt_s: float) -> SubstepPlan:
+        """How a step of dt_s is split (see SubstepPlan), as ``step`` does it."""
+        n_sub, h, _, decay_n = self._substep_constants(dt_s)
+        return SubstepPlan(n_sub, h, self._weights.copy(), decay_n, self._sub_offsets_us.copy())
 
     def _substep_constants(self, dt_s: float) -> tuple[int, float, object, float]:
         """Sub-step count, length, a pointer to the lag's mean weight of each sub-step and its decay over dt_s, cached

@@ -5,6 +5,7 @@
 #ifndef HIL_NATIVE_H
 #define HIL_NATIVE_H
 
+#include <math.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -16,10 +17,27 @@
 #define HIL_API
 #endif
 
-/// 3: the error codes are the firmware's CS_ERR_* (2 had codes of its own).
-#define HIL_NATIVE_ABI_VERSION 3
+/// 4: the lockstep engine and the C models (radio, CAN bus, sensors, evasive target); 3: the error codes are the
+/// firmware's CS_ERR_* (2 had codes of its own).
+#define HIL_NATIVE_ABI_VERSION 4
+/// The structs whose layout Python mirrors with ctypes (hil_native_struct_sizes, in this order): hil_radio_config_t,
+/// hil_canbus_config_t, hil_sensors_config_t, hil_engine_config_t, hil_engine_outputs_t, cs_lib_options_t.
+#define HIL_NATIVE_STRUCTS 6u
+
+#define HIL_PI 3.14159265358979323846  ///< the double nearest pi: Python's math.pi
+
+/// hil/model/targets.py wrap_pi: the angle wrapped to (-pi, pi] as math.remainder(angle, 2 pi) computes it (an
+/// exact operation, so libm's gives the same bits), -pi becoming pi.
+static inline double hil_wrap_pi(double angle_rad) {
+    const double wrapped = remainder(angle_rad, 2.0 * HIL_PI);
+    return wrapped == -HIL_PI ? HIL_PI : wrapped;
+}
 
 /// Returns HIL_NATIVE_ABI_VERSION of the sources the library was built from.
 HIL_API int hil_native_abi_version(void);
+
+/// Writes the sizes of the HIL_NATIVE_STRUCTS mirrored structs into out[0..count). Returns their number, or
+/// CS_ERR_ARGUMENT for NULL or count below it.
+HIL_API int hil_native_struct_sizes(size_t *out, size_t count);
 
 #endif

@@ -9,6 +9,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "fd_io.h"
 #include "mav_codec.h"
 #include "spin_backoff.h"
 
@@ -43,21 +44,6 @@ static robot_link_t *link_at(void *ls, int index) {
         return NULL;
     }
     return &((hil_lockstep_t *)ls)->robots[index];
-}
-
-static uint64_t monotonic_us(void) {
-    struct timespec ts;
-    (void)clock_gettime(CLOCK_MONOTONIC, &ts); /* cannot fail for this clock */
-    return (uint64_t)ts.tv_sec * 1000000u + (uint64_t)ts.tv_nsec / 1000u;
-}
-
-static uint64_t monotonic_ms(void) {
-    return monotonic_us() / 1000u;
-}
-
-static int remaining_ms(uint64_t deadline_ms) {
-    const uint64_t now = monotonic_ms();
-    return now >= deadline_ms ? 0 : (int)(deadline_ms - now);
 }
 
 size_t hil_lockstep_sizeof(void) {
@@ -190,34 +176,11 @@ int hil_lockstep_counters(const void *ls, int index, uint32_t *out) {
     return CS_OK;
 }
 
-static int write_all(int fd, const uint8_t *bytes, size_t length, uint64_t deadline_ms) {
-    size_t done = 0u;
-    for (int pass = 0; pass < MAX_WAIT_PASSES && done < length; pass++) {
-        const ssize_t n = write(fd, bytes + done, length - done);
-        if (n > 0) {
-            done += (size_t)n;
-            continue;
-        }
-        if (n < 0 && errno == EPIPE) {
-            return CS_ERR_CLOSED;
-        }
-        if (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR) {
-            return CS_ERR_IO;
-        }
-        const int wait_ms = remaining_ms(deadline_ms);
-        struct pollfd p = {fd, POLLOUT, 0};
-        if (wait_ms == 0 || poll(&p, 1, wait_ms) == 0) {
-            return CS_ERR_TIMEOUT;
-        }
-    }
-    return done == length ? CS_OK : CS_ERR_TIMEOUT;
-}
-
 int hil_lockstep_send(void *ls, const double *samples, int timeout_ms, int *failed) {
     if (ls == NULL || samples == NULL || failed == NULL || timeout_ms < 0) {
         return CS_ERR_ARGUMENT;
     }
-    const uint64_t deadline_ms = monotonic_ms() + (uint64_t)timeout_ms;
+    const uint64_t deadline_ms = hil_monotonic_ms() + (uint64_t)timeout_ms;
     for (int i = 0; i < (int)HIL_MAX_ROBOTS; i++) {
         robot_link_t *link = link_at(ls, i);
         if (link->fd < 0) {
@@ -226,7 +189,7 @@ int hil_lockstep_send(void *ls, const double *samples, int timeout_ms, int *fail
         uint8_t frame[CS_MAV_MAX_PACKET_LEN];
         int n = hil_lockstep_encode(ls, i, samples + (size_t)i * HIL_SAMPLE_FIELDS, frame, sizeof frame);
         if (n > 0) {
-            n = write_all(link->write_fd, frame, (size_t)n, deadline_ms);
+            n = hil_write_all(link->write_fd, frame, (size_t)n, deadline_ms);
         }
         if (n < 0) {
             *failed = i;
@@ -276,10 +239,10 @@ int hil_lockstep_collect(void *ls, uint64_t sim_time_us, int timeout_ms, double 
         waiting[i] = link_at(ls, i)->fd >= 0;
         missing += waiting[i] ? 1 : 0;
     }
-    const uint64_t deadline_ms = monotonic_ms() + (uint64_t)timeout_ms;
+    const uint64_t deadline_ms = hil_monotonic_ms() + (uint64_t)timeout_ms;
     hil_lockstep_t *state = ls;
     const bool may_spin = cs_spin_backoff_may_spin(&state->backoff);
-    uint64_t spin_until_us = may_spin ? monotonic_us() + WAIT_SPIN_US : 0u;
+    uint64_t spin_until_us = may_spin ? hil_monotonic_us() + WAIT_SPIN_US : 0u;
     bool contended = false;
     for (int pass = 0; pass < MAX_WAIT_PASSES && missing > 0; pass++) {
         struct pollfd fds[HIL_MAX_ROBOTS];
@@ -310,16 +273,16 @@ int hil_lockstep_collect(void *ls, uint64_t sim_time_us, int timeout_ms, double 
         if (missing == 0) {
             break;
         }
-        const uint64_t before_us = monotonic_us();
+        const uint64_t before_us = hil_monotonic_us();
         if (before_us < spin_until_us) {
             (void)sched_yield(); /* always succeeds on Linux */
-            if (monotonic_us() - before_us > CS_SPIN_CONTENDED_YIELD_US) {
+            if (hil_monotonic_us() - before_us > CS_SPIN_CONTENDED_YIELD_US) {
                 spin_until_us = 0u;  /* sleep in poll() from now on (spin_backoff.h says why) */
                 contended = true;
             }
             continue;
         }
-        const int wait_ms = remaining_ms(deadline_ms);
+        const int wait_ms = hil_remaining_ms(deadline_ms);
         if (wait_ms == 0 || poll(fds, nfds, wait_ms) == 0) {
             *failed = index_of[0];
             return CS_ERR_TIMEOUT;

@@ -1,9 +1,9 @@
 """Command line of the HIL harness.
 
-    python -m hil run SCENARIO.toml --out DIR [--seed N] [--link serial|can] [--firmware host|qemu] [--duration S]
-                      [--qemu-links fifo|uart]
-    python -m hil serve SCENARIO.toml --link serial|can [--radio pty|tcp] [--duration S] [--key-file F]
-                        [--fix-key-file F] [--monitor]
+    python -m hil run SCENARIO.toml --out DIR [--seed N] [--link serial|can] [--firmware lib|host|qemu]
+                      [--duration S] [--qemu-links fifo|uart]
+    python -m hil serve SCENARIO.toml --link serial|can [--firmware host|lib|qemu] [--radio pty|tcp] [--duration S]
+                        [--key-file F] [--fix-key-file F] [--monitor]
     python -m hil sweep SWEEP.toml --out DIR [--workers N] [--ray ADDRESS|auto] [--only TRIAL_ID]   (hil.sweep.cli)
 
 ``run`` is a lockstep run on simulated time (as fast as it goes): DIR/report.json, DIR/trajectory.png,
@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 from typing import TextIO
 
-from hil.run.firmware import DEFAULT_SPIN_US, FirmwareError
+from hil.run.firmware import DEFAULT_SPIN_US, FIRMWARE_KINDS, FirmwareError
 from hil.run.scenario import ScenarioError, load_scenario
 from station.validation import nonnegative_int, positive_float
 
@@ -59,8 +59,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", required=True, type=Path, help="output directory")
     run.add_argument("--seed", type=nonnegative_int, help="random seed (default: the scenario's)")
     run.add_argument("--link", choices=("serial", "can"), default="serial", help="radio modem (serial) or CAN FD")
-    run.add_argument("--firmware", choices=("host", "qemu"), default="host",
-                     help="build/host/robot processes or QEMU running build/arm/robot.elf")
+    run.add_argument("--firmware", choices=FIRMWARE_KINDS, default="lib",
+                     help="lib: the firmware library in-process (default); host: build/host/robot processes; "
+                          "qemu: QEMU running build/arm/robot.elf")
     run.add_argument("--duration", type=positive_float, help="simulated seconds (default: the scenario's)")
     run.add_argument("--qemu-links", choices=("fifo", "uart"), default="fifo",
                      help="with --firmware qemu: the HIL link and radio on semihosting FIFOs, or on UART1 and UART0")
@@ -72,6 +73,8 @@ def _parser() -> argparse.ArgumentParser:
                                          "station (python -m station)")
     serve.add_argument("scenario", help="scenario file (or a name in hil/scenarios/)")
     serve.add_argument("--link", choices=("serial", "can"), default="serial")
+    serve.add_argument("--firmware", choices=FIRMWARE_KINDS, default="host",
+                       help="host: build/host/robot processes (default); lib: the firmware library in-process; qemu")
     serve.add_argument("--radio", choices=("tcp", "pty"), default="tcp",
                        help="the station's radio endpoint: a loopback TCP server or a pseudo-terminal")
     serve.add_argument("--seed", type=nonnegative_int, help="random seed (default: the scenario's)")

@@ -1,6 +1,12 @@
-"""The robots' firmware as processes: the host binary (``build/host/robot``) or QEMU running ``build/arm/robot.elf``.
+"""The robots' firmware: in-process (the firmware library, ``build/hil/libcsrobot.so``), or as processes, the host
+binary (``build/host/robot``) or QEMU running ``build/arm/robot.elf``.
 
-Each robot has a lockstep HIL link and either a radio byte stream or a CAN connection (docs/lockstep.md):
+- lib (the default of ``hil run``): one ``cs_lib_robot_t`` per robot in this process's memory (firmware/ports/lib),
+  the same firmware core and lockstep step the binaries run, stepped by the HIL's native engine with in-memory I/O;
+  what the host binary gets on its command line (id, key file, signing time base, boot nonce) it gets as options.
+
+As processes, each robot has a lockstep HIL link and either a radio byte stream or a CAN connection
+(docs/lockstep.md):
 
 - host: the HIL listens (Unix stream socket for the HIL link, loopback TCP for the radio, a Unix SOCK_SEQPACKET
   socket per robot for CAN) and passes the addresses on the command line; the firmware connects.
@@ -31,9 +37,11 @@ import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from hil import artifacts
+from hil import artifacts, native
 from station.constants import FIRMWARE_MAX_SPIN_US
+from station.link.keys import KeyFileError, load_key_file
 from station.validation import check_choice, check_number
 
 HOST_BINARY = artifacts.find(artifacts.HOST_FIRMWARE)
@@ -41,7 +49,8 @@ ARM_IMAGE = artifacts.find(artifacts.ARM_IMAGE)
 QEMU_COMMAND = ("qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none",
                 "-semihosting-config", "enable=on,target=native", "-icount", "shift=0,align=off,sleep=off")
 QEMU_LINKS = ("fifo", "uart")
-FIRMWARE_KINDS = ("host", "qemu")
+FIRMWARE_KINDS = ("lib", "host", "qemu")
+PROCESS_KINDS = ("host", "qemu")  # firmware kinds that run as processes (the real binaries and their links)
 LINK_KINDS = ("serial", "can")
 QEMU_CMDLINE_MAX = 1023  # CMDLINE_BYTES - 1 in firmware/ports/mps2/main.c: the kernel path, a space, the -append text
 CONNECT_TIMEOUT_S = 10.0
@@ -60,7 +69,7 @@ class FirmwareError(RuntimeError):
 
 @dataclass(frozen=True)
 class FirmwareOptions:
-    """How to start the robots: ``kind`` "host" or "qemu", ``link`` "serial" or "can", the signing key file;
+    """How to start the robots: ``kind`` "lib", "host" or "qemu", ``link`` "serial" or "can", the signing key file;
     ``qemu_links``: the QEMU image's HIL link and radio, "fifo" (semihosting on FIFOs) or "uart" (UART1, UART0)."""
 
     kind: str
@@ -460,14 +469,54 @@ class QemuFirmware(Firmware):
                             f"{CONNECT_TIMEOUT_S:g} s: {self.log_tail() or 'no output'}")
 
 
+class LibFirmware(Firmware):
+    """The robot's firmware in-process: a ``cs_lib_robot_t`` of the firmware library (firmware/ports/lib/robot_lib.h)
+    in memory this object owns (``handle``), initialised by ``start`` as a fresh boot with the host binary's options:
+    the id, the key from the key file, the transports of the link, the signing time base and the boot nonce
+    (``boot_nonce`` of the run's seed, or a random one). No process, no sockets: the native engine steps it."""
+
+    def __init__(self, robot_id: int, options: FirmwareOptions, boot: int = 0) -> None:
+        super().__init__(robot_id, options.workdir / f"robot{robot_id}.log", boot)
+        self.options = options
+        self._mem: Any = None
+        self._key: Any = None
+        self.handle = 0
+
+    def start(self) -> None:
+        o = self.options
+        try:
+            key = load_key_file(o.key_file)
+        except KeyFileError as exc:
+            raise FirmwareError(f"robot {self.robot_id}: {exc}") from None
+        nonce = boot_nonce(o.nonce_seed, self.robot_id, self.boot) if o.nonce_seed is not None else \
+            int.from_bytes(os.urandom(4), "little") or 1
+        lib = native.load()
+        self._mem = native.memory(lib.cs_lib_robot_sizeof())
+        self._key = (ctypes.c_uint8 * len(key)).from_buffer_copy(key)
+        opts = native.LibOptions(robot_id=self.robot_id, key=ctypes.cast(self._key, ctypes.POINTER(ctypes.c_uint8)),
+                                 use_radio=o.link == "serial", use_can=o.link == "can",
+                                 sign_base_10us=o.sign_base_10us or 0, boot_nonce=nonce)
+        self.handle = native.address(self._mem)
+        if lib.cs_lib_robot_init(self.handle, ctypes.byref(opts)) != 0:
+            raise FirmwareError(f"robot {self.robot_id}: the firmware library refused its options")
+        ctypes.memset(self._key, 0, len(key))  # the library keeps its own copy
+
+    def close(self) -> None:
+        """Forget the instance (its memory goes with this object); safe to call twice."""
+        self._mem = None
+        self.handle = 0
+        super().close()
+
+
 def start_firmware(options: FirmwareOptions, robot_ids: list[int], boot: int = 0) -> list[Firmware]:
     """Start one firmware per robot id (all connected on return), the robots' boot-th start in the run; on any
     failure every started one is ended."""
-    cls = HostFirmware if options.kind == "host" else QemuFirmware
+    classes: dict[str, type[Firmware]] = {"lib": LibFirmware, "host": HostFirmware, "qemu": QemuFirmware}
+    cls = classes[options.kind]
     started: list[Firmware] = []
     try:
         for rid in robot_ids:
-            fw = cls(rid, options, boot)
+            fw = cls(rid, options, boot)  # type: ignore[call-arg]
             started.append(fw)
             fw.start()
     except BaseException:
@@ -523,6 +572,7 @@ def write_all(fd: int, data: bytes, timeout_s: float) -> None:
     raise TimeoutError(f"could not write {len(view)} bytes within {timeout_s:g} s")
 
 
-__all__ = ["ARM_IMAGE", "DEFAULT_SPIN_US", "FIRMWARE_KINDS", "HOST_BINARY", "LINK_KINDS", "MAX_SPIN_US", "QEMU_LINKS",
-           "Firmware", "FirmwareError", "FirmwareOptions", "HostFirmware", "QemuFirmware", "boot_nonce",
+__all__ = ["ARM_IMAGE", "DEFAULT_SPIN_US", "FIRMWARE_KINDS", "HOST_BINARY", "LINK_KINDS", "MAX_SPIN_US",
+           "PROCESS_KINDS", "QEMU_LINKS", "Firmware", "FirmwareError", "FirmwareOptions", "HostFirmware",
+           "LibFirmware", "QemuFirmware", "boot_nonce",
            "check_spin_us", "free_loopback_ports", "read_available", "start_firmware", "stop_process", "write_all"]

@@ -83,6 +83,8 @@ class MavlinkFramer:
 class ServeSimulation(Simulation):
     """A Simulation paced to the wall clock whose station is outside the process (see the module docstring)."""
 
+    paced = True
+
     def __init__(self, scenario: Scenario, options: RunOptions, radio_kind: str, monitor: bool = False) -> None:
         super().__init__(scenario, options)
         self.radio_kind = radio_kind
@@ -221,6 +223,7 @@ def serve(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="hil-serve-") as tmp:
         out = Path(args.out) if args.out else Path(tmp) / "out"
         options = RunOptions(seed=scenario.seed if args.seed is None else args.seed, link=args.link, out_dir=out,
+                             firmware=getattr(args, "firmware", "host"),
                              duration_s=args.duration, workdir=Path(args.workdir) if args.workdir else None,
                              firmware_spin_us=0,  # a step every 10 ms of wall time: spinning would only burn CPU
                              key_file=args.key_file, fix_key_file=args.fix_key_file)

@@ -1,4 +1,4 @@
-"""A lockstep HIL run: the world, the sensors, the radio or CAN model, N real firmware processes and the station.
+"""A lockstep HIL run: the world, the sensors, the radio or CAN model, N robots' firmware and the station.
 
 The run owns simulated time. Every firmware tick (10 ms) at time t:
 
@@ -13,37 +13,48 @@ The run owns simulated time. Every firmware tick (10 ms) at time t:
 4. the duties are applied and the world is stepped 10 ms (sub-steps at the scenario's physics rate); the safety
    monitor checks every sub-step; the poses are recorded.
 
+All of it but the station runs in the HIL's native engine (hil.run.engine, hil/native/engine.c): the C twins of the
+world, the sensors, the radio and CAN models and the safety monitor, and every robot's step. The robots' firmware is
+the firmware library in-process (``firmware="lib"``, the default: the same firmware core and lockstep step as the
+binaries, one instance per robot), or the real host binaries or QEMU images as processes on their sockets and FIFOs.
+Python runs once per station cycle: the station's cycle itself (the real ``StationRuntime`` on its link code), the
+target fixes to it, and the records of the ticks between. A run with a fault schedule, a parameter read-back or a
+wall-clock pace (hil serve) is stepped one tick at a time with its Python hooks between the parts of each tick.
+
 Every wait is bounded (``step_timeout_s`` of wall time); a firmware that does not answer, exits or breaks the
 protocol ends the run with a FirmwareError naming the robot. Every process is ended by its PID on the way out.
-Same scenario, seed, link and firmware kind: the same report (wall times aside).
+Same scenario, seed and link: the same report (wall times aside) and the same bytes on every link, whichever firmware
+kind runs.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import gc
 import math
-import select
 import signal
 import tempfile
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
-from typing import Any, TextIO
+from typing import Any, NamedTuple, Protocol, TextIO
 
 import numpy as np
 
 from hil.faults.injector import FaultInjector
-from hil.links.canbus.model import CanBusModel
-from hil.links.lockstep import HIL_ERR_PROTOCOL, HIL_ERR_TIMEOUT, LockstepError, LockstepLinks
-from hil.links.radio import RadioChannel
+from hil.links.canbus.model_native import NativeCanBusModel
+from hil.links.radio_native import NativeRadioChannel
 from hil.links.station_link import CanStationLink, RadioStationLink
-from hil.model.sensors import Sensors, UwbFix
-from hil.model.world import TARGET_ID, SafetyMonitor, World
+from hil.model.sensors import UwbFix
+from hil.model.sensors_native import NativeSensors
+from hil.model.targets import TargetState
+from hil.model.world import TARGET_ID, Contact, RobotParams, Violation, World
 from hil.report.record import EventKind, LinkRecord, RunRecord, StationRow, Timeline
 from hil.report.summary import build_report
+from hil.run.engine import TIMING, Drained, Engine, EngineError
 from hil.run.firmware import (
     ARM_IMAGE,
     DEFAULT_SPIN_US,
@@ -54,10 +65,9 @@ from hil.run.firmware import (
     Firmware,
     FirmwareError,
     FirmwareOptions,
+    LibFirmware,
     check_spin_us,
-    read_available,
     start_firmware,
-    write_all,
 )
 from hil.run.scenario import Scenario
 from station.clock import SimClock
@@ -65,12 +75,11 @@ from station.constants import (
     CONTROL_PERIOD_S,
     CONTROL_PERIOD_US,
     CONTROL_RATE_HZ,
+    ERRORS,
     POSITIONING_COMPONENT_ID,
     POSITIONING_SYSTEM_ID,
     STATION_COMPONENT_ID,
     STATION_SYSTEM_ID,
-    STATUS_FAILSAFE,
-    STATUS_INSIDE_COLLISION_RADIUS,
 )
 from station.link.codec import Encoder, Verifier, dialect
 from station.link.keys import create_key_file, load_key_file
@@ -79,13 +88,16 @@ from station.validation import check_choice, check_number
 
 TICK_US = CONTROL_PERIOD_US
 TICK_S = CONTROL_PERIOD_S
-MAX_READS_PER_WAIT = 10_000
 NEW_STREAM_MAX_AGE_10US = 500_000  # the station refuses a signed stream first heard 5 s behind its clock
+_REASONS = {ERRORS["TIMEOUT"].code: "timed out", ERRORS["CLOSED"].code: "closed by the firmware",
+            ERRORS["IO"].code: "I/O error", ERRORS["PROTOCOL"].code: "answer for another time",
+            ERRORS["CAPACITY"].code: "more than the engine holds", ERRORS["ARGUMENT"].code: "bad argument"}
 
 
 @dataclass(frozen=True)
 class RunOptions:
-    """How to run a scenario: seed, link ("serial" or "can"), firmware ("host" or "qemu"), output directory;
+    """How to run a scenario: seed, link ("serial" or "can"), firmware ("lib": the firmware library in-process,
+    "host": the host binaries as processes, "qemu": the Cortex-M4 image in QEMU), output directory;
     ``qemu_links``: how QEMU firmware's HIL link and radio are carried, "fifo" (semihosting FIFOs) or "uart";
     ``firmware_spin_us``: how long host firmware polls for its next step before it sleeps (``--spin-us``): on a
     virtual machine, waking a process whose CPU went idle costs tens of microseconds, several times a step's
@@ -97,7 +109,7 @@ class RunOptions:
 
     seed: int
     link: str = "serial"
-    firmware: str = "host"
+    firmware: str = "lib"
     out_dir: Path = Path("out")
     step_timeout_s: float = 10.0
     duration_s: float | None = None
@@ -115,7 +127,7 @@ class RunOptions:
         check_choice("link", self.link, LINK_KINDS)
         check_choice("firmware", self.firmware, FIRMWARE_KINDS)
         if self.firmware == "qemu" and self.link == "can":
-            raise ValueError("--link can needs --firmware host: the mps2 board has no CAN controller")
+            raise ValueError("--link can needs --firmware lib or host: the mps2 board has no CAN controller")
         check_choice("qemu_links", self.qemu_links, QEMU_LINKS)
         check_number("step_timeout_s", self.step_timeout_s, positive=True)
         if self.duration_s is not None:
@@ -123,31 +135,100 @@ class RunOptions:
         check_spin_us(self.firmware_spin_us, "firmware_spin_us")
 
 
+class RobotOutput(NamedTuple):
+    """What a robot's firmware put out in its last CS_HIL_ACTUATORS: CS_ROBOT_STATUS flags and wheel duties in
+    [-1, 1]; down: its firmware is not running (fault schedule)."""
+
+    status_flags: int
+    duties: tuple[float, float]
+    down: bool
+
+
+class RunObserver(Protocol):
+    """Told of a run's progress, in the run's thread, at the station's rate: on_tick after each station cycle's
+    tick has begun (the robots have their step; the timeline ends with the world at that tick's time)."""
+
+    def on_start(self, sim: Simulation) -> None:
+        """Everything is started; no tick yet."""
+
+    def on_tick(self, sim: Simulation, k: int) -> None:
+        """Tick k has begun (a station tick, or every tick of a run stepped one tick at a time); the station has run
+        its cycle of t = k * TICK_US / 1e6 if one was due, and sim.robot_outputs() are those applied up to t."""
+
+    def on_station(self, sim: Simulation, status: RuntimeStatus) -> None:
+        """The in-process station ran a cycle."""
+
+    def on_end(self, sim: Simulation) -> None:
+        """The run ended (also after an error), before the firmware is ended; sim.sim_time_s is the end."""
+
+
 @dataclass
 class _Robot:
-    """The HIL's side of one robot: its firmware and running totals (its lockstep link is row ``index`` of the
-    Simulation's LockstepLinks)."""
+    """The HIL's side of one robot: its firmware (the engine's robot ``index`` is its lockstep state)."""
 
     index: int
     fw: Firmware
     name: str
-    radio_rx_total: int = 0   # bytes written to the robot's radio connection
-    radio_tx_total: int = 0   # bytes read from it
-    can_rx_total: int = 0
-    can_tx_total: int = 0
-    compass_rad: float = 0.0
-    gyro_radps: float = 0.0
-    duties: tuple[float, float] = (0.0, 0.0)
-    status: int = 0
-    failsafe_seen_clear: bool = False
-    emergency_ticks: int = 0
-    radio_pending: bytearray = field(default_factory=bytearray)
     down: bool = False        # its firmware was killed (fault schedule) and not restarted yet
+
+
+class EngineWorld:
+    """The run's world, read from the engine (the ``World`` API the run's users read: poses, wheel speeds, the
+    target, time, contacts so far); it is stepped by the engine only."""
+
+    def __init__(self, engine: Engine, layout: World) -> None:
+        self._engine = engine
+        self.n = layout.n
+        self.params: RobotParams = layout.params
+        self.obstacles = layout.obstacles
+        self.target = layout.target
+        self.contacts: list[Contact] = []
+
+    @property
+    def t_us(self) -> int:
+        return self._engine.t_us
+
+    @property
+    def t_s(self) -> float:
+        return self._engine.t_us / 1e6
+
+    def poses(self) -> np.ndarray:
+        return self._engine.poses()
+
+    def wheel_speeds_radps(self) -> np.ndarray:
+        return self._engine.wheel_speeds_radps()
+
+    def target_state(self) -> TargetState | None:
+        return self._engine.target_state(self.t_s)
+
+
+class EngineMonitor:
+    """The safety monitor's figures, kept by the engine (hil.model.world.SafetyMonitor's attributes)."""
+
+    def __init__(self, engine: Engine) -> None:
+        self._engine = engine
+        self.violations: list[Violation] = []
+
+    @property
+    def min_robot_distance_m(self) -> float:
+        return float(self._engine.monitor_min[0])
+
+    @property
+    def min_target_distance_m(self) -> float:
+        return float(self._engine.monitor_min[1])
+
+    @property
+    def min_obstacle_distance_m(self) -> float:
+        return float(self._engine.monitor_min[2])
 
 
 class Simulation:
     """One lockstep run of a scenario (see the module docstring). Use ``run()`` once; it closes everything and leaves
-    the run's ``record`` (hil.report.record.RunRecord). Implements the fault injector's RunControl."""
+    the run's ``record`` (hil.report.record.RunRecord). Implements the fault injector's RunControl. ``observers``
+    (RunObserver) are told of the run as it goes; ``paced``: the loop follows the wall clock (hil serve), one tick
+    at a time."""
+
+    paced = False
 
     def __init__(self, scenario: Scenario, options: RunOptions,
                  progress: Callable[[float, float], None] | None = None) -> None:
@@ -165,10 +246,15 @@ class Simulation:
         self._can_log: TextIO | None = None
         self._station_every = int(round(CONTROL_RATE_HZ / self.scenario.station.rate_hz))
         self.final_status: RuntimeStatus | None = None
+        self.runtime: StationRuntime | None = None  # the in-process station (None when it runs outside: hil serve)
         self.wall_breakdown_s: dict[str, float] = {}
+        self.radio: NativeRadioChannel | None = None
+        self.canbus: NativeCanBusModel | None = None
+        self.engine: Engine | None = None
         sc = self.scenario
         self.faults = FaultInjector(sc.faults, sc.read_params_s, options.link, sc.read_params_every_s) if (
             sc.faults or sc.read_params_s is not None) else None
+        self.observers: list[RunObserver] = []  # told of the start, each station tick, each station cycle, the end
 
     # -- life cycle -------------------------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -181,6 +267,8 @@ class Simulation:
             try:
                 self._setup(workdir)
                 self._on_ready()
+                for observer in self.observers:
+                    observer.on_start(self)
                 # The loop allocates many short-lived, acyclic objects: move what exists out of the collector's
                 # view and collect less often (restored afterwards).
                 gc.collect()
@@ -195,7 +283,11 @@ class Simulation:
                     gc.set_threshold(*thresholds)
                     gc.unfreeze()
             finally:
-                self._teardown()
+                try:
+                    for observer in self.observers:
+                        observer.on_end(self)
+                finally:
+                    self._teardown()
         self.record = self._run_record()
         return build_report(self.record)
 
@@ -216,17 +308,19 @@ class Simulation:
             for s, old in previous.items():
                 signal.signal(s, old)
 
-    def _run_record(self) -> RunRecord:
-        sc, opt, mon = self.scenario, self.options, self.monitor
+    def link_record(self) -> LinkRecord:
+        """The radio channel's or the CAN bus model's counters now (at the end: the report's)."""
         if self.radio is not None:
             rc = self.radio.counters
-            link = LinkRecord("serial", self.radio.utilization(), rc.packets_sent, rc.packets_lost, rc.bytes_sent,
+            return LinkRecord("serial", self.radio.utilization(), rc.packets_sent, rc.packets_lost, rc.bytes_sent,
                               rc.bytes_overflow, rc.bytes_corrupted, baud=self.radio.config.baud)
-        else:
-            assert self.canbus is not None
-            cc = self.canbus.counters
-            link = LinkRecord("can", self.canbus.utilization(), cc.frames_sent, 0, malformed=cc.malformed,
-                              bitrate=self.canbus.bitrate, data_bitrate=self.canbus.data_bitrate)
+        assert self.canbus is not None
+        cc = self.canbus.counters
+        return LinkRecord("can", self.canbus.utilization(), cc.frames_sent, 0, malformed=cc.malformed,
+                          bitrate=self.canbus.bitrate, data_bitrate=self.canbus.data_bitrate)
+
+    def _run_record(self) -> RunRecord:
+        sc, opt, mon = self.scenario, self.options, self.monitor
         shape = sc.mission.shape
         return RunRecord(
             scenario=sc.name, mission=sc.mission.name, mission_kind=sc.mission.kind,
@@ -236,20 +330,20 @@ class Simulation:
             sim_time_s=self.sim_time_s, wall_time_s=self.wall_time_s, wall_breakdown_s=dict(self.wall_breakdown_s),
             timeline=self.timeline, min_target_distance_m=mon.min_target_distance_m,
             min_robot_distance_m=mon.min_robot_distance_m, min_obstacle_distance_m=mon.min_obstacle_distance_m,
-            violations=tuple(mon.violations), contacts=tuple(self.world.contacts), link=link,
+            violations=tuple(mon.violations), contacts=tuple(self.world.contacts), link=self.link_record(),
             sensors=self.sensors.counters, final_status=self.final_status,
             faults=self.faults.summary(self.timeline) if self.faults is not None else None)
 
     def _setup(self, workdir: Path) -> None:
         sc, opt = self.scenario, self.options
-        self._lockstep = LockstepLinks()  # first: a missing native library stops the run before anything starts
+        n = len(sc.robots)
         seeds = np.random.SeedSequence(opt.seed).spawn(3)
-        self.world = World(np.array(sc.robots, dtype=float), target=sc.target.build(), obstacles=sc.obstacles,
-                           config=sc.world)
-        self.sensors = Sensors(sc.sensors, len(sc.robots), np.random.default_rng(seeds[0]))
-        self.monitor = SafetyMonitor()
-        self.monitor.update(self.world)
-        names = ["station"] + [f"robot{i + 1}" for i in range(len(sc.robots))]
+        # The world's layout and state at time 0 (the native core checks itself here, before anything starts).
+        layout = World(np.array(sc.robots, dtype=float), target=sc.target.build(), obstacles=sc.obstacles,
+                       config=sc.world)
+        self.sensors = NativeSensors(sc.sensors, n, np.random.default_rng(seeds[0]), layout.target is not None,
+                                     layout.params.encoder_counts_per_wheel_rev)
+        names = ["station"] + [f"robot{i + 1}" for i in range(n)]
         names += self.faults.extra_endpoints if self.faults is not None else []
         names += self._extra_endpoints()
         self.workdir = workdir
@@ -257,13 +351,16 @@ class Simulation:
         self.fix_key_path = self._key_file(opt.fix_key_file, workdir / "positioning.key")
         key, fix_key = load_key_file(self.key_path), load_key_file(self.fix_key_path)
         self.clock = SimClock()
-        self.radio: RadioChannel | None = None
-        self.canbus: CanBusModel | None = None
+        medium: NativeRadioChannel | NativeCanBusModel
         if opt.link == "serial":
-            self.radio = RadioChannel(sc.radio, names, np.random.default_rng(seeds[1]))
+            medium = self.radio = NativeRadioChannel(sc.radio, names, np.random.default_rng(seeds[1]))
         else:
             self._can_log = (self.options.out_dir / "can.log").open("w", encoding="ascii")
-            self.canbus = CanBusModel(names, sc.can.bitrate, sc.can.data_bitrate, log=self._can_log)
+            medium = self.canbus = NativeCanBusModel(names, sc.can.bitrate, sc.can.data_bitrate, log=self._can_log)
+        self.engine = Engine(layout, self.sensors, medium, [medium.index(name) for name in names[1:n + 1]], TICK_US,
+                             opt.step_timeout_s, output_ticks=max(1, self._station_every))
+        self.world = EngineWorld(self.engine, layout)
+        self.monitor = EngineMonitor(self.engine)
         self._fix_encoder = Encoder(POSITIONING_SYSTEM_ID, POSITIONING_COMPONENT_ID, key=fix_key)
         self._setup_station(key, fix_key)
         # Until the station opens their sessions the robots sign on the station's time base (docs/lockstep.md: one
@@ -274,14 +371,26 @@ class Simulation:
                                                   sign_base_10us=self.signing_time_10us(0.0),
                                                   qemu_links=opt.qemu_links, spin_us=opt.firmware_spin_us,
                                                   nonce_seed=self._nonce_seed())
-        self._boots = [0] * len(sc.robots)  # restarts per robot (each boot draws its own nonce)
-        firmware = start_firmware(fw_opts, list(range(1, len(sc.robots) + 1)))
+        self._boots = [0] * n  # restarts per robot (each boot draws its own nonce)
+        firmware = start_firmware(fw_opts, list(range(1, n + 1)))
         self._robots = [_Robot(i, fw, names[i + 1]) for i, fw in enumerate(firmware)]
         for robot in self._robots:
-            self._lockstep.attach(robot.index, robot.fw.hil_read_fd, robot.fw.hil_write_fd)
+            self._attach(robot)
         if self.faults is not None:
             other_key = np.random.default_rng(seeds[2]).bytes(32)  # the rogue's own key, never the installation's
-            self.faults.attach(self, len(sc.robots), key, other_key if other_key != key else bytes(32))
+            self.faults.attach(self, n, key, other_key if other_key != key else bytes(32))
+
+    def _attach(self, robot: _Robot) -> None:
+        """Wire robot's firmware into the engine (a new boot: fresh lockstep totals)."""
+        assert self.engine is not None
+        fw = robot.fw
+        if isinstance(fw, LibFirmware):
+            self.engine.attach_lib(robot.index, fw.handle)
+        elif self.options.link == "serial":
+            self.engine.attach_fds(robot.index, fw.hil_read_fd, fw.hil_write_fd, fw.radio_read_fd, fw.radio_write_fd)
+        else:
+            assert fw.can is not None
+            self.engine.attach_fds(robot.index, fw.hil_read_fd, fw.hil_write_fd, can_fd=fw.can.fileno())
 
     # -- the fault injector's RunControl ----------------------------------------------------------------------
     def set_radio_loss(self, prob: float | None) -> None:
@@ -315,7 +424,7 @@ class Simulation:
     def add_event(self, t_s: float, kind: EventKind, text: str, robot: int | None = None) -> None:
         self.timeline.add_event(t_s, kind, text, robot)
 
-    def medium(self) -> tuple[RadioChannel | None, CanBusModel | None]:
+    def medium(self) -> tuple[Any, Any]:
         return self.radio, self.canbus
 
     def _nonce_seed(self) -> int | None:
@@ -340,25 +449,31 @@ class Simulation:
         robots' until their sessions open, the positioning system's and the rogue's."""
         return SimClock(t_s).signing_timestamp_10us()
 
+    def robot_outputs(self) -> tuple[RobotOutput, ...]:
+        """Each robot's last output (RobotOutput), robot 1 first."""
+        assert self.engine is not None
+        rows = self.engine.robot_outputs.tolist()
+        return tuple(RobotOutput(int(status), (left, right), bool(down)) for left, right, status, down in rows)
+
     def kill_robot(self, index: int) -> int | None:
-        """Fault schedule: end robot ``index``'s firmware by its PID now (returned); its motors get no power until
-        restart_robot."""
+        """Fault schedule: end robot ``index``'s firmware now (by its PID for a process, returned); its motors get no
+        power until restart_robot."""
+        assert self.engine is not None
         robot = self._robots[index]
         pid = robot.fw.pid
-        self._lockstep.detach(index)  # before the socket closes: its descriptor number may be reused
+        self.engine.detach(index)  # before the sockets close: their descriptor numbers may be reused
         robot.fw.close()
         robot.down = True
-        robot.duties = (0.0, 0.0)
         return pid
 
     def restart_robot(self, index: int) -> int | None:
-        """Fault schedule: start a new firmware process for robot ``index`` and wire it in (fresh lockstep totals);
-        returns its PID."""
+        """Fault schedule: start the firmware of robot ``index`` anew (a new process, or the library's instance
+        initialised again) with a new boot nonce and wire it in (fresh lockstep totals); returns its PID."""
         old = self._robots[index]
         self._boots[index] += 1
         fw = start_firmware(self._fw_opts, [index + 1], boot=self._boots[index])[0]
-        self._robots[index] = _Robot(index, fw, old.name, emergency_ticks=old.emergency_ticks)
-        self._lockstep.attach(index, fw.hil_read_fd, fw.hil_write_fd)
+        self._robots[index] = _Robot(index, fw, old.name)
+        self._attach(self._robots[index])
         return fw.pid
 
     def _on_ready(self) -> None:
@@ -375,11 +490,11 @@ class Simulation:
         tlog = self.options.out_dir / "station.tlog"
         tlog.unlink(missing_ok=True)
         if self.radio is not None:
-            self.link: RadioStationLink | CanStationLink = RadioStationLink(self.radio, self.clock, encoder,
-                                                                            verifier, tlog=tlog)
+            self.link: RadioStationLink | CanStationLink = RadioStationLink(
+                self.radio, self.clock, encoder, verifier, tlog=tlog)  # type: ignore[arg-type]
         else:
             assert self.canbus is not None
-            self.link = CanStationLink(self.canbus, self.clock, encoder, verifier, tlog=tlog)
+            self.link = CanStationLink(self.canbus, self.clock, encoder, verifier, tlog=tlog)  # type: ignore[arg-type]
         self.runtime = StationRuntime(
             self.link, sc.mission, self.clock, robot_ids=tuple(range(1, len(sc.robots) + 1)),
             config=RuntimeConfig(rate_hz=sc.station.rate_hz, obstacle_rate_hz=sc.station.obstacle_rate_hz),
@@ -392,10 +507,13 @@ class Simulation:
             if self.faults is not None and not self.faults.station_running(t):
                 return
             self.clock.set(t)
+            assert self.runtime is not None
             status = self.runtime.cycle()
             self.final_status = status
             self.timeline.station.append(StationRow(t, status.phase, status.tracking_error_m))
             self._note_phase(t, status)
+            for observer in self.observers:
+                observer.on_station(self, status)
             if self.faults is not None:
                 self.faults.after_station(t, status)
 
@@ -424,24 +542,95 @@ class Simulation:
         """Called after each tick with the simulated time reached (a real-time subclass waits here)."""
 
     def _teardown(self) -> None:
-        for robot in self._robots:
-            self._lockstep.detach(robot.index)  # before the sockets close: their descriptor numbers may be reused
-            robot.fw.close()
-        link = getattr(self, "link", None)
-        if link is not None:
-            link.close()
-        if self._can_log is not None:
-            self._can_log.close()
-            self._can_log = None
+        """End every firmware (processes by their PID) and close every connection, even when closing one of them
+        fails (the first error is raised after all are closed); safe to call twice."""
+        with contextlib.ExitStack() as closing:  # callbacks run last-in first-out, each one whatever the others do
+            if self._can_log is not None:
+                closing.callback(self._can_log.close)
+                self._can_log = None
+                if self.canbus is not None:
+                    closing.callback(self.canbus.flush)
+            link = getattr(self, "link", None)
+            if link is not None:
+                closing.callback(link.close)
+            for robot in reversed(self._robots):
+                closing.callback(robot.fw.close)
+                if self.engine is not None and not robot.down:
+                    # Detached before its sockets close: their descriptor numbers may be reused.
+                    closing.callback(self.engine.detach, robot.index)
+                    robot.down = True
 
     # -- the loop ---------------------------------------------------------------------------------------------
     def _loop(self) -> None:
+        if self.faults is not None or self.paced:
+            self._loop_ticks()
+        else:
+            self._loop_cycles()
+        assert self.engine is not None
+        self.engine.finish()
+        self._take(self.engine.drain())
+        if self.progress is not None:
+            self.progress(self.sim_time_s, self.scenario.duration_s)
+
+    def _engine_call(self, call: Callable[[], None], t_us: int) -> None:
+        try:
+            call()
+        except EngineError as exc:
+            raise self._firmware_error(exc, t_us) from None
+
+    def _loop_cycles(self) -> None:
+        """The fast loop: C runs the ticks between two station cycles in one call; Python runs each cycle."""
+        engine = self.engine
+        assert engine is not None
+        ticks = int(round(self.scenario.duration_s / TICK_S))
+        every = max(1, self._station_every)
+        progress_every = max(1, ticks // 200)
+        clock = time.perf_counter
+        spent = {"station": 0.0, "bookkeeping": 0.0, "engine": 0.0}
+        k = 0
+        if ticks > 0:
+            c0 = clock()
+            self._engine_call(engine.begin_tick, 0)
+            c1 = clock()
+            self._take(engine.drain())
+            spent["engine"] += c1 - c0
+            spent["bookkeeping"] += clock() - c1
+        while k < ticks:
+            c0 = clock()
+            self._station_tick(k, k * TICK_US / 1e6)
+            for observer in self.observers:
+                observer.on_tick(self, k)
+            c1 = clock()
+            last = self.stop_signal is not None or k == ticks - 1
+            n = 1 if last else min(every, ticks - 1 - k)
+            if last:  # the tick in progress ends, then the run
+                self._engine_call(engine.collect, k * TICK_US)
+                self._engine_call(engine.step_world, k * TICK_US)
+            else:
+                self._engine_call(functools.partial(engine.advance, n), k * TICK_US)
+            c2 = clock()
+            before = k
+            k += n
+            self.sim_time_s = k * TICK_S
+            self._take(engine.drain())
+            if self.progress is not None and before // progress_every != k // progress_every:
+                self.progress(self.sim_time_s, self.scenario.duration_s)
+            spent["station"] += c1 - c0
+            spent["engine"] += c2 - c1
+            spent["bookkeeping"] += clock() - c2
+            if last:
+                break
+        self._set_breakdown(spent)
+
+    def _loop_ticks(self) -> None:
+        """One tick at a time, with the fault schedule's hooks and the pacing between the parts of each."""
+        engine = self.engine
+        assert engine is not None
         sc = self.scenario
         ticks = int(round(sc.duration_s / TICK_S))
         progress_every = max(1, ticks // 200)
-        timeout = self.options.step_timeout_s
         clock = time.perf_counter
-        spent = dict.fromkeys(("sensors", "send", "bookkeeping", "station", "firmware_wait", "world"), 0.0)
+        spent = {"station": 0.0, "bookkeeping": 0.0, "engine": 0.0}
         for k in range(ticks):
             if self.stop_signal is not None:
                 break  # a SIGINT or SIGTERM asked to end the run: it ends after a whole tick, reported as usual
@@ -450,44 +639,75 @@ class Simulation:
             c0 = clock()
             if self.faults is not None:
                 self.faults.before_tick(t)
-            frame = self.sensors.poll(self.world)
-            if self.faults is not None:
-                frame.uwb = self.faults.filter_uwb(frame.uwb, t)
+                self._block_fixes(t)
             c1 = clock()
-            self._send_steps(t_us, t, frame)
+            self._engine_call(engine.begin_tick, t_us)
             c2 = clock()
-            # While the firmware computes its tick: book-keeping of the last world step, then the station.
-            if k > 0:
-                self.monitor.update(self.world)
-                self._record()
-            self._inject_target_fixes(frame.uwb)
+            self._take(engine.drain())
+            if self.faults is not None:
+                for robot in self._robots:
+                    data = engine.delivered(robot.index) if not robot.down else b""
+                    if data:
+                        self.faults.delivered(robot.index, data, t)
             c3 = clock()
             self._station_tick(k, t)
+            for observer in self.observers:
+                observer.on_tick(self, k)
             c4 = clock()
-            self._collect_actuators(t_us, t, timeout)
+            self._engine_call(engine.collect, t_us)
             c5 = clock()
-            self.world.set_duties([r.duties for r in self._robots])
-            self.world.step(TICK_S)
+            self._take(engine.drain())
+            if self.faults is not None:
+                outputs = self.robot_outputs()
+                for robot in self._robots:
+                    if robot.down:
+                        continue
+                    out = outputs[robot.index]
+                    self.faults.actuated(robot.index, out.status_flags, out.duties, t)
+                    sent = engine.sent(robot.index)
+                    if sent:
+                        self.faults.sent(robot.index, sent, t)
             c6 = clock()
-            spent["sensors"] += c1 - c0
-            spent["send"] += c2 - c1
-            spent["bookkeeping"] += c3 - c2
+            self._engine_call(engine.step_world, t_us)
+            c7 = clock()
+            spent["bookkeeping"] += (c1 - c0) + (c3 - c2) + (c6 - c5)
+            spent["engine"] += (c2 - c1) + (c5 - c4) + (c7 - c6)
             spent["station"] += c4 - c3
-            spent["firmware_wait"] += c5 - c4
-            spent["world"] += c6 - c5
             self.sim_time_s = (k + 1) * TICK_S
             if self.progress is not None and k % progress_every == 0:
                 self.progress(t, sc.duration_s)
             self._after_tick(self.sim_time_s)
-        self.wall_breakdown_s = spent
-        self.monitor.update(self.world)
-        self._record()
-        if self.progress is not None:
-            self.progress(self.sim_time_s, sc.duration_s)
+        self._set_breakdown(spent)
+
+    def _set_breakdown(self, spent: dict[str, float]) -> None:
+        """Where the wall time went: the station's cycles, Python's book-keeping between the engine's calls, and
+        the engine's parts as it timed them (the rest of its calls: planning and ctypes, "engine_other")."""
+        assert self.engine is not None
+        parts = dict(zip(TIMING, self.engine.timing.tolist(), strict=True))
+        self.wall_breakdown_s = {"station": spent["station"], "bookkeeping": spent["bookkeeping"], **parts,
+                                 "engine_other": max(0.0, spent["engine"] - sum(parts.values()))}
+
+    def _block_fixes(self, t: float) -> None:
+        """The fault schedule's UWB and target-fix outages at t, into the engine."""
+        assert self.faults is not None and self.engine is not None
+        blocked = self.faults.blocked_fixes(t)
+        self.engine.block_fixes({tag for tag in blocked if isinstance(tag, int)}, TARGET_ID in blocked)
+
+    def _take(self, d: Drained) -> None:
+        """What the engine recorded, into the run's timeline, the world's contacts and the monitor's entries; the
+        target's fixes to the station."""
+        tl = self.timeline
+        tl.t_s += d.t_s
+        tl.robots += d.poses
+        tl.target += d.target
+        if d.fixes:
+            self._inject_target_fixes(d.fixes)
+        self.world.contacts += d.contacts
+        self.monitor.violations += d.violations
+        for t, index in d.failsafes:
+            tl.add_event(t, EventKind.ROBOT_FAILSAFE, f"robot {index + 1} entered failsafe", index + 1)
 
     def _inject_target_fixes(self, fixes: list[UwbFix]) -> None:
-        if not fixes:
-            return  # most ticks: UWB fixes come at 10 Hz
         d = dialect()
         for fix in fixes:
             self.timeline.uwb.append(fix)
@@ -498,172 +718,41 @@ class Simulation:
                 if self.faults is not None:
                     self.faults.fix_sent(packet, fix.t_s)
 
-    def _send_steps(self, t_us: int, t: float, frame: Any) -> None:
-        """Every robot's radio bytes or CAN frames due by t, then every robot's CS_HIL_SENSORS (no waiting for
-        answers). The deliveries all go first: a firmware blocks on its HIL link, so only the sensor messages wake
-        the firmware processes, one after the other at the end."""
-        robots = self._robots
-        enc: list[tuple[int, int] | None] = [None] * len(robots)
-        for r in frame.encoders:
-            enc[r.robot] = (r.left_counts, r.right_counts)
-        for g in frame.gyros:
-            robots[g.robot].gyro_radps = g.rate_radps
-        for c in frame.compasses:
-            robots[c.robot].compass_rad = c.heading_rad
-        uwb = {f.tag: f for f in frame.uwb if f.tag != TARGET_ID}
-        timeout = self.options.step_timeout_s
-        for robot in robots:
-            self._deliver_to_robot(robot, t, timeout)
-        samples = self._lockstep.samples
-        for robot in robots:
-            if robot.down:
-                continue
-            left, right = enc[robot.index]
-            fix = uwb.get(robot.index)
-            x, y, valid = (fix.x_m, fix.y_m, 1) if fix is not None else (0.0, 0.0, 0)
-            samples[robot.index] = (t_us, left, right, robot.gyro_radps, robot.compass_rad, x, y, valid,
-                                    robot.radio_rx_total, robot.can_rx_total)
+    def _firmware_error(self, exc: EngineError, t_us: int) -> Exception:
+        """The one-line FirmwareError of a failed engine call (a firmware process that exited raises its own)."""
+        f = exc.failure
+        t = t_us / 1e6
+        if not 0 <= f.robot < len(self._robots):
+            return RuntimeError(f"the HIL engine failed at t={t:.2f} s: {f.kind} ({_REASONS.get(f.code, f.code)})")
+        robot = self._robots[f.robot]
         try:
-            self._lockstep.send(timeout)
-        except LockstepError as exc:
-            robot = robots[exc.robot]
             robot.fw.check_alive()
-            raise FirmwareError(f"robot {robot.index + 1}: HIL link write failed at t={t:.2f} s "
-                                f"({exc.reason})") from None
-
-    def _deliver_to_robot(self, robot: _Robot, t: float, timeout: float) -> None:
-        """What the model delivered to the robot by t, written to its firmware (dropped while it is down)."""
-        if self.radio is not None:
-            data = self.radio.receive(robot.name, t)
-            if data and not robot.down:
-                try:
-                    write_all(robot.fw.radio_write_fd, data, timeout)
-                except OSError as exc:
-                    robot.fw.check_alive()
-                    raise FirmwareError(f"robot {robot.index + 1}: radio write failed at t={t:.2f} s: {exc}") from None
-                robot.radio_rx_total += len(data)
-                if self.faults is not None:
-                    self.faults.delivered(robot.index, data, t)
-        elif self.canbus is not None:
-            frames = self.canbus.receive(robot.name, t)
-            if robot.down:
-                return
-            assert robot.fw.can is not None
-            for raw in frames:
-                write_all(robot.fw.can.fileno(), raw, timeout)
-                robot.can_rx_total += 1
-            if self.faults is not None and frames:
-                self.faults.delivered(robot.index, frames, t)
-
-    def _collect_actuators(self, t_us: int, t: float, timeout: float) -> None:
-        try:
-            self._lockstep.collect(t_us, timeout)
-        except LockstepError as exc:
-            raise self._lockstep_failure(exc, t_us, t, timeout) from None
-        deadline = time.monotonic() + timeout
-        answers = self._lockstep.answers
-        for robot in self._robots:
-            if not robot.down:
-                self._take_outputs(robot, answers[robot.index].tolist(), t, deadline)
-
-    def _lockstep_failure(self, exc: LockstepError, t_us: int, t: float, timeout: float) -> FirmwareError:
-        """The FirmwareError for a failed wait for the answers (an exited firmware raises its own at once)."""
-        robot = self._robots[exc.robot]
-        robot.fw.check_alive()
-        n = robot.index + 1
-        if exc.code == HIL_ERR_TIMEOUT:
+        except FirmwareError as dead:
+            return dead
+        n = f.robot + 1
+        reason = _REASONS.get(f.code, f"error {f.code}")
+        timeout = self.options.step_timeout_s
+        if f.kind in ("radio_write", "can_write"):
+            what = "radio" if f.kind == "radio_write" else "CAN"
+            return FirmwareError(f"robot {n}: {what} write failed at t={t:.2f} s ({reason})")
+        if f.kind == "hil_send":
+            return FirmwareError(f"robot {n}: HIL link write failed at t={t:.2f} s ({reason})")
+        if f.kind == "collect" and f.code == ERRORS["TIMEOUT"].code:
             for other in self._robots:
                 if not other.down:
                     other.fw.check_alive()
             return FirmwareError(f"robot {n}: no CS_HIL_ACTUATORS for t={t:.2f} s within {timeout:g} s")
-        if exc.code == HIL_ERR_PROTOCOL:
-            answered = int(self._lockstep.answers[robot.index, 0])
-            return FirmwareError(f"robot {n}: CS_HIL_ACTUATORS for t={answered} us while waiting for t={t_us} us")
-        return FirmwareError(f"robot {n}: HIL link closed at t={t:.2f} s "
-                             f"({exc.reason}): {robot.fw.log_tail() or 'no output'}")
-
-    def _take_outputs(self, robot: _Robot, answer: list[float], t: float, deadline: float) -> None:
-        _, left_duty, right_duty, status_f, radio_total, can_total = answer
-        left = min(max(left_duty, -1.0), 1.0) if math.isfinite(left_duty) else 0.0
-        right = min(max(right_duty, -1.0), 1.0) if math.isfinite(right_duty) else 0.0
-        robot.duties = (left, right)
-        status = int(status_f)
-        self._note_status(robot, status, t)
-        sent: bytes | list[bytes] = b""
-        if self.radio is not None:
-            want = (int(radio_total) - robot.radio_tx_total) & 0xFFFFFFFF
-            sent = data = self._read_stream(robot, robot.fw.radio_read_fd, want, deadline, t)
-            robot.radio_tx_total = (robot.radio_tx_total + len(data)) & 0xFFFFFFFF
-            if data:
-                self.radio.push(robot.name, data, t)
-        elif self.canbus is not None:
-            want = (int(can_total) - robot.can_tx_total) & 0xFFFFFFFF
-            sent = self._read_frames(robot, want, deadline, t)
-            for raw in sent:
-                self.canbus.push(robot.name, raw, t)
-                robot.can_tx_total = (robot.can_tx_total + 1) & 0xFFFFFFFF
-        if self.faults is not None:
-            self.faults.actuated(robot.index, status, robot.duties, t)
-            if sent:
-                self.faults.sent(robot.index, sent, t)
-
-    def _read_stream(self, robot: _Robot, fd: int, want: int, deadline: float, t: float) -> bytes:
-        """The robot's next ``want`` radio bytes from fd (bytes read beyond them wait in radio_pending)."""
-        buf = robot.radio_pending
-        for _ in range(MAX_READS_PER_WAIT):
-            if len(buf) >= want:
-                break
-            try:
-                buf += read_available(fd)
-            except OSError:
-                robot.fw.check_alive()
-                raise FirmwareError(f"robot {robot.index + 1}: radio connection closed at t={t:.2f} s") from None
-            if len(buf) >= want:
-                break
-            remaining = deadline - time.monotonic()
-            if remaining <= 0 or not select.select([fd], [], [], remaining)[0]:
-                robot.fw.check_alive()
-                raise FirmwareError(f"robot {robot.index + 1}: {want - len(buf)} radio bytes of step t={t:.2f} s "
-                                    "missing (radio_tx_bytes_total ahead of the bytes sent)")
-        data = bytes(buf[:want])
-        del buf[:want]
-        return data
-
-    def _read_frames(self, robot: _Robot, want: int, deadline: float, t: float) -> list[bytes]:
-        sock = robot.fw.can
-        out: list[bytes] = []
-        for _ in range(MAX_READS_PER_WAIT):
-            if len(out) >= want:
-                break
-            try:
-                raw = sock.recv(128)  # type: ignore[union-attr]
-            except (BlockingIOError, InterruptedError):
-                remaining = deadline - time.monotonic()
-                if remaining <= 0 or not select.select([sock], [], [], remaining)[0]:
-                    robot.fw.check_alive()
-                    raise FirmwareError(f"robot {robot.index + 1}: {want - len(out)} CAN frames of step "
-                                        f"t={t:.2f} s missing") from None
-                continue
-            if not raw:
-                robot.fw.check_alive()
-                raise FirmwareError(f"robot {robot.index + 1}: CAN connection closed at t={t:.2f} s")
-            out.append(raw)
-        return out
-
-    def _note_status(self, robot: _Robot, status: int, t: float) -> None:
-        failsafe = bool(status & STATUS_FAILSAFE)
-        if not failsafe:
-            robot.failsafe_seen_clear = True
-        elif robot.failsafe_seen_clear and not robot.status & STATUS_FAILSAFE:
-            self.timeline.add_event(t, EventKind.ROBOT_FAILSAFE, f"robot {robot.index + 1} entered failsafe",
-                                    robot.index + 1)
-        if status & STATUS_INSIDE_COLLISION_RADIUS:
-            robot.emergency_ticks += 1
-        robot.status = status
-
-    def _record(self) -> None:
-        rec = self.timeline
-        rec.t_s.append(self.world.t_s)
-        rec.robots.append(self.world.poses())
-        ts = self.world.target_state()
-        rec.target.append((ts.x_m, ts.y_m) if ts is not None else (math.nan, math.nan))
+        if f.kind == "collect" and f.code == ERRORS["PROTOCOL"].code:
+            return FirmwareError(f"robot {n}: CS_HIL_ACTUATORS for t={f.detail} us while waiting for t={t_us} us")
+        if f.kind == "collect":
+            return FirmwareError(f"robot {n}: HIL link closed at t={t:.2f} s ({reason}): "
+                                 f"{robot.fw.log_tail() or 'no output'}")
+        if f.kind in ("radio_read", "can_read"):
+            what = ("radio", "radio bytes") if f.kind == "radio_read" else ("CAN", "CAN frames")
+            if f.code == ERRORS["CLOSED"].code:
+                return FirmwareError(f"robot {n}: {what[0]} connection closed at t={t:.2f} s")
+            ahead = " (radio_tx_bytes_total ahead of the bytes sent)" if f.kind == "radio_read" else ""
+            return FirmwareError(f"robot {n}: {f.detail} {what[1]} of step t={t:.2f} s missing{ahead}")
+        if f.kind == "lib_step":
+            return FirmwareError(f"robot {n}: its firmware step failed at t={t:.2f} s ({reason})")
+        return RuntimeError(f"the HIL engine failed at t={t:.2f} s for robot {n}: {f.kind} ({reason})")

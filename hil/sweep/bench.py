@@ -21,8 +21,8 @@ from hil.sweep.local import LocalExecutor, default_workers
 from hil.sweep.spec import SweepError, parse_sweep
 from station.validation import nonnegative_int, positive_float, positive_int
 
-# The fastest firmware mode there is (python -m hil run --firmware): host firmware processes today.
-FASTEST_FIRMWARE = "host"
+# The fastest firmware mode there is (python -m hil run --firmware): the firmware library in-process.
+FASTEST_FIRMWARE = "lib"
 
 
 def _workers(text: str) -> list[int]:

@@ -10,7 +10,7 @@ scenario loader; ``SweepError`` with one line "FILE: field: reason").
     seeding = "common"            # "common" (default): trial r of every point runs with the seed derived from
                                   # (seed, r): common random numbers, so differences between points are not drowned
                                   # in seed-to-seed noise; "independent": derived from (seed, r, the point's values)
-    firmware = "host"             # the firmware mode of every trial (as python -m hil run --firmware)
+    firmware = "lib"              # the firmware mode of every trial (as python -m hil run --firmware)
     link = "serial"               # serial | can
     spin_us = 0                   # host firmware's polling for its next step (RunOptions.firmware_spin_us)
     timeout_s = 600.0             # wall seconds a trial may take (default 120 + 2 x its simulated seconds)
@@ -372,7 +372,7 @@ def run_seed(sweep_seed: int, replicate: int, seeding: str, values: dict[str, An
 
 
 def _options(top: Table) -> tuple[str, str, int]:
-    firmware = top.text("firmware", default="host")
+    firmware = top.text("firmware", default="lib")
     link = top.text("link", default="serial")
     spin_us = top.whole("spin_us", 0, MAX_SPIN_US, "number of microseconds", default=DEFAULT_SPIN_US)
     try:

@@ -30,7 +30,7 @@ def test_the_example_sweeps_plan_their_points_and_trials() -> None:
     assert len(uwb.trials) == 6 * 20 and len({t.id for t in uwb.trials}) == len({t.key for t in uwb.trials}) == 120
     loss = load_sweep(SWEEPS / "radio_loss.toml")
     assert [p.values["radio.packet_loss_prob"] for p in loss.points] == [0.0, 0.1, 0.2, 0.3, 0.4, 0.5]
-    assert loss.durations_s == (300.0,) * 6 and loss.firmware == "host"
+    assert loss.durations_s == (300.0,) * 6 and loss.firmware == "lib"
     doc = trial_document(loss.document, loss.points[3].changes)
     assert parse_scenario(doc, str(loss.scenario_path), loss.scenario_path.parent).radio.packet_loss_prob == 0.3
 
@@ -139,8 +139,8 @@ def test_robot_counts_the_hil_cannot_run_yet_are_refused_in_one_line_naming_the_
     ({"seeds": 2.5}, "seeds: must be a whole number of seeds 1..100000, got 2.5"),
     ({"scenario": "no_such_scenario"}, "scenario: no_such_scenario: cannot read"),
     ({"colour": "red"}, "colour: unknown key"),
-    ({"firmware": "fpga"}, "firmware: must be one of host, qemu, got 'fpga'"),
-    ({"firmware": "qemu", "link": "can"}, "--link can needs --firmware host"),
+    ({"firmware": "fpga"}, "firmware: must be one of lib, host, qemu, got 'fpga'"),
+    ({"firmware": "qemu", "link": "can"}, "--link can needs --firmware lib or host"),
     ({"seeding": "random"}, "seeding: must be one of common, independent"),
     ({"timeout_s": 0}, "timeout_s: must be > 0"),
     ({"grid": {"target.speed_mps": 0.1}}, "grid.target.speed_mps: must be a non-empty array of values"),

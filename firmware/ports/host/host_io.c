@@ -1,5 +1,6 @@
 /// clusterspace host port: endpoints and bounded I/O (see host_io.h).
 #include "host_io.h"
+#include "canfd_stream.h"
 #include "spin_backoff.h"
 
 #include <errno.h>
@@ -25,8 +26,6 @@
 #include <unistd.h>
 
 #define MAVLINK_EPOCH_UNIX_S 1420070400ull
-#define CLASSIC_FRAME_BYTES 16
-#define CANFD_FRAME_BYTES 72
 
 static void set_err(host_err_t *err, const char *fmt, const char *a, const char *b) {
     (void)snprintf(err->text, sizeof err->text, fmt, a, b); /* a longer message is cut, still one line */
@@ -435,7 +434,7 @@ int host_read_frame(host_ep_t *ep, cs_canfd_frame_t *frame, int timeout_ms) {
     if (ready <= 0) {
         return ready < 0 ? CS_ERR_IO : 0;
     }
-    uint8_t raw[CANFD_FRAME_BYTES + 1];
+    uint8_t raw[CS_CANFD_LINUX_BYTES + 1u];
     ssize_t n = recv(ep->fd, raw, sizeof raw, 0);
     if (n < 0 && (errno == EINTR || errno == EAGAIN)) {
         return 0;
@@ -445,34 +444,15 @@ int host_read_frame(host_ep_t *ep, cs_canfd_frame_t *frame, int timeout_ms) {
         host_ep_drop(ep);
         return code;
     }
-    memset(frame, 0, sizeof(*frame));
-    frame->can_id = (uint32_t)raw[0] | (uint32_t)raw[1] << 8 | (uint32_t)raw[2] << 16 | (uint32_t)raw[3] << 24;
-    if (n == CANFD_FRAME_BYTES) {
-        frame->len = raw[4] > CS_CANFD_MAX_DATA ? (uint8_t)CS_CANFD_MAX_DATA : raw[4];
-        frame->flags = raw[5];
-        memcpy(frame->data, raw + 8, CS_CANFD_MAX_DATA);
-        return 1;
-    }
-    if (n == CLASSIC_FRAME_BYTES) {
-        frame->len = raw[4] > 8u ? 8u : raw[4];
-        memcpy(frame->data, raw + 8, 8u);
-        return 1;
-    }
-    return CS_ERR_PROTOCOL;
+    return cs_canfd_frame_from_linux(raw, (size_t)n, frame); /* 1, or CS_ERR_PROTOCOL for a wrong size */
 }
 
 int host_write_frame(host_ep_t *ep, const cs_canfd_frame_t *frame, int timeout_ms) {
     if (ep->out_fd < 0) {
         return CS_ERR_CLOSED;
     }
-    uint8_t raw[CANFD_FRAME_BYTES];
-    memset(raw, 0, sizeof raw);
-    for (size_t i = 0; i < 4u; i++) {
-        raw[i] = (uint8_t)(frame->can_id >> (8u * i));
-    }
-    raw[4] = frame->len;
-    raw[5] = frame->flags;
-    memcpy(raw + 8, frame->data, CS_CANFD_MAX_DATA);
+    uint8_t raw[CS_CANFD_LINUX_BYTES];
+    cs_canfd_frame_to_linux(frame, raw);
     const int ready = wait_fd(ep->out_fd, POLLOUT, timeout_ms);
     if (ready <= 0) {
         return ready < 0 ? CS_ERR_IO : CS_ERR_TIMEOUT;
