@@ -4,9 +4,10 @@
 At build time it generates what the packages load at run time, from the same sources ``make`` uses:
 - the MAVLink dialect (mavgen of protocol/clusterspace.xml, pymavlink is a build requirement) for station.link.dialect;
 - build/generated/c/cs_constants.h's twin, for the C below (protocol/tools/gen_constants.py);
-- the HIL's native core (hil/native/*.c with the firmware's mav_codec.c and spin_backoff.c) and the host firmware
-  (firmware/core/*.c with firmware/ports/host/*.c), compiled with the system's C compiler (gcc, else cc); without one
-  the build says so and the HIL names the missing file when it starts.
+- the firmware library (firmware/core/*.c with firmware/ports/lib/robot_lib.c: libcsrobot.so), the HIL's native
+  core beside it (hil/native/*.c, libhilnative.so, which links the library and finds it beside itself) and the host
+  firmware (firmware/core/*.c with firmware/ports/host/*.c), compiled with the system's C compiler (gcc, else cc);
+  without one the build says so and the HIL names the missing file when it starts.
 
 A wheel gets them inside its packages (station/_generated/, station/protocol/, hil/_generated/); an editable install
 writes them into build/pip/ of the checkout, beside make's build/ (which is looked at first, see hil/artifacts.py).
@@ -29,6 +30,7 @@ ROOT = Path(__file__).resolve().parent
 SKIP_ENV = "CLUSTERSPACE_SKIP_BUILD_STEP"
 C_FLAGS = ["-std=c99", "-O2", "-Wall", "-Ifirmware/core", "-Ifirmware/hal"]
 INCLUDED_XML = ("common.xml", "standard.xml", "minimal.xml")
+ROBOT_LIBRARY = "libcsrobot.so"  # the firmware library, beside the native core that links it
 
 
 def _log(text: str) -> None:
@@ -71,15 +73,18 @@ def _compile(gen: Path, library: Path, firmware: Path) -> None:
     include = [f"-I{gen / 'c'}"]
     library.parent.mkdir(parents=True, exist_ok=True)
     firmware.parent.mkdir(parents=True, exist_ok=True)
-    native = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "hil" / "native").glob("*.c"))
-    _run([cc, *C_FLAGS, *include, "-Ihil/native", "-fPIC", "-fvisibility=hidden", "-D_POSIX_C_SOURCE=200809L",
-          "-shared", *native, "firmware/core/mav_codec.c", "firmware/core/spin_backoff.c", "-lm", "-o", str(library)],
-         "compiling the HIL native core")
     core = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "firmware" / "core").glob("*.c"))
+    robot_library = library.parent / ROBOT_LIBRARY
+    _run([cc, *C_FLAGS, *include, "-Ifirmware/ports/lib", "-fPIC", "-shared", *core, "firmware/ports/lib/robot_lib.c",
+          "-lm", "-o", str(robot_library)], "compiling the firmware library")
+    native = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "hil" / "native").glob("*.c"))
+    _run([cc, *C_FLAGS, *include, "-Ifirmware/ports/lib", "-Ihil/native", "-fPIC", "-fvisibility=hidden",
+          "-D_POSIX_C_SOURCE=200809L", "-shared", *native, f"-L{library.parent}", "-lcsrobot", "-Wl,-rpath,$ORIGIN",
+          "-lm", "-o", str(library)], "compiling the HIL native core")
     _run([cc, *C_FLAGS, *include, "-Ifirmware/ports/host", "-D_XOPEN_SOURCE=700", "-D_DEFAULT_SOURCE",
           "firmware/ports/host/main.c", "firmware/ports/host/host_io.c", *core, "-lm", "-o", str(firmware)],
          "compiling the host firmware")
-    _log(f"built {library} and {firmware}")
+    _log(f"built {robot_library}, {library} and {firmware}")
 
 
 def build_artifacts(dialect: Path, library: Path, firmware: Path, protocol: Path | None) -> None:

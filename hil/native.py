@@ -155,6 +155,7 @@ _SIGNATURES: dict[str, tuple[object, list[object]]] = {
     "hil_engine_attach_fds": (_c_int, [_c_vp, _c_int, _c_int, _c_int, _c_int, _c_int, _c_int]),
     "hil_engine_attach_lib": (_c_int, [_c_vp, _c_int, _c_vp]),
     "hil_engine_detach": (_c_int, [_c_vp, _c_int]),
+    "hil_engine_attach_duties": (_c_int, [_c_vp, _c_int, _c_double, _c_double]),
     "hil_engine_block_fixes": (_c_int, [_c_vp, ctypes.c_uint64, _c_int]),
     "hil_engine_plan_target": (_c_int, [_c_vp, _c_int, _c_double_p, _c_double_p]),
     "hil_engine_target_planned": (_c_int, [_c_vp]),

@@ -60,7 +60,8 @@ def test_the_build_step_of_setup_py_makes_a_working_dialect_native_core_and_firm
     module.build_artifacts(out / "clusterspace.py", out / "libhilnative.so", out / "robot", out / "protocol")
     assert sorted(p.name for p in (out / "protocol").iterdir()) == ["clusterspace.xml", "constants.toml"]
     assert "class MAVLink_cs_target_fix_message" in (out / "clusterspace.py").read_text()
+    assert (out / "libcsrobot.so").is_file()  # the firmware library, found beside the native core that links it
     lib = native.load(out / "libhilnative.so")
-    assert lib.hil_native_abi_version() == native.ABI_VERSION
+    assert lib.hil_native_abi_version() == native.ABI_VERSION and lib.cs_lib_abi_version() == native.LIB_ABI_VERSION
     helped = subprocess.run([str(out / "robot"), "--help"], capture_output=True, text=True, timeout=30)
     assert helped.returncode == 0 and "--hil" in helped.stdout + helped.stderr

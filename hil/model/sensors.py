@@ -203,12 +203,19 @@ class _Schedule:
         """True (and advance past every sample due by ``t_us``) if one or more samples fell due by ``t_us``."""
         if self._next_us > t_us:
             return False
+        after = self._due_us(self.k + 1)
+        if after > t_us:  # the common case: one sample fell due, the next is later
+            self.k += 1
+            self._next_us = after
+            return True
         k = math.floor(t_us * self.rate_hz / 1_000_000) + 1  # the first sample after t_us, up to rounding:
         for _ in range(3):
             if self._due_us(k - 1) > t_us:
                 k -= 1
             elif self._due_us(k) <= t_us:
                 k += 1
+            else:
+                break  # found: the passes left would change nothing
         self.k = max(k, self.k + 1)
         self._next_us = self._due_us(self.k)
         return True

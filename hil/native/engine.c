@@ -22,6 +22,7 @@
 #define ROBOT_DOWN 0
 #define ROBOT_FD 1
 #define ROBOT_LIB 2
+#define ROBOT_SCRIPTED 3    /* no firmware: duties set by the caller (world-only runs, reference tests) */
 #define PHASE_IDLE 0
 #define PHASE_BEGUN 1
 #define PHASE_COLLECTED 2
@@ -488,6 +489,21 @@ int hil_engine_attach_lib(void *mem, int index, void *robot) {
     return CS_OK;
 }
 
+int hil_engine_attach_duties(void *mem, int index, double left_duty, double right_duty) {
+    engine_t *e = engine_of(mem);
+    if (e == NULL || index < 0 || index >= e->n || e->phase != PHASE_IDLE || !(left_duty >= -1.0 &&
+        left_duty <= 1.0) || !(right_duty >= -1.0 && right_duty <= 1.0)) {
+        return CS_ERR_ARGUMENT;
+    }
+    (void)hil_lockstep_detach(e->ls, index); /* a valid index */
+    reset_robot(e, index, ROBOT_SCRIPTED);
+    e->robot[index].duty[0] = left_duty;
+    e->robot[index].duty[1] = right_duty;
+    e->robot_outputs[4 * index] = left_duty;
+    e->robot_outputs[4 * index + 1] = right_duty;
+    return CS_OK;
+}
+
 int hil_engine_detach(void *mem, int index) {
     engine_t *e = engine_of(mem);
     if (e == NULL || index < 0 || index >= e->n || e->phase != PHASE_IDLE) {
@@ -672,8 +688,8 @@ static int deliver(engine_t *e, double t_s, int64_t deadline_ms) {
         if (got < 0) {
             return fail(e, i, HIL_FAIL_MEDIUM, got, 0);
         }
-        if (r->transport == ROBOT_DOWN || got == 0) {
-            continue;
+        if (r->transport == ROBOT_DOWN || r->transport == ROBOT_SCRIPTED || got == 0) {
+            continue; /* nobody listens: dropped */
         }
         r->rx_count = (size_t)got;
         if (serial) {
@@ -896,7 +912,7 @@ int hil_engine_collect(void *mem) {
     const double c1 = now_s();
     const int64_t deadline_ms = now_ms() + e->cfg.timeout_ms;
     for (int i = 0; i < e->n && status == CS_OK; i++) {
-        if (e->robot[i].transport != ROBOT_DOWN) {
+        if (e->robot[i].transport == ROBOT_FD || e->robot[i].transport == ROBOT_LIB) {
             status = take_outputs(e, i, t_s, deadline_ms);
         } else {
             e->robot[i].tx_count = 0u;

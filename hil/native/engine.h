@@ -8,7 +8,8 @@
 ///   hil/run/firmware.py opens them), stepped with the framing of lockstep.h, every wait bounded by timeout_ms;
 /// - in-process (firmware/ports/lib/robot_lib.h): a cs_lib_robot_t in the caller's memory, stepped with
 ///   cs_lib_robot_step on the same CS_HIL_SENSORS bytes (the same framing, sequence numbers and parser);
-/// - down (its firmware was killed): nothing delivered or stepped, its motors unpowered.
+/// - down (its firmware was killed): nothing delivered or stepped, its motors unpowered;
+/// - none (hil_engine_attach_duties): held duties, nothing delivered (world-only runs).
 /// Same inputs, same bytes on every link whichever it is.
 ///
 /// A tick is split where the run's Python acts: hil_engine_begin_tick (sensors, deliveries, the robots' steps sent
@@ -137,6 +138,10 @@ HIL_API int hil_engine_attach_fds(void *mem, int index, int hil_read_fd, int hil
 /// Robot index's firmware is the cs_lib_robot_t at robot (initialised by the caller, which owns it). Starts afresh
 /// as hil_engine_attach_fds. Returns CS_OK or CS_ERR_ARGUMENT.
 HIL_API int hil_engine_attach_lib(void *mem, int index, void *robot);
+
+/// Robot index has no firmware: its duties are held at left_duty, right_duty (in [-1, 1]) and nothing reaches it (a
+/// world-only run: benchmarks, reference tests). Returns CS_OK or CS_ERR_ARGUMENT.
+HIL_API int hil_engine_attach_duties(void *mem, int index, double left_duty, double right_duty);
 
 /// Robot index's firmware stopped (killed): nothing reaches it, it is not stepped, its duties are zero. Returns CS_OK
 /// or CS_ERR_ARGUMENT.

@@ -193,6 +193,10 @@ class Engine:
         """Robot ``index`` is the in-process cs_lib_robot_t at robot_handle (a new boot)."""
         native.check(self._lib.hil_engine_attach_lib(self.handle, index, robot_handle), f"attaching robot {index}")
 
+    def attach_duties(self, index: int, left: float, right: float) -> None:
+        """Robot ``index`` has no firmware: its duties are held (a world-only run)."""
+        native.check(self._lib.hil_engine_attach_duties(self.handle, index, left, right), f"robot index {index}")
+
     def detach(self, index: int) -> None:
         """Robot ``index``'s firmware stopped: nothing reaches it, its motors get no power."""
         native.check(self._lib.hil_engine_detach(self.handle, index), f"detaching robot index {index}")

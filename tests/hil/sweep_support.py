@@ -16,6 +16,7 @@ SMALL_SWEEP = """
 name = "small"
 scenario = "{scenario}"
 seeds = {seeds}
+{firmware}
 [set]
 duration_s = {duration}
 from_s = 3.0
@@ -24,10 +25,14 @@ from_s = 3.0
 """
 
 
-def write_small_sweep(path: Path, seeds: int = 2, duration_s: float = 8.0, extra: str = "") -> Path:
-    """A sweep of the faults' nominal escort (robots start in formation): 2 points x ``seeds`` trials."""
+def write_small_sweep(path: Path, seeds: int = 2, duration_s: float = 8.0, extra: str = "",
+                      firmware: str | None = None) -> Path:
+    """A sweep of the faults' nominal escort (robots start in formation): 2 points x ``seeds`` trials, on the
+    sweep's default firmware (the library in-process) or ``firmware``."""
     scenario = REPO / "hil" / "scenarios" / "faults" / "nominal.toml"
-    path.write_text(SMALL_SWEEP.format(scenario=scenario, seeds=seeds, duration=duration_s) + extra, encoding="utf-8")
+    line = f'firmware = "{firmware}"' if firmware is not None else ""
+    path.write_text(SMALL_SWEEP.format(scenario=scenario, seeds=seeds, duration=duration_s, firmware=line) + extra,
+                    encoding="utf-8")
     return path
 
 

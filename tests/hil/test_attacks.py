@@ -1,5 +1,7 @@
-"""Attacks on the positioning feed and on the radio's framing, in lockstep HIL with the real firmware binaries and
-the station runtime in the loop; each attacked run is compared with the same scenario without the attacker.
+"""Attacks on the positioning feed and on the radio's framing, in lockstep HIL with the robots' firmware and the
+station runtime in the loop; each attacked run is compared with the same scenario without the attacker. Which
+firmware: the library in-process (``lib``: the firmware core the attacks meet is the binaries',
+tests/hil/test_firmware_lib.py); the binaries' own links are attacked in tests/firmware/test_robot_attacks.py.
 
 - Fake target fixes (hil/scenarios/faults/fake_fixes.toml, hil.faults.spoofer): unsigned and wrongly signed fixes of a
   target walking away, and replays of genuine fixes, ten a second for 25 s, claiming the positioning system. On the
@@ -21,7 +23,6 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hil.run.firmware import HOST_BINARY
 from hil.run.scenario import SCENARIOS_DIR, Scenario, parse_scenario
 from hil.run.sim import RunOptions, Simulation
 from station.constants import STATION_SYSTEM_ID
@@ -45,15 +46,13 @@ def _scenario(name: str, **fault_changes: Any) -> Scenario:
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> Any:
-    if not HOST_BINARY.is_file():
-        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware` (make test does)")
     cache: dict[tuple[Any, ...], tuple[dict[str, Any], Simulation]] = {}
 
     def get(name: str, link: str = "serial", allow_unsigned: bool = False, **changes: Any):
         key = (name, link, allow_unsigned, tuple(sorted((k, str(v)) for k, v in changes.items())))
         if key not in cache:
             out = tmp_path_factory.mktemp(name)
-            sim = Simulation(_scenario(name, **changes), RunOptions(seed=SEED, link=link, out_dir=out,
+            sim = Simulation(_scenario(name, **changes), RunOptions(seed=SEED, link=link, firmware="lib", out_dir=out,
                                                                     allow_unsigned_fixes=allow_unsigned))
             cache[key] = (sim.run(), sim)
         return cache[key]

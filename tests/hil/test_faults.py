@@ -1,4 +1,8 @@
-"""Fault scenarios in lockstep HIL: real firmware binaries, the station runtime in the loop.
+"""Fault scenarios in lockstep HIL: the robots' firmware, the station runtime in the loop.
+
+Which firmware: the faults' effects run on the firmware library in-process (``lib``, the same firmware core as the
+binaries, tests/hil/test_firmware_lib.py); a robot's firmware restart on the host binaries, where killing a process
+by its PID and a new process connecting are the point.
 
 Every scenario is hil/scenarios/faults/*.toml (the escort mission from formation, faults from 10-15 s); each run
 happens once per module and its report.json "faults" block holds what the fault did, as measured. Pass criteria:
@@ -29,22 +33,24 @@ from hil.run.firmware import HOST_BINARY
 from hil.run.scenario import SCENARIOS_DIR, ScenarioError, load_scenario, parse_scenario
 from hil.run.sim import RunOptions, Simulation
 
-pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
+pytestmark = pytest.mark.slow  # whole fault scenarios: left out of make test-fast
 
 FAULTS_DIR = SCENARIOS_DIR / "faults"
 SEED = 4
+FIRMWARE = {"firmware_restart": "host"}  # every other scenario: "lib"
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> Any:
-    if not HOST_BINARY.is_file():
-        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware` (make test does)")
     cache: dict[str, tuple[dict[str, Any], Simulation]] = {}
 
     def get(name: str) -> tuple[dict[str, Any], Simulation]:
         if name not in cache:
+            firmware = FIRMWARE.get(name, "lib")
+            if firmware == "host" and not HOST_BINARY.is_file():
+                pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware` (make test does)")
             sim = Simulation(load_scenario(FAULTS_DIR / f"{name}.toml"),
-                             RunOptions(seed=SEED, out_dir=tmp_path_factory.mktemp(name)))
+                             RunOptions(seed=SEED, firmware=firmware, out_dir=tmp_path_factory.mktemp(name)))
             cache[name] = (sim.run(), sim)
         return cache[name]
 
@@ -206,13 +212,11 @@ def test_three_robots_answering_at_once_on_a_lossy_radio_and_the_station_asks_ag
     interleave (the receivers drop the broken bytes and resynchronise, so the packets around them survive) and the
     radio loses 5 % of its packets, PARAM_VALUEs among them; the station re-requests each missing index until every
     table is complete."""
-    if not HOST_BINARY.is_file():
-        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware` (make test does)")
     data = tomllib.loads((FAULTS_DIR / "nominal.toml").read_text())
     data.update(duration_s=12.0, from_s=2.0, checks={"read_params_s": 6.0, "read_params_every_s": 0.0},
                 radio={"packet_loss_prob": 0.05})
     scenario = parse_scenario(data, "all_at_once.toml", FAULTS_DIR)
-    report = Simulation(scenario, RunOptions(seed=SEED, out_dir=tmp_path)).run()
+    report = Simulation(scenario, RunOptions(seed=SEED, firmware="lib", out_dir=tmp_path)).run()
     faults = report["faults"]
     assert report["link"]["rejected_by_station"] > 0  # interleaved answers broke packets on the way
     assert sum(faults["params_retries"].values()) >= 1, faults["params_retries"]

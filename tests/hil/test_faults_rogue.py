@@ -1,4 +1,8 @@
-"""A rogue node on the radio and on CAN, in lockstep HIL with the real firmware binaries.
+"""A rogue node on the radio and on CAN, in lockstep HIL with the robots' firmware.
+
+Which firmware: the attacks run on the firmware library in-process (``lib``: the firmware core that meets the rogue
+is the binaries', tests/hil/test_firmware_lib.py); the key-leak check on the host binaries, whose own log files are
+among the places the key must not appear.
 
 hil/scenarios/faults/rogue.toml: from 5 s to 30 s the rogue (hil.faults.rogue) sends, once a second, forged velocity
 commands, PARAM_SETs (VT_V_MAX 0.01, WD_TIMEOUT 10) and disarm commands, unsigned and signed with its own key, as
@@ -25,7 +29,7 @@ from hil.run.firmware import HOST_BINARY
 from hil.run.scenario import SCENARIOS_DIR, Scenario, load_scenario, parse_scenario
 from hil.run.sim import RunOptions, Simulation
 
-pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
+pytestmark = pytest.mark.slow  # whole fault scenarios: left out of make test-fast
 
 ROGUE = SCENARIOS_DIR / "faults" / "rogue.toml"
 REPO = Path(__file__).resolve().parents[2]
@@ -49,8 +53,6 @@ def _clean_scenario() -> Scenario:
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> Any:
-    if not HOST_BINARY.is_file():
-        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware` (make test does)")
     cache: dict[tuple[str, str], tuple[dict[str, Any], Simulation]] = {}
     scenarios = {"rogue": lambda: load_scenario(ROGUE), "clean": _clean_scenario, "spoofing": _spoofing_scenario}
 
@@ -59,7 +61,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> Any:
         node id)."""
         if (link, variant) not in cache:
             tmp = tmp_path_factory.mktemp(f"{link}-{variant}")
-            sim = Simulation(scenarios[variant](), RunOptions(seed=SEED, link=link, out_dir=tmp))
+            sim = Simulation(scenarios[variant](), RunOptions(seed=SEED, link=link, firmware="lib", out_dir=tmp))
             cache[(link, variant)] = (sim.run(), sim)
         return cache[(link, variant)]
 
@@ -149,7 +151,7 @@ def test_signing_key_appears_in_no_output_log_report_or_repository_file(tmp_path
         pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware`")
     work, out = tmp_path / "work", tmp_path / "out"
     sc = load_scenario(ROGUE).with_duration(12.0, 5.0)
-    sim = Simulation(sc, RunOptions(seed=SEED, out_dir=out, workdir=work))
+    sim = Simulation(sc, RunOptions(seed=SEED, firmware="host", out_dir=out, workdir=work))
     report = sim.run()
     write_outputs(sim.record, report)
     print("\n".join(summary_lines(report, out)))

@@ -1,4 +1,9 @@
-"""The paper's missions end to end in lockstep HIL: real firmware binaries, the station runtime in the loop.
+"""The paper's missions end to end in lockstep HIL: the robots' firmware, the station runtime in the loop.
+
+Which firmware: the missions' behaviour runs on the firmware library in-process (``lib``: the same firmware core
+and lockstep step as the binaries; tests/hil/test_firmware_lib.py holds that it is the very run of the host
+binaries). The host binaries as processes where they are the point (the same seed whether they poll or sleep
+between steps), QEMU where the image is.
 
 Durations are shortened where the criterion allows (the transient `from_s` stays as in the scenario). Criteria:
 no collision and no robot inside any avoidance radius r in every scenario; escort, patrol and oriented
@@ -22,18 +27,18 @@ from hil.run.scenario import SCENARIOS_DIR, load_scenario, parse_scenario
 from hil.run.sim import RunOptions, Simulation
 from station.clock import SIM_SIGNING_EPOCH_UNIX_S
 
-pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
+pytestmark = pytest.mark.slow  # whole missions, QEMU: left out of make test-fast
 
 TRACKING_LIMIT_M = 0.05
 RUNS: dict[str, tuple[float | None, str, str]] = {
     # name: (simulated seconds, link, firmware)
-    "fig6_escort": (100.0, "serial", "host"),
-    "fig7_patrol": (100.0, "serial", "host"),
-    "oriented_escort": (120.0, "serial", "host"),
-    "fig3_obstacle": (60.0, "serial", "host"),
-    "fig4_obstacle_split": (60.0, "serial", "host"),
-    "fig8_escort_obstacle": (170.0, "serial", "host"),
-    "entrapment": (90.0, "serial", "host"),
+    "fig6_escort": (100.0, "serial", "lib"),
+    "fig7_patrol": (100.0, "serial", "lib"),
+    "oriented_escort": (120.0, "serial", "lib"),
+    "fig3_obstacle": (60.0, "serial", "lib"),
+    "fig4_obstacle_split": (60.0, "serial", "lib"),
+    "fig8_escort_obstacle": (170.0, "serial", "lib"),
+    "entrapment": (90.0, "serial", "lib"),
 }
 
 
@@ -44,7 +49,6 @@ def _need(path: Path, make_target: str) -> None:
 
 @pytest.fixture(scope="module")
 def reports(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, Any]]:
-    _need(HOST_BINARY, "firmware")
     cache: dict[str, dict[str, Any]] = {}
 
     def get(name: str) -> dict[str, Any]:
@@ -107,8 +111,7 @@ def test_entrapped_target_never_leaves_the_robots_triangle(reports) -> None:
 
 
 def test_escort_over_can_fd_tracks_and_writes_a_candump_log(tmp_path: Path) -> None:
-    _need(HOST_BINARY, "firmware")
-    sim = Simulation(load_scenario("fig6_escort"), RunOptions(seed=5, link="can", out_dir=tmp_path,
+    sim = Simulation(load_scenario("fig6_escort"), RunOptions(seed=5, link="can", firmware="lib", out_dir=tmp_path,
                                                               duration_s=60.0))
     report = sim.run()
     _assert_safe(report)
@@ -123,7 +126,7 @@ def test_same_seed_gives_the_same_report_except_wall_time(tmp_path: Path) -> Non
     sc = load_scenario("fig8_escort_obstacle")
 
     def run(seed: int, out: str, spin_us: int = 2000) -> dict[str, Any]:
-        report = Simulation(sc, RunOptions(seed=seed, out_dir=tmp_path / out, duration_s=12.0,
+        report = Simulation(sc, RunOptions(seed=seed, firmware="host", out_dir=tmp_path / out, duration_s=12.0,
                                            firmware_spin_us=spin_us)).run()
         for key in ("wall_time_s", "real_time_factor", "wall_breakdown_s"):
             report.pop(key)
@@ -212,11 +215,10 @@ def test_qemu_firmware_runs_lockstep_over_uart1_and_uart0_too(tmp_path: Path) ->
 
 
 def test_scenario_firmware_parameters_are_set_through_the_param_protocol(tmp_path: Path) -> None:
-    _need(HOST_BINARY, "firmware")
     data = tomllib.loads((SCENARIOS_DIR / "fig6_escort.toml").read_text())
     data["firmware"] = {"params": {"VT_V_MAX": 0.05}}  # the robots' speed limit, m/s
     sc = parse_scenario(data, "slow.toml", SCENARIOS_DIR)
-    sim = Simulation(sc, RunOptions(seed=2, out_dir=tmp_path, duration_s=8.0))
+    sim = Simulation(sc, RunOptions(seed=2, firmware="lib", out_dir=tmp_path, duration_s=8.0))
     report = sim.run()
     assert report["link"]["station_received"].get("PARAM_VALUE") == 3  # each robot answered its PARAM_SET
     assert max(report["robot_travel_m"]) < 0.05 * 8.0 + 0.05, report["robot_travel_m"]

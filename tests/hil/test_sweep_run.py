@@ -1,6 +1,7 @@
-"""Local sweeps end to end with the real firmware: every result file, a rerun that keeps the finished trials, one trial
-rerun alone (and as a plain hil run) with the same report, Ctrl-C ending every process, a timed-out and a crashed
-trial recorded as failed while the sweep goes on."""
+"""Local sweeps end to end with the robots' firmware (the sweeps' default, the library in-process; the host binaries
+where the worker and firmware processes' ends are the point): every result file, a rerun that keeps the finished
+trials, one trial rerun alone (and as a plain hil run) with the same report, Ctrl-C ending every process, a timed-out
+and a crashed trial recorded as failed while the sweep goes on."""
 
 from __future__ import annotations
 
@@ -130,7 +131,8 @@ def test_one_trial_reruns_alone_with_the_same_report_and_as_a_plain_hil_run(smal
 
 @pytest.mark.slow
 def test_ctrl_c_ends_every_worker_and_firmware_process_and_a_rerun_resumes(tmp_path: Path) -> None:
-    sweep = write_small_sweep(tmp_path / "long.toml", seeds=3, duration_s=40.0)
+    # Host firmware: its processes below the workers are what Ctrl-C must end.
+    sweep = write_small_sweep(tmp_path / "long.toml", seeds=3, duration_s=40.0, firmware="host")
     out = tmp_path / "out"
     with running_sweep([str(sweep), "--out", str(out), "--workers", "2"]) as proc:
         wait_for(lambda: len(result_lines(out)) >= 1, 120, "the first finished trial")
@@ -152,8 +154,9 @@ def test_ctrl_c_ends_every_worker_and_firmware_process_and_a_rerun_resumes(tmp_p
 @pytest.mark.slow
 def test_a_timed_out_trial_is_recorded_as_failed_and_the_sweep_goes_on(tmp_path: Path) -> None:
     sweep = tmp_path / "timeout.toml"
+    # Host firmware: the timed-out trial's firmware processes must end with it.
     sweep.write_text(f'scenario = "{REPO}/hil/scenarios/faults/nominal.toml"\nseeds = 1\ntimeout_s = 15.0\n'
-                     '[set]\nfrom_s = 3.0\n[grid]\nduration_s = [6.0, 3000.0, 7.0]\n')
+                     'firmware = "host"\n[set]\nfrom_s = 3.0\n[grid]\nduration_s = [6.0, 3000.0, 7.0]\n')
     out = tmp_path / "out"
     seen: dict[int, int] = {}
     with running_sweep([str(sweep), "--out", str(out), "--workers", "1", "--quiet"]) as proc:
@@ -176,7 +179,8 @@ def test_a_timed_out_trial_is_recorded_as_failed_and_the_sweep_goes_on(tmp_path:
 
 @pytest.mark.slow
 def test_a_worker_that_dies_fails_its_trial_and_a_new_worker_takes_the_next(tmp_path: Path) -> None:
-    sweep = write_small_sweep(tmp_path / "crash.toml", seeds=2, duration_s=60.0)
+    # Host firmware: a dead worker's firmware processes must end too.
+    sweep = write_small_sweep(tmp_path / "crash.toml", seeds=2, duration_s=60.0, firmware="host")
     out = tmp_path / "out"
     with running_sweep([str(sweep), "--out", str(out), "--workers", "1", "--quiet", "--no-plots"]) as proc:
         def worker_with_firmware() -> bool:

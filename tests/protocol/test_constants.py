@@ -15,7 +15,7 @@ import pytest
 from hil.links.lockstep import HIL_COMPONENT_ID, HIL_ERR_PROTOCOL, HIL_ERR_TIMEOUT, HIL_SYSTEM_ID
 from hil.links.lockstep import MAX_ROBOTS as LOCKSTEP_MAX_ROBOTS
 from hil.model.world import RobotParams
-from hil.run.firmware import HOST_BINARY, MAX_SPIN_US
+from hil.run.firmware import MAX_SPIN_US
 from hil.run.scenario import load_scenario
 from hil.run.sim import TICK_US, RunOptions, Simulation
 from station import constants as c
@@ -131,10 +131,10 @@ def _frames_by_message(can_log: Path) -> dict[tuple[int, str], set[int]]:
     return out
 
 
-@pytest.mark.skipif(not HOST_BINARY.is_file(), reason="needs build/host/robot (make firmware)")
 def test_firmware_and_station_send_each_message_at_its_priority_on_the_bus(tmp_path: Path) -> None:
     scenario = replace(load_scenario("fig6_escort"), firmware_params={"TELEM_HZ": 10.0})  # a PARAM_SET to answer
-    Simulation(scenario, RunOptions(seed=1, link="can", out_dir=tmp_path, duration_s=3.0)).run()
+    # The firmware library in-process: its core is the binaries' (tests/hil/test_firmware_lib.py).
+    Simulation(scenario, RunOptions(seed=1, link="can", firmware="lib", out_dir=tmp_path, duration_s=3.0)).run()
     seen = _frames_by_message(tmp_path / "can.log")
     robots = {name for node, name in seen if node in (1, 2, 3)}
     station = {name for node, name in seen if node == c.STATION_SYSTEM_ID}
