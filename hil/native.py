@@ -20,7 +20,7 @@ from hil import artifacts
 from station.constants import ERRORS
 
 LIBRARY_ENV = "CLUSTERSPACE_HIL_NATIVE"  # another build of the library (make test runs one under ASan and UBSan)
-ABI_VERSION = 4  # hil_native_abi_version() of the sources this module was written against
+ABI_VERSION = 5  # hil_native_abi_version() of the sources this module was written against
 LIB_ABI_VERSION = 1  # cs_lib_abi_version() of firmware/ports/lib/robot_lib.h
 
 _c_double_p = ctypes.POINTER(ctypes.c_double)

@@ -26,9 +26,10 @@ from station.command_pack import check_robot_ids
 from station.constants import MAX_COMMANDED_ROBOTS, POSITIONING_SYSTEM_ID, STATION_RATE_HZ
 from station.link import Link, LinkError, open_link
 from station.link.keys import KeyFileError, load_key_file
-from station.missions import MissionError, load_mission
+from station.missions import Mission, MissionError, load_mission
 from station.runtime import RuntimeConfig, RuntimeStatus, StationRuntime, station_unsigned_msgids
 from station.validation import positive_float
+from station.viz import station_cli as viz_options
 
 __all__ = ["main"]
 
@@ -101,6 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"exit with status 1 when no robot has reported within S seconds (default {ROBOT_TIMEOUT_S:g})")
     p.add_argument("--no-arm", action="store_true", help="do not send arm commands at start")
     p.add_argument("--quiet", action="store_true", help="no status line (operator messages only)")
+    viz_options.add_arguments(p)
     return p
 
 
@@ -202,10 +204,16 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     if args.allow_unsigned_fixes and not args.insecure_unsigned:
         display.message("WARNING: --allow-unsigned-fixes: unsigned target fixes are accepted; anyone who can inject "
                         "packets on this link can steer the cluster (within the tracker's speed bound)")
+    clock = WallClock()
+
+    def new_runtime(flown: Mission) -> StationRuntime:
+        return StationRuntime(link, flown, clock, robot_ids=robot_ids, config=config, log=display.message)
+
     try:
-        runtime = StationRuntime(link, mission, WallClock(), robot_ids=robot_ids, config=config,
-                                 log=display.message)
-    except ValueError as exc:
+        runtime = new_runtime(mission)
+        operator = viz_options.open_operator(args, runtime, mission_path=Path(args.mission), new_runtime=new_runtime,
+                                             tlog=tlog, log=display.message)
+    except ValueError as exc:  # bad robot ids, a port in use, a bad console token file
         link.close()
         raise UsageError(str(exc)) from None
     started = time.monotonic()
@@ -218,15 +226,18 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
 
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        status = runtime.run(args.duration, should_stop=lambda: bool(stop_requested or unheard), on_cycle=on_cycle)
+        loop = operator.run if operator is not None else runtime.run  # the operator: console commands, e-stop
+        status = loop(args.duration, should_stop=lambda: bool(stop_requested or unheard), on_cycle=on_cycle)
     except KeyboardInterrupt:  # a second Ctrl-C; run() has stopped the robots
-        status = runtime.status()
+        status = (operator.runtime if operator is not None else runtime).status()  # a new one after a re-arm
     except LinkError as exc:
         display.message(f"error: link failed: {exc}")
         return EXIT_LINK_FAILED
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+        if operator is not None:
+            operator.close()
         link.close()
     if unheard:
         display.message(f"error: {unheard[0]}")

@@ -9,7 +9,7 @@ so its callers catch that layer's mistakes and nothing else; ``ValidationError``
 - ``check_number``, ``check_choice``: one value (an API argument, a field with a rule of its own).
 - ``Table``: one table of a parsed TOML document (typed getters, dotted names, unknown keys refused).
 - ``positive_float``, ``nonnegative_float``, ``positive_int``, ``nonnegative_int``: ``argparse`` types; infinity and
-  NaN are never numbers on a command line.
+  NaN are never numbers on a command line. ``host_port``: an ``argparse`` type for a listening address HOST:PORT.
 """
 
 from __future__ import annotations
@@ -22,7 +22,8 @@ from dataclasses import dataclass, field, fields
 from typing import Any, NoReturn
 
 __all__ = ["NumberRule", "Table", "ValidationError", "check_choice", "check_number", "check_settings",
-           "nonnegative_float", "nonnegative_int", "number_problem", "positive_float", "positive_int", "setting"]
+           "host_port", "nonnegative_float", "nonnegative_int", "number_problem", "positive_float", "positive_int",
+           "setting"]
 
 
 class ValidationError(ValueError):
@@ -256,3 +257,17 @@ def positive_int(text: str) -> int:
 def nonnegative_int(text: str) -> int:
     """argparse type: a whole number >= 0 (written without a decimal point)."""
     return int(_cli_number(text, integer=True, minimum=0.0, positive=False))
+
+
+def host_port(text: str) -> tuple[str, int]:
+    """argparse type: a listening address HOST:PORT or [IPv6]:PORT as (host, port), port 0..65535 (0: any free
+    port). The host is not resolved here: the server that binds it says when it cannot."""
+    host, sep, port_text = text.rpartition(":")
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
+    if not sep or not host or ":" in host and not text.startswith("["):
+        raise argparse.ArgumentTypeError(f"must be HOST:PORT (an IPv6 address in brackets, [::1]:PORT), e.g. "
+                                         f"127.0.0.1:8080, got {text!r}")
+    if not port_text.isdigit() or not 0 <= int(port_text) <= 65535:
+        raise argparse.ArgumentTypeError(f"the port must be a whole number 0..65535, got {port_text!r} in {text!r}")
+    return host, int(port_text)

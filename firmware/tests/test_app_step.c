@@ -168,6 +168,10 @@ static void hil_sends_sensors(uint64_t time_us) {
     m.sim_time_us = time_us;
     m.radio_rx_bytes_total = radio_total;
     m.can_rx_frames_total = can_total;
+    if (fp.hil_offset == fp.hil_length) { /* all taken: the link's buffer starts over */
+        fp.hil_offset = 0u;
+        fp.hil_length = 0u;
+    }
     const int n = cs_mav_tx_pack(&hil_tx, MAVLINK_MSG_ID_CS_HIL_SENSORS, &m, sizeof m, 0u, fp.hil + fp.hil_length,
                                  sizeof fp.hil - fp.hil_length);
     TEST_ASSERT_TRUE(n > 0);
@@ -178,7 +182,7 @@ static void hil_sends_sensors(uint64_t time_us) {
 static mavlink_cs_hil_actuators_t decode_answer(void) {
     cs_mav_rx_t rx;
     cs_mav_parser_t parser;
-    const cs_mav_rx_cfg_t rc = {NULL, NULL, 0u, 0u};
+    const cs_mav_rx_cfg_t rc = {NULL, NULL, 0u, 0u, 0u, 0u};
     TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_rx_init(&rx, &rc));
     cs_mav_parser_reset(&parser);
     mavlink_message_t msg;
@@ -194,12 +198,12 @@ static void test_a_step_drains_radio_then_can_to_the_totals_ticks_and_answers_la
     t.station_time_us = 0u;
     tls_session_open(&t, &t.signer, 1u, TLS_NONCE, 1u); /* on the radio: arms the robot */
     radio_carries_packet();
-    mavlink_cs_velocity_cmd_t cmd;
-    tls_velocity(&cmd, 7u, 3u, 0.3f);
-    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd);
+    mavlink_cs_velocity_broadcast_t cmd;
+    tls_velocity(&cmd, 7u, 0x7u, 0.3f); /* robots 1..3 */
+    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, &cmd, sizeof cmd);
     can_carries_packet(); /* on CAN: taken only because the radio's opening came first */
     hil_sends_sensors(0u);
-    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd);
+    tls_pack(&t, &t.signer, MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, &cmd, sizeof cmd);
     const size_t next_step_bytes = t.packet_len;
     memcpy(fp.radio + fp.radio_length, t.packet, t.packet_len); /* already there, but the next step's */
     fp.radio_length += t.packet_len;
@@ -334,16 +338,19 @@ static void test_a_port_error_or_a_broken_contract_fails_the_step_naming_the_fun
     TEST_ASSERT_EQUAL_INT(CS_APP_IO_HIL_WRITE, app.lockstep.failed_io);
 }
 
-static void test_the_load_tick_end_reports_reaches_the_next_telemetry(void) {
+static void test_the_load_tick_end_reports_reaches_the_next_link_status(void) {
     fp.report_load = true;
     fp.load_dpct = 123u;
-    for (uint64_t k = 0u; k < 12u; k++) { /* telemetry at 10 Hz: every 10th step */
+    for (uint64_t k = 0u; k <= 110u; k++) { /* CS_LINK_STATUS with the 1 Hz heartbeat: every 100th step */
+        if (k == 90u) {
+            t.radio_len = 0u; /* keep the last steps' output only: the first status went before any load */
+        }
         hil_sends_sensors(k * STEP_US);
         TEST_ASSERT_EQUAL_INT(1, cs_app_step(&app, &port));
     }
     mavlink_message_t msg;
-    tls_last(&t, MAVLINK_MSG_ID_CS_ROBOT_STATE, &msg);
-    TEST_ASSERT_EQUAL_UINT16(123u, mavlink_msg_cs_robot_state_get_cpu_load(&msg));
+    tls_last(&t, MAVLINK_MSG_ID_CS_LINK_STATUS, &msg);
+    TEST_ASSERT_EQUAL_UINT16(123u, mavlink_msg_cs_link_status_get_cpu_load(&msg));
 }
 
 static void test_a_port_without_can_does_not_wait_for_the_can_total_and_null_is_refused(void) {
@@ -369,7 +376,7 @@ int main(void) {
     RUN_TEST(test_reads_that_never_bring_the_bytes_end_in_a_timeout_after_the_bound);
     RUN_TEST(test_a_malformed_can_datagram_counts_toward_the_total_and_the_step_goes_on);
     RUN_TEST(test_a_port_error_or_a_broken_contract_fails_the_step_naming_the_function);
-    RUN_TEST(test_the_load_tick_end_reports_reaches_the_next_telemetry);
+    RUN_TEST(test_the_load_tick_end_reports_reaches_the_next_link_status);
     RUN_TEST(test_a_port_without_can_does_not_wait_for_the_can_total_and_null_is_refused);
     return UNITY_END();
 }

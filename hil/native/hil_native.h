@@ -17,9 +17,10 @@
 #define HIL_API
 #endif
 
-/// 4: the lockstep engine and the C models (radio, CAN bus, sensors, evasive target); 3: the error codes are the
-/// firmware's CS_ERR_* (2 had codes of its own).
-#define HIL_NATIVE_ABI_VERSION 4
+/// 5: the lockstep engine and the C models (radio, CAN bus, sensors, evasive target); 4: a lockstep table holds
+/// CS_MAX_COMMANDED_ROBOTS (32) links, the rows hil_lockstep_send and _collect take (3 held 8); 3: the error codes
+/// are the firmware's CS_ERR_* (2 had codes of its own).
+#define HIL_NATIVE_ABI_VERSION 5
 /// The structs whose layout Python mirrors with ctypes (hil_native_struct_sizes, in this order): hil_radio_config_t,
 /// hil_canbus_config_t, hil_sensors_config_t, hil_engine_config_t, hil_engine_outputs_t, cs_lib_options_t.
 #define HIL_NATIVE_STRUCTS 6u

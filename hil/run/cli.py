@@ -1,14 +1,15 @@
 """Command line of the HIL harness.
 
     python -m hil run SCENARIO.toml --out DIR [--seed N] [--link serial|can] [--firmware lib|host|qemu]
-                      [--duration S] [--qemu-links fifo|uart]
+                      [--duration S] [--qemu-links fifo|uart] [--no-mcap] [--foxglove HOST:PORT]
     python -m hil serve SCENARIO.toml --link serial|can [--firmware host|lib|qemu] [--radio pty|tcp] [--duration S]
-                        [--key-file F] [--fix-key-file F] [--monitor]
+                        [--key-file F] [--fix-key-file F] [--monitor] [--foxglove HOST:PORT] [--console HOST:PORT]
     python -m hil sweep SWEEP.toml --out DIR [--workers N] [--ray ADDRESS|auto] [--only TRIAL_ID]   (hil.sweep.cli)
 
 ``run`` is a lockstep run on simulated time (as fast as it goes): DIR/report.json, DIR/trajectory.png,
-DIR/station.tlog (and DIR/can.log with --link can). ``serve`` runs the world and the robots' firmware in real time
-and prints the endpoint a separately started ``python -m station`` connects to. Errors: one line, exit status 2.
+DIR/station.tlog, DIR/run.mcap (and DIR/can.log with --link can). ``serve`` runs the world and the robots'
+firmware in real time and prints the endpoint a separately started ``python -m station`` connects to; with
+--foxglove and --console it serves the ground truth live. Errors: one line, exit status 2.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from typing import TextIO
 
 from hil.run.firmware import DEFAULT_SPIN_US, FIRMWARE_KINDS, FirmwareError
 from hil.run.scenario import ScenarioError, load_scenario
-from station.validation import nonnegative_int, positive_float
+from station.validation import host_port, nonnegative_int, positive_float
 
 # Commands of the rooms above this one, imported by name: each module's add_parser(subparsers) adds its command
 # with a ``handler`` default that runs it.
@@ -58,7 +59,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", help="scenario file (or a name in hil/scenarios/)")
     run.add_argument("--out", required=True, type=Path, help="output directory")
     run.add_argument("--seed", type=nonnegative_int, help="random seed (default: the scenario's)")
-    run.add_argument("--link", choices=("serial", "can"), default="serial", help="radio modem (serial) or CAN FD")
+    run.add_argument("--link", choices=("serial", "can"), default=None,
+                     help="radio modem (serial) or CAN FD (default: the scenario's link, serial unless it says)")
     run.add_argument("--firmware", choices=FIRMWARE_KINDS, default="lib",
                      help="lib: the firmware library in-process (default); host: build/host/robot processes; "
                           "qemu: QEMU running build/arm/robot.elf")
@@ -69,10 +71,13 @@ def _parser() -> argparse.ArgumentParser:
                      help="host firmware polls this long for each lockstep step before it sleeps (0: always sleeps; "
                           f"default {DEFAULT_SPIN_US}, faster on virtual machines, see README)")
     run.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    run.add_argument("--no-mcap", action="store_true", help="do not write DIR/run.mcap (Foxglove's log format)")
+    run.add_argument("--foxglove", metavar="HOST:PORT", type=host_port,
+                     help="also serve the run live to Foxglove (WebSocket), e.g. 127.0.0.1:8765")
     serve = sub.add_parser("serve", help="run the world and the firmware in real time for a separately started "
                                          "station (python -m station)")
     serve.add_argument("scenario", help="scenario file (or a name in hil/scenarios/)")
-    serve.add_argument("--link", choices=("serial", "can"), default="serial")
+    serve.add_argument("--link", choices=("serial", "can"), default=None, help="default: the scenario's link")
     serve.add_argument("--firmware", choices=FIRMWARE_KINDS, default="host",
                        help="host: build/host/robot processes (default); lib: the firmware library in-process; qemu")
     serve.add_argument("--radio", choices=("tcp", "pty"), default="tcp",
@@ -82,13 +87,17 @@ def _parser() -> argparse.ArgumentParser:
                                                                 "scenario's)")
     serve.add_argument("--workdir", type=Path, help="directory for the key file, mission file and sockets "
                                                     "(default: a new temporary one)")
-    serve.add_argument("--out", type=Path, help="write report.json and trajectory.png here at the end")
+    serve.add_argument("--out", type=Path, help="write report.json, trajectory.png and run.mcap here at the end")
     serve.add_argument("--key-file", type=Path, help="the link's signing key (mode 0600; default: a new one in the "
                                                      "work directory)")
     serve.add_argument("--fix-key-file", type=Path, help="the positioning system's signing key (mode 0600; "
                                                          "default: a new one in the work directory)")
     serve.add_argument("--monitor", action="store_true", help="a second, listening radio on the channel as a "
                                                               "loopback TCP server (for MAVProxy)")
+    serve.add_argument("--foxglove", metavar="HOST:PORT", type=host_port,
+                       help="serve the ground truth live to Foxglove (WebSocket), e.g. 127.0.0.1:8766")
+    serve.add_argument("--console", metavar="HOST:PORT", type=host_port,
+                       help="serve the ground truth to a browser (view only), e.g. 127.0.0.1:8081")
     for module in COMMAND_MODULES:
         importlib.import_module(module).add_parser(sub)
     return parser
@@ -99,12 +108,21 @@ def _run(args: argparse.Namespace) -> int:
     from hil.run.sim import RunOptions, Simulation
 
     scenario = load_scenario(args.scenario)
-    options = RunOptions(seed=scenario.seed if args.seed is None else args.seed, link=args.link,
+    options = RunOptions(seed=scenario.seed if args.seed is None else args.seed, link=args.link or scenario.link,
                          firmware=args.firmware, out_dir=args.out, duration_s=args.duration,
                          qemu_links=args.qemu_links, firmware_spin_us=args.spin_us)
     sim = Simulation(scenario, options, progress=None if args.quiet else Progress())
-    with sim.stop_on_signals():
-        report = sim.run()
+    viz = None
+    if not args.no_mcap or args.foxglove:
+        from hil.run.viz import attach  # foxglove loads only for a run that publishes
+
+        viz = attach(sim, mcap_path=None if args.no_mcap else args.out / "run.mcap", foxglove=args.foxglove)
+    try:
+        with sim.stop_on_signals():
+            report = sim.run()
+    finally:
+        if viz is not None:
+            viz.close()
     write_outputs(sim.record, report)
     if sim.stop_signal is not None:
         print(f"hil run: stopped by {sim.stop_signal} after {sim.sim_time_s:.2f} s of {sim.scenario.duration_s:g} s",

@@ -145,8 +145,10 @@ class RobotOutput(NamedTuple):
 
 
 class RunObserver(Protocol):
-    """Told of a run's progress, in the run's thread, at the station's rate: on_tick after each station cycle's
-    tick has begun (the robots have their step; the timeline ends with the world at that tick's time)."""
+    """Told of a run's progress, in the run's thread: on_tick after each station cycle's tick has begun (the robots
+    have their step; the timeline ends with the world at that tick's time), and on every tick when the run steps one
+    tick at a time (``Simulation.tick_by_tick``: a fault schedule or a paced run), where on_tick runs while firmware
+    processes compute their step, so work there overlaps theirs."""
 
     def on_start(self, sim: Simulation) -> None:
         """Everything is started; no tick yet."""
@@ -229,6 +231,7 @@ class Simulation:
     at a time."""
 
     paced = False
+    tick_by_tick = False  # set by run(): observers are told of every tick, not only of the station's
 
     def __init__(self, scenario: Scenario, options: RunOptions,
                  progress: Callable[[float, float], None] | None = None) -> None:
@@ -267,6 +270,7 @@ class Simulation:
             try:
                 self._setup(workdir)
                 self._on_ready()
+                self.tick_by_tick = self.faults is not None or self.paced
                 for observer in self.observers:
                     observer.on_start(self)
                 # The loop allocates many short-lived, acyclic objects: move what exists out of the collector's
@@ -321,10 +325,9 @@ class Simulation:
 
     def _run_record(self) -> RunRecord:
         sc, opt, mon = self.scenario, self.options, self.monitor
-        shape = sc.mission.shape
         return RunRecord(
             scenario=sc.name, mission=sc.mission.name, mission_kind=sc.mission.kind,
-            shape=(shape.p_m, shape.q_m, shape.beta_rad), from_s=sc.from_s, robot_count=len(sc.robots),
+            shape=sc.mission.formation.values, from_s=sc.from_s, robot_count=len(sc.robots),
             obstacles=sc.obstacles, target_radii_m=(sc.target.avoid_radius_m, sc.target.detect_radius_m),
             seed=opt.seed, link_kind=opt.link, firmware=opt.firmware, out_dir=opt.out_dir,
             sim_time_s=self.sim_time_s, wall_time_s=self.wall_time_s, wall_breakdown_s=dict(self.wall_breakdown_s),
@@ -332,7 +335,8 @@ class Simulation:
             min_robot_distance_m=mon.min_robot_distance_m, min_obstacle_distance_m=mon.min_obstacle_distance_m,
             violations=tuple(mon.violations), contacts=tuple(self.world.contacts), link=self.link_record(),
             sensors=self.sensors.counters, final_status=self.final_status,
-            faults=self.faults.summary(self.timeline) if self.faults is not None else None)
+            faults=self.faults.summary(self.timeline) if self.faults is not None else None,
+            signed_beta=sc.mission.signed_beta)
 
     def _setup(self, workdir: Path) -> None:
         sc, opt = self.scenario, self.options
@@ -562,7 +566,7 @@ class Simulation:
 
     # -- the loop ---------------------------------------------------------------------------------------------
     def _loop(self) -> None:
-        if self.faults is not None or self.paced:
+        if self.tick_by_tick:
             self._loop_ticks()
         else:
             self._loop_cycles()

@@ -4,7 +4,8 @@ has none of), the station's .tlog and the CAN log byte for byte. A fault scenari
 library initialises its instance again with the next boot's nonce). The host runs here are the references; the
 binaries themselves, their links and QEMU are tested in tests/firmware and by the test modules that pick them.
 
-SAME_RUN lists the scenarios; one line adds a scenario (a 10-robot escort, for one, once its scenario exists).
+SAME_RUN lists the scenarios (the paper's 3-robot missions, a fault, 10 robots on the radio, 12 on CAN FD); one line
+adds a scenario.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ SAME_RUN: list[tuple[str, str, float | None]] = [
     ("faults/firmware_restart", "serial", None),
     ("fig6_escort", "can", 30.0),
     ("entrapment", "serial", 30.0),
+    ("escort_10", "serial", 30.0),
+    ("escort_12_can", "can", 20.0),
 ]
 
 

@@ -16,6 +16,7 @@ from station.validation import (
     check_choice,
     check_number,
     check_settings,
+    host_port,
     nonnegative_float,
     nonnegative_int,
     number_problem,
@@ -126,3 +127,13 @@ def test_command_line_parsers_accept_their_ranges() -> None:
                         (nonnegative_float, "-0.1")):
         with pytest.raises(argparse.ArgumentTypeError):
             parse(text)
+
+
+def test_listening_addresses_are_host_and_port_or_one_line_errors() -> None:
+    assert host_port("127.0.0.1:8080") == ("127.0.0.1", 8080)
+    assert host_port("[::1]:0") == ("::1", 0)
+    assert host_port("localhost:65535") == ("localhost", 65535)
+    for bad, why in (("8080", "HOST:PORT"), (":80", "HOST:PORT"), ("::1:80", "in brackets"),
+                     ("127.0.0.1:http", "whole number"), ("127.0.0.1:70000", "0..65535"), ("h:-1", "0..65535")):
+        with pytest.raises(argparse.ArgumentTypeError, match=why):
+            host_port(bad)

@@ -62,7 +62,8 @@ typedef struct {
     "usage: robot --id N (--key-file FILE | --insecure-unsigned) [--radio EP] [--can EP] [--hil EP]\n" \
     "             [--timeout-s S] [--sign-base-10us T] [--spin-us N] [--boot-nonce N] [--help]\n" \
     "One clusterspace robot's firmware on the host.\n" \
-    "  --id N                robot id 1..%u (MAVLink system id, CAN node id, velocity element N-1)\n" \
+    "  --id N                robot id 1..%u (MAVLink system id, CAN node id, its slot in the velocity\n" \
+    "                        broadcast)\n" \
     "  --radio EP            tcp:HOST:PORT (connect), tcpin:HOST:PORT (listen), pty (prints the slave path),\n" \
     "                        stdio, none (default)\n" \
     "  --can EP              unix:PATH (the HIL's user-space CAN FD bus), socketcan:IFACE, none (default)\n" \

@@ -189,11 +189,10 @@ static uint64_t measure_app_steps(bench_app_t *b, const cs_hal_t *io, bool time_
         b->radio_length = 0u;
         b->radio_offset = 0u;
         if (i % 5u == 0u) {
-            mavlink_cs_velocity_cmd_t cmd = {.station_time_us = t_us, .xdot_mps = {0.3f, 0.0f, 0.0f, 0.0f},
-                                             .ydot_mps = {0.05f, 0.0f, 0.0f, 0.0f}, .seq = (uint16_t)i,
-                                             .robot_count = 3u};
-            n = cs_mav_tx_pack(&b->station, MAVLINK_MSG_ID_CS_VELOCITY_CMD, &cmd, sizeof cmd, 10u + i, b->radio,
-                               sizeof b->radio);
+            mavlink_cs_velocity_broadcast_t cmd = {.station_time_us = t_us, .robot_mask = 0x7u, .seq = (uint16_t)i,
+                                                   .velocity_mmps = {300, 50}}; /* robots 1..3; robot 1 (0.3, 0.05) */
+            n = cs_mav_tx_pack(&b->station, MAVLINK_MSG_ID_CS_VELOCITY_BROADCAST, &cmd, sizeof cmd, 10u + i,
+                               b->radio, sizeof b->radio);
             b->radio_length = n > 0 ? (size_t)n : 0u;
         }
         b->radio_total += (uint32_t)b->radio_length;

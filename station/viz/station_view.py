@@ -1,0 +1,242 @@
+"""The station's view on its channels: what StationRuntime knows after each cycle, published under ``/station``.
+
+    viz = VizSink(); viz.open_mcap(path)
+    view = StationView(viz, runtime, time_offset_s=0.0)   # simulated time: stamps = station time
+    status = runtime.cycle(); view.publish(status)
+
+The station's loop only hands each cycle's immutable status over; VizSink's worker builds and writes the messages
+(in its thread, or where a lockstep loop has time to spare). Per cycle only the status series is encoded (one small
+JSON document); the scene follows at SCENE_RATE_HZ, the robots' health and the link's counters at HEALTH_RATE_HZ,
+the trails and the obstacles at TRAIL_RATE_HZ (``make bench-viz`` measures the cost). A channel that no sink
+listens to (a Foxglove server without clients) costs nothing. The signing key never enters any of it: the view
+reads the runtime's status, mission and step result only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+from typing import Any
+
+import numpy as np
+from foxglove.messages import LogLevel
+
+from station.cluster import SingularConfigurationError
+from station.cluster_n import check_formation, inverse_values, regulated_names, split
+from station.constants import ROBOT, STATUS_FAILSAFE
+from station.cycle import StepResult
+from station.missions import Mission
+from station.runtime import RuntimeStatus, StationRuntime
+from station.viz.channels import (
+    HEALTH_RATE_HZ,
+    NUMBER,
+    SCENE_RATE_HZ,
+    TRAIL_RATE_HZ,
+    ViewChannels,
+    dumps,
+    status_flag_names,
+)
+from station.viz.scene import Disc, SceneFrame
+from station.viz.sinks import VizSink
+
+__all__ = ["StationView", "desired_positions", "obstacle_discs", "station_scene"]
+
+
+def desired_positions(desired_c: np.ndarray, robot_count: int) -> tuple[tuple[float, float], ...] | None:
+    """The robot positions of a desired cluster C (3N: xc, yc, thc, phi.., p2..pN, beta3..betaN), by the N-robot
+    inverse kinematics (station.cluster_n, as station.formation.positions places a formation); None when C is not
+    finite or its shape is singular."""
+    n = robot_count
+    c = np.asarray(desired_c, dtype=float).ravel().tolist()
+    if len(c) != 3 * n or not all(map(math.isfinite, c)):
+        return None
+    try:
+        terms = check_formation(*split(c, n))
+    except SingularConfigurationError:
+        return None
+    r = inverse_values(c, n, terms)
+    return tuple((r[k], r[k + 1]) for k in range(0, 3 * n, 3))
+
+
+def obstacle_discs(mission: Mission) -> tuple[Disc, ...]:
+    """The mission's obstacles with their collision (r) and influence (R) radii."""
+    return tuple(Disc(o.x_m, o.y_m, 0.0, o.collision_radius_m, o.influence_radius_m) for o in mission.obstacles)
+
+
+def station_scene(mission: Mission, step: StepResult | None, status: RuntimeStatus,
+                  obstacles: tuple[Disc, ...] | None = None) -> SceneFrame:
+    """The scene as the station knows it: telemetry poses, the target estimate with the mission's radii, the
+    mission's obstacles (``obstacles``: obstacle_discs(mission) made already), the measured cluster and the desired
+    formation of the last step (while it is flying)."""
+    ta = mission.target_avoidance
+    target = Disc(status.target_position[0], status.target_position[1], 0.0, ta.collision_radius_m,
+                  ta.influence_radius_m) if status.target_valid else None
+    obstacles = obstacle_discs(mission) if obstacles is None else obstacles
+    cluster = desired = None
+    if step is not None and status.phase in ("forming", "tracking"):
+        m = step.measured_c
+        if all(math.isfinite(v) for v in m[:3]):
+            cluster = (float(m[0]), float(m[1]), float(m[2]))
+        desired = desired_positions(step.desired_c, mission.robot_count)
+    alerts = tuple(not r.alive or bool(r.status_flags & STATUS_FAILSAFE) for r in status.robots)
+    return SceneFrame(t_s=status.t_s, robots=tuple(r.pose for r in status.robots), alerts=alerts, target=target,
+                      obstacles=obstacles, cluster=cluster, desired=desired, body_radius_m=ROBOT.body_radius_m)
+
+
+def _run_all(jobs: list[tuple[Any, ...]]) -> None:
+    for fn, *args in jobs:
+        fn(*args)
+
+
+def _status_schema(error_names: tuple[str, ...]) -> dict[str, Any]:
+    return {"t_s": NUMBER, "cycle": {"type": "integer"}, "phase": {"type": "string"},
+            "fault": {"type": ["string", "null"]}, "tracking_error_m": NUMBER,
+            "errors": {"type": "object", "properties": {k: NUMBER for k in error_names}}, "scale": NUMBER,
+            "target_valid": {"type": "boolean"}, "target_x_m": NUMBER, "target_y_m": NUMBER,
+            "source": {"type": "string"}}
+
+
+class StationView:
+    """Publishes a StationRuntime's cycles (see the module docstring). ``time_offset_s`` maps the runtime's clock
+    to log times (0 for simulated time; the Unix time of clock zero for the wall clock); ``source`` tells what
+    drives the cluster ("mission" or "pilot"), set by its owner."""
+
+    def __init__(self, sink: VizSink, runtime: StationRuntime, *, time_offset_s: float = 0.0,
+                 scene_rate_hz: float = SCENE_RATE_HZ, trail_rate_hz: float = TRAIL_RATE_HZ) -> None:
+        context = sink.context
+        self._worker = sink.worker
+        self.runtime = runtime
+        self.time_offset_s = time_offset_s
+        self.source = "mission"
+        self._count = len(runtime.robot_ids)
+        self.channels = ViewChannels(context, "/station", self._count)
+        self._error_names = regulated_names(runtime.mission.robot_count)
+        self.status_channel = self.channels.json_channel("status", _status_schema(self._error_names))
+        self.robots_channel = self.channels.json_channel("robots", {"t_s": NUMBER, "robots": {"type": "array"}})
+        self.link_channel = self.channels.json_channel("link", {"t_s": NUMBER, "counters": {"type": "object"}})
+        self._scene_period_s = 1.0 / scene_rate_hz
+        self._trail_period_s = 1.0 / trail_rate_hz
+        self._next_scene_s = -math.inf
+        self._next_trail_s = -math.inf
+        self._health_period_s = 1.0 / HEALTH_RATE_HZ
+        self._next_health_s = -math.inf
+        self._flags = status_flag_names()
+        self._last_event: tuple[float, str] | None = None
+        self._phase: str | None = None
+        self._prev_health: tuple[float, list[int], int, int] | None = None
+        self.published = 0
+        self._discs_of: Mission | None = None  # the mission whose obstacle_discs are in _discs
+        self._discs: tuple[Disc, ...] = ()
+
+    def rebind(self, runtime: StationRuntime) -> None:
+        """Follow another runtime of the same cluster (after an e-stop and a restart, or a mission switch)."""
+        self.runtime = runtime
+        self._last_event = None
+
+    def t_ns(self, t_s: float) -> int:
+        return int(round((t_s + self.time_offset_s) * 1e9))
+
+    def publish(self, status: RuntimeStatus) -> None:
+        """Publish one cycle's status (call after every cycle): decides what is due and hands the immutable status,
+        the last step and the mission to the sink's worker (see the module docstring) as small jobs: the series of
+        every cycle, then at their rates the scene, the cluster's transform, the trails, the obstacles, the health
+        (a lockstep loop runs one job a tick while the firmware computes: each must be short)."""
+        self.published += 1
+        t = status.t_s
+        jobs: list[tuple[Any, ...]] = [(self._publish_series, status, self.source)]
+        if t >= self._next_scene_s:
+            self._next_scene_s = t + self._scene_period_s - 1e-6  # a cycle's float rounding
+            t_ns = self.t_ns(t)
+            jobs += [(self._publish_scene, status, self.runtime.last_step, self.runtime.mission, t_ns),
+                     (self.channels.publish_transform, t_ns)]
+            if t >= self._next_trail_s:
+                self._next_trail_s = t + self._trail_period_s - 1e-6
+                jobs += [(self.channels.publish_trails, t_ns), (self._publish_obstacles, t_ns)]
+            if t >= self._next_health_s:
+                self._next_health_s = t + self._health_period_s - 1e-6
+                jobs.append((self._publish_health, status, t_ns))
+        if self._worker.threaded:
+            self._worker.submit(_run_all, jobs)  # one hand-over a cycle: each wakes the publishing thread
+        else:
+            for job in jobs:
+                self._worker.submit(*job)
+
+    def _publish_series(self, status: RuntimeStatus, source: str) -> None:
+        if self.status_channel.has_sinks():
+            self.status_channel.base.log(self._status_line(status, source), self.t_ns(status.t_s))
+        self._events(status)
+
+    def _publish_scene(self, status: RuntimeStatus, step: StepResult | None, mission: Mission, t_ns: int) -> None:
+        if mission is not self._discs_of:
+            self._discs_of, self._discs = mission, obstacle_discs(mission)
+        self.channels.publish_scene(station_scene(mission, step, status, self._discs), t_ns)
+
+    def _publish_obstacles(self, t_ns: int) -> None:
+        self.channels.publish_obstacles(self._discs, t_ns)
+
+    def _publish_health(self, status: RuntimeStatus, t_ns: int) -> None:
+        if self.robots_channel.has_sinks() or self.link_channel.has_sinks():
+            robots, link = self.health(status)
+            self.robots_channel.base.log(dumps({"t_s": status.t_s, "robots": robots}), t_ns)
+            self.link_channel.base.log(dumps({"t_s": status.t_s, **link}), t_ns)
+
+    def message(self, text: str, t_s: float, level: LogLevel = LogLevel.Info) -> None:
+        """An operator message of the station's owner (the console) on /station/log."""
+        self._worker.submit(self.channels.message, text, self.t_ns(t_s), level)
+
+    # -- parts ---------------------------------------------------------------------------------------------------
+    def _status_line(self, s: RuntimeStatus, source: str) -> bytes:
+        return dumps({
+            "t_s": s.t_s, "cycle": s.cycles, "phase": s.phase, "fault": s.fault, "tracking_error_m": s.tracking_error_m,
+            "errors": dict(zip(self._error_names, s.errors, strict=True)), "scale": s.scale,
+            "target_valid": s.target_valid, "target_x_m": s.target_position[0], "target_y_m": s.target_position[1],
+            "source": source})
+
+    def _events(self, status: RuntimeStatus) -> None:
+        if status.phase != self._phase:
+            if self._phase is not None:
+                self.channels.message(f"phase {self._phase} -> {status.phase}"
+                                      + (f" ({status.fault})" if status.fault else ""), self.t_ns(status.t_s))
+            self._phase = status.phase
+        events = status.events
+        if not events or events[-1] == self._last_event:
+            return
+        start = 0
+        if self._last_event is not None:
+            for k in range(len(events) - 1, -1, -1):
+                if events[k] == self._last_event:
+                    start = k + 1
+                    break
+        for t_s, text in events[start:]:
+            self.channels.message(text, self.t_ns(t_s), LogLevel.Warning if "stop" in text or "silent" in text
+                                  else LogLevel.Info)
+        self._last_event = events[-1]
+
+    def health(self, status: RuntimeStatus) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+        """Per-robot state and the station link's health (counters read generically from what the runtime
+        exposes), with rates over the interval since the last call."""
+        received = [r.states_received for r in status.robots]
+        prev = self._prev_health
+        dt = status.t_s - prev[0] if prev is not None else 0.0
+        robots = []
+        for k, r in enumerate(status.robots):
+            rate = (received[k] - prev[1][k]) / dt if prev is not None and dt > 0 else math.nan
+            entry: dict[str, Any] = {
+                "id": r.robot_id, "alive": r.alive, "age_s": r.age_s,
+                "x_m": r.pose[0] if r.pose else None, "y_m": r.pose[1] if r.pose else None,
+                "heading_rad": r.pose[2] if r.pose else None, "status_flags": r.status_flags,
+                "arm_state": r.arm_state, "states_received": r.states_received, "rate_hz": rate,
+                "invalid_states": r.invalid_states, "cmd_seq": r.cmd_seq, "reboots": r.reboots,
+                "rx_rejected": dict(r.rx_rejected), "drops": r.drops, "rejected": sum(r.drops.values()),
+            }
+            for bit, name in self._flags.items():
+                entry[name] = bool(r.status_flags & bit)
+            robots.append(entry)
+        counters = {f.name: getattr(status.link, f.name) for f in fields(status.link)}
+        rx, tx = status.link.rx_accepted, status.link.sent_packets
+        link = {"counters": counters, "rejected": status.link_rejected, "overruns": status.overruns,
+                "fixes_used": status.fixes_used, "fixes_rejected": dict(status.fixes_rejected),
+                "rx_rate_hz": (rx - prev[2]) / dt if prev is not None and dt > 0 else None,
+                "tx_rate_hz": (tx - prev[3]) / dt if prev is not None and dt > 0 else None}
+        self._prev_health = (status.t_s, received, rx, tx)
+        return robots, link
