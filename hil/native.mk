@@ -26,9 +26,11 @@ firmware: hil-native
 test-py: hil-native
 bench-hil-world: hil-native
 
-# The same sources under ASan and UBSan, loaded by the tests of the two Python classes that drive them
-# (tests/hil/test_lockstep.py, tests/hil/test_world.py): the sanitizer runtimes are preloaded into Python, which
-# is not instrumented itself (leak checks off: they would report the interpreter's own allocations).
+# The same sources and the firmware library under ASan and UBSan, loaded by the tests of the Python classes that
+# drive them (tests/hil/test_lockstep.py, tests/hil/test_world.py) and of the C models and the engine against their
+# Python references, with whole runs of library robots (tests/hil/test_native_models.py): the sanitizer runtimes are
+# preloaded into Python, which is not instrumented itself (leak checks off: they would report the interpreter's own
+# allocations).
 HIL_NATIVE_SAN_LIB := $(BUILD)/hil-san/libhilnative.so
 HIL_NATIVE_SAN_CFLAGS := $(FW_STD) $(FW_WARN) -O1 -g -fPIC -fvisibility=hidden $(FW_SAN) $(FW_INC) -I$(LIB_PORT) \
                          -Ihil/native -D_POSIX_C_SOURCE=200809L
@@ -46,5 +48,5 @@ test-hil-native-san: setup $(HIL_NATIVE_SAN_LIB) $(PROTO_PY_STAMP)
 	@LD_PRELOAD="$$($(FW_CC) -print-file-name=libasan.so):$$($(FW_CC) -print-file-name=libubsan.so)" \
 	  ASAN_OPTIONS=detect_leaks=0 UBSAN_OPTIONS=halt_on_error=1 CLUSTERSPACE_HIL_NATIVE=$(HIL_NATIVE_SAN_LIB) \
 	  $(PY) -m pytest -q -p no:cacheprovider --junitxml=$(RESULTS)/pytest-hil-native-san.xml \
-	  tests/hil/test_lockstep.py tests/hil/test_world.py
+	  tests/hil/test_lockstep.py tests/hil/test_world.py tests/hil/test_native_models.py
 TEST_C_TARGETS += test-hil-native-san

@@ -2,8 +2,9 @@
 radio channel (loss, byte damage, star topology, turnaround, small buffers), the CAN bus (arbitration ties, classic,
 remote and malformed datagrams, the candump log's bytes), the sensors (schedules, noise, latency, rescaled
 encoders), the evasive target, and the engine's world, target, contacts, safety monitor, records and UWB fixes
-against World, SafetyMonitor and Sensors stepped in Python. make test-hil-native-san runs these against the
-sanitizer build of the native core too."""
+against World, SafetyMonitor and Sensors stepped in Python (3 robots up to 32), and whole runs of the firmware
+library's robots stepped by the engine. make test-hil-native-san runs these against the sanitizer build of the native
+core and the firmware library too."""
 
 from __future__ import annotations
 
@@ -25,6 +26,8 @@ from hil.model.sensors_native import NativeSensors
 from hil.model.targets import EvasiveTarget, ScriptedTarget, Waypoint, WaypointTrajectory, line_trajectory
 from hil.model.world import ENCODER_COUNTS_PER_WHEEL_REV, Obstacle, SafetyMonitor, World
 from hil.run.engine import Engine
+from hil.run.scenario import SCENARIOS_DIR, load_scenario
+from hil.run.sim import RunOptions, Simulation
 
 NAMES = ["station", "robot1", "robot2", "robot3", "rogue"]
 
@@ -169,28 +172,39 @@ def test_the_c_evasive_target_takes_the_path_of_the_python_one() -> None:
         t = float(times[-1])
 
 
-def _world(target: str) -> World:
+def _ring(n: int) -> np.ndarray:
+    """n robots on a circle around the target's start, facing about its centre (they meet there)."""
+    angles = np.arange(n) * 2.0 * math.pi / n
+    return np.column_stack([2.0 * np.cos(angles), -3.0 + 2.0 * np.sin(angles), angles + math.pi + 0.1])
+
+
+def _world(target: str, robots: int = 3) -> World:
     targets = {
         "line": ScriptedTarget(line_trajectory((0.0, -3.0), math.pi / 2, 0.3, start_s=0.5, stop_s=20.0)),
         "waypoints": ScriptedTarget(WaypointTrajectory((0.5, 0.0), [Waypoint(0.5, -3.0, 0.4, 1.0),
                                                                    Waypoint(-1.0, -3.0, 0.2)], start_s=0.2)),
         "evasive": EvasiveTarget((0.0, -3.0), heading_rad=1.0, speed_mps=0.3, turn_rate_radps=1.0),
     }
-    return World(np.array([[-1.0, -2.4, 0.0], [-1.0, -3.6, 1.0], [1.0, -3.6, 2.0]]), target=targets[target],
-                 obstacles=[Obstacle(0.0, -1.5), Obstacle(1.0, -2.5, name="post")])
+    poses = np.array([[-1.0, -2.4, 0.0], [-1.0, -3.6, 1.0], [1.0, -3.6, 2.0]]) if robots == 3 else _ring(robots)
+    return World(poses, target=targets[target], obstacles=[Obstacle(0.0, -1.5), Obstacle(1.0, -2.5, name="post")])
 
 
-@pytest.mark.parametrize("target", ["line", "waypoints", "evasive"])
-def test_the_engine_steps_the_world_the_monitor_and_the_sensors_as_python_does(target: str) -> None:
-    """Robots without firmware on held duties, driving through obstacles, each other and the target."""
-    duties = [(0.35, 0.3), (0.3, 0.32), (-0.25, 0.3)]
-    py_world, c_layout = _world(target), _world(target)
+@pytest.mark.parametrize(("target", "robots"), [("line", 3), ("waypoints", 3), ("evasive", 3), ("evasive", 12),
+                                                ("line", 32)])
+def test_the_engine_steps_the_world_the_monitor_and_the_sensors_as_python_does(target: str, robots: int) -> None:
+    """Robots without firmware on held duties, driving through obstacles, each other and the target (3 robots as the
+    paper's, and clusters up to the most one velocity broadcast commands)."""
+    duties = [(0.35, 0.3), (0.3, 0.32), (-0.25, 0.3)] if robots == 3 else \
+        [(0.3 + 0.01 * (i % 5), 0.3 - 0.01 * (i % 3)) for i in range(robots)]
+    py_world, c_layout = _world(target, robots), _world(target, robots)
     monitor = SafetyMonitor()
     monitor.update(py_world)
-    sensors = Sensors(SensorConfig(), 3, np.random.default_rng(1))
-    radio = NativeRadioChannel(RadioConfig(), NAMES, np.random.default_rng(2))
-    engine = Engine(c_layout, NativeSensors(SensorConfig(), 3, np.random.default_rng(1), True,
-                                            ENCODER_COUNTS_PER_WHEEL_REV), radio, [1, 2, 3], 10_000, 5.0, 7)
+    sensors = Sensors(SensorConfig(), robots, np.random.default_rng(1))
+    names = ["station", *[f"robot{i + 1}" for i in range(robots)], "rogue"]
+    radio = NativeRadioChannel(RadioConfig(), names, np.random.default_rng(2))
+    engine = Engine(c_layout, NativeSensors(SensorConfig(), robots, np.random.default_rng(1), True,
+                                            ENCODER_COUNTS_PER_WHEEL_REV), radio, list(range(1, robots + 1)), 10_000,
+                    5.0, 7)
     for i, (left, right) in enumerate(duties):
         engine.attach_duties(i, left, right)
     py_world.set_duties(np.array(duties))
@@ -229,3 +243,22 @@ def test_the_engine_steps_the_world_the_monitor_and_the_sensors_as_python_does(t
     assert np.array_equal(engine.wheel_speeds_radps(), py_world.wheel_speeds_radps())
     ts, es = py_world.target_state(), engine.target_state(py_world.t_s)
     assert es is not None and ts is not None and (es.x_m, es.y_m) == (ts.x_m, ts.y_m)
+
+
+@pytest.mark.parametrize(("name", "link", "seconds"), [("fig6_escort", "serial", 6.0), ("escort_12_can", "can", 4.0),
+                                                       ("faults/firmware_restart", "serial", 22.0)],
+                         ids=["3-radio", "12-can", "restart"])
+def test_the_engine_runs_the_firmware_library_in_process(tmp_path: Path, name: str, link: str,
+                                                         seconds: float) -> None:
+    """Whole runs of library robots stepped by the engine (under the sanitizer build too: make
+    test-hil-native-san): the robots report over the signed link, move, and a killed robot's instance boots again."""
+    scenario = load_scenario(SCENARIOS_DIR / f"{name}.toml" if "/" in name else name)
+    report = Simulation(scenario, RunOptions(seed=4, link=link, firmware="lib", out_dir=tmp_path,
+                                             duration_s=seconds)).run()
+    n = len(scenario.robots)
+    assert report["firmware"] == "lib" and report["robot_count"] == n
+    assert report["link"]["rejected"] == 0 and report["link"]["station_received"]["CS_ROBOT_STATE"] > 2 * n
+    assert min(report["robot_travel_m"]) > 0.05
+    if "faults" in report:
+        (m,) = report["faults"]["measurements"]
+        assert m["rearmed_s"] is not None, m
