@@ -12,7 +12,7 @@ import time
 from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -168,7 +168,7 @@ class Link(ABC):
     def source_counters(self, system_id: int) -> RxCounters:
         """A copy of the drops counted for a source with a key of its own (Verifier source_keys); zeros otherwise."""
         counters = self._verifier.source_counters.get(system_id)
-        return RxCounters(**asdict(counters)) if counters is not None else RxCounters()
+        return replace(counters) if counters is not None else RxCounters()  # a shallow copy: the fields are ints
 
     def log_only(self, msg: Any) -> None:
         """Encode msg (signed as if sent) into the .tlog only, without sending it (the station's own diagnostics);
