@@ -293,6 +293,9 @@ static int advance(canbus_t *b, double t_s) {
                 sender = i;
             }
         }
+        if (sender < 0) {
+            break; /* cannot happen: the earliest head is queued by start */
+        }
         node_t *n = &b->node[sender];
         const queued_t *f = &n->queue[n->queue_start];
         const double duration = frame_time_s(b, f);

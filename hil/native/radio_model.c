@@ -275,6 +275,9 @@ static bool start_next(hil_radio_t *r, double t_s) {
             }
         }
     }
+    if (index < 0) {
+        return false; /* cannot happen: the earliest packet is queued by start */
+    }
     endpoint_t *e = &r->ep[index];
     const packet_t p = e->packets[e->packet_start];
     e->packet_start = (e->packet_start + 1u) % r->packet_cap;

@@ -270,7 +270,9 @@ class Simulation:
             try:
                 self._setup(workdir)
                 self._on_ready()
-                self.tick_by_tick = self.faults is not None or self.paced
+                # A fault schedule, a wall-clock pace or a subclass's per-tick hook: the run goes one tick at a time.
+                self.tick_by_tick = self.faults is not None or self.paced or \
+                    type(self)._after_tick is not Simulation._after_tick
                 for observer in self.observers:
                     observer.on_start(self)
                 # The loop allocates many short-lived, acyclic objects: move what exists out of the collector's
@@ -543,7 +545,8 @@ class Simulation:
         self._inject_fix(packet)
 
     def _after_tick(self, t_next: float) -> None:
-        """Called after each tick with the simulated time reached (a real-time subclass waits here)."""
+        """Called after each tick with the simulated time reached (a real-time subclass waits here); a subclass that
+        overrides it is run one tick at a time."""
 
     def _teardown(self) -> None:
         """End every firmware (processes by their PID) and close every connection, even when closing one of them

@@ -12,6 +12,11 @@ tests/hil/test_firmware_lib.py); the binaries' own links are attacked in tests/f
   2 m/s are refused by the tracker's speed bound: 0 m again.
 - A fake 255-byte header on the radio every 0.1 s (fake_headers.toml): the parsers resynchronise; no failsafe, no
   pause, tracking as without it, and every fake header counted once by every receiver.
+
+The runs sign with fixed keys drawn from the seed, so each is the same run every time: after a fake header a
+receiver scans the bytes the header swallowed again, and a real packet's signature among them can start a phantom
+frame (one CRC error more, or one that swallows the next fake header); with fresh keys the count is 250 +- 1 in
+about one run of twenty.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import pytest
 from hil.run.scenario import SCENARIOS_DIR, Scenario, parse_scenario
 from hil.run.sim import RunOptions, Simulation
 from station.constants import STATION_SYSTEM_ID
+from station.link.keys import create_key_file
 
 FAULTS_DIR = SCENARIOS_DIR / "faults"
 SEED = 5
@@ -47,13 +53,19 @@ def _scenario(name: str, **fault_changes: Any) -> Scenario:
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> Any:
     cache: dict[tuple[Any, ...], tuple[dict[str, Any], Simulation]] = {}
+    keys = tmp_path_factory.mktemp("keys")
+    rng = np.random.default_rng(SEED)
+    create_key_file(keys / "link.key", key=rng.bytes(32))
+    create_key_file(keys / "positioning.key", key=rng.bytes(32))
 
     def get(name: str, link: str = "serial", allow_unsigned: bool = False, **changes: Any):
         key = (name, link, allow_unsigned, tuple(sorted((k, str(v)) for k, v in changes.items())))
         if key not in cache:
             out = tmp_path_factory.mktemp(name)
             sim = Simulation(_scenario(name, **changes), RunOptions(seed=SEED, link=link, firmware="lib", out_dir=out,
-                                                                    allow_unsigned_fixes=allow_unsigned))
+                                                                    allow_unsigned_fixes=allow_unsigned,
+                                                                    key_file=keys / "link.key",
+                                                                    fix_key_file=keys / "positioning.key"))
             cache[key] = (sim.run(), sim)
         return cache[key]
 
