@@ -593,7 +593,7 @@ class Simulation:
         every = max(1, self._station_every)
         progress_every = max(1, ticks // 200)
         clock = time.perf_counter
-        spent = {"station": 0.0, "bookkeeping": 0.0, "engine": 0.0}
+        spent = {"station": 0.0, "observers": 0.0, "bookkeeping": 0.0, "engine": 0.0}
         k = 0
         if ticks > 0:
             c0 = clock()
@@ -605,6 +605,7 @@ class Simulation:
         while k < ticks:
             c0 = clock()
             self._station_tick(k, k * TICK_US / 1e6)
+            cs = clock()
             for observer in self.observers:
                 observer.on_tick(self, k)
             c1 = clock()
@@ -622,7 +623,8 @@ class Simulation:
             self._take(engine.drain())
             if self.progress is not None and before // progress_every != k // progress_every:
                 self.progress(self.sim_time_s, self.scenario.duration_s)
-            spent["station"] += c1 - c0
+            spent["station"] += cs - c0
+            spent["observers"] += c1 - cs
             spent["engine"] += c2 - c1
             spent["bookkeeping"] += clock() - c2
             if last:
@@ -637,7 +639,7 @@ class Simulation:
         ticks = int(round(sc.duration_s / TICK_S))
         progress_every = max(1, ticks // 200)
         clock = time.perf_counter
-        spent = {"station": 0.0, "bookkeeping": 0.0, "engine": 0.0}
+        spent = {"station": 0.0, "observers": 0.0, "bookkeeping": 0.0, "engine": 0.0}
         for k in range(ticks):
             if self.stop_signal is not None:
                 break  # a SIGINT or SIGTERM asked to end the run: it ends after a whole tick, reported as usual
@@ -658,6 +660,7 @@ class Simulation:
                         self.faults.delivered(robot.index, data, t)
             c3 = clock()
             self._station_tick(k, t)
+            cs = clock()
             for observer in self.observers:
                 observer.on_tick(self, k)
             c4 = clock()
@@ -679,7 +682,8 @@ class Simulation:
             c7 = clock()
             spent["bookkeeping"] += (c1 - c0) + (c3 - c2) + (c6 - c5)
             spent["engine"] += (c2 - c1) + (c5 - c4) + (c7 - c6)
-            spent["station"] += c4 - c3
+            spent["station"] += cs - c3
+            spent["observers"] += c4 - cs
             self.sim_time_s = (k + 1) * TICK_S
             if self.progress is not None and k % progress_every == 0:
                 self.progress(t, sc.duration_s)
@@ -687,11 +691,13 @@ class Simulation:
         self._set_breakdown(spent)
 
     def _set_breakdown(self, spent: dict[str, float]) -> None:
-        """Where the wall time went: the station's cycles, Python's book-keeping between the engine's calls, and
-        the engine's parts as it timed them (the rest of its calls: planning and ctypes, "engine_other")."""
+        """Where the wall time went: the station's cycles, the observers' on_tick (the live views and run.mcap),
+        Python's book-keeping between the engine's calls, and the engine's parts as it timed them (the rest of its
+        calls: planning and ctypes, "engine_other")."""
         assert self.engine is not None
         parts = dict(zip(TIMING, self.engine.timing.tolist(), strict=True))
-        self.wall_breakdown_s = {"station": spent["station"], "bookkeeping": spent["bookkeeping"], **parts,
+        self.wall_breakdown_s = {"station": spent["station"], "observers": spent["observers"],
+                                 "bookkeeping": spent["bookkeeping"], **parts,
                                  "engine_other": max(0.0, spent["engine"] - sum(parts.values()))}
 
     def _block_fixes(self, t: float) -> None:
