@@ -43,10 +43,12 @@ def _read_command(proc: subprocess.Popen[bytes]) -> list[str]:
     raise AssertionError(f"hil serve did not announce its endpoint: {seen.decode(errors='replace')}")
 
 
-@pytest.mark.parametrize(("link", "radio"), [("serial", "tcp"), ("serial", "pty"), ("can", "tcp")])
-def test_station_started_by_hand_connects_to_serve_and_flies_the_escort(tmp_path: Path, link: str,
-                                                                        radio: str) -> None:
-    if not HOST_BINARY.is_file():
+@pytest.mark.parametrize(("link", "radio", "firmware"), [("serial", "tcp", "host"), ("serial", "pty", "host"),
+                                                      ("can", "tcp", "host"), ("serial", "tcp", "lib")])
+def test_station_started_by_hand_connects_to_serve_and_flies_the_escort(tmp_path: Path, link: str, radio: str,
+                                                                        firmware: str) -> None:
+    """The host binaries by default, and the firmware library in the serving process (``--firmware lib``)."""
+    if firmware == "host" and not HOST_BINARY.is_file():
         pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware`")
     out = tmp_path / "out"
     keys: list[str] = []
@@ -57,7 +59,8 @@ def test_station_started_by_hand_connects_to_serve_and_flies_the_escort(tmp_path
         create_key_file(tmp_path / "fixes.key")
         keys = ["--key-file", str(tmp_path / "mine.key"), "--fix-key-file", str(tmp_path / "fixes.key")]
     serve = subprocess.Popen(
-        [sys.executable, "-m", "hil", "serve", "fig6_escort", "--link", link, "--radio", radio, "--duration", "9",
+        [sys.executable, "-m", "hil", "serve", "fig6_escort", "--link", link, "--radio", radio, "--firmware", firmware,
+         "--duration", "9",
          "--workdir", str(tmp_path / "work"), "--out", str(out), *keys],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, bufsize=0)
     station = None
@@ -81,7 +84,7 @@ def test_station_started_by_hand_connects_to_serve_and_flies_the_escort(tmp_path
     assert "robots stopped (end of run)" in said and "did not report disarmed" not in said, said
     assert serve.returncode == 0, serve_out
     report = json.loads((out / "report.json").read_text())
-    assert report["collisions"] == 0 and report["link"]["kind"] == link
+    assert report["collisions"] == 0 and report["link"]["kind"] == link and report["firmware"] == firmware
     assert report["link"]["rejected"] == 0
     # The station's commands reached the robots: they drove toward their places around the target.
     assert max(report["robot_travel_m"]) > 0.5, report["robot_travel_m"]
