@@ -1,6 +1,7 @@
 # Monte Carlo sweeps (hil/sweep): their throughput benchmark and the example sweeps the README shows.
-# The firmware mode the benchmark uses: the fastest there is (host firmware processes; python -m hil run --firmware).
-SWEEP_BENCH_FIRMWARE ?= host
+# The firmware mode the benchmark uses: the fastest there is (the firmware library in-process; python -m hil run
+# --firmware).
+SWEEP_BENCH_FIRMWARE ?= lib
 SWEEP_EXAMPLES := uwb_noise radio_loss
 
 .PHONY: bench-sweep sweep-examples
