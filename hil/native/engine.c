@@ -506,7 +506,8 @@ int hil_engine_attach_duties(void *mem, int index, double left_duty, double righ
 
 int hil_engine_detach(void *mem, int index) {
     engine_t *e = engine_of(mem);
-    if (e == NULL || index < 0 || index >= e->n || e->phase != PHASE_IDLE) {
+    /* Mid-tick only after a failed call: the run is ending, and its firmware's descriptors are about to close. */
+    if (e == NULL || index < 0 || index >= e->n || (e->phase != PHASE_IDLE && e->err_code == CS_OK)) {
         return CS_ERR_ARGUMENT;
     }
     (void)hil_lockstep_detach(e->ls, index); /* a valid index */

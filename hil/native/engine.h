@@ -143,8 +143,9 @@ HIL_API int hil_engine_attach_lib(void *mem, int index, void *robot);
 /// world-only run: benchmarks, reference tests). Returns CS_OK or CS_ERR_ARGUMENT.
 HIL_API int hil_engine_attach_duties(void *mem, int index, double left_duty, double right_duty);
 
-/// Robot index's firmware stopped (killed): nothing reaches it, it is not stepped, its duties are zero. Returns CS_OK
-/// or CS_ERR_ARGUMENT.
+/// Robot index's firmware stopped (killed): nothing reaches it, it is not stepped, its duties are zero. Between ticks,
+/// or in any phase once a call has failed (the run ends: its descriptors may be closed). Returns CS_OK or
+/// CS_ERR_ARGUMENT.
 HIL_API int hil_engine_detach(void *mem, int index);
 
 /// Blocks UWB fixes of the next ticks: bit i of robot_mask for robot i, target for the target (a fault schedule's

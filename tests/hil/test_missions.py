@@ -14,7 +14,9 @@ entrapped target never leaves the robots' triangle. Each run's report is compute
 from __future__ import annotations
 
 import math
+import os
 import shutil
+import signal
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -26,6 +28,7 @@ from hil.run.firmware import ARM_IMAGE, HOST_BINARY, FirmwareError
 from hil.run.scenario import SCENARIOS_DIR, load_scenario, parse_scenario
 from hil.run.sim import RunOptions, Simulation
 from station.clock import SIM_SIGNING_EPOCH_UNIX_S
+from tests.hil.sweep_support import descendants
 
 pytestmark = pytest.mark.slow  # whole missions, QEMU: left out of make test-fast
 
@@ -199,6 +202,27 @@ def test_qemu_firmware_refuses_a_work_directory_with_spaces_before_starting(tmp_
                                                               workdir=tmp_path / "my work", duration_s=1.0))
     with pytest.raises(FirmwareError, match="without spaces in their paths, got '.*my work"):
         sim.run()
+
+
+class _KillHostRobot2(Simulation):
+    """Ends robot 2's process by its PID (SIGKILL, behind the HIL's back) in the station's cycle at 0.5 s: in the
+    middle of a tick, the engine's steps sent and the answers not yet collected."""
+
+    def _station_tick(self, k: int, t: float) -> None:
+        super()._station_tick(k, t)
+        if k == 50:
+            pid = self._robots[1].fw.pid
+            assert pid is not None
+            os.kill(pid, signal.SIGKILL)
+
+
+def test_a_host_firmware_dying_mid_tick_ends_the_run_naming_its_robot_and_every_process(tmp_path: Path) -> None:
+    _need(HOST_BINARY, "firmware")
+    sim = _KillHostRobot2(load_scenario("fig6_escort"), RunOptions(seed=1, firmware="host", out_dir=tmp_path / "out",
+                                                                   duration_s=2.0, step_timeout_s=5.0))
+    with pytest.raises(FirmwareError, match="robot 2"):
+        sim.run()
+    assert descendants(os.getpid()) == {}  # the other robots' processes ended too
 
 
 def test_qemu_firmware_runs_lockstep_over_uart1_and_uart0_too(tmp_path: Path) -> None:
