@@ -1,5 +1,7 @@
-"""Attacks on the positioning feed and on the radio's framing, in lockstep HIL with the real firmware binaries and
-the station runtime in the loop; each attacked run is compared with the same scenario without the attacker.
+"""Attacks on the positioning feed and on the radio's framing, in lockstep HIL with the robots' firmware and the
+station runtime in the loop; each attacked run is compared with the same scenario without the attacker. Which
+firmware: the library in-process (``lib``: the firmware core the attacks meet is the binaries',
+tests/hil/test_firmware_lib.py); the binaries' own links are attacked in tests/firmware/test_robot_attacks.py.
 
 - Fake target fixes (hil/scenarios/faults/fake_fixes.toml, hil.faults.spoofer): unsigned and wrongly signed fixes of a
   target walking away, and replays of genuine fixes, ten a second for 25 s, claiming the positioning system. On the
@@ -10,6 +12,11 @@ the station runtime in the loop; each attacked run is compared with the same sce
   2 m/s are refused by the tracker's speed bound: 0 m again.
 - A fake 255-byte header on the radio every 0.1 s (fake_headers.toml): the parsers resynchronise; no failsafe, no
   pause, tracking as without it, and every fake header counted once by every receiver.
+
+The runs sign with fixed keys drawn from the seed, so each is the same run every time: after a fake header a
+receiver scans the bytes the header swallowed again, and a real packet's signature among them can start a phantom
+frame (one CRC error more, or one that swallows the next fake header); with fresh keys the count is 250 +- 1 in
+about one run of twenty.
 """
 
 from __future__ import annotations

@@ -1,4 +1,8 @@
-"""Fault scenarios in lockstep HIL: real firmware binaries, the station runtime in the loop.
+"""Fault scenarios in lockstep HIL: the robots' firmware, the station runtime in the loop.
+
+Which firmware: the faults' effects run on the firmware library in-process (``lib``, the same firmware core as the
+binaries, tests/hil/test_firmware_lib.py); a robot's firmware restart on the host binaries, where killing a process
+by its PID and a new process connecting are the point.
 
 Every scenario is hil/scenarios/faults/*.toml (the escort mission from formation, faults from 10-15 s); each run
 happens once per module and its report.json "faults" block holds what the fault did, as measured. Pass criteria:
@@ -30,7 +34,7 @@ from hil.run.scenario import SCENARIOS_DIR, ScenarioError, load_scenario, parse_
 from hil.run.sim import RunOptions, Simulation
 from tests.hil.runs import FAULT_SEED
 
-pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
+pytestmark = pytest.mark.slow  # whole fault scenarios: left out of make test-fast
 
 FAULTS_DIR = SCENARIOS_DIR / "faults"
 SEED = FAULT_SEED
@@ -212,13 +216,11 @@ def test_scenario_base_file_is_merged_under_the_file_and_a_missing_base_is_named
 def test_three_robots_answering_at_once_on_a_lossy_radio_and_the_station_asks_again(tmp_path: Path) -> None:
     """All three robots answer PARAM_REQUEST_LIST at once on the shared 57600-baud radio, which loses 5 % of its
     packets, PARAM_VALUEs among them; the station re-requests each missing index until every table is complete."""
-    if not HOST_BINARY.is_file():
-        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware` (make test does)")
     data = tomllib.loads((FAULTS_DIR / "nominal.toml").read_text())
     data.update(duration_s=12.0, from_s=2.0, checks={"read_params_s": 6.0, "read_params_every_s": 0.0},
                 radio={"packet_loss_prob": 0.05})
     scenario = parse_scenario(data, "all_at_once.toml", FAULTS_DIR)
-    report = Simulation(scenario, RunOptions(seed=SEED, out_dir=tmp_path)).run()
+    report = Simulation(scenario, RunOptions(seed=SEED, firmware="lib", out_dir=tmp_path)).run()
     faults = report["faults"]
     assert report["link"]["packets_lost"] > 0  # the loss hit the answers' packets too
     assert sum(faults["params_retries"].values()) >= 1, faults["params_retries"]

@@ -1,4 +1,8 @@
-"""A rogue node on the radio and on CAN, in lockstep HIL with the real firmware binaries.
+"""A rogue node on the radio and on CAN, in lockstep HIL with the robots' firmware.
+
+Which firmware: the attacks run on the firmware library in-process (``lib``: the firmware core that meets the rogue
+is the binaries', tests/hil/test_firmware_lib.py); the key-leak check on the host binaries, whose own log files are
+among the places the key must not appear.
 
 hil/scenarios/faults/rogue.toml: from 5 s to 30 s the rogue (hil.faults.rogue) sends, once a second, forged velocity
 commands, PARAM_SETs (VT_V_MAX 0.01, WD_TIMEOUT 10) and disarm commands, unsigned and signed with its own key, as
@@ -26,7 +30,7 @@ from hil.run.sim import RunOptions, Simulation
 from hil.run.viz import attach
 from tests.hil.runs import ROGUE, ROGUE_SEED, largest_deviation_m
 
-pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
+pytestmark = pytest.mark.slow  # whole fault scenarios: left out of make test-fast
 
 REPO = Path(__file__).resolve().parents[2]
 PARAM_COUNT = 25
@@ -114,7 +118,7 @@ def test_signing_key_appears_in_no_output_log_report_or_repository_file(tmp_path
         pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware`")
     work, out = tmp_path / "work", tmp_path / "out"
     sc = load_scenario(ROGUE).with_duration(12.0, 5.0)
-    sim = Simulation(sc, RunOptions(seed=SEED, out_dir=out, workdir=work))
+    sim = Simulation(sc, RunOptions(seed=SEED, firmware="host", out_dir=out, workdir=work))
     viz = attach(sim, mcap_path=out / "run.mcap")  # as hil run does
     try:
         report = sim.run()

@@ -1,4 +1,9 @@
-"""The paper's missions end to end in lockstep HIL: real firmware binaries, the station runtime in the loop.
+"""The paper's missions end to end in lockstep HIL: the robots' firmware, the station runtime in the loop.
+
+Which firmware: the missions' behaviour runs on the firmware library in-process (``lib``: the same firmware core
+and lockstep step as the binaries; tests/hil/test_firmware_lib.py holds that it is the very run of the host
+binaries). The host binaries as processes where they are the point (the same seed whether they poll or sleep
+between steps), QEMU where the image is.
 
 Each scenario runs once per session for its full duration with its own seed (tests/hil/conftest.py; the README's
 scenario table comes from the same runs). Criteria:
@@ -10,7 +15,9 @@ entrapped target never leaves the robots' triangle. Each run's report is compute
 from __future__ import annotations
 
 import math
+import os
 import shutil
+import signal
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,8 +31,9 @@ from hil.run.scenario import SCENARIOS_DIR, load_scenario, parse_scenario
 from hil.run.sim import RunOptions, Simulation
 from station.clock import SIM_SIGNING_EPOCH_UNIX_S
 from tests.hil import runs
+from tests.hil.sweep_support import descendants
 
-pytestmark = pytest.mark.slow  # real firmware runs, QEMU or real time: left out of make test-fast
+pytestmark = pytest.mark.slow  # whole missions, QEMU: left out of make test-fast
 
 TRACKING_LIMIT_M = 0.05  # the CAN run (60 s, seed 5) and the short runs below
 SCENARIOS = runs.MISSIONS  # every mission scenario, for its full duration with its own seed
@@ -144,8 +152,7 @@ def test_entrapped_target_never_leaves_the_robots_triangle(reports) -> None:
 
 
 def test_escort_over_can_fd_tracks_and_writes_a_candump_log(tmp_path: Path) -> None:
-    _need(HOST_BINARY, "firmware")
-    sim = Simulation(load_scenario("fig6_escort"), RunOptions(seed=5, link="can", out_dir=tmp_path,
+    sim = Simulation(load_scenario("fig6_escort"), RunOptions(seed=5, link="can", firmware="lib", out_dir=tmp_path,
                                                               duration_s=60.0))
     report = sim.run()
     _assert_safe(report)
@@ -160,7 +167,7 @@ def test_same_seed_gives_the_same_report_except_wall_time(tmp_path: Path) -> Non
     sc = load_scenario("fig8_escort_obstacle")
 
     def run(seed: int, out: str, spin_us: int = 2000) -> dict[str, Any]:
-        report = Simulation(sc, RunOptions(seed=seed, out_dir=tmp_path / out, duration_s=12.0,
+        report = Simulation(sc, RunOptions(seed=seed, firmware="host", out_dir=tmp_path / out, duration_s=12.0,
                                            firmware_spin_us=spin_us)).run()
         for key in ("wall_time_s", "real_time_factor", "wall_breakdown_s"):
             report.pop(key)
@@ -235,6 +242,27 @@ def test_qemu_firmware_refuses_a_work_directory_with_spaces_before_starting(tmp_
         sim.run()
 
 
+class _KillHostRobot2(Simulation):
+    """Ends robot 2's process by its PID (SIGKILL, behind the HIL's back) in the station's cycle at 0.5 s: in the
+    middle of a tick, the engine's steps sent and the answers not yet collected."""
+
+    def _station_tick(self, k: int, t: float) -> None:
+        super()._station_tick(k, t)
+        if k == 50:
+            pid = self._robots[1].fw.pid
+            assert pid is not None
+            os.kill(pid, signal.SIGKILL)
+
+
+def test_a_host_firmware_dying_mid_tick_ends_the_run_naming_its_robot_and_every_process(tmp_path: Path) -> None:
+    _need(HOST_BINARY, "firmware")
+    sim = _KillHostRobot2(load_scenario("fig6_escort"), RunOptions(seed=1, firmware="host", out_dir=tmp_path / "out",
+                                                                   duration_s=2.0, step_timeout_s=5.0))
+    with pytest.raises(FirmwareError, match="robot 2"):
+        sim.run()
+    assert descendants(os.getpid()) == {}  # the other robots' processes ended too
+
+
 def test_qemu_firmware_runs_lockstep_over_uart1_and_uart0_too(tmp_path: Path) -> None:
     _need(ARM_IMAGE, "firmware-arm")
     sim = Simulation(load_scenario("fig6_escort"), RunOptions(seed=1, firmware="qemu", out_dir=tmp_path / "out",
@@ -249,11 +277,10 @@ def test_qemu_firmware_runs_lockstep_over_uart1_and_uart0_too(tmp_path: Path) ->
 
 
 def test_scenario_firmware_parameters_are_set_through_the_param_protocol(tmp_path: Path) -> None:
-    _need(HOST_BINARY, "firmware")
     data = tomllib.loads((SCENARIOS_DIR / "fig6_escort.toml").read_text())
     data["firmware"] = {"params": {"VT_V_MAX": 0.05}}  # the robots' speed limit, m/s
     sc = parse_scenario(data, "slow.toml", SCENARIOS_DIR)
-    sim = Simulation(sc, RunOptions(seed=2, out_dir=tmp_path, duration_s=8.0))
+    sim = Simulation(sc, RunOptions(seed=2, firmware="lib", out_dir=tmp_path, duration_s=8.0))
     report = sim.run()
     assert report["link"]["station_received"].get("PARAM_VALUE") == 3  # each robot answered its PARAM_SET
     assert max(report["robot_travel_m"]) < 0.05 * 8.0 + 0.05, report["robot_travel_m"]

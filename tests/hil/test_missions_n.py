@@ -1,5 +1,7 @@
-"""Clusters of 2 to 12 robots end to end in lockstep HIL: one real firmware process (or QEMU image) per robot, the
-station runtime in the loop, the scenarios of hil/scenarios/ shortened to 60 s (the transient: the first 30 s).
+"""Clusters of 2 to 12 robots end to end in lockstep HIL: the robots' firmware (the firmware library in-process, one
+instance per robot: tests/hil/test_firmware_lib.py holds that it is the very run of the host binaries, 10 and 12
+robots included; a QEMU image per robot where the image is the point), the station runtime in the loop, the
+scenarios of hil/scenarios/ shortened to 60 s (the transient: the first 30 s).
 
 For N = 2, 4, 5, 8 and 10 on the radio and 12 on CAN FD: no collision between any bodies, no robot inside any
 avoidance radius r (the target's, the obstacles' and the station's robot-robot field), ground-truth tracking within
@@ -19,13 +21,13 @@ import numpy as np
 import pytest
 
 from hil.report.record import EventKind
-from hil.run.firmware import ARM_IMAGE, HOST_BINARY
+from hil.run.firmware import ARM_IMAGE
 from hil.run.scenario import load_scenario
 from hil.run.sim import RunOptions, Simulation
 from station.formation import positions
 from station.link.budget import link_budget
 
-pytestmark = pytest.mark.slow  # real firmware runs: left out of make test-fast
+pytestmark = pytest.mark.slow  # whole missions, QEMU: left out of make test-fast
 
 TRACKING_LIMIT_M = 0.05
 SHAPE_LIMIT_M = 0.05
@@ -49,13 +51,13 @@ def _need(path: Path, make_target: str) -> None:
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory):
-    _need(HOST_BINARY, "firmware")
     cache: dict[str, tuple[dict[str, Any], Simulation]] = {}
 
     def get(name: str) -> tuple[dict[str, Any], Simulation]:
         if name not in cache:
             link, _ = RUNS[name]
-            sim = Simulation(load_scenario(name), RunOptions(seed=2, link=link, out_dir=tmp_path_factory.mktemp(name),
+            sim = Simulation(load_scenario(name), RunOptions(seed=2, link=link, firmware="lib",
+                                                             out_dir=tmp_path_factory.mktemp(name),
                                                              duration_s=SECONDS))
             cache[name] = (sim.run(), sim)
         return cache[name]

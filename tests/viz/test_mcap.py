@@ -1,5 +1,6 @@
-"""`python -m hil run` writes DIR/run.mcap: every channel read back with the mcap package's own reader, its counts
-and values checked against the run's report.json (simulated time stamps, the scene, the truth, the station's view)."""
+"""`python -m hil run` (the firmware library in-process, its default) writes DIR/run.mcap: every channel read back
+with the mcap package's own reader, its counts and values checked against the run's report.json (simulated time
+stamps, the scene, the truth, the station's view)."""
 
 from __future__ import annotations
 
@@ -16,13 +17,12 @@ import pytest
 from mcap.reader import make_reader
 
 from hil.report import metrics
-from hil.run.firmware import HOST_BINARY
 from hil.run.scenario import load_scenario
 from hil.run.viz import FILE_SCENE_RATE_HZ
 from station.constants import STATUS_ARMED
 from station.fleet import LINK_STATUS_COUNTERS
 
-pytestmark = pytest.mark.slow  # real firmware runs: left out of make test-fast
+pytestmark = pytest.mark.slow  # a whole run: left out of make test-fast
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIO = "fig8_escort_obstacle"  # an obstacle, a moving target, a detour: every part of the scene has content
@@ -35,8 +35,6 @@ FOXGLOVE_SCHEMAS = {"scene": "foxglove.SceneUpdate", "obstacles": "foxglove.Scen
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    if not HOST_BINARY.is_file():
-        pytest.fail(f"{HOST_BINARY} is missing: build it with `make firmware`")
     out = tmp_path_factory.mktemp("mcap") / "out"
     subprocess.run([sys.executable, "-m", "hil", "run", SCENARIO, "--out", str(out), "--duration", str(DURATION_S),
                     "--quiet"], cwd=REPO, check=True, timeout=300)
