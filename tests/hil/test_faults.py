@@ -29,7 +29,6 @@ from typing import Any
 
 import pytest
 
-from hil.run.firmware import HOST_BINARY
 from hil.run.scenario import SCENARIOS_DIR, ScenarioError, load_scenario, parse_scenario
 from hil.run.sim import RunOptions, Simulation
 from tests.hil.runs import FAULT_SEED
