@@ -4,6 +4,8 @@ tests/readme_figures.py runs the same ones to produce the README's figures.
 
 Seeds: a mission scenario runs with its own seed (``seed`` in its file), a fault scenario with FAULT_SEED.
 
+Keys: from the seed too (seeded_keys), so that a run is the same run every time, byte for byte.
+
 Firmware: the firmware library in-process (``lib``), which tests/hil/test_firmware_lib.py holds to be byte for byte
 the run of the host binaries, except where a firmware process is the point (a restarted firmware: FAULT_FIRMWARE).
 """
@@ -36,8 +38,10 @@ def mission(name: str, out_dir: Path, seed: int | None = None) -> tuple[dict[str
     """A mission scenario for its full duration on the radio, the firmware library; its own seed unless one is
     given."""
     scenario = load_scenario(name)
-    sim = Simulation(scenario, RunOptions(seed=scenario.seed if seed is None else seed, link="serial",
-                                          firmware="lib", out_dir=out_dir))
+    seed = scenario.seed if seed is None else seed
+    key_file, fix_key_file = seeded_keys(out_dir.parent / f"{out_dir.name}-keys", seed)
+    sim = Simulation(scenario, RunOptions(seed=seed, link="serial", firmware="lib", out_dir=out_dir,
+                                          key_file=key_file, fix_key_file=fix_key_file))
     return sim.run(), sim
 
 
@@ -46,8 +50,10 @@ def fault(name: str, out_dir: Path, seed: int = FAULT_SEED) -> tuple[dict[str, A
     firmware = FAULT_FIRMWARE.get(name, "lib")
     if firmware == "host":
         need_host_firmware()
+    key_file, fix_key_file = seeded_keys(out_dir.parent / f"{out_dir.name}-keys", seed)
     sim = Simulation(load_scenario(FAULTS_DIR / f"{name}.toml"), RunOptions(seed=seed, firmware=firmware,
-                                                                             out_dir=out_dir))
+                                                                             out_dir=out_dir, key_file=key_file,
+                                                                             fix_key_file=fix_key_file))
     return sim.run(), sim
 
 
@@ -76,7 +82,7 @@ def attack(name: str, out_dir: Path, link: str = "serial", allow_unsigned: bool 
     """An attack scenario (fake_fixes, fake_headers) with its fault changed or removed (clean=True), ATTACK_SEED, the
     firmware library. The keys come from the seed too: with fresh random keys a start byte inside a genuine
     signature now and then opens a phantom frame that swallows one fake header, and a count would be off by one."""
-    key_file, fix_key_file = seeded_keys(out_dir / "keys", ATTACK_SEED)
+    key_file, fix_key_file = seeded_keys(out_dir.parent / f"{out_dir.name}-keys", ATTACK_SEED)
     sim = Simulation(fault_variant(name, **changes), RunOptions(seed=ATTACK_SEED, link=link, firmware="lib",
                                                                 out_dir=out_dir, allow_unsigned_fixes=allow_unsigned,
                                                                 key_file=key_file, fix_key_file=fix_key_file))
@@ -92,7 +98,9 @@ def rogue(link: str, variant: str, out_dir: Path) -> tuple[dict[str, Any], Simul
         scenario = fault_variant("rogue", clean=True)
     else:
         scenario = fault_variant("rogue", can_node_id=255)
-    sim = Simulation(scenario, RunOptions(seed=ROGUE_SEED, link=link, firmware="lib", out_dir=out_dir))
+    key_file, fix_key_file = seeded_keys(out_dir.parent / f"{out_dir.name}-keys", ROGUE_SEED)
+    sim = Simulation(scenario, RunOptions(seed=ROGUE_SEED, link=link, firmware="lib", out_dir=out_dir,
+                                          key_file=key_file, fix_key_file=fix_key_file))
     return sim.run(), sim
 
 
@@ -106,7 +114,7 @@ def seeded_keys(directory: Path, seed: int) -> tuple[Path, Path]:
     rng = np.random.default_rng(seed)
     paths = directory / "link.key", directory / "positioning.key"
     for path in paths:
-        create_key_file(path, key=rng.bytes(32))
+        create_key_file(path, key=rng.bytes(32), overwrite=True)  # a directory used again: the same seed, keys
     return paths
 
 
