@@ -164,6 +164,8 @@ class HilViz:
                 worker.run_next()
 
     def on_end(self, sim: Simulation) -> None:
+        if self.station_view is not None:
+            self.station_view.flush()
         world = sim.world
         ts = world.target_state()
         sample = TruthSample(sim.sim_time_s, world.poses(), (ts.x_m, ts.y_m) if ts is not None else (math.nan,) * 2,

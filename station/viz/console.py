@@ -164,6 +164,11 @@ class ConsoleServer:
         self._loop = self._thread = None
 
     @property
+    def clients(self) -> int:
+        """Browsers (WebSockets) connected now."""
+        return len(self._clients)
+
+    @property
     def url(self) -> str:
         host = f"[{self.host}]" if ":" in self.host else self.host
         return f"http://{host}:{self.port}/"

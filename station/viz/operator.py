@@ -31,7 +31,7 @@ from station.missions import EXAMPLES_DIR, Mission, MissionError, load_mission
 from station.pilot import PilotSource
 from station.runtime import RuntimeStatus, StationRuntime
 from station.viz.console import ConsoleServer, describe
-from station.viz.scene import frame_state
+from station.viz.scene import SceneFrame, frame_state
 from station.viz.sinks import VizSink, warn_if_exposed
 from station.viz.station_view import StationView, station_scene
 
@@ -82,6 +82,9 @@ class StationOperator:
         self._rate_prev: tuple[float, list[int]] | None = None
         self._rates: list[float | None] = [None] * len(runtime.robot_ids)
         self._console_cache: tuple[RuntimeStatus, bool, dict[str, Any]] | None = None  # (status, e-stopped, state)
+        self._published_state: tuple[dict[str, Any], bool] | None = None  # (state, e-stopped), see _on_scene
+        if self.view is not None:
+            self.view.on_scene = self._on_scene
 
     # -- console -------------------------------------------------------------------------------------------------
     def start_console(self, host: str, port: int, token: str) -> ConsoleServer:
@@ -106,16 +109,33 @@ class StationOperator:
         return None
 
     def console_state(self) -> dict[str, Any]:
-        """The console's state message (called in the console's thread)."""
-        status, runtime = self._status, self.runtime
+        """The console's state message (called in the console's thread): the one the publishing worker built with
+        the last scene while a browser watches (the scene is built once, for Foxglove, the MCAP file and the
+        console), else built here."""
+        status = self._status
         if status is None:
             return {"t_s": 0.0, "phase": "starting", "fault": None, "robots": [], "target": None, "obstacles": [],
                     "desired": None, "cluster": None, "missions": list(self.missions), "mission": "",
                     "estopped": False, "source": "mission", "events": []}
+        published = self._published_state
+        if published is not None and published[1] == self.estopped:
+            return published[0]
         cached = self._console_cache
         if cached is not None and cached[0] is status and cached[1] == self.estopped:
             return cached[2]  # no cycle since the last push: the same state (the console does not encode it again)
-        frame = station_scene(runtime.mission, runtime.last_step, status)
+        state = self._state(station_scene(self.runtime.mission, self.runtime.last_step, status), status)
+        self._console_cache = (status, self.estopped, state)
+        return state
+
+    def _on_scene(self, frame: SceneFrame, status: RuntimeStatus) -> None:
+        """In the publishing worker, after each scene: the console's next state, while a browser watches."""
+        console = self.console
+        if console is not None and console.clients:
+            estopped = self.estopped
+            self._published_state = (self._state(frame, status), estopped)
+
+    def _state(self, frame: SceneFrame, status: RuntimeStatus) -> dict[str, Any]:
+        runtime, pilot = self.runtime, self._pilot
         rates = self._robot_rates(status)
         robots = [{"id": r.robot_id, "x": r.pose[0] if r.pose else None, "y": r.pose[1] if r.pose else None,
                    "th": r.pose[2] if r.pose else None, "alive": r.alive, "age_s": r.age_s,
@@ -124,15 +144,13 @@ class StationOperator:
                    "rate_hz": rates[k], "rejected": sum(r.drops.values()), "reboots": r.reboots}
                   for k, r in enumerate(status.robots)]
         names = [n for n, m in self.missions.items() if m is runtime.mission or m.name == runtime.mission.name]
-        state = {**frame_state(frame), "phase": status.phase, "fault": status.fault, "robots": robots,
+        return {**frame_state(frame), "phase": status.phase, "fault": status.fault, "robots": robots,
                 "tracking_error_m": status.tracking_error_m,
                 "errors": dict(zip(self._error_names, status.errors, strict=True)),
                 "missions": list(self.missions), "mission": names[0] if names else runtime.mission.name,
-                "estopped": self.estopped, "source": "pilot" if self._pilot is not None else "mission",
-                "pilot_axes": list(self._pilot.axes) if self._pilot is not None else None,
+                "estopped": self.estopped, "source": "pilot" if pilot is not None else "mission",
+                "pilot_axes": list(pilot.axes) if pilot is not None else None,
                 "link_rejected": status.link_rejected, "events": [list(e) for e in status.events[-EVENTS_SHOWN:]]}
-        self._console_cache = (status, self.estopped, state)
-        return state
 
     def _robot_rates(self, status: RuntimeStatus) -> list[float | None]:
         """Telemetry rates over about a second (the console's thread asks STATE_RATE_HZ times a second)."""
@@ -263,5 +281,7 @@ class StationOperator:
             self.console.stop()
             self.console = None
         if self.sink is not None:
+            if self.view is not None:
+                self.view.flush()
             self.sink.close()
             self.sink = None

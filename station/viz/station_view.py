@@ -15,6 +15,7 @@ reads the runtime's status, mission and step result only.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import fields
 from typing import Any
 
@@ -127,6 +128,9 @@ class StationView:
         self.published = 0
         self._discs_of: Mission | None = None  # the mission whose obstacle_discs are in _discs
         self._discs: tuple[Disc, ...] = ()
+        self._batch: list[tuple[Any, ...]] = []  # jobs not handed over yet (see publish)
+        # Called in the worker with each scene and its status once published (the console's state is built there).
+        self.on_scene: Callable[[SceneFrame, RuntimeStatus], None] | None = None
 
     def rebind(self, runtime: StationRuntime) -> None:
         """Follow another runtime of the same cluster (after an e-stop and a restart, or a mission switch)."""
@@ -140,11 +144,15 @@ class StationView:
         """Publish one cycle's status (call after every cycle): decides what is due and hands the immutable status,
         the last step and the mission to the sink's worker (see the module docstring) as small jobs: the series of
         every cycle, then at their rates the scene, the cluster's transform, the trails, the obstacles, the health
-        (a lockstep loop runs one job a tick while the firmware computes: each must be short)."""
+        (a lockstep loop runs one job a tick while the firmware computes: each must be short). A publishing
+        thread gets them in one hand-over per scene (SCENE_RATE_HZ): it wakes, and the Foxglove server's threads
+        send, a few times a second rather than at every cycle, and the live series lag by at most a scene period."""
         self.published += 1
         t = status.t_s
-        jobs: list[tuple[Any, ...]] = [(self._publish_series, status, self.source)]
-        if t >= self._next_scene_s:
+        jobs = self._batch
+        jobs.append((self._publish_series, status, self.source))
+        due = t >= self._next_scene_s
+        if due:
             self._next_scene_s = t + self._scene_period_s - 1e-6  # a cycle's float rounding
             t_ns = self.t_ns(t)
             jobs += [(self._publish_scene, status, self.runtime.last_step, self.runtime.mission, t_ns),
@@ -155,8 +163,16 @@ class StationView:
             if t >= self._next_health_s:
                 self._next_health_s = t + self._health_period_s - 1e-6
                 jobs.append((self._publish_health, status, t_ns))
+        if due or not self._worker.threaded:
+            self.flush()
+
+    def flush(self) -> None:
+        """Hand over what publish() and message() collected (their owner calls it before closing the sink)."""
+        jobs, self._batch = self._batch, []
+        if not jobs:
+            return
         if self._worker.threaded:
-            self._worker.submit(_run_all, jobs)  # one hand-over a cycle: each wakes the publishing thread
+            self._worker.submit(_run_all, jobs)
         else:
             for job in jobs:
                 self._worker.submit(*job)
@@ -169,7 +185,10 @@ class StationView:
     def _publish_scene(self, status: RuntimeStatus, step: StepResult | None, mission: Mission, t_ns: int) -> None:
         if mission is not self._discs_of:
             self._discs_of, self._discs = mission, obstacle_discs(mission)
-        self.channels.publish_scene(station_scene(mission, step, status, self._discs), t_ns)
+        frame = station_scene(mission, step, status, self._discs)
+        self.channels.publish_scene(frame, t_ns)
+        if self.on_scene is not None:
+            self.on_scene(frame, status)
 
     def _publish_obstacles(self, t_ns: int) -> None:
         self.channels.publish_obstacles(self._discs, t_ns)
@@ -181,8 +200,10 @@ class StationView:
             self.link_channel.base.log(dumps({"t_s": status.t_s, **link}), t_ns)
 
     def message(self, text: str, t_s: float, level: LogLevel = LogLevel.Info) -> None:
-        """An operator message of the station's owner (the console) on /station/log."""
-        self._worker.submit(self.channels.message, text, self.t_ns(t_s), level)
+        """An operator message of the station's owner (the console) on /station/log, handed over at once (with
+        the cycles collected before it)."""
+        self._batch.append((self.channels.message, text, self.t_ns(t_s), level))
+        self.flush()
 
     # -- parts ---------------------------------------------------------------------------------------------------
     def _status_line(self, s: RuntimeStatus, source: str) -> bytes:
