@@ -1,30 +1,39 @@
-"""Benchmark: what the visualization costs a HIL run of the real firmware and the station's cycle.
+"""Benchmark: what the visualization costs a HIL run of the real firmware and the station's cycle, against its two
+targets: a lockstep run writing run.mcap stays within 10 % of its speed without it, and publishing live and to MCAP
+costs the station's cycle at most 20 %.
 
 ``python -m hil.run.bench_viz [--scenario fig6_escort] [--seconds 60] [--runs 6] [--station-seconds 15]
-[--station-runs 2]`` measures, printing min / median / max of each figure:
+[--station-runs 4]`` measures, printing median (min, max) of each figure and whether each target is met:
 
-1. Lockstep runs (``hil run``) in turn, without any sink ("none") and writing DIR/run.mcap ("mcap"), ABBA so that a
-   drift of the machine's speed falls on both: each kind's real-time factor, the ratio mcap / none pair by pair
-   (target: at least 90 %), the HIL process's CPU time, the loop's wall time spent in the observer's calls (the
-   jobs they run included), the station cycle's time in the loop and the run.mcap jobs per cycle.
-2. The station as users run it: ``python -m station --log DIR`` against ``hil serve`` on the wall clock, in turn
-   with ``--no-mcap`` (the .tlog alone: the cycle), with the .mcap beside the .tlog, and with the .mcap,
-   ``--foxglove 127.0.0.1:0`` and ``--console 127.0.0.1:0`` (a Foxglove client subscribed to every channel and a
-   console client connected, both in this process): the station process's CPU time per cycle over a window of its
-   steady state, every thread of the process counted (the publishing thread, the console's, the Foxglove SDK's);
-   publishing's cost is the difference against the .tlog alone (target: at most 20 %).
+1. Lockstep runs (``hil run``) in pairs, without any sink ("none") and writing DIR/run.mcap ("mcap"), the order
+   swapped every other pair (ABBA: a drift of the machine's speed falls on both). The figure of merit is the HIL
+   process's CPU time per simulated second over the loop (the station's cycles, the world, the links, and with
+   run.mcap every message it writes): on a machine shared with others, a process's CPU time varies far less than
+   its wall speed, and what publishing adds to it is what it takes from the run's speed, since a lockstep loop
+   overlaps little of it with the firmware's work (and nothing when the firmware runs in the process). Cost of a
+   pair: mcap / none - 1 (target: at most 10 %). Also shown: the jobs' own CPU per simulated second (what run.mcap
+   writes is decimated in simulated time, so this does not grow when a run goes faster), the real-time factors
+   and their ratio pair by pair (the noisy wall-clock view of the same).
+2. The station as users run it: ``python -m station --log DIR`` against ``hil serve`` on the wall clock, in
+   rounds of three configurations (their order rotated from round to round): ``--no-mcap`` (the .tlog alone),
+   the .mcap beside the .tlog, and the .mcap with ``--foxglove 127.0.0.1:0`` and ``--console 127.0.0.1:0`` (a
+   Foxglove client subscribed to every channel and a console client connected, both in this process). Figure: the
+   station process's CPU time per cycle over a window of its steady state, every thread of the process counted
+   (the publishing thread, the console's, the Foxglove SDK's); cost: against the .tlog alone of the same round
+   (target: at most 20 %).
 
 Not counted: the clients' own work (in this process), the operating system's for files and sockets outside the
-station's threads. The seed is the scenario's; nothing here is a pass/fail check.
+station's threads, the firmware processes' CPU (host firmware polls for its next step: its CPU time is not its
+work). The seed is the scenario's; nothing here is a pass/fail test (the exit status is 0 either way).
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import math
 import os
 import queue
-import resource
 import statistics
 import subprocess
 import sys
@@ -191,34 +200,40 @@ def _station_cpu(command: list[str], config: str, seconds: float, out: Path) -> 
 
 
 def _station_runs(scenario: str, seconds: float, runs: int, tmp: Path) -> dict[str, list[dict[str, float]]]:
-    """hil serve in real time and, in turn (the order reversed every other round), the station's configurations."""
+    """hil serve in real time and, in rounds (the configurations' order rotated from round to round, so each is
+    first, second and last alike), the station's configurations."""
     serve = subprocess.Popen([sys.executable, "-m", "hil", "serve", scenario, "--duration", "100000",
                               "--workdir", str(tmp / "serve")], stdout=subprocess.PIPE,
                              stderr=subprocess.STDOUT, text=True, bufsize=1)
     out: dict[str, list[dict[str, float]]] = {config: [] for config in STATION_CONFIGS}
+    names = list(STATION_CONFIGS)
     try:
         line = _Lines(serve).wait_for("start the station with: python -m station", 60.0)
         command = line.split("python -m station", 1)[1].split()
         for k in range(runs):
-            for config in list(STATION_CONFIGS)[::1 if k % 2 == 0 else -1]:
+            for config in names[k % len(names):] + names[:k % len(names)]:
                 r = _station_cpu(command, config, seconds, tmp / f"station-{k}-{config}")
                 out[config].append(r)
-                print(f"  station --log, {config}: {r['cpu_us']:.0f} us CPU per cycle", flush=True)
+                print(f"  station round {k + 1}, {config}: {r['cpu_us']:.0f} us CPU per cycle", flush=True)
     finally:
         _end(serve)
     return out
 
 
-class _TimeCycle:
-    """A run observer that times the in-process station's cycle()."""
+class _LoopCpu:
+    """A run observer (the last one) timing the loop: the process's CPU time from on_start to the end of on_end
+    (the observers before it included: the last jobs of run.mcap run in its on_end), and the station's cycle()."""
 
     def __init__(self) -> None:
         self.cycle: _Timed | None = None
+        self.cpu_s = math.nan
+        self._cpu0 = 0.0
 
     def on_start(self, sim: Simulation) -> None:
         assert sim.runtime is not None
         self.cycle = _Timed(sim.runtime.cycle)
         sim.runtime.cycle = self.cycle  # type: ignore[method-assign]
+        self._cpu0 = time.process_time()
 
     def on_tick(self, sim: Simulation, k: int) -> None:
         pass
@@ -227,11 +242,11 @@ class _TimeCycle:
         pass
 
     def on_end(self, sim: Simulation) -> None:
-        pass
+        self.cpu_s = time.process_time() - self._cpu0
 
 
 def _run(scenario: str, seconds: float, kind: str, out: Path) -> dict[str, float]:
-    """One run of ``kind`` (see the module docstring); its figures."""
+    """One run of ``kind`` (see the module docstring); its figures (CPU in ms per simulated second)."""
     sc = load_scenario(scenario)
     sim = Simulation(sc, RunOptions(seed=sc.seed, out_dir=out, duration_s=seconds, step_timeout_s=60.0))
     viz = attach(sim, mcap_path=out / "run.mcap", log=lambda text: None) if kind == "mcap" else None
@@ -239,9 +254,8 @@ def _run(scenario: str, seconds: float, kind: str, out: Path) -> dict[str, float
     if viz is not None:  # the observer's two calls in the loop (the jobs run inside on_tick)
         viz.on_tick, viz.on_station = (_Timed(viz.on_tick), _Timed(viz.on_station))  # type: ignore[method-assign]
         hooks = [viz.on_tick, viz.on_station]  # type: ignore[list-item]
-    timing = _TimeCycle()
+    timing = _LoopCpu()
     sim.observers.append(timing)
-    cpu0 = resource.getrusage(resource.RUSAGE_SELF)
     try:
         report = sim.run()
     finally:
@@ -249,13 +263,22 @@ def _run(scenario: str, seconds: float, kind: str, out: Path) -> dict[str, float
             viz.close()
     assert timing.cycle is not None
     cycles = max(timing.cycle.calls, 1)
-    cpu1 = resource.getrusage(resource.RUSAGE_SELF)
+    simulated_s = report["sim_time_s"]
     figures = {"rtf": report["real_time_factor"], "cycle_us": timing.cycle.total_s / cycles * 1e6,
-               "cpu_s": cpu1.ru_utime + cpu1.ru_stime - cpu0.ru_utime - cpu0.ru_stime}
+               "cpu_ms": timing.cpu_s / simulated_s * 1e3}
     if viz is not None:
-        figures["publish_us"] = viz.sink.worker.busy_s / cycles * 1e6
+        figures["jobs_ms"] = viz.sink.worker.job_cpu_s / simulated_s * 1e3
         figures["observers_share"] = sum(h.total_s for h in hooks) / report["wall_time_s"]
+        if viz.sink.worker.failures:
+            raise RuntimeError(f"publishing failed: {viz.sink.worker.error}")
     return figures
+
+
+def _verdict(costs: list[float], target: float) -> str:
+    """met / NOT MET by the median of the pairs' costs, with how many pairs were within the target."""
+    within = sum(c <= target for c in costs)
+    word = "met" if statistics.median(costs) <= target else "NOT MET"
+    return f"{word} (median against <= {target:.0%}; {within} of {len(costs)} pairs within it)"
 
 
 def _spread(values: list[float], unit: str = "", scale: float = 1.0, digits: int = 1) -> str:
@@ -267,11 +290,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m hil.run.bench_viz", description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="fig6_escort")
     parser.add_argument("--seconds", type=positive_float, default=60.0, help="simulated seconds per run (default 60)")
-    parser.add_argument("--runs", type=positive_int, default=6, help="runs of each kind, in turn (default 6)")
+    parser.add_argument("--runs", type=positive_int, default=6, help="pairs of lockstep runs (default 6)")
     parser.add_argument("--station-seconds", type=positive_float, default=15.0,
                         help="seconds of the station's steady state measured per run (default 15)")
-    parser.add_argument("--station-runs", type=positive_int, default=2,
-                        help="station runs without and with the options, in turn (default 2)")
+    parser.add_argument("--station-runs", type=positive_int, default=4,
+                        help="rounds of the station's three configurations (default 4)")
     args = parser.parse_args(argv)
     runs: dict[str, list[dict[str, float]]] = {k: [] for k in KINDS}
     with tempfile.TemporaryDirectory(prefix="hil-bench-viz-") as tmp:
@@ -280,36 +303,48 @@ def main(argv: list[str] | None = None) -> int:
             for kind in ("none", "mcap") if k % 2 == 0 else ("mcap", "none"):
                 runs[kind].append(_run(args.scenario, args.seconds, kind, Path(tmp) / f"{k}-{kind}"))
                 r = runs[kind][-1]
-                print(f"  run {k + 1} {kind}: {r['rtf']:.1f}x, {r['cpu_s']:.2f} s CPU", flush=True)
+                print(f"  pair {k + 1} {kind}: {r['rtf']:.1f}x, {r['cpu_ms']:.1f} ms CPU per simulated s", flush=True)
         station = _station_runs(args.scenario, args.station_seconds, args.station_runs, Path(tmp))
+    _report_hil(args, runs)
+    _report_station(args, station)
+    return 0
+
+
+def _report_hil(args: argparse.Namespace, runs: dict[str, list[dict[str, float]]]) -> None:
+    cpu = {kind: [r["cpu_ms"] for r in runs[kind]] for kind in KINDS}
+    costs = [m / n - 1.0 for m, n in zip(cpu["mcap"], cpu["none"], strict=True)]
+    jobs = [r["jobs_ms"] for r in runs["mcap"]]
     rtf = {kind: [r["rtf"] for r in runs[kind]] for kind in KINDS}
-    ratios = [m / n for m, n in zip(rtf["mcap"], rtf["none"], strict=True)]
-    cycle = [r["cycle_us"] for r in runs["none"]]
-    inline = [r["publish_us"] / c for r, c in zip(runs["mcap"], cycle, strict=True)]
-    cpu = {kind: [r["cpu_s"] for r in runs[kind]] for kind in KINDS}
-    print(f"hil run {args.scenario}, {args.seconds:g} s simulated, {args.runs} runs of each kind in turn (ABBA), "
-          "median (min, max):")
+    speed = [m / n for m, n in zip(rtf["mcap"], rtf["none"], strict=True)]
+    print(f"hil run {args.scenario}, {args.seconds:g} s simulated, {args.runs} pairs (ABBA), median (min, max):")
     for kind in KINDS:
-        print(f"  {kind:5s} {_spread(rtf[kind], 'x')} real time, the HIL process's CPU "
-              f"{_spread(cpu[kind], ' s', 1, 2)}")
-    print(f"  mcap / none, pair by pair: {_spread(ratios, ' %', 100.0, 0)} (target >= {SPEED_TARGET:.0%}); "
-          f"median against median {statistics.median(rtf['mcap']) / statistics.median(rtf['none']):.0%}")
-    print(f"  the loop's time publishing (mcap runs): "
-          f"{_spread([r['observers_share'] for r in runs['mcap']], ' %', 100.0)} of its wall time")
-    print(f"  station cycle in the loop: {_spread(cycle, ' us')}; run.mcap's jobs "
-          f"{_spread([r['publish_us'] for r in runs['mcap']], ' us')} per cycle = {_spread(inline, ' %', 100.0, 0)} "
-          "(both views' messages, built in the loop)")
+        print(f"  {kind:5s} the HIL process's CPU {_spread(cpu[kind], ' ms', digits=2)} per simulated second, "
+              f"{_spread(rtf[kind], 'x')} real time")
+    print(f"  run.mcap's jobs: {_spread(jobs, ' ms', digits=2)} of CPU per simulated second "
+          f"({_spread([j / n for j, n in zip(jobs, cpu['none'], strict=True)], ' %', 100.0)} of a run without)")
+    print(f"  the loop's wall time in the observer (mcap runs): "
+          f"{_spread([r['observers_share'] for r in runs['mcap']], ' %', 100.0)}; station cycle in the loop "
+          f"{_spread([r['cycle_us'] for r in runs['none']], ' us')}")
+    print(f"  speed, mcap / none pair by pair (wall clock, noisy): {_spread(speed, ' %', 100.0, 0)}")
+    print(f"  COST of run.mcap, CPU per simulated second, mcap / none - 1 pair by pair: "
+          f"{_spread(costs, ' %', 100.0)}: target {_verdict(costs, 1.0 - SPEED_TARGET)}")
+
+
+def _report_station(args: argparse.Namespace, station: dict[str, list[dict[str, float]]]) -> None:
     base = [r["cpu_us"] for r in station["tlog"]]
-    print(f"python -m station --log against hil serve {args.scenario} on the wall clock, {args.station_seconds:g} s of "
-          f"each of {args.station_runs} runs in turn, the station process's CPU per cycle (every thread):")
+    print(f"python -m station --log against hil serve {args.scenario} on the wall clock, {args.station_seconds:g} s "
+          f"of each run, {args.station_runs} rounds, the station process's CPU per cycle (every thread):")
     print(f"  --no-mcap (the .tlog alone) {_spread(base, ' us')}")
     for config, what in (("mcap", "the .mcap beside it"), ("live", "the .mcap, --foxglove and --console with a "
                                                                    "Foxglove client and a console client")):
         cpu = [r["cpu_us"] for r in station[config]]
-        cost = [(c - b) / b for c, b in zip(cpu, base, strict=True)]
-        print(f"  {what}: {_spread(cpu, ' us')}, publishing {_spread(cost, ' %', 100.0, 0)} of the cycle "
-              f"(target <= {PUBLISH_TARGET:.0%})")
-    return 0
+        costs = [(c - b) / b for c, b in zip(cpu, base, strict=True)]
+        print(f"  {what}: {_spread(cpu, ' us')}")
+        print(f"  COST of {config}, against the .tlog alone round by round: {_spread(costs, ' %', 100.0)}: target "
+              f"{_verdict(costs, PUBLISH_TARGET)}")
+    live = station["live"]
+    print(f"  (the clients received {_spread([r['foxglove'] for r in live], '', 1.0, 0)} Foxglove messages and "
+          f"{_spread([r['console'] for r in live], '', 1.0, 0)} console states a run)")
 
 
 if __name__ == "__main__":

@@ -53,7 +53,8 @@ MAX_BACKLOG = 16  # a lockstep run runs more than one job on a tick when this ma
 @dataclass(frozen=True)
 class TruthSample:
     """The ground truth at t_s: poses (N x 3, x_m, y_m, heading_rad, as the run's timeline holds them; never
-    changed after), the target's position (NaN when there is none) and each robot's output. wall_time_s: the Unix
+    changed after), the target's position (NaN when there is none) and each robot's output (empty in a sample
+    for the truth series alone). wall_time_s: the Unix
     time at which a run paced to the wall clock was at t_s (NaN otherwise): a console client maps its own clock
     onto simulated time with it."""
 
@@ -147,10 +148,12 @@ class HilViz:
             self._events_seen = len(events)
         if k > 0:
             tl = sim.timeline
-            sample = TruthSample(tl.t_s[-1], tl.robots[-1], tl.target[-1], sim.robot_outputs(),
+            scene = k % self._scene_every == 0
+            # The robots' outputs only go out with the scene (the truth series has none).
+            sample = TruthSample(tl.t_s[-1], tl.robots[-1], tl.target[-1], sim.robot_outputs() if scene else (),
                                  time.time() if sim.paced else math.nan)
             worker.submit(self._publish_truth, sample)
-            if k % self._scene_every == 0:  # small jobs: a lockstep loop runs one a tick
+            if scene:  # small jobs: a lockstep loop runs one a tick
                 t_ns = int(round(sample.t_s * 1e9))
                 worker.submit(self._publish_scene, sample)
                 worker.submit(self.channels.publish_transform, t_ns)

@@ -80,6 +80,7 @@ class PublishWorker:
         self.error: str | None = None
         self.failures = 0
         self.busy_s = 0.0  # wall time spent in jobs (for make bench-viz)
+        self.job_cpu_s = 0.0  # CPU time of the thread that ran them, spent in jobs (for make bench-viz)
         self.cpu_s = 0.0   # threaded: the CPU time of the worker's thread, known once it ended (close())
         self.jobs = 0
         self._thread = threading.Thread(target=self._main, name=name, daemon=True)
@@ -107,13 +108,14 @@ class PublishWorker:
         return True
 
     def _run(self, job: Callable[..., None], args: tuple[object, ...]) -> None:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         try:
             job(*args)
         except Exception as exc:  # a publishing bug must not stop the run; the first is kept
             self.failures += 1
             self.error = self.error or f"{type(exc).__name__}: {exc}"
         self.busy_s += time.perf_counter() - t0
+        self.job_cpu_s += time.thread_time() - c0
         self.jobs += 1
 
     def _main(self) -> None:
