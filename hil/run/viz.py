@@ -217,6 +217,8 @@ class HilViz:
         self.channels.publish_scene(frame, int(round(sample.t_s * 1e9)))
         if self.console_enabled:
             self.latest = self._console_state(frame, sample)
+            if self.console is not None:
+                self.console.push(self.latest)
 
     def _publish_link(self, t_s: float, link: dict[str, Any]) -> None:
         if self.link.has_sinks():

@@ -13,7 +13,8 @@ and, with the token, control. The pages are served with a strict Content-Securit
     server.stop()
 
 ``state()`` is called in the server's thread at STATE_RATE_HZ and must return a JSON-able dict (the same object
-when nothing changed: it is not encoded again); ``control(message)``
+when nothing changed: it is not encoded again), unless the owner pushes each new state (``server.push(state)``,
+from its own thread: no polling, and the state is encoded where it was built); ``control(message)``
 (None: no controls at all) is called in the server's thread with a validated control message and returns None or
 an error text; it must only hand the command over to the station's own thread.
 """
@@ -41,6 +42,7 @@ from aiohttp import WSMsgType, web
 __all__ = ["COMMANDS", "STATE_RATE_HZ", "ConsoleError", "ConsoleServer", "load_token_file", "new_token"]
 
 STATE_RATE_HZ = 5.0  # the page draws every frame the browser paints; the positions it shows come at this rate
+POLL_FALLBACK_S = 1.0  # state() is polled when no push came for this long
 STATIC_DIR = Path(__file__).with_name("static")
 ASSETS = {"/": ("index.html", "text/html"), "/console.js": ("console.js", "text/javascript"),
           "/console.css": ("console.css", "text/css")}
@@ -129,6 +131,9 @@ class ConsoleServer:
         self._ready = threading.Event()
         self._stopping: asyncio.Event | None = None
         self.cpu_s = 0.0  # the CPU time of the server's thread, known once it ended (stop())
+        self._pushed_at = -math.inf  # monotonic time of the last push()
+        self._last_sent: bytes | None = None  # the last state sent (a browser that connects gets it at once)
+        self._sends: set[asyncio.Future[None]] = set()
         self.controls_accepted = 0
         self.controls_refused = 0
         self.origins_refused = 0
@@ -233,12 +238,16 @@ class ConsoleServer:
             self.origins_refused += 1
             self._log(f"console: refused a WebSocket from origin {request.headers.get('Origin')!r}")
             return web.Response(status=403, text="forbidden origin\n")
-        ws = web.WebSocketResponse(max_msg_size=MAX_MESSAGE_BYTES, heartbeat=10.0)
+        # No permessage-deflate (aiohttp's default when the browser offers it): on loopback it only costs the
+        # station's CPU, a state message's compression taking longer than its sending.
+        ws = web.WebSocketResponse(max_msg_size=MAX_MESSAGE_BYTES, heartbeat=10.0, compress=False)
         await ws.prepare(request)
         self._clients.add(ws)
         try:
             await ws.send_str(json.dumps({"type": "hello", "title": self.title,
                                           "controls": self._control is not None}))
+            if self._last_sent is not None:
+                await ws.send_frame(self._last_sent, WSMsgType.TEXT)
             async for msg in ws:
                 if msg.type != WSMsgType.TEXT:
                     continue
@@ -272,27 +281,50 @@ class ConsoleServer:
             await ws.send_str(json.dumps({"type": "result", "ok": error is None, "command": checked["command"],
                                           "error": error}))
 
+    def push(self, state: dict[str, Any]) -> None:
+        """Send ``state`` to every browser now (any thread; encoded in the caller's): an owner that has a new
+        state at STATE_RATE_HZ pushes it, and the server polls ``state()`` only when no push came for a while
+        (POLL_FALLBACK_S). Nothing happens while no browser is connected."""
+        loop = self._loop
+        if loop is None or not self._clients:
+            return
+        data = orjson.dumps({"type": "state", **state}, option=orjson.OPT_SERIALIZE_NUMPY)
+        self._pushed_at = time.monotonic()
+        try:
+            loop.call_soon_threadsafe(self._send_all, data)
+        except RuntimeError:  # the loop closed meanwhile (stop())
+            pass
+
+    def _send_all(self, data: bytes) -> None:
+        """In the server's thread: one text frame (data is UTF-8 already) to every browser."""
+        self._last_sent = data
+        for ws in list(self._clients):
+            if not ws.closed:
+                self._sends.add(task := asyncio.ensure_future(self._send(ws, data)))
+                task.add_done_callback(self._sends.discard)
+
+    async def _send(self, ws: web.WebSocketResponse, data: bytes) -> None:
+        try:
+            await ws.send_frame(data, WSMsgType.TEXT)
+        except ConnectionError:
+            self._clients.discard(ws)
+
     async def _push_state(self) -> None:
+        """Poll state() at STATE_RATE_HZ while nobody pushes (see push)."""
         period = 1.0 / STATE_RATE_HZ
-        last: tuple[Any, str] | None = None  # the last state and its text: an unchanged state is not encoded again
+        last: tuple[Any, bytes] | None = None  # the last state and its text: an unchanged state is not encoded again
         while True:
             await asyncio.sleep(period)
-            if not self._clients:
+            if not self._clients or time.monotonic() - self._pushed_at < POLL_FALLBACK_S:
                 continue
             try:
                 state = self._state()
                 if last is None or state is not last[0]:
-                    last = (state, orjson.dumps({"type": "state", **state}, option=orjson.OPT_SERIALIZE_NUMPY).decode())
-                text = last[1]
+                    last = (state, orjson.dumps({"type": "state", **state}, option=orjson.OPT_SERIALIZE_NUMPY))
             except Exception as exc:  # a state provider's bug must not end the console
                 self._log(f"console: state unavailable: {exc}")
                 continue
-            for ws in list(self._clients):
-                if not ws.closed:
-                    try:
-                        await ws.send_str(text)
-                    except ConnectionError:
-                        self._clients.discard(ws)
+            self._send_all(last[1])
 
 
 def describe(server: ConsoleServer) -> str:

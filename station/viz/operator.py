@@ -128,11 +128,13 @@ class StationOperator:
         return state
 
     def _on_scene(self, frame: SceneFrame, status: RuntimeStatus) -> None:
-        """In the publishing worker, after each scene: the console's next state, while a browser watches."""
+        """In the publishing worker, after each scene: the console's next state, pushed while a browser watches."""
         console = self.console
         if console is not None and console.clients:
             estopped = self.estopped
-            self._published_state = (self._state(frame, status), estopped)
+            state = self._state(frame, status)
+            self._published_state = (state, estopped)
+            console.push(state)
 
     def _state(self, frame: SceneFrame, status: RuntimeStatus) -> dict[str, Any]:
         runtime, pilot = self.runtime, self._pilot
@@ -191,6 +193,8 @@ class StationOperator:
                 self._say("E-STOP from the operator console", t_s, LogLevel.Warning)
                 self._pilot = None
                 self.estopped = True
+                if self.console is not None:  # shown at once: no cycle runs while the robots are being stopped
+                    self.console.push(self.console_state())
                 runtime.stop("e-stop from the operator console")
         elif self.estopped:
             if command == "resume":
