@@ -7,8 +7,8 @@ WebSocket server. Every channel logged on the context reaches every sink opened 
     ...
     viz.close()                                  # finishes the MCAP file, stops the server
 
-The messages are built and encoded by the sink's PublishWorker: by the station's loop between its cycles, in a
-thread of its own (hil serve), or where a lockstep loop has time to spare.
+The messages are built and encoded by the sink's PublishWorker: in a thread of its own, or where a lockstep loop
+has time to spare.
 Addresses come parsed (station.validation.host_port); a non-loopback address is allowed but warned about, since the
 Foxglove protocol authenticates no one.
 """
@@ -65,16 +65,14 @@ class PublishWorker:
     """Runs the publishing jobs of a run in order. The loop that produces the data only hands over immutable
     snapshots (a RuntimeStatus, a copy of the poses); building and encoding the messages is a job.
 
-    threaded: the jobs run in a thread of their own. inline: each job runs at once, in the thread that hands it
-    over (the station's loop on the wall clock: it has time to spare between cycles, and a thread woken for each
-    hand-over would cost more CPU than the jobs it runs). Otherwise (a lockstep run, whose loop would wait for the
-    interpreter lock at every step) they wait in a queue until the owner runs them with run_next(), where its loop
-    would otherwise wait, or drain(). A failing job does not stop the run: ``failures`` counts them, ``error``
-    keeps the first. drain() runs or waits for what was handed over; close() drains and ends the thread."""
+    threaded: the jobs run in a thread of their own (a loop on the wall clock, which has time to spare between
+    cycles). Otherwise (a lockstep run, whose loop would wait for the interpreter lock at every step) they wait in a
+    queue until the owner runs them with run_next(), where its loop would otherwise wait, or drain(). A failing job
+    does not stop the run: ``failures`` counts them, ``error`` keeps the first.
+    drain() runs or waits for what was handed over; close() drains and ends the thread."""
 
-    def __init__(self, name: str = "viz-publish", *, threaded: bool = True, inline: bool = False) -> None:
-        self.threaded = threaded and not inline
-        self.inline = inline
+    def __init__(self, name: str = "viz-publish", *, threaded: bool = True) -> None:
+        self.threaded = threaded
         self._jobs: queue.SimpleQueue[tuple[Callable[..., None], tuple[object, ...]] | None] = queue.SimpleQueue()
         self._queued: deque[tuple[Callable[..., None], tuple[object, ...]]] = deque()
         self._idle = threading.Condition()
@@ -86,7 +84,7 @@ class PublishWorker:
         self.cpu_s = 0.0   # threaded: the CPU time of the worker's thread, known once it ended (close())
         self.jobs = 0
         self._thread = threading.Thread(target=self._main, name=name, daemon=True)
-        if self.threaded:
+        if threaded:
             self._thread.start()
 
     @property
@@ -94,16 +92,7 @@ class PublishWorker:
         """Jobs handed over and not run yet."""
         return self._pending if self.threaded else len(self._queued)
 
-    @property
-    def batches(self) -> bool:
-        """True when the owner should hand over a few large batches rather than many small jobs (a thread or the
-        owner's loop runs them at once; only a lockstep queue wants small ones, one a tick)."""
-        return self.threaded or self.inline
-
     def submit(self, job: Callable[..., None], *args: object) -> None:
-        if self.inline:
-            self._run(job, args)
-            return
         if not self.threaded:
             self._queued.append((job, args))
             return
@@ -158,12 +147,11 @@ class PublishWorker:
 class VizSink:
     """A foxglove Context and the sinks opened on it (see the module docstring). close() is safe to call twice."""
 
-    def __init__(self, *, threaded: bool = True, inline: bool = False) -> None:
-        """inline: build the messages where they are handed over (the station's loop on the wall clock); threaded:
-        in the worker's thread (a run paced to the wall clock: hil serve); neither: in the
+    def __init__(self, *, threaded: bool = True) -> None:
+        """threaded: build the messages in the worker's thread (a loop on the wall clock: the station), or in the
         caller's (a lockstep run, whose loop would otherwise wait for the interpreter lock at every step)."""
         self.context = foxglove.Context()
-        self.worker = PublishWorker(threaded=threaded, inline=inline)
+        self.worker = PublishWorker(threaded=threaded)
         self._mcap: foxglove.MCAPWriter | None = None
         self._server: foxglove.WebSocketServer | None = None
         self.mcap_path: Path | None = None

@@ -48,7 +48,7 @@ def open_operator(args: argparse.Namespace, runtime: StationRuntime, *, mission_
     from station.viz.sinks import VizSink, warn_if_exposed
 
     token = token_for(args.console_token_file) if args.console else None
-    sink = VizSink(inline=True)  # the loop builds the messages between its cycles (make bench-viz: the cheapest)
+    sink = VizSink()
     operator = None
     try:
         if tlog is not None:

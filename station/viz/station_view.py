@@ -4,12 +4,12 @@
     view = StationView(viz, runtime, time_offset_s=0.0)   # simulated time: stamps = station time
     status = runtime.cycle(); view.publish(status)
 
-The station's loop only hands each cycle's immutable status over; VizSink's worker builds and writes the messages (in
-batches between the station's cycles or in a publishing thread, or where a lockstep loop has time to spare). Per cycle
-only the status series is encoded (one small JSON document); the scene follows at SCENE_RATE_HZ, the robots' health
-and the link's counters at HEALTH_RATE_HZ, the trails and the obstacles at TRAIL_RATE_HZ (``make bench-viz`` measures
-the cost). A channel that no sink listens to (a Foxglove server without clients) costs nothing. The signing key never
-enters any of it: the view reads the runtime's status, mission and step result only.
+The station's loop only hands each cycle's immutable status over; VizSink's worker builds and writes the messages
+(in its thread, or where a lockstep loop has time to spare). Per cycle only the status series is encoded (one small
+JSON document); the scene follows at SCENE_RATE_HZ, the robots' health and the link's counters at HEALTH_RATE_HZ,
+the trails and the obstacles at TRAIL_RATE_HZ (``make bench-viz`` measures the cost). A channel that no sink
+listens to (a Foxglove server without clients) costs nothing. The signing key never enters any of it: the view
+reads the runtime's status, mission and step result only.
 """
 
 from __future__ import annotations
@@ -144,10 +144,9 @@ class StationView:
         """Publish one cycle's status (call after every cycle): decides what is due and hands the immutable status,
         the last step and the mission to the sink's worker (see the module docstring) as small jobs: the series of
         every cycle, then at their rates the scene, the cluster's transform, the trails, the obstacles, the health
-        (a lockstep loop runs one job a tick while the firmware computes: each must be short). Otherwise they go
-        in one batch per scene (SCENE_RATE_HZ), run at once (the station's loop) or by a publishing thread (hil
-        serve): the code runs warm, the Foxglove server's threads send a few times a second rather than at every
-        cycle, and the live series lag by at most a scene period."""
+        (a lockstep loop runs one job a tick while the firmware computes: each must be short). A publishing
+        thread gets them in one hand-over per scene (SCENE_RATE_HZ): it wakes, and the Foxglove server's threads
+        send, a few times a second rather than at every cycle, and the live series lag by at most a scene period."""
         self.published += 1
         t = status.t_s
         jobs = self._batch
@@ -164,7 +163,7 @@ class StationView:
             if t >= self._next_health_s:
                 self._next_health_s = t + self._health_period_s - 1e-6
                 jobs.append((self._publish_health, status, t_ns))
-        if due or not self._worker.batches:
+        if due or not self._worker.threaded:
             self.flush()
 
     def flush(self) -> None:
@@ -172,7 +171,7 @@ class StationView:
         jobs, self._batch = self._batch, []
         if not jobs:
             return
-        if self._worker.batches:
+        if self._worker.threaded:
             self._worker.submit(_run_all, jobs)
         else:
             for job in jobs:
