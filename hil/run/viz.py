@@ -54,7 +54,8 @@ MAX_BACKLOG = 16  # a lockstep run runs more than one job on a tick when this ma
 @dataclass(frozen=True)
 class TruthSample:
     """The ground truth at t_s: poses (N x 3, x_m, y_m, heading_rad, as the run's timeline holds them; never
-    changed after), the target's position (NaN when there is none) and each robot's output. wall_time_s: the Unix
+    changed after), the target's position (NaN when there is none) and each robot's output (empty in a sample
+    for the truth series alone). wall_time_s: the Unix
     time at which a run paced to the wall clock was at t_s (NaN otherwise): a console client maps its own clock
     onto simulated time with it."""
 
@@ -148,10 +149,12 @@ class HilViz:
             self._events_seen = len(events)
         if k > 0:
             tl = sim.timeline
-            sample = TruthSample(tl.t_s[-1], tl.robots[-1], tl.target[-1], sim.robot_outputs(),
+            scene = k % self._scene_every == 0
+            # The robots' outputs only go out with the scene (the truth series has none).
+            sample = TruthSample(tl.t_s[-1], tl.robots[-1], tl.target[-1], sim.robot_outputs() if scene else (),
                                  time.time() if sim.paced else math.nan)
             worker.submit(self._publish_truth, sample)
-            if k % self._scene_every == 0:  # small jobs: a lockstep loop runs one a tick
+            if scene:  # small jobs: a lockstep loop runs one a tick
                 t_ns = int(round(sample.t_s * 1e9))
                 worker.submit(self._publish_scene, sample)
                 worker.submit(self.channels.publish_transform, t_ns)
@@ -167,6 +170,8 @@ class HilViz:
                 worker.run_next()
 
     def on_end(self, sim: Simulation) -> None:
+        if self.station_view is not None:
+            self.station_view.flush()
         world = sim.world
         ts = world.target_state()
         sample = TruthSample(sim.sim_time_s, world.poses(), (ts.x_m, ts.y_m) if ts is not None else (math.nan,) * 2,
@@ -215,6 +220,8 @@ class HilViz:
         self.channels.publish_scene(frame, int(round(sample.t_s * 1e9)))
         if self.console_enabled:
             self.latest = self._console_state(frame, sample)
+            if self.console is not None:
+                self.console.push(self.latest)
 
     def _publish_link(self, t_s: float, link: dict[str, Any]) -> None:
         if self.link.has_sinks():
