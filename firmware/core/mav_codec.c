@@ -166,6 +166,7 @@ static void resync(cs_mav_rx_t *rx, cs_mav_parser_t *p, size_t from) {
     p->have -= k;
     p->need = 0u;
     p->seen = p->seen > k ? p->seen - k : 0u;
+    p->verified = p->verified > k ? p->verified - k : 0u;
 }
 
 /// Counts one dropped frame starting at raw[0] unless it lies inside an earlier dropped frame, and marks its
@@ -234,7 +235,13 @@ static int complete(cs_mav_rx_t *rx, cs_mav_parser_t *p, mavlink_message_t *msg)
     crc_accumulate(entry != NULL ? entry->crc_extra : 0u, &crc);
     if (entry == NULL || p->raw[MAV_HEADER_LEN + len] != (uint8_t)(crc & 0xFFu) ||
         p->raw[MAV_HEADER_LEN + len + 1u] != (uint8_t)(crc >> 8)) {
-        rx->counters.crc_errors++; /* always counted: a header that passed is rarely a chance one */
+        /* Counted unless it starts in the signature block of a frame whose CRC matched. Those 13 bytes are searched
+           again only in case bytes were lost there; on a clean link they are the signature, and one run of a few
+           thousand frames from other robots finds a start byte followed by a plausible header in them about once in
+           a few hundred runs (the bytes differ with every key). */
+        if (p->verified == 0u) {
+            rx->counters.crc_errors++;
+        }
         p->seen = p->seen > p->need ? p->seen : p->need;
         resync(rx, p, 1u);
         return 0;
@@ -246,6 +253,7 @@ static int complete(cs_mav_rx_t *rx, cs_mav_parser_t *p, mavlink_message_t *msg)
         rx->counters.ignored_sysid++;
         /* Its signature block is not checked, so it may hold the start of the next packet: searched again. */
         p->seen = p->seen > need ? p->seen : need;
+        p->verified = p->verified > need ? p->verified : need;
         resync(rx, p, is_signed ? need - MAVLINK_SIGNATURE_BLOCK_LEN : need);
         return 0;
     }
@@ -257,6 +265,7 @@ static int complete(cs_mav_rx_t *rx, cs_mav_parser_t *p, mavlink_message_t *msg)
             if (rx->counters.bad_signature != bad) {
                 /* A truncated packet's "signature" may hold the start of the next genuine packet. */
                 p->seen = p->seen > need ? p->seen : need;
+                p->verified = p->verified > need ? p->verified : need;
                 resync(rx, p, need - MAVLINK_SIGNATURE_BLOCK_LEN);
                 return 0;
             }
@@ -269,6 +278,7 @@ static int complete(cs_mav_rx_t *rx, cs_mav_parser_t *p, mavlink_message_t *msg)
     p->have -= need;
     p->need = 0u;
     p->seen = p->seen > need ? p->seen - need : 0u;
+    p->verified = p->verified > need ? p->verified - need : 0u;
     if (ok) {
         rx->counters.accepted++;
     }

@@ -33,11 +33,14 @@ typedef struct {
     size_t have;  ///< Bytes in raw.
     size_t need;  ///< Length of the frame in raw once its header passed (0 before).
     size_t seen;  ///< Bytes at the front of raw that belonged to a dropped frame: headers dropped in them are not counted.
+    /// Bytes at the front of raw that belonged to a frame whose CRC matched (the rest of its signature block, searched
+    /// again): a frame starting in them whose CRC fails is a chance start byte in the signature, not counted.
+    size_t verified;
 } cs_mav_parser_t;
 
 typedef struct {
     uint32_t accepted;           ///< Packets handed to the caller.
-    uint32_t crc_errors;         ///< Complete frames with a wrong CRC.
+    uint32_t crc_errors;         ///< Complete frames with a wrong CRC (not those starting in the signature block of a frame whose CRC matched: chance start bytes).
     uint32_t unknown_msgid;      ///< Headers with a message id outside the dialect (dropped at the header).
     uint32_t bad_flags;          ///< Headers with incompatibility flags other than SIGNED (dropped at the header).
     uint32_t bad_length;         ///< Headers with a payload length 0 or above their message's longest.

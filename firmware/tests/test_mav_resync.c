@@ -1,5 +1,6 @@
 /// mav_codec framing under hostile bytes: fake and impossible headers are dropped at once or searched again, a
 /// truncated packet (or signature) never takes the next genuine packet with it, every drop is counted by reason,
+/// a start byte and a plausible header by chance in the signature block of a frame whose CRC matched is no CRC error,
 /// and the receive floor of a session opening refuses older packets.
 #include <string.h>
 
@@ -145,6 +146,70 @@ static void test_truncated_signature_never_takes_the_next_genuine_packet_with_it
     TEST_ASSERT_EQUAL_UINT32(0u, rx.counters.crc_errors);
 }
 
+/* Overwrites the signature block (link id, timestamp, signature) of the signed packet that ends the stream with a
+   start byte and a header that passes every header check, 20 payload bytes long: the frame it claims runs 19 bytes
+   into whatever comes next, and its CRC fails. */
+static void plant_header_in_last_signature(void) {
+    const uint8_t planted[MAVLINK_SIGNATURE_BLOCK_LEN] = {0xFDu, 20u, 0u, 0u, 0u, 9u, 9u, (uint8_t)MAVLINK_MSG_ID_SYS_STATUS,
+                                                          0u, 0u, 0x5Au, 0xA5u, 0x3Cu};
+    TEST_ASSERT_TRUE(mavlink_get_msg_entry(MAVLINK_MSG_ID_SYS_STATUS)->max_msg_len >= 20u);
+    memcpy(stream + stream_len - MAVLINK_SIGNATURE_BLOCK_LEN, planted, sizeof planted);
+}
+
+static void test_a_header_by_chance_in_an_ignored_senders_signature_is_no_crc_error(void) {
+    /* A robot hears the other robots' packets and ignores them after their CRC (link.c); their signature blocks are
+       searched again in case bytes were lost there, and on a clean link they hold random bytes, a header now and
+       then. */
+    const size_t chunks[] = {1u, 7u, 64u, sizeof stream};
+    for (size_t c = 0; c < sizeof chunks / sizeof chunks[0]; c++) {
+        setUp();
+        const cs_mav_rx_cfg_t cfg = {KEY, NULL, 0u, 0u, 1u, 32u}; /* the robots' ids ignored */
+        TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_rx_init(&rx, &cfg));
+        cs_mav_tx_t robot = tx; /* system id 2: ignored */
+        const cs_mav_tx_cfg_t station = {255u, 190u, 0u, 0u, KEY};
+        TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_tx_init(&tx, &station));
+        append_packet(90u);
+        cs_mav_tx_t station_tx = tx;
+        tx = robot;
+        append_packet(1u); /* the ignored packet */
+        plant_header_in_last_signature();
+        tx = station_tx;
+        append_packet(91u);
+        append_packet(92u);
+        feed(chunks[c]);
+        assert_accepted(3u, 90u);
+        TEST_ASSERT_EQUAL_UINT32(1u, rx.counters.ignored_sysid);
+        TEST_ASSERT_EQUAL_UINT32(0u, rx.counters.crc_errors);
+        TEST_ASSERT_EQUAL_UINT32(0u, rx.counters.junk_bytes);
+    }
+}
+
+static void test_a_header_by_chance_in_a_bad_signature_is_no_crc_error(void) {
+    append_packet(100u);
+    plant_header_in_last_signature(); /* the CRC still matches, the signature cannot */
+    append_packet(101u);
+    append_packet(102u);
+    feed(5u);
+    assert_accepted(2u, 101u);
+    TEST_ASSERT_EQUAL_UINT32(1u, rx.counters.bad_signature);
+    TEST_ASSERT_EQUAL_UINT32(0u, rx.counters.crc_errors);
+}
+
+static void test_the_same_header_outside_a_frame_is_a_crc_error(void) {
+    append_packet(110u);
+    plant_header_in_last_signature();
+    const size_t block = stream_len - MAVLINK_SIGNATURE_BLOCK_LEN;
+    uint8_t planted[MAVLINK_SIGNATURE_BLOCK_LEN];
+    memcpy(planted, stream + block, sizeof planted);
+    stream_len = 0u;
+    append_bytes(planted, sizeof planted); /* alone, not inside a frame that passed its CRC */
+    append_packet(111u);
+    append_packet(112u);
+    feed(5u);
+    assert_accepted(2u, 111u);
+    TEST_ASSERT_EQUAL_UINT32(1u, rx.counters.crc_errors);
+}
+
 static void test_bytes_outside_frames_are_counted_as_junk_and_skipped(void) {
     const uint8_t junk[] = {0x00u, 0x55u, 0xFEu, 0x09u, 0x00u};
     append_bytes(junk, sizeof junk);
@@ -215,6 +280,9 @@ int main(void) {
     RUN_TEST(test_a_header_dropped_at_once_lets_the_packet_behind_it_through_without_waiting);
     RUN_TEST(test_truncated_packet_never_takes_the_next_genuine_packet_with_it);
     RUN_TEST(test_truncated_signature_never_takes_the_next_genuine_packet_with_it);
+    RUN_TEST(test_a_header_by_chance_in_an_ignored_senders_signature_is_no_crc_error);
+    RUN_TEST(test_a_header_by_chance_in_a_bad_signature_is_no_crc_error);
+    RUN_TEST(test_the_same_header_outside_a_frame_is_a_crc_error);
     RUN_TEST(test_bytes_outside_frames_are_counted_as_junk_and_skipped);
     RUN_TEST(test_floor_refuses_older_packets_and_keeps_the_opening_a_replay);
     RUN_TEST(test_random_bytes_never_yield_a_packet_and_parsing_recovers);
