@@ -236,9 +236,9 @@ static int complete(cs_mav_rx_t *rx, cs_mav_parser_t *p, mavlink_message_t *msg)
     if (entry == NULL || p->raw[MAV_HEADER_LEN + len] != (uint8_t)(crc & 0xFFu) ||
         p->raw[MAV_HEADER_LEN + len + 1u] != (uint8_t)(crc >> 8)) {
         /* Counted unless it starts in the signature block of a frame whose CRC matched. Those 13 bytes are searched
-           again only in case bytes were lost there; on a clean link they are the signature, and one run of a few
-           thousand frames from other robots finds a start byte followed by a plausible header in them about once in
-           a few hundred runs (the bytes differ with every key). */
+           again only in case bytes were lost there; on a clean link they are the signature, which holds a start byte
+           and a plausible header now and then: a robot hearing two others for a minute, in about one run (one key)
+           in a hundred. */
         if (p->verified == 0u) {
             rx->counters.crc_errors++;
         }

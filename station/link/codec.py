@@ -105,7 +105,9 @@ def signature_timestamp(msg: Any) -> int | None:
 class Parser:
     """Frames one byte stream into messages and Dropped records (see the module docstring); no replay policy here.
     The headers dropped again inside a dropped frame's bytes (searched for the next start byte: random payload bytes)
-    give no record; frames with a valid header found there are given as any (a CRC error, or the message).
+    give no record; frames with a valid header found there are given as any (a CRC error, or the message), except
+    that a frame starting in the signature block of a frame whose CRC matched and failing its own CRC gives none: on
+    a clean link those bytes are a signature, a start byte and a plausible header in it are chance.
 
     key_for(sysid) gives the key a signed frame from sysid must carry (None: signatures are not checked here), so
     that the signature block of a frame that fails it is searched again for the next start byte.
@@ -118,12 +120,13 @@ class Parser:
         self._key_for = key_for
         self._buf = bytearray()
         self._seen = 0  # bytes of buf already part of a dropped frame: skipped again without counting as junk
+        self._verified = 0  # bytes of buf in a frame whose CRC matched: a frame starting there is no CRC error
 
     def feed(self, data: bytes) -> list[Any]:
         buf = self._buf
         buf += data
         out: list[Any] = []
-        pos, end, seen = 0, len(buf), self._seen
+        pos, end, seen, verified = 0, len(buf), self._seen, self._verified
         while pos < end:  # every pass moves pos forward or breaks
             start = buf.find(STX_V2, pos)
             if start < 0:
@@ -151,7 +154,8 @@ class Parser:
             try:
                 msg = self._mav.decode(frame)
             except Exception:  # pymavlink raises MAVError for a bad CRC, struct.error-based MAVErrors for the rest
-                out.append(Dropped("crc", bytes(frame)))  # a header that passed is rarely a chance one: counted
+                if pos >= verified:  # not a chance start byte in the signature block of a frame whose CRC matched
+                    out.append(Dropped("crc", bytes(frame)))
                 seen = max(seen, pos + need)
                 pos += 1
                 continue
@@ -161,12 +165,14 @@ class Parser:
                     # A truncated packet's "signature" may hold the start of the next genuine packet.
                     out.append(Dropped("bad_signature", bytes(frame)))  # a whole frame: always counted
                     seen = max(seen, pos + need)
+                    verified = max(verified, pos + need)
                     pos += need - SIGNATURE_LEN
                     continue
             out.append(msg)
             pos += need
         del buf[:pos]
         self._seen = max(0, seen - pos)
+        self._verified = max(0, verified - pos)
         return out
 
 

@@ -71,6 +71,18 @@ def test_a_truncated_packet_or_signature_never_takes_the_next_packet_with_it() -
     assert times == [51, 52] and verifier.counters.bad_signature == 1 and verifier.counters.crc_errors == 0
 
 
+def test_a_header_by_chance_in_a_bad_signature_is_no_crc_error_but_the_same_header_alone_is() -> None:
+    # As firmware/tests/test_mav_resync.c: a header that passes every check, 20 payload bytes long, in place of the
+    # signature block (link id, timestamp, signature) of a packet whose CRC still matches.
+    d = dialect()
+    planted = bytes([0xFD, 20, 0, 0, 0, 9, 9, d.MAVLINK_MSG_ID_SYS_STATUS, 0, 0, 0x5A, 0xA5, 0x3C])
+    first, *rest = _states(120, 3)
+    times, verifier = _run(first[:-len(planted)] + planted + b"".join(rest))
+    assert times == [121, 122] and verifier.counters.bad_signature == 1 and verifier.counters.crc_errors == 0
+    times, verifier = _run(planted + b"".join(_states(130, 2)))
+    assert times == [130, 131] and verifier.counters.crc_errors == 1
+
+
 def test_a_source_with_a_key_of_its_own_is_verified_with_that_key_and_counted_apart() -> None:
     d = dialect()
     fix = d.MAVLink_cs_target_fix_message(1, 2.0, 3.0, 1, 100)
