@@ -472,6 +472,28 @@ static void test_packets_from_other_robots_are_dropped_before_any_signature_work
     TEST_ASSERT_TRUE(robot.have_cmd);
 }
 
+static void test_a_header_by_chance_in_another_robots_signature_is_no_crc_error_and_loses_no_command(void) {
+    /* The other robots' signature blocks are searched again (bytes may have been lost there): on a clean radio they
+       hold random bytes, now and then a start byte and a header that passes every check, whose CRC then fails. */
+    arm();
+    cs_mav_tx_t other;
+    cs_mav_tx_cfg_t c = {3u, 1u, 0u, 0u, tls_key}; /* robot 3 */
+    TEST_ASSERT_EQUAL_INT(CS_OK, cs_mav_tx_init(&other, &c));
+    mavlink_cs_robot_state_t state;
+    memset(&state, 0, sizeof state);
+    state.x_m = 1.0f;
+    tls_pack(&t, &other, MAVLINK_MSG_ID_CS_ROBOT_STATE, &state, sizeof state);
+    const uint8_t planted[MAVLINK_SIGNATURE_BLOCK_LEN] = {0xFDu, 20u, 0u, 0u, 0u, 9u, 9u, (uint8_t)MAVLINK_MSG_ID_SYS_STATUS,
+                                                          0u, 0u, 0x5Au, 0xA5u, 0x3Cu};
+    memcpy(t.packet + t.packet_len - sizeof planted, planted, sizeof planted);
+    const uint32_t crc_before = link.rx.counters.crc_errors;
+    TEST_ASSERT_EQUAL_INT(0, deliver(0u));
+    send_velocity(&t.signer, 10u, ROBOTS_1_TO_3, 0.3f, 0u); /* its first 19 bytes complete the planted frame */
+    TEST_ASSERT_TRUE(robot.have_cmd);
+    TEST_ASSERT_EQUAL_UINT32(1u, link.rx.counters.ignored_sysid);
+    TEST_ASSERT_EQUAL_UINT32(crc_before, link.rx.counters.crc_errors);
+}
+
 static void test_can_frames_from_robot_node_ids_are_not_reassembled(void) {
     init_link(false, true, tls_key);
     cs_canfd_tx_t robot3_can;
@@ -620,6 +642,7 @@ int main(void) {
     RUN_TEST(test_robot_state_reports_pose_and_status_bits_and_link_status_the_cpu_load);
     RUN_TEST(test_link_status_goes_with_every_lstat_period_th_heartbeat);
     RUN_TEST(test_packets_from_other_robots_are_dropped_before_any_signature_work);
+    RUN_TEST(test_a_header_by_chance_in_another_robots_signature_is_no_crc_error_and_loses_no_command);
     RUN_TEST(test_can_frames_from_robot_node_ids_are_not_reassembled);
     RUN_TEST(test_heartbeat_says_ground_rover_and_armed_state);
     RUN_TEST(test_outgoing_signatures_follow_the_newest_station_timestamp);
