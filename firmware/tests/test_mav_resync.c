@@ -184,7 +184,7 @@ static void test_a_header_by_chance_in_an_ignored_senders_signature_is_no_crc_er
     }
 }
 
-static void test_a_header_by_chance_in_a_bad_signature_is_no_crc_error(void) {
+static void test_a_header_by_chance_in_a_bad_signature_is_no_crc_error_but_a_damaged_packet_after_it_is(void) {
     append_packet(100u);
     plant_header_in_last_signature(); /* the CRC still matches, the signature cannot */
     append_packet(101u);
@@ -193,6 +193,16 @@ static void test_a_header_by_chance_in_a_bad_signature_is_no_crc_error(void) {
     assert_accepted(2u, 101u);
     TEST_ASSERT_EQUAL_UINT32(1u, rx.counters.bad_signature);
     TEST_ASSERT_EQUAL_UINT32(0u, rx.counters.crc_errors);
+    setUp();
+    append_packet(100u);
+    plant_header_in_last_signature();
+    const size_t damaged = stream_len;
+    append_packet(101u);
+    stream[damaged + 10u] ^= 0x01u; /* a bit of its payload flipped (the mark's low byte) */
+    append_packet(102u);
+    feed(5u);
+    assert_accepted(1u, 102u);
+    TEST_ASSERT_EQUAL_UINT32(1u, rx.counters.crc_errors); /* it starts where the signature block ended */
 }
 
 static void test_the_same_header_outside_a_frame_is_a_crc_error(void) {
@@ -281,7 +291,7 @@ int main(void) {
     RUN_TEST(test_truncated_packet_never_takes_the_next_genuine_packet_with_it);
     RUN_TEST(test_truncated_signature_never_takes_the_next_genuine_packet_with_it);
     RUN_TEST(test_a_header_by_chance_in_an_ignored_senders_signature_is_no_crc_error);
-    RUN_TEST(test_a_header_by_chance_in_a_bad_signature_is_no_crc_error);
+    RUN_TEST(test_a_header_by_chance_in_a_bad_signature_is_no_crc_error_but_a_damaged_packet_after_it_is);
     RUN_TEST(test_the_same_header_outside_a_frame_is_a_crc_error);
     RUN_TEST(test_bytes_outside_frames_are_counted_as_junk_and_skipped);
     RUN_TEST(test_floor_refuses_older_packets_and_keeps_the_opening_a_replay);

@@ -71,7 +71,7 @@ def test_a_truncated_packet_or_signature_never_takes_the_next_packet_with_it() -
     assert times == [51, 52] and verifier.counters.bad_signature == 1 and verifier.counters.crc_errors == 0
 
 
-def test_a_header_by_chance_in_a_bad_signature_is_no_crc_error_but_the_same_header_alone_is() -> None:
+def test_a_chance_header_in_a_bad_signature_is_no_crc_error_alone_or_before_damage_it_is() -> None:
     # As firmware/tests/test_mav_resync.c: a header that passes every check, 20 payload bytes long, in place of the
     # signature block (link id, timestamp, signature) of a packet whose CRC still matches.
     d = dialect()
@@ -81,6 +81,10 @@ def test_a_header_by_chance_in_a_bad_signature_is_no_crc_error_but_the_same_head
     assert times == [121, 122] and verifier.counters.bad_signature == 1 and verifier.counters.crc_errors == 0
     times, verifier = _run(planted + b"".join(_states(130, 2)))
     assert times == [130, 131] and verifier.counters.crc_errors == 1
+    first, damaged, last = _states(140, 3)
+    damaged = damaged[:12] + bytes([damaged[12] ^ 1]) + damaged[13:]  # a payload bit flipped
+    times, verifier = _run(first[:-len(planted)] + planted + damaged + last)
+    assert times == [142] and verifier.counters.crc_errors == 1  # it starts where the signature block ended
 
 
 def test_a_source_with_a_key_of_its_own_is_verified_with_that_key_and_counted_apart() -> None:
