@@ -14,7 +14,7 @@ $(MUTATION_STAMP): requirements-mutation.txt $(VENV)/.stamp
 	@touch $@
 
 .PHONY: mutation
-## mutation: mutmut on station/{cluster,cluster_n,control,tracker,fleet,trajectory,formation}.py; prints the score
+## mutation: mutmut on station/{cluster,control,tracker,fleet,trajectory}.py; prints the score
 mutation: setup protocol-generate $(MUTATION_STAMP)
 	@$(VENV)/bin/mutmut run --max-children 2 >$(BUILD)/mutation.log 2>&1 || { tail -c 2000 $(BUILD)/mutation.log; exit 1; }
 	@$(PY) -m tests.mutation_score

@@ -273,3 +273,60 @@ def test_handedness_names_its_argument_when_the_input_is_bad() -> None:
     with pytest.raises(ValueError, match=r"\bR\b"):
         handedness([math.nan] * 9)
     assert handedness(np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 2.0, 0.0, 0.0])) == 1  # collinear counts as +1
+
+
+@pytest.mark.parametrize(
+    ("shape", "signed"),
+    [
+        ((1e-3, 2.0, 1.0), False),  # p below the default min_side_m
+        ((2.0, 1e-3, 1.0), False),  # q below it
+        ((2.0, 3.0, 0.01), False),  # sin(beta) below the default min_sin_beta
+        ((2.0, 2.0, math.pi - 1e-3), True),  # robot 1 near the midpoint of 2 and 3: the median below min_median_m
+    ],
+)
+def test_condition_number_is_finite_next_to_a_singularity_the_default_limits_refuse(
+        shape: tuple[float, float, float], signed: bool) -> None:
+    """A diagnostic refuses nothing but the singularity itself: where inverse() stops at the default limits, the
+    condition number is still numpy's cond of J^-1 (large, finite)."""
+    c = np.array([0.5, -1.0, 0.3, 0.1, -0.2, 0.4, *shape])
+    with pytest.raises(SingularConfigurationError):
+        inverse_jacobian(c, signed_beta=signed)
+    tiny = SingularityLimits(min_side_m=1e-300, min_median_m=1e-300, min_sin_beta=1e-300)
+    want = np.linalg.cond(inverse_jacobian(c, signed_beta=signed, limits=tiny))
+    assert math.isfinite(want)
+    assert condition_number(c, signed_beta=signed) == pytest.approx(want, rel=1e-12)
+
+
+def test_condition_number_with_signed_beta_uses_the_signed_jacobian() -> None:
+    """beta < 0 is a formation under signed beta and no unsigned one: finite signed, inf unsigned."""
+    c = np.array([0.5, -1.0, 0.3, 0.1, -0.2, 0.4, 2.0, 3.0, -1.0])
+    want = np.linalg.cond(inverse_jacobian(c, signed_beta=True))
+    assert math.isfinite(want)
+    assert condition_number(c, signed_beta=True) == pytest.approx(want, rel=1e-12)
+    assert condition_number(c) == math.inf
+
+
+def test_condition_number_checks_its_arguments_naming_them() -> None:
+    c = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 2.0, 1.0])
+    with pytest.raises(ValueError, match="^handedness"):
+        condition_number(c, handedness=0)
+    with pytest.raises(ValueError, match="^C: must be finite"):
+        condition_number([*c[:8], math.nan])
+    with pytest.raises(ValueError, match="^C: must hold 3N numbers"):
+        condition_number(c[:8])
+
+
+def test_condition_number_of_a_four_robot_cluster_and_its_conventions() -> None:
+    r = np.array([0.0, 0.0, 0.1, 2.0, 0.0, 0.2, 2.0, 1.5, -0.3, 0.0, 1.5, 0.4])
+    c = forward(r)
+    tiny = SingularityLimits(min_side_m=1e-300, min_median_m=1e-300, min_sin_beta=1e-300)
+    want = np.linalg.cond(inverse_jacobian(c, signed_beta=True, limits=tiny))
+    assert math.isfinite(want) and want > 1.0
+    assert condition_number(c, signed_beta=True) == pytest.approx(want, rel=1e-12)
+    assert condition_number(c) == pytest.approx(want, rel=1e-12)  # N >= 4: signed skew angles by default
+    with pytest.raises(ValueError, match="^signed_beta: a cluster of 4 robots"):
+        condition_number(c, signed_beta=False)
+    with pytest.raises(ValueError, match="^handedness: a cluster of 4 robots"):
+        condition_number(c, handedness=-1)
+    with pytest.raises(ValueError, match="^C: must be finite"):
+        condition_number([*c[:11], math.inf])

@@ -117,3 +117,44 @@ def test_update_rejects_a_non_positive_time_step() -> None:
     ctl = create_cluster_controller(gains(), 1.0)
     with pytest.raises(ValueError, match="dt_s"):
         ctl.update(0.0, inverse(C0), C0[REG], np.zeros(6))
+
+
+@pytest.mark.parametrize(
+    ("robots", "desired", "rate", "message"),
+    [
+        (inverse(C0)[:8], C0[REG], np.zeros(6), "^robots: must hold 9 numbers"),
+        ([math.nan] * 9, C0[REG], np.zeros(6), "^robots: must be finite"),
+        (inverse(C0), C0[REG][:5], np.zeros(6), "^desired: must hold 6 numbers"),
+        (inverse(C0), [math.inf] * 6, np.zeros(6), "^desired: must be finite"),
+        (inverse(C0), C0[REG], np.zeros(7), "^desired_rate: must hold 6 numbers"),
+        (inverse(C0), C0[REG], [0.0] * 5 + [math.nan], "^desired_rate: must be finite"),
+    ],
+)
+def test_update_names_the_bad_argument_and_keeps_its_state(robots: object, desired: object, rate: object,
+                                                           message: str) -> None:
+    ctl = create_cluster_controller(gains(ki=1.0, i_limit=1.0), 1.0)
+    ctl.update(0.05, inverse(C0), C0[REG] + 0.1, np.zeros(6))
+    before = ctl.integrals
+    with pytest.raises(ValueError, match=message):
+        ctl.update(0.05, robots, desired, rate)
+    assert ctl.integrals == before
+
+
+def test_reset_makes_the_controller_answer_as_a_fresh_one() -> None:
+    """After reset() the integrals are zero and the next cycle has no derivative term: the same output as a new
+    controller's, though the old one had integrated and remembered a different measurement."""
+    g = gains(kp=0.5, ki=2.0, kd=0.3, i_limit=0.5)
+    used = create_cluster_controller(g, 1e6)
+    moved = C0.copy()
+    moved[[0, 1, 6]] += (0.2, -0.1, 0.3)
+    for _ in range(5):
+        used.update(0.05, inverse(moved), C0[REG] + 0.2, np.zeros(6))
+    assert max(map(abs, used.integrals)) > 0.1
+    used.reset()
+    assert used.integrals == (0.0,) * 6
+    desired = C0[REG] + np.array([0.1, -0.2, 0.05, 0.1, -0.1, 0.02])
+    after = used.update(0.05, inverse(C0), desired, np.zeros(6))
+    fresh = create_cluster_controller(g, 1e6).update(0.05, inverse(C0), desired, np.zeros(6))
+    np.testing.assert_allclose(after.cluster_command, fresh.cluster_command, atol=1e-12)
+    np.testing.assert_allclose(after.robot_velocities, fresh.robot_velocities, atol=1e-12)
+    np.testing.assert_allclose(used.integrals, 2.0 * 0.05 * (desired - C0[REG]), atol=1e-12)

@@ -17,16 +17,19 @@ DT = 0.05
 def test_step_needs_a_start_and_checks_its_input() -> None:
     gen = TrajectoryGenerator(TrajectoryLimits())
     assert not gen.started
-    with pytest.raises(ValueError, match="call reset"):
+    with pytest.raises(ValueError, match=r"^TrajectoryGenerator\.step: call reset\(\) with the start state first$"):
         gen.step(DT, np.zeros(6), np.zeros(6))
     gen.reset(np.zeros(6))
     assert gen.started
     for bad in (0.0, -0.1, math.nan, math.inf, True, "0.05"):
         with pytest.raises(ValueError, match="dt_s"):
             gen.step(bad, np.zeros(6), np.zeros(6))  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="reference"):
+    # Each message starts with the argument's own name (not merely contains it).
+    with pytest.raises(ValueError, match="^reference: must hold 6 numbers"):
         gen.step(DT, np.zeros(5), np.zeros(6))
-    with pytest.raises(ValueError, match="reference_rate"):
+    with pytest.raises(ValueError, match="^reference: must be finite"):
+        gen.step(DT, [math.inf] * 6, np.zeros(6))
+    with pytest.raises(ValueError, match="^reference_rate: must be finite"):
         gen.step(DT, np.zeros(6), [math.nan] * 6)
     for bad_n in (1, 65, 2.0, True):
         with pytest.raises(ValueError, match="robot_count"):
