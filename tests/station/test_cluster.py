@@ -330,3 +330,34 @@ def test_condition_number_of_a_four_robot_cluster_and_its_conventions() -> None:
         condition_number(c, handedness=-1)
     with pytest.raises(ValueError, match="^C: must be finite"):
         condition_number([*c[:11], math.inf])
+
+
+def test_jacobians_name_their_argument_and_keep_the_n_robot_conventions() -> None:
+    r = inverse(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 2.0, 1.0]))
+    for bad, why in ((r[:8], "^R: must hold 3N numbers"), ([*r[:8], math.nan], "^R: must be finite")):
+        with pytest.raises(ValueError, match=why):
+            jacobian(bad)
+    c = forward(r)
+    for bad, why in ((c[:8], "^C: must hold 3N numbers"), ([*c[:8], math.inf], "^C: must be finite")):
+        with pytest.raises(ValueError, match=why):
+            inverse_jacobian(bad)
+    r4 = np.array([0.0, 0.0, 0.1, 2.0, 0.0, 0.2, 2.0, 1.5, -0.3, 0.0, 1.5, 0.4])
+    with pytest.raises(ValueError, match="^signed_beta: a cluster of 4 robots"):
+        jacobian(r4, signed_beta=False)
+    with pytest.raises(ValueError, match="^handedness: a cluster of 4 robots"):
+        inverse_jacobian(forward(r4), handedness=-1)
+
+
+def test_jacobian_refuses_by_the_limits_it_is_given() -> None:
+    """p = 0.5 m: usable at the default limits, refused under a 1 m minimum side; p = 0.03 m the other way round."""
+    wide = inverse(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 2.0, 1.0]))
+    jacobian(wide)
+    with pytest.raises(SingularConfigurationError, match="p = 0.5 m"):
+        jacobian(wide, limits=SingularityLimits(min_side_m=1.0))
+    small = SingularityLimits(min_side_m=0.01)
+    narrow = inverse(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.03, 2.0, 1.0]), limits=small)
+    with pytest.raises(SingularConfigurationError, match="p = 0.03 m"):
+        jacobian(narrow)
+    fine = jacobian(narrow, limits=small)
+    np.testing.assert_allclose(fine @ inverse_jacobian(forward(narrow, limits=small), limits=small), np.eye(9),
+                               atol=1e-9)

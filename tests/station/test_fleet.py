@@ -148,3 +148,11 @@ def test_telemetry_is_kept_and_reported_in_the_snapshot() -> None:
     assert snap.refused == {"HEARTBEAT": 2, "CS_ROBOT_STATE": 1} and snap.arm_state == "armed"
     assert not track.snapshot(3.6, silent_after_s=1.0).alive  # silent for more than silent_after_s
     assert track.snapshot(3.5, silent_after_s=1.0).alive  # exactly silent_after_s: still alive
+
+
+def test_refusals_are_counted_per_type_and_only_the_first_of_a_type_is_worth_telling() -> None:
+    track = RobotTrack(2)
+    assert track.refuse("CS_ROBOT_STATE") and not track.refuse("CS_ROBOT_STATE")
+    assert track.refuse("CS_LINK_STATUS") and not track.refuse("CS_ROBOT_STATE")
+    assert track.refused == {"CS_ROBOT_STATE": 3, "CS_LINK_STATUS": 1}
+    assert track.invalid_states == 3 and track.snapshot(0.0, 1.0).invalid_states == 3  # only the states count here
