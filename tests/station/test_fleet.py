@@ -156,3 +156,17 @@ def test_refusals_are_counted_per_type_and_only_the_first_of_a_type_is_worth_tel
     assert track.refuse("CS_LINK_STATUS") and not track.refuse("CS_ROBOT_STATE")
     assert track.refused == {"CS_ROBOT_STATE": 3, "CS_LINK_STATUS": 1}
     assert track.invalid_states == 3 and track.snapshot(0.0, 1.0).invalid_states == 3  # only the states count here
+
+
+def test_the_snapshot_carries_every_link_counter_the_load_and_the_reboots() -> None:
+    track = RobotTrack(3)
+    _heard(track, t=1.0)
+    counters = tuple(range(1, len(LINK_STATUS_COUNTERS) + 1))
+    link = dialect().MAVLink_cs_link_status_message(9, 0, 0x5678, *counters, 437)  # another nonce: a reboot
+    assert track.update_link_status(link)
+    snap = track.snapshot(1.5, silent_after_s=1.0)
+    assert snap.link_status == dict(zip(LINK_STATUS_COUNTERS, counters, strict=True)) == snap.drops
+    assert snap.cpu_load_dpct == 437 and snap.reboots == 1 and snap.robot_time_us == 9
+    snap.link_status["rx_crc_errors"] = -1  # a copy: the track's own counters stay
+    assert track.snapshot(1.5, silent_after_s=1.0).link_status["rx_crc_errors"] == 1
+    assert track.update_link_status(_link_status(0x9ABC)) and track.snapshot(2.0, 1.0).reboots == 2  # counted each time

@@ -217,3 +217,15 @@ def test_per_axis_filter_reproduces_the_full_matrix_kalman_filter_through_outlie
         assert math.isclose(est.position_sigma_m, pos_sigma, rel_tol=1e-12), (k, est.position_sigma_m, pos_sigma)
         assert math.isclose(est.velocity_sigma_mps, vel_sigma, rel_tol=1e-12), (k, est.velocity_sigma_mps, vel_sigma)
     assert tracker.rejected > 50 and tracker.restarts >= 2
+
+
+def test_plausible_judges_a_fix_by_the_speed_bound_once_confirmed_and_changes_nothing() -> None:
+    rng = np.random.default_rng(7)
+    tracker = TargetTracker()
+    assert tracker.plausible(0.0, 50.0, -50.0)  # nothing confirmed yet: every fix may start a track
+    feed(tracker, 0.0, 10.0, rng)
+    t = 10.0
+    near, far = truth(t), truth(t) + np.array([3.0, 0.0])  # 3 m in 0.1 s: far beyond max_target_speed_mps
+    before = (tracker.estimate(t), tracker.rejected, tracker.implausible)
+    assert tracker.plausible(t, *near) and not tracker.plausible(t, *far)
+    assert (tracker.estimate(t), tracker.rejected, tracker.implausible) == before
