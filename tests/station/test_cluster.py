@@ -361,3 +361,9 @@ def test_jacobian_refuses_by_the_limits_it_is_given() -> None:
     fine = jacobian(narrow, limits=small)
     np.testing.assert_allclose(fine @ inverse_jacobian(forward(narrow, limits=small), limits=small), np.eye(9),
                                atol=1e-9)
+
+
+def test_forward_scalar_defaults_to_unsigned_beta_as_forward_does() -> None:
+    r = inverse(np.array([0.3, -0.2, 0.4, 0.0, 0.0, 0.0, 2.0, 2.5, 1.1]), handedness=-1)  # mirror: signed beta < 0
+    assert cluster.forward_scalar(*r) == pytest.approx(tuple(forward(r)), abs=1e-12)
+    assert cluster.forward_scalar(*r, signed_beta=True)[8] == pytest.approx(-1.1)

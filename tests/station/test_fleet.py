@@ -170,3 +170,30 @@ def test_the_snapshot_carries_every_link_counter_the_load_and_the_reboots() -> N
     snap.link_status["rx_crc_errors"] = -1  # a copy: the track's own counters stay
     assert track.snapshot(1.5, silent_after_s=1.0).link_status["rx_crc_errors"] == 1
     assert track.update_link_status(_link_status(0x9ABC)) and track.snapshot(2.0, 1.0).reboots == 2  # counted each time
+
+
+def test_a_state_without_the_armed_bit_disarms_only_a_robot_that_reported_it() -> None:
+    """An accepted arm command whose robot's next state still lacks the bit (sent before it armed) stays armed; a
+    robot that lost the bit is re-armed once, its retries not restarted by every later disarmed state."""
+    acked = RobotTrack(1)
+    _heard(acked)
+    acked.arm_sent(0.0)
+    acked.arm_ack(MAV_RESULT_ACCEPTED)
+    assert acked.update_state(0.1, _state(0)) and acked.arm_state == "armed"
+    lost = RobotTrack(2)
+    _heard(lost)
+    assert lost.update_state(0.5, _state(STATUS_ARMED)) and lost.update_state(0.6, _state(0))
+    assert lost.arm_state == "pending" and lost.arm_due(0.6, RETRY_S, ATTEMPTS)
+    lost.arm_sent(0.6)
+    assert lost.update_state(0.7, _state(0)) and lost.arm_attempts == 1 and not lost.arm_due(0.7, RETRY_S, ATTEMPTS)
+
+
+@pytest.mark.parametrize("heading_cdeg", [18000, -18000, 17999])
+def test_a_heading_of_plus_or_minus_180_degrees_is_a_pose(heading_cdeg: int) -> None:
+    track = RobotTrack(1)
+    assert track.update_state(1.0, dialect().MAVLink_cs_robot_state_message(1.0, 2.0, heading_cdeg, 0, 3))
+    assert track.pose == pytest.approx((1.0, 2.0, math.radians(heading_cdeg / 100)))
+    assert track.invalid_states == 0
+    assert not track.update_state(1.1, dialect().MAVLink_cs_robot_state_message(1.0, 2.0, 18001, 0, 4))
+    assert track.invalid_states == 1 and track.cmd_seq == 3
+
