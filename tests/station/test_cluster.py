@@ -11,6 +11,7 @@ from station import cluster
 from station.cluster import (
     SingularConfigurationError,
     SingularityLimits,
+    check_shape,
     condition_number,
     forward,
     handedness,
@@ -243,7 +244,7 @@ def test_bad_limits_and_handedness_are_rejected() -> None:
         SingularityLimits(min_side_m=-1.0)
     with pytest.raises(ValueError, match="handedness"):
         inverse(np.array([0, 0, 0, 0, 0, 0, 1.0, 1.0, 1.0]), handedness=0)
-    with pytest.raises(ValueError, match="signed beta"):
+    with pytest.raises(ValueError, match="^handedness: with signed beta the sign of beta is the handedness"):
         inverse(np.array([0, 0, 0, 0, 0, 0, 1.0, 1.0, 1.0]), signed_beta=True, handedness=-1)
 
 
@@ -367,3 +368,14 @@ def test_forward_scalar_defaults_to_unsigned_beta_as_forward_does() -> None:
     r = inverse(np.array([0.3, -0.2, 0.4, 0.0, 0.0, 0.0, 2.0, 2.5, 1.1]), handedness=-1)  # mirror: signed beta < 0
     assert cluster.forward_scalar(*r) == pytest.approx(tuple(forward(r)), abs=1e-12)
     assert cluster.forward_scalar(*r, signed_beta=True)[8] == pytest.approx(-1.1)
+
+
+def test_check_shape_refuses_below_the_limits_not_at_them_and_defaults_to_unsigned_beta() -> None:
+    limits = SingularityLimits(min_side_m=0.5, min_median_m=0.05, min_sin_beta=0.05)
+    check_shape(0.5, 0.5, 1.0, limits=limits)  # exactly the minimum side: usable
+    for p, q in ((0.4999, 0.5), (0.5, 0.4999)):
+        with pytest.raises(SingularConfigurationError, match="below 0.5 m"):
+            check_shape(p, q, 1.0, limits=limits)
+    check_shape(2.0, 2.0, -1.0, signed_beta=True)
+    with pytest.raises(SingularConfigurationError, match="outside \\(0, pi\\)"):
+        check_shape(2.0, 2.0, -1.0)  # unsigned unless told
