@@ -379,3 +379,20 @@ def test_check_shape_refuses_below_the_limits_not_at_them_and_defaults_to_unsign
     check_shape(2.0, 2.0, -1.0, signed_beta=True)
     with pytest.raises(SingularConfigurationError, match="outside \\(0, pi\\)"):
         check_shape(2.0, 2.0, -1.0)  # unsigned unless told
+
+
+def test_check_shape_at_the_edges_of_unsigned_beta_and_of_the_median() -> None:
+    tiny = SingularityLimits(min_side_m=1e-300, min_median_m=1e-300, min_sin_beta=1e-300)
+    for beta in (0.0, math.pi):  # sin(pi) is 1.2e-16, above the tiny limit: refused for the interval, not the sine
+        with pytest.raises(SingularConfigurationError, match=r"outside \(0, pi\) \(unsigned skew angle\)$"):
+            check_shape(2.0, 3.0, beta, limits=tiny)
+    check_shape(2.0, 3.0, math.pi - 1e-9, limits=tiny)
+    at_sine = SingularityLimits(min_sin_beta=math.sin(1.0))
+    check_shape(2.0, 3.0, 1.0, limits=at_sine)  # sin(beta) exactly at the limit: usable
+    with pytest.raises(SingularConfigurationError, match=r"sin\(beta\) is below .* \(robots nearly collinear\)$"):
+        check_shape(2.0, 3.0, 0.999, limits=at_sine)
+    at_median = SingularityLimits(min_median_m=5.0)  # p = 3, q = 4, beta = pi/2: sqrt(kappa) = 5 m
+    check_shape(3.0, 4.0, math.pi / 2, limits=at_median)
+    centroid = r"sqrt\(kappa\) = .* below 5 m \(robot 1 on the centroid, cluster orientation undefined\)$"
+    with pytest.raises(SingularConfigurationError, match=centroid):
+        check_shape(3.0, 4.0, math.pi / 2 + 0.01, limits=at_median)
