@@ -339,14 +339,20 @@ def test_jacobians_name_their_argument_and_keep_the_n_robot_conventions() -> Non
         with pytest.raises(ValueError, match=why):
             jacobian(bad)
     c = forward(r)
-    for bad, why in ((c[:8], "^C: must hold 3N numbers"), ([*c[:8], math.inf], "^C: must be finite")):
+    for fun in (inverse_jacobian, inverse):
+        for bad, why in ((c[:8], "^C: must hold 3N numbers"), ([*c[:8], math.inf], "^C: must be finite")):
+            with pytest.raises(ValueError, match=why):
+                fun(bad)
+    for bad, why in ((r[:8], "^R: must hold 3N numbers"), ([*r[:8], math.nan], "^R: must be finite")):
         with pytest.raises(ValueError, match=why):
-            inverse_jacobian(bad)
+            forward(bad)
     r4 = np.array([0.0, 0.0, 0.1, 2.0, 0.0, 0.2, 2.0, 1.5, -0.3, 0.0, 1.5, 0.4])
-    with pytest.raises(ValueError, match="^signed_beta: a cluster of 4 robots"):
-        jacobian(r4, signed_beta=False)
-    with pytest.raises(ValueError, match="^handedness: a cluster of 4 robots"):
-        inverse_jacobian(forward(r4), handedness=-1)
+    for fun, arg in ((jacobian, r4), (forward, r4), (inverse_jacobian, forward(r4)), (inverse, forward(r4))):
+        with pytest.raises(ValueError, match="^signed_beta: a cluster of 4 robots"):
+            fun(arg, signed_beta=False)
+    for fun in (inverse_jacobian, inverse):
+        with pytest.raises(ValueError, match="^handedness: a cluster of 4 robots"):
+            fun(forward(r4), handedness=-1)
 
 
 def test_jacobian_refuses_by_the_limits_it_is_given() -> None:
