@@ -2,8 +2,10 @@
 
     python -m tests.mutation_score [--survivors]
 
-Reads mutmut's results in mutants/ (its status names: killed, survived, no tests, timeout, ...). A timeout counts as
-killed (the mutant made a test hang); "no tests" counts against the score (no test runs that code).
+Reads mutmut's results in mutants/ (its status names: killed, survived, no tests, timeout, ...) for the modules of
+pyproject.toml's [tool.mutmut] only_mutate (results left in mutants/ by a run with other settings are not counted).
+A timeout counts as killed (the mutant made a test hang); "no tests" counts against the score (no test runs that
+code).
 """
 
 from __future__ import annotations
@@ -11,22 +13,26 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tomllib
 from collections import Counter
 from pathlib import Path
 
 from mutmut.stats import status_by_exit_code
 
-MUTANTS = Path(__file__).resolve().parents[1] / "mutants"
+ROOT = Path(__file__).resolve().parents[1]
+MUTANTS = ROOT / "mutants"
 KILLED = ("killed", "timeout", "caught by type check", "segfault")
 
 
 def results() -> dict[str, dict[str, str]]:
-    """module -> mutant name -> status."""
+    """module -> mutant name -> status, for the modules mutmut is set to mutate."""
+    modules = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mutmut"]["only_mutate"]
     out: dict[str, dict[str, str]] = {}
-    for meta in sorted(MUTANTS.rglob("*.py.meta")):
-        codes = json.loads(meta.read_text())["exit_code_by_key"]
-        module = str(meta.relative_to(MUTANTS)).removesuffix(".meta")
-        out[module] = {name: status_by_exit_code[code] for name, code in codes.items()}
+    for module in modules:
+        meta = MUTANTS / f"{module}.meta"
+        if meta.exists():
+            codes = json.loads(meta.read_text())["exit_code_by_key"]
+            out[module] = {name: status_by_exit_code[code] for name, code in codes.items()}
     return out
 
 
