@@ -365,6 +365,10 @@ def test_jacobian_refuses_by_the_limits_it_is_given() -> None:
     narrow = inverse(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.03, 2.0, 1.0]), limits=small)
     with pytest.raises(SingularConfigurationError, match="p = 0.03 m"):
         jacobian(narrow)
+    for signed in (False, True):
+        with pytest.raises(SingularConfigurationError, match="p = 0.03 m"):
+            forward(narrow, signed_beta=signed)
+        assert forward(narrow, signed_beta=signed, limits=small)[6] == pytest.approx(0.03)
     fine = jacobian(narrow, limits=small)
     np.testing.assert_allclose(fine @ inverse_jacobian(forward(narrow, limits=small), limits=small), np.eye(9),
                                atol=1e-9)

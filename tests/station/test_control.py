@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from station.cluster import SingularConfigurationError, forward, inverse, inverse_jacobian
+from station.cluster import SingularConfigurationError, SingularityLimits, forward, inverse, inverse_jacobian
 from station.control import PidGains, create_cluster_controller
 
 C0 = np.array([1.0, -2.0, 0.4, 0.0, 0.0, 0.0, 2.0, 2.5, 1.1])
@@ -158,3 +158,13 @@ def test_reset_makes_the_controller_answer_as_a_fresh_one() -> None:
     np.testing.assert_allclose(after.cluster_command, fresh.cluster_command, atol=1e-12)
     np.testing.assert_allclose(after.robot_velocities, fresh.robot_velocities, atol=1e-12)
     np.testing.assert_allclose(used.integrals, 2.0 * 0.05 * (desired - C0[REG]), atol=1e-12)
+
+
+def test_the_measured_shape_is_judged_by_the_controllers_own_limits() -> None:
+    """p = 0.5 m measured: a 1 m minimum side refuses it (p, not q, named); the default limits fly it."""
+    c = C0.copy()
+    c[6] = 0.5
+    strict = create_cluster_controller(gains(), 1.0, limits=SingularityLimits(min_side_m=1.0))
+    with pytest.raises(SingularConfigurationError, match="^p = 0.5 m is below 1 m"):
+        strict.update(0.05, inverse(c), c[REG], np.zeros(6))
+    create_cluster_controller(gains(), 1.0).update(0.05, inverse(c), c[REG], np.zeros(6))
