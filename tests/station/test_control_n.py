@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from station.avoidance import RobotAvoidance, RobotAvoidanceConfig
-from station.cluster import forward, inverse, inverse_jacobian, jacobian
+from station.cluster import SingularConfigurationError, SingularityLimits, forward, inverse, inverse_jacobian, jacobian
 from station.cluster_n import regulated_indices, regulated_names
 from station.control import PidGains, create_cluster_controller
 from station.formation import regular_formation
@@ -166,3 +166,14 @@ def test_avoidance_field_is_the_papers_gradient_saturated_with_an_emergency_insi
 def test_avoidance_config_is_validated(kwargs: dict, words: str) -> None:
     with pytest.raises(ValueError, match=words):
         RobotAvoidanceConfig(**kwargs)
+
+
+def test_a_cluster_of_n_is_judged_by_the_controllers_own_limits() -> None:
+    """Four robots 1.5 m from the centroid (sides of about 2.1 m): a 3 m minimum side refuses them."""
+    c0 = cluster_of(4)
+    reg = list(regulated_indices(4))
+    strict = create_cluster_controller(gains(4), 1.0, robot_count=4, limits=SingularityLimits(min_side_m=3.0))
+    with pytest.raises(SingularConfigurationError):
+        strict.update(0.05, inverse(c0), c0[reg], np.zeros(8))
+    assert strict.integrals == (0.0,) * 8
+    create_cluster_controller(gains(4), 1.0, robot_count=4).update(0.05, inverse(c0), c0[reg], np.zeros(8))
