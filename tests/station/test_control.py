@@ -168,3 +168,19 @@ def test_the_measured_shape_is_judged_by_the_controllers_own_limits() -> None:
     with pytest.raises(SingularConfigurationError, match="^p = 0.5 m is below 1 m"):
         strict.update(0.05, inverse(c), c[REG], np.zeros(6))
     create_cluster_controller(gains(), 1.0).update(0.05, inverse(c), c[REG], np.zeros(6))
+
+
+
+def test_a_saturated_integral_may_swing_from_one_limit_to_the_other() -> None:
+    """Anti-windup freezes only growth: an integral at +i_limit whose error turns over swings to -i_limit (no larger
+    in size) while the command is saturated. Only xc errs: the robots translate at its command (0.201 m/s, under
+    the 0.25 m/s limit, then 0.3 m/s, over it). A controller without avoidance reports no avoiding pairs."""
+    ctl = create_cluster_controller(gains(kp=0.1, ki=40.0, i_limit=0.2), 0.25)
+    offset = np.array([0.01, 0.0, 0.0, 0.0, 0.0, 0.0])
+    for _ in range(12):
+        out = ctl.update(0.05, inverse(C0), C0[REG] + offset, np.zeros(6))
+        assert out.scale == 1.0 and out.avoiding_pairs == 0
+    assert ctl.integrals == pytest.approx((0.2, 0.0, 0.0, 0.0, 0.0, 0.0), abs=1e-9)  # clamped at i_limit
+    out = ctl.update(0.05, inverse(C0), C0[REG] - 100 * offset, np.zeros(6))
+    assert out.scale == pytest.approx(0.25 / 0.3)
+    assert ctl.integrals == pytest.approx((-0.2, 0.0, 0.0, 0.0, 0.0, 0.0), abs=1e-9)
