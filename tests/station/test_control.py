@@ -184,3 +184,19 @@ def test_a_saturated_integral_may_swing_from_one_limit_to_the_other() -> None:
     out = ctl.update(0.05, inverse(C0), C0[REG] - 100 * offset, np.zeros(6))
     assert out.scale == pytest.approx(0.25 / 0.3)
     assert ctl.integrals == pytest.approx((-0.2, 0.0, 0.0, 0.0, 0.0, 0.0), abs=1e-9)
+
+
+@pytest.mark.parametrize("kd", [0.3, 1.0])
+def test_the_derivative_term_adds_to_feed_forward_proportional_and_integral(kd: float) -> None:
+    ctl = create_cluster_controller(gains(kp=0.7, ki=2.0, kd=kd, i_limit=1.0), 1e6)
+    rate = np.array([0.1, 0.05, 0.01, 0.0, 0.02, -0.01])
+    desired = C0[REG] + np.array([0.1, -0.2, 0.05, 0.1, -0.1, 0.02])
+    ctl.update(0.05, inverse(C0), desired, rate)
+    moved = C0.copy()
+    moved[[0, 1, 7]] += (0.01, -0.005, 0.002)
+    out = ctl.update(0.05, inverse(moved), desired, rate)
+    e = desired - moved[REG]
+    integral = 2.0 * 0.05 * ((desired - C0[REG]) + e)
+    measured_rate = (moved[REG] - C0[REG]) / 0.05
+    want = rate + 0.7 * e + integral + kd * (rate - measured_rate)
+    np.testing.assert_allclose(out.cluster_command, want, atol=1e-9)
