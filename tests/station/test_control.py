@@ -39,6 +39,8 @@ def test_thc_error_is_wrapped_the_short_way_round() -> None:
     desired[2] = -math.pi + 0.05
     out = ctl.update(0.05, inverse(c), desired, np.zeros(6))
     assert out.errors[2] == pytest.approx(0.1)
+    desired[[0, 1, 3, 4]] += (4.0, -5.0, 3.5, 4.0)  # metres are never wrapped, however far
+    assert ctl.update(0.05, inverse(c), desired, np.zeros(6)).errors[[0, 1, 3, 4]] == pytest.approx((4, -5, 3.5, 4))
 
 
 def test_speed_limit_scales_all_robots_by_one_factor_keeping_the_cluster_direction() -> None:
