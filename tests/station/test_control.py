@@ -202,3 +202,20 @@ def test_the_derivative_term_adds_to_feed_forward_proportional_and_integral(kd: 
     measured_rate = (moved[REG] - C0[REG]) / 0.05
     want = rate + 0.7 * e + integral + kd * (rate - measured_rate)
     np.testing.assert_allclose(out.cluster_command, want, atol=1e-9)
+
+
+@pytest.mark.parametrize("bad", [True, "0.5", math.nan, -1.0])
+def test_a_gain_or_speed_limit_that_is_no_finite_number_is_refused_naming_it(bad: object) -> None:
+    with pytest.raises(ValueError, match="^robot_speed_limit_mps"):
+        create_cluster_controller(gains(), bad)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="^gains.q.kp"):
+        create_cluster_controller({**gains(), "q": PidGains(kp=bad)}, 1.0)  # type: ignore[arg-type]
+
+
+def test_signed_beta_errors_are_wrapped_the_short_way_round() -> None:
+    c = C0.copy()
+    c[8] = math.pi - 0.05
+    ctl = create_cluster_controller(gains(), 100.0, signed_beta=True)
+    desired = c[REG].copy()
+    desired[5] = -math.pi + 0.05
+    assert ctl.update(0.05, inverse(c, signed_beta=True), desired, np.zeros(6)).errors[5] == pytest.approx(0.1)

@@ -10,7 +10,7 @@ import pytest
 
 from station.avoidance import RobotAvoidance, RobotAvoidanceConfig
 from station.cluster import SingularConfigurationError, SingularityLimits, forward, inverse, inverse_jacobian, jacobian
-from station.cluster_n import regulated_indices, regulated_names
+from station.cluster_n import MAX_CLUSTER_ROBOTS, regulated_indices, regulated_names
 from station.control import PidGains, create_cluster_controller
 from station.formation import regular_formation
 
@@ -177,3 +177,13 @@ def test_a_cluster_of_n_is_judged_by_the_controllers_own_limits() -> None:
         strict.update(0.05, inverse(c0), c0[reg], np.zeros(8))
     assert strict.integrals == (0.0,) * 8
     create_cluster_controller(gains(4), 1.0, robot_count=4).update(0.05, inverse(c0), c0[reg], np.zeros(8))
+
+
+def test_the_factory_takes_every_cluster_size_from_2_to_the_largest_and_nothing_else() -> None:
+    for n in (2, MAX_CLUSTER_ROBOTS):
+        assert create_cluster_controller(gains(n), 1.0, robot_count=n).size == 2 * n
+    for bad in (1, MAX_CLUSTER_ROBOTS + 1, 3.0, True, "3"):
+        with pytest.raises(ValueError, match="^robot_count: must be an integer in 2"):
+            create_cluster_controller(gains(3), 1.0, robot_count=bad)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="^gains: must be a mapping with keys xc, yc, thc, p2, p3, p4, beta3, beta4$"):
+        create_cluster_controller([1.0] * 8, 1.0, robot_count=4)  # type: ignore[arg-type]
