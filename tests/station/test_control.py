@@ -105,7 +105,8 @@ def test_singular_measurement_raises_and_leaves_the_state_alone() -> None:
     [
         ({**gains(), "p": PidGains(kp=-1.0)}, 1.0, "gains.p.kp"),
         ({**gains(), "beta": {"kp": 1.0, "kx": 2.0}}, 1.0, "gains.beta"),
-        ({k: v for k, v in gains().items() if k != "q"}, 1.0, "missing \\['q'\\]"),
+        ({k: v for k, v in gains().items() if k != "q"}, 1.0, "^gains: missing \\['q'\\], unknown nothing$"),
+        ({**gains(), "r": PidGains(kp=1.0)}, 1.0, "^gains: missing nothing, unknown \\['r'\\]$"),
         ({**gains(), "thc": PidGains(kp=1.0, i_limit=math.inf)}, 1.0, "gains.thc.i_limit"),
         (gains(), 0.0, "robot_speed_limit_mps"),
     ],
