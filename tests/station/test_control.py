@@ -220,3 +220,12 @@ def test_signed_beta_errors_are_wrapped_the_short_way_round() -> None:
     desired = c[REG].copy()
     desired[5] = -math.pi + 0.05
     assert ctl.update(0.05, inverse(c, signed_beta=True), desired, np.zeros(6)).errors[5] == pytest.approx(0.1)
+
+
+def test_gains_as_plain_mappings_are_the_same_controller_and_a_bad_avoidance_is_named() -> None:
+    as_maps = {name: {"kp": 0.7, "ki": 0.5, "kd": 0.1, "i_limit": 0.3} for name in gains()}
+    a = create_cluster_controller(as_maps, 1.0)
+    b = create_cluster_controller(gains(kp=0.7, ki=0.5, kd=0.1, i_limit=0.3), 1.0)
+    assert a.config == b.config
+    with pytest.raises(ValueError, match="^avoidance: must be a RobotAvoidance or None, got str$"):
+        create_cluster_controller(gains(), 1.0, avoidance="on")  # type: ignore[arg-type]
