@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -115,7 +116,9 @@ def test_no_estimate_before_the_first_fix() -> None:
     assert not est.valid and est.position_sigma_m == math.inf
 
 
-@pytest.mark.parametrize(("fix", "words"), [((1.0,), "fix"), ((1.0, math.inf), "finite"), ("ab", "fix")])
+@pytest.mark.parametrize(("fix", "words"), [
+    ((1.0,), "^fix: must hold 2 numbers"), ((1.0, math.inf), "^fix: must be finite"), ("ab", "^fix: must be 2 numbers"),
+])
 def test_malformed_fix_is_rejected_and_changes_nothing(fix: object, words: str) -> None:
     tracker = TargetTracker()
     tracker.update(0.0, (1.0, 1.0))
@@ -128,15 +131,31 @@ def test_malformed_fix_is_rejected_and_changes_nothing(fix: object, words: str) 
 def test_time_going_backwards_is_rejected() -> None:
     tracker = TargetTracker()
     tracker.update(1.0, (0.0, 0.0))
-    with pytest.raises(ValueError, match="backwards"):
+    with pytest.raises(ValueError, match="^t_s: went backwards from 1.0 to 0.5$"):
         tracker.update(0.5, (0.0, 0.0))
 
 
-def test_bad_tracker_config_names_the_field() -> None:
-    with pytest.raises(ValueError, match="fix_sigma_m"):
-        TrackerConfig(fix_sigma_m=0.0)
-    with pytest.raises(ValueError, match="confirm_fixes"):
+@pytest.mark.parametrize("name", [f.name for f in dataclasses.fields(TrackerConfig)])
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.inf, math.nan, True, "1"])
+def test_bad_tracker_config_names_the_field(name: str, bad: object) -> None:
+    with pytest.raises(ValueError, match=f"^tracker\\.{name}: must be a finite number > 0, got "):
+        TrackerConfig(**{name: bad})
+
+
+def test_confirm_fixes_must_be_a_whole_number() -> None:
+    with pytest.raises(ValueError, match="^tracker\\.confirm_fixes: must be an integer >= 1, got 2.5$"):
         TrackerConfig(confirm_fixes=2.5)  # type: ignore[arg-type]
+    assert TargetTracker(TrackerConfig(confirm_fixes=1)).config.confirm_fixes == 1
+
+
+@pytest.mark.parametrize("t_s", [math.nan, math.inf, "1.0", None])
+def test_a_time_that_is_no_finite_number_is_refused_naming_it(t_s: object) -> None:
+    tracker = TargetTracker()
+    tracker.update(0.0, (1.0, 1.0))
+    before = tracker.estimate()
+    with pytest.raises(ValueError, match="^t_s: must be a finite number, got "):
+        tracker.update(t_s, (1.0, 1.0))  # type: ignore[arg-type]
+    assert tracker.estimate() == before
 
 
 class _MatrixKalman:

@@ -4,6 +4,7 @@ hysteresis; 3 and 5 robots."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -36,6 +37,20 @@ def test_step_needs_a_start_and_checks_its_input() -> None:
             TrajectoryGenerator(TrajectoryLimits(), bad_n)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="centroid_speed_mps"):
         TrajectoryLimits(centroid_speed_mps=0.0)
+    for bad_n in (1, 65, 2.0, True):
+        with pytest.raises(ValueError, match=f"^robot_count: must be an integer in 2..64, got {bad_n!r}$"):
+            TrajectoryGenerator(TrajectoryLimits(), bad_n)  # type: ignore[arg-type]
+    for n in (2, 64):
+        assert TrajectoryGenerator(TrajectoryLimits(), n).size == 2 * n
+    with pytest.raises(ValueError, match="^start: must hold 6 numbers"):
+        gen.reset(np.zeros(5))
+
+
+@pytest.mark.parametrize("name", [f.name for f in dataclasses.fields(TrajectoryLimits)])
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.inf, math.nan, True, "1"])
+def test_every_trajectory_limit_must_be_a_finite_number_above_zero(name: str, bad: object) -> None:
+    with pytest.raises(ValueError, match=f"^{name}: must be a finite number > 0, got "):
+        TrajectoryLimits(**{name: bad})
 
 
 @pytest.mark.parametrize("robots", [3, 5])
