@@ -229,3 +229,5 @@ def test_gains_as_plain_mappings_are_the_same_controller_and_a_bad_avoidance_is_
     assert a.config == b.config
     with pytest.raises(ValueError, match="^avoidance: must be a RobotAvoidance or None, got str$"):
         create_cluster_controller(gains(), 1.0, avoidance="on")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="^gains.q: must be PidGains or a mapping, got float$"):
+        create_cluster_controller({**gains(), "q": 1.0}, 1.0)  # type: ignore[dict-item]
