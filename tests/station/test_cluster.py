@@ -406,3 +406,11 @@ def test_check_shape_at_the_edges_of_unsigned_beta_and_of_the_median() -> None:
     centroid = r"sqrt\(kappa\) = .* below 5 m \(robot 1 on the centroid, cluster orientation undefined\)$"
     with pytest.raises(SingularConfigurationError, match=centroid):
         check_shape(3.0, 4.0, math.pi / 2 + 0.01, limits=at_median)
+
+
+def test_position_rates_scalar_defaults_to_the_counter_clockwise_numbering() -> None:
+    c = np.array([0.3, -0.2, 0.4, 0.0, 0.0, 0.0, 2.0, 2.5, 1.1])
+    cdot = np.array([0.1, -0.05, 0.02, 0.0, 0.0, 0.0, 0.03, -0.04, 0.05])
+    want = (inverse_jacobian(c) @ cdot)[[0, 1, 3, 4, 6, 7]]
+    got = position_rates_scalar(0.4, 2.0, 2.5, 1.1, 0.1, -0.05, 0.02, 0.03, -0.04, 0.05)
+    np.testing.assert_allclose(got, want, atol=1e-12)

@@ -129,3 +129,51 @@ def test_formed_has_hysteresis() -> None:
     fresh.reset(c0)
     _, _, formed = fresh.step(DT, angled, np.zeros(6))
     assert not formed  # angles count too
+
+
+def test_it_brakes_in_time_under_a_low_acceleration_limit() -> None:
+    """0.05 m/s^2 and a stiff settle gain (10/s): the approach speed is bounded by sqrt(2 a d), so a side 2 m short
+    arrives with little overshoot (measured 0.0075 m; braking only at the settle gain's line overshoots 0.86 m)."""
+    gen = TrajectoryGenerator(TrajectoryLimits(shape_accel_mps2=0.05, settle_gain_per_s=10.0))
+    c0 = np.array([0.0, 0.0, 0.0, 1.0, 2.0, 1.0])
+    gen.reset(c0)
+    ref = c0.copy()
+    ref[3] = 3.0
+    overshoot = 0.0
+    for _ in range(2000):
+        c, _, _ = gen.step(DT, ref, np.zeros(6))
+        overshoot = max(overshoot, c[3] - 3.0)
+    assert overshoot <= 0.011 and c[3] == pytest.approx(3.0, abs=1e-6)
+
+
+def test_the_centroid_reaches_a_reference_straight_along_y_and_its_speed_is_a_norm() -> None:
+    gen = TrajectoryGenerator(TrajectoryLimits())
+    c0 = np.array([1.0, 0.0, 0.0, 2.0, 2.0, 1.0])
+    gen.reset(c0)
+    ref = c0.copy()
+    ref[1] = 2.0  # no x error at all
+    for _ in range(600):
+        c, _, _ = gen.step(DT, ref, np.zeros(6))
+    assert c[:2] == pytest.approx((1.0, 2.0), abs=1e-3)
+    gen.reset(c0)
+    for k in range(1, 201):  # a reference running diagonally at 0.71 m/s, faster than the 0.4 m/s limit
+        _, v, _ = gen.step(DT, c0 + np.array([0.5, 0.5, 0, 0, 0, 0]) * k * DT, np.array([0.5, 0.5, 0, 0, 0, 0]))
+        assert math.hypot(v[0], v[1]) <= 0.4 + 1e-12
+    assert v[0] == pytest.approx(v[1]) and math.hypot(v[0], v[1]) == pytest.approx(0.4)
+
+
+def test_a_reference_moving_back_toward_the_state_adds_its_rate_to_the_approach() -> None:
+    """p is 5 m short while its reference shrinks at 0.2 m/s: the approach (capped at 0.3 m/s) and the reference's
+    rate add up to 0.1 m/s, not to the cap."""
+    gen = TrajectoryGenerator(TrajectoryLimits())
+    c0 = np.array([0.0, 0.0, 0.0, 1.0, 2.0, 1.0])
+    gen.reset(c0)
+    rate = np.array([0.0, 0.0, 0.0, -0.2, 0.0, 0.0])
+    for k in range(1, 41):
+        _, v, _ = gen.step(DT, c0 + np.array([0, 0, 0, 6.0, 0, 0]) + rate * k * DT, rate)
+    assert v[3] == pytest.approx(0.1)
+
+
+def test_the_cycles_fast_path_needs_a_start_too() -> None:
+    with pytest.raises(ValueError, match=r"^TrajectoryGenerator\.step: call reset\(\) with the start state first$"):
+        TrajectoryGenerator(TrajectoryLimits())._step(DT, [0.0] * 6, [0.0] * 6)
