@@ -177,3 +177,22 @@ def test_a_reference_moving_back_toward_the_state_adds_its_rate_to_the_approach(
 def test_the_cycles_fast_path_needs_a_start_too() -> None:
     with pytest.raises(ValueError, match=r"^TrajectoryGenerator\.step: call reset\(\) with the start state first$"):
         TrajectoryGenerator(TrajectoryLimits())._step(DT, [0.0] * 6, [0.0] * 6)
+
+
+@pytest.mark.parametrize(("position_m", "angle_rad", "index", "offset", "formed"), [
+    (0.05, 0.2, 3, 0.1, False),  # p 0.1 m off: not formed
+    (0.05, 0.2, 4, 0.1, False),  # q
+    (0.05, 0.2, 2, 0.1, True),  # thc 0.1 rad off: an angle, within 0.2 rad
+    (0.05, 0.2, 5, 0.1, True),  # beta
+    (0.2, 0.05, 3, 0.1, True),  # p within 0.2 m, though above the angle tolerance
+    (0.2, 0.05, 5, 0.1, False),  # beta above 0.05 rad
+    (0.2, 0.05, 2, 0.1, False),  # thc
+])
+def test_formed_judges_sides_in_metres_and_angles_in_radians(position_m: float, angle_rad: float, index: int,
+                                                               offset: float, formed: bool) -> None:
+    gen = TrajectoryGenerator(TrajectoryLimits(formed_position_m=position_m, formed_angle_rad=angle_rad))
+    c0 = np.array([0.0, 0.0, 0.0, 2.0, 2.0, 1.0])
+    gen.reset(c0)
+    ref = c0.copy()
+    ref[index] += offset
+    assert gen.step(DT, ref, np.zeros(6))[2] is formed  # judged on the errors before the step's motion
