@@ -247,4 +247,5 @@ def test_plausible_judges_a_fix_by_the_speed_bound_once_confirmed_and_changes_no
     near, far = truth(t), truth(t) + np.array([3.0, 0.0])  # 3 m in 0.1 s: far beyond max_target_speed_mps
     before = (tracker.estimate(t), tracker.rejected, tracker.implausible)
     assert tracker.plausible(t, *near) and not tracker.plausible(t, *far)
+    assert not tracker.plausible(t, *(truth(t) + np.array([0.0, -3.0])))  # as far along y
     assert (tracker.estimate(t), tracker.rejected, tracker.implausible) == before
