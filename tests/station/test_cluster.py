@@ -11,6 +11,7 @@ from station import cluster
 from station.cluster import (
     SingularConfigurationError,
     SingularityLimits,
+    check_shape,
     condition_number,
     forward,
     handedness,
@@ -243,7 +244,7 @@ def test_bad_limits_and_handedness_are_rejected() -> None:
         SingularityLimits(min_side_m=-1.0)
     with pytest.raises(ValueError, match="handedness"):
         inverse(np.array([0, 0, 0, 0, 0, 0, 1.0, 1.0, 1.0]), handedness=0)
-    with pytest.raises(ValueError, match="signed beta"):
+    with pytest.raises(ValueError, match="^handedness: with signed beta the sign of beta is the handedness"):
         inverse(np.array([0, 0, 0, 0, 0, 0, 1.0, 1.0, 1.0]), signed_beta=True, handedness=-1)
 
 
@@ -273,3 +274,143 @@ def test_handedness_names_its_argument_when_the_input_is_bad() -> None:
     with pytest.raises(ValueError, match=r"\bR\b"):
         handedness([math.nan] * 9)
     assert handedness(np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 2.0, 0.0, 0.0])) == 1  # collinear counts as +1
+
+
+@pytest.mark.parametrize(
+    ("shape", "signed"),
+    [
+        ((1e-3, 2.0, 1.0), False),  # p below the default min_side_m
+        ((2.0, 1e-3, 1.0), False),  # q below it
+        ((2.0, 3.0, 0.01), False),  # sin(beta) below the default min_sin_beta
+        ((2.0, 2.0, math.pi - 1e-3), True),  # robot 1 near the midpoint of 2 and 3: the median below min_median_m
+    ],
+)
+def test_condition_number_is_finite_next_to_a_singularity_the_default_limits_refuse(
+        shape: tuple[float, float, float], signed: bool) -> None:
+    """A diagnostic refuses nothing but the singularity itself: where inverse() stops at the default limits, the
+    condition number is still numpy's cond of J^-1 (large, finite)."""
+    c = np.array([0.5, -1.0, 0.3, 0.1, -0.2, 0.4, *shape])
+    with pytest.raises(SingularConfigurationError):
+        inverse_jacobian(c, signed_beta=signed)
+    tiny = SingularityLimits(min_side_m=1e-300, min_median_m=1e-300, min_sin_beta=1e-300)
+    want = np.linalg.cond(inverse_jacobian(c, signed_beta=signed, limits=tiny))
+    assert math.isfinite(want)
+    assert condition_number(c, signed_beta=signed) == pytest.approx(want, rel=1e-12)
+
+
+def test_condition_number_with_signed_beta_uses_the_signed_jacobian() -> None:
+    """beta < 0 is a formation under signed beta and no unsigned one: finite signed, inf unsigned."""
+    c = np.array([0.5, -1.0, 0.3, 0.1, -0.2, 0.4, 2.0, 3.0, -1.0])
+    want = np.linalg.cond(inverse_jacobian(c, signed_beta=True))
+    assert math.isfinite(want)
+    assert condition_number(c, signed_beta=True) == pytest.approx(want, rel=1e-12)
+    assert condition_number(c) == math.inf
+
+
+def test_condition_number_checks_its_arguments_naming_them() -> None:
+    c = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 2.0, 1.0])
+    with pytest.raises(ValueError, match="^handedness"):
+        condition_number(c, handedness=0)
+    with pytest.raises(ValueError, match="^C: must be finite"):
+        condition_number([*c[:8], math.nan])
+    with pytest.raises(ValueError, match="^C: must hold 3N numbers"):
+        condition_number(c[:8])
+
+
+def test_condition_number_of_a_four_robot_cluster_and_its_conventions() -> None:
+    r = np.array([0.0, 0.0, 0.1, 2.0, 0.0, 0.2, 2.0, 1.5, -0.3, 0.0, 1.5, 0.4])
+    c = forward(r)
+    tiny = SingularityLimits(min_side_m=1e-300, min_median_m=1e-300, min_sin_beta=1e-300)
+    want = np.linalg.cond(inverse_jacobian(c, signed_beta=True, limits=tiny))
+    assert math.isfinite(want) and want > 1.0
+    assert condition_number(c, signed_beta=True) == pytest.approx(want, rel=1e-12)
+    assert condition_number(c) == pytest.approx(want, rel=1e-12)  # N >= 4: signed skew angles by default
+    with pytest.raises(ValueError, match="^signed_beta: a cluster of 4 robots"):
+        condition_number(c, signed_beta=False)
+    with pytest.raises(ValueError, match="^handedness: a cluster of 4 robots"):
+        condition_number(c, handedness=-1)
+    with pytest.raises(ValueError, match="^C: must be finite"):
+        condition_number([*c[:11], math.inf])
+
+
+def test_jacobians_name_their_argument_and_keep_the_n_robot_conventions() -> None:
+    r = inverse(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 2.0, 1.0]))
+    for bad, why in ((r[:8], "^R: must hold 3N numbers"), ([*r[:8], math.nan], "^R: must be finite")):
+        with pytest.raises(ValueError, match=why):
+            jacobian(bad)
+    c = forward(r)
+    for fun in (inverse_jacobian, inverse):
+        for bad, why in ((c[:8], "^C: must hold 3N numbers"), ([*c[:8], math.inf], "^C: must be finite")):
+            with pytest.raises(ValueError, match=why):
+                fun(bad)
+    for bad, why in ((r[:8], "^R: must hold 3N numbers"), ([*r[:8], math.nan], "^R: must be finite")):
+        with pytest.raises(ValueError, match=why):
+            forward(bad)
+    r4 = np.array([0.0, 0.0, 0.1, 2.0, 0.0, 0.2, 2.0, 1.5, -0.3, 0.0, 1.5, 0.4])
+    for fun, arg in ((jacobian, r4), (forward, r4), (inverse_jacobian, forward(r4)), (inverse, forward(r4))):
+        with pytest.raises(ValueError, match="^signed_beta: a cluster of 4 robots"):
+            fun(arg, signed_beta=False)
+    for fun in (inverse_jacobian, inverse):
+        with pytest.raises(ValueError, match="^handedness: a cluster of 4 robots"):
+            fun(forward(r4), handedness=-1)
+
+
+def test_jacobian_refuses_by_the_limits_it_is_given() -> None:
+    """p = 0.5 m: usable at the default limits, refused under a 1 m minimum side; p = 0.03 m the other way round."""
+    wide = inverse(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 2.0, 1.0]))
+    jacobian(wide)
+    with pytest.raises(SingularConfigurationError, match="p = 0.5 m"):
+        jacobian(wide, limits=SingularityLimits(min_side_m=1.0))
+    small = SingularityLimits(min_side_m=0.01)
+    narrow = inverse(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.03, 2.0, 1.0]), limits=small)
+    with pytest.raises(SingularConfigurationError, match="p = 0.03 m"):
+        jacobian(narrow)
+    for signed in (False, True):
+        with pytest.raises(SingularConfigurationError, match="p = 0.03 m"):
+            forward(narrow, signed_beta=signed)
+        assert forward(narrow, signed_beta=signed, limits=small)[6] == pytest.approx(0.03)
+    fine = jacobian(narrow, limits=small)
+    np.testing.assert_allclose(fine @ inverse_jacobian(forward(narrow, limits=small), limits=small), np.eye(9),
+                               atol=1e-9)
+
+
+def test_forward_scalar_defaults_to_unsigned_beta_as_forward_does() -> None:
+    r = inverse(np.array([0.3, -0.2, 0.4, 0.0, 0.0, 0.0, 2.0, 2.5, 1.1]), handedness=-1)  # mirror: signed beta < 0
+    assert cluster.forward_scalar(*r) == pytest.approx(tuple(forward(r)), abs=1e-12)
+    assert cluster.forward_scalar(*r, signed_beta=True)[8] == pytest.approx(-1.1)
+
+
+def test_check_shape_refuses_below_the_limits_not_at_them_and_defaults_to_unsigned_beta() -> None:
+    limits = SingularityLimits(min_side_m=0.5, min_median_m=0.05, min_sin_beta=0.05)
+    check_shape(0.5, 0.5, 1.0, limits=limits)  # exactly the minimum side: usable
+    for p, q in ((0.4999, 0.5), (0.5, 0.4999)):
+        with pytest.raises(SingularConfigurationError, match="below 0.5 m"):
+            check_shape(p, q, 1.0, limits=limits)
+    check_shape(2.0, 2.0, -1.0, signed_beta=True)
+    with pytest.raises(SingularConfigurationError, match="outside \\(0, pi\\)"):
+        check_shape(2.0, 2.0, -1.0)  # unsigned unless told
+
+
+def test_check_shape_at_the_edges_of_unsigned_beta_and_of_the_median() -> None:
+    tiny = SingularityLimits(min_side_m=1e-300, min_median_m=1e-300, min_sin_beta=1e-300)
+    for beta in (0.0, math.pi):  # sin(pi) is 1.2e-16, above the tiny limit: refused for the interval, not the sine
+        with pytest.raises(SingularConfigurationError, match=r"outside \(0, pi\) \(unsigned skew angle\)$"):
+            check_shape(2.0, 3.0, beta, limits=tiny)
+    check_shape(2.0, 3.0, math.pi - 1e-9, limits=tiny)
+    at_sine = SingularityLimits(min_sin_beta=math.sin(1.0))
+    check_shape(2.0, 3.0, 1.0, limits=at_sine)  # sin(beta) exactly at the limit: usable
+    with pytest.raises(SingularConfigurationError, match=r"sin\(beta\) is below .* \(robots nearly collinear\)$"):
+        check_shape(2.0, 3.0, 0.999, limits=at_sine)
+    at_median = SingularityLimits(min_median_m=5.0)  # p = 3, q = 4, beta = pi/2: sqrt(kappa) = 5 m
+    check_shape(3.0, 4.0, math.pi / 2, limits=at_median)
+    centroid = r"sqrt\(kappa\) = .* below 5 m \(robot 1 on the centroid, cluster orientation undefined\)$"
+    with pytest.raises(SingularConfigurationError, match=centroid):
+        check_shape(3.0, 4.0, math.pi / 2 + 0.01, limits=at_median)
+
+
+def test_position_rates_scalar_defaults_to_the_counter_clockwise_numbering() -> None:
+    c = np.array([0.3, -0.2, 0.4, 0.0, 0.0, 0.0, 2.0, 2.5, 1.1])
+    cdot = np.array([0.1, -0.05, 0.02, 0.0, 0.0, 0.0, 0.03, -0.04, 0.05])
+    want = (inverse_jacobian(c) @ cdot)[[0, 1, 3, 4, 6, 7]]
+    got = position_rates_scalar(0.4, 2.0, 2.5, 1.1, 0.1, -0.05, 0.02, 0.03, -0.04, 0.05)
+    np.testing.assert_allclose(got, want, atol=1e-12)

@@ -148,3 +148,52 @@ def test_telemetry_is_kept_and_reported_in_the_snapshot() -> None:
     assert snap.refused == {"HEARTBEAT": 2, "CS_ROBOT_STATE": 1} and snap.arm_state == "armed"
     assert not track.snapshot(3.6, silent_after_s=1.0).alive  # silent for more than silent_after_s
     assert track.snapshot(3.5, silent_after_s=1.0).alive  # exactly silent_after_s: still alive
+
+
+def test_refusals_are_counted_per_type_and_only_the_first_of_a_type_is_worth_telling() -> None:
+    track = RobotTrack(2)
+    assert track.refuse("CS_ROBOT_STATE") and not track.refuse("CS_ROBOT_STATE")
+    assert track.refuse("CS_LINK_STATUS") and not track.refuse("CS_ROBOT_STATE")
+    assert track.refused == {"CS_ROBOT_STATE": 3, "CS_LINK_STATUS": 1}
+    assert track.invalid_states == 3 and track.snapshot(0.0, 1.0).invalid_states == 3  # only the states count here
+
+
+def test_the_snapshot_carries_every_link_counter_the_load_and_the_reboots() -> None:
+    track = RobotTrack(3)
+    _heard(track, t=1.0)
+    counters = tuple(range(1, len(LINK_STATUS_COUNTERS) + 1))
+    link = dialect().MAVLink_cs_link_status_message(9, 0, 0x5678, *counters, 437)  # another nonce: a reboot
+    assert track.update_link_status(link)
+    snap = track.snapshot(1.5, silent_after_s=1.0)
+    assert snap.link_status == dict(zip(LINK_STATUS_COUNTERS, counters, strict=True)) == snap.drops
+    assert snap.cpu_load_dpct == 437 and snap.reboots == 1 and snap.robot_time_us == 9
+    snap.link_status["rx_crc_errors"] = -1  # a copy: the track's own counters stay
+    assert track.snapshot(1.5, silent_after_s=1.0).link_status["rx_crc_errors"] == 1
+    assert track.update_link_status(_link_status(0x9ABC)) and track.snapshot(2.0, 1.0).reboots == 2  # counted each time
+
+
+def test_a_state_without_the_armed_bit_disarms_only_a_robot_that_reported_it() -> None:
+    """An accepted arm command whose robot's next state still lacks the bit (sent before it armed) stays armed; a
+    robot that lost the bit is re-armed once, its retries not restarted by every later disarmed state."""
+    acked = RobotTrack(1)
+    _heard(acked)
+    acked.arm_sent(0.0)
+    acked.arm_ack(MAV_RESULT_ACCEPTED)
+    assert acked.update_state(0.1, _state(0)) and acked.arm_state == "armed"
+    lost = RobotTrack(2)
+    _heard(lost)
+    assert lost.update_state(0.5, _state(STATUS_ARMED)) and lost.update_state(0.6, _state(0))
+    assert lost.arm_state == "pending" and lost.arm_due(0.6, RETRY_S, ATTEMPTS)
+    lost.arm_sent(0.6)
+    assert lost.update_state(0.7, _state(0)) and lost.arm_attempts == 1 and not lost.arm_due(0.7, RETRY_S, ATTEMPTS)
+
+
+@pytest.mark.parametrize("heading_cdeg", [18000, -18000, 17999])
+def test_a_heading_of_plus_or_minus_180_degrees_is_a_pose(heading_cdeg: int) -> None:
+    track = RobotTrack(1)
+    assert track.update_state(1.0, dialect().MAVLink_cs_robot_state_message(1.0, 2.0, heading_cdeg, 0, 3))
+    assert track.pose == pytest.approx((1.0, 2.0, math.radians(heading_cdeg / 100)))
+    assert track.invalid_states == 0
+    assert not track.update_state(1.1, dialect().MAVLink_cs_robot_state_message(1.0, 2.0, 18001, 0, 4))
+    assert track.invalid_states == 1 and track.cmd_seq == 3
+
