@@ -48,6 +48,7 @@ __all__ = ["FILE_SCENE_RATE_HZ", "HilViz", "TruthSample", "attach", "scenario_ob
 
 FILE_SCENE_RATE_HZ = 2.0  # run.mcap of a lockstep run: the scene decimated (make bench-viz: it keeps the run's speed)
 EVENTS_SHOWN = 12
+MAX_TRUTH_BATCH = 20  # truth samples handed over in one job at most (a scene's worth, or less)
 MAX_BACKLOG = 16  # a lockstep run runs more than one job on a tick when this many wait
 
 
@@ -118,6 +119,7 @@ class HilViz:
         self._trail_every = every * max(1, round(1.0 / (TRAIL_RATE_HZ * TICK_S * every)))
         self._events_seen = 0
         self._events_shown: deque[list[Any]] = deque(maxlen=EVENTS_SHOWN)
+        self._truths: list[TruthSample] = []  # the truth series' samples not handed over yet
         self.latest: dict[str, Any] | None = None  # the last truth scene as console state (see console_state)
         self.console_enabled = False  # build the console's state at the scene rate (hil serve --console)
         self.console: ConsoleServer | None = None
@@ -153,7 +155,10 @@ class HilViz:
             # The robots' outputs only go out with the scene (the truth series has none).
             sample = TruthSample(tl.t_s[-1], tl.robots[-1], tl.target[-1], sim.robot_outputs() if scene else (),
                                  time.time() if sim.paced else math.nan)
-            worker.submit(self._publish_truth, sample)
+            self._truths.append(sample)
+            if scene or len(self._truths) >= MAX_TRUTH_BATCH:  # the series go out in one job, a scene's worth
+                worker.submit(self._publish_truths, self._truths)
+                self._truths = []
             if scene:  # small jobs: a lockstep loop runs one a tick
                 t_ns = int(round(sample.t_s * 1e9))
                 worker.submit(self._publish_scene, sample)
@@ -176,7 +181,9 @@ class HilViz:
         ts = world.target_state()
         sample = TruthSample(sim.sim_time_s, world.poses(), (ts.x_m, ts.y_m) if ts is not None else (math.nan,) * 2,
                              sim.robot_outputs())
-        self.sink.worker.submit(self._publish_truth, sample)
+        self._truths.append(sample)
+        self.sink.worker.submit(self._publish_truths, self._truths)
+        self._truths = []
         self.sink.worker.submit(self._publish_link, sample.t_s, asdict(sim.link_record()))
         self.sink.worker.submit(self.channels.message, f"run ended at {sim.sim_time_s:.2f} s",
                                 int(round(sim.sim_time_s * 1e9)))
@@ -188,19 +195,21 @@ class HilViz:
             self.channels.message(e.text, int(round(e.t_s * 1e9)))
             self._events_shown.append([e.t_s, e.text])
 
-    def _publish_truth(self, sample: TruthSample) -> None:
+    def _publish_truths(self, samples: list[TruthSample]) -> None:
+        """The truth series, one message per sample (a batch of the station's cycles in one job: one call rather
+        than one a cycle, the run's loop in between)."""
         if not self.truth.has_sinks():
             return
-        n = self.robot_count
-        flat = sample.poses.ravel().tolist()
-        xs, ys, headings = flat[0::3], flat[1::3], flat[2::3]
-        tx, ty = sample.target_xy
-        shape = shape_values(flat, n)
-        betas = shape[n - 1:] if self._signed else [abs(b) for b in shape[n - 1:]]
-        doc = {"t_s": sample.t_s, "x_m": xs, "y_m": ys, "heading_rad": headings, "target_x_m": tx, "target_y_m": ty,
-               "centroid_error_x_m": sum(xs) / n - tx, "centroid_error_y_m": sum(ys) / n - ty,
-               "sides_m": shape[:n - 1], "betas_rad": betas}
-        self.truth.base.log(dumps(doc), int(round(sample.t_s * 1e9)))
+        n, signed, log = self.robot_count, self._signed, self.truth.base.log
+        for sample in samples:
+            flat = sample.poses.ravel().tolist()
+            xs, ys = flat[0::3], flat[1::3]
+            tx, ty = sample.target_xy
+            shape = shape_values(flat, n)
+            betas = shape[n - 1:] if signed else [abs(b) for b in shape[n - 1:]]
+            log(dumps({"t_s": sample.t_s, "x_m": xs, "y_m": ys, "heading_rad": flat[2::3], "target_x_m": tx,
+                       "target_y_m": ty, "centroid_error_x_m": sum(xs) / n - tx, "centroid_error_y_m": sum(ys) / n - ty,
+                       "sides_m": shape[:n - 1], "betas_rad": betas}), int(round(sample.t_s * 1e9)))
 
     def _publish_robots(self, sample: TruthSample, t_ns: int) -> None:
         """What each robot's firmware puts out: wheel duties, CS_ROBOT_STATUS flags (and by name), firmware down."""
@@ -243,6 +252,8 @@ class HilViz:
     def close(self) -> None:
         """Stop the console, finish the MCAP file, stop the Foxglove server; safe to call twice."""
         if self.console is not None:
+            self.sink.worker.drain()  # what the console's loop was given runs there, in order
+            self.sink.worker.run_in(None)
             self.console.stop()
             self.console = None
         self.sink.close()
@@ -282,6 +293,7 @@ def attach(sim: Simulation, *, mcap_path: Path | None = None, foxglove: tuple[st
             viz.console = ConsoleServer(*console, token=None, state=viz.console_state, control=None,
                                         title=f"clusterspace HIL ground truth: {sim.scenario.name}", log=log)
             viz.console.start()
+            viz.sink.worker.run_in(viz.console.post)  # the publishing jobs run in its loop (PublishWorker.run_in)
             log(f"hil: {describe(viz.console)} (ground truth; the controls are on the station's console)")
     except BaseException:
         viz.close()

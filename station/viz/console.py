@@ -17,6 +17,11 @@ when nothing changed: it is not encoded again), unless the owner pushes each new
 from its own thread: no polling, and the state is encoded where it was built); ``control(message)``
 (None: no controls at all) is called in the server's thread with a validated control message and returns None or
 an error text; it must only hand the command over to the station's own thread.
+
+A pushed state goes out whole to a browser that connects and otherwise without the parts that did not change
+since the last push (STICKY_KEYS: the mission list, the obstacles, the events; the page keeps what it has).
+``post(fn, *args)`` runs a function in the server's thread (its event loop): the publishing worker's jobs run
+there (PublishWorker.run_in), so one thread wakes for a batch of cycles and the state it builds is sent at once.
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ POLL_FALLBACK_S = 1.0  # state() is polled when no push came for this long
 STATIC_DIR = Path(__file__).with_name("static")
 ASSETS = {"/": ("index.html", "text/html"), "/console.js": ("console.js", "text/javascript"),
           "/console.css": ("console.css", "text/css")}
+STICKY_KEYS = ("missions", "mission", "obstacles", "events", "body_radius_m")  # sent when they change
 MAX_MESSAGE_BYTES = 4096
 MIN_TOKEN_CHARS = 16
 MAX_TOKEN_CHARS = 256
@@ -132,7 +138,11 @@ class ConsoleServer:
         self._stopping: asyncio.Event | None = None
         self.cpu_s = 0.0  # the CPU time of the server's thread, known once it ended (stop())
         self._pushed_at = -math.inf  # monotonic time of the last push()
-        self._last_sent: bytes | None = None  # the last state sent (a browser that connects gets it at once)
+        self._full: dict[str, Any] | None = None  # the last state pushed, whole (a browser that connects gets it)
+        self._sticky: dict[str, Any] = {}  # the STICKY_KEYS' values last pushed
+        self._push_lock = threading.Lock()
+        self._loop_thread: int | None = None  # the server thread's ident while its loop accepts post()
+        self._post_lock = threading.Lock()
         self._sends: set[asyncio.Future[None]] = set()
         self.controls_accepted = 0
         self.controls_refused = 0
@@ -182,9 +192,13 @@ class ConsoleServer:
     def _main(self, sock: socket.socket) -> None:
         loop = asyncio.new_event_loop()
         self._loop = loop
+        self._loop_thread = threading.get_ident()
         try:
             loop.run_until_complete(self._serve(sock))
         finally:
+            with self._post_lock:  # from now on post() refuses; what it accepted runs before the loop closes
+                self._loop_thread = None
+            loop.run_until_complete(asyncio.sleep(0))
             loop.close()
             self.cpu_s = time.thread_time()
 
@@ -246,8 +260,8 @@ class ConsoleServer:
         try:
             await ws.send_str(json.dumps({"type": "hello", "title": self.title,
                                           "controls": self._control is not None}))
-            if self._last_sent is not None:
-                await ws.send_frame(self._last_sent, WSMsgType.TEXT)
+            if self._full is not None:
+                await ws.send_frame(self._encode(self._full), WSMsgType.TEXT)
             async for msg in ws:
                 if msg.type != WSMsgType.TEXT:
                     continue
@@ -281,15 +295,38 @@ class ConsoleServer:
             await ws.send_str(json.dumps({"type": "result", "ok": error is None, "command": checked["command"],
                                           "error": error}))
 
+    def post(self, fn: Callable[..., None], *args: object) -> bool:
+        """Run ``fn(*args)`` in the server's thread, soon (any thread); False when the server is not running (then
+        nothing is run)."""
+        with self._post_lock:
+            loop = self._loop
+            if loop is None or self._loop_thread is None:
+                return False
+            loop.call_soon_threadsafe(fn, *args)
+            return True
+
+    @staticmethod
+    def _encode(state: dict[str, Any]) -> bytes:
+        return orjson.dumps({"type": "state", **state}, option=orjson.OPT_SERIALIZE_NUMPY)
+
     def push(self, state: dict[str, Any]) -> None:
-        """Send ``state`` to every browser now (any thread; encoded in the caller's): an owner that has a new
-        state at STATE_RATE_HZ pushes it, and the server polls ``state()`` only when no push came for a while
-        (POLL_FALLBACK_S). Nothing happens while no browser is connected."""
+        """Send ``state`` to every browser now (any thread; encoded in the caller's, without the STICKY_KEYS that
+        did not change): an owner that has a new state at STATE_RATE_HZ pushes it, and the server polls
+        ``state()`` only when no push came for a while (POLL_FALLBACK_S). Nothing happens while no browser is
+        connected."""
         loop = self._loop
         if loop is None or not self._clients:
             return
-        data = orjson.dumps({"type": "state", **state}, option=orjson.OPT_SERIALIZE_NUMPY)
+        with self._push_lock:
+            sticky = self._sticky
+            delta = {k: v for k, v in state.items() if k not in STICKY_KEYS or k not in sticky or sticky[k] != v}
+            sticky.update((k, state[k]) for k in STICKY_KEYS if k in delta)
+            self._full = state
+        data = self._encode(delta)
         self._pushed_at = time.monotonic()
+        if threading.get_ident() == self._loop_thread:  # a job of the publishing worker (post)
+            self._send_all(data)
+            return
         try:
             loop.call_soon_threadsafe(self._send_all, data)
         except RuntimeError:  # the loop closed meanwhile (stop())
@@ -297,7 +334,6 @@ class ConsoleServer:
 
     def _send_all(self, data: bytes) -> None:
         """In the server's thread: one text frame (data is UTF-8 already) to every browser."""
-        self._last_sent = data
         for ws in list(self._clients):
             if not ws.closed:
                 self._sends.add(task := asyncio.ensure_future(self._send(ws, data)))
@@ -310,20 +346,24 @@ class ConsoleServer:
             self._clients.discard(ws)
 
     async def _push_state(self) -> None:
-        """Poll state() at STATE_RATE_HZ while nobody pushes (see push)."""
+        """Poll state() at STATE_RATE_HZ while nobody pushes (see push); while pushes come, wake only to check
+        that they still do (every POLL_FALLBACK_S)."""
         period = 1.0 / STATE_RATE_HZ
         last: tuple[Any, bytes] | None = None  # the last state and its text: an unchanged state is not encoded again
         while True:
-            await asyncio.sleep(period)
+            since_push = time.monotonic() - self._pushed_at
+            await asyncio.sleep(max(period, POLL_FALLBACK_S - since_push))
             if not self._clients or time.monotonic() - self._pushed_at < POLL_FALLBACK_S:
                 continue
             try:
                 state = self._state()
                 if last is None or state is not last[0]:
-                    last = (state, orjson.dumps({"type": "state", **state}, option=orjson.OPT_SERIALIZE_NUMPY))
+                    last = (state, self._encode(state))
             except Exception as exc:  # a state provider's bug must not end the console
                 self._log(f"console: state unavailable: {exc}")
                 continue
+            with self._push_lock:
+                self._full, self._sticky = state, {k: state[k] for k in STICKY_KEYS if k in state}
             self._send_all(last[1])
 
 

@@ -93,6 +93,8 @@ class StationOperator:
         self.console = ConsoleServer(host, port, token=token, state=self.console_state, control=self.control,
                                      title=f"clusterspace station: {self.runtime.mission.name}", log=self._log)
         self.console.start()
+        if self.sink is not None:  # the publishing jobs run in the console's loop (see PublishWorker.run_in)
+            self.sink.worker.run_in(self.console.post)
         self._log(describe(self.console))
         return self.console
 
@@ -281,11 +283,14 @@ class StationOperator:
 
     def close(self) -> None:
         """Stop the console and close the sinks (the MCAP file is finished); safe to call twice."""
+        if self.sink is not None:
+            if self.view is not None:
+                self.view.flush()
+            self.sink.worker.drain()  # what the console's loop was given runs there, in order
+            self.sink.worker.run_in(None)
         if self.console is not None:
             self.console.stop()
             self.console = None
         if self.sink is not None:
-            if self.view is not None:
-                self.view.flush()
             self.sink.close()
             self.sink = None

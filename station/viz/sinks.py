@@ -69,7 +69,11 @@ class PublishWorker:
     cycles). Otherwise (a lockstep run, whose loop would wait for the interpreter lock at every step) they wait in a
     queue until the owner runs them with run_next(), where its loop would otherwise wait, or drain(). A failing job
     does not stop the run: ``failures`` counts them, ``error`` keeps the first.
-    drain() runs or waits for what was handed over; close() drains and ends the thread."""
+    drain() runs or waits for what was handed over; close() drains and ends the thread.
+
+    run_in(post): a threaded worker's jobs run where ``post(fn, *args)`` puts them (the console's event loop,
+    which wakes for every batch anyway to send it: one thread woken a batch instead of two) while post accepts
+    them; a job post refuses (False: that loop ended) runs in the worker's thread as before."""
 
     def __init__(self, name: str = "viz-publish", *, threaded: bool = True) -> None:
         self.threaded = threaded
@@ -83,6 +87,7 @@ class PublishWorker:
         self.job_cpu_s = 0.0  # CPU time of the thread that ran them, spent in jobs (for make bench-viz)
         self.cpu_s = 0.0   # threaded: the CPU time of the worker's thread, known once it ended (close())
         self.jobs = 0
+        self._post: Callable[..., bool] | None = None
         self._thread = threading.Thread(target=self._main, name=name, daemon=True)
         if threaded:
             self._thread.start()
@@ -98,7 +103,18 @@ class PublishWorker:
             return
         with self._idle:
             self._pending += 1
-        self._jobs.put((job, args))
+        post = self._post
+        if post is None or not post(self._run_posted, job, args):
+            self._jobs.put((job, args))
+
+    def run_in(self, post: Callable[..., bool] | None) -> None:
+        """Threaded: run the jobs where ``post`` puts them from now on (None: in the worker's thread again)."""
+        if self.threaded:
+            self._post = post
+
+    def _run_posted(self, job: Callable[..., None], args: tuple[object, ...]) -> None:
+        self._run(job, args)
+        self._done()
 
     def run_next(self) -> bool:
         """Not threaded: run the oldest queued job now (in the caller's thread); False when none was queued."""
@@ -122,12 +138,15 @@ class PublishWorker:
         try:
             while (item := self._jobs.get()) is not None:
                 self._run(*item)
-                with self._idle:
-                    self._pending -= 1
-                    if self._pending == 0:
-                        self._idle.notify_all()
+                self._done()
         finally:
             self.cpu_s = time.thread_time()  # the thread's whole life
+
+    def _done(self) -> None:
+        with self._idle:
+            self._pending -= 1
+            if self._pending == 0:
+                self._idle.notify_all()
 
     def drain(self, timeout_s: float = 30.0) -> None:
         if not self.threaded:

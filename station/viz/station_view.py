@@ -40,6 +40,8 @@ from station.viz.channels import (
 from station.viz.scene import Disc, SceneFrame
 from station.viz.sinks import VizSink
 
+MAX_BATCH = 40  # jobs collected before they are handed over (see publish), a scene due or not
+
 __all__ = ["StationView", "desired_positions", "obstacle_discs", "station_scene"]
 
 
@@ -163,7 +165,7 @@ class StationView:
             if t >= self._next_health_s:
                 self._next_health_s = t + self._health_period_s - 1e-6
                 jobs.append((self._publish_health, status, t_ns))
-        if due or not self._worker.threaded:
+        if due or len(jobs) >= MAX_BATCH:
             self.flush()
 
     def flush(self) -> None:
@@ -173,9 +175,17 @@ class StationView:
             return
         if self._worker.threaded:
             self._worker.submit(_run_all, jobs)
-        else:
-            for job in jobs:
+            return
+        series = [job for job in jobs if job[0] == self._publish_series]
+        if series:  # a lockstep loop: the series in one job, the rest (the scene's parts) one job a tick
+            self._worker.submit(self._publish_all_series, [job[1:] for job in series])
+        for job in jobs:
+            if job[0] != self._publish_series:
                 self._worker.submit(*job)
+
+    def _publish_all_series(self, batch: list[tuple[RuntimeStatus, str]]) -> None:
+        for status, source in batch:
+            self._publish_series(status, source)
 
     def _publish_series(self, status: RuntimeStatus, source: str) -> None:
         if self.status_channel.has_sinks():

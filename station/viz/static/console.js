@@ -81,8 +81,10 @@ function updateControls() {
   if (!on && page.piloting) setPiloting(false);
 }
 
-function onState(s) {
+function onState(msg) {
+  // The server leaves out what did not change since its last state (the missions, the obstacles, the events).
   const first = page.state === null;
+  const s = first ? msg : Object.assign({}, page.state, msg);
   page.state = s;
   el("clock").textContent = `t ${s.t_s.toFixed(1)} s`;
   const phase = s.estopped ? "E-STOPPED" : s.phase + (s.source === "pilot" ? " (piloted)" : "");
@@ -91,13 +93,13 @@ function onState(s) {
   s.robots.forEach((r, i) => { if (r.x !== null) pushTrail(page.trails[i], r.x, r.y); });
   if (s.target) pushTrail(page.targetTrail, s.target.x, s.target.y);
   const sel = el("missions");
-  if (first || sel.options.length !== s.missions.length) {
+  if (first || "missions" in msg) {
     sel.innerHTML = "";
     for (const name of s.missions) sel.add(new Option(name, name));
   }
   if (document.activeElement !== sel) sel.value = s.mission;
   updateControls();
-  renderTables(s);
+  renderTables(s, first || "events" in msg);
 }
 
 function pushTrail(trail, x, y) {
@@ -108,7 +110,7 @@ function pushTrail(trail, x, y) {
 
 function fmt(v, d) { return v === null || v === undefined ? "-" : Number(v).toFixed(d === undefined ? 3 : d); }
 
-function renderTables(s) {
+function renderTables(s, events) {
   const e = s.errors || {};
   el("cluster").innerHTML = [
     ["mission", `${s.mission} (${s.source})`], ["phase", s.phase + (s.fault ? ` — ${s.fault}` : "")],
@@ -123,7 +125,7 @@ function renderTables(s) {
     `<td class="${r.failsafe ? "bad" : ""}">${r.failsafe ? "FAILSAFE" : "-"}</td>` +
     `<td>${fmt(r.rate_hz, 1)}</td><td>${r.rejected}</td></tr>`).join("");
   Array.from(el("robots").tBodies[0].rows).forEach((row, i) => { row.cells[0].style.color = PALETTE[i % PALETTE.length]; });
-  el("events").innerHTML = (s.events || []).map(([t, text]) =>
+  if (events) el("events").innerHTML = (s.events || []).map(([t, text]) =>
     `<li>${fmt(t, 1)} s: ${escapeHtml(text)}</li>`).join("");
 }
 
