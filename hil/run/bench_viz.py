@@ -250,10 +250,6 @@ def _run(scenario: str, seconds: float, kind: str, out: Path) -> dict[str, float
     sc = load_scenario(scenario)
     sim = Simulation(sc, RunOptions(seed=sc.seed, out_dir=out, duration_s=seconds, step_timeout_s=60.0))
     viz = attach(sim, mcap_path=out / "run.mcap", log=lambda text: None) if kind == "mcap" else None
-    hooks: list[_Timed] = []
-    if viz is not None:  # the observer's two calls in the loop (the jobs run inside on_tick)
-        viz.on_tick, viz.on_station = (_Timed(viz.on_tick), _Timed(viz.on_station))  # type: ignore[method-assign]
-        hooks = [viz.on_tick, viz.on_station]  # type: ignore[list-item]
     timing = _LoopCpu()
     sim.observers.append(timing)
     try:
@@ -268,7 +264,7 @@ def _run(scenario: str, seconds: float, kind: str, out: Path) -> dict[str, float
                "cpu_ms": timing.cpu_s / simulated_s * 1e3}
     if viz is not None:
         figures["jobs_ms"] = viz.sink.worker.job_cpu_s / simulated_s * 1e3
-        figures["observers_share"] = sum(h.total_s for h in hooks) / report["wall_time_s"]
+        figures["observers_share"] = sim.wall_breakdown_s["observers"] / report["wall_time_s"]
         if viz.sink.worker.failures:
             raise RuntimeError(f"publishing failed: {viz.sink.worker.error}")
     return figures
@@ -322,7 +318,7 @@ def _report_hil(args: argparse.Namespace, runs: dict[str, list[dict[str, float]]
               f"{_spread(rtf[kind], 'x')} real time")
     print(f"  run.mcap's jobs: {_spread(jobs, ' ms', digits=2)} of CPU per simulated second "
           f"({_spread([j / n for j, n in zip(jobs, cpu['none'], strict=True)], ' %', 100.0)} of a run without)")
-    print(f"  the loop's wall time in the observer (mcap runs): "
+    print(f"  the loop's wall time in the observers' on_tick, the jobs' too (mcap runs): "
           f"{_spread([r['observers_share'] for r in runs['mcap']], ' %', 100.0)}; station cycle in the loop "
           f"{_spread([r['cycle_us'] for r in runs['none']], ' us')}")
     print(f"  speed, mcap / none pair by pair (wall clock, noisy): {_spread(speed, ' %', 100.0, 0)}")

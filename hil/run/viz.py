@@ -24,9 +24,9 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -52,8 +52,7 @@ MAX_TRUTH_BATCH = 20  # truth samples handed over in one job at most (a scene's 
 MAX_BACKLOG = 16  # a lockstep run runs more than one job on a tick when this many wait
 
 
-@dataclass(frozen=True)
-class TruthSample:
+class TruthSample(NamedTuple):  # a tuple: one is made at every station cycle
     """The ground truth at t_s: poses (N x 3, x_m, y_m, heading_rad, as the run's timeline holds them; never
     changed after), the target's position (NaN when there is none) and each robot's output (empty in a sample
     for the truth series alone). wall_time_s: the Unix

@@ -125,13 +125,16 @@ class PublishWorker:
 
     def _run(self, job: Callable[..., None], args: tuple[object, ...]) -> None:
         t0, c0 = time.perf_counter(), time.thread_time()
+        self._call(job, args)
+        self.busy_s += time.perf_counter() - t0
+        self.job_cpu_s += time.thread_time() - c0
+
+    def _call(self, job: Callable[..., None], args: tuple[object, ...]) -> None:
         try:
             job(*args)
         except Exception as exc:  # a publishing bug must not stop the run; the first is kept
             self.failures += 1
             self.error = self.error or f"{type(exc).__name__}: {exc}"
-        self.busy_s += time.perf_counter() - t0
-        self.job_cpu_s += time.thread_time() - c0
         self.jobs += 1
 
     def _main(self) -> None:
@@ -150,8 +153,13 @@ class PublishWorker:
 
     def drain(self, timeout_s: float = 30.0) -> None:
         if not self.threaded:
-            while self.run_next():
-                pass
+            queued = self._queued
+            if queued:  # timed as a whole (the clocks cost as much as a small job)
+                t0, c0 = time.perf_counter(), time.thread_time()
+                while queued:
+                    self._call(*queued.popleft())
+                self.busy_s += time.perf_counter() - t0
+                self.job_cpu_s += time.thread_time() - c0
             return
         with self._idle:
             self._idle.wait_for(lambda: self._pending == 0, timeout_s)
