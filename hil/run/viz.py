@@ -13,9 +13,10 @@ Rates: truth at the station's rate (every station cycle's tick, 20 Hz), the scen
 SCENE_RATE_HZ live and FILE_SCENE_RATE_HZ in the run.mcap of a lockstep run, the trails, the obstacles and the link
 counters at 1 Hz. In a lockstep run the messages are built in the loop's own thread while the firmware computes
 its step (a publishing thread would make the loop wait for the interpreter lock), one small job on each tick
-without a station cycle: on those the loop has nothing else to do until the firmware answers; when the engine runs
-the ticks between two station cycles in one call (no fault schedule), at each station cycle. A run paced to the
-wall clock (hil serve) builds them in a publishing thread. ``make bench-viz`` measures what it costs the run.
+without a station cycle (the truth series goes over a scene's worth at a time, as one job): on those the loop has
+nothing else to do until the firmware answers; when the engine runs the ticks between two station cycles in one
+call (no fault schedule), at each station cycle. A run paced to the wall clock (hil serve) builds them in a
+publishing thread, or in the console's event loop when it serves one. ``make bench-viz`` measures what it costs the run.
 """
 
 from __future__ import annotations

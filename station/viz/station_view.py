@@ -146,9 +146,10 @@ class StationView:
         """Publish one cycle's status (call after every cycle): decides what is due and hands the immutable status,
         the last step and the mission to the sink's worker (see the module docstring) as small jobs: the series of
         every cycle, then at their rates the scene, the cluster's transform, the trails, the obstacles, the health
-        (a lockstep loop runs one job a tick while the firmware computes: each must be short). A publishing
-        thread gets them in one hand-over per scene (SCENE_RATE_HZ): it wakes, and the Foxglove server's threads
-        send, a few times a second rather than at every cycle, and the live series lag by at most a scene period."""
+        (a lockstep loop runs one job a tick while the firmware computes: each must be short). They are handed
+        over once per scene (SCENE_RATE_HZ, or MAX_BATCH jobs): a publishing thread (or the console's loop) wakes,
+        and the Foxglove server's threads send, a few times a second rather than at every cycle, and the live
+        series lag by at most a scene period; a lockstep loop gets the cycles' series as one job."""
         self.published += 1
         t = status.t_s
         jobs = self._batch
