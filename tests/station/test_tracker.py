@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from station.tracker import TargetTracker, TrackerConfig
+from station.tracker import TargetEstimate, TargetTracker, TrackerConfig
 
 SIGMA_M = 0.05
 VEL = np.array([0.2, -0.1])
@@ -249,3 +249,37 @@ def test_plausible_judges_a_fix_by_the_speed_bound_once_confirmed_and_changes_no
     assert tracker.plausible(t, *near) and not tracker.plausible(t, *far)
     assert not tracker.plausible(t, *(truth(t) + np.array([0.0, -3.0])))  # as far along y
     assert (tracker.estimate(t), tracker.rejected, tracker.implausible) == before
+
+
+def test_a_tracker_without_a_fix_reports_exactly_nothing() -> None:
+    tracker = TargetTracker()
+    nothing = TargetEstimate(0.0, False, (0.0, 0.0), (0.0, 0.0), math.inf, math.inf, math.inf, 0, 0, 0, 0)
+    assert tracker.estimate() == nothing
+    assert tracker.estimate(3.5) == dataclasses.replace(nothing, t_s=3.5)
+    assert tracker.update(2.0) == dataclasses.replace(nothing, t_s=2.0)  # a dropout before the first fix
+
+
+def test_the_counts_and_the_start_uncertainty_fix_by_fix() -> None:
+    cfg = TrackerConfig(initial_speed_sigma_mps=0.5, confirm_fixes=3)
+    tracker = TargetTracker(cfg)
+    e = tracker.update(0.0, (1.0, 2.0))  # the start: the fix itself, at rest, the configured uncertainties
+    assert e.valid and e.t_s == 0.0 and e.position == (1.0, 2.0) and e.velocity == (0.0, 0.0) and e.age_s == 0.0
+    assert e.position_sigma_m == pytest.approx(cfg.fix_sigma_m, rel=1e-12)
+    assert e.velocity_sigma_mps == pytest.approx(cfg.initial_speed_sigma_mps, rel=1e-12)
+    assert (e.fixes_since_start, e.accepted, e.rejected, e.restarts, e.implausible) == (1, 0, 0, 1, 0)
+    e = tracker.update(0.1, (1.0, 2.0))
+    assert (e.fixes_since_start, e.accepted, e.rejected, e.restarts) == (2, 1, 0, 1)
+    # An outlier while the track is young (2 of confirm_fixes): gated out, counted once, and the track starts again
+    # from it, which is no new acquisition.
+    e = tracker.update(0.2, (30.0, 2.0))
+    assert (e.fixes_since_start, e.accepted, e.rejected, e.restarts) == (1, 1, 1, 1) and e.position == (30.0, 2.0)
+    assert e.valid and e.t_s == 0.2
+
+
+def test_the_track_is_judged_for_plausibility_from_exactly_confirm_fixes_fixes_on() -> None:
+    tracker = TargetTracker(TrackerConfig(confirm_fixes=3))
+    for k in range(3):
+        e = tracker.update(0.1 * k, (1.0, 2.0))
+    assert e.fixes_since_start == 3
+    e = tracker.update(0.3, (11.0, 2.0))  # 10 m in 0.1 s: refused for the speed bound, not gated
+    assert (e.implausible, e.rejected, e.fixes_since_start) == (1, 0, 3) and e.position[0] == pytest.approx(1.0)
