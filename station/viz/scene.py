@@ -8,7 +8,7 @@ object that does not change between frames (colours, circle outlines, the obstac
 robots costs a few microseconds per robot.
 
 Frames: ``world`` (x east, y north, metres) and ``cluster`` at the centroid, its +y axis pointing at robot 1 (the
-direction (sin thc, cos thc) of DESIGN.md), so its yaw about +z is -thc.
+direction (sin thc, cos thc) of docs/design.md), so its yaw about +z is -thc.
 """
 
 from __future__ import annotations
