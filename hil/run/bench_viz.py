@@ -30,7 +30,6 @@ work). The seed is the scenario's; nothing here is a pass/fail test (the exit st
 from __future__ import annotations
 
 import argparse
-import asyncio
 import math
 import os
 import queue
@@ -44,14 +43,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import aiohttp
-
 from hil.run.scenario import load_scenario
 from hil.run.sim import RunOptions, Simulation
 from hil.run.viz import attach
 from station.constants import STATION_RATE_HZ
 from station.runtime import RuntimeStatus
 from station.validation import positive_float, positive_int
+from station.viz.console_probe import ConsoleProbe
 from station.viz.foxglove_probe import FoxgloveProbe
 
 KINDS = ("none", "mcap")
@@ -74,35 +72,6 @@ class _Timed:
         finally:
             self.total_s += time.perf_counter() - t0
             self.calls += 1
-
-
-class _ConsoleClient:
-    """A browser's part, without the browser: one WebSocket to the console, reading every state it pushes."""
-
-    def __init__(self, url: str) -> None:
-        self.url = url
-        self.states = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=lambda: asyncio.run(self._main()), name="console-client", daemon=True)
-
-    async def _main(self) -> None:
-        async with aiohttp.ClientSession() as session, session.ws_connect(self.url) as ws:
-            while not self._stop.is_set():
-                try:
-                    msg = await ws.receive(timeout=0.5)
-                except TimeoutError:
-                    continue
-                if msg.type != aiohttp.WSMsgType.TEXT:
-                    return
-                self.states += msg.data.startswith('{"type":"state"')
-
-    def start(self) -> _ConsoleClient:
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        self._thread.join(10.0)
 
 
 def _cpu_ns(pid: int) -> dict[str, int]:
@@ -180,7 +149,7 @@ def _station_cpu(command: list[str], config: str, seconds: float, out: Path) -> 
             fox = lines.wait_for("Foxglove: open a connection to ", 60.0).split("connection to ")[1].split()[0]
             console = lines.wait_for("console: http://", 60.0).split("console: ")[1].split("#")[0]
             probe = FoxgloveProbe(fox).start()
-            client = _ConsoleClient(console.replace("http://", "ws://") + "ws").start()
+            client = ConsoleProbe(console.replace("http://", "ws://") + "ws").start()
         lines.wait_for("mission started", 60.0)
         time.sleep(3.0)  # past the start: the steady state
         c0, t0 = _cpu_ns(proc.pid), time.monotonic()
@@ -196,7 +165,7 @@ def _station_cpu(command: list[str], config: str, seconds: float, out: Path) -> 
     if os.environ.get("BENCH_VIZ_THREADS"):
         print("    " + ", ".join(f"{k}: {v:.0f}" for k, v in sorted(threads.items(), key=lambda kv: -kv[1])))
     return {"cpu_us": sum(threads.values()), "foxglove": float(sum(probe.counts.values())) if probe else 0.0,
-            "console": float(client.states) if client else 0.0}
+            "console": float(len(client.states)) if client else 0.0}
 
 
 def _station_runs(scenario: str, seconds: float, runs: int, tmp: Path) -> dict[str, list[dict[str, float]]]:

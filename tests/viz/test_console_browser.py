@@ -21,7 +21,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -35,6 +34,7 @@ from hil.run.firmware import HOST_BINARY
 from hil.run.scenario import load_scenario
 from station.constants import STATION_RATE_HZ as STATION_HZ
 from station.viz.channels import SCENE_RATE_HZ
+from station.viz.console_probe import ConsoleProbe
 
 pytestmark = pytest.mark.slow  # real firmware runs: left out of make test-fast
 
@@ -87,31 +87,13 @@ def _lines_until(proc: subprocess.Popen[bytes], marker: str, timeout_s: float, s
     raise AssertionError(f"no line with {marker!r} in: {''.join(x + chr(10) for x in seen)}")
 
 
-class Watcher:
-    """A view-only WebSocket client of a console (no Origin header: not a browser), in a thread: keeps every state
-    it is sent with its arrival time, and every raw frame (for the key scan)."""
+class Watcher(ConsoleProbe):
+    """The console's states as a view-only client sees them (station.viz.console_probe), started at once, with the
+    waits the tests need."""
 
     def __init__(self, url: str) -> None:
-        self.url = url
-        self.states: list[tuple[float, dict[str, Any]]] = []
-        self.raw: list[str] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=lambda: asyncio.run(self._main()), daemon=True)
-        self._thread.start()
-
-    async def _main(self) -> None:
-        async with aiohttp.ClientSession() as session, session.ws_connect(self.url) as ws:
-            while not self._stop.is_set():
-                try:
-                    msg = await ws.receive(timeout=0.5)
-                except TimeoutError:
-                    continue
-                if msg.type != aiohttp.WSMsgType.TEXT:
-                    break
-                self.raw.append(msg.data)
-                data = json.loads(msg.data)
-                if data.get("type") == "state":
-                    self.states.append((time.monotonic(), data))
+        super().__init__(url)
+        self.start()
 
     def latest(self) -> dict[str, Any]:
         assert self.states, f"no state from {self.url}"
@@ -140,8 +122,7 @@ class Watcher:
         return out
 
     def close(self) -> None:
-        self._stop.set()
-        self._thread.join(5.0)
+        self.stop()
 
 
 async def _send_control(url: str, message: dict[str, Any], origin: str | None) -> tuple[int, dict[str, Any] | None]:
