@@ -10,13 +10,14 @@ signing key.
     viz.close()
 
 Rates: truth at the station's rate (every station cycle's tick, 20 Hz), the scene and the robots' outputs at
-SCENE_RATE_HZ live and FILE_SCENE_RATE_HZ in the run.mcap of a lockstep run, the trails, the obstacles and the link
-counters at 1 Hz. In a lockstep run the messages are built in the loop's own thread while the firmware computes
-its step (a publishing thread would make the loop wait for the interpreter lock), one small job on each tick
-without a station cycle (the truth series goes over a scene's worth at a time, as one job): on those the loop has
-nothing else to do until the firmware answers; when the engine runs the ticks between two station cycles in one
-call (no fault schedule), at each station cycle. A run paced to the wall clock (hil serve) builds them in a
-publishing thread, or in the console's event loop when it serves one. ``make bench-viz`` measures what it costs the run.
+SCENE_RATE_HZ live and FILE_SCENE_RATE_HZ in the run.mcap of a lockstep run, the trails at TRAIL_RATE_HZ live and
+FILE_TRAIL_RATE_HZ in that file, the obstacles and the link counters at SLOW_RATE_HZ. In a lockstep run the messages are
+built in the loop's own thread while the firmware computes its step (a publishing thread would make the loop wait for
+the interpreter lock), one small job on each tick without a station cycle (the truth series goes over a scene's worth at
+a time, as one job): on those the loop has nothing else to do until the firmware answers; when the engine runs the ticks
+between two station cycles in one call (no fault schedule), at each station cycle. A run paced to the wall clock (hil
+serve) builds them in a publishing thread, or in the console's event loop when it serves one. ``make bench-viz``
+measures what it costs the run.
 """
 
 from __future__ import annotations
@@ -36,7 +37,15 @@ from hil.run.sim import TICK_S, RobotOutput
 from station.cluster_n import frame_values, shape_values
 from station.constants import ROBOT, STATUS_ARMED, STATUS_FAILSAFE
 from station.runtime import RuntimeStatus
-from station.viz.channels import NUMBER, SCENE_RATE_HZ, TRAIL_RATE_HZ, ViewChannels, dumps, status_flag_names
+from station.viz.channels import (
+    NUMBER,
+    SCENE_RATE_HZ,
+    SLOW_RATE_HZ,
+    TRAIL_RATE_HZ,
+    ViewChannels,
+    dumps,
+    status_flag_names,
+)
 from station.viz.scene import Disc, SceneFrame, frame_state
 from station.viz.sinks import VizSink, url_host, warn_if_exposed
 from station.viz.station_view import StationView
@@ -45,9 +54,12 @@ if TYPE_CHECKING:
     from hil.run.sim import Simulation
     from station.viz.console import ConsoleServer
 
-__all__ = ["FILE_SCENE_RATE_HZ", "HilViz", "TruthSample", "attach", "scenario_obstacles", "truth_frame"]
+__all__ = ["FILE_SCENE_RATE_HZ", "FILE_TRAIL_RATE_HZ", "HilViz", "TruthSample", "attach", "scenario_obstacles",
+           "truth_frame"]
 
-FILE_SCENE_RATE_HZ = 2.0  # run.mcap of a lockstep run: the scene decimated (make bench-viz: it keeps the run's speed)
+# run.mcap of a lockstep run: the scene and the trails decimated (the trails still hold a point a second).
+FILE_SCENE_RATE_HZ = 2.0
+FILE_TRAIL_RATE_HZ = 0.5
 EVENTS_SHOWN = 12
 MAX_TRUTH_BATCH = 20  # truth samples handed over in one job at most (a scene's worth, or less)
 MAX_BACKLOG = 16  # a lockstep run runs more than one job on a tick when this many wait
@@ -93,7 +105,7 @@ class HilViz:
     """A Simulation observer publishing the ground truth and the in-process station (see the module docstring)."""
 
     def __init__(self, sink: VizSink, scenario: Scenario, *, station: bool = True,
-                 scene_rate_hz: float = SCENE_RATE_HZ) -> None:
+                 scene_rate_hz: float = SCENE_RATE_HZ, trail_rate_hz: float = TRAIL_RATE_HZ) -> None:
         self.sink = sink
         self._inline = not sink.worker.threaded
         self.scenario = scenario
@@ -111,12 +123,14 @@ class HilViz:
         self.with_station = station
         self.station_view: StationView | None = None
         self.scene_rate_hz = scene_rate_hz
+        self.trail_rate_hz = trail_rate_hz
         self._signed = scenario.mission.signed_beta or n != 3
         # In ticks, each a whole number of station cycles: the truth every cycle, the scene and the slow parts
-        # (trails, obstacles, link counters) every few.
+        # (obstacles, link counters; the trails) every few.
         self._truth_every = every = max(1, round(1.0 / (scenario.station.rate_hz * TICK_S)))
         self._scene_every = every * max(1, round(1.0 / (scene_rate_hz * TICK_S * every)))
-        self._trail_every = every * max(1, round(1.0 / (TRAIL_RATE_HZ * TICK_S * every)))
+        self._slow_every = every * max(1, round(1.0 / (SLOW_RATE_HZ * TICK_S * every)))
+        self._trail_every = every * max(1, round(1.0 / (trail_rate_hz * TICK_S * every)))
         self._events_seen = 0
         self._events_shown: deque[list[Any]] = deque(maxlen=EVENTS_SHOWN)
         self._truths: list[TruthSample] = []  # the truth series' samples not handed over yet
@@ -127,7 +141,8 @@ class HilViz:
     # -- RunObserver ---------------------------------------------------------------------------------------------
     def on_start(self, sim: Simulation) -> None:
         if self.with_station and sim.runtime is not None:
-            self.station_view = StationView(self.sink, sim.runtime, scene_rate_hz=self.scene_rate_hz)
+            self.station_view = StationView(self.sink, sim.runtime, scene_rate_hz=self.scene_rate_hz,
+                                            trail_rate_hz=self.trail_rate_hz)
         sc = self.scenario
         self.sink.worker.submit(self.channels.message, f"scenario {sc.name}: {sc.description}", 0)
 
@@ -166,6 +181,7 @@ class HilViz:
                 worker.submit(self._publish_robots, sample, t_ns)
                 if k % self._trail_every == 0:
                     worker.submit(self.channels.publish_trails, t_ns)
+                if k % self._slow_every == 0:
                     worker.submit(self.channels.publish_obstacles, self._obstacles, t_ns)
                     worker.submit(self._publish_link, sample.t_s, asdict(sim.link_record()))
         if self._inline:
@@ -274,9 +290,10 @@ def attach(sim: Simulation, *, mcap_path: Path | None = None, foxglove: tuple[st
     if mcap_path is None and foxglove is None and console is None:
         return None
     live = foxglove is not None or console is not None
-    # A file of a lockstep run: the scene at FILE_SCENE_RATE_HZ (the series keep the station's rate); live: 10 Hz.
+    # A file of a lockstep run: the scene and the trails at the FILE_ rates (the series keep the station's rate).
     viz = HilViz(VizSink(threaded=sim.paced), sim.scenario,
-                 scene_rate_hz=SCENE_RATE_HZ if live else FILE_SCENE_RATE_HZ)
+                 scene_rate_hz=SCENE_RATE_HZ if live else FILE_SCENE_RATE_HZ,
+                 trail_rate_hz=TRAIL_RATE_HZ if live else FILE_TRAIL_RATE_HZ)
     try:
         if mcap_path is not None:
             viz.sink.open_mcap(mcap_path)

@@ -4,9 +4,10 @@ encoders they share. Topics (PREFIX is /station or /hil), schemas and rates:
 - PREFIX/scene, foxglove.SceneUpdate, 5 Hz (a lockstep run's file: 2 Hz): robots (body, heading, number), the
   target with its avoidance (r, red) and detection (R, yellow) zones, the desired formation (green), the cluster's
   arrow at the centroid
-- PREFIX/obstacles, foxglove.SceneUpdate, 1 Hz: the obstacles with their avoidance (r, red) and detection (R,
-  yellow) circles
-- PREFIX/trails, foxglove.SceneUpdate, 1 Hz: the robots' and the target's trails (a point a second, the last 120 s)
+- PREFIX/obstacles, foxglove.SceneUpdate, 1 Hz (SLOW_RATE_HZ): the obstacles with their avoidance (r, red) and
+  detection (R, yellow) circles
+- PREFIX/trails, foxglove.SceneUpdate, 1 Hz (a lockstep run's file: 0.5 Hz): the robots' and the target's trails (a
+  point a second, the last 120 s)
 - PREFIX/tf, foxglove.FrameTransform, at the scene's rate: world -> cluster (the centroid, yaw -thc)
 - PREFIX/log, foxglove.Log, when they happen: operator messages, phase changes, the run's events
 - /station/status, JSON, every station cycle: phase, tracking and shape errors (desired - measured, named by
@@ -33,12 +34,13 @@ from foxglove.messages import Log, LogLevel
 
 from station.viz.scene import Disc, SceneBuilder, SceneFrame, TrailRecorder, timestamp
 
-__all__ = ["HEALTH_RATE_HZ", "SCENE_RATE_HZ", "TRAIL_RATE_HZ", "ViewChannels", "dumps", "json_number", "json_schema",
-           "status_flag_names"]
+__all__ = ["HEALTH_RATE_HZ", "SCENE_RATE_HZ", "SLOW_RATE_HZ", "TRAIL_RATE_HZ", "ViewChannels", "dumps", "json_number",
+           "json_schema", "status_flag_names"]
 
 SCENE_RATE_HZ = 5.0
 HEALTH_RATE_HZ = 1.0
 TRAIL_RATE_HZ = 1.0
+SLOW_RATE_HZ = 1.0  # what seldom changes (the obstacles, the link's counters), again for a viewer that seeks
 STATUS_PREFIX = "CS_ROBOT_STATUS_"
 
 

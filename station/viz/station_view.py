@@ -4,12 +4,12 @@
     view = StationView(viz, runtime, time_offset_s=0.0)   # simulated time: stamps = station time
     status = runtime.cycle(); view.publish(status)
 
-The station's loop only hands each cycle's immutable status over; VizSink's worker builds and writes the messages
-(in its thread, or where a lockstep loop has time to spare). Per cycle only the status series is encoded (one small
-JSON document); the scene follows at SCENE_RATE_HZ, the robots' health and the link's counters at HEALTH_RATE_HZ,
-the trails and the obstacles at TRAIL_RATE_HZ (``make bench-viz`` measures the cost). A channel that no sink
-listens to (a Foxglove server without clients) costs nothing. The signing key never enters any of it: the view
-reads the runtime's status, mission and step result only.
+The station's loop only hands each cycle's immutable status over; VizSink's worker builds and writes the messages (in
+its thread, or where a lockstep loop has time to spare). Per cycle only the status series is encoded (one small JSON
+document); the scene follows at SCENE_RATE_HZ, the robots' health and the link's counters at HEALTH_RATE_HZ, the trails
+at TRAIL_RATE_HZ (or the rate given), the obstacles at SLOW_RATE_HZ (``make bench-viz`` measures the cost). A channel
+that no sink listens to (a Foxglove server without clients) costs nothing. The signing key never enters any of it: the
+view reads the runtime's status, mission and step result only.
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ from station.viz.channels import (
     HEALTH_RATE_HZ,
     NUMBER,
     SCENE_RATE_HZ,
+    SLOW_RATE_HZ,
     TRAIL_RATE_HZ,
     ViewChannels,
     dumps,
@@ -121,6 +122,8 @@ class StationView:
         self._trail_period_s = 1.0 / trail_rate_hz
         self._next_scene_s = -math.inf
         self._next_trail_s = -math.inf
+        self._slow_period_s = 1.0 / SLOW_RATE_HZ
+        self._next_slow_s = -math.inf
         self._health_period_s = 1.0 / HEALTH_RATE_HZ
         self._next_health_s = -math.inf
         self._flags = status_flag_names()
@@ -162,7 +165,10 @@ class StationView:
                      (self.channels.publish_transform, t_ns)]
             if t >= self._next_trail_s:
                 self._next_trail_s = t + self._trail_period_s - 1e-6
-                jobs += [(self.channels.publish_trails, t_ns), (self._publish_obstacles, t_ns)]
+                jobs.append((self.channels.publish_trails, t_ns))
+            if t >= self._next_slow_s:
+                self._next_slow_s = t + self._slow_period_s - 1e-6
+                jobs.append((self._publish_obstacles, t_ns))
             if t >= self._next_health_s:
                 self._next_health_s = t + self._health_period_s - 1e-6
                 jobs.append((self._publish_health, status, t_ns))

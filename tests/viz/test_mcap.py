@@ -18,9 +18,10 @@ from mcap.reader import make_reader
 
 from hil.report import metrics
 from hil.run.scenario import load_scenario
-from hil.run.viz import FILE_SCENE_RATE_HZ
+from hil.run.viz import FILE_SCENE_RATE_HZ, FILE_TRAIL_RATE_HZ
 from station.constants import STATUS_ARMED
 from station.fleet import LINK_STATUS_COUNTERS
+from station.viz.channels import SLOW_RATE_HZ
 
 pytestmark = pytest.mark.slow  # a whole run: left out of make test-fast
 
@@ -109,11 +110,11 @@ def test_truth_series_gives_the_reports_tracking_error_and_distances(run) -> Non
 
 def test_scene_and_log_carry_what_the_report_says(run) -> None:
     messages, report = run["messages"], run["report"]
-    # The scene at FILE_SCENE_RATE_HZ from both views (a lockstep run's file), the trails and obstacles at 1 Hz.
+    # The scene and the trails at the FILE_ rates from both views (a lockstep run's file), the obstacles at 1 Hz.
     for prefix in ("/station", "/hil"):
         assert len(messages[f"{prefix}/scene"]) == pytest.approx(DURATION_S * FILE_SCENE_RATE_HZ, abs=2)
-        assert len(messages[f"{prefix}/trails"]) == pytest.approx(DURATION_S, abs=2)
-        assert len(messages[f"{prefix}/obstacles"]) == pytest.approx(DURATION_S, abs=2)
+        assert len(messages[f"{prefix}/trails"]) == pytest.approx(DURATION_S * FILE_TRAIL_RATE_HZ, abs=2)
+        assert len(messages[f"{prefix}/obstacles"]) == pytest.approx(DURATION_S * SLOW_RATE_HZ, abs=2)
     # Every event of the report is on /hil/log at its time (the report keeps the first 50).
     logged = [(t, data) for t, data in messages["/hil/log"]]
     for event in report["events"]:
