@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -42,12 +42,12 @@ from station.viz.channels import (
     SCENE_RATE_HZ,
     SLOW_RATE_HZ,
     TRAIL_RATE_HZ,
-    ViewChannels,
     dumps,
     status_flag_names,
 )
+from station.viz.recorder import RecorderSink
 from station.viz.scene import Disc, SceneFrame, frame_state
-from station.viz.sinks import VizSink, url_host, warn_if_exposed
+from station.viz.sinks import ViewSink, VizSink, url_host, warn_if_exposed
 from station.viz.station_view import StationView
 
 if TYPE_CHECKING:
@@ -55,11 +55,12 @@ if TYPE_CHECKING:
     from station.viz.console import ConsoleServer
 
 __all__ = ["FILE_SCENE_RATE_HZ", "FILE_TRAIL_RATE_HZ", "HilViz", "TruthSample", "attach", "scenario_obstacles",
-           "truth_frame"]
+           "robot_documents", "truth_documents", "truth_frame"]
 
 # run.mcap of a lockstep run: the scene and the trails decimated (the trails still hold a point a second).
 FILE_SCENE_RATE_HZ = 2.0
 FILE_TRAIL_RATE_HZ = 0.5
+ENCODERS = ("hil.run.viz", "station.viz.station_view")  # the modules of the encoders a recorder runs
 EVENTS_SHOWN = 12
 MAX_TRUTH_BATCH = 20  # truth samples handed over in one job at most (a scene's worth, or less)
 MAX_BACKLOG = 16  # a lockstep run runs more than one job on a tick when this many wait
@@ -101,16 +102,49 @@ def truth_frame(scenario: Scenario, sample: TruthSample, obstacles: tuple[Disc, 
                       cluster=(xc, yc, thc), desired=None, body_radius_m=ROBOT.body_radius_m)
 
 
+def truth_documents(times_s: list[float], n: int, poses: list[float], targets: list[tuple[float, float]],
+                    signed: bool) -> Iterator[tuple[bytes, int]]:
+    """The /hil/truth documents of samples at times_s: the poses of the n robots (x_m, y_m, heading_rad of each,
+    sample after sample, in one list), the target's position (NaN: none); the shape (sides p2..pN, angles
+    beta3..betaN: station.cluster_n.shape_values, the angles' magnitudes unless ``signed``) and the centroid's
+    error. A module-level function of plain data: a recorder process runs it
+    (station.viz.channels.JsonChannel.log_encoded)."""
+    width = 3 * n
+    for k, (t_s, (tx, ty)) in enumerate(zip(times_s, targets, strict=True)):
+        row = poses[k * width:(k + 1) * width]
+        xs, ys = row[0::3], row[1::3]
+        shape = shape_values(row, n)
+        betas = shape[n - 1:] if signed else [abs(b) for b in shape[n - 1:]]
+        yield dumps({"t_s": t_s, "x_m": xs, "y_m": ys, "heading_rad": row[2::3], "target_x_m": tx, "target_y_m": ty,
+                     "centroid_error_x_m": sum(xs) / n - tx, "centroid_error_y_m": sum(ys) / n - ty,
+                     "sides_m": shape[:n - 1], "betas_rad": betas}), int(round(t_s * 1e9))
+
+
+def robot_documents(t_s: float, t_ns: int, outputs: list[tuple[int, tuple[float, float], bool]],
+                    flags: dict[int, str]) -> Iterator[tuple[bytes, int]]:
+    """The /hil/robots document at t_s: each robot's wheel duties, CS_ROBOT_STATUS flags (and by name: ``flags``,
+    bit -> name), firmware down (``outputs``: RobotOutput's fields). A module-level function of plain data (see
+    truth_documents)."""
+    robots = []
+    for k, (status_flags, duties, down) in enumerate(outputs):
+        entry: dict[str, Any] = {"id": k + 1, "duty_left": duties[0], "duty_right": duties[1],
+                                 "status_flags": status_flags, "down": down}
+        for bit, name in flags.items():
+            entry[name] = bool(status_flags & bit)
+        robots.append(entry)
+    yield dumps({"t_s": t_s, "robots": robots}), t_ns
+
+
 class HilViz:
     """A Simulation observer publishing the ground truth and the in-process station (see the module docstring)."""
 
-    def __init__(self, sink: VizSink, scenario: Scenario, *, station: bool = True,
+    def __init__(self, sink: ViewSink, scenario: Scenario, *, station: bool = True,
                  scene_rate_hz: float = SCENE_RATE_HZ, trail_rate_hz: float = TRAIL_RATE_HZ) -> None:
         self.sink = sink
         self._inline = not sink.worker.threaded
         self.scenario = scenario
         n = self.robot_count = len(scenario.robots)
-        self.channels = ViewChannels(sink.context, "/hil", n, namespace="hil/")
+        self.channels = sink.view_channels("/hil", n, namespace="hil/")
         per_robot = {"type": "array", "items": NUMBER}
         self.truth = self.channels.json_channel("truth", {
             "t_s": NUMBER, **{k: per_robot for k in ("x_m", "y_m", "heading_rad", "sides_m", "betas_rad")},
@@ -184,7 +218,7 @@ class HilViz:
                 if k % self._slow_every == 0:
                     worker.submit(self.channels.publish_obstacles, self._obstacles, t_ns)
                     worker.submit(self._publish_link, sample.t_s, asdict(sim.link_record()))
-        if self._inline:
+        if self._inline and worker.backlog:
             if not sim.tick_by_tick:
                 worker.drain()  # the engine runs the ticks up to the next station cycle in one call: nothing overlaps
             while worker.backlog > MAX_BACKLOG:
@@ -213,32 +247,17 @@ class HilViz:
 
     def _publish_truths(self, samples: list[TruthSample]) -> None:
         """The truth series, one message per sample (a batch of the station's cycles in one job: one call rather
-        than one a cycle, the run's loop in between)."""
-        if not self.truth.has_sinks():
-            return
-        n, signed, log = self.robot_count, self._signed, self.truth.base.log
-        for sample in samples:
-            flat = sample.poses.ravel().tolist()
-            xs, ys = flat[0::3], flat[1::3]
-            tx, ty = sample.target_xy
-            shape = shape_values(flat, n)
-            betas = shape[n - 1:] if signed else [abs(b) for b in shape[n - 1:]]
-            log(dumps({"t_s": sample.t_s, "x_m": xs, "y_m": ys, "heading_rad": flat[2::3], "target_x_m": tx,
-                       "target_y_m": ty, "centroid_error_x_m": sum(xs) / n - tx, "centroid_error_y_m": sum(ys) / n - ty,
-                       "sides_m": shape[:n - 1], "betas_rad": betas}), int(round(sample.t_s * 1e9)))
+        than one a cycle, the run's loop in between), encoded where the file is written (truth_documents)."""
+        if samples and self.truth.has_sinks():
+            self.truth.log_encoded(truth_documents, [s.t_s for s in samples], self.robot_count,
+                                   np.concatenate([s.poses.ravel() for s in samples]).tolist(),
+                                   [s.target_xy for s in samples], self._signed)
 
     def _publish_robots(self, sample: TruthSample, t_ns: int) -> None:
-        """What each robot's firmware puts out: wheel duties, CS_ROBOT_STATUS flags (and by name), firmware down."""
-        if not self.robots.has_sinks():
-            return
-        robots = []
-        for k, out in enumerate(sample.outputs):
-            entry: dict[str, Any] = {"id": k + 1, "duty_left": out.duties[0], "duty_right": out.duties[1],
-                                     "status_flags": out.status_flags, "down": out.down}
-            for bit, name in self._flags.items():
-                entry[name] = bool(out.status_flags & bit)
-            robots.append(entry)
-        self.robots.base.log(dumps({"t_s": sample.t_s, "robots": robots}), t_ns)
+        """What each robot's firmware puts out (robot_documents), encoded where the messages are written."""
+        if self.robots.has_sinks():
+            self.robots.log_encoded(robot_documents, sample.t_s, t_ns, [tuple(o) for o in sample.outputs],
+                                    self._flags)
 
     def _publish_scene(self, sample: TruthSample) -> None:
         frame = truth_frame(self.scenario, sample, self._obstacles)
@@ -251,7 +270,7 @@ class HilViz:
     def _publish_link(self, t_s: float, link: dict[str, Any]) -> None:
         if self.link.has_sinks():
             kind = link.pop("kind")
-            self.link.base.log(dumps({"t_s": t_s, "kind": kind, "counters": link}), int(round(t_s * 1e9)))
+            self.link.log(dumps({"t_s": t_s, "kind": kind, "counters": link}), int(round(t_s * 1e9)))
 
     def _console_state(self, frame: SceneFrame, sample: TruthSample) -> dict[str, Any]:
         robots = []
@@ -290,8 +309,11 @@ def attach(sim: Simulation, *, mcap_path: Path | None = None, foxglove: tuple[st
     if mcap_path is None and foxglove is None and console is None:
         return None
     live = foxglove is not None or console is not None
-    # A file of a lockstep run: the scene and the trails at the FILE_ rates (the series keep the station's rate).
-    viz = HilViz(VizSink(threaded=sim.paced), sim.scenario,
+    # A file of a lockstep run: the scene and the trails at the FILE_ rates (the series keep the station's rate),
+    # written by a recorder process when it is the only sink (station.viz.recorder: the loop only hands records over).
+    sink: ViewSink = RecorderSink(preload=ENCODERS) if mcap_path is not None and not live and not sim.paced \
+        else VizSink(threaded=sim.paced)
+    viz = HilViz(sink, sim.scenario,
                  scene_rate_hz=SCENE_RATE_HZ if live else FILE_SCENE_RATE_HZ,
                  trail_rate_hz=TRAIL_RATE_HZ if live else FILE_TRAIL_RATE_HZ)
     try:

@@ -25,6 +25,7 @@ encoders they share. Topics (PREFIX is /station or /hil), schemas and rates:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import foxglove
@@ -34,8 +35,8 @@ from foxglove.messages import Log, LogLevel
 
 from station.viz.scene import Disc, SceneBuilder, SceneFrame, TrailRecorder, timestamp
 
-__all__ = ["HEALTH_RATE_HZ", "SCENE_RATE_HZ", "SLOW_RATE_HZ", "TRAIL_RATE_HZ", "ViewChannels", "dumps", "json_number",
-           "json_schema", "status_flag_names"]
+__all__ = ["HEALTH_RATE_HZ", "SCENE_RATE_HZ", "SLOW_RATE_HZ", "TRAIL_RATE_HZ", "Encoder", "JsonChannel", "ViewChannels",
+           "dumps", "json_number", "json_schema", "status_flag_names"]
 
 SCENE_RATE_HZ = 5.0
 HEALTH_RATE_HZ = 1.0
@@ -66,6 +67,34 @@ def status_flag_names() -> dict[int, str]:
 NUMBER = {"type": ["number", "null"]}
 
 
+Encoder = Callable[..., Iterable[tuple[bytes, int]]]
+
+
+class JsonChannel:
+    """A JSON channel of a view. log(): one encoded document; log_many(): several; log_encoded(encode, *args): the
+    documents that ``encode(*args)`` yields as (JSON bytes, log time in ns), encoded where the messages are written
+    (here, or in a recorder process: station.viz.recorder; encode is then a module-level function, its arguments
+    plain data)."""
+
+    def __init__(self, channel: foxglove.Channel) -> None:
+        self._base = channel.base
+
+    def has_sinks(self) -> bool:
+        return bool(self._base.has_sinks())
+
+    def log(self, data: bytes, t_ns: int) -> None:
+        self._base.log(data, t_ns)
+
+    def log_many(self, documents: Iterable[tuple[bytes, int]]) -> None:
+        log = self._base.log
+        for data, t_ns in documents:
+            log(data, t_ns)
+
+    def log_encoded(self, encode: Encoder, *args: Any) -> None:
+        if self._base.has_sinks():
+            self.log_many(encode(*args))
+
+
 class ViewChannels:
     """The Foxglove-schema channels of one view, on one context: scene, obstacles, trails, tf and log under
     ``prefix``, and the scene's parts for a cluster of ``robot_count`` robots (entity ids under ``namespace``):
@@ -85,10 +114,10 @@ class ViewChannels:
         self.log = LogChannel(f"{prefix}/log", context=context)
         self._context = context
 
-    def json_channel(self, name: str, properties: dict[str, Any]) -> foxglove.Channel:
+    def json_channel(self, name: str, properties: dict[str, Any]) -> JsonChannel:
         """A JSON channel PREFIX/name with a JSON schema of these properties."""
-        return foxglove.Channel(f"{self.prefix}/{name}", schema=json_schema(f"clusterspace.{name}", properties),
-                                message_encoding="json", context=self._context)
+        return JsonChannel(foxglove.Channel(f"{self.prefix}/{name}", message_encoding="json", context=self._context,
+                                            schema=json_schema(f"clusterspace.{name}", properties)))
 
     def message(self, text: str, t_ns: int, level: LogLevel = LogLevel.Info) -> None:
         """One operator message on PREFIX/log."""

@@ -59,6 +59,10 @@ class Disc:
     avoid_radius_m: float
     detect_radius_m: float
 
+    def __reduce__(self) -> tuple[type[Disc], tuple[float, ...]]:
+        # Pickled as its fields (a recorder process gets scenes by the second: station.viz.recorder).
+        return Disc, (self.x_m, self.y_m, self.body_radius_m, self.avoid_radius_m, self.detect_radius_m)
+
 
 @dataclass(frozen=True)
 class SceneFrame:
@@ -77,6 +81,10 @@ class SceneFrame:
     cluster: tuple[float, float, float] | None
     desired: tuple[tuple[float, float], ...] | None
     body_radius_m: float = 0.25
+
+    def __reduce__(self) -> tuple[type[SceneFrame], tuple[object, ...]]:
+        return SceneFrame, (self.t_s, self.robots, self.alerts, self.target, self.obstacles, self.cluster,
+                            self.desired, self.body_radius_m)
 
 
 def _color(rgb: Sequence[float], a: float = 1.0) -> Color:

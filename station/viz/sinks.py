@@ -23,11 +23,14 @@ import time
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, Protocol
 
 import foxglove
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
-__all__ = ["BindError", "PublishWorker", "VizSink", "is_loopback", "url_host", "warn_if_exposed"]
+from station.viz.channels import ViewChannels
+
+__all__ = ["BindError", "PublishWorker", "ViewSink", "VizSink", "is_loopback", "url_host", "warn_if_exposed"]
 
 MCAP_CHUNK_BYTES = 1 << 20
 
@@ -171,6 +174,18 @@ class PublishWorker:
             self._thread.join(timeout_s)
 
 
+class ViewSink(Protocol):
+    """What the views (StationView, HilViz) need of a sink: its worker, their channels, close(). VizSink (in this
+    process: MCAP and the live server) and station.viz.recorder.RecorderSink (a lockstep run's file, written by a
+    recorder process) are the two."""
+
+    worker: PublishWorker
+
+    def view_channels(self, prefix: str, robot_count: int, namespace: str = "") -> Any: ...
+
+    def close(self) -> None: ...
+
+
 class VizSink:
     """A foxglove Context and the sinks opened on it (see the module docstring). close() is safe to call twice."""
 
@@ -182,6 +197,10 @@ class VizSink:
         self._mcap: foxglove.MCAPWriter | None = None
         self._server: foxglove.WebSocketServer | None = None
         self.mcap_path: Path | None = None
+
+    def view_channels(self, prefix: str, robot_count: int, namespace: str = "") -> ViewChannels:
+        """The channels of one view (station.viz.channels.ViewChannels) on this sink's context."""
+        return ViewChannels(self.context, prefix, robot_count, namespace)
 
     def open_mcap(self, path: Path) -> Path:
         """Write every channel of the context to ``path`` (replaced if it exists). Compression: zstd in the

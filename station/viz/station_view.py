@@ -15,7 +15,7 @@ view reads the runtime's status, mission and step result only.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import fields
 from typing import Any
 
@@ -34,16 +34,16 @@ from station.viz.channels import (
     SCENE_RATE_HZ,
     SLOW_RATE_HZ,
     TRAIL_RATE_HZ,
-    ViewChannels,
     dumps,
     status_flag_names,
 )
 from station.viz.scene import Disc, SceneFrame
-from station.viz.sinks import VizSink
+from station.viz.sinks import ViewSink
 
-MAX_BATCH = 40  # jobs collected before they are handed over (see publish), a scene due or not
+MAX_BATCH = 40  # cycles collected before they are handed over (see publish), a scene due or not
 
-__all__ = ["StationView", "desired_positions", "obstacle_discs", "station_scene"]
+__all__ = ["StationView", "desired_positions", "obstacle_discs", "station_scene", "status_documents",
+           "status_row"]
 
 
 def desired_positions(desired_c: np.ndarray, robot_count: int) -> tuple[tuple[float, float], ...] | None:
@@ -87,6 +87,25 @@ def station_scene(mission: Mission, step: StepResult | None, status: RuntimeStat
                       obstacles=obstacles, cluster=cluster, desired=desired, body_radius_m=ROBOT.body_radius_m)
 
 
+StatusRow = tuple[float, int, str, "str | None", float, tuple[float, ...], float, bool, float, float, str]
+
+
+def status_row(s: RuntimeStatus, source: str) -> StatusRow:
+    """What /station/status shows of one cycle's status, as plain data (see status_documents)."""
+    return (s.t_s, s.cycles, s.phase, s.fault, s.tracking_error_m, s.errors, s.scale, s.target_valid,
+            s.target_position[0], s.target_position[1], source)
+
+
+def status_documents(rows: list[StatusRow], error_names: tuple[str, ...],
+                     offset_s: float) -> Iterator[tuple[bytes, int]]:
+    """The /station/status documents of status_row()s, stamped as StationView.t_ns does. A module-level function
+    of plain data: a recorder process runs it (station.viz.channels.JsonChannel.log_encoded)."""
+    for t_s, cycle, phase, fault, tracking, errors, scale, valid, tx, ty, source in rows:
+        yield dumps({"t_s": t_s, "cycle": cycle, "phase": phase, "fault": fault, "tracking_error_m": tracking,
+                     "errors": dict(zip(error_names, errors, strict=True)), "scale": scale, "target_valid": valid,
+                     "target_x_m": tx, "target_y_m": ty, "source": source}), int(round((t_s + offset_s) * 1e9))
+
+
 def _run_all(jobs: list[tuple[Any, ...]]) -> None:
     for fn, *args in jobs:
         fn(*args)
@@ -105,15 +124,14 @@ class StationView:
     to log times (0 for simulated time; the Unix time of clock zero for the wall clock); ``source`` tells what
     drives the cluster ("mission" or "pilot"), set by its owner."""
 
-    def __init__(self, sink: VizSink, runtime: StationRuntime, *, time_offset_s: float = 0.0,
+    def __init__(self, sink: ViewSink, runtime: StationRuntime, *, time_offset_s: float = 0.0,
                  scene_rate_hz: float = SCENE_RATE_HZ, trail_rate_hz: float = TRAIL_RATE_HZ) -> None:
-        context = sink.context
         self._worker = sink.worker
         self.runtime = runtime
         self.time_offset_s = time_offset_s
         self.source = "mission"
         self._count = len(runtime.robot_ids)
-        self.channels = ViewChannels(context, "/station", self._count)
+        self.channels = sink.view_channels("/station", self._count)
         self._error_names = regulated_names(runtime.mission.robot_count)
         self.status_channel = self.channels.json_channel("status", _status_schema(self._error_names))
         self.robots_channel = self.channels.json_channel("robots", {"t_s": NUMBER, "robots": {"type": "array"}})
@@ -134,6 +152,7 @@ class StationView:
         self._discs_of: Mission | None = None  # the mission whose obstacle_discs are in _discs
         self._discs: tuple[Disc, ...] = ()
         self._batch: list[tuple[Any, ...]] = []  # jobs not handed over yet (see publish)
+        self._series: list[tuple[RuntimeStatus, str]] = []  # the cycles' statuses not handed over yet
         # Called in the worker with each scene and its status once published (the console's state is built there).
         self.on_scene: Callable[[SceneFrame, RuntimeStatus], None] | None = None
 
@@ -150,13 +169,13 @@ class StationView:
         the last step and the mission to the sink's worker (see the module docstring) as small jobs: the series of
         every cycle, then at their rates the scene, the cluster's transform, the trails, the obstacles, the health
         (a lockstep loop runs one job a tick while the firmware computes: each must be short). They are handed
-        over once per scene (SCENE_RATE_HZ, or MAX_BATCH jobs): a publishing thread (or the console's loop) wakes,
+        over once per scene (SCENE_RATE_HZ, or MAX_BATCH cycles): a publishing thread (or the console's loop) wakes,
         and the Foxglove server's threads send, a few times a second rather than at every cycle, and the live
         series lag by at most a scene period; a lockstep loop gets the cycles' series as one job."""
         self.published += 1
         t = status.t_s
         jobs = self._batch
-        jobs.append((self._publish_series, status, self.source))
+        self._series.append((status, self.source))
         due = t >= self._next_scene_s
         if due:
             self._next_scene_s = t + self._scene_period_s - 1e-6  # a cycle's float rounding
@@ -172,32 +191,32 @@ class StationView:
             if t >= self._next_health_s:
                 self._next_health_s = t + self._health_period_s - 1e-6
                 jobs.append((self._publish_health, status, t_ns))
-        if due or len(jobs) >= MAX_BATCH:
+        if due or len(self._series) >= MAX_BATCH:
             self.flush()
 
     def flush(self) -> None:
-        """Hand over what publish() and message() collected (their owner calls it before closing the sink)."""
+        """Hand over what publish() and message() collected (their owner calls it before closing the sink): the
+        cycles' series as one job (they come before the scene of the last of them), then the rest."""
+        series, self._series = self._series, []
         jobs, self._batch = self._batch, []
+        if series:
+            jobs.insert(0, (self._publish_all_series, series))
         if not jobs:
             return
         if self._worker.threaded:
             self._worker.submit(_run_all, jobs)
             return
-        series = [job for job in jobs if job[0] == self._publish_series]
-        if series:  # a lockstep loop: the series in one job, the rest (the scene's parts) one job a tick
-            self._worker.submit(self._publish_all_series, [job[1:] for job in series])
-        for job in jobs:
-            if job[0] != self._publish_series:
-                self._worker.submit(*job)
+        for job in jobs:  # a lockstep loop: one job a tick (while the firmware computes, when it runs apart)
+            self._worker.submit(*job)
 
     def _publish_all_series(self, batch: list[tuple[RuntimeStatus, str]]) -> None:
-        for status, source in batch:
-            self._publish_series(status, source)
-
-    def _publish_series(self, status: RuntimeStatus, source: str) -> None:
+        """The series of a batch of cycles, handed to the channel at once: their rows, encoded by status_documents
+        where the messages are written (a recorder process gets one record)."""
         if self.status_channel.has_sinks():
-            self.status_channel.base.log(self._status_line(status, source), self.t_ns(status.t_s))
-        self._events(status)
+            self.status_channel.log_encoded(status_documents, [status_row(s, source) for s, source in batch],
+                                            self._error_names, self.time_offset_s)
+        for status, _ in batch:
+            self._events(status)
 
     def _publish_scene(self, status: RuntimeStatus, step: StepResult | None, mission: Mission, t_ns: int) -> None:
         if mission is not self._discs_of:
@@ -213,8 +232,8 @@ class StationView:
     def _publish_health(self, status: RuntimeStatus, t_ns: int) -> None:
         if self.robots_channel.has_sinks() or self.link_channel.has_sinks():
             robots, link = self.health(status)
-            self.robots_channel.base.log(dumps({"t_s": status.t_s, "robots": robots}), t_ns)
-            self.link_channel.base.log(dumps({"t_s": status.t_s, **link}), t_ns)
+            self.robots_channel.log(dumps({"t_s": status.t_s, "robots": robots}), t_ns)
+            self.link_channel.log(dumps({"t_s": status.t_s, **link}), t_ns)
 
     def message(self, text: str, t_s: float, level: LogLevel = LogLevel.Info) -> None:
         """An operator message of the station's owner (the console) on /station/log, handed over at once (with
@@ -223,13 +242,6 @@ class StationView:
         self.flush()
 
     # -- parts ---------------------------------------------------------------------------------------------------
-    def _status_line(self, s: RuntimeStatus, source: str) -> bytes:
-        return dumps({
-            "t_s": s.t_s, "cycle": s.cycles, "phase": s.phase, "fault": s.fault, "tracking_error_m": s.tracking_error_m,
-            "errors": dict(zip(self._error_names, s.errors, strict=True)), "scale": s.scale,
-            "target_valid": s.target_valid, "target_x_m": s.target_position[0], "target_y_m": s.target_position[1],
-            "source": source})
-
     def _events(self, status: RuntimeStatus) -> None:
         if status.phase != self._phase:
             if self._phase is not None:
