@@ -6,14 +6,13 @@ costs the station's cycle at most 20 %.
 [--station-runs 4]`` measures, printing median (min, max) of each figure and whether each target is met:
 
 1. Lockstep runs (``hil run``) in pairs, without any sink ("none") and writing DIR/run.mcap ("mcap"), the order
-   swapped every other pair (ABBA: a drift of the machine's speed falls on both). The figure of merit is the HIL
-   process's CPU time per simulated second over the loop (the station's cycles, the world, the links, and with
-   run.mcap every message it writes): on a machine shared with others, a process's CPU time varies far less than
-   its wall speed, and what publishing adds to it is what it takes from the run's speed, since a lockstep loop
-   overlaps little of it with the firmware's work (and nothing when the firmware runs in the process). Cost of a
-   pair: mcap / none - 1 (target: at most 10 %). Also shown: the jobs' own CPU per simulated second (what run.mcap
-   writes is decimated in simulated time, so this does not grow when a run goes faster), the real-time factors
-   and their ratio pair by pair (the noisy wall-clock view of the same).
+   swapped every other pair (ABBA: a drift of the machine's speed falls on both). run.mcap is written by a recorder
+   process (station.viz.recorder): the run's loop hands records over and goes on, the recorder builds the messages
+   on another core. The target is on the run's speed: cost of a pair, 1 - (mcap's real-time factor / none's),
+   the median of the pairs at most 10 %. Shown beside it: the run process's CPU time per simulated second over the
+   loop (the station's cycles, the world, the firmware library, and with run.mcap what the loop hands over; it
+   varies less than wall speed on a shared machine) and its increase, the loop's own jobs, the recorder's CPU
+   per simulated second (its start included) and the bytes it was handed.
 2. The station as users run it: ``python -m station --log DIR`` against ``hil serve`` on the wall clock, in
    rounds of three configurations (their order rotated from round to round): ``--no-mcap`` (the .tlog alone),
    the .mcap beside the .tlog, and the .mcap with ``--foxglove 127.0.0.1:0`` and ``--console 127.0.0.1:0`` (a
@@ -234,8 +233,11 @@ def _run(scenario: str, seconds: float, kind: str, out: Path) -> dict[str, float
     if viz is not None:
         figures["jobs_ms"] = viz.sink.worker.job_cpu_s / simulated_s * 1e3
         figures["observers_share"] = sim.wall_breakdown_s["observers"] / report["wall_time_s"]
-        if viz.sink.worker.failures:
-            raise RuntimeError(f"publishing failed: {viz.sink.worker.error}")
+        summary = getattr(viz.sink, "summary", {})
+        figures["recorder_ms"] = summary.get("cpu_s", math.nan) / simulated_s * 1e3
+        figures["handed_kb"] = getattr(viz.sink, "sent_bytes", 0) / simulated_s / 1e3
+        if (problem := viz.sink.problem()) is not None:
+            raise RuntimeError(f"publishing failed: {problem}")
     return figures
 
 
@@ -254,8 +256,8 @@ def _spread(values: list[float], unit: str = "", scale: float = 1.0, digits: int
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m hil.run.bench_viz", description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="fig6_escort")
-    parser.add_argument("--seconds", type=positive_float, default=60.0, help="simulated seconds per run (default 60)")
-    parser.add_argument("--runs", type=positive_int, default=6, help="pairs of lockstep runs (default 6)")
+    parser.add_argument("--seconds", type=positive_float, default=300.0, help="simulated seconds per run (default 300)")
+    parser.add_argument("--runs", type=positive_int, default=8, help="pairs of lockstep runs (default 8)")
     parser.add_argument("--station-seconds", type=positive_float, default=15.0,
                         help="seconds of the station's steady state measured per run (default 15)")
     parser.add_argument("--station-runs", type=positive_int, default=4,
@@ -277,22 +279,22 @@ def main(argv: list[str] | None = None) -> int:
 
 def _report_hil(args: argparse.Namespace, runs: dict[str, list[dict[str, float]]]) -> None:
     cpu = {kind: [r["cpu_ms"] for r in runs[kind]] for kind in KINDS}
-    costs = [m / n - 1.0 for m, n in zip(cpu["mcap"], cpu["none"], strict=True)]
+    cpu_costs = [m / n - 1.0 for m, n in zip(cpu["mcap"], cpu["none"], strict=True)]
     jobs = [r["jobs_ms"] for r in runs["mcap"]]
     rtf = {kind: [r["rtf"] for r in runs[kind]] for kind in KINDS}
-    speed = [m / n for m, n in zip(rtf["mcap"], rtf["none"], strict=True)]
+    costs = [1.0 - m / n for m, n in zip(rtf["mcap"], rtf["none"], strict=True)]
     print(f"hil run {args.scenario}, {args.seconds:g} s simulated, {args.runs} pairs (ABBA), median (min, max):")
     for kind in KINDS:
-        print(f"  {kind:5s} the HIL process's CPU {_spread(cpu[kind], ' ms', digits=2)} per simulated second, "
-              f"{_spread(rtf[kind], 'x')} real time")
-    print(f"  run.mcap's jobs: {_spread(jobs, ' ms', digits=2)} of CPU per simulated second "
-          f"({_spread([j / n for j, n in zip(jobs, cpu['none'], strict=True)], ' %', 100.0)} of a run without)")
-    print(f"  the loop's wall time in the observers' on_tick, the jobs' too (mcap runs): "
-          f"{_spread([r['observers_share'] for r in runs['mcap']], ' %', 100.0)}; station cycle in the loop "
+        print(f"  {kind:5s} {_spread(rtf[kind], 'x')} real time, the run process's CPU "
+              f"{_spread(cpu[kind], ' ms', digits=2)} per simulated second")
+    print(f"  the run process's CPU, mcap / none - 1 pair by pair: {_spread(cpu_costs, ' %', 100.0)}; the loop's "
+          f"jobs {_spread(jobs, ' ms', digits=2)} per simulated second; station cycle in the loop "
           f"{_spread([r['cycle_us'] for r in runs['none']], ' us')}")
-    print(f"  speed, mcap / none pair by pair (wall clock, noisy): {_spread(speed, ' %', 100.0, 0)}")
-    print(f"  COST of run.mcap, CPU per simulated second, mcap / none - 1 pair by pair: "
-          f"{_spread(costs, ' %', 100.0)}: target {_verdict(costs, 1.0 - SPEED_TARGET)}")
+    print(f"  the recorder: {_spread([r['recorder_ms'] for r in runs['mcap']], ' ms', digits=2)} of CPU per simulated "
+          f"second (its start included), handed {_spread([r['handed_kb'] for r in runs['mcap']], ' kB')} a "
+          f"simulated second")
+    print(f"  COST of run.mcap, the run's speed, 1 - mcap / none pair by pair: {_spread(costs, ' %', 100.0)}: "
+          f"target {_verdict(costs, 1.0 - SPEED_TARGET)}")
 
 
 def _report_station(args: argparse.Namespace, station: dict[str, list[dict[str, float]]]) -> None:

@@ -124,6 +124,8 @@ def _run(args: argparse.Namespace) -> int:
         if viz is not None:
             viz.close()
     write_outputs(sim.record, report)
+    if viz is not None and (problem := viz.sink.problem()) is not None:
+        print(f"hil run: the views (run.mcap, Foxglove) may be incomplete: {problem}", file=sys.stderr)
     if sim.stop_signal is not None:
         print(f"hil run: stopped by {sim.stop_signal} after {sim.sim_time_s:.2f} s of {sim.scenario.duration_s:g} s",
               file=sys.stderr)

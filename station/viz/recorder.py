@@ -27,6 +27,7 @@ import importlib
 import json
 import os
 import pickle
+import signal
 import struct
 import subprocess
 import sys
@@ -52,8 +53,8 @@ HEADER = struct.Struct("<I")
 F_SETPIPE_SZ = getattr(fcntl, "F_SETPIPE_SZ", 1031)
 
 
-class RecorderError(RuntimeError):
-    """The recorder could not start or ended badly; str() is one line."""
+class RecorderError(OSError):
+    """The recorder could not start (its file cannot be written, say); str() is one line."""
 
 
 class _RemoteJsonChannel:
@@ -174,8 +175,11 @@ class RecorderSink:
         root = str(Path(__file__).resolve().parents[2])  # the directory holding the station package
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         preload = [arg for module in self._preload for arg in ("--preload", module)]
+        # A session of its own: a Ctrl-C in the terminal reaches the run, which then closes this sink (the file is
+        # finished), not the recorder in the middle of a chunk.
         proc = subprocess.Popen([sys.executable, "-m", "station.viz.recorder", str(path), *preload], env=env,
-                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0)
+                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0,
+                                start_new_session=True)
         assert proc.stdin is not None and proc.stdout is not None
         try:
             fcntl.fcntl(proc.stdin.fileno(), F_SETPIPE_SZ, PIPE_BYTES)
@@ -192,7 +196,18 @@ class RecorderSink:
 
     @property
     def failures(self) -> int:
+        """Records the recorder could not write, and 1 more when it was lost or ended badly (after close())."""
         return int(self.summary.get("failures", 0)) + (1 if self.error else 0)
+
+    def problem(self) -> str | None:
+        """After close(): one line on what went wrong (None when every record was written)."""
+        if self.worker.failures:
+            return f"{self.worker.failures} publishing jobs failed (first: {self.worker.error})"
+        if self.error:
+            return self.error
+        if self.failures:
+            return f"{self.failures} records not written (first: {self.summary.get('error')})"
+        return None
 
     def close(self) -> None:
         """Hand over the last records, let the recorder finish the file and wait for it (ended by its PID after
@@ -301,6 +316,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("path", type=Path)
     parser.add_argument("--preload", action="append", default=[], metavar="MODULE")
     args = parser.parse_args(argv)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent ends the recording (it closes the pipe)
     try:
         for module in args.preload:
             importlib.import_module(module)

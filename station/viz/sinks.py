@@ -183,6 +183,8 @@ class ViewSink(Protocol):
 
     def view_channels(self, prefix: str, robot_count: int, namespace: str = "") -> Any: ...
 
+    def problem(self) -> str | None: ...
+
     def close(self) -> None: ...
 
 
@@ -223,6 +225,12 @@ class VizSink:
     @property
     def port(self) -> int | None:
         return int(self._server.port) if self._server is not None else None
+
+    def problem(self) -> str | None:
+        """One line on what went wrong in publishing (None when nothing did)."""
+        if self.worker.failures:
+            return f"{self.worker.failures} publishing jobs failed (first: {self.worker.error})"
+        return None
 
     def close(self) -> None:
         self.worker.close()  # everything handed over is written before the file is finished
