@@ -5,18 +5,21 @@ and/or the live Foxglove server. A Simulation observer (hil.run.sim.RunObserver)
 only: its timeline (true poses and target), robot_outputs(), link_record(), the scenario; nothing here reads the
 signing key.
 
-    viz = attach(sim, mcap_path=out / "run.mcap")   # or HilViz(VizSink(threaded=False), sim.scenario)
+    viz = attach(sim, mcap_path=out / "run.mcap")   # or HilViz(VizSink(threaded=False), sim.scenario), ...
     sim.run()                                       # on_end finishes the file
     viz.close()
 
 Rates: truth at the station's rate (every station cycle's tick, 20 Hz), the scene and the robots' outputs at
 SCENE_RATE_HZ live and FILE_SCENE_RATE_HZ in the run.mcap of a lockstep run, the trails at TRAIL_RATE_HZ live and
-FILE_TRAIL_RATE_HZ in that file, the obstacles and the link counters at SLOW_RATE_HZ. In a lockstep run the messages are
-built in the loop's own thread while the firmware computes its step (a publishing thread would make the loop wait for
-the interpreter lock), one small job on each tick without a station cycle (the truth series goes over a scene's worth at
-a time, as one job): on those the loop has nothing else to do until the firmware answers; when the engine runs the ticks
-between two station cycles in one call (no fault schedule), at each station cycle. A run paced to the wall clock (hil
-serve) builds them in a publishing thread, or in the console's event loop when it serves one. ``make bench-viz``
+FILE_TRAIL_RATE_HZ in that file, the obstacles and the link counters at SLOW_RATE_HZ. A lockstep run whose only sink is
+run.mcap hands its records to a recorder process (station.viz.recorder.RecorderSink): the loop collects each cycle's
+sample and, once a scene period, hands over plain data (the series' rows, encoded into JSON in the recorder by
+truth_documents, robot_documents and station.viz.station_view.status_documents; the scene frames; the views' calls), and
+the recorder builds the Foxglove messages with the same ViewChannels code as a live view, on another core. A lockstep
+run with a live sink too (hil run --foxglove) builds them in the loop's own thread (a publishing thread would make the
+loop wait for the interpreter lock): one small job on each tick without a station cycle, or, when the engine runs the
+ticks between two station cycles in one call (no fault schedule), at the station cycles. A run paced to the wall clock
+(hil serve) builds them in a publishing thread, or in the console's event loop when it serves one. ``make bench-viz``
 measures what it costs the run.
 """
 
@@ -55,7 +58,7 @@ if TYPE_CHECKING:
     from station.viz.console import ConsoleServer
 
 __all__ = ["FILE_SCENE_RATE_HZ", "FILE_TRAIL_RATE_HZ", "HilViz", "TruthSample", "attach", "scenario_obstacles",
-           "robot_documents", "truth_documents", "truth_frame"]
+           "robot_documents", "truth_documents", "truth_frame", "truth_scene", "truth_scene_args"]
 
 # run.mcap of a lockstep run: the scene and the trails decimated (the trails still hold a point a second).
 FILE_SCENE_RATE_HZ = 2.0
@@ -89,16 +92,28 @@ def truth_frame(scenario: Scenario, sample: TruthSample, obstacles: tuple[Disc, 
     """The ground-truth scene: true poses (red: failsafe or firmware down), the true target with its scenario
     radii, the obstacles (``obstacles``: scenario_obstacles made already), the true cluster frame (centroid and thc
     of station.cluster_n, any N)."""
-    flat = sample.poses.ravel().tolist()
-    robots = tuple((flat[k], flat[k + 1], flat[k + 2]) for k in range(0, len(flat), 3))
-    alerts = tuple(bool(o.status_flags & STATUS_FAILSAFE) or o.down for o in sample.outputs)
-    tx, ty = sample.target_xy
+    return truth_scene(*truth_scene_args(scenario, sample, scenario_obstacles(scenario) if obstacles is None
+                                         else obstacles))
+
+
+def truth_scene_args(scenario: Scenario, sample: TruthSample, obstacles: tuple[Disc, ...]) -> tuple[Any, ...]:
+    """What truth_scene needs of a sample, as plain data."""
     spec = scenario.target
-    target = Disc(tx, ty, spec.body_radius_m, spec.avoid_radius_m, spec.detect_radius_m) if math.isfinite(tx) \
-        else None
+    alerts = tuple(bool(o.status_flags & STATUS_FAILSAFE) or o.down for o in sample.outputs)
+    return (sample.t_s, sample.poses.ravel().tolist(), alerts, sample.target_xy,
+            (spec.body_radius_m, spec.avoid_radius_m, spec.detect_radius_m), obstacles)
+
+
+def truth_scene(t_s: float, flat: list[float], alerts: tuple[bool, ...], target_xy: tuple[float, float],
+                radii: tuple[float, float, float], obstacles: tuple[Disc, ...]) -> SceneFrame:
+    """The ground-truth frame of truth_scene_args: poses (x_m, y_m, heading_rad of each robot in one list), the
+    target's position (NaN: none) and radii (body, r, R). A module-level function of plain data: a recorder process
+    runs it (ViewChannels.publish_scene_of)."""
+    robots = tuple((flat[k], flat[k + 1], flat[k + 2]) for k in range(0, len(flat), 3))
+    tx, ty = target_xy
+    target = Disc(tx, ty, *radii) if math.isfinite(tx) else None
     xc, yc, thc = frame_values(flat, len(robots))
-    return SceneFrame(t_s=sample.t_s, robots=robots, alerts=alerts, target=target,
-                      obstacles=scenario_obstacles(scenario) if obstacles is None else obstacles,
+    return SceneFrame(t_s=t_s, robots=robots, alerts=alerts, target=target, obstacles=obstacles,
                       cluster=(xc, yc, thc), desired=None, body_radius_m=ROBOT.body_radius_m)
 
 
@@ -260,8 +275,12 @@ class HilViz:
                                     self._flags)
 
     def _publish_scene(self, sample: TruthSample) -> None:
+        t_ns = int(round(sample.t_s * 1e9))
+        if not self.console_enabled:  # the frame is made where the scene is built (a recorder process, or here)
+            self.channels.publish_scene_of(truth_scene, t_ns, *truth_scene_args(self.scenario, sample, self._obstacles))
+            return
         frame = truth_frame(self.scenario, sample, self._obstacles)
-        self.channels.publish_scene(frame, int(round(sample.t_s * 1e9)))
+        self.channels.publish_scene(frame, t_ns)
         if self.console_enabled:
             self.latest = self._console_state(frame, sample)
             if self.console is not None:

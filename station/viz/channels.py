@@ -132,6 +132,11 @@ class ViewChannels:
         if self.scene.has_sinks():
             self.scene.log(self.builder.scene(frame, t_ns), log_time=t_ns)
 
+    def publish_scene_of(self, make_frame: Callable[..., SceneFrame], t_ns: int, *args: Any) -> None:
+        """publish_scene of the frame ``make_frame(*args)`` makes (made where the messages are built: here, or in
+        a recorder process; make_frame is then a module-level function, its arguments plain data)."""
+        self.publish_scene(make_frame(*args), t_ns)
+
     def publish_transform(self, t_ns: int) -> None:
         """world -> cluster of the last scene on PREFIX/tf (none before one, or without a cluster frame)."""
         frame = self.frame

@@ -32,7 +32,7 @@ import struct
 import subprocess
 import sys
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import IO, Any
 
@@ -96,6 +96,9 @@ class RemoteViewChannels:
 
     def publish_scene(self, frame: SceneFrame, t_ns: int) -> None:
         self._sink.add(("call", self.prefix, "publish_scene", (frame, t_ns)))
+
+    def publish_scene_of(self, make_frame: Callable[..., SceneFrame], t_ns: int, *args: Any) -> None:
+        self._sink.add(("call", self.prefix, "publish_scene_of", (make_frame, t_ns, *args)))
 
     def publish_transform(self, t_ns: int) -> None:
         self._sink.add(("call", self.prefix, "publish_transform", (t_ns,)))

@@ -42,8 +42,8 @@ from station.viz.sinks import ViewSink
 
 MAX_BATCH = 40  # cycles collected before they are handed over (see publish), a scene due or not
 
-__all__ = ["StationView", "desired_positions", "obstacle_discs", "station_scene", "status_documents",
-           "status_row"]
+__all__ = ["StationView", "desired_positions", "obstacle_discs", "station_frame", "station_scene", "station_scene_args",
+           "status_documents", "status_row"]
 
 
 def desired_positions(desired_c: np.ndarray, robot_count: int) -> tuple[tuple[float, float], ...] | None:
@@ -67,24 +67,46 @@ def obstacle_discs(mission: Mission) -> tuple[Disc, ...]:
     return tuple(Disc(o.x_m, o.y_m, 0.0, o.collision_radius_m, o.influence_radius_m) for o in mission.obstacles)
 
 
+SceneArgs = tuple[Any, ...]
+
+
+def station_scene_args(mission: Mission, step: StepResult | None, status: RuntimeStatus,
+                       obstacles: tuple[Disc, ...]) -> SceneArgs:
+    """What station_frame needs of a cycle, as plain data: the time, telemetry poses and alerts, the target
+    estimate (x, y) or None with the mission's radii (r, R), the obstacles, the measured cluster (xc, yc, thc) and
+    the desired C of the last step while the cluster is flying (else None), the cluster's size."""
+    ta = mission.target_avoidance
+    target = (status.target_position[0], status.target_position[1]) if status.target_valid else None
+    cluster = desired_c = None
+    if step is not None and status.phase in ("forming", "tracking"):
+        m = step.measured_c
+        if all(math.isfinite(v) for v in m[:3]):
+            cluster = (float(m[0]), float(m[1]), float(m[2]))
+        desired_c = np.asarray(step.desired_c, dtype=float).ravel().tolist()
+    alerts = tuple(not r.alive or bool(r.status_flags & STATUS_FAILSAFE) for r in status.robots)
+    return (status.t_s, tuple(r.pose for r in status.robots), alerts, target,
+            (ta.collision_radius_m, ta.influence_radius_m), obstacles, cluster, desired_c, mission.robot_count)
+
+
+def station_frame(t_s: float, robots: tuple[tuple[float, float, float] | None, ...], alerts: tuple[bool, ...],
+                  target: tuple[float, float] | None, radii: tuple[float, float], obstacles: tuple[Disc, ...],
+                  cluster: tuple[float, float, float] | None, desired_c: list[float] | None,
+                  robot_count: int) -> SceneFrame:
+    """The station's scene of station_scene_args (the desired formation by the N-robot inverse kinematics). A
+    module-level function of plain data: a recorder process runs it (ViewChannels.publish_scene_of)."""
+    disc = Disc(target[0], target[1], 0.0, radii[0], radii[1]) if target is not None else None
+    desired = desired_positions(desired_c, robot_count) if desired_c is not None else None
+    return SceneFrame(t_s=t_s, robots=robots, alerts=alerts, target=disc, obstacles=obstacles, cluster=cluster,
+                      desired=desired, body_radius_m=ROBOT.body_radius_m)
+
+
 def station_scene(mission: Mission, step: StepResult | None, status: RuntimeStatus,
                   obstacles: tuple[Disc, ...] | None = None) -> SceneFrame:
     """The scene as the station knows it: telemetry poses, the target estimate with the mission's radii, the
     mission's obstacles (``obstacles``: obstacle_discs(mission) made already), the measured cluster and the desired
     formation of the last step (while it is flying)."""
-    ta = mission.target_avoidance
-    target = Disc(status.target_position[0], status.target_position[1], 0.0, ta.collision_radius_m,
-                  ta.influence_radius_m) if status.target_valid else None
-    obstacles = obstacle_discs(mission) if obstacles is None else obstacles
-    cluster = desired = None
-    if step is not None and status.phase in ("forming", "tracking"):
-        m = step.measured_c
-        if all(math.isfinite(v) for v in m[:3]):
-            cluster = (float(m[0]), float(m[1]), float(m[2]))
-        desired = desired_positions(step.desired_c, mission.robot_count)
-    alerts = tuple(not r.alive or bool(r.status_flags & STATUS_FAILSAFE) for r in status.robots)
-    return SceneFrame(t_s=status.t_s, robots=tuple(r.pose for r in status.robots), alerts=alerts, target=target,
-                      obstacles=obstacles, cluster=cluster, desired=desired, body_radius_m=ROBOT.body_radius_m)
+    discs = obstacle_discs(mission) if obstacles is None else obstacles
+    return station_frame(*station_scene_args(mission, step, status, discs))
 
 
 StatusRow = tuple[float, int, str, "str | None", float, tuple[float, ...], float, bool, float, float, str]
@@ -221,10 +243,13 @@ class StationView:
     def _publish_scene(self, status: RuntimeStatus, step: StepResult | None, mission: Mission, t_ns: int) -> None:
         if mission is not self._discs_of:
             self._discs_of, self._discs = mission, obstacle_discs(mission)
-        frame = station_scene(mission, step, status, self._discs)
+        args = station_scene_args(mission, step, status, self._discs)
+        if self.on_scene is None:  # the frame is made where the scene is built (a recorder process, or here)
+            self.channels.publish_scene_of(station_frame, t_ns, *args)
+            return
+        frame = station_frame(*args)
         self.channels.publish_scene(frame, t_ns)
-        if self.on_scene is not None:
-            self.on_scene(frame, status)
+        self.on_scene(frame, status)
 
     def _publish_obstacles(self, t_ns: int) -> None:
         self.channels.publish_obstacles(self._discs, t_ns)
