@@ -4,4 +4,4 @@
 BENCH_TARGETS += bench-viz
 ## bench-viz: what the visualization costs: hil run with and without run.mcap, python -m station with its options
 bench-viz: setup firmware
-	@$(PY) -m hil.run.bench_viz --seconds 300 --runs 8
+	@$(PY) -m hil.run.bench_viz --seconds 300 --runs 10
