@@ -104,7 +104,8 @@ class RunOptions:
     firmware work, so a lockstep run that hands out a step every ~150 us is faster when the robots never sleep
     (``make bench``); while the CPUs are found contended they sleep anyway (firmware/core/spin_backoff.h); 0 for a
     run paced to the wall clock. ``key_file`` / ``fix_key_file``: the link's and the positioning system's signing
-    keys (None: new ones in the work directory); ``allow_unsigned_fixes``: the station also takes unsigned target
+    keys (None: new ones in the work directory, made from the seed in a lockstep run, random in a paced one);
+    ``allow_unsigned_fixes``: the station also takes unsigned target
     fixes (as ``python -m station --allow-unsigned-fixes``)."""
 
     seed: int
@@ -343,7 +344,7 @@ class Simulation:
     def _setup(self, workdir: Path) -> None:
         sc, opt = self.scenario, self.options
         n = len(sc.robots)
-        seeds = np.random.SeedSequence(opt.seed).spawn(3)
+        seeds = np.random.SeedSequence(opt.seed).spawn(5)
         # The world's layout and state at time 0 (the native core checks itself here, before anything starts).
         layout = World(np.array(sc.robots, dtype=float), target=sc.target.build(), obstacles=sc.obstacles,
                        config=sc.world)
@@ -353,8 +354,12 @@ class Simulation:
         names += self.faults.extra_endpoints if self.faults is not None else []
         names += self._extra_endpoints()
         self.workdir = workdir
-        self.key_path = self._key_file(opt.key_file, workdir / "signing.key")
-        self.fix_key_path = self._key_file(opt.fix_key_file, workdir / "positioning.key")
+        # Keys not given: made from the seed in a lockstep run (the same run signs the same bytes, and so gives the
+        # same report: what a corrupting radio does depends on them), new random ones in a run paced to the wall
+        # clock, where outside tools join the link.
+        key_seeds = (None, None) if self.paced else (seeds[3], seeds[4])
+        self.key_path = self._key_file(opt.key_file, workdir / "signing.key", key_seeds[0])
+        self.fix_key_path = self._key_file(opt.fix_key_file, workdir / "positioning.key", key_seeds[1])
         key, fix_key = load_key_file(self.key_path), load_key_file(self.fix_key_path)
         self.clock = SimClock()
         medium: NativeRadioChannel | NativeCanBusModel
@@ -442,12 +447,12 @@ class Simulation:
         return []
 
     @staticmethod
-    def _key_file(given: Path | None, default: Path) -> Path:
-        """The user's key file, or a new key at default (replacing an old one there)."""
+    def _key_file(given: Path | None, default: Path, seed: np.random.SeedSequence | None) -> Path:
+        """The user's key file, or a new key at default (replacing an old one there): from ``seed``, or random."""
         if given is not None:
             return given
         default.unlink(missing_ok=True)
-        create_key_file(default)
+        create_key_file(default, key=None if seed is None else np.random.default_rng(seed).bytes(32))
         return default
 
     def signing_time_10us(self, t_s: float) -> int:
