@@ -88,6 +88,13 @@ class EngineOutputs(ctypes.Structure):
                 ("state", _c_double_p)]
 
 
+class ParamDef(ctypes.Structure):
+    """cs_param_def_t (firmware/core/params.h): one row of the firmware's parameter table."""
+
+    _fields_ = [("name", ctypes.c_char_p), ("min", ctypes.c_float), ("max", ctypes.c_float),
+                ("default_value", ctypes.c_float)]
+
+
 class LibOptions(ctypes.Structure):
     """cs_lib_options_t (firmware/ports/lib/robot_lib.h)."""
 
@@ -169,10 +176,28 @@ _SIGNATURES: dict[str, tuple[object, list[object]]] = {
     "hil_engine_sent": (_c_int, [_c_vp, _c_int, ctypes.POINTER(_c_u8_p), ctypes.POINTER(_c_u8_p), _c_size_p]),
     "hil_engine_world": (_c_int, [_c_vp, _c_double_p, _c_double_p, _c_double_p]),
     "cs_lib_abi_version": (_c_int, []),
+    "cs_params_def": (ctypes.POINTER(ParamDef), [_c_size]),
     "cs_lib_robot_sizeof": (_c_size, []),
     "cs_lib_robot_init": (_c_int, [_c_vp, ctypes.POINTER(LibOptions)]),
     "cs_lib_robot_step": (_c_int, [_c_vp, ctypes.c_char_p, _c_size, ctypes.c_char_p, _c_size, _c_vp, _c_vp, _c_size]),
 }
+
+
+MAX_FIRMWARE_PARAMS = 256  # a bound on the table's rows read (it has CS_PARAM_COUNT)
+
+
+def firmware_params(lib: ctypes.CDLL | None = None) -> dict[str, tuple[float, float, float]]:
+    """The firmware's parameter table (firmware/core/params.c, read out of the firmware library through
+    cs_params_def): name -> (min, max, default) as the firmware holds them (float32 values)."""
+    lib = load() if lib is None else lib
+    table = {}
+    for index in range(MAX_FIRMWARE_PARAMS):
+        row = lib.cs_params_def(index)
+        if not row:
+            break
+        d = row.contents
+        table[d.name.decode()] = (d.min, d.max, d.default_value)
+    return table
 
 
 class NativeLibraryError(RuntimeError):

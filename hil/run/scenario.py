@@ -45,6 +45,7 @@ optional):
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from dataclasses import dataclass, field, replace
@@ -372,6 +373,28 @@ def _with_base(data: dict[str, Any], source: str, base: Path) -> dict[str, Any]:
     return data
 
 
+def _check_firmware_params(params: dict[str, float], table: Table) -> None:
+    """Each name in the firmware's parameter table and each value in its range, as the robot would judge them
+    (float32): the firmware refuses the others, so the scenario does (the table read out of the firmware library,
+    hil.native.firmware_params; only when there are params to check)."""
+    if not params:
+        return
+    from hil import native
+
+    try:
+        defs = native.firmware_params()
+    except native.NativeLibraryError as exc:
+        table.fail(next(iter(params)), f"cannot check it against the firmware's parameters: {exc}")
+    for name, value in params.items():
+        if name not in defs:
+            close = difflib.get_close_matches(name, defs, n=1)
+            hint = f"did you mean {close[0]}? " if close else ""
+            table.fail(name, f"the firmware has no such parameter ({hint}it has {', '.join(sorted(defs))})")
+        low, high, _ = defs[name]
+        if not low <= float(np.float32(value)) <= high:
+            table.fail(name, f"must be in [{low:g}, {high:g}] (the firmware's range; it refuses {value:g})")
+
+
 def parse_scenario(data: dict[str, Any], source: str = "scenario", base: Path | None = None) -> Scenario:
     """Validate a parsed TOML document; ``source`` names it in messages, ``base`` resolves a relative mission path
     and a ``base`` scenario file.
@@ -430,6 +453,7 @@ def parse_scenario(data: dict[str, Any], source: str = "scenario", base: Path | 
         for k in params:
             if len(k) > 16:
                 params_t.fail(k, "parameter names have at most 16 characters (MAVLink param_id)")
+        _check_firmware_params(params, params_t)
         faults = parse_faults(top, duration, len(robots))
         read_params_s, read_params_every_s = parse_checks(top, duration)
         top.finish()

@@ -101,6 +101,8 @@ def test_mission_changes_are_merged_into_the_referenced_mission() -> None:
     (lambda d: d.update(obstacles=[{"x_m": 0.0, "y_m": 0.0, "avoid_radius_m": 2.0, "detect_radius_m": 1.0}]),
      "obstacles[0]"),
     (lambda d: d.update(firmware={"params": {"A_VERY_LONG_PARAMETER_NAME": 1.0}}), "firmware.params"),
+    (lambda d: d.update(firmware={"params": {"WD_TIMEOUT": 0.5, "NO_SUCH_PARAM": 1.0}}), "NO_SUCH_PARAM"),
+    (lambda d: d.update(firmware={"params": {"WD_TIMEOUT": 5.0}}), "WD_TIMEOUT"),  # the firmware's limit: 1 s
 ])
 def test_bad_field_is_refused_with_one_line_naming_it(change, field: str) -> None:
     data = _base()
@@ -109,6 +111,23 @@ def test_bad_field_is_refused_with_one_line_naming_it(change, field: str) -> Non
         parse_scenario(data, "bad.toml", SCENARIOS_DIR)
     text = str(err.value)
     assert "\n" not in text and text.startswith("bad.toml") and field in text
+
+
+def test_firmware_params_are_judged_by_the_firmwares_own_table() -> None:
+    from hil.native import firmware_params
+
+    table = firmware_params()
+    assert table["WD_TIMEOUT"][1] == pytest.approx(1.0) and "CMD_MAX_AGE" in table and len(table) >= 20
+    data = _base()
+    low = table["CMD_MAX_AGE"][0]
+    data["firmware"] = {"params": {"WD_TIMEOUT": table["WD_TIMEOUT"][1], "CMD_MAX_AGE": 0.05}}
+    assert low == pytest.approx(0.05)  # a value at a float32 edge is inside, as the robot judges it
+    sc = parse_scenario(data, "ok.toml", SCENARIOS_DIR)
+    assert sc.firmware_params == {"WD_TIMEOUT": table["WD_TIMEOUT"][1], "CMD_MAX_AGE": 0.05}
+    data["firmware"] = {"params": {"CMD_MAX_AGE": 0.049}}
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(data, "bad.toml", SCENARIOS_DIR)
+    assert "CMD_MAX_AGE" in str(err.value) and "[0.05, 1]" in str(err.value)
 
 
 def test_cli_reports_a_bad_scenario_in_one_line_with_exit_status_2(tmp_path: Path) -> None:
