@@ -73,6 +73,18 @@ class _Timed:
             self.calls += 1
 
 
+def _children_cpu_ns(pid: int) -> int:
+    """CPU time of the child processes of ``pid`` so far (the station's recorder), every thread, in ns."""
+    total = 0
+    try:
+        children = (Path(f"/proc/{pid}/task/{pid}/children")).read_text().split()
+    except OSError:
+        return 0
+    for child in children:
+        total += sum(_cpu_ns(int(child)).values())
+    return total
+
+
 def _cpu_ns(pid: int) -> dict[str, int]:
     """CPU time of the threads of process pid so far, in ns, by thread id and name (Linux: /proc/PID/task)."""
     out = {}
@@ -151,9 +163,9 @@ def _station_cpu(command: list[str], config: str, seconds: float, out: Path) -> 
             client = ConsoleProbe(console.replace("http://", "ws://") + "ws").start()
         lines.wait_for("mission started", 60.0)
         time.sleep(3.0)  # past the start: the steady state
-        c0, t0 = _cpu_ns(proc.pid), time.monotonic()
+        c0, k0, t0 = _cpu_ns(proc.pid), _children_cpu_ns(proc.pid), time.monotonic()
         time.sleep(seconds)
-        c1, t1 = _cpu_ns(proc.pid), time.monotonic()
+        c1, k1, t1 = _cpu_ns(proc.pid), _children_cpu_ns(proc.pid), time.monotonic()
     finally:
         for c in (client, probe):
             if c is not None:
@@ -163,7 +175,8 @@ def _station_cpu(command: list[str], config: str, seconds: float, out: Path) -> 
     threads = {name: (c1[name] - c0.get(name, 0)) / 1e3 / cycles for name in c1}
     if os.environ.get("BENCH_VIZ_THREADS"):
         print("    " + ", ".join(f"{k}: {v:.0f}" for k, v in sorted(threads.items(), key=lambda kv: -kv[1])))
-    return {"cpu_us": sum(threads.values()), "foxglove": float(sum(probe.counts.values())) if probe else 0.0,
+    return {"cpu_us": sum(threads.values()), "recorder_us": (k1 - k0) / 1e3 / cycles,
+            "foxglove": float(sum(probe.counts.values())) if probe else 0.0,
             "console": float(len(client.states)) if client else 0.0}
 
 
@@ -306,7 +319,8 @@ def _report_station(args: argparse.Namespace, station: dict[str, list[dict[str, 
                                                                    "Foxglove client and a console client")):
         cpu = [r["cpu_us"] for r in station[config]]
         costs = [(c - b) / b for c, b in zip(cpu, base, strict=True)]
-        print(f"  {what}: {_spread(cpu, ' us')}")
+        print(f"  {what}: {_spread(cpu, ' us')}; its recorder process (the file, the Foxglove server) "
+              f"{_spread([r['recorder_us'] for r in station[config]], ' us')} per cycle beside it")
         print(f"  COST of {config}, against the .tlog alone round by round: {_spread(costs, ' %', 100.0)}: target "
               f"{_verdict(costs, PUBLISH_TARGET)}")
     live = station["live"]

@@ -32,7 +32,7 @@ from station.pilot import PilotSource
 from station.runtime import RuntimeStatus, StationRuntime
 from station.viz.console import ConsoleServer, describe
 from station.viz.scene import SceneFrame, frame_state
-from station.viz.sinks import VizSink, warn_if_exposed
+from station.viz.sinks import ViewSink, warn_if_exposed
 from station.viz.station_view import StationView, station_scene
 
 __all__ = ["StationOperator", "mission_choices"]
@@ -64,7 +64,7 @@ class StationOperator:
     e-stop); ``missions`` maps names to the missions the console offers (mission_choices)."""
 
     def __init__(self, runtime: StationRuntime, *, new_runtime: Callable[[Mission], StationRuntime],
-                 missions: dict[str, Mission], sink: VizSink | None, log: Callable[[str], None],
+                 missions: dict[str, Mission], sink: ViewSink | None, log: Callable[[str], None],
                  time_offset_s: float = 0.0) -> None:
         self.runtime = runtime
         self._new_runtime = new_runtime

@@ -38,6 +38,7 @@ from typing import IO, Any
 
 from foxglove.messages import LogLevel
 
+from station.validation import host_port
 from station.viz.channels import Encoder, JsonChannel, ViewChannels
 from station.viz.scene import Disc, SceneFrame
 from station.viz.sinks import BindError, PublishWorker, VizSink
@@ -48,7 +49,8 @@ BATCH_RECORDS = 64  # records sent in one write (about a scene period of a locks
 PIPE_BYTES = 1 << 20  # the pipe's buffer: the loop seldom waits for the recorder
 START_TIMEOUT_S = 60.0
 END_TIMEOUT_S = 120.0
-READY = b"recorder: ready\n"
+READY = b"recorder: ready"  # then the server's port (0: none) and a new line
+SERVE_FAILED = "cannot start the Foxglove server"
 HEADER = struct.Struct("<I")
 F_SETPIPE_SZ = getattr(fcntl, "F_SETPIPE_SZ", 1031)
 
@@ -115,10 +117,12 @@ class RecorderSink:
     jobs run in the caller's thread (a lockstep run's loop, as VizSink(threaded=False)). close() is safe to call
     twice; after it, ``summary`` holds the recorder's line (records, failures, error, cpu_s)."""
 
-    def __init__(self, *, preload: tuple[str, ...] = ()) -> None:
+    def __init__(self, *, preload: tuple[str, ...] = (), threaded: bool = False) -> None:
         """preload: the modules of the encoders the views hand over (JsonChannel.log_encoded), imported by the
-        recorder before it says it is ready (the loop would otherwise wait for the imports at the first batch)."""
-        self.worker = PublishWorker(threaded=False)
+        recorder before it says it is ready (the loop would otherwise wait for the imports at the first batch).
+        threaded: the views' jobs (what is handed over) run in a thread of their own or where PublishWorker.run_in
+        puts them (a loop on the wall clock: the station), else in the caller's (a lockstep run's loop)."""
+        self.worker = PublishWorker(threaded=threaded)
         self._preload = preload
         self.mcap_path: Path | None = None
         self.summary: dict[str, Any] = {}
@@ -166,21 +170,40 @@ class RecorderSink:
 
     # -- the owner's side ----------------------------------------------------------------------------------------
     def serve(self, host: str, port: int, *, name: str = "clusterspace") -> int:
-        raise BindError("a recorder writes a file only: serve live views from a VizSink")
+        """Start the recorder with the Foxglove server alone (see start); returns its port."""
+        served = self.start(serve=(host, port), name=name)
+        assert served is not None
+        return served
 
     def open_mcap(self, path: Path) -> Path:
-        """Start the recorder on ``path`` (replaced if it exists); returns once the recorder has it open. Raises
-        RecorderError (one line) when it cannot."""
+        """Start the recorder writing ``path`` alone (see start)."""
+        self.start(mcap_path=path)
+        return path
+
+    def start(self, *, mcap_path: Path | None = None, serve: tuple[str, int] | None = None,
+              name: str = "clusterspace") -> int | None:
+        """Start the recorder writing ``mcap_path`` (replaced if it exists) and/or serving the live Foxglove server
+        on ``serve`` (host, port; port 0: any free one) under ``name``; returns once both are open, with the server's
+        port (None without one). Raises BindError (a port in use, a bad address) or RecorderError (a file that
+        cannot be written), one line, and nothing is left running then."""
         if self._proc is not None:
             raise RecorderError("the recorder is open already")
-        path.parent.mkdir(parents=True, exist_ok=True)
+        if mcap_path is None and serve is None:
+            raise RecorderError("the recorder needs a file or a server")
+        args: list[str] = []
+        if mcap_path is not None:
+            mcap_path.parent.mkdir(parents=True, exist_ok=True)
+            args += ["--mcap", str(mcap_path)]
+        if serve is not None:
+            args += ["--serve", f"{serve[0]}:{serve[1]}" if ":" not in serve[0] else f"[{serve[0]}]:{serve[1]}",
+                     "--name", name]
         env = dict(os.environ)
         root = str(Path(__file__).resolve().parents[2])  # the directory holding the station package
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         preload = [arg for module in self._preload for arg in ("--preload", module)]
         # A session of its own: a Ctrl-C in the terminal reaches the run, which then closes this sink (the file is
         # finished), not the recorder in the middle of a chunk.
-        proc = subprocess.Popen([sys.executable, "-m", "station.viz.recorder", str(path), *preload], env=env,
+        proc = subprocess.Popen([sys.executable, "-m", "station.viz.recorder", *args, *preload], env=env,
                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0,
                                 start_new_session=True)
         assert proc.stdin is not None and proc.stdout is not None
@@ -190,12 +213,17 @@ class RecorderSink:
             pass  # a smaller pipe (the system's limit): the loop waits for the recorder a little more often
         self._proc = proc
         line = _read_line(proc.stdout, START_TIMEOUT_S)
-        if line != READY:
+        if not line.startswith(READY):
             self._end(kill=True)
-            raise RecorderError(f"the recorder did not start on {path}: {_last_line(proc)}")
+            why = _last_line(proc)
+            if why.startswith(SERVE_FAILED):
+                raise BindError(why)
+            raise RecorderError(f"the recorder did not start on {mcap_path or 'its server'}: {why}")
         self._pipe = proc.stdin
-        self.mcap_path = path
-        return path
+        self.mcap_path = mcap_path
+        port = int(line[len(READY):].strip() or 0)
+        self.port = port if serve is not None else None
+        return self.port
 
     @property
     def failures(self) -> int:
@@ -215,6 +243,7 @@ class RecorderSink:
     def close(self) -> None:
         """Hand over the last records, let the recorder finish the file and wait for it (ended by its PID after
         END_TIMEOUT_S); ``summary`` is its last line."""
+        self.worker.close()  # the jobs handed over run (and hand their records over) first
         if self._proc is None:
             return
         self.flush()
@@ -316,7 +345,9 @@ def main(argv: list[str] | None = None) -> int:
     PATH (see the module docstring). Started by RecorderSink, not by hand."""
     parser = argparse.ArgumentParser(prog="python -m station.viz.recorder",
                                      description="the recorder of a lockstep run's MCAP file (started by RecorderSink)")
-    parser.add_argument("path", type=Path)
+    parser.add_argument("--mcap", type=Path, metavar="PATH", help="the file to write")
+    parser.add_argument("--serve", type=host_port, metavar="HOST:PORT", help="the Foxglove server to run")
+    parser.add_argument("--name", default="clusterspace", help="the server's name")
     parser.add_argument("--preload", action="append", default=[], metavar="MODULE")
     args = parser.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent ends the recording (it closes the pipe)
@@ -327,14 +358,24 @@ def main(argv: list[str] | None = None) -> int:
         print(f"cannot import {exc.name}: {exc}", file=sys.stderr)
         return 1
     sink = VizSink(threaded=False)
+    port = 0
     try:
-        sink.open_mcap(args.path)
+        if args.mcap is not None:
+            sink.open_mcap(args.mcap)
     except Exception as exc:  # a path that cannot be written: the parent shows this line
-        print(f"cannot write {args.path}: {exc}", file=sys.stderr)
+        print(f"cannot write {args.mcap}: {exc}", file=sys.stderr)
         return 1
+    if args.serve is not None:
+        try:
+            port = sink.serve(*args.serve, name=args.name)
+        except BindError as exc:  # the parent raises it as a BindError
+            print(f"{SERVE_FAILED} on {args.serve[0]}:{args.serve[1]}: {str(exc).split(': ', 1)[-1]}",
+                  file=sys.stderr)
+            sink.close()
+            return 1
     recorder = _Recorder(sink)
     out = sys.stdout.buffer
-    out.write(READY)
+    out.write(READY + f" {port}\n".encode())
     out.flush()
     inp = sys.stdin.buffer
     truncated = False

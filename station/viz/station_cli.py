@@ -19,6 +19,8 @@ if TYPE_CHECKING:
 
 __all__ = ["add_arguments", "open_operator"]
 
+VIEW_ENCODERS = ("station.viz.station_view",)  # the module of the encoders the station's view hands over
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options, for ``python -m station``."""
@@ -45,20 +47,25 @@ def open_operator(args: argparse.Namespace, runtime: StationRuntime, *, mission_
         return None
     from station.viz.console import token_for
     from station.viz.operator import StationOperator, mission_choices
-    from station.viz.sinks import VizSink, warn_if_exposed
+    from station.viz.recorder import RecorderSink
+    from station.viz.sinks import ViewSink, VizSink, warn_if_exposed
 
     token = token_for(args.console_token_file) if args.console else None
-    sink = VizSink()
+    # The file and the Foxglove server are a recorder process's (station.viz.recorder): the station's threads only
+    # hand its cycles over; the console, which steers, stays here.
+    sink: ViewSink = RecorderSink(threaded=True, preload=VIEW_ENCODERS) if tlog is not None or args.foxglove \
+        else VizSink()
     operator = None
     try:
-        if tlog is not None:
-            path = sink.open_mcap(tlog.with_suffix(".mcap"))
-            log(f"writing the visualization to {path}")
         if args.foxglove is not None:
             warn_if_exposed("the Foxglove server", *args.foxglove, log)
-            port = sink.serve(*args.foxglove)
-            log(f"Foxglove: open a connection to ws://{args.foxglove[0]}:{port} "
-                "(layout docs/foxglove/clusterspace.json)")
+        if isinstance(sink, RecorderSink):
+            port = sink.start(mcap_path=None if tlog is None else tlog.with_suffix(".mcap"), serve=args.foxglove)
+            if sink.mcap_path is not None:
+                log(f"writing the visualization to {sink.mcap_path}")
+            if args.foxglove is not None:
+                log(f"Foxglove: open a connection to ws://{args.foxglove[0]}:{port} "
+                    "(layout docs/foxglove/clusterspace.json)")
         offset = time.time() - runtime.clock.now_s()
         operator = StationOperator(runtime, new_runtime=new_runtime, missions=mission_choices(runtime.mission,
                                    mission_path), sink=sink, log=log, time_offset_s=offset)
