@@ -1,22 +1,26 @@
-"""The MCAP file of a lockstep run, written by a recorder process of its own, so that the run's loop only hands
-records over a pipe and goes on (docs/lockstep.md: the loop runs the station, the world and the firmware library in
-one thread; a second core is left to this process).
+"""A recorder process for the views: the MCAP file of a lockstep run, and the station's .mcap and live Foxglove
+server, so that the loop that produces the data only hands records over a pipe and goes on (a lockstep run's loop
+runs the station, the world and the firmware library in one thread, docs/lockstep.md; the station's cycle is the
+control loop, and the messages' building, the file's compression and the server's threads cost it more than the
+cycle's own work would allow).
 
     sink = RecorderSink()                    # the same interface as VizSink for the views (worker, view_channels)
-    sink.open_mcap(Path("out/run.mcap"))     # starts the recorder, returns once it has the file open
+    sink.open_mcap(Path("out/run.mcap"))     # or start(mcap_path=..., serve=("127.0.0.1", 8765)): returns once open
     ...                                      # StationView / HilViz publish as on any sink
     sink.close()                             # the recorder writes what it was given, finishes the file, ends
 
-What crosses the pipe is what the views would otherwise encode in the loop: the JSON series already encoded (orjson
-is cheaper than handing their parts over), the scene frames (station.viz.scene.SceneFrame, small tuples of floats)
-and the calls of ViewChannels that build the messages in the SDK's schemas (scene, transform, trails, obstacles,
-log: the costly part, done here in the recorder by the same ViewChannels code a live view runs). Records go over
-the recorder's standard input as pickled batches, each prefixed with its length (both ends are this package, one
-parent and its own child); the recorder reads until the end of its input, then prints one line of JSON: records,
-failures, the first error, its CPU time. A record that fails does not stop the recording (counted, the first error
-kept), as for PublishWorker. The recorder ends with its input: when its parent ends, so does it.
+What crosses the pipe is plain data: the JSON series as rows, encoded in the recorder by module-level encoders
+(station.viz.channels.JsonChannel.log_encoded), the scene frames or their arguments
+(station.viz.scene.SceneFrame, ViewChannels.publish_scene_of), and the calls of ViewChannels that build the messages
+in the SDK's schemas (scene, transform, trails, obstacles, log), run here by the same ViewChannels code a view in
+process runs (a test checks the files are the same byte for byte). Records go over the recorder's standard input as
+pickled batches, each prefixed with its length (both ends are this package, one parent and its own child); the
+recorder reads until the end of its input, then prints one line of JSON: records, failures, the first error, its
+CPU time. A record that fails does not stop the recording (counted, the first error kept), as for PublishWorker. The
+recorder ends with its input: when its parent ends, so does it; it has a session of its own and ignores SIGINT, so
+a Ctrl-C reaches its parent, which then closes the sink (the file is finished).
 
-``python -m hil.run.bench_viz`` measures what the file costs a run with and without the recorder.
+``python -m hil.run.bench_viz`` measures what the views cost with the recorder.
 """
 
 from __future__ import annotations
