@@ -279,12 +279,11 @@ class HilViz:
         if not self.console_enabled:  # the frame is made where the scene is built (a recorder process, or here)
             self.channels.publish_scene_of(truth_scene, t_ns, *truth_scene_args(self.scenario, sample, self._obstacles))
             return
-        frame = truth_frame(self.scenario, sample, self._obstacles)
+        frame = truth_frame(self.scenario, sample, self._obstacles)  # the console's state needs it here too
         self.channels.publish_scene(frame, t_ns)
-        if self.console_enabled:
-            self.latest = self._console_state(frame, sample)
-            if self.console is not None:
-                self.console.push(self.latest)
+        self.latest = self._console_state(frame, sample)
+        if self.console is not None:
+            self.console.push(self.latest)
 
     def _publish_link(self, t_s: float, link: dict[str, Any]) -> None:
         if self.link.has_sinks():

@@ -175,9 +175,9 @@ class PublishWorker:
 
 
 class ViewSink(Protocol):
-    """What the views (StationView, HilViz) need of a sink: its worker, their channels, close(). VizSink (in this
-    process: MCAP and the live server) and station.viz.recorder.RecorderSink (a lockstep run's file, written by a
-    recorder process) are the two."""
+    """What the views (StationView, HilViz) need of a sink: its worker, their channels, problem(), close(). VizSink
+    (MCAP and the live server in this process) and station.viz.recorder.RecorderSink (the same in a recorder
+    process: a lockstep run's run.mcap, the station's .mcap and Foxglove server) are the two."""
 
     worker: PublishWorker
 

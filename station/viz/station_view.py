@@ -4,12 +4,13 @@
     view = StationView(viz, runtime, time_offset_s=0.0)   # simulated time: stamps = station time
     status = runtime.cycle(); view.publish(status)
 
-The station's loop only hands each cycle's immutable status over; VizSink's worker builds and writes the messages (in
-its thread, or where a lockstep loop has time to spare). Per cycle only the status series is encoded (one small JSON
-document); the scene follows at SCENE_RATE_HZ, the robots' health and the link's counters at HEALTH_RATE_HZ, the trails
-at TRAIL_RATE_HZ (or the rate given), the obstacles at SLOW_RATE_HZ (``make bench-viz`` measures the cost). A channel
-that no sink listens to (a Foxglove server without clients) costs nothing. The signing key never enters any of it: the
-view reads the runtime's status, mission and step result only.
+The station's loop only hands each cycle's immutable status over; the sink's worker builds and writes the messages (in
+its thread, or where a lockstep loop has time to spare), or hands them to a recorder process (station.viz.recorder). Per
+cycle only the status series is encoded (one small JSON document); the scene follows at SCENE_RATE_HZ, the robots'
+health and the link's counters at HEALTH_RATE_HZ, the trails at TRAIL_RATE_HZ (or the rate given), the obstacles at
+SLOW_RATE_HZ (``make bench-viz`` measures the cost). A channel that no sink listens to (a Foxglove server without
+clients) costs nothing. The signing key never enters any of it: the view reads the runtime's status, mission and step
+result only.
 """
 
 from __future__ import annotations
