@@ -18,8 +18,9 @@ costs the station's cycle at most 20 %.
    the .mcap beside the .tlog, and the .mcap with ``--foxglove 127.0.0.1:0`` and ``--console 127.0.0.1:0`` (a
    Foxglove client subscribed to every channel and a console client connected, both in this process). Figure: the
    station process's CPU time per cycle over a window of its steady state, every thread of the process counted
-   (the publishing thread, the console's, the Foxglove SDK's); cost: against the .tlog alone of the same round
-   (target: at most 20 %).
+   (the hand-over to its recorder process, the console's thread); cost: against the .tlog alone of the same round
+   (target: at most 20 %). The recorder's own CPU per cycle (it writes the .mcap and runs the Foxglove server) is
+   shown beside it.
 
 Not counted: the clients' own work (in this process), the operating system's for files and sockets outside the
 station's threads, the firmware processes' CPU (host firmware polls for its next step: its CPU time is not its
