@@ -31,6 +31,7 @@ import importlib
 import json
 import os
 import pickle
+import selectors
 import signal
 import struct
 import subprocess
@@ -173,12 +174,6 @@ class RecorderSink:
         self.sent_bytes += HEADER.size + len(data)
 
     # -- the owner's side ----------------------------------------------------------------------------------------
-    def serve(self, host: str, port: int, *, name: str = "clusterspace") -> int:
-        """Start the recorder with the Foxglove server alone (see start); returns its port."""
-        served = self.start(serve=(host, port), name=name)
-        assert served is not None
-        return served
-
     def open_mcap(self, path: Path) -> Path:
         """Start the recorder writing ``path`` alone (see start)."""
         self.start(mcap_path=path)
@@ -276,8 +271,6 @@ class RecorderSink:
 
 def _read_line(stream: IO[bytes], timeout_s: float) -> bytes:
     """One line of ``stream`` within timeout_s (b"" at its end or after the timeout)."""
-    import selectors
-
     deadline = time.monotonic() + timeout_s
     buf = b""
     with selectors.DefaultSelector() as sel:
